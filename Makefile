@@ -1,0 +1,47 @@
+# pneumatic_arc: `make demo` runs the main job, `make test` the checks. Both run `make setup` first.
+SHELL := /bin/bash
+PYTHON ?= python3.11
+VENV := $(CURDIR)/.venv
+PY := $(VENV)/bin/python
+DEPS_STAMP := $(VENV)/.deps-stamp
+BUILD_STAMP := install/.build-stamp
+ROS_ENV := AMENT_PREFIX_PATH=$(VENV) CMAKE_PREFIX_PATH=$(VENV) PATH=$(VENV)/bin:$$PATH
+SOURCES := $(shell find msg_defs pneumatic_arc plant_sim config resource -type f \
+             -not -path '*/__pycache__/*' -not -name '*.pyc' 2>/dev/null) package.xml setup.py setup.cfg
+RUN := source ./env.sh >/dev/null &&
+
+.PHONY: setup demo test lint unit bench clean
+setup: $(BUILD_STAMP)
+	@echo "setup: up to date (.venv and install/ match requirements.txt and the sources)"
+
+$(DEPS_STAMP): requirements.txt tools/fix_wheel_cmake.py
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade 'pip>=24'
+	$(PY) -m pip install --quiet -r requirements.txt
+	$(PY) tools/fix_wheel_cmake.py
+	@touch $(VENV)/COLCON_IGNORE
+	@touch $@
+
+$(BUILD_STAMP): $(DEPS_STAMP) $(SOURCES)
+	$(ROS_ENV) colcon --log-base build/log build --base-paths . msg_defs \
+	    --cmake-args -DPython3_EXECUTABLE=$(PY) -DBUILD_TESTING=OFF \
+	    --event-handlers console_cohesion- status- summary+
+	@touch $@
+
+demo: setup
+	$(RUN) python -m pneumatic_arc.cli demo
+
+lint: setup
+	$(RUN) ruff check . && mypy
+
+unit: setup
+	$(RUN) python -m pytest -q -m "not slow"
+
+test: setup
+	$(RUN) ruff check . && mypy && python -m pytest -q
+
+bench: setup
+	$(RUN) python bench/bench.py
+
+clean:
+	rm -rf build install log

@@ -1,0 +1,2 @@
+arc_node:
+  ros__parameters: {}

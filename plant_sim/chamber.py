@@ -1,0 +1,45 @@
+"""One cylinder chamber: mass and energy balance of an ideal gas with heat exchange to the wall.
+
+With the chamber's mass m and pressure p as states and T = p V / (m R):
+
+.. math::
+
+    \\dot m = q, \\qquad
+    \\dot p = \\frac{k R}{V}\\left(T_{in}\\,q^{+} - T\\,q^{-}\\right)
+              + \\frac{k-1}{V}\\,h A_w (T_w - T) - k\\,\\frac{p}{V}\\dot V,
+
+where q is the net mass flow into the chamber, split into its inflow q+ (entering at T_in) and
+outflow q- (leaving at the chamber temperature). The seed's Eq. (1) approximates this with
+fixed polytropic factors (a_in = 1.4, a_out = 1.0, a = 1.2); this is the truth it approximates.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+
+@njit(cache=True)
+def wall_area_m2(volume_m3: float, bore_m: float) -> float:
+    """Inner wall area of a cylindrical chamber of the given volume (barrel plus both ends)."""
+    piston_area = math.pi * bore_m * bore_m / 4.0
+    length = volume_m3 / piston_area
+    return math.pi * bore_m * length + 2.0 * piston_area
+
+
+@njit(cache=True)
+def pressure_rate(pressure_pa: float, mass_kg: float, volume_m3: float, volume_rate_m3_s: float,
+                  net_inflow_kg_s: float, inflow_temperature_k: float, wall_temperature_k: float,
+                  heat_transfer_coefficient: float, wall_area: float, gas_constant: float,
+                  heat_capacity_ratio: float) -> float:
+    """dp/dt [Pa/s] of the chamber (see module docstring)."""
+    k = heat_capacity_ratio
+    temperature = pressure_pa * volume_m3 / (mass_kg * gas_constant)
+    if net_inflow_kg_s >= 0.0:
+        enthalpy_term = inflow_temperature_k * net_inflow_kg_s
+    else:
+        enthalpy_term = temperature * net_inflow_kg_s
+    heat_w = heat_transfer_coefficient * wall_area * (wall_temperature_k - temperature)
+    return (k * gas_constant * enthalpy_term + (k - 1.0) * heat_w
+            - k * pressure_pa * volume_rate_m3_s) / volume_m3

@@ -1,0 +1,51 @@
+"""A flow bench for one valve of the simulated rig: the measurement behind the seed's Fig. 2.
+
+For each commanded voltage the spool settles (swept up, then down, so hysteresis averages out)
+and a flow meter reads the steady mass flow of one path with the other path blocked by the test
+pressures: charging with the port vented to ambient, discharging with the port held at the
+test pressure and the supply closed. The meter's relative noise is drawn from the generator.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from plant_sim import gas, valve
+from plant_sim.params import PlantParams
+
+
+@dataclass(frozen=True)
+class FlowSweep:
+    """Measured steady flows of one valve over a voltage sweep (absolute pressures)."""
+
+    voltage_v: np.ndarray
+    charging_flow_kg_s: np.ndarray
+    discharging_flow_kg_s: np.ndarray
+    test_pressure_pa: float
+    ambient_pressure_pa: float
+    temperature_k: float
+
+
+def sweep(params: PlantParams, voltage_v: np.ndarray, *, rng: np.random.Generator,
+          meter_noise_relative: float = 0.005, test_pressure_pa: float | None = None) -> FlowSweep:
+    """Measure both paths' steady flow at each voltage (see module docstring)."""
+    p_test = params.supply_pressure_pa if test_pressure_pa is None else test_pressure_pa
+    p_amb, t = params.ambient_pressure_pa, params.ambient_temperature_k
+    a_max = params.valve_max_area_m2 * params.valve_area_scale
+    a_leak = params.valve_leak_area_m2 * params.valve_area_scale * float(params.valve_leakage_enabled)
+    c_ch = gas.choked_flow_constant(params.gas_constant_j_per_kg_k, params.heat_capacity_ratio)
+    half = 0.5 * params.valve_hysteresis_v if params.valve_hysteresis_enabled else 0.0
+    q_in = np.zeros(len(voltage_v))
+    q_out = np.zeros(len(voltage_v))
+    for offset in (-half, +half):  # up-sweep spool lags below the command, down-sweep above
+        for i, u in enumerate(voltage_v):
+            a_in, a_out = valve.path_areas(float(u) + offset, a_max, a_leak, params.valve_dead_band_v)
+            args = (params.valve_critical_ratio, params.valve_laminar_ratio, params.valve_cd_at_zero_ratio,
+                    params.valve_cd_slope, c_ch)
+            q_in[i] += 0.5 * gas.orifice_mass_flow(a_in, p_test, t, p_amb, t, *args)
+            q_out[i] += 0.5 * gas.orifice_mass_flow(a_out, p_test, t, p_amb, t, *args)
+    q_in *= 1.0 + meter_noise_relative * rng.standard_normal(len(voltage_v))
+    q_out *= 1.0 + meter_noise_relative * rng.standard_normal(len(voltage_v))
+    return FlowSweep(np.asarray(voltage_v, dtype=float), q_in, q_out, p_test, p_amb, t)

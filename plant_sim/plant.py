@@ -1,0 +1,353 @@
+"""The assembled rig: state layout, the ODE, its fixed-step RK4 integrator and the Plant class.
+
+State vector (SI, absolute pressures), with n tube segments:
+
+====  ==============================================================
+0     carriage position x [m] (0 at chamber A's end stop)
+1     carriage velocity [m/s]
+2, 3  chamber A pressure [Pa], mass [kg]
+4, 5  chamber B pressure [Pa], mass [kg]
+6     supply reservoir pressure [Pa]
+7, 8  valve A spool [V] and its rate [V/s]
+9, 10 valve B spool [V] and its rate [V/s]
+11-13 lagged pressure sensor states A, B, supply [Pa]
+14    mass delivered by the regulator so far [kg]
+15    mass exhausted to ambient so far [kg]
+16..  tube A: n node pressures, then n flows (into the chamber) [Pa, kg/s]; then tube B alike
+====  ==============================================================
+
+The derivative is compiled with numba; the same function serves the fixed-step integrator and
+``scipy.integrate.solve_ivp`` (see :func:`Plant.rhs`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from plant_sim import chamber, gas, piston, supply, tube, valve
+from plant_sim.params import PlantParams
+from plant_sim.sensors import read_pressure_pa, standard_normals
+
+# --- slots of the packed parameter vector -------------------------------------------------
+(K_R, K_GAMMA, K_T_AMB, K_P_AMB, K_P_SET, K_A_LINE, K_V_RES, K_DROOP, K_A_MAX, K_A_LEAK, K_DB,
+ K_WN, K_ZETA, K_SPOOL_ON, K_B, K_LAM, K_CD0, K_CD1, K_C_CH, K_AREA, K_BORE, K_STROKE, K_V0,
+ K_MASS, K_FC, K_FS, K_VS, K_BV, K_VSTICK, K_FRICTION_ON, K_KSTOP, K_CSTOP, K_TUBE_ON, K_SEG_LEN,
+ K_SEG_VOL, K_PORT_VOL, K_TUBE_D, K_MU, K_H, K_HEAT_ON, K_SENSOR_TAU, K_LAG_ON) = range(42)
+N_PACKED = 42
+
+# --- state slots ----------------------------------------------------------------------------
+X, V, PA, MA, PB, MB, PS, SA, WA, SB, WB, YA, YB, YS, M_SUPPLIED, M_EXHAUSTED = range(16)
+N_FIXED_STATES = 16
+
+
+def state_size(tube_segments: int) -> int:
+    """Length of the state vector for ``tube_segments`` segments per tube."""
+    return N_FIXED_STATES + 4 * tube_segments
+
+
+def pack(p: PlantParams) -> np.ndarray:
+    """The parameter vector the compiled derivative reads."""
+    k = np.zeros(N_PACKED)
+    k[K_R] = p.gas_constant_j_per_kg_k
+    k[K_GAMMA] = p.heat_capacity_ratio
+    k[K_T_AMB] = p.ambient_temperature_k
+    k[K_P_AMB] = p.ambient_pressure_pa
+    k[K_P_SET] = p.supply_pressure_pa
+    k[K_A_LINE] = p.supply_line_area_m2
+    k[K_V_RES] = p.supply_reservoir_volume_m3
+    k[K_DROOP] = float(p.supply_droop_enabled)
+    k[K_A_MAX] = p.valve_max_area_m2 * p.valve_area_scale
+    k[K_A_LEAK] = p.valve_leak_area_m2 * p.valve_area_scale * float(p.valve_leakage_enabled)
+    k[K_DB] = p.valve_dead_band_v
+    k[K_WN] = 2.0 * math.pi * p.valve_bandwidth_hz
+    k[K_ZETA] = p.valve_damping_ratio
+    k[K_SPOOL_ON] = float(p.valve_dynamics_enabled)
+    k[K_B] = p.valve_critical_ratio
+    k[K_LAM] = p.valve_laminar_ratio
+    k[K_CD0] = p.valve_cd_at_zero_ratio
+    k[K_CD1] = p.valve_cd_slope
+    k[K_C_CH] = gas.choked_flow_constant(p.gas_constant_j_per_kg_k, p.heat_capacity_ratio)
+    k[K_AREA] = p.piston_area_m2
+    k[K_BORE] = p.bore_m
+    k[K_STROKE] = p.stroke_m
+    k[K_V0] = p.dead_volume_m3
+    k[K_MASS] = p.moving_mass_kg
+    k[K_FC] = p.coulomb_friction_n
+    k[K_FS] = p.static_friction_n
+    k[K_VS] = p.stribeck_velocity_m_per_s
+    k[K_BV] = p.viscous_friction_ns_per_m
+    k[K_VSTICK] = p.stick_velocity_m_per_s
+    k[K_FRICTION_ON] = float(p.friction_enabled)
+    k[K_KSTOP] = p.end_stop_stiffness_n_per_m
+    k[K_CSTOP] = p.end_stop_damping_ns_per_m
+    k[K_TUBE_ON] = float(p.tube_enabled)
+    k[K_SEG_LEN] = p.tube_length_m / p.tube_segments
+    k[K_SEG_VOL] = p.tube_volume_m3 / p.tube_segments
+    k[K_PORT_VOL] = p.valve_port_volume_m3
+    k[K_TUBE_D] = p.tube_inner_diameter_m
+    k[K_MU] = p.air_viscosity_pa_s
+    k[K_H] = p.wall_heat_transfer_w_per_m2_k
+    k[K_HEAT_ON] = float(p.heat_transfer_enabled)
+    k[K_SENSOR_TAU] = p.pressure_sensor_lag_s
+    k[K_LAG_ON] = float(p.sensor_lag_enabled)
+    return k
+
+
+@njit(cache=True)
+def _orifice(area: float, p1: float, t1: float, p2: float, t2: float, k: np.ndarray) -> float:
+    return gas.orifice_mass_flow(area, p1, t1, p2, t2, k[K_B], k[K_LAM], k[K_CD0], k[K_CD1], k[K_C_CH])
+
+
+@njit(cache=True)
+def _valve_port_flows(spool_v: float, command_v: float, p_port: float, t_port: float, p_supply: float,
+                      k: np.ndarray) -> tuple[float, float, float]:
+    """(net flow into the port, drawn from supply, exhausted) [kg/s] of one valve."""
+    s = spool_v if k[K_SPOOL_ON] > 0.5 else command_v
+    a_in, a_out = valve.path_areas(s, k[K_A_MAX], k[K_A_LEAK], k[K_DB])
+    t_amb = k[K_T_AMB]
+    q_in = _orifice(a_in, p_supply, t_amb, p_port, t_port, k)
+    q_out = _orifice(a_out, p_port, t_port, k[K_P_AMB], t_amb, k)
+    return q_in - q_out, q_in, q_out
+
+
+@njit(cache=True)
+def derivative(y: np.ndarray, u_a: float, u_b: float, k: np.ndarray, n: int, dy: np.ndarray) -> None:
+    """dy/dt of the whole rig for held valve commands ``u_a``, ``u_b`` [V]; writes ``dy``."""
+    r, kap, t_amb = k[K_R], k[K_GAMMA], k[K_T_AMB]
+    area, stroke, v0 = k[K_AREA], k[K_STROKE], k[K_V0]
+    x, vel = y[X], y[V]
+    vol_a = v0 + area * x
+    vol_b = v0 + area * (stroke - x)
+    p_s = y[PS]
+    t_a = y[PA] * vol_a / (y[MA] * r)
+    t_b = y[PB] * vol_b / (y[MB] * r)
+    dy[:] = 0.0
+    draw = 0.0
+    exhaust = 0.0
+    commands = (u_a, u_b)
+    spools = (SA, SB)
+    p_ch = (y[PA], y[PB])
+    t_ch = (t_a, t_b)
+    into_chamber = [0.0, 0.0]
+    for side in range(2):
+        base = N_FIXED_STATES + side * 2 * n
+        s_slot = spools[side]
+        if k[K_SPOOL_ON] > 0.5:
+            dy[s_slot] = y[s_slot + 1]
+            dy[s_slot + 1] = valve.spool_acceleration(y[s_slot], y[s_slot + 1], commands[side], k[K_WN], k[K_ZETA])
+        if k[K_TUBE_ON] > 0.5:
+            seg_vol, seg_len, diameter = k[K_SEG_VOL], k[K_SEG_LEN], k[K_TUBE_D]
+            tube_area = math.pi * diameter * diameter / 4.0
+            q_valve, q_in, q_out = _valve_port_flows(y[s_slot], commands[side], y[base], t_amb, p_s, k)
+            for i in range(n):
+                p_up = y[base + i]
+                p_down = y[base + i + 1] if i < n - 1 else p_ch[side]
+                q = y[base + n + i]
+                rho = 0.5 * (p_up + p_down) / (r * t_amb)
+                loss = tube.friction_pressure_loss(q, rho, seg_len, diameter, k[K_MU])
+                dy[base + n + i] = tube_area / seg_len * (p_up - p_down - loss)
+                q_prev = q_valve if i == 0 else y[base + n + i - 1]
+                node_vol = seg_vol + (k[K_PORT_VOL] if i == 0 else 0.0)
+                dy[base + i] = r * t_amb / node_vol * (q_prev - q)
+            into_chamber[side] = y[base + 2 * n - 1]
+        else:
+            q_valve, q_in, q_out = _valve_port_flows(y[s_slot], commands[side], p_ch[side], t_ch[side], p_s, k)
+            into_chamber[side] = q_valve
+        draw += q_in
+        exhaust += q_out
+    heat_on = k[K_H] * k[K_HEAT_ON]
+    bore = k[K_BORE]
+    dy[MA] = into_chamber[0]
+    dy[PA] = chamber.pressure_rate(y[PA], y[MA], vol_a, area * vel, into_chamber[0], t_amb, t_amb, heat_on,
+                                   chamber.wall_area_m2(vol_a, bore), r, kap)
+    dy[MB] = into_chamber[1]
+    dy[PB] = chamber.pressure_rate(y[PB], y[MB], vol_b, -area * vel, into_chamber[1], t_amb, t_amb, heat_on,
+                                   chamber.wall_area_m2(vol_b, bore), r, kap)
+    if k[K_DROOP] > 0.5:
+        q_reg = _orifice(k[K_A_LINE], k[K_P_SET], t_amb, p_s, t_amb, k)
+        dy[PS] = supply.reservoir_pressure_rate(q_reg, draw, k[K_V_RES], r, t_amb)
+        dy[M_SUPPLIED] = q_reg
+    else:
+        dy[M_SUPPLIED] = draw
+    dy[M_EXHAUSTED] = exhaust
+    force = (y[PA] - y[PB]) * area + piston.end_stop_force(x, vel, stroke, k[K_KSTOP], k[K_CSTOP])
+    dy[X] = vel
+    dy[V] = piston.acceleration(vel, force, k[K_MASS], k[K_FC], k[K_FS], k[K_VS], k[K_BV], k[K_VSTICK],
+                                k[K_FRICTION_ON] > 0.5)
+    if k[K_LAG_ON] > 0.5:
+        tau = k[K_SENSOR_TAU]
+        dy[YA] = (y[PA] - y[YA]) / tau
+        dy[YB] = (y[PB] - y[YB]) / tau
+        dy[YS] = (p_s - y[YS]) / tau
+
+
+@njit(cache=True)
+def integrate(y: np.ndarray, u_a: float, u_b: float, k: np.ndarray, n: int, step_s: float, steps: int) -> None:
+    """Advance ``y`` in place by ``steps`` classical RK4 steps of ``step_s`` with held commands."""
+    size = y.shape[0]
+    k1 = np.empty(size)
+    k2 = np.empty(size)
+    k3 = np.empty(size)
+    k4 = np.empty(size)
+    tmp = np.empty(size)
+    h = step_s
+    for _ in range(steps):
+        derivative(y, u_a, u_b, k, n, k1)
+        for i in range(size):
+            tmp[i] = y[i] + 0.5 * h * k1[i]
+        derivative(tmp, u_a, u_b, k, n, k2)
+        for i in range(size):
+            tmp[i] = y[i] + 0.5 * h * k2[i]
+        derivative(tmp, u_a, u_b, k, n, k3)
+        for i in range(size):
+            tmp[i] = y[i] + h * k3[i]
+        derivative(tmp, u_a, u_b, k, n, k4)
+        for i in range(size):
+            y[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        if k[K_SPOOL_ON] > 0.5:
+            for s in (SA, SB):
+                if y[s] < 0.0 or y[s] > valve.FULL_SCALE_V:
+                    y[s] = min(max(y[s], 0.0), valve.FULL_SCALE_V)
+                    y[s + 1] = 0.0
+
+
+def initial_state(p: PlantParams, pressure_b_pa: float) -> np.ndarray:
+    """Rest: carriage at its start position, chambers at their start pressures and ambient
+    temperature, tubes at their chamber's pressure, supply at its set pressure, spools centred
+    on the valve A command that vents (0 V) and valve B's closed centre (5 V)."""
+    n = p.tube_segments
+    y = np.zeros(state_size(n))
+    r, t = p.gas_constant_j_per_kg_k, p.ambient_temperature_k
+    area = p.piston_area_m2
+    x0 = p.initial_position_m
+    vol_a = p.dead_volume_m3 + area * x0
+    vol_b = p.dead_volume_m3 + area * (p.stroke_m - x0)
+    p_a = p.initial_pressure_a_pa
+    y[X] = x0
+    y[PA], y[MA] = p_a, p_a * vol_a / (r * t)
+    y[PB], y[MB] = pressure_b_pa, pressure_b_pa * vol_b / (r * t)
+    y[PS] = p.supply_pressure_pa
+    y[SA], y[SB] = 0.0, valve.CENTRE_V
+    y[YA], y[YB], y[YS] = p_a, pressure_b_pa, p.supply_pressure_pa
+    base_a = N_FIXED_STATES
+    base_b = N_FIXED_STATES + 2 * n
+    y[base_a:base_a + n] = p_a
+    y[base_b:base_b + n] = pressure_b_pa
+    return y
+
+
+@dataclass(frozen=True)
+class PlantMeasurement:
+    """What the rig's sensors report at one sample (absolute pressures)."""
+
+    time_s: float
+    pressure_a_pa: float
+    pressure_b_pa: float
+    supply_pressure_pa: float
+    position_m: float
+    velocity_m_per_s: float
+
+
+@dataclass(frozen=True)
+class PlantTruth:
+    """The simulator's true state at one sample, for evaluation beside the measurement."""
+
+    time_s: float
+    pressure_a_pa: float
+    pressure_b_pa: float
+    supply_pressure_pa: float
+    position_m: float
+    velocity_m_per_s: float
+    temperature_a_k: float
+    temperature_b_k: float
+    spool_a_v: float
+    spool_b_v: float
+
+
+class Plant:
+    """The simulated rig: hold two valve voltages for a control period, then sample the sensors."""
+
+    def __init__(self, params: PlantParams, *, seed: int, initial_pressure_b_pa: float | None = None) -> None:
+        self.params = params
+        self.packed = pack(params)
+        self.segments = params.tube_segments
+        p_b0 = params.initial_pressure_b_pa if params.initial_pressure_b_pa is not None else initial_pressure_b_pa
+        if p_b0 is None:
+            msg = 'chamber B start pressure unknown: set initial_pressure_b_pa or pass the reference start.'
+            raise ValueError(msg)
+        self.state = initial_state(params, p_b0)
+        self.rng = np.random.default_rng(seed)
+        self.time_s = 0.0
+        self._held_a = 0.0
+        self._held_b = valve.CENTRE_V
+
+    def step(self, command_a_v: float, command_b_v: float, period_s: float) -> None:
+        """Hold the two commands (after spool hysteresis) for ``period_s`` and integrate."""
+        p = self.params
+        ua = min(max(command_a_v, 0.0), valve.FULL_SCALE_V)
+        ub = min(max(command_b_v, 0.0), valve.FULL_SCALE_V)
+        if p.valve_hysteresis_enabled:
+            ua = self._held_a = valve.backlash(self._held_a, ua, p.valve_hysteresis_v)
+            ub = self._held_b = valve.backlash(self._held_b, ub, p.valve_hysteresis_v)
+        steps = max(1, round(period_s / p.integration_step_s))
+        integrate(self.state, ua, ub, self.packed, self.segments, period_s / steps, steps)
+        self.time_s += period_s
+
+    def measure(self) -> PlantMeasurement:
+        """Sample every sensor once (draws five normals from the plant's generator)."""
+        p, y = self.params, self.state
+        noise = standard_normals(self.rng, 5, p.sensor_noise_enabled)
+        lagged = (y[YA], y[YB], y[YS]) if p.sensor_lag_enabled else (y[PA], y[PB], y[PS])
+        kw = {'ambient_pa': p.ambient_pressure_pa, 'noise_std_pa': p.pressure_noise_std_pa,
+              'range_pa': p.pressure_sensor_range_pa, 'bits': p.pressure_sensor_bits,
+              'quantise': p.sensor_quantisation_enabled}
+        return PlantMeasurement(
+            time_s=self.time_s,
+            pressure_a_pa=read_pressure_pa(lagged[0], noise[0], **kw),
+            pressure_b_pa=read_pressure_pa(lagged[1], noise[1], **kw),
+            supply_pressure_pa=read_pressure_pa(lagged[2], noise[2], **kw),
+            position_m=y[X] + p.position_noise_std_m * noise[3],
+            velocity_m_per_s=y[V] + p.velocity_noise_std_m_per_s * noise[4],
+        )
+
+    def truth(self) -> PlantTruth:
+        """The true state now."""
+        p, y = self.params, self.state
+        area, r = p.piston_area_m2, p.gas_constant_j_per_kg_k
+        vol_a = p.dead_volume_m3 + area * y[X]
+        vol_b = p.dead_volume_m3 + area * (p.stroke_m - y[X])
+        return PlantTruth(
+            time_s=self.time_s, pressure_a_pa=y[PA], pressure_b_pa=y[PB], supply_pressure_pa=y[PS],
+            position_m=y[X], velocity_m_per_s=y[V],
+            temperature_a_k=y[PA] * vol_a / (y[MA] * r), temperature_b_k=y[PB] * vol_b / (y[MB] * r),
+            spool_a_v=y[SA], spool_b_v=y[SB],
+        )
+
+    def total_gas_mass_kg(self) -> float:
+        """Gas in both chambers, both tubes and (with droop) the supply reservoir [kg]."""
+        p, y, n = self.params, self.state, self.segments
+        r, t = p.gas_constant_j_per_kg_k, p.ambient_temperature_k
+        mass = y[MA] + y[MB]
+        if p.tube_enabled:
+            for base in (N_FIXED_STATES, N_FIXED_STATES + 2 * n):
+                vols = np.full(n, p.tube_volume_m3 / n)
+                vols[0] += p.valve_port_volume_m3
+                mass += float(np.sum(y[base:base + n] * vols)) / (r * t)
+        if p.supply_droop_enabled:
+            mass += y[PS] * p.supply_reservoir_volume_m3 / (r * t)
+        return float(mass)
+
+    def rhs(self, command_a_v: float, command_b_v: float):  # noqa: ANN201 - a plain callable for solve_ivp
+        """f(t, y) for ``scipy.integrate.solve_ivp`` with held commands (no hysteresis applied)."""
+        k, n = self.packed, self.segments
+
+        def f(_t: float, y: np.ndarray) -> np.ndarray:
+            dy = np.empty_like(y)
+            derivative(y, command_a_v, command_b_v, k, n, dy)
+            return dy
+
+        return f

@@ -1,0 +1,51 @@
+"""Proportional 5/3 valve of the MPYE-5-1/8-HF class: area curve, leakage, spool, hysteresis.
+
+The spool position ``s`` is expressed in volts (0..10 V, 5 V closed centre). Each valve has two
+flow paths: supply -> port (charging, opens for ``s > 5 + dead band``) and port -> exhaust
+(discharging, opens for ``s < 5 - dead band``). Across the closed centre both paths leak; the
+leakage of a path fades as the spool moves toward the other path, so the net flow is strictly
+monotone in ``s``.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+CENTRE_V = 5.0
+FULL_SCALE_V = 10.0
+LEAK_FADE_V = 0.1
+"""Voltage over which a path's leakage fades by e when the spool moves toward the other path."""
+
+
+@njit(cache=True)
+def opening_shape(fraction: float) -> float:
+    """Area fraction of a port opened by ``fraction`` of its travel (slightly progressive)."""
+    return fraction * (0.6 + 0.4 * fraction)
+
+
+@njit(cache=True)
+def path_areas(spool_v: float, max_area_m2: float, leak_area_m2: float, dead_band_v: float) -> tuple[float, float]:
+    """(charging area, discharging area) [m^2] at spool position ``spool_v`` [V]."""
+    s = min(max(spool_v, 0.0), FULL_SCALE_V)
+    travel = CENTRE_V - dead_band_v
+    open_in = min(max((s - CENTRE_V - dead_band_v) / travel, 0.0), 1.0)
+    open_out = min(max((CENTRE_V - dead_band_v - s) / travel, 0.0), 1.0)
+    leak_in = leak_area_m2 * math.exp(min(0.0, s - CENTRE_V) / LEAK_FADE_V)
+    leak_out = leak_area_m2 * math.exp(min(0.0, CENTRE_V - s) / LEAK_FADE_V)
+    return leak_in + max_area_m2 * opening_shape(open_in), leak_out + max_area_m2 * opening_shape(open_out)
+
+
+@njit(cache=True)
+def spool_acceleration(spool_v: float, spool_rate_v_per_s: float, command_v: float,
+                       natural_frequency_rad_s: float, damping_ratio: float) -> float:
+    """Second-order spool: s'' = wn^2 (u - s) - 2 zeta wn s'  [V/s^2]."""
+    wn = natural_frequency_rad_s
+    return wn * wn * (command_v - spool_v) - 2.0 * damping_ratio * wn * spool_rate_v_per_s
+
+
+def backlash(previous_output_v: float, command_v: float, width_v: float) -> float:
+    """Hysteresis of width ``width_v`` on the command: the output moves only once the play is taken up."""
+    half = 0.5 * width_v
+    return min(max(previous_output_v, command_v - half), command_v + half)

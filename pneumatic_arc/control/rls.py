@@ -1,0 +1,58 @@
+"""Least squares with forgetting and discontinuous projection (seed Eq. 19-22), discretised.
+
+Linear regression y = phi^T beta (Eq. 19). With prediction error eps = phi^T beta_hat - y and
+normalisation n = 1 + nu phi^T Gamma phi, one Euler step of period T is
+
+.. math::
+
+    \\hat\\beta \\leftarrow \\mathrm{Proj}\\big(\\hat\\beta - T\\,\\Gamma\\varphi\\,\\varepsilon / n\\big), \\qquad
+    \\Gamma \\leftarrow \\Gamma + T\\big(\\alpha\\Gamma - \\Gamma\\varphi\\varphi^T\\Gamma / n\\big)
+
+(Eq. 20-22; the seed's Eq. 21 lost the prediction error eps, and Eq. 22's normaliser is taken
+as phi^T Gamma phi as in Yao's papers). The forgetting term is dropped while the largest
+eigenvalue of Gamma exceeds ``gain_limit``, so Gamma stays bounded. Proj is the projection on
+the box [lower, upper], which for a box is the component-wise clip.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def project(values: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Discontinuous projection onto the known bounds (component-wise for a box)."""
+    return np.minimum(np.maximum(values, lower), upper)
+
+
+class ProjectedLeastSquares:
+    """Recursive estimate of ``beta`` from (phi, y) pairs, bounded to [lower, upper]."""
+
+    def __init__(self, initial: np.ndarray, lower: np.ndarray, upper: np.ndarray, *, initial_gain: float,
+                 forgetting_per_s: float, normalisation: float, gain_limit: float) -> None:
+        self.beta = np.array(initial, dtype=float)
+        self.lower = np.asarray(lower, dtype=float)
+        self.upper = np.asarray(upper, dtype=float)
+        if np.any(self.lower > self.upper) or np.any(self.beta < self.lower) or np.any(self.beta > self.upper):
+            msg = 'least squares: need lower <= initial <= upper for every parameter.'
+            raise ValueError(msg)
+        self.gamma = np.eye(len(self.beta)) * initial_gain
+        self.forgetting_per_s = forgetting_per_s
+        self.normalisation = normalisation
+        self.gain_limit = gain_limit
+        self.prediction_error = 0.0
+
+    def update(self, phi: np.ndarray, y: float, period_s: float) -> np.ndarray:
+        """One step with regressor ``phi`` and output ``y``; non-finite data are skipped."""
+        if not (np.all(np.isfinite(phi)) and np.isfinite(y)):
+            return self.beta
+        g_phi = self.gamma @ phi
+        n = 1.0 + self.normalisation * float(phi @ g_phi)
+        # eps = phi^T beta_hat - y
+        eps = float(phi @ self.beta) - y
+        self.prediction_error = eps
+        # beta_hat <- Proj(beta_hat - T Gamma phi eps / n), Eq. (20)-(21)
+        self.beta = project(self.beta - period_s * g_phi * eps / n, self.lower, self.upper)
+        # Gamma <- Gamma + T (alpha Gamma - Gamma phi phi^T Gamma / n), Eq. (22)
+        forgetting = self.forgetting_per_s if np.trace(self.gamma) < self.gain_limit else 0.0
+        self.gamma = self.gamma + period_s * (forgetting * self.gamma - np.outer(g_phi, g_phi) / n)
+        return self.beta

@@ -1,0 +1,1 @@
+"""Offline evaluation: the metrics of DESIGN.md from time series (numpy arrays, never messages)."""

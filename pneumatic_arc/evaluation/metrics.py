@@ -1,0 +1,76 @@
+"""Tracking metrics (DESIGN.md, "Scenarios and metrics").
+
+For a window of samples with error e = p_b - p_bd (measured, and the same on the true pressure):
+max |e|, mean |e| (the seed's "average"), RMS, steady-state mean |e| over the last 2 s of a step
+scenario, and the control input's total variation per second sum |u_k - u_{k-1}| / T_window
+(smoothness, seed Fig. 9).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+STEADY_WINDOW_S = 2.0
+
+
+@dataclass(frozen=True)
+class ErrorMetrics:
+    """Error statistics of one window [Pa]."""
+
+    max_abs_error_pa: float
+    mean_abs_error_pa: float
+    rms_error_pa: float
+    steady_state_error_pa: float | None
+
+    def as_dict(self) -> dict[str, float | None]:
+        """Plain dict for JSON."""
+        return asdict(self)
+
+
+def error_metrics(time_s: np.ndarray, error_pa: np.ndarray, *, start_s: float, end_s: float | None = None,
+                  steady: bool = False) -> ErrorMetrics:
+    """Metrics of ``error_pa`` over start_s <= t < end_s (end: the last sample)."""
+    end = np.inf if end_s is None else end_s
+    mask = (time_s >= start_s) & (time_s < end) & np.isfinite(error_pa)
+    if not np.any(mask):
+        nan = float('nan')
+        return ErrorMetrics(nan, nan, nan, None)
+    e = np.abs(error_pa[mask])
+    steady_value = None
+    if steady:
+        t_last = time_s[mask][-1]
+        tail = mask & (time_s > t_last - STEADY_WINDOW_S)
+        steady_value = float(np.mean(np.abs(error_pa[tail])))
+    return ErrorMetrics(float(np.max(e)), float(np.mean(e)), float(np.sqrt(np.mean(e**2))), steady_value)
+
+
+def total_variation_per_s(time_s: np.ndarray, control_v: np.ndarray, *, start_s: float) -> float:
+    """sum |u_k - u_{k-1}| over the window divided by its length [V/s]."""
+    mask = time_s >= start_s
+    u = control_v[mask]
+    if len(u) < 2:
+        return float('nan')
+    span = float(time_s[mask][-1] - time_s[mask][0])
+    return float(np.sum(np.abs(np.diff(u))) / span) if span > 0 else float('nan')
+
+
+def summarize(data: dict[str, np.ndarray], *, start_s: float, steady: bool,
+              motion: tuple[float, float] | None) -> dict[str, object]:
+    """The metrics block of ``simulate --json`` and ``evaluate --json`` for one run's series."""
+    t = data['time_s']
+    measured = data['p_b_measured_pa'] - data['p_b_desired_pa']
+    true = data['p_b_true_pa'] - data['p_b_desired_pa']
+    result: dict[str, object] = {
+        'measured': error_metrics(t, measured, start_s=start_s, steady=steady).as_dict(),
+        'true': error_metrics(t, true, start_s=start_s, steady=steady).as_dict(),
+        'moving': (error_metrics(t, measured, start_s=motion[0], end_s=motion[1]).as_dict() if motion else None),
+        'control_tv_v_per_s': total_variation_per_s(t, data['u_b_v'], start_s=start_s),
+        'saturated_fraction': float(np.mean(data['saturated'][t >= start_s] > 0.5)),
+    }
+    x = data['x_true_m']
+    if motion is not None:
+        inside = (t >= motion[0]) & (t <= motion[1])
+        result['travel_achieved_m'] = float(np.max(x[inside]) - x[0]) if np.any(inside) else None
+    return result

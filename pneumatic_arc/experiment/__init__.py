@@ -1,0 +1,1 @@
+"""Scenarios, trajectories, the chamber-A motion, the in-process runner and tuning."""

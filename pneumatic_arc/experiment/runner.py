@@ -1,0 +1,146 @@
+"""The in-process runner: plant, Kalman filters, reference, motion and one controller in a loop.
+
+Each control period k, in this order (the nodes follow the same order through their topics):
+sample the sensors; update the Kalman filters (chamber B, supply); sample the reference; compute
+valve A's open-loop command; compute valve B's command; integrate the plant over the period.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from pneumatic_arc.control.arc import ArcController, ArcParams
+from pneumatic_arc.control.area_map import AreaMap
+from pneumatic_arc.control.chamber_model import ChamberModel
+from pneumatic_arc.control.flow_model import FlowModelParams
+from pneumatic_arc.control.pid import PidController, PidParams
+from pneumatic_arc.estimation.kalman import PressureKalman
+from pneumatic_arc.experiment import config as config_file
+from pneumatic_arc.experiment.motion import BackAndForthMotion, CsvMotion, Motion, NoMotion
+from pneumatic_arc.experiment.scenario import Scenario, ScenarioError
+from pneumatic_arc.experiment.trajectories import TrajectoryError, read_table
+from plant_sim.param_spec import ParameterError, with_overrides
+from plant_sim.plant import Plant
+
+ControllerKind = Literal['arc', 'pid']
+COLUMNS = (
+    'time_s', 'p_b_measured_pa', 'p_b_true_pa', 'p_b_estimate_pa', 'dp_b_estimate_pa_per_s', 'p_b_desired_pa',
+    'dp_b_desired_pa_per_s', 'p_a_measured_pa', 'p_a_true_pa', 'p_s_measured_pa', 'p_s_true_pa',
+    'p_s_estimate_pa', 'x_true_m', 'x_measured_m', 'v_true_m_per_s', 'x_desired_m', 'u_a_v', 'u_b_v',
+    'saturated', 'temperature_b_k', 'innovation_b_pa',
+    'q_md_kg_per_s', 'q_mda_kg_per_s', 'q_mds1_kg_per_s', 'q_mds2_kg_per_s', 'd_p0_hat_pa_per_s',
+    'cq_in_a0', 'cq_in_a1', 'cq_in_a2', 'cq_out_a0', 'cq_out_a1', 'cq_out_a2',
+    'pid_p_v', 'pid_i_v', 'pid_d_v',
+)
+
+
+@dataclass
+class RunResult:
+    """Time series of one run (one row per control period) and what produced it."""
+
+    scenario: Scenario
+    controller: ControllerKind
+    seed: int
+    data: dict[str, np.ndarray]
+    wall_time_s: float
+    params: dict[str, object] = field(default_factory=dict)
+
+    @property
+    def sim_time_s(self) -> float:
+        """Simulated duration [s]."""
+        return float(self.scenario.steps * self.scenario.period_s)
+
+
+def make_motion(scenario: Scenario, chamber: ChamberModel, area_map: AreaMap, model: FlowModelParams) -> Motion:
+    """Chamber A's open-loop motion generator for the scenario."""
+    spec = scenario.motion_spec
+    if spec['type'] == 'none':
+        return NoMotion()
+    if spec['type'] == 'back_and_forth':
+        return BackAndForthMotion(float(spec['start_s']), float(spec['end_s']), float(spec['travel_m']),
+                                  scenario.plant.initial_position_m, chamber, area_map, model)
+    try:
+        times, volts = read_table(scenario.path.parent / spec['path'], ('time_s', 'voltage_v'), lo=0.0, hi=10.0)
+    except TrajectoryError as exc:
+        msg = f'{scenario.path}: motion.path: {exc}'
+        raise ScenarioError(msg) from None
+    return CsvMotion(times, volts)
+
+
+def controller_params(kind: ControllerKind, scenario: Scenario, base: config_file.ControllerConfig,
+                      extra: dict[str, object] | None = None) -> ArcParams | PidParams:
+    """The selected controller's parameters: file values, then scenario overrides, then ``extra``."""
+    params: ArcParams | PidParams = base.arc if kind == 'arc' else base.pid
+    try:
+        params = with_overrides(params, dict(scenario.controller_overrides), f'{scenario.path}: controller')
+        return with_overrides(params, extra or {}, 'override')
+    except ParameterError as exc:
+        raise ScenarioError(str(exc)) from None
+
+
+def run(scenario: Scenario, controller: ControllerKind, *, seed: int | None = None,
+        config: config_file.ControllerConfig | None = None, area_map: AreaMap | None = None,
+        overrides: dict[str, object] | None = None, model: FlowModelParams | None = None,
+        progress: Callable[[float], None] | None = None) -> RunResult:
+    """Run ``scenario`` with ``controller`` in process; deterministic for a seed."""
+    cfg = config if config is not None else config_file.load()
+    amap = area_map if area_map is not None else AreaMap.load(config_file.DEFAULT_AREA_MAP)
+    flow = model if model is not None else FlowModelParams()
+    seed = scenario.seed if seed is None else seed
+    params = controller_params(controller, scenario, cfg, overrides)
+    period = scenario.period_s
+    reference = scenario.reference()
+    p_d0, _ = reference.sample(0.0)
+    plant = Plant(scenario.plant, seed=seed, initial_pressure_b_pa=p_d0)
+    chamber = ChamberModel.from_plant(scenario.plant)
+    motion = make_motion(scenario, chamber, amap, flow)
+    first = plant.measure()
+    kal_b = PressureKalman(period, cfg.kalman, first.pressure_b_pa)
+    kal_s = PressureKalman(period, cfg.kalman, first.supply_pressure_pa)
+    arc = ArcController(params, chamber, amap, flow, period, first.pressure_b_pa) if isinstance(
+        params, ArcParams) else None
+    pid = PidController(params, period) if isinstance(params, PidParams) else None
+    n = scenario.steps
+    out = {name: np.full(n, np.nan) for name in COLUMNS}
+    cols = [out[name] for name in COLUMNS]
+    started = time.perf_counter()
+    meas = first
+    report_every = max(1, n // 20)
+    for k in range(n):
+        t = k * period
+        if k:
+            meas = plant.measure()
+        truth = plant.truth()
+        p_b, dp_b = kal_b.update(meas.pressure_b_pa)
+        p_s, _ = kal_s.update(meas.supply_pressure_pa)
+        p_d, dp_d = reference.sample(t)
+        u_a = motion.command(t, meas.pressure_a_pa, meas.pressure_b_pa, p_s, meas.position_m)
+        x_d = motion.desired_position(t)
+        row = [t, meas.pressure_b_pa, truth.pressure_b_pa, p_b, dp_b, p_d, dp_d, meas.pressure_a_pa,
+               truth.pressure_a_pa, meas.supply_pressure_pa, truth.supply_pressure_pa, p_s, truth.position_m,
+               meas.position_m, truth.velocity_m_per_s, np.nan if x_d is None else x_d, u_a]
+        if arc is not None:
+            a = arc.step(p_b, p_s, meas.position_m, meas.velocity_m_per_s, p_d, dp_d)
+            u_b = a.voltage_v
+            row += [u_b, float(a.saturated), truth.temperature_b_k, kal_b.innovation_pa, a.q_md_kg_per_s,
+                    a.q_mda_kg_per_s, a.q_mds1_kg_per_s, a.q_mds2_kg_per_s, a.d_p0_hat_pa_per_s,
+                    *a.cq_charging, *a.cq_discharging]
+        else:
+            assert pid is not None
+            pid_input = p_b if pid.params.use_estimate else meas.pressure_b_pa
+            o = pid.step(pid_input, p_d)
+            u_b = o.voltage_v
+            row += [u_b, float(o.saturated), truth.temperature_b_k, kal_b.innovation_pa] + [np.nan] * 11 + [
+                o.p_term_v, o.i_term_v, o.d_term_v]
+        for col, value in zip(cols, row, strict=False):
+            col[k] = value
+        plant.step(u_a, u_b, period)
+        if progress is not None and (k + 1) % report_every == 0:
+            progress((k + 1) / n)
+    wall = time.perf_counter() - started
+    return RunResult(scenario, controller, seed, out, wall, params={'controller': params, 'kalman': cfg.kalman})

@@ -1,0 +1,30 @@
+"""ament_python package pneumatic_arc: the ROS-free core, plant_sim and the rclpy nodes."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'pneumatic_arc'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(include=['pneumatic_arc', 'pneumatic_arc.*', 'plant_sim', 'plant_sim.*']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
+        (f'share/{PACKAGE}', ['package.xml']),
+        (f'share/{PACKAGE}/config', glob('config/*.yaml')),
+        (f'share/{PACKAGE}/config/scenarios', glob('config/scenarios/*')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=False,
+    maintainer='pneumatic_arc developers',
+    maintainer_email='dev@pneumatic-arc.invalid',
+    description='Adaptive robust pressure control with a Kalman filter for a pneumatic chamber.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'pneumatic-arc = pneumatic_arc.cli:main',
+        ],
+    },
+)
