@@ -24,8 +24,7 @@ $(DEPS_STAMP): requirements.txt tools/fix_wheel_cmake.py
 
 $(BUILD_STAMP): $(DEPS_STAMP) $(SOURCES)
 	$(ROS_ENV) colcon --log-base build/log build --base-paths . msg_defs \
-	    --cmake-args -DPython3_EXECUTABLE=$(PY) -DBUILD_TESTING=OFF \
-	    --event-handlers console_cohesion- status- summary+
+	    --cmake-args -DPython3_EXECUTABLE=$(PY) -DBUILD_TESTING=OFF
 	@touch $@
 
 demo: setup

@@ -341,7 +341,7 @@ class Plant:
             mass += y[PS] * p.supply_reservoir_volume_m3 / (r * t)
         return float(mass)
 
-    def rhs(self, command_a_v: float, command_b_v: float):  # noqa: ANN201 - a plain callable for solve_ivp
+    def rhs(self, command_a_v: float, command_b_v: float):
         """f(t, y) for ``scipy.integrate.solve_ivp`` with held commands (no hysteresis applied)."""
         k, n = self.packed, self.segments
 

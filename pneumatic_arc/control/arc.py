@@ -28,12 +28,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from plant_sim.param_spec import ParameterError, param, validate
 from pneumatic_arc.control.area_map import AreaMap
+from pneumatic_arc.control.chamber_model import ChamberModel
 from pneumatic_arc.control.flow_model import FlowModelParams, flow_coefficient, path_gain
 from pneumatic_arc.control.rls import ProjectedLeastSquares
-from pneumatic_arc.control.chamber_model import ChamberModel
-from plant_sim.param_spec import ParameterError, param, validate
 
+PLAUSIBLE_PRESSURE_PA = 1e8
+"""Inputs above this (1000 bar) are treated as sensor faults: the valve goes to its safe state."""
 REGRESSION_SCALE_PA_PER_S = 1e6
 """Both sides of Eq. (19) are divided by this, so the least-squares gain is of order one."""
 
@@ -153,7 +155,7 @@ class ArcController:
         """One control period: Steps 1-3, then the adaptation laws for the next period."""
         prm, m, c = self.params, self.model, self.chamber
         inputs = (pressure_pa, supply_pressure_pa, position_m, velocity_m_per_s, desired_pa, desired_rate_pa_per_s)
-        if not all(math.isfinite(v) for v in inputs) or pressure_pa <= 0.0 or supply_pressure_pa <= 0.0:
+        if not all(math.isfinite(v) for v in inputs) or not self._plausible(*inputs):
             return self._safe_output()
         p_b, p_s, x, v = pressure_pa, supply_pressure_pa, position_m, velocity_m_per_s
         volume = c.volume_b_m3(x)
@@ -199,6 +201,14 @@ class ArcController:
         # y = H[dp_b/dt] - H[known] = (p_b - H[p_b]) / tau - H[known], Eq. (19)
         y = (p_b - self._p_f) / prm.rls_filter_time_constant_s - self._known_f
         self.rls.update(self._phi_f / REGRESSION_SCALE_PA_PER_S, y / REGRESSION_SCALE_PA_PER_S, t)
+
+    def _plausible(self, p_b: float, p_s: float, x: float, v: float, p_d: float, dp_d: float) -> bool:
+        """Inputs a working rig can produce: absolute pressures in (0, 100 MPa], the carriage
+        within a stroke of its travel, speeds and pressure rates below 100 m/s and 1e9 Pa/s."""
+        stroke = self.chamber.stroke_m
+        return (0.0 < p_b <= PLAUSIBLE_PRESSURE_PA and 0.0 < p_s <= PLAUSIBLE_PRESSURE_PA
+                and 0.0 < p_d <= PLAUSIBLE_PRESSURE_PA and -stroke <= x <= 2.0 * stroke
+                and abs(v) <= 100.0 and abs(dp_d) <= 1e9)
 
     def _safe_output(self) -> ArcOutput:
         """Closed centre, saturated flag set: the answer to a non-finite or impossible input."""

@@ -16,6 +16,8 @@ the box [lower, upper], which for a box is the component-wise clip.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -49,6 +51,8 @@ class ProjectedLeastSquares:
         n = 1.0 + self.normalisation * float(phi @ g_phi)
         # eps = phi^T beta_hat - y
         eps = float(phi @ self.beta) - y
+        if not (math.isfinite(n) and math.isfinite(eps)):
+            return self.beta
         self.prediction_error = eps
         # beta_hat <- Proj(beta_hat - T Gamma phi eps / n), Eq. (20)-(21)
         self.beta = project(self.beta - period_s * g_phi * eps / n, self.lower, self.upper)

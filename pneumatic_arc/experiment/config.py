@@ -7,18 +7,19 @@ Values are read into the typed dataclasses (their defaults are the only defaults
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from ruamel.yaml import YAML
 from ruamel.yaml.error import YAMLError
 
+from plant_sim.param_spec import ParameterError, with_overrides
 from pneumatic_arc.control.arc import ArcParams
 from pneumatic_arc.control.pid import PidParams
 from pneumatic_arc.estimation.kalman import KalmanParams
-from plant_sim.param_spec import ParameterError, with_overrides
 
 PACKAGE_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_CONFIG = PACKAGE_ROOT / 'config' / 'pneumatic_arc.yaml'
@@ -34,9 +35,9 @@ class ConfigError(ValueError):
 class ControllerConfig:
     """Parameters of both controllers and the Kalman filter."""
 
-    arc: ArcParams = ArcParams()
-    pid: PidParams = PidParams()
-    kalman: KalmanParams = KalmanParams()
+    arc: ArcParams = field(default_factory=ArcParams)
+    pid: PidParams = field(default_factory=PidParams)
+    kalman: KalmanParams = field(default_factory=KalmanParams)
 
 
 def read_sections(path: Path) -> dict[str, dict[str, Any]]:
@@ -77,16 +78,22 @@ def load(path: Path = DEFAULT_CONFIG) -> ControllerConfig:
     return ControllerConfig(values['arc_node'], values['pid_node'], values['kalman_node'])
 
 
+def _yaml_scalar(value: object) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, str):
+        return f"'{value}'"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
 def write(path: Path, config: ControllerConfig, header: str) -> None:
     """Write all three sections, every field, with a comment header (where the values came from)."""
-    import dataclasses
-
     lines = [f'# {line}' if line else '#' for line in header.splitlines()]
     for node, obj in (('arc_node', config.arc), ('pid_node', config.pid), ('kalman_node', config.kalman)):
         lines += [f'{node}:', '  ros__parameters:']
         for f in dataclasses.fields(obj):
-            value = getattr(obj, f.name)
-            text = ('true' if value else 'false') if isinstance(value, bool) else (
-                f"'{value}'" if isinstance(value, str) else repr(float(value)) if isinstance(value, float) else str(value))
+            text = _yaml_scalar(getattr(obj, f.name))
             lines.append(f'    {f.name}: {text}  # [{f.metadata["unit"]}] {f.metadata["doc"]}')
     path.write_text('\n'.join(lines) + '\n')

@@ -14,6 +14,8 @@ from typing import Literal
 
 import numpy as np
 
+from plant_sim.param_spec import ParameterError, with_overrides
+from plant_sim.plant import Plant
 from pneumatic_arc.control.arc import ArcController, ArcParams
 from pneumatic_arc.control.area_map import AreaMap
 from pneumatic_arc.control.chamber_model import ChamberModel
@@ -24,8 +26,6 @@ from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment.motion import BackAndForthMotion, CsvMotion, Motion, NoMotion
 from pneumatic_arc.experiment.scenario import Scenario, ScenarioError
 from pneumatic_arc.experiment.trajectories import TrajectoryError, read_table
-from plant_sim.param_spec import ParameterError, with_overrides
-from plant_sim.plant import Plant
 
 ControllerKind = Literal['arc', 'pid']
 COLUMNS = (

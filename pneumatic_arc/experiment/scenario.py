@@ -17,10 +17,16 @@ from typing import Any
 from ruamel.yaml import YAML
 from ruamel.yaml.error import YAMLError
 
-from pneumatic_arc.experiment.trajectories import (CsvReference, Reference, SineReference, StepReference,
-                                                   TrajectoryError, read_table)
 from plant_sim.param_spec import ParameterError, with_overrides
 from plant_sim.params import PlantParams
+from pneumatic_arc.experiment.trajectories import (
+    CsvReference,
+    Reference,
+    SineReference,
+    StepReference,
+    TrajectoryError,
+    read_table,
+)
 
 
 class ScenarioError(ValueError):
@@ -64,7 +70,7 @@ class Scenario:
     @property
     def steps(self) -> int:
         """Number of control periods."""
-        return int(round(self.duration_s * self.control_rate_hz))
+        return round(self.duration_s * self.control_rate_hz)
 
     def reference(self) -> Reference:
         """The desired chamber B pressure trajectory."""

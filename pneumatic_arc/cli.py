@@ -1,0 +1,242 @@
+"""``pneumatic-arc``: run scenarios in process, tune gains, identify the valve map, run the demo.
+
+Errors a user can cause (a scenario file, a parameter, a path) print one sentence and exit 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from plant_sim.param_spec import ParameterError
+from pneumatic_arc import __version__
+from pneumatic_arc.control.area_map import AreaMap, AreaMapError
+from pneumatic_arc.evaluation.metrics import summarize
+from pneumatic_arc.evaluation.report import comparison_table
+from pneumatic_arc.experiment import config as config_file
+from pneumatic_arc.experiment import runner, scenario, tuning
+from pneumatic_arc.experiment.trajectories import TrajectoryError
+
+USER_ERRORS = (scenario.ScenarioError, config_file.ConfigError, AreaMapError, ParameterError, TrajectoryError)
+REFERENCE_SCENARIOS = ('step_moving', 'sine_moving')
+
+
+class UserError(Exception):
+    """A mistake in the command line; printed without a traceback."""
+
+
+def _progress(label: str):
+    def report(fraction: float) -> None:
+        if sys.stderr.isatty():
+            print(f'\r{label}: {fraction:4.0%}', end='' if fraction < 1 else '\n', file=sys.stderr, flush=True)
+    return report
+
+
+def _parse_sets(pairs: list[str]) -> dict[str, Any]:
+    values: dict[str, Any] = {}
+    for pair in pairs:
+        if '=' not in pair:
+            msg = f'--set takes name=value, not {pair!r}.'
+            raise UserError(msg)
+        name, text = pair.split('=', 1)
+        lowered = text.strip().lower()
+        if lowered in ('true', 'false'):
+            values[name.strip()] = lowered == 'true'
+            continue
+        try:
+            values[name.strip()] = int(text) if text.strip().lstrip('-').isdigit() else float(text)
+        except ValueError:
+            values[name.strip()] = text
+    return values
+
+
+def _summary(result: runner.RunResult) -> dict[str, Any]:
+    sc = result.scenario
+    m = summarize(result.data, start_s=sc.metrics_start_s, steady=sc.is_step(), motion=sc.motion_interval())
+    return {'scenario': sc.name, 'controller': result.controller, 'seed': result.seed, **m,
+            'sim_time_s': result.sim_time_s, 'wall_time_s': result.wall_time_s}
+
+
+def _print_summary(s: dict[str, Any]) -> None:
+    def kpa(v: float | None) -> str:
+        return '-' if v is None else f'{v / 1000:.2f}'
+    print(f"{s['scenario']} / {s['controller'].upper()} (seed {s['seed']}): "
+          f"{s['sim_time_s']:.1f} s simulated in {s['wall_time_s']:.2f} s "
+          f"({s['sim_time_s'] / s['wall_time_s']:.1f}x real time)")
+    print(f"{'window':<10}{'max [kPa]':>11}{'mean [kPa]':>12}{'rms [kPa]':>11}{'steady [kPa]':>14}")
+    for key in ('measured', 'true', 'moving'):
+        w = s[key]
+        if w is None:
+            continue
+        print(f"{key:<10}{kpa(w['max_abs_error_pa']):>11}{kpa(w['mean_abs_error_pa']):>12}"
+              f"{kpa(w['rms_error_pa']):>11}{kpa(w['steady_state_error_pa']):>14}")
+    travel = s.get('travel_achieved_m')
+    print(f"control TV {s['control_tv_v_per_s']:.2f} V/s, saturated {s['saturated_fraction']:.1%}"
+          + (f', travel achieved {travel * 1000:.0f} mm' if travel is not None else ''))
+
+
+def _save_series(result: runner.RunResult, out: Path, summary: dict[str, Any]) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    names = list(result.data)
+    table = np.column_stack([result.data[n] for n in names])
+    stem = f'{result.scenario.name}_{result.controller}'
+    np.savetxt(out / f'{stem}.csv', table, delimiter=',', header=','.join(names), comments='', fmt='%.9g')
+    (out / f'{stem}.json').write_text(json.dumps(summary, indent=2) + '\n')
+
+
+def _load_area_map(path: str | None) -> AreaMap:
+    return AreaMap.load(Path(path) if path else config_file.DEFAULT_AREA_MAP)
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    sc = scenario.load(args.scenario)
+    cfg = config_file.load(Path(args.config)) if args.config else config_file.load()
+    result = runner.run(sc, args.controller, seed=args.seed, config=cfg, area_map=_load_area_map(args.area_map),
+                        overrides=_parse_sets(args.set), progress=None if args.json else _progress(sc.name))
+    summary = _summary(result)
+    if args.out:
+        _save_series(result, Path(args.out), summary)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        _print_summary(summary)
+        if args.out:
+            print(f'time series written to {args.out}/')
+    return 0
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    if args.budget < 1:
+        msg = f'--budget must be at least 1, not {args.budget}.'
+        raise UserError(msg)
+    scenarios = [scenario.load(p) for p in args.scenario]
+    cfg_path = Path(args.config) if args.config else config_file.DEFAULT_CONFIG
+    cfg = config_file.load(cfg_path)
+
+    def report(n: int, trial: tuning.Trial, best: tuning.Trial) -> None:
+        print(f'[{n:>3}/{args.budget}] cost {trial.cost:8.4f}  best {best.cost:8.4f}  '
+              + ' '.join(f'{k}={v:.4g}' for k, v in best.values.items()), flush=True)
+
+    trials = tuning.tune(args.controller, scenarios, cfg, budget=args.budget, seed=args.seed, jobs=args.jobs,
+                         progress=report)
+    best = min(trials, key=lambda t: t.cost)
+    print(f'best cost {best.cost:.4f}: ' + ', '.join(f'{k} = {v:.6g}' for k, v in best.values.items()))
+    if args.dry_run:
+        return 0
+    new = tuning.apply(cfg, args.controller, best.values)
+    old_header = [line[2:] for line in cfg_path.read_text().splitlines() if line.startswith('# tuned')] \
+        if cfg_path.exists() else []
+    command = 'pneumatic-arc tune ' + ' '.join(shlex.quote(a) for a in sys.argv[2:])
+    header_lines = [f'Controller parameters of pneumatic_arc {__version__} (ROS 2 parameter file).',
+                    'Every value not listed under "tuned" is the dataclass default.']
+    kept = [line for line in old_header if not line.startswith(f'tuned {args.controller}:')]
+    kept.append(f'tuned {args.controller}: {command}  (cost {best.cost:.4f})')
+    config_file.write(cfg_path, new, '\n'.join(header_lines + kept))
+    print(f'wrote {cfg_path}')
+    return 0
+
+
+def cmd_identify(args: argparse.Namespace) -> int:
+    from plant_sim.flow_bench import sweep
+    from plant_sim.params import PlantParams
+    from pneumatic_arc.control.flow_model import FlowModelParams
+    from pneumatic_arc.control.identification import fit_from_sweep
+
+    plant = PlantParams()
+    if args.scenario:
+        plant = scenario.load(args.scenario).plant
+    voltages = np.round(np.linspace(0.0, 10.0, args.points), 6)
+    data = sweep(plant, voltages, rng=np.random.default_rng(args.seed))
+    amap = fit_from_sweep(data.voltage_v, data.charging_flow_kg_s, data.discharging_flow_kg_s,
+                          test_pressure_pa=data.test_pressure_pa, ambient_pressure_pa=data.ambient_pressure_pa,
+                          temperature_k=data.temperature_k, model=FlowModelParams())
+    out = Path(args.out) if args.out else config_file.DEFAULT_AREA_MAP
+    command = 'pneumatic-arc identify-valve ' + ' '.join(shlex.quote(a) for a in sys.argv[2:])
+    amap.save(out, f'Effective throttling area A_e(u) per flow path (seed Fig. 2), fitted off line.\n'
+                   f'Produced by: {command.strip()}\n'
+                   f'Flow sweep of the simulated valve at {data.test_pressure_pa:.0f} Pa upstream, '
+                   f'{len(voltages)} voltages, seed {args.seed}.')
+    print(f'wrote {out}: {len(voltages)} points, A_in(10 V) = {amap.charging_area_m2[-1]:.3e} m^2, '
+          f'A_out(0 V) = {amap.discharging_area_m2[0]:.3e} m^2')
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    root = config_file.PACKAGE_ROOT / 'config' / 'scenarios'
+    rows = []
+    for name in REFERENCE_SCENARIOS:
+        sc = scenario.load(root / f'{name}.yaml')
+        for kind in ('arc', 'pid'):
+            result = runner.run(sc, kind, progress=_progress(f'{name} {kind}'))  # type: ignore[arg-type]
+            summary = _summary(result)
+            print(f"ran {name} with {kind.upper()}: {summary['sim_time_s']:.0f} s simulated in "
+                  f"{summary['wall_time_s']:.1f} s", flush=True)
+            if args.out:
+                _save_series(result, Path(args.out), summary)
+            rows.append((sc, kind, summary))
+    print()
+    print('In-process runs of the reference scenarios (scenario seed 1); errors e = p_b - p_bd.')
+    print(comparison_table(rows))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog='pneumatic-arc', description=__doc__)
+    parser.add_argument('--version', action='version', version=f'pneumatic_arc {__version__}')
+    sub = parser.add_subparsers(dest='command', required=True)
+
+    sim = sub.add_parser('simulate', help='run one scenario in process and print its metrics')
+    sim.add_argument('scenario', help='scenario YAML file')
+    sim.add_argument('--controller', choices=('arc', 'pid'), required=True)
+    sim.add_argument('--seed', type=int, help='noise seed (default: the scenario\'s)')
+    sim.add_argument('--out', help='directory for the time series (CSV) and metrics (JSON)')
+    sim.add_argument('--json', action='store_true', help='print the metrics as one JSON object')
+    sim.add_argument('--config', help='controller parameter file (default: config/pneumatic_arc.yaml)')
+    sim.add_argument('--area-map', help='valve area map (default: config/valve_area_map.yaml)')
+    sim.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                     help='override one controller parameter (repeatable)')
+    sim.set_defaults(func=cmd_simulate)
+
+    tune = sub.add_parser('tune', help='search controller gains (same procedure for ARC and PID)')
+    tune.add_argument('scenario', nargs='+', help='scenario YAML files to tune on')
+    tune.add_argument('--controller', choices=('arc', 'pid'), required=True)
+    tune.add_argument('--budget', type=int, required=True, help='number of candidates evaluated')
+    tune.add_argument('--seed', type=int, default=0, help='seed of the search')
+    tune.add_argument('--jobs', type=int, default=2, help='parallel worker processes')
+    tune.add_argument('--config', help='parameter file to read and update (default: config/pneumatic_arc.yaml)')
+    tune.add_argument('--dry-run', action='store_true', help='print the best gains, write nothing')
+    tune.set_defaults(func=cmd_tune)
+
+    ident = sub.add_parser('identify-valve', help='fit the valve area map A_e(u) from a simulated flow sweep')
+    ident.add_argument('--scenario', help='take the plant from this scenario (default: plant defaults)')
+    ident.add_argument('--points', type=int, default=201, help='voltages in the sweep over 0..10 V')
+    ident.add_argument('--seed', type=int, default=0, help='seed of the flow meter noise')
+    ident.add_argument('--out', help='map file to write (default: config/valve_area_map.yaml)')
+    ident.set_defaults(func=cmd_identify)
+
+    demo = sub.add_parser('demo', help='the reference scenarios with ARC and PID, beside the seed\'s results')
+    demo.add_argument('--out', help='directory for the time series')
+    demo.set_defaults(func=cmd_demo)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (UserError, *USER_ERRORS) as exc:
+        print(f'pneumatic-arc: error: {exc}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print('pneumatic-arc: interrupted', file=sys.stderr)
+        return 130
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

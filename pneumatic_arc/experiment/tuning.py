@@ -1,0 +1,125 @@
+"""One gain-tuning procedure for both controllers (same search, same budget, same cost).
+
+Search: evaluation 1 is the code's default parameters; then a third of the budget samples the search
+box uniformly in log space; the rest perturbs the best point so far with a Gaussian in log space
+whose width shrinks from 0.5 to 0.05 decades. Seeded, so a budget and a seed give one answer.
+
+Cost of a candidate, averaged over the scenarios, on the *true* chamber B pressure (what a
+controller can improve; the measured error has the sensor-noise floor on top):
+``J = mean|e| + 0.2 max|e| [kPa] + 0.01 TV(u) [V/s]``, the last term a mild price on chattering.
+A run that saturates more than half the time, or yields a non-finite error, costs infinity.
+Tuning runs use seed ``scenario.seed + 1000`` so the reported runs (the scenario's own seed) see
+a noise realisation the tuner never saw.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from pneumatic_arc.control.arc import ArcParams
+from pneumatic_arc.control.pid import PidParams
+from pneumatic_arc.evaluation.metrics import summarize
+from pneumatic_arc.experiment import config as config_file
+from pneumatic_arc.experiment import runner
+from pneumatic_arc.experiment.scenario import Scenario
+
+TUNING_SEED_OFFSET = 1000
+SEARCH_SPACE: dict[str, dict[str, tuple[float, float]]] = {
+    'arc': {'k_p_per_s': (1.0, 500.0), 'k_s1_pa_per_s': (1e2, 1e6), 'eta_pa': (200.0, 2e4),
+            'gamma_d_per_s': (1.0, 1e4)},
+    'pid': {'p': (0.005, 2.0), 'i': (0.01, 50.0), 'd': (1e-6, 0.05),
+            'derivative_filter_time_constant_s': (5e-4, 0.05)},
+}
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One evaluated candidate."""
+
+    values: dict[str, float]
+    cost: float
+
+
+def cost_of(result: runner.RunResult) -> float:
+    """J of one run (see module docstring)."""
+    sc = result.scenario
+    m = summarize(result.data, start_s=sc.metrics_start_s, steady=sc.is_step(), motion=sc.motion_interval())
+    true = m['true']
+    assert isinstance(true, dict)
+    mean, peak, tv = true['mean_abs_error_pa'], true['max_abs_error_pa'], m['control_tv_v_per_s']
+    saturated = m['saturated_fraction']
+    assert isinstance(saturated, float) and isinstance(tv, float)
+    if not all(math.isfinite(v) for v in (mean, peak, tv)) or saturated > 0.5:
+        return math.inf
+    return mean / 1000.0 + 0.2 * peak / 1000.0 + 0.01 * tv
+
+
+def evaluate(args: tuple[str, list[Scenario], config_file.ControllerConfig, dict[str, float]]) -> float:
+    """Mean cost of one candidate over the scenarios (a process-pool worker)."""
+    kind, scenarios, cfg, values = args
+    costs = []
+    for sc in scenarios:
+        try:
+            result = runner.run(sc, kind, seed=sc.seed + TUNING_SEED_OFFSET, config=cfg, overrides=dict(values))  # type: ignore[arg-type]
+        except (ValueError, FloatingPointError):
+            return math.inf
+        costs.append(cost_of(result))
+    return float(np.mean(costs))
+
+
+def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerConfig, *, budget: int, seed: int = 0,
+         jobs: int = 1, progress: Callable[[int, Trial, Trial], None] | None = None) -> list[Trial]:
+    """Run the search; returns every trial in order (the best is ``min(trials, key=cost)``)."""
+    space = SEARCH_SPACE[kind]
+    names = list(space)
+    lo = np.log10([space[n][0] for n in names])
+    hi = np.log10([space[n][1] for n in names])
+    current = ArcParams() if kind == 'arc' else PidParams()  # the code defaults: the search never depends on the file
+    start = np.clip(np.log10([max(float(getattr(current, n)), 1e-12) for n in names]), lo, hi)
+    rng = np.random.default_rng(seed)
+    trials: list[Trial] = []
+    explore = max(1, budget // 3)
+    batch = max(1, jobs)
+
+    def candidate(index: int) -> np.ndarray:
+        if index == 0:
+            return start
+        if index <= explore or not trials:
+            return rng.uniform(lo, hi)
+        best = min(trials, key=lambda tr: tr.cost)
+        centre = np.log10([best.values[n] for n in names])
+        frac = (index - explore) / max(1, budget - explore)
+        width = 0.5 * (0.1 ** frac)
+        return np.clip(centre + rng.normal(0.0, width, len(names)), lo, hi)
+
+    pool = ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
+    try:
+        index = 0
+        while index < budget:
+            points = [candidate(i) for i in range(index, min(budget, index + batch))]
+            values = [{n: float(10.0 ** v) for n, v in zip(names, p, strict=True)} for p in points]
+            work = [(kind, list(scenarios), cfg, v) for v in values]
+            costs = list(pool.map(evaluate, work)) if pool else [evaluate(w) for w in work]
+            for v, c in zip(values, costs, strict=True):
+                trial = Trial(v, c)
+                trials.append(trial)
+                if progress is not None:
+                    progress(len(trials), trial, min(trials, key=lambda tr: tr.cost))
+            index += len(points)
+    finally:
+        if pool is not None:
+            pool.shutdown()
+    return trials
+
+
+def apply(cfg: config_file.ControllerConfig, kind: str, values: dict[str, float]) -> config_file.ControllerConfig:
+    """``cfg`` with the tuned values put into the controller's section."""
+    if kind == 'arc':
+        return dataclasses.replace(cfg, arc=dataclasses.replace(cfg.arc, **values))
+    return dataclasses.replace(cfg, pid=dataclasses.replace(cfg.pid, **values))

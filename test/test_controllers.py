@@ -1,0 +1,138 @@
+"""ARC, its least squares and the PID: closed-form single steps, bounds, bad inputs, anti-windup."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from plant_sim import PlantParams
+from plant_sim.param_spec import ParameterError
+from pneumatic_arc.control.arc import ArcController, ArcParams
+from pneumatic_arc.control.area_map import AreaMap
+from pneumatic_arc.control.chamber_model import ChamberModel
+from pneumatic_arc.control.flow_model import FlowModelParams
+from pneumatic_arc.control.pid import PidController, PidParams
+from pneumatic_arc.control.rls import ProjectedLeastSquares
+
+ROOT = Path(__file__).resolve().parents[1]
+AREA_MAP = AreaMap.load(ROOT / 'config' / 'valve_area_map.yaml')
+CHAMBER = ChamberModel.from_plant(PlantParams())
+
+
+def arc(**overrides: object) -> ArcController:
+    return ArcController(ArcParams(**overrides), CHAMBER, AREA_MAP, FlowModelParams(), 1e-3, 3e5)  # type: ignore[arg-type]
+
+
+def test_arc_flow_terms_match_eq_9_to_12() -> None:
+    c = arc(adapt_cq=False, gamma_d_per_s=0.0)
+    x, v, p_b, p_d, dp_d = 0.1, 0.05, 3.1e5, 3.0e5, 2e4
+    out = c.step(p_b, 5.5e5, x, v, p_d, dp_d)
+    rt = 287.0 * 293.15
+    vb = CHAMBER.dead_volume_m3 + CHAMBER.piston_area_m2 * (CHAMBER.stroke_m - x)
+    assert out.q_mda_kg_per_s == pytest.approx(-1.2 * p_b * CHAMBER.piston_area_m2 * v / rt + vb / rt * dp_d)
+    assert out.q_mds1_kg_per_s == pytest.approx(-40.0 * 1e4 * vb / rt)
+    assert out.q_mds2_kg_per_s == pytest.approx(-2e4 * 1.0 * vb / rt)  # e/eta = 5 saturates
+    assert out.q_md_kg_per_s == pytest.approx(out.q_mda_kg_per_s + out.q_mds1_kg_per_s + out.q_mds2_kg_per_s)
+    assert out.voltage_v < 5.0  # too much pressure: discharge
+
+
+def test_step3_voltage_delivers_the_desired_flow_in_the_model() -> None:
+    c = arc(adapt_cq=False)
+    out = c.step(3e5, 5.5e5, 0.2, 0.0, 3e5, 5e4)
+    assert not out.saturated
+    from pneumatic_arc.control.flow_model import path_gain
+    g_in, _ = path_gain(5.5e5, 3e5, 293.15, FlowModelParams())
+    g_out, _ = path_gain(3e5, 101325.0, 293.15, FlowModelParams())
+    a_in, a_out = AREA_MAP.areas(out.voltage_v)
+    assert 1.4 * a_in * g_in - 1.0 * a_out * g_out == pytest.approx(out.q_md_kg_per_s, rel=1e-6)
+
+
+def test_disturbance_estimate_integrates_the_error_and_respects_its_bound() -> None:
+    c = arc(gamma_d_per_s=100.0, d_p0_max_pa_per_s=5e3, adapt_cq=False)
+    c.step(3.01e5, 5.5e5, 0.2, 0.0, 3e5, 0.0)
+    assert c.d_p0_hat == pytest.approx(1e-3 * 100.0 * 1e3)
+    for _ in range(1000):
+        c.step(3.5e5, 5.5e5, 0.2, 0.0, 3e5, 0.0)
+    assert c.d_p0_hat == 5e3
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.floats(allow_nan=True, allow_infinity=True), st.floats(-1e7, 2e6),
+                          st.floats(-1.0, 1.0), st.floats(-5.0, 5.0)), min_size=1, max_size=30))
+def test_arc_never_commands_outside_0_10_v_or_nan_and_estimates_stay_bounded(
+        inputs: list[tuple[float, float, float, float]]) -> None:
+    c = arc()
+    lower, upper = c.rls.lower, c.rls.upper
+    for p_b, p_s, x, v in inputs:
+        out = c.step(p_b, p_s, x, v, 3e5, 1e4)
+        assert 0.0 <= out.voltage_v <= 10.0
+        assert np.all(c.rls.beta >= lower) and np.all(c.rls.beta <= upper)
+        assert abs(c.d_p0_hat) <= c.params.d_p0_max_pa_per_s
+        assert math.isfinite(c.d_p0_hat)
+
+
+def test_least_squares_recovers_coefficients_under_excitation() -> None:
+    truth = np.array([0.9, -0.2, 0.1])
+    est = ProjectedLeastSquares(np.array([1.0, 0.0, 0.0]), np.array([0.5, -1.0, -1.0]), np.array([1.5, 1.0, 1.0]),
+                                initial_gain=100.0, forgetting_per_s=0.5, normalisation=1.0, gain_limit=1e4)
+    rng = np.random.default_rng(0)
+    for _ in range(20000):
+        pr = rng.uniform(0.2, 0.9)
+        phi = rng.uniform(0.5, 1.5) * np.array([1.0, pr, pr * pr])
+        est.update(phi, float(phi @ truth), 1e-2)
+    assert est.beta == pytest.approx(truth, abs=1e-3)
+
+
+def test_least_squares_projection_keeps_the_box() -> None:
+    est = ProjectedLeastSquares(np.array([1.0]), np.array([0.8]), np.array([1.2]), initial_gain=100.0,
+                                forgetting_per_s=0.0, normalisation=0.0, gain_limit=1e9)
+    for _ in range(100):
+        est.update(np.array([1.0]), 5.0, 1e-2)  # truth 5 lies outside the bounds
+    assert est.beta[0] == 1.2
+
+
+def test_pid_back_calculation_limits_windup() -> None:
+    free = PidController(PidParams(p=0.0, i=1.0, d=0.0, antiwindup_strategy='none', i_clamp_max=10.0), 1e-3)
+    back = PidController(PidParams(p=0.0, i=1.0, d=0.0, antiwindup_strategy='back_calculation',
+                                   i_clamp_max=10.0, tracking_time_constant=0.005), 1e-3)
+    for _ in range(2000):  # 100 kPa error for 2 s saturates the output at 10 V
+        free.step(2e5, 3e5)
+        back.step(2e5, 3e5)
+    assert free.integral_v == 10.0  # only the clamp stopped it
+    # back-calculation settles where i e = (unsat - u)/T_t: I = (u_max - u_bias) + i e T_t = 5 + 100 * 0.005
+    assert back.integral_v == pytest.approx(5.5, abs=1e-3)
+    def steps_to_leave_saturation(c: PidController) -> int:
+        for k in range(5000):  # the error reverses to -5 kPa
+            if c.step(3.05e5, 3e5).voltage_v < 10.0:
+                return k
+        return 5000
+
+    assert steps_to_leave_saturation(back) < 150 < steps_to_leave_saturation(free)
+
+
+def test_pid_conditional_integration_freezes_while_saturated() -> None:
+    c = PidController(PidParams(p=1.0, i=1.0, d=0.0, antiwindup_strategy='conditional_integration'), 1e-3)
+    for _ in range(100):
+        out = c.step(2e5, 3e5)
+    assert out.saturated and c.integral_v == 0.0
+
+
+def test_pid_derivative_is_filtered() -> None:
+    c = PidController(PidParams(p=0.0, i=0.0, d=0.01, derivative_filter_time_constant_s=0.01), 1e-3)
+    c.step(3e5, 3e5)
+    first = c.step(3e5 - 1e4, 3e5)  # 10 kPa step in error
+    assert first.d_term_v == pytest.approx(0.01 * 10.0 * (1 - math.exp(-0.1)) / 1e-3)
+
+
+def test_inconsistent_pid_limits_are_refused() -> None:
+    with pytest.raises(ParameterError, match='i_clamp_min'):
+        PidParams(i_clamp_min=2.0, i_clamp_max=1.0)
+    with pytest.raises(ParameterError, match='antiwindup_strategy'):
+        PidParams(antiwindup_strategy='magic')
+    with pytest.raises(ParameterError, match='cq_lower'):
+        ArcParams(cq_lower='1.1 0 0')

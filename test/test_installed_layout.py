@@ -1,0 +1,32 @@
+"""The colcon install has the layout `ros2 run` uses, and the interface package imports."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+INSTALL = ROOT / 'install'
+
+
+@pytest.mark.skipif(not (INSTALL / 'setup.bash').exists(), reason='no colcon install/ (run make setup)')
+def test_ros2_run_layout() -> None:
+    share = INSTALL / 'pneumatic_arc' / 'share'
+    assert (share / 'ament_index' / 'resource_index' / 'packages' / 'pneumatic_arc').exists()
+    assert (share / 'pneumatic_arc' / 'package.xml').exists()
+    assert (share / 'pneumatic_arc' / 'config' / 'pneumatic_arc.yaml').exists()
+    assert (share / 'pneumatic_arc' / 'config' / 'scenarios' / 'step_moving.yaml').exists()
+    exe = INSTALL / 'pneumatic_arc' / 'lib' / 'pneumatic_arc' / 'pneumatic-arc'
+    assert exe.exists() and os.access(exe, os.X_OK)
+
+
+@pytest.mark.skipif(not (INSTALL / 'setup.bash').exists(), reason='no colcon install/ (run make setup)')
+def test_installed_executable_and_messages_run_from_a_sourced_shell() -> None:
+    script = (f'source {ROOT}/env.sh >/dev/null && cd /tmp && pneumatic-arc --version && '
+              'python -c "from pneumatic_arc_msgs.msg import ArcState; print(ArcState().voltage_v)"')
+    out = subprocess.run(['bash', '-c', script], capture_output=True, text=True, check=True)
+    assert 'pneumatic_arc 0.1.0' in out.stdout
+    assert out.stdout.strip().endswith('0.0')

@@ -1,0 +1,166 @@
+"""The simulated rig against closed forms, conservation and a tight-tolerance reference solver."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from plant_sim import Plant, PlantParams, chamber, plant, valve
+from plant_sim.param_spec import ParameterError
+
+
+def quiet(**overrides: object) -> PlantParams:
+    """Defaults without sensor noise, so assertions see the physics."""
+    return dataclasses.replace(PlantParams(sensor_noise_enabled=False), **overrides)
+
+
+def test_adiabatic_filling_of_a_fixed_volume_is_linear_in_admitted_mass() -> None:
+    """No heat, no volume change: dp/dt = k R T_in q / V exactly, whatever the pressure."""
+    v, q, t_in = 1e-4, 1e-3, 293.15
+    p, m = 1e5, 1e5 * v / (287.0 * t_in)
+    dt = 1e-5
+    for _ in range(1000):  # 10 ms of constant inflow, explicit Euler is exact for this linear p(t)
+        dp = chamber.pressure_rate(p, m, v, 0.0, q, t_in, t_in, 0.0, 1.0, 287.0, 1.4)
+        p, m = p + dt * dp, m + dt * q
+    assert p == pytest.approx(1e5 + 1.4 * 287.0 * t_in * q * 0.01 / v, rel=1e-12)
+    # and the gas warms as adiabatic compression predicts: T = p V / (m R) > T_in
+    assert p * v / (m * 287.0) > t_in
+
+
+def test_isothermal_filling_with_strong_heat_exchange() -> None:
+    """With a huge film coefficient the gas stays at the wall temperature: p = p0 + R T q t / V."""
+    v, q, t_w = 1e-4, 1e-3, 293.15
+    area = chamber.wall_area_m2(v, 0.025)
+
+    def f(_t: float, y: np.ndarray) -> list[float]:
+        return [chamber.pressure_rate(y[0], y[1], v, 0.0, q, t_w, t_w, 1e5, area, 287.0, 1.4), q]
+
+    p0 = 1e5
+    sol = solve_ivp(f, (0.0, 0.02), [p0, p0 * v / (287.0 * t_w)], method='Radau', rtol=1e-10, atol=1e-12)
+    assert sol.y[0, -1] == pytest.approx(p0 + 287.0 * t_w * q * 0.02 / v, rel=2e-3)
+
+
+def test_choked_filling_rate_of_a_chamber_matches_the_valve_area() -> None:
+    """Valve wide open into a vented, fixed chamber (no tube): initial dp/dt = k R T q_choked / V."""
+    p = quiet(tube_enabled=False, valve_dynamics_enabled=False, supply_droop_enabled=False,
+              sensor_lag_enabled=False, initial_position_m=0.25)
+    y = plant.initial_state(p, 101325.0)
+    dy = np.zeros_like(y)
+    plant.derivative(y, 5.0, 10.0, plant.pack(p), p.tube_segments, dy)
+    c_ch = 0.040418
+    cd = p.valve_cd_at_zero_ratio + p.valve_cd_slope * 101325.0 / p.supply_pressure_pa
+    a_in, _ = valve.path_areas(10.0, p.valve_max_area_m2, p.valve_leak_area_m2, p.valve_dead_band_v)
+    q = cd * a_in * c_ch * p.supply_pressure_pa / math.sqrt(p.ambient_temperature_k)
+    volume = p.dead_volume_m3 + p.piston_area_m2 * 0.25
+    assert dy[plant.MB] == pytest.approx(q, rel=1e-4)
+    assert dy[plant.PB] == pytest.approx(1.4 * 287.0 * p.ambient_temperature_k * q / volume, rel=1e-4)
+
+
+def test_mass_is_conserved_while_both_valves_work() -> None:
+    rig = Plant(quiet(), seed=0, initial_pressure_b_pa=3e5)
+    before = rig.total_gas_mass_kg()
+    for k in range(600):
+        u_a = 8.0 if k < 300 else 1.0
+        u_b = 5.0 + 3.0 * math.sin(k / 40.0)
+        rig.step(u_a, u_b, 1e-3)
+    y = rig.state
+    budget = y[plant.M_SUPPLIED] - y[plant.M_EXHAUSTED]
+    assert rig.total_gas_mass_kg() - before == pytest.approx(budget, rel=1e-6, abs=1e-9)
+    assert abs(budget) > 1e-4  # air really moved
+
+
+def test_static_friction_holds_a_pressure_difference_below_breakaway() -> None:
+    p = quiet(initial_position_m=0.25, valve_leakage_enabled=False, supply_droop_enabled=False)
+    area = p.piston_area_m2
+    held = Plant(dataclasses.replace(p, initial_pressure_a_pa=3e5 + 0.8 * p.static_friction_n / area),
+                 seed=0, initial_pressure_b_pa=3e5)
+    moved = Plant(dataclasses.replace(p, initial_pressure_a_pa=3e5 + 1.3 * p.static_friction_n / area),
+                  seed=0, initial_pressure_b_pa=3e5)
+    for rig in (held, moved):
+        rig._held_a = 5.0  # both valves closed
+        for _ in range(200):
+            rig.step(5.0, 5.0, 1e-3)
+    assert abs(held.truth().position_m - 0.25) < 1e-6
+    assert moved.truth().position_m - 0.25 > 1e-3
+
+
+def test_spool_step_response_is_the_second_order_closed_form() -> None:
+    p = quiet(tube_enabled=False, valve_hysteresis_enabled=False)
+    rig = Plant(p, seed=0, initial_pressure_b_pa=3e5)
+    wn, zeta = 2 * math.pi * p.valve_bandwidth_hz, p.valve_damping_ratio
+    wd = wn * math.sqrt(1 - zeta**2)
+    for k in range(1, 11):
+        rig.step(0.0, 7.0, 1e-3)
+        t = k * 1e-3
+        expected = 5.0 + 2.0 * (1 - math.exp(-zeta * wn * t) * (math.cos(wd * t) + zeta / math.sqrt(1 - zeta**2)
+                                                                * math.sin(wd * t)))
+        assert rig.truth().spool_b_v == pytest.approx(expected, abs=1e-7)
+
+
+def test_tube_delays_the_pressure_wave_by_length_over_wave_speed() -> None:
+    """A step at the valve end reaches the chamber end after about L / sqrt(R T)."""
+    p = quiet(tube_segments=20, tube_length_m=2.0, valve_dynamics_enabled=False, sensor_lag_enabled=False,
+              initial_position_m=0.25)
+    rig = Plant(p, seed=0, initial_pressure_b_pa=2e5)
+    rig._held_b = 10.0
+    base = plant.N_FIXED_STATES + 2 * p.tube_segments
+    first, last = [], []
+    for _ in range(400):
+        rig.step(0.0, 10.0, 2.5e-5)
+        first.append(rig.state[base] - 2e5)
+        last.append(rig.state[base + p.tube_segments - 1] - 2e5)
+    t = np.arange(1, 401) * 2.5e-5
+    arrival_first = t[np.argmax(np.asarray(first) > 2e3)]
+    arrival_last = t[np.argmax(np.asarray(last) > 2e3)]
+    expected = (p.tube_segments - 1) / p.tube_segments * p.tube_length_m / math.sqrt(287.0 * p.ambient_temperature_k)
+    assert arrival_last - arrival_first == pytest.approx(expected, rel=0.25)
+
+
+def test_fixed_step_integrator_matches_solve_ivp_at_tight_tolerance() -> None:
+    """Reference scenario conditions, commands changing every period: RK4 against Radau at 1e-10."""
+    p = quiet(valve_hysteresis_enabled=False, initial_position_m=0.1)
+    rig = Plant(p, seed=0, initial_pressure_b_pa=3e5)
+    y = rig.state.copy()
+    scale = np.maximum(np.abs(y), 1.0)
+    scale[plant.MA] = scale[plant.MB] = 1e-4
+    worst = 0.0
+    for k in range(40):
+        u_a, u_b = 7.0, 5.0 + 2.0 * math.sin(k / 5.0)
+        sol = solve_ivp(rig.rhs(u_a, u_b), (0.0, 1e-3), y, method='Radau', rtol=1e-10, atol=1e-10 * scale)
+        y = sol.y[:, -1]
+        rig.step(u_a, u_b, 1e-3)
+        worst = max(worst, float(np.max(np.abs(rig.state - y) / scale)))
+    assert worst < 1e-5
+    print(f'worst scaled state error of RK4 against Radau over 40 ms: {worst:.2e}')
+
+
+def test_supply_droops_under_heavy_flow_by_a_few_percent() -> None:
+    p = quiet(initial_position_m=0.0)
+    rig = Plant(p, seed=0, initial_pressure_b_pa=1.2e5)
+    lowest = p.supply_pressure_pa
+    for _ in range(100):
+        rig.step(0.0, 10.0, 1e-3)
+        lowest = min(lowest, rig.truth().supply_pressure_pa)
+    droop = 1 - lowest / p.supply_pressure_pa
+    assert 0.01 < droop < 0.10
+
+
+def test_bad_plant_parameters_are_refused_with_their_name() -> None:
+    with pytest.raises(ParameterError, match='bore_m'):
+        PlantParams(bore_m=-0.01)
+    with pytest.raises(ParameterError, match='static_friction_n'):
+        PlantParams(static_friction_n=5.0)
+    with pytest.raises(ParameterError, match='initial_position_m'):
+        PlantParams(initial_position_m=0.6)
+
+
+def test_sensor_noise_is_reproducible_for_a_seed() -> None:
+    a = Plant(PlantParams(), seed=3, initial_pressure_b_pa=3e5)
+    b = Plant(PlantParams(), seed=3, initial_pressure_b_pa=3e5)
+    assert a.measure() == b.measure()
+    c = Plant(PlantParams(), seed=4, initial_pressure_b_pa=3e5)
+    assert a.measure() != c.measure()

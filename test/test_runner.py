@@ -1,0 +1,132 @@
+"""The in-process runner: reproducible, and ARC ahead of an equally tuned PID on the rig variants."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pneumatic_arc.evaluation.metrics import summarize
+from pneumatic_arc.experiment import runner, scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def short(sc: scenario.Scenario, duration: float) -> scenario.Scenario:
+    return dataclasses.replace(sc, duration_s=duration)
+
+
+def metrics(result: runner.RunResult) -> dict[str, object]:
+    sc = result.scenario
+    return summarize(result.data, start_s=sc.metrics_start_s, steady=sc.is_step(), motion=sc.motion_interval())
+
+
+def test_same_seed_same_run_bit_for_bit(step_scenario: scenario.Scenario) -> None:
+    sc = short(step_scenario, 1.5)
+    a = runner.run(sc, 'arc')
+    b = runner.run(sc, 'arc')
+    for name in runner.COLUMNS:
+        np.testing.assert_array_equal(a.data[name], b.data[name])
+    c = runner.run(sc, 'arc', seed=7)
+    assert not np.array_equal(a.data['p_b_measured_pa'], c.data['p_b_measured_pa'])
+
+
+def test_commands_stay_within_0_10_v_and_estimates_within_bounds(sine_scenario: scenario.Scenario) -> None:
+    result = runner.run(short(sine_scenario, 3.0), 'arc')
+    u = result.data['u_b_v']
+    assert np.all((u >= 0) & (u <= 10)) and np.all(np.isfinite(u))
+    for name, lo, hi in (('cq_in_a0', 0.6, 1.4), ('cq_out_a1', -0.5, 0.5)):
+        assert np.all((result.data[name] >= lo) & (result.data[name] <= hi))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('name', ['step_moving', 'sine_moving'])
+def test_arc_beats_pid_on_the_reference_scenarios(name: str) -> None:
+    sc = scenario.load(ROOT / 'config' / 'scenarios' / f'{name}.yaml')
+    arc, pid = metrics(runner.run(sc, 'arc')), metrics(runner.run(sc, 'pid'))
+    arc_true, pid_true = arc['true'], pid['true']
+    assert isinstance(arc_true, dict) and isinstance(pid_true, dict)
+    assert pid_true['max_abs_error_pa'] >= 2.0 * arc_true['max_abs_error_pa']
+    assert pid_true['mean_abs_error_pa'] >= 1.5 * arc_true['mean_abs_error_pa']
+    arc_measured = arc['measured']
+    assert isinstance(arc_measured, dict)
+    assert arc_measured['max_abs_error_pa'] < 3.0e3 and arc_measured['mean_abs_error_pa'] < 0.5e3
+    if name == 'sine_moving':
+        assert float(arc['control_tv_v_per_s']) < float(pid['control_tv_v_per_s'])  # type: ignore[arg-type]
+
+
+VARIANTS = {
+    'valve area -25 %': {'valve_area_scale': 0.75},
+    'valve area +25 %': {'valve_area_scale': 1.25},
+    'supply 0.4 MPa': {'supply_pressure_pa': 4.0e5},
+    'supply 0.7 MPa': {'supply_pressure_pa': 7.0e5},
+    '3 kg, 313 K': {'moving_mass_kg': 3.0, 'ambient_temperature_k': 313.0},
+    '32 mm bore': {'bore_m': 0.032},
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('variant', list(VARIANTS))
+def test_arc_stays_stable_and_ahead_of_pid_far_from_the_defaults(variant: str, sine_scenario: scenario.Scenario
+                                                                 ) -> None:
+    plant = dataclasses.replace(sine_scenario.plant, **VARIANTS[variant])  # type: ignore[arg-type]
+    sc = dataclasses.replace(sine_scenario, plant=plant)
+    arc, pid = metrics(runner.run(sc, 'arc')), metrics(runner.run(sc, 'pid'))
+    arc_true, pid_true = arc['true'], pid['true']
+    assert isinstance(arc_true, dict) and isinstance(pid_true, dict)
+    assert arc_true['max_abs_error_pa'] < 10e3  # stable
+    assert arc_true['max_abs_error_pa'] < pid_true['max_abs_error_pa']
+
+
+@pytest.mark.slow
+def test_discharging_step_and_end_stop(tmp_path: Path) -> None:
+    """A falling step while the carriage is driven into the far end stop."""
+    text = (ROOT / 'config' / 'scenarios' / 'step_moving.yaml').read_text()
+    text = text.replace('initial_pa: 250000.0', 'initial_pa: 400000.0').replace('final_pa: 350000.0',
+                                                                                  'final_pa: 200000.0')
+    text = text.replace('initial_position_m: 0.0', 'initial_position_m: 0.2').replace('travel_m: 0.2',
+                                                                                      'travel_m: 0.3')
+    path = tmp_path / 'down.yaml'
+    path.write_text(text)
+    sc = scenario.load(path)
+    arc_run, pid_run = runner.run(sc, 'arc'), runner.run(sc, 'pid')
+    assert np.max(arc_run.data['x_true_m']) > 0.45  # reached (or nearly reached) the end stop at 0.5 m
+    arc, pid = metrics(arc_run), metrics(pid_run)
+    assert isinstance(arc['true'], dict) and isinstance(pid['true'], dict)
+    assert arc['true']['max_abs_error_pa'] < pid['true']['max_abs_error_pa']
+
+
+def test_simulate_json_has_the_documented_keys(tmp_path: Path) -> None:
+    text = (ROOT / 'config' / 'scenarios' / 'sine_moving.yaml').read_text().replace('duration: 10.0', 'duration: 1.0')
+    text = text.replace('end_s: 7.0', 'end_s: 1.0').replace('start_s: 4.0', 'start_s: 0.6')
+    path = tmp_path / 'short.yaml'
+    path.write_text(text)
+    out = subprocess.run([sys.executable, '-m', 'pneumatic_arc.cli', 'simulate', str(path), '--controller', 'pid',
+                          '--json', '--out', str(tmp_path / 'o')], capture_output=True, text=True, cwd=ROOT,
+                         check=True)
+    data = json.loads(out.stdout)
+    for key in ('scenario', 'controller', 'seed', 'measured', 'true', 'moving', 'control_tv_v_per_s',
+                'saturated_fraction', 'sim_time_s', 'wall_time_s'):
+        assert key in data
+    assert set(data['measured']) == {'max_abs_error_pa', 'mean_abs_error_pa', 'rms_error_pa',
+                                     'steady_state_error_pa'}
+    assert data['measured']['steady_state_error_pa'] is None
+    assert (tmp_path / 'o' / 'sine_moving_pid.csv').exists()
+
+
+def test_user_mistakes_exit_2_without_a_traceback(tmp_path: Path) -> None:
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('name: x\n')
+    for args in (['simulate', str(bad), '--controller', 'arc'],
+                 ['simulate', str(tmp_path / 'missing.yaml'), '--controller', 'arc'],
+                 ['simulate', str(ROOT / 'config/scenarios/step_moving.yaml'), '--controller', 'arc',
+                  '--set', 'k_p_per_s=-3']):
+        out = subprocess.run([sys.executable, '-m', 'pneumatic_arc.cli', *args], capture_output=True, text=True,
+                             cwd=ROOT)
+        assert out.returncode == 2, out.stderr
+        assert 'Traceback' not in out.stderr and 'error:' in out.stderr
