@@ -23,7 +23,9 @@ The derivative is compiled with numba; the same function serves the fixed-step i
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -302,7 +304,7 @@ class Plant:
         p, y = self.params, self.state
         noise = standard_normals(self.rng, 5, p.sensor_noise_enabled)
         lagged = (y[YA], y[YB], y[YS]) if p.sensor_lag_enabled else (y[PA], y[PB], y[PS])
-        kw = {'ambient_pa': p.ambient_pressure_pa, 'noise_std_pa': p.pressure_noise_std_pa,
+        kw: dict[str, Any] = {'ambient_pa': p.ambient_pressure_pa, 'noise_std_pa': p.pressure_noise_std_pa,
               'range_pa': p.pressure_sensor_range_pa, 'bits': p.pressure_sensor_bits,
               'quantise': p.sensor_quantisation_enabled}
         return PlantMeasurement(
@@ -341,7 +343,7 @@ class Plant:
             mass += y[PS] * p.supply_reservoir_volume_m3 / (r * t)
         return float(mass)
 
-    def rhs(self, command_a_v: float, command_b_v: float):
+    def rhs(self, command_a_v: float, command_b_v: float) -> Callable[[float, np.ndarray], np.ndarray]:
         """f(t, y) for ``scipy.integrate.solve_ivp`` with held commands (no hysteresis applied)."""
         k, n = self.packed, self.segments
 

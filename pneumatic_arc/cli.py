@@ -9,6 +9,7 @@ import argparse
 import json
 import shlex
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +32,7 @@ class UserError(Exception):
     """A mistake in the command line; printed without a traceback."""
 
 
-def _progress(label: str):
+def _progress(label: str) -> Callable[[float], None]:
     def report(fraction: float) -> None:
         if sys.stderr.isatty():
             print(f'\r{label}: {fraction:4.0%}', end='' if fraction < 1 else '\n', file=sys.stderr, flush=True)
@@ -173,7 +174,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     for name in REFERENCE_SCENARIOS:
         sc = scenario.load(root / f'{name}.yaml')
         for kind in ('arc', 'pid'):
-            result = runner.run(sc, kind, progress=_progress(f'{name} {kind}'))  # type: ignore[arg-type]
+            result = runner.run(sc, kind, progress=_progress(f'{name} {kind}'))
             summary = _summary(result)
             print(f"ran {name} with {kind.upper()}: {summary['sim_time_s']:.0f} s simulated in "
                   f"{summary['wall_time_s']:.1f} s", flush=True)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ from plant_sim import Plant, PlantParams, chamber, plant, valve
 from plant_sim.param_spec import ParameterError
 
 
-def quiet(**overrides: object) -> PlantParams:
+def quiet(**overrides: Any) -> PlantParams:
     """Defaults without sensor noise, so assertions see the physics."""
     return dataclasses.replace(PlantParams(sensor_noise_enabled=False), **overrides)
 

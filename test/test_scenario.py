@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 import pytest
@@ -79,7 +80,5 @@ def test_arbitrary_text_is_a_scenario_error_or_a_scenario(tmp_path_factory: pyte
                                                           text: str) -> None:
     path = tmp_path_factory.mktemp('h') / 's.yaml'
     path.write_text(text)
-    try:
+    with contextlib.suppress(ScenarioError):
         scenario.load(path)
-    except ScenarioError:
-        pass

@@ -118,7 +118,7 @@ class AreaMap:
             msg = f'area map {path} must have the keys {", ".join(keys)}.'
             raise AreaMapError(msg)
         arrays = [np.asarray(data[k], dtype=float) for k in keys]
-        return cls(*arrays, source=str(path))
+        return cls(arrays[0], arrays[1], arrays[2], source=str(path))
 
 
 def fit_area_map(voltage_v: np.ndarray, charging_area_m2: np.ndarray, discharging_area_m2: np.ndarray,

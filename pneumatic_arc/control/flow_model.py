@@ -18,7 +18,10 @@ Eq. (4): C_q = a0 + a1 p_r + a2 p_r^2, one coefficient set per flow path.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+
+import numpy as np
 
 from plant_sim.param_spec import param, validate
 
@@ -72,7 +75,7 @@ def flow_parameter(pressure_ratio: float, m: FlowModelParams) -> float:
     return (pr - 1.0) / (lam - 1.0) * sub * math.sqrt(1.0 - z * z)
 
 
-def flow_coefficient(pressure_ratio: float, beta: tuple[float, float, float] | list[float]) -> float:
+def flow_coefficient(pressure_ratio: float, beta: Sequence[float] | np.ndarray) -> float:
     """C_q = a0 + a1 p_r + a2 p_r^2, Eq. (4)."""
     return beta[0] + beta[1] * pressure_ratio + beta[2] * pressure_ratio**2
 

@@ -86,7 +86,8 @@ def controller_params(kind: ControllerKind, scenario: Scenario, base: config_fil
 def run(scenario: Scenario, controller: ControllerKind, *, seed: int | None = None,
         config: config_file.ControllerConfig | None = None, area_map: AreaMap | None = None,
         overrides: dict[str, object] | None = None, model: FlowModelParams | None = None,
-        progress: Callable[[float], None] | None = None) -> RunResult:
+        progress: Callable[[float], None] | None = None,
+        plant_factory: Callable[..., Plant] = Plant) -> RunResult:
     """Run ``scenario`` with ``controller`` in process; deterministic for a seed."""
     cfg = config if config is not None else config_file.load()
     amap = area_map if area_map is not None else AreaMap.load(config_file.DEFAULT_AREA_MAP)
@@ -96,7 +97,7 @@ def run(scenario: Scenario, controller: ControllerKind, *, seed: int | None = No
     period = scenario.period_s
     reference = scenario.reference()
     p_d0, _ = reference.sample(0.0)
-    plant = Plant(scenario.plant, seed=seed, initial_pressure_b_pa=p_d0)
+    plant = plant_factory(scenario.plant, seed=seed, initial_pressure_b_pa=p_d0)
     chamber = ChamberModel.from_plant(scenario.plant)
     motion = make_motion(scenario, chamber, amap, flow)
     first = plant.measure()

@@ -121,7 +121,7 @@ def _section(data: Mapping[str, Any], key: str, where: str, kinds: Mapping[str, 
         msg = f'{where}: {key} must be a mapping with a "type".'
         raise ScenarioError(msg)
     kind = section.get('type')
-    if kind not in kinds:
+    if not isinstance(kind, str) or kind not in kinds:
         msg = f'{where}: {key}.type must be one of {", ".join(kinds)}, not {kind!r}.'
         raise ScenarioError(msg)
     expected = kinds[kind]

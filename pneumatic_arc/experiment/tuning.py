@@ -19,6 +19,7 @@ import math
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -120,6 +121,7 @@ def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerCo
 
 def apply(cfg: config_file.ControllerConfig, kind: str, values: dict[str, float]) -> config_file.ControllerConfig:
     """``cfg`` with the tuned values put into the controller's section."""
+    fields: dict[str, Any] = dict(values)
     if kind == 'arc':
-        return dataclasses.replace(cfg, arc=dataclasses.replace(cfg.arc, **values))
-    return dataclasses.replace(cfg, pid=dataclasses.replace(cfg.pid, **values))
+        return dataclasses.replace(cfg, arc=dataclasses.replace(cfg.arc, **fields))
+    return dataclasses.replace(cfg, pid=dataclasses.replace(cfg.pid, **fields))

@@ -1,0 +1,106 @@
+"""`make bench`: speed of the in-process loop and per-step costs, as ratios in one process.
+
+Prints: the sine reference scenario with ARC and PID as multiples of real time; the same closed
+loop with the plant integrated by scipy's solve_ivp between control steps (over the first 0.5 s,
+a baseline in this process); and per-step costs of ARC, the Kalman filter (written out, and
+filterpy's KalmanFilter for comparison), PID and one plant period.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from filterpy.kalman import KalmanFilter
+from scipy.integrate import solve_ivp
+
+from plant_sim import Plant, PlantParams
+from pneumatic_arc.control.arc import ArcController
+from pneumatic_arc.control.area_map import AreaMap
+from pneumatic_arc.control.chamber_model import ChamberModel
+from pneumatic_arc.control.flow_model import FlowModelParams
+from pneumatic_arc.control.pid import PidController
+from pneumatic_arc.estimation.kalman import PressureKalman, model_matrices
+from pneumatic_arc.experiment import config as config_file
+from pneumatic_arc.experiment import runner, scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+class SolveIvpPlant(Plant):
+    """The same rig, integrated by solve_ivp (LSODA, rtol 1e-6) over each control period."""
+
+    def step(self, command_a_v: float, command_b_v: float, period_s: float) -> None:
+        p = self.params
+        ua = min(max(command_a_v, 0.0), 10.0)
+        ub = min(max(command_b_v, 0.0), 10.0)
+        if p.valve_hysteresis_enabled:
+            from plant_sim.valve import backlash
+            ua = self._held_a = backlash(self._held_a, ua, p.valve_hysteresis_v)
+            ub = self._held_b = backlash(self._held_b, ub, p.valve_hysteresis_v)
+        sol = solve_ivp(self.rhs(ua, ub), (0.0, period_s), self.state, method='LSODA', rtol=1e-6, atol=1e-9)
+        self.state[:] = sol.y[:, -1]
+        self.time_s += period_s
+
+
+def per_call_us(fn: Callable[[], object], repeat: int) -> float:
+    fn()
+    start = time.perf_counter()
+    for _ in range(repeat):
+        fn()
+    return (time.perf_counter() - start) / repeat * 1e6
+
+
+def main() -> None:
+    sine = scenario.load(ROOT / 'config' / 'scenarios' / 'sine_moving.yaml')
+    cfg = config_file.load()
+    runner.run(dataclasses.replace(sine, duration_s=0.05), 'arc', config=cfg)  # compile and warm up
+    print('in-process loop, sine_moving (10 s simulated at 1 kHz):')
+    speeds = {}
+    for kind in ('arc', 'pid'):
+        result = runner.run(sine, kind, config=cfg)
+        speeds[kind] = result.sim_time_s / result.wall_time_s
+        print(f'  {kind.upper():<4} {speeds[kind]:6.1f}x real time ({result.wall_time_s:.2f} s wall)')
+    short = dataclasses.replace(sine, duration_s=0.5)
+    ivp = runner.run(short, 'arc', config=cfg, plant_factory=SolveIvpPlant)
+    ivp_speed = ivp.sim_time_s / ivp.wall_time_s
+    print(f'  ARC with solve_ivp (LSODA) between control steps: {ivp_speed:.2f}x real time over 0.5 s; '
+          f'fixed-step RK4 is {speeds["arc"] / ivp_speed:.0f}x faster')
+
+    amap = AreaMap.load(config_file.DEFAULT_AREA_MAP)
+    chamber = ChamberModel.from_plant(PlantParams())
+    arc = ArcController(cfg.arc, chamber, amap, FlowModelParams(), 1e-3, 3e5)
+    pid = PidController(cfg.pid, 1e-3)
+    kal = PressureKalman(1e-3, cfg.kalman, 3e5)
+    rng = np.random.default_rng(0)
+    noise = rng.standard_normal(100000) * 500.0
+    counter = iter(range(10**9))
+    kf = KalmanFilter(dim_x=2, dim_z=1)
+    a, bqb, c, r = model_matrices(1e-3, cfg.kalman)
+    kf.F, kf.Q, kf.H, kf.R = a, bqb, c, r
+    kf.x = np.array([[3e5], [0.0]])
+
+    def filterpy_step() -> None:
+        kf.predict()
+        kf.update(3e5 + noise[next(counter) % 100000])
+
+    plant = Plant(PlantParams(), seed=0, initial_pressure_b_pa=3e5)
+    costs = {
+        'ARC step (Eq. 8-22 and Step 3)': per_call_us(lambda: arc.step(3.01e5, 5.5e5, 0.1, 0.05, 3e5, 1e4), 20000),
+        'Kalman update, written out': per_call_us(lambda: kal.update(3e5 + noise[next(counter) % 100000]), 50000),
+        'Kalman predict+update, filterpy': per_call_us(filterpy_step, 20000),
+        'PID step': per_call_us(lambda: pid.step(3.01e5, 3e5), 50000),
+        'plant: one 1 ms period (40 RK4 steps)': per_call_us(lambda: plant.step(5.0, 5.2, 1e-3), 5000),
+        'plant: sensor sample': per_call_us(plant.measure, 50000),
+    }
+    base = costs['Kalman update, written out']
+    print('per-step costs (µs, and as a multiple of the written-out Kalman update):')
+    for name, us in costs.items():
+        print(f'  {name:<42} {us:8.2f} µs  {us / base:7.1f}x')
+
+
+if __name__ == '__main__':
+    main()
