@@ -56,7 +56,7 @@ def per_call_us(fn: Callable[[], object], repeat: int) -> float:
 
 def main() -> None:
     sine = scenario.load(ROOT / 'config' / 'scenarios' / 'sine_moving.yaml')
-    cfg = config_file.load()
+    cfg = config_file.load(config_file.session_file('arc'))
     runner.run(dataclasses.replace(sine, duration_s=0.05), 'arc', config=cfg)  # compile and warm up
     print('in-process loop, sine_moving (10 s simulated at 1 kHz):')
     speeds = {}
@@ -72,7 +72,7 @@ def main() -> None:
 
     amap = AreaMap.load(config_file.DEFAULT_AREA_MAP)
     chamber = ChamberModel.from_plant(PlantParams())
-    arc = ArcController(cfg.arc, chamber, amap, FlowModelParams(), 1e-3, 3e5)
+    arc = ArcController(cfg.arc, chamber, amap, FlowModelParams(), 1e-3)
     pid = PidController(cfg.pid, 1e-3)
     kal = PressureKalman(1e-3, cfg.kalman, 3e5)
     rng = np.random.default_rng(0)

@@ -117,6 +117,34 @@ def _valve_port_flows(spool_v: float, command_v: float, p_port: float, t_port: f
 
 
 @njit(cache=True)
+def _valve_and_tube(y: np.ndarray, dy: np.ndarray, base: int, s_slot: int, command_v: float, p_chamber: float,
+                    t_chamber: float, p_supply: float, k: np.ndarray, n: int) -> tuple[float, float, float]:
+    """Spool, valve and tube of one side; writes their derivatives and returns
+    (flow into the chamber, flow drawn from supply, flow exhausted) [kg/s]."""
+    if k[K_SPOOL_ON] > 0.5:
+        dy[s_slot] = y[s_slot + 1]
+        dy[s_slot + 1] = valve.spool_acceleration(y[s_slot], y[s_slot + 1], command_v, k[K_WN], k[K_ZETA])
+    if k[K_TUBE_ON] < 0.5:
+        return _valve_port_flows(y[s_slot], command_v, p_chamber, t_chamber, p_supply, k)
+    r, t_amb = k[K_R], k[K_T_AMB]
+    seg_vol, seg_len, diameter = k[K_SEG_VOL], k[K_SEG_LEN], k[K_TUBE_D]
+    tube_area = math.pi * diameter * diameter / 4.0
+    q_valve, q_in, q_out = _valve_port_flows(y[s_slot], command_v, y[base], t_amb, p_supply, k)
+    q_prev = q_valve
+    for i in range(n):
+        p_up = y[base + i]
+        p_down = y[base + i + 1] if i < n - 1 else p_chamber
+        q = y[base + n + i]
+        rho = 0.5 * (p_up + p_down) / (r * t_amb)
+        loss = tube.friction_pressure_loss(q, rho, seg_len, diameter, k[K_MU])
+        dy[base + n + i] = tube_area / seg_len * (p_up - p_down - loss)
+        node_vol = seg_vol + (k[K_PORT_VOL] if i == 0 else 0.0)
+        dy[base + i] = r * t_amb / node_vol * (q_prev - q)
+        q_prev = q
+    return y[base + 2 * n - 1], q_in, q_out
+
+
+@njit(cache=True)
 def derivative(y: np.ndarray, u_a: float, u_b: float, k: np.ndarray, n: int, dy: np.ndarray) -> None:
     """dy/dt of the whole rig for held valve commands ``u_a``, ``u_b`` [V]; writes ``dy``."""
     r, kap, t_amb = k[K_R], k[K_GAMMA], k[K_T_AMB]
@@ -128,39 +156,11 @@ def derivative(y: np.ndarray, u_a: float, u_b: float, k: np.ndarray, n: int, dy:
     t_a = y[PA] * vol_a / (y[MA] * r)
     t_b = y[PB] * vol_b / (y[MB] * r)
     dy[:] = 0.0
-    draw = 0.0
-    exhaust = 0.0
-    commands = (u_a, u_b)
-    spools = (SA, SB)
-    p_ch = (y[PA], y[PB])
-    t_ch = (t_a, t_b)
-    into_chamber = [0.0, 0.0]
-    for side in range(2):
-        base = N_FIXED_STATES + side * 2 * n
-        s_slot = spools[side]
-        if k[K_SPOOL_ON] > 0.5:
-            dy[s_slot] = y[s_slot + 1]
-            dy[s_slot + 1] = valve.spool_acceleration(y[s_slot], y[s_slot + 1], commands[side], k[K_WN], k[K_ZETA])
-        if k[K_TUBE_ON] > 0.5:
-            seg_vol, seg_len, diameter = k[K_SEG_VOL], k[K_SEG_LEN], k[K_TUBE_D]
-            tube_area = math.pi * diameter * diameter / 4.0
-            q_valve, q_in, q_out = _valve_port_flows(y[s_slot], commands[side], y[base], t_amb, p_s, k)
-            for i in range(n):
-                p_up = y[base + i]
-                p_down = y[base + i + 1] if i < n - 1 else p_ch[side]
-                q = y[base + n + i]
-                rho = 0.5 * (p_up + p_down) / (r * t_amb)
-                loss = tube.friction_pressure_loss(q, rho, seg_len, diameter, k[K_MU])
-                dy[base + n + i] = tube_area / seg_len * (p_up - p_down - loss)
-                q_prev = q_valve if i == 0 else y[base + n + i - 1]
-                node_vol = seg_vol + (k[K_PORT_VOL] if i == 0 else 0.0)
-                dy[base + i] = r * t_amb / node_vol * (q_prev - q)
-            into_chamber[side] = y[base + 2 * n - 1]
-        else:
-            q_valve, q_in, q_out = _valve_port_flows(y[s_slot], commands[side], p_ch[side], t_ch[side], p_s, k)
-            into_chamber[side] = q_valve
-        draw += q_in
-        exhaust += q_out
+    into_a, draw_a, exhaust_a = _valve_and_tube(y, dy, N_FIXED_STATES, SA, u_a, y[PA], t_a, p_s, k, n)
+    into_b, draw_b, exhaust_b = _valve_and_tube(y, dy, N_FIXED_STATES + 2 * n, SB, u_b, y[PB], t_b, p_s, k, n)
+    draw = draw_a + draw_b
+    exhaust = exhaust_a + exhaust_b
+    into_chamber = (into_a, into_b)
     heat_on = k[K_H] * k[K_HEAT_ON]
     bore = k[K_BORE]
     dy[MA] = into_chamber[0]

@@ -97,7 +97,7 @@ def _load_area_map(path: str | None) -> AreaMap:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     sc = scenario.load(args.scenario)
-    cfg = config_file.load(Path(args.config)) if args.config else config_file.load()
+    cfg = config_file.load(Path(args.config) if args.config else config_file.session_file(args.controller))
     result = runner.run(sc, args.controller, seed=args.seed, config=cfg, area_map=_load_area_map(args.area_map),
                         overrides=_parse_sets(args.set), progress=None if args.json else _progress(sc.name))
     summary = _summary(result)
@@ -117,7 +117,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         msg = f'--budget must be at least 1, not {args.budget}.'
         raise UserError(msg)
     scenarios = [scenario.load(p) for p in args.scenario]
-    cfg_path = Path(args.config) if args.config else config_file.DEFAULT_CONFIG
+    cfg_path = Path(args.config) if args.config else config_file.session_file(args.controller)
     cfg = config_file.load(cfg_path)
 
     def report(n: int, trial: tuning.Trial, best: tuning.Trial) -> None:
@@ -131,14 +131,12 @@ def cmd_tune(args: argparse.Namespace) -> int:
     if args.dry_run:
         return 0
     new = tuning.apply(cfg, args.controller, best.values)
-    old_header = [line[2:] for line in cfg_path.read_text().splitlines() if line.startswith('# tuned')] \
-        if cfg_path.exists() else []
     command = 'pneumatic-arc tune ' + ' '.join(shlex.quote(a) for a in sys.argv[2:])
-    header_lines = [f'Controller parameters of pneumatic_arc {__version__} (ROS 2 parameter file).',
-                    'Every value not listed under "tuned" is the dataclass default.']
-    kept = [line for line in old_header if not line.startswith(f'tuned {args.controller}:')]
-    kept.append(f'tuned {args.controller}: {command}  (cost {best.cost:.4f})')
-    config_file.write(cfg_path, new, '\n'.join(header_lines + kept))
+    header_lines = [f'{args.controller.upper()} session parameters of pneumatic_arc {__version__} '
+                    '(ROS 2 parameter file).',
+                    'Values not searched by the command below are the dataclass defaults.']
+    kept = [f'tuned {args.controller}: {command}  (cost {best.cost:.4f})']
+    config_file.write(cfg_path, new, args.controller, '\n'.join(header_lines + kept))
     print(f'wrote {cfg_path}')
     return 0
 
@@ -169,7 +167,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    root = config_file.PACKAGE_ROOT / 'config' / 'scenarios'
+    root = config_file.SCENARIO_DIR
     rows = []
     for name in REFERENCE_SCENARIOS:
         sc = scenario.load(root / f'{name}.yaml')
@@ -198,7 +196,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument('--seed', type=int, help='noise seed (default: the scenario\'s)')
     sim.add_argument('--out', help='directory for the time series (CSV) and metrics (JSON)')
     sim.add_argument('--json', action='store_true', help='print the metrics as one JSON object')
-    sim.add_argument('--config', help='controller parameter file (default: config/pneumatic_arc.yaml)')
+    sim.add_argument('--config', help='parameter file (default: config/<controller>.yaml)')
     sim.add_argument('--area-map', help='valve area map (default: config/valve_area_map.yaml)')
     sim.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                      help='override one controller parameter (repeatable)')
@@ -210,7 +208,7 @@ def build_parser() -> argparse.ArgumentParser:
     tune.add_argument('--budget', type=int, required=True, help='number of candidates evaluated')
     tune.add_argument('--seed', type=int, default=0, help='seed of the search')
     tune.add_argument('--jobs', type=int, default=2, help='parallel worker processes')
-    tune.add_argument('--config', help='parameter file to read and update (default: config/pneumatic_arc.yaml)')
+    tune.add_argument('--config', help='parameter file to update (default: config/<controller>.yaml)')
     tune.add_argument('--dry-run', action='store_true', help='print the best gains, write nothing')
     tune.set_defaults(func=cmd_tune)
 

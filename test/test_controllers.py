@@ -25,7 +25,7 @@ CHAMBER = ChamberModel.from_plant(PlantParams())
 
 
 def arc(**overrides: object) -> ArcController:
-    return ArcController(ArcParams(**overrides), CHAMBER, AREA_MAP, FlowModelParams(), 1e-3, 3e5)  # type: ignore[arg-type]
+    return ArcController(ArcParams(**overrides), CHAMBER, AREA_MAP, FlowModelParams(), 1e-3)  # type: ignore[arg-type]
 
 
 def test_arc_flow_terms_match_eq_9_to_12() -> None:

@@ -17,7 +17,8 @@ def test_ros2_run_layout() -> None:
     share = INSTALL / 'pneumatic_arc' / 'share'
     assert (share / 'ament_index' / 'resource_index' / 'packages' / 'pneumatic_arc').exists()
     assert (share / 'pneumatic_arc' / 'package.xml').exists()
-    assert (share / 'pneumatic_arc' / 'config' / 'pneumatic_arc.yaml').exists()
+    assert (share / 'pneumatic_arc' / 'config' / 'arc.yaml').exists()
+    assert (share / 'pneumatic_arc' / 'config' / 'pid.yaml').exists()
     assert (share / 'pneumatic_arc' / 'config' / 'scenarios' / 'step_moving.yaml').exists()
     exe = INSTALL / 'pneumatic_arc' / 'lib' / 'pneumatic_arc' / 'pneumatic-arc'
     assert exe.exists() and os.access(exe, os.X_OK)

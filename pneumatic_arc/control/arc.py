@@ -15,7 +15,11 @@ Eq. (16)-(18): d/dt d_p0_hat = Proj(Gamma_1 e_p).
 
 Step 2, Eq. (19)-(22): C_q = a0 + a1 p_r + a2 p_r^2 of each flow path by projected least
 squares. Both sides of Eq. (5) pass the stable filter H(s) = 1/(tau s + 1), so dp_b/dt is never
-differentiated numerically: H[s p_b] = (p_b - H[p_b]) / tau.
+differentiated numerically: H[s p_b] = (p_b - H[p_b]) / tau. The regression carries its own
+constant offset as a seventh parameter (bounded like d_p0_hat) instead of subtracting the
+direct estimate d_p0_hat: with d_p0_hat on the known side, the gradient law of Eq. (16) and the
+least squares explain the same residual and C_q drifts away from the truth (seen: 0.96 where
+the valve was 25 % larger). The control law uses d_p0_hat of Eq. (16) only.
 
 Step 3: solve q_m(u) = alpha_in q_in(u) - alpha_out q_out(u) = q_md for u with the estimated C_q
 and the fitted A_e(u) map; clamp to 0..10 V and report saturation.
@@ -56,11 +60,11 @@ class ArcParams:
     cq_initial: str = param('1.0 0.0 0.0', unit='1', doc='a0 a1 a2 of C_q at start, both paths, Eq. (4)')
     cq_lower: str = param('0.6 -0.5 -0.5', unit='1', doc='projection lower bounds of a0 a1 a2')
     cq_upper: str = param('1.4 0.5 0.5', unit='1', doc='projection upper bounds of a0 a1 a2')
-    rls_initial_gain: float = param(1e-3, unit='1', lo=0.0, lo_open=True, hi=1e6,
+    rls_initial_gain: float = param(10.0, unit='1', lo=0.0, lo_open=True, hi=1e6,
                                     doc='Gamma_2(0) = this * I (regression scaled by 1e6 Pa/s)')
     rls_forgetting_per_s: float = param(0.2, unit='1/s', lo=0.0, hi=100.0, doc='forgetting factor alpha_2, Eq. (22)')
     rls_normalisation: float = param(1.0, unit='1', lo=0.0, hi=1e6, doc='nu of Eq. (21)-(22)')
-    rls_gain_limit: float = param(1e-2, unit='1', lo=0.0, lo_open=True, hi=1e9,
+    rls_gain_limit: float = param(100.0, unit='1', lo=0.0, lo_open=True, hi=1e9,
                                   doc='no forgetting while trace(Gamma_2) exceeds this')
     rls_filter_time_constant_s: float = param(0.02, unit='s', lo=1e-4, hi=10.0,
                                               doc='tau of the regression filter 1/(tau s + 1)')
@@ -111,7 +115,7 @@ class ArcController:
     """ARC for chamber B, one call per control period (see module docstring)."""
 
     def __init__(self, params: ArcParams, chamber: ChamberModel, area_map: AreaMap, model: FlowModelParams,
-                 period_s: float, initial_pressure_pa: float) -> None:
+                 period_s: float) -> None:
         self.params = params
         self.chamber = chamber
         self.area_map = area_map
@@ -119,17 +123,18 @@ class ArcController:
         self.period_s = period_s
         self.d_p0_hat = 0.0
         init = params.vector('cq_initial')
+        offset_bound = params.d_p0_max_pa_per_s / REGRESSION_SCALE_PA_PER_S
         self.rls = ProjectedLeastSquares(
-            np.concatenate([init, init]),
-            np.tile(params.vector('cq_lower'), 2), np.tile(params.vector('cq_upper'), 2),
+            np.concatenate([init, init, [0.0]]),
+            np.concatenate([params.vector('cq_lower')] * 2 + [[-offset_bound]]),
+            np.concatenate([params.vector('cq_upper')] * 2 + [[offset_bound]]),
             initial_gain=params.rls_initial_gain, forgetting_per_s=params.rls_forgetting_per_s,
             normalisation=params.rls_normalisation, gain_limit=params.rls_gain_limit)
         # states of the regression filter H(s) = 1/(tau s + 1)
-        self._p_f = initial_pressure_pa
+        self._p_f = math.nan  # set from the first pressure the controller sees
         self._known_f = 0.0
-        self._phi_f = np.zeros(6)
+        self._phi_f = np.zeros(7)
         self._last_voltage = 5.0
-        self._last_regressor = np.zeros(6)
         self._fallback = 5.0
 
     def set_params(self, params: ArcParams) -> None:
@@ -148,7 +153,9 @@ class ArcController:
         g_out, pr_out = path_gain(p_b, c.ambient_pressure_pa, c.supply_temperature_k, m)
         w_in = rt_v * m.alpha_in * a_in * g_in
         w_out = -rt_v * m.alpha_out * a_out * g_out
-        return np.array([w_in, w_in * pr_in, w_in * pr_in**2, w_out, w_out * pr_out, w_out * pr_out**2])
+        # the last entry is the regression's own constant offset (in Pa/s), see the module docstring
+        return np.array([w_in, w_in * pr_in, w_in * pr_in**2, w_out, w_out * pr_out, w_out * pr_out**2,
+                         REGRESSION_SCALE_PA_PER_S])
 
     def step(self, pressure_pa: float, supply_pressure_pa: float, position_m: float, velocity_m_per_s: float,
              desired_pa: float, desired_rate_pa_per_s: float) -> ArcOutput:
@@ -192,9 +199,11 @@ class ArcController:
         if not prm.adapt_cq:
             return
         # Step 2: filter both sides of Eq. (5) with H(s) = 1/(tau s + 1) (exact discretisation)
-        w = 1.0 - math.exp(-t / prm.rls_filter_time_constant_s)
+        w = 1.0 - math.exp(-t / prm.rls_filter_time_constant_s)  # exact discretisation of H(s)
         phi = self._regressor(self._last_voltage, p_b, p_s, volume)
-        known = self.model.alpha * p_b * self.chamber.piston_area_m2 * v / volume + self.d_p0_hat
+        known = self.model.alpha * p_b * self.chamber.piston_area_m2 * v / volume
+        if math.isnan(self._p_f):
+            self._p_f = p_b
         self._p_f += w * (p_b - self._p_f)
         self._known_f += w * (known - self._known_f)
         self._phi_f += w * (phi - self._phi_f)

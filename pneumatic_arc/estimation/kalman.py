@@ -65,12 +65,7 @@ class PressureKalman:
             msg = f'period_s must be positive, not {period_s!r}.'
             raise ValueError(msg)
         self.period_s = period_s
-        self.params = params
-        q = params.process_noise_pa_per_s2**2
-        t = period_s
-        # B Q B^T, written out
-        self._q00, self._q01, self._q11 = 0.25 * t**4 * q, 0.5 * t**3 * q, t * t * q
-        self._r = params.measurement_noise_pa**2
+        self.set_params(params)
         self.pressure_pa = float(initial_pressure_pa)
         self.rate_pa_per_s = 0.0
         self.p00 = params.initial_pressure_std_pa**2
@@ -78,6 +73,15 @@ class PressureKalman:
         self.p11 = params.initial_rate_std_pa_per_s**2
         self.innovation_pa = 0.0
         self.gain = (0.0, 0.0)
+
+    def set_params(self, params: KalmanParams) -> None:
+        """New noise model from the next update on (state and covariance are kept)."""
+        self.params = params
+        q = params.process_noise_pa_per_s2**2
+        t = self.period_s
+        # B Q B^T, written out
+        self._q00, self._q01, self._q11 = 0.25 * t**4 * q, 0.5 * t**3 * q, t * t * q
+        self._r = params.measurement_noise_pa**2
 
     @property
     def covariance(self) -> tuple[float, float, float, float]:

@@ -1,8 +1,10 @@
-"""The controller parameter file ``config/pneumatic_arc.yaml`` (ROS 2 parameter-file format).
+"""Controller parameter files ``config/arc.yaml`` and ``config/pid.yaml`` (ROS 2 format).
 
-One file serves a node started alone (``--params-file``), a session and the in-process runner:
-``<node>: ros__parameters: {name: value}`` for ``arc_node``, ``pid_node`` and ``kalman_node``.
-Values are read into the typed dataclasses (their defaults are the only defaults in the code).
+One file per controller, each serving a node started alone (``--params-file``), a session and
+the in-process runner: ``<node>: ros__parameters: {name: value}`` for the controller's node and
+``kalman_node`` (the estimator is tuned with its controller: a faster filter suits ARC, a
+quieter one the PID). Values are read into the typed dataclasses, whose defaults are the only
+defaults in the code; a missing section or key keeps them.
 """
 
 from __future__ import annotations
@@ -17,13 +19,19 @@ from ruamel.yaml import YAML
 from ruamel.yaml.error import YAMLError
 
 from plant_sim.param_spec import ParameterError, with_overrides
+from pneumatic_arc import paths
 from pneumatic_arc.control.arc import ArcParams
 from pneumatic_arc.control.pid import PidParams
 from pneumatic_arc.estimation.kalman import KalmanParams
 
-PACKAGE_ROOT = Path(__file__).resolve().parents[2]
-DEFAULT_CONFIG = PACKAGE_ROOT / 'config' / 'pneumatic_arc.yaml'
-DEFAULT_AREA_MAP = PACKAGE_ROOT / 'config' / 'valve_area_map.yaml'
+CONFIG_DIR = paths.config_dir()
+DEFAULT_AREA_MAP = CONFIG_DIR / 'valve_area_map.yaml'
+SCENARIO_DIR = CONFIG_DIR / 'scenarios'
+
+
+def session_file(controller: str) -> Path:
+    """The shipped parameter file of a controller's session: config/arc.yaml or config/pid.yaml."""
+    return CONFIG_DIR / f'{controller}.yaml'
 NODE_SECTIONS = {'arc_node': ArcParams, 'pid_node': PidParams, 'kalman_node': KalmanParams}
 
 
@@ -65,7 +73,7 @@ def read_sections(path: Path) -> dict[str, dict[str, Any]]:
     return sections
 
 
-def load(path: Path = DEFAULT_CONFIG) -> ControllerConfig:
+def load(path: Path) -> ControllerConfig:
     """The controller parameters of a file; sections for other nodes are left to those nodes."""
     sections = read_sections(path)
     values: dict[str, Any] = {}
@@ -88,10 +96,11 @@ def _yaml_scalar(value: object) -> str:
     return str(value)
 
 
-def write(path: Path, config: ControllerConfig, header: str) -> None:
-    """Write all three sections, every field, with a comment header (where the values came from)."""
+def write(path: Path, config: ControllerConfig, controller: str, header: str) -> None:
+    """Write the controller's and the Kalman filter's sections, every field, under a comment header."""
     lines = [f'# {line}' if line else '#' for line in header.splitlines()]
-    for node, obj in (('arc_node', config.arc), ('pid_node', config.pid), ('kalman_node', config.kalman)):
+    own = ('arc_node', config.arc) if controller == 'arc' else ('pid_node', config.pid)
+    for node, obj in (own, ('kalman_node', config.kalman)):
         lines += [f'{node}:', '  ros__parameters:']
         for f in dataclasses.fields(obj):
             text = _yaml_scalar(getattr(obj, f.name))

@@ -89,7 +89,7 @@ def run(scenario: Scenario, controller: ControllerKind, *, seed: int | None = No
         progress: Callable[[float], None] | None = None,
         plant_factory: Callable[..., Plant] = Plant) -> RunResult:
     """Run ``scenario`` with ``controller`` in process; deterministic for a seed."""
-    cfg = config if config is not None else config_file.load()
+    cfg = config if config is not None else config_file.load(config_file.session_file(controller))
     amap = area_map if area_map is not None else AreaMap.load(config_file.DEFAULT_AREA_MAP)
     flow = model if model is not None else FlowModelParams()
     seed = scenario.seed if seed is None else seed
@@ -103,7 +103,7 @@ def run(scenario: Scenario, controller: ControllerKind, *, seed: int | None = No
     first = plant.measure()
     kal_b = PressureKalman(period, cfg.kalman, first.pressure_b_pa)
     kal_s = PressureKalman(period, cfg.kalman, first.supply_pressure_pa)
-    arc = ArcController(params, chamber, amap, flow, period, first.pressure_b_pa) if isinstance(
+    arc = ArcController(params, chamber, amap, flow, period) if isinstance(
         params, ArcParams) else None
     pid = PidController(params, period) if isinstance(params, PidParams) else None
     n = scenario.steps

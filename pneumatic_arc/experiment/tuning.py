@@ -25,6 +25,7 @@ import numpy as np
 
 from pneumatic_arc.control.arc import ArcParams
 from pneumatic_arc.control.pid import PidParams
+from pneumatic_arc.estimation.kalman import KalmanParams
 from pneumatic_arc.evaluation.metrics import summarize
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import runner
@@ -33,10 +34,12 @@ from pneumatic_arc.experiment.scenario import Scenario
 TUNING_SEED_OFFSET = 1000
 SEARCH_SPACE: dict[str, dict[str, tuple[float, float]]] = {
     'arc': {'k_p_per_s': (1.0, 500.0), 'k_s1_pa_per_s': (1e2, 1e6), 'eta_pa': (200.0, 2e4),
-            'gamma_d_per_s': (1.0, 1e4)},
+            'gamma_d_per_s': (1.0, 1e4), 'process_noise_pa_per_s2': (1e5, 1e8)},
     'pid': {'p': (0.005, 2.0), 'i': (0.01, 50.0), 'd': (1e-6, 0.05),
-            'derivative_filter_time_constant_s': (5e-4, 0.05)},
+            'derivative_filter_time_constant_s': (5e-4, 0.05), 'process_noise_pa_per_s2': (1e5, 1e8)},
 }
+KALMAN_KEYS = ('process_noise_pa_per_s2',)
+"""Searched for both controllers alike: each gets the Kalman filter that suits it."""
 
 
 @dataclass(frozen=True)
@@ -63,11 +66,12 @@ def cost_of(result: runner.RunResult) -> float:
 
 def evaluate(args: tuple[str, list[Scenario], config_file.ControllerConfig, dict[str, float]]) -> float:
     """Mean cost of one candidate over the scenarios (a process-pool worker)."""
-    kind, scenarios, cfg, values = args
+    kind, scenarios, base, values = args
+    cfg = apply(base, kind, values)
     costs = []
     for sc in scenarios:
         try:
-            result = runner.run(sc, kind, seed=sc.seed + TUNING_SEED_OFFSET, config=cfg, overrides=dict(values))  # type: ignore[arg-type]
+            result = runner.run(sc, kind, seed=sc.seed + TUNING_SEED_OFFSET, config=cfg)  # type: ignore[arg-type]
         except (ValueError, FloatingPointError):
             return math.inf
         costs.append(cost_of(result))
@@ -81,8 +85,10 @@ def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerCo
     names = list(space)
     lo = np.log10([space[n][0] for n in names])
     hi = np.log10([space[n][1] for n in names])
-    current = ArcParams() if kind == 'arc' else PidParams()  # the code defaults: the search never depends on the file
-    start = np.clip(np.log10([max(float(getattr(current, n)), 1e-12) for n in names]), lo, hi)
+    # the code defaults: the search never depends on the file it will overwrite
+    current: dict[str, float] = dataclasses.asdict(ArcParams() if kind == 'arc' else PidParams())
+    current.update(dataclasses.asdict(KalmanParams()))
+    start = np.clip(np.log10([max(float(current[n]), 1e-12) for n in names]), lo, hi)
     rng = np.random.default_rng(seed)
     trials: list[Trial] = []
     explore = max(1, budget // 3)
@@ -104,7 +110,7 @@ def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerCo
         index = 0
         while index < budget:
             points = [candidate(i) for i in range(index, min(budget, index + batch))]
-            values = [{n: float(10.0 ** v) for n, v in zip(names, p, strict=True)} for p in points]
+            values = [{n: float(f'{10.0 ** v:.6g}') for n, v in zip(names, p, strict=True)} for p in points]
             work = [(kind, list(scenarios), cfg, v) for v in values]
             costs = list(pool.map(evaluate, work)) if pool else [evaluate(w) for w in work]
             for v, c in zip(values, costs, strict=True):
@@ -121,7 +127,9 @@ def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerCo
 
 def apply(cfg: config_file.ControllerConfig, kind: str, values: dict[str, float]) -> config_file.ControllerConfig:
     """``cfg`` with the tuned values put into the controller's section."""
-    fields: dict[str, Any] = dict(values)
+    own: dict[str, Any] = {k: v for k, v in values.items() if k not in KALMAN_KEYS}
+    kalman: dict[str, Any] = {k: v for k, v in values.items() if k in KALMAN_KEYS}
+    cfg = dataclasses.replace(cfg, kalman=dataclasses.replace(cfg.kalman, **kalman))
     if kind == 'arc':
-        return dataclasses.replace(cfg, arc=dataclasses.replace(cfg.arc, **fields))
-    return dataclasses.replace(cfg, pid=dataclasses.replace(cfg.pid, **fields))
+        return dataclasses.replace(cfg, arc=dataclasses.replace(cfg.arc, **own))
+    return dataclasses.replace(cfg, pid=dataclasses.replace(cfg.pid, **own))

@@ -1,0 +1,1 @@
+"""The one adapter between bags and numpy: writing raw CDR with rosbags, reading to arrays."""

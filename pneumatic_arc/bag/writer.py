@@ -1,0 +1,57 @@
+"""Write raw (CDR) messages to a rosbag2 MCAP bag (version 9) with the definitions embedded."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2.errors import WriterError
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys.store import Typestore
+
+from pneumatic_arc import paths
+from pneumatic_arc.bag.topics import CUSTOM_TYPES, TOPICS
+
+
+class BagError(Exception):
+    """A bag path a user supplied is unusable (exists already, not a bag, missing topics)."""
+
+
+def typestore() -> Typestore:
+    """Jazzy's types plus pneumatic_arc_msgs, read from their .msg files."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types = {}
+    for name in CUSTOM_TYPES:
+        text = (paths.msg_dir() / f'{name}.msg').read_text()
+        types.update(get_types_from_msg(text, f'pneumatic_arc_msgs/msg/{name}'))
+    store.register(types)
+    return store
+
+
+class BagWriter:
+    """One MCAP bag; ``write`` takes a topic, a stamp [ns] and serialized CDR bytes."""
+
+    def __init__(self, path: Path, custom_data: dict[str, str]) -> None:
+        if path.exists():
+            msg = f'{path} exists already, not overwriting; choose another --bag directory.'
+            raise BagError(msg)
+        store = typestore()
+        self._writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+        try:
+            self._writer.open()
+        except WriterError as exc:
+            raise BagError(f'{path}: {exc}') from None
+        self._connections = {topic: self._writer.add_connection(topic, msgtype, typestore=store)
+                             for topic, msgtype in TOPICS.items()}
+        for key, value in custom_data.items():
+            self._writer.set_custom_data(key, value)
+        self.count = 0
+
+    def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
+        """Append one message (bag time = its header stamp)."""
+        self._writer.write(self._connections[topic], stamp_ns, data)
+        self.count += 1
+
+    def close(self) -> None:
+        """Write the index and metadata.yaml."""
+        self._writer.close()

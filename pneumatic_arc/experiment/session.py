@@ -1,0 +1,142 @@
+"""An experiment session: every node as its own process, recorded to a bag, then evaluated.
+
+The nodes are the installed executables (``lib/pneumatic_arc/<node>``, what ``ros2 run``
+starts), on a fresh ``ROS_DOMAIN_ID`` with localhost-only discovery, so parallel sessions
+never hear each other. The session waits for the plant to finish, lets the recorder close its
+bag, stops the rest with SIGTERM, and reads the bag back. Ctrl-C stops every node and keeps a
+readable bag; a node that dies ends the session with its name, and the bag is kept.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from pneumatic_arc.experiment import config as config_file
+from pneumatic_arc.experiment.scenario import Scenario
+
+
+class SessionError(RuntimeError):
+    """A session could not run to its end; the message names the node and keeps the bag path."""
+
+
+@dataclass(frozen=True)
+class SessionResult:
+    """Where the bag is and how long the session took."""
+
+    bag: Path
+    wall_time_s: float
+    interrupted: bool
+
+
+def executable(node: str) -> Path:
+    """The installed executable of a node: <prefix>/lib/pneumatic_arc/<node>."""
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+        prefix = Path(get_package_prefix('pneumatic_arc'))
+    except (ImportError, PackageNotFoundError):
+        msg = 'pneumatic_arc is not installed on the ament path; run `make setup` and `. ./env.sh`.'
+        raise SessionError(msg) from None
+    path = prefix / 'lib' / 'pneumatic_arc' / node
+    if not path.exists():
+        msg = f'{path} is missing; run `make setup` to build the package.'
+        raise SessionError(msg)
+    return path
+
+
+def git_revision() -> str:
+    """The checkout's revision, or 'unknown'."""
+    try:
+        out = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], capture_output=True, text=True, check=True,
+                             cwd=Path(__file__).parent)
+        return out.stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return 'unknown'
+
+
+def session_environment(domain_id: int | None = None) -> dict[str, str]:
+    """The environment of a session's nodes: own domain, localhost discovery only."""
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(domain_id if domain_id is not None else random.SystemRandom().randint(1, 200))
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.pop('ROS_LOCALHOST_ONLY', None)
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: Path | None = None,
+                mode: str = 'lockstep', domain_id: int | None = None, timeout_s: float | None = None,
+                quiet: bool = False) -> SessionResult:
+    """Run one session to its end (see module docstring)."""
+    if bag.exists():
+        msg = f'{bag} exists already, not overwriting; choose another --bag directory.'
+        raise SessionError(msg)
+    bag.parent.mkdir(parents=True, exist_ok=True)
+    params = params_file if params_file is not None else config_file.session_file(controller)
+    scenario_path = str(scenario.path.resolve())
+    common = ['-p', f'scenario_file:={scenario_path}']
+    controller_node = 'arc_node' if controller == 'arc' else 'pid_node'
+    subscribers = 4  # kalman, trajectory, recorder, and the PID on raw pressure or not: at least these
+    plan = [
+        ('recorder_node', ['-p', f'bag_path:={bag.resolve()}', '-p', f'controller:={controller}',
+                           '-p', f'params_files:=[{params.resolve()}]', '-p', f'git_revision:={git_revision()}']),
+        ('kalman_node', ['--params-file', str(params)]),
+        ('trajectory_node', []),
+        (controller_node, ['--params-file', str(params)]),
+        ('plant_node', ['-p', f'mode:={mode}', '-p', f'expected_subscribers:={subscribers - 1}']),
+    ]
+    env = session_environment(domain_id)
+    output = subprocess.DEVNULL if quiet else None
+    processes: dict[str, subprocess.Popen[bytes]] = {}
+    started = time.monotonic()
+    deadline = started + (timeout_s if timeout_s is not None else 60.0 + 20.0 * scenario.duration_s)
+    interrupted = False
+    try:
+        for node, extra in plan:
+            cmd = [str(executable(node)), '--ros-args', *common, *extra]
+            processes[node] = subprocess.Popen(cmd, env=env, stdout=output, stderr=output)
+        while True:
+            time.sleep(0.05)
+            plant = processes['plant_node'].poll()
+            for node, proc in processes.items():
+                code = proc.poll()
+                if code not in (None, 0):
+                    msg = f'{node} exited with status {code}; the bag so far is kept at {bag}.'
+                    raise SessionError(msg)
+            if plant == 0:
+                break
+            if time.monotonic() > deadline:
+                msg = f'the session did not finish within {deadline - started:.0f} s; the bag is kept at {bag}.'
+                raise SessionError(msg)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            processes['recorder_node'].wait(timeout=15.0)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        stop_all(processes)
+    return SessionResult(bag, time.monotonic() - started, interrupted)
+
+
+def stop_all(processes: dict[str, subprocess.Popen[bytes]], grace_s: float = 10.0) -> None:
+    """SIGTERM every running node (the recorder last), wait, then SIGKILL what is left."""
+    order = [n for n in processes if n != 'recorder_node'] + (['recorder_node'] if 'recorder_node' in processes else [])
+    for node in order:
+        proc = processes[node]
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+    end = time.monotonic() + grace_s
+    for node in order:
+        proc = processes[node]
+        try:
+            proc.wait(timeout=max(0.1, end - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            print(f'{node} ignored SIGTERM; killing it', file=sys.stderr)
+            proc.kill()
+            proc.wait()

@@ -1,0 +1,171 @@
+"""What every node shares: parameters generated from the core's dataclasses, QoS, stamps, main().
+
+Parameters: every field of a parameter dataclass becomes a ROS parameter with a descriptor
+(description with the unit, range, read-only where asked). A set request is validated by
+building the new dataclass (:func:`plant_sim.param_spec.with_overrides`); a bad value is
+refused with that error as the reason, and an accepted one reaches the core from the next step.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import signal
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import rclpy
+from builtin_interfaces.msg import Time
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from plant_sim.param_spec import ParameterError, with_overrides
+
+# Lockstep needs every sample: the sensor streams are reliable with a deep queue here, which a
+# best-effort subscriber (a plotting tool, a rig-side monitor) still accepts.
+SENSOR_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+COMMAND_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+NANOSECONDS = 1_000_000_000
+
+
+def stamp(ns: int) -> Time:
+    """builtin_interfaces/Time from integer nanoseconds."""
+    return Time(sec=ns // NANOSECONDS, nanosec=ns % NANOSECONDS)
+
+
+def stamp_ns(t: Time) -> int:
+    """Integer nanoseconds of a builtin_interfaces/Time."""
+    return int(t.sec) * NANOSECONDS + int(t.nanosec)
+
+
+def _descriptor(field: dataclasses.Field[Any], read_only: bool) -> ParameterDescriptor:
+    meta = field.metadata
+    unit = meta.get('unit', '')
+    desc = ParameterDescriptor(description=f"{meta.get('doc', '')} [{unit}]" if unit else meta.get('doc', ''),
+                               read_only=read_only)
+    lo, hi = meta.get('lo'), meta.get('hi')
+    if isinstance(field.default, (bool, str)):
+        return desc
+    if lo is not None and hi is not None:
+        if isinstance(field.default, int):
+            desc.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+        else:
+            desc.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+    return desc
+
+
+class DataclassParameters:
+    """Declares a dataclass's fields as parameters of ``node`` and keeps the validated value."""
+
+    def __init__(self, node: Node, initial: Any, *, read_only: Sequence[str] = (),
+                 on_change: Callable[[Any], None] | None = None) -> None:
+        self.node = node
+        self.value = initial
+        self._on_change = on_change
+        values = {}
+        for f in dataclasses.fields(initial):
+            declared = node.declare_parameter(f.name, getattr(initial, f.name), _descriptor(f, f.name in read_only))
+            values[f.name] = declared.value
+        try:
+            self.value = with_overrides(initial, values, node.get_name())
+        except ParameterError as exc:
+            node.get_logger().fatal(str(exc))
+            raise
+        self._pending = self.value
+        node.add_on_set_parameters_callback(self._validate)
+        node.add_post_set_parameters_callback(self._apply)
+
+    def _validate(self, params: list[Parameter]) -> SetParametersResult:
+        names = {f.name for f in dataclasses.fields(self.value)}
+        changes = {p.name: p.value for p in params if p.name in names}
+        if not changes:
+            return SetParametersResult(successful=True)
+        try:
+            self._pending = with_overrides(self.value, changes, self.node.get_name())
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _apply(self, params: list[Parameter]) -> None:
+        names = {f.name for f in dataclasses.fields(self.value)}
+        if not any(p.name in names for p in params):
+            return
+        self.value = self._pending
+        if self._on_change is not None:
+            self._on_change(self.value)
+
+
+def declare(node: Node, name: str, default: Any, description: str, *, read_only: bool = True) -> Any:
+    """Declare one plain parameter and return its value."""
+    return node.declare_parameter(name, default, ParameterDescriptor(description=description,
+                                                                    read_only=read_only)).value
+
+
+def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
+    """rclpy.init, build the node, spin an EventsExecutor with spin_once until shutdown, clean exit.
+
+    SIGTERM is turned into a normal shutdown, so a session can stop every node the same way.
+    """
+    from rclpy.experimental import EventsExecutor
+
+    rclpy.init(args=sys.argv if args is None else args)
+    stop = {'now': False}
+
+    def on_signal(_sig: int, _frame: object) -> None:
+        stop['now'] = True
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    node = None
+    status = 0
+    try:
+        node = factory()
+        executor = EventsExecutor()
+        executor.add_node(node)
+        while not stop['now'] and rclpy.ok() and not getattr(node, 'finished', False):
+            executor.spin_once(timeout_sec=0.1)
+        finish = getattr(node, 'close', None)
+        if callable(finish):
+            finish()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ParameterError, ValueError) as exc:
+        print(f'{sys.argv[0]}: error: {exc}', file=sys.stderr)
+        status = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return status
+
+
+class StampSync:
+    """Gathers one control period's inputs by header stamp and calls back once per stamp.
+
+    A message for a stamp already handled is a duplicate (the plant re-sends a step that got no
+    answer): ``put`` returns False for it, and the node re-publishes what it answered before
+    instead of computing again, so a re-send never changes a controller's state.
+    """
+
+    def __init__(self, names: Sequence[str], callback: Callable[[int, dict[str, Any]], None]) -> None:
+        self.names = frozenset(names)
+        self.callback = callback
+        self.pending: dict[int, dict[str, Any]] = {}
+        self.last_done = -1
+
+    def put(self, name: str, ns: int, msg: Any) -> bool:
+        """File one input; False when its stamp was handled already."""
+        if ns <= self.last_done:
+            return False
+        slot = self.pending.setdefault(ns, {})
+        slot[name] = msg
+        if slot.keys() >= self.names:
+            for old in [s for s in self.pending if s <= ns]:
+                del self.pending[old]
+            self.last_done = ns
+            self.callback(ns, slot)
+        return True

@@ -1,0 +1,151 @@
+"""plant_node: the simulated rig (sim backend) behind the same topics a hardware bridge would use.
+
+lockstep (default): publish step k (sensors, truth, /clock), wait for both valve commands stamped
+k, integrate one period, publish k+1. A step without an answer is re-sent after
+``resend_timeout_s`` (so a subscriber that matched late still gets it). realtime: integrate on
+a wall-clock timer at the control rate with the latest commands held; late and missing
+commands are counted.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from pneumatic_arc_msgs.msg import CylinderState, ValveCommand
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import FluidPressure
+
+from plant_sim import Plant
+from pneumatic_arc.experiment import scenario as scenario_file
+from pneumatic_arc.nodes.common import COMMAND_QOS, SENSOR_QOS, declare, run_node, stamp, stamp_ns
+
+
+class PlantNode(Node):
+    """Publishes the rig's sensors and steps the simulator on the valve commands."""
+
+    def __init__(self) -> None:
+        super().__init__('plant_node')
+        path = declare(self, 'scenario_file', '', 'scenario YAML the plant is built from')
+        seed = declare(self, 'seed', -1, 'noise seed; -1: the scenario\'s')
+        self.mode = declare(self, 'mode', 'lockstep', 'lockstep | realtime')
+        self.expected_subscribers = declare(self, 'expected_subscribers', 1,
+                                            'subscribers of chamber_b/pressure to wait for before step 0')
+        self.resend_timeout_s = declare(self, 'resend_timeout_s', 0.5, 'lockstep: re-send an unanswered step after')
+        if self.mode not in ('lockstep', 'realtime'):
+            raise ValueError(f"mode must be 'lockstep' or 'realtime', not {self.mode!r}.")
+        self.scenario = scenario_file.load(path)
+        sc = self.scenario
+        p_d0, _ = sc.reference().sample(0.0)
+        self.plant = Plant(sc.plant, seed=sc.seed if seed < 0 else seed, initial_pressure_b_pa=p_d0)
+        self.period_ns = round(1e9 / sc.control_rate_hz)
+        self.steps = sc.steps
+        self.k = 0
+        self.finished = False
+        self.commands: dict[str, dict[int, float]] = {'a': {}, 'b': {}}
+        self.held = (0.0, 5.0)
+        self.missing = 0
+        self._sent_at = 0.0
+        self._started = False
+        self._cache: list[tuple[Any, Any]] = []
+        pub = self.create_publisher
+        self.pub_pa = pub(FluidPressure, 'chamber_a/pressure', SENSOR_QOS)
+        self.pub_pb = pub(FluidPressure, 'chamber_b/pressure', SENSOR_QOS)
+        self.pub_ps = pub(FluidPressure, 'supply/pressure', SENSOR_QOS)
+        self.pub_pb_true = pub(FluidPressure, 'chamber_b/pressure_true', SENSOR_QOS)
+        self.pub_cyl = pub(CylinderState, 'cylinder/state', SENSOR_QOS)
+        self.pub_cyl_true = pub(CylinderState, 'cylinder/state_true', SENSOR_QOS)
+        self.pub_clock = pub(Clock, '/clock', SENSOR_QOS)
+        self.create_subscription(ValveCommand, 'valve_a/command', lambda m: self._on_command('a', m), COMMAND_QOS)
+        self.create_subscription(ValveCommand, 'valve_b/command', lambda m: self._on_command('b', m), COMMAND_QOS)
+        self.create_timer(0.05 if self.mode == 'lockstep' else 1.0 / sc.control_rate_hz, self._on_timer)
+
+    # --- publishing one step --------------------------------------------------------------
+    def _publish_step(self) -> None:
+        ns = self.k * self.period_ns
+        m, truth = self.plant.measure(), self.plant.truth()
+        variance = self.scenario.plant.pressure_noise_std_pa ** 2
+        header_stamp = stamp(ns)
+        msgs = []
+        for publisher, value, var in ((self.pub_pa, m.pressure_a_pa, variance), (self.pub_ps, m.supply_pressure_pa,
+                                      variance), (self.pub_pb_true, truth.pressure_b_pa, 0.0),
+                                      (self.pub_pb, m.pressure_b_pa, variance)):
+            msg = FluidPressure(fluid_pressure=float(value), variance=var)
+            msg.header.stamp = header_stamp
+            msgs.append((publisher, msg))
+        for publisher, x, v in ((self.pub_cyl, m.position_m, m.velocity_m_per_s),
+                                (self.pub_cyl_true, truth.position_m, truth.velocity_m_per_s)):
+            cyl = CylinderState(position_m=float(x), velocity_m_per_s=float(v))
+            cyl.header.stamp = header_stamp
+            msgs.append((publisher, cyl))
+        msgs.append((self.pub_clock, Clock(clock=header_stamp)))
+        self._cache = msgs
+        self._resend()
+
+    def _resend(self) -> None:
+        for publisher, msg in self._cache:
+            publisher.publish(msg)
+        self._sent_at = time.monotonic()
+
+    # --- lockstep -------------------------------------------------------------------------
+    def _on_command(self, valve: str, msg: ValveCommand) -> None:
+        k = stamp_ns(msg.header.stamp) // self.period_ns
+        self.commands[valve][k] = msg.voltage_v
+        if self.mode != 'lockstep' or not self._started or self.finished:
+            return
+        if self.k in self.commands['a'] and self.k in self.commands['b']:
+            u_a, u_b = self.commands['a'].pop(self.k), self.commands['b'].pop(self.k)
+            self.plant.step(u_a, u_b, self.scenario.period_s)
+            self.k += 1
+            if self.k % max(1, self.steps // 10) == 0:
+                self.get_logger().info(f'step {self.k}/{self.steps} ({self.k / self.steps:.0%})')
+            if self.k >= self.steps:
+                self.finished = True
+                return
+            self._publish_step()
+
+    def _on_timer(self) -> None:
+        if self.finished:
+            return
+        if not self._started:
+            ready = (self.count_subscribers('chamber_b/pressure') >= self.expected_subscribers
+                     and self.count_publishers('valve_a/command') >= 1
+                     and self.count_publishers('valve_b/command') >= 1)
+            if ready:
+                self._started = True
+                self.get_logger().info(f'graph connected, running {self.steps} steps in {self.mode} mode')
+                self._publish_step()
+            return
+        if self.mode == 'lockstep':
+            if time.monotonic() - self._sent_at > self.resend_timeout_s:
+                self._resend()
+            return
+        self._realtime_tick()
+
+    # --- real time ------------------------------------------------------------------------
+    def _realtime_tick(self) -> None:
+        previous = self.k
+        u_a = self.commands['a'].pop(previous, None)
+        u_b = self.commands['b'].pop(previous, None)
+        if u_a is None or u_b is None:
+            self.missing += 1
+        self.held = (self.held[0] if u_a is None else u_a, self.held[1] if u_b is None else u_b)
+        for table in self.commands.values():
+            for old in [s for s in table if s < previous]:
+                del table[old]
+        self.plant.step(self.held[0], self.held[1], self.scenario.period_s)
+        self.k += 1
+        if self.k >= self.steps:
+            self.finished = True
+            self.get_logger().info(f'real time: {self.missing} of {self.steps} periods without a fresh command')
+            return
+        self._publish_step()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(PlantNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,95 @@
+"""recorder_node: every topic of the graph into one MCAP bag (rosbag2 version 9) with rosbags.
+
+Raw subscriptions hand over the CDR bytes; each (topic, stamp) is written once (a re-sent
+lockstep step is not recorded twice), bag time is the header stamp. The bag's custom data holds
+the scenario, the parameter files, the package version and the git revision. With a known
+number of steps the recorder finishes by itself once the last valve B command is in.
+"""
+
+from __future__ import annotations
+
+import importlib
+import struct
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from rclpy.node import Node
+
+from pneumatic_arc import __version__
+from pneumatic_arc.bag.topics import TOPICS
+from pneumatic_arc.bag.writer import BagWriter
+from pneumatic_arc.experiment import scenario as scenario_file
+from pneumatic_arc.nodes.common import COMMAND_QOS, declare, run_node
+
+
+def message_class(msgtype: str) -> Any:
+    """The rclpy message class of 'pkg/msg/Name'."""
+    package, _, name = msgtype.split('/')
+    return getattr(importlib.import_module(f'{package}.msg'), name)
+
+
+def header_stamp_ns(cdr: bytes) -> int:
+    """The header stamp of a serialized message that starts with std_msgs/Header.
+
+    After the 4-byte encapsulation header (little-endian CDR) come int32 sec, uint32 nanosec.
+    """
+    sec, nanosec = struct.unpack_from('<iI', cdr, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+class RecorderNode(Node):
+    """Raw subscriptions to TOPICS into a BagWriter."""
+
+    def __init__(self) -> None:
+        super().__init__('recorder_node')
+        bag = declare(self, 'bag_path', '', 'bag directory to create (must not exist)')
+        path = declare(self, 'scenario_file', '', 'scenario YAML, stored in the bag')
+        params_files = declare(self, 'params_files', [''], 'parameter files of the session, stored in the bag')
+        controller = declare(self, 'controller', '', 'arc | pid, stored in the bag')
+        revision = declare(self, 'git_revision', 'unknown', 'git revision of the code, stored in the bag')
+        sc = scenario_file.load(path)
+        self.steps = sc.steps
+        self.period_ns = round(1e9 / sc.control_rate_hz)
+        custom = {'scenario': Path(path).read_text(), 'scenario_file': path, 'controller': controller,
+                  'control_rate_hz': repr(sc.control_rate_hz), 'steps': str(sc.steps),
+                  'package_version': __version__, 'git_revision': revision}
+        for i, f in enumerate(p for p in params_files if p):
+            custom[f'parameters_{i}'] = Path(f).read_text()
+        self.writer = BagWriter(Path(bag), custom)
+        self.seen: dict[str, int] = {}
+        self.finished = False
+        self._last_at: float | None = None
+        for topic, msgtype in TOPICS.items():
+            self.create_subscription(message_class(msgtype), topic, self._callback(topic), COMMAND_QOS, raw=True)
+        self.create_timer(0.1, self._on_timer)
+
+    def _callback(self, topic: str) -> Callable[[Any], None]:
+        return lambda data: self._on_raw(topic, data)
+
+    def _on_raw(self, topic: str, data: bytes) -> None:
+        ns = header_stamp_ns(data)
+        if ns <= self.seen.get(topic, -1):
+            return
+        self.seen[topic] = ns
+        self.writer.write(topic, ns, bytes(data))
+        if topic == '/valve_b/command' and ns // self.period_ns >= self.steps - 1:
+            self._last_at = time.monotonic()
+
+    def _on_timer(self) -> None:
+        if self._last_at is not None and time.monotonic() - self._last_at > 0.3:
+            self.finished = True
+
+    def close(self) -> None:
+        """Index and metadata: called on every clean exit, finished or interrupted."""
+        self.writer.close()
+        self.get_logger().info(f'bag closed: {self.writer.count} messages')
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(RecorderNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
