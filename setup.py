@@ -31,6 +31,7 @@ setup(
             'arc_node = pneumatic_arc.nodes.arc_node:main',
             'pid_node = pneumatic_arc.nodes.pid_node:main',
             'recorder_node = pneumatic_arc.nodes.recorder_node:main',
+            'composed_session = pneumatic_arc.nodes.composed:main',
         ],
     },
 )

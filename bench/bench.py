@@ -93,7 +93,7 @@ def main() -> None:
         'Kalman update, written out': per_call_us(lambda: kal.update(3e5 + noise[next(counter) % 100000]), 50000),
         'Kalman predict+update, filterpy': per_call_us(filterpy_step, 20000),
         'PID step': per_call_us(lambda: pid.step(3.01e5, 3e5), 50000),
-        'plant: one 1 ms period (40 RK4 steps)': per_call_us(lambda: plant.step(5.0, 5.2, 1e-3), 5000),
+        'plant: one 1 ms period (25 RK4 steps)': per_call_us(lambda: plant.step(5.0, 5.2, 1e-3), 5000),
         'plant: sensor sample': per_call_us(plant.measure, 50000),
     }
     base = costs['Kalman update, written out']

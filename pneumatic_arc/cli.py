@@ -9,6 +9,7 @@ import argparse
 import json
 import shlex
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -17,6 +18,8 @@ import numpy as np
 
 from plant_sim.param_spec import ParameterError
 from pneumatic_arc import __version__
+from pneumatic_arc.bag import reader as bag_reader
+from pneumatic_arc.bag.writer import BagError
 from pneumatic_arc.control.area_map import AreaMap, AreaMapError
 from pneumatic_arc.evaluation.metrics import summarize
 from pneumatic_arc.evaluation.report import comparison_table
@@ -24,7 +27,7 @@ from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import runner, scenario, tuning
 from pneumatic_arc.experiment.trajectories import TrajectoryError
 
-USER_ERRORS = (scenario.ScenarioError, config_file.ConfigError, AreaMapError, ParameterError, TrajectoryError)
+USER_ERRORS = (BagError, scenario.ScenarioError, config_file.ConfigError, AreaMapError, ParameterError, TrajectoryError)
 REFERENCE_SCENARIOS = ('step_moving', 'sine_moving')
 
 
@@ -166,6 +169,62 @@ def cmd_identify(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bag_summary(path: Path) -> tuple[scenario.Scenario, str, dict[str, Any], bool]:
+    """Metrics of a recorded session, with the scenario and controller the bag names."""
+    from ruamel.yaml import YAML
+
+    rec = bag_reader.read(path)
+    text = rec.custom_data.get('scenario')
+    if text is None:
+        msg = f'{path}: the bag has no scenario in its custom data; was it recorded by pneumatic_arc?'
+        raise UserError(msg)
+    sc = scenario.parse(YAML(typ='safe', pure=True).load(text), Path(rec.custom_data.get('scenario_file', str(path))))
+    controller = rec.custom_data.get('controller', '?')
+    m = summarize(rec.data, start_s=sc.metrics_start_s, steady=sc.is_step(), motion=sc.motion_interval())
+    summary = {'scenario': sc.name, 'controller': controller, 'seed': sc.seed, **m,
+               'sim_time_s': float(len(rec.data['time_s']) * sc.period_s), 'bag': str(path), 'partial': rec.partial}
+    return sc, controller, summary, rec.partial
+
+
+def cmd_experiment(args: argparse.Namespace) -> int:
+    from pneumatic_arc.experiment import session
+
+    sc = scenario.load(args.scenario)
+    stamp = time.strftime('%Y%m%d-%H%M%S')
+    bag = Path(args.bag) if args.bag else Path('bags') / f'{sc.name}_{args.controller}_{stamp}'
+    params = Path(args.config) if args.config else None
+    print(f'session {sc.name} / {args.controller.upper()}: {args.mode}, '
+          f'{"one process" if args.compose else "a process per node"}, bag {bag}', file=sys.stderr, flush=True)
+    try:
+        result = session.run_session(sc, args.controller, bag, params_file=params, mode=args.mode,
+                                     compose=args.compose, quiet=args.quiet)
+    except session.SessionError as exc:
+        raise UserError(str(exc)) from None
+    _, _, summary, partial = _bag_summary(result.bag)
+    summary['wall_time_s'] = result.wall_time_s
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        _print_summary(summary)
+        print(f'bag: {result.bag}' + (' (partial: the session was interrupted)' if partial or result.interrupted
+                                      else ''))
+    return 130 if result.interrupted else 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    rows = []
+    for name in args.bag:
+        sc, controller, summary, partial = _bag_summary(Path(name))
+        rows.append((sc, controller, summary))
+        if args.json:
+            print(json.dumps(summary, indent=2))
+        else:
+            print(f"{name}: {sc.name} / {controller.upper()}" + (' (partial bag)' if partial else ''))
+    if not args.json:
+        print(comparison_table(rows))
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     root = config_file.SCENARIO_DIR
     rows = []
@@ -218,6 +277,22 @@ def build_parser() -> argparse.ArgumentParser:
     ident.add_argument('--seed', type=int, default=0, help='seed of the flow meter noise')
     ident.add_argument('--out', help='map file to write (default: config/valve_area_map.yaml)')
     ident.set_defaults(func=cmd_identify)
+
+    exp = sub.add_parser('experiment', help='run a session through the node graph, record it, evaluate the bag')
+    exp.add_argument('scenario', help='scenario YAML file')
+    exp.add_argument('--controller', choices=('arc', 'pid'), required=True)
+    exp.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
+    exp.add_argument('--compose', action='store_true', help='all nodes in one process (faster, same result)')
+    exp.add_argument('--bag', help='bag directory to create (default: bags/<scenario>_<controller>_<time>)')
+    exp.add_argument('--config', help='parameter file (default: config/<controller>.yaml)')
+    exp.add_argument('--json', action='store_true', help='print the metrics as one JSON object')
+    exp.add_argument('--quiet', action='store_true', help='hide the nodes\' log output')
+    exp.set_defaults(func=cmd_experiment)
+
+    ev = sub.add_parser('evaluate', help='metrics of recorded session bags (no ROS needed)')
+    ev.add_argument('bag', nargs='+', help='bag directories')
+    ev.add_argument('--json', action='store_true', help='one JSON object per bag')
+    ev.set_defaults(func=cmd_evaluate)
 
     demo = sub.add_parser('demo', help='the reference scenarios with ARC and PID, beside the seed\'s results')
     demo.add_argument('--out', help='directory for the time series')

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 
 def project(values: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
@@ -45,18 +46,35 @@ class ProjectedLeastSquares:
 
     def update(self, phi: np.ndarray, y: float, period_s: float) -> np.ndarray:
         """One step with regressor ``phi`` and output ``y``; non-finite data are skipped."""
-        if not (np.all(np.isfinite(phi)) and np.isfinite(y)):
-            return self.beta
-        g_phi = self.gamma @ phi
-        n = 1.0 + self.normalisation * float(phi @ g_phi)
-        # eps = phi^T beta_hat - y
-        eps = float(phi @ self.beta) - y
-        if not (math.isfinite(n) and math.isfinite(eps)):
-            return self.beta
-        self.prediction_error = eps
-        # beta_hat <- Proj(beta_hat - T Gamma phi eps / n), Eq. (20)-(21)
-        self.beta = project(self.beta - period_s * g_phi * eps / n, self.lower, self.upper)
-        # Gamma <- Gamma + T (alpha Gamma - Gamma phi phi^T Gamma / n), Eq. (22)
-        forgetting = self.forgetting_per_s if np.trace(self.gamma) < self.gain_limit else 0.0
-        self.gamma = self.gamma + period_s * (forgetting * self.gamma - np.outer(g_phi, g_phi) / n)
+        eps = _step(self.beta, self.gamma, np.ascontiguousarray(phi, dtype=np.float64), float(y), period_s,
+                    self.lower, self.upper, self.forgetting_per_s, self.normalisation, self.gain_limit)
+        if math.isfinite(eps):
+            self.prediction_error = eps
         return self.beta
+
+
+@njit(cache=True)
+def _step(beta: np.ndarray, gamma: np.ndarray, phi: np.ndarray, y: float, period_s: float, lower: np.ndarray,
+          upper: np.ndarray, forgetting_per_s: float, normalisation: float, gain_limit: float) -> float:
+    """Eq. (20)-(22) in place on beta and gamma; returns eps, or NaN when the step was skipped."""
+    n_par = beta.shape[0]
+    for i in range(n_par):
+        if not math.isfinite(phi[i]):
+            return math.nan
+    if not math.isfinite(y):
+        return math.nan
+    g_phi = gamma @ phi
+    n = 1.0 + normalisation * float(phi @ g_phi)
+    # eps = phi^T beta_hat - y
+    eps = float(phi @ beta) - y
+    if not (math.isfinite(n) and math.isfinite(eps)):
+        return math.nan
+    # beta_hat <- Proj(beta_hat - T Gamma phi eps / n), Eq. (20)-(21)
+    for i in range(n_par):
+        beta[i] = min(max(beta[i] - period_s * g_phi[i] * eps / n, lower[i]), upper[i])
+    # Gamma <- Gamma + T (alpha Gamma - Gamma phi phi^T Gamma / n), Eq. (22)
+    forgetting = forgetting_per_s if np.trace(gamma) < gain_limit else 0.0
+    for i in range(n_par):
+        for j in range(n_par):
+            gamma[i, j] += period_s * (forgetting * gamma[i, j] - g_phi[i] * g_phi[j] / n)
+    return eps

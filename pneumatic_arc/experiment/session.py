@@ -72,8 +72,8 @@ def session_environment(domain_id: int | None = None) -> dict[str, str]:
 
 
 def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: Path | None = None,
-                mode: str = 'lockstep', domain_id: int | None = None, timeout_s: float | None = None,
-                quiet: bool = False) -> SessionResult:
+                mode: str = 'lockstep', compose: bool = False, domain_id: int | None = None,
+                timeout_s: float | None = None, quiet: bool = False) -> SessionResult:
     """Run one session to its end (see module docstring)."""
     if bag.exists():
         msg = f'{bag} exists already, not overwriting; choose another --bag directory.'
@@ -92,6 +92,10 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
         (controller_node, ['--params-file', str(params)]),
         ('plant_node', ['-p', f'mode:={mode}', '-p', f'expected_subscribers:={subscribers - 1}']),
     ]
+    if compose:
+        merged = [arg for _, extra in plan for arg in extra if not arg.startswith('--params-file')]
+        merged = [a for a in merged if a != str(params)] + ['--params-file', str(params)]
+        plan = [('composed_session', merged)]
     env = session_environment(domain_id)
     output = subprocess.DEVNULL if quiet else None
     processes: dict[str, subprocess.Popen[bytes]] = {}
@@ -104,7 +108,7 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
             processes[node] = subprocess.Popen(cmd, env=env, stdout=output, stderr=output)
         while True:
             time.sleep(0.05)
-            plant = processes['plant_node'].poll()
+            plant = processes['composed_session' if compose else 'plant_node'].poll()
             for node, proc in processes.items():
                 code = proc.poll()
                 if code not in (None, 0):
@@ -115,8 +119,9 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
             if time.monotonic() > deadline:
                 msg = f'the session did not finish within {deadline - started:.0f} s; the bag is kept at {bag}.'
                 raise SessionError(msg)
-        with contextlib.suppress(subprocess.TimeoutExpired):
-            processes['recorder_node'].wait(timeout=15.0)
+        if not compose:
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                processes['recorder_node'].wait(timeout=15.0)
     except KeyboardInterrupt:
         interrupted = True
     finally:

@@ -60,6 +60,7 @@ class RecorderNode(Node):
         self.writer = BagWriter(Path(bag), custom)
         self.seen: dict[str, int] = {}
         self.finished = False
+        self._closed = False
         self._last_at: float | None = None
         for topic, msgtype in TOPICS.items():
             self.create_subscription(message_class(msgtype), topic, self._callback(topic), COMMAND_QOS, raw=True)
@@ -83,6 +84,9 @@ class RecorderNode(Node):
 
     def close(self) -> None:
         """Index and metadata: called on every clean exit, finished or interrupted."""
+        if self._closed:
+            return
+        self._closed = True
         self.writer.close()
         self.get_logger().info(f'bag closed: {self.writer.count} messages')
 

@@ -1,0 +1,169 @@
+"""The node graph: lockstep sessions equal the in-process runner; bags read by two readers; live parameters."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pneumatic_arc.bag import reader as bag_reader
+from pneumatic_arc.experiment import runner, scenario, session
+
+ROOT = Path(__file__).resolve().parents[1]
+INSTALLED = (ROOT / 'install' / 'pneumatic_arc' / 'lib' / 'pneumatic_arc' / 'plant_node').exists()
+needs_install = pytest.mark.skipif(not INSTALLED, reason='no colcon install/ (run make setup)')
+SHORT = """name: short_step
+duration: 1.2
+control_rate: 1000.0
+seed: 3
+reference:
+  type: step
+  initial_pa: 250000.0
+  final_pa: 330000.0
+  time_s: 0.2
+  bandwidth_hz: 3.0
+motion:
+  type: back_and_forth
+  start_s: 0.5
+  end_s: 1.1
+  travel_m: 0.1
+metrics:
+  start_s: 0.1
+"""
+
+
+@pytest.fixture
+def short_scenario(tmp_path: Path) -> scenario.Scenario:
+    path = tmp_path / 'short.yaml'
+    path.write_text(SHORT)
+    return scenario.load(path)
+
+
+@needs_install
+@pytest.mark.parametrize(('controller', 'compose'), [('arc', False), ('pid', True)])
+def test_lockstep_session_equals_the_in_process_run(short_scenario: scenario.Scenario, tmp_path: Path,
+                                                    controller: str, compose: bool) -> None:
+    result = session.run_session(short_scenario, controller, tmp_path / 'bag', compose=compose, quiet=True)
+    recorded = bag_reader.read(result.bag)
+    assert not recorded.partial
+    reference = runner.run(short_scenario, controller)  # type: ignore[arg-type]
+    assert len(recorded.data['u_b_v']) == short_scenario.steps
+    np.testing.assert_allclose(recorded.data['u_b_v'], reference.data['u_b_v'], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(recorded.data['u_a_v'], reference.data['u_a_v'], rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(recorded.data['p_b_measured_pa'], reference.data['p_b_measured_pa'])
+    assert recorded.custom_data['controller'] == controller
+    assert 'k_p_per_s' in recorded.custom_data['parameters_0'] or 'pid_node' in recorded.custom_data['parameters_0']
+
+
+@needs_install
+def test_bag_reads_the_same_with_mcap_and_rosbags(short_scenario: scenario.Scenario, tmp_path: Path) -> None:
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    result = session.run_session(short_scenario, 'arc', tmp_path / 'bag', compose=True, quiet=True)
+    recorded = bag_reader.read(result.bag)
+    files = list(result.bag.glob('*.mcap'))
+    assert len(files) == 1
+    voltages: dict[int, float] = {}
+    topics: set[str] = set()
+    with files[0].open('rb') as f:
+        for _schema, channel, _message, decoded in make_reader(f, decoder_factories=[DecoderFactory()]) \
+                .iter_decoded_messages():
+            topics.add(channel.topic)
+            if channel.topic == '/valve_b/command':
+                k = round((decoded.header.stamp.sec * 1e9 + decoded.header.stamp.nanosec) / 1e6)
+                voltages[k] = decoded.voltage_v
+    assert {'/chamber_b/pressure', '/arc/state', '/valve_a/command'} <= topics
+    second = np.array([voltages[k] for k in range(short_scenario.steps)])
+    np.testing.assert_array_equal(second, recorded.data['u_b_v'])
+
+
+@needs_install
+def test_arc_node_takes_a_valid_gain_and_refuses_an_invalid_one(short_scenario: scenario.Scenario) -> None:
+    import rclpy
+    from pneumatic_arc_msgs.msg import CylinderState, PressureEstimate, PressureReference, ValveCommand
+    from rcl_interfaces.msg import Parameter as ParameterMsg
+    from rcl_interfaces.msg import ParameterType, ParameterValue, SetParametersResult
+    from rcl_interfaces.srv import SetParameters
+
+    from pneumatic_arc.control.arc import ArcController, ArcParams
+    from pneumatic_arc.control.area_map import AreaMap
+    from pneumatic_arc.control.chamber_model import ChamberModel
+    from pneumatic_arc.control.flow_model import FlowModelParams
+    from pneumatic_arc.experiment import config as config_file
+    from pneumatic_arc.nodes.common import COMMAND_QOS, SENSOR_QOS, stamp
+
+    env = session.session_environment()
+    proc = subprocess.Popen([str(session.executable('arc_node')), '--ros-args', '-p',
+                             f'scenario_file:={short_scenario.path}'], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
+    os.environ.update({k: env[k] for k in saved})
+    rclpy.init()
+    node = rclpy.create_node('test_client')
+    try:
+        commands: dict[int, float] = {}
+        def on_command(m: ValveCommand) -> None:
+            commands[m.header.stamp.nanosec // 1_000_000] = m.voltage_v
+
+        node.create_subscription(ValveCommand, 'valve_b/command', on_command, COMMAND_QOS)
+        pubs = {t: node.create_publisher(m, t, SENSOR_QOS if t != 'chamber_b/pressure_reference' else COMMAND_QOS)
+                for t, m in (('chamber_b/pressure_estimate', PressureEstimate),
+                             ('supply/pressure_estimate', PressureEstimate), ('cylinder/state', CylinderState),
+                             ('chamber_b/pressure_reference', PressureReference))}
+        client = node.create_client(SetParameters, '/arc_node/set_parameters')
+        assert client.wait_for_service(timeout_sec=20.0)
+        deadline = time.monotonic() + 20.0
+        while any(p.get_subscription_count() == 0 for p in pubs.values()) and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.05)
+
+        def send(k: int) -> float:
+            header_stamp = stamp(k * 1_000_000)
+            for topic, msg in (('chamber_b/pressure_estimate', PressureEstimate(pressure_pa=3.02e5)),
+                               ('supply/pressure_estimate', PressureEstimate(pressure_pa=5.5e5)),
+                               ('cylinder/state', CylinderState(position_m=0.1, velocity_m_per_s=0.0)),
+                               ('chamber_b/pressure_reference', PressureReference(pressure_pa=3e5))):
+                msg.header.stamp = header_stamp
+                pubs[topic].publish(msg)
+            end = time.monotonic() + 10.0
+            while k not in commands and time.monotonic() < end:
+                rclpy.spin_once(node, timeout_sec=0.05)
+            return commands[k]
+
+        def set_kp(value: float) -> SetParametersResult:
+            request = SetParameters.Request(parameters=[ParameterMsg(name='k_p_per_s', value=ParameterValue(
+                type=ParameterType.PARAMETER_DOUBLE, double_value=value))])
+            future = client.call_async(request)
+            rclpy.spin_until_future_complete(node, future, timeout_sec=10.0)
+            return future.result().results[0]
+
+        first = send(0)
+        refused = set_kp(-5.0)
+        assert not refused.successful and 'k_p_per_s' in refused.reason
+        accepted = set_kp(90.0)
+        assert accepted.successful
+        second = send(1)
+        # the same two steps through the core: default gains, then k_p = 90 from the second step
+        # (the node was started without a parameter file: the defaults)
+        arc = ArcController(ArcParams(), ChamberModel.from_plant(short_scenario.plant),
+                            AreaMap.load(config_file.DEFAULT_AREA_MAP), FlowModelParams(), short_scenario.period_s)
+        expected_first = arc.step(3.02e5, 5.5e5, 0.1, 0.0, 3e5, 0.0).voltage_v
+        arc.set_params(ArcParams(k_p_per_s=90.0))
+        expected_second = arc.step(3.02e5, 5.5e5, 0.1, 0.0, 3e5, 0.0).voltage_v
+        assert first == pytest.approx(expected_first, abs=1e-12)
+        assert second == pytest.approx(expected_second, abs=1e-12)
+        assert second != pytest.approx(first, abs=1e-6)
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+        proc.terminate()
+        proc.wait(timeout=10)
