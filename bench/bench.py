@@ -9,6 +9,8 @@ filterpy's KalmanFilter for comparison), PID and one plant period.
 from __future__ import annotations
 
 import dataclasses
+import sys
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -100,6 +102,35 @@ def main() -> None:
     print('per-step costs (µs, and as a multiple of the written-out Kalman update):')
     for name, us in costs.items():
         print(f'  {name:<42} {us:8.2f} µs  {us / base:7.1f}x')
+    if '--no-sessions' not in sys.argv:
+        bench_sessions(sine, speeds['arc'])
+
+
+def bench_sessions(sine: scenario.Scenario, in_process: float) -> None:
+    """Lockstep sessions (separate and composed) and a 30 s real-time session, ARC, recorder included."""
+    from pneumatic_arc.experiment import session
+
+    try:
+        session.executable('plant_node')
+    except session.SessionError as exc:
+        print(f'sessions skipped: {exc}')
+        return
+    out = Path(tempfile.mkdtemp(prefix='pneumatic_arc_bench_'))
+    print('sessions through the node graph (sine_moving, ARC, recorder on):')
+    for compose in (False, True):
+        r = session.run_session(sine, 'arc', out / f'lockstep_{compose}', compose=compose, quiet=True)
+        factor = sine.duration_s / r.wall_time_s
+        label = 'one process ' if compose else 'per process '
+        print(f'  lockstep, {label}: {factor:5.2f}x real time ({r.wall_time_s:.1f} s wall incl. start-up; '
+              f'loop alone {r.stats.get("real_time_factor", float("nan")):.2f}x), in-process runner '
+              f'{in_process / r.stats.get("real_time_factor", float("nan")):.0f}x faster')
+    long = dataclasses.replace(sine, duration_s=30.0)
+    r = session.run_session(long, 'arc', out / 'realtime', mode='realtime', quiet=True)
+    s = r.stats
+    print(f'  real time, 30 s at 1 kHz, per process: sensor-to-command latency p50 {s.get("latency_p50_ms", 0):.2f} ms,'
+          f' p99 {s.get("latency_p99_ms", 0):.2f} ms; periods without a fresh command '
+          f'{s.get("missing_commands", 0)} of {s.get("steps", 0)} '
+          f'({100.0 * s.get("missing_commands", 0) / max(1, s.get("steps", 1)):.2f} %)')
 
 
 if __name__ == '__main__':

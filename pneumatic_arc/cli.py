@@ -202,10 +202,16 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         raise UserError(str(exc)) from None
     _, _, summary, partial = _bag_summary(result.bag)
     summary['wall_time_s'] = result.wall_time_s
+    summary['timing'] = result.stats
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
         _print_summary(summary)
+        t = result.stats
+        if t.get('latency_p50_ms') is not None:
+            print(f"timing: {t.get('real_time_factor', 0):.2f}x real time in the loop, sensor-to-command latency "
+                  f"p50 {t['latency_p50_ms']:.2f} ms, p99 {t['latency_p99_ms']:.2f} ms, "
+                  f"{t.get('missing_commands', 0)} periods without a fresh command")
         print(f'bag: {result.bag}' + (' (partial: the session was interrupted)' if partial or result.interrupted
                                       else ''))
     return 130 if result.interrupted else 0

@@ -52,6 +52,11 @@ def test_step3_voltage_delivers_the_desired_flow_in_the_model() -> None:
     assert 1.4 * a_in * g_in - 1.0 * a_out * g_out == pytest.approx(out.q_md_kg_per_s, rel=1e-6)
 
 
+def test_saturation_is_reported_as_a_plain_bool() -> None:
+    out = arc(adapt_cq=False).step(2e5, 5.5e5, 0.2, 0.0, 3e5, 5e7)  # asks far more flow than the valve has
+    assert out.saturated is True and out.voltage_v == 10.0
+
+
 def test_disturbance_estimate_integrates_the_error_and_respects_its_bound() -> None:
     c = arc(gamma_d_per_s=100.0, d_p0_max_pa_per_s=5e3, adapt_cq=False)
     c.step(3.01e5, 5.5e5, 0.2, 0.0, 3e5, 0.0)
@@ -71,6 +76,7 @@ def test_arc_never_commands_outside_0_10_v_or_nan_and_estimates_stay_bounded(
     for p_b, p_s, x, v in inputs:
         out = c.step(p_b, p_s, x, v, 3e5, 1e4)
         assert 0.0 <= out.voltage_v <= 10.0
+        assert type(out.voltage_v) is float and type(out.saturated) is bool  # what the ROS message accepts
         assert np.all(c.rls.beta >= lower) and np.all(c.rls.beta <= upper)
         assert abs(c.d_p0_hat) <= c.params.d_p0_max_pa_per_s
         assert math.isfinite(c.d_p0_hat)

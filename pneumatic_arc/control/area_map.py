@@ -88,9 +88,9 @@ class AreaMap:
         if not q[-1] > q[0] or not np.isfinite(desired_flow_kg_s):
             return float(self.voltage_v[len(self.voltage_v) // 2]), True
         if desired_flow_kg_s <= q[0]:
-            return float(self.voltage_v[0]), desired_flow_kg_s < q[0]
+            return float(self.voltage_v[0]), bool(desired_flow_kg_s < q[0])
         if desired_flow_kg_s >= q[-1]:
-            return float(self.voltage_v[-1]), desired_flow_kg_s > q[-1]
+            return float(self.voltage_v[-1]), bool(desired_flow_kg_s > q[-1])
         return float(np.interp(desired_flow_kg_s, q, self.voltage_v)), False
 
     # --- files ---------------------------------------------------------------------------

@@ -10,14 +10,17 @@ readable bag; a node that dies ends the session with its name, and the bag is ke
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import random
 import signal
 import subprocess
 import sys
+import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment.scenario import Scenario
@@ -34,6 +37,8 @@ class SessionResult:
     bag: Path
     wall_time_s: float
     interrupted: bool
+    stats: dict[str, Any] = field(default_factory=dict)
+    """The plant's timing statistics: real_time_factor, latency_p50_ms, latency_p99_ms, missing_commands."""
 
 
 def executable(node: str) -> Path:
@@ -81,6 +86,7 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
     bag.parent.mkdir(parents=True, exist_ok=True)
     params = params_file if params_file is not None else config_file.session_file(controller)
     scenario_path = str(scenario.path.resolve())
+    stats_path = Path(tempfile.mkdtemp(prefix='pneumatic_arc_')) / 'plant_stats.json'
     common = ['-p', f'scenario_file:={scenario_path}']
     controller_node = 'arc_node' if controller == 'arc' else 'pid_node'
     subscribers = 4  # kalman, trajectory, recorder, and the PID on raw pressure or not: at least these
@@ -90,7 +96,8 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
         ('kalman_node', ['--params-file', str(params)]),
         ('trajectory_node', []),
         (controller_node, ['--params-file', str(params)]),
-        ('plant_node', ['-p', f'mode:={mode}', '-p', f'expected_subscribers:={subscribers - 1}']),
+        ('plant_node', ['-p', f'mode:={mode}', '-p', f'expected_subscribers:={subscribers - 1}',
+                        '-p', f'stats_file:={stats_path}']),
     ]
     if compose:
         merged = [arg for _, extra in plan for arg in extra if not arg.startswith('--params-file')]
@@ -126,7 +133,8 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
         interrupted = True
     finally:
         stop_all(processes)
-    return SessionResult(bag, time.monotonic() - started, interrupted)
+    stats = json.loads(stats_path.read_text()) if stats_path.exists() else {}
+    return SessionResult(bag, time.monotonic() - started, interrupted, stats)
 
 
 def stop_all(processes: dict[str, subprocess.Popen[bytes]], grace_s: float = 10.0) -> None:

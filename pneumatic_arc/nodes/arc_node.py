@@ -19,6 +19,8 @@ from pneumatic_arc.nodes.common import (
     COMMAND_QOS,
     SENSOR_QOS,
     DataclassParameters,
+    Diagnostics,
+    RateCounter,
     StampSync,
     declare,
     run_node,
@@ -41,6 +43,10 @@ class ArcNode(Node):
         self.pub_valve = self.create_publisher(ValveCommand, 'valve_b/command', COMMAND_QOS)
         self.pub_state = self.create_publisher(ArcState, 'arc/state', COMMAND_QOS)
         self.sync = StampSync(('pb', 'ps', 'cyl', 'ref'), self._on_step)
+        self.input_timeout_s = declare(self, 'input_timeout_s', 0.5, 'inputs older than this are reported stale [s]',
+                                       read_only=False)
+        self.rate = RateCounter()
+        Diagnostics(self, lambda: self.rate.report(self.input_timeout_s))
         self._answer: list[tuple[Any, Any]] = []
         for key, msg_type, topic in (('pb', PressureEstimate, 'chamber_b/pressure_estimate'),
                                      ('ps', PressureEstimate, 'supply/pressure_estimate'),
@@ -70,6 +76,7 @@ class ArcNode(Node):
                          cq_charging=list(o.cq_charging), cq_discharging=list(o.cq_discharging),
                          effective_area_m2=o.effective_area_m2, voltage_v=o.voltage_v, saturated=o.saturated)
         self._answer = [(self.pub_valve, valve), (self.pub_state, state)]
+        self.rate.tick(o.saturated)
         for publisher, out in self._answer:
             publisher.publish(out)
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import signal
 import sys
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -169,3 +170,59 @@ class StampSync:
             self.last_done = ns
             self.callback(ns, slot)
         return True
+
+
+class Diagnostics:
+    """Publishes the node's health on /diagnostics once a second (diagnostic_msgs/DiagnosticArray).
+
+    ``report`` returns (level, message, values): level 0 OK, 1 WARN, 2 ERROR.
+    """
+
+    def __init__(self, node: Node, report: Callable[[], tuple[int, str, dict[str, str]]],
+                 period_s: float = 1.0) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        self.node = node
+        self.report = report
+        self.pub = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        node.create_timer(period_s, self._publish)
+
+    def _publish(self) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+        level, message, values = self.report()
+        status = DiagnosticStatus(level=bytes([level]), name=self.node.get_name(), message=message,
+                                  hardware_id='pneumatic_arc',
+                                  values=[KeyValue(key=k, value=v) for k, v in values.items()])
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.node.get_clock().now().to_msg()
+        self.pub.publish(array)
+
+
+class RateCounter:
+    """Steps and saturated steps over the last diagnostics period, and the wall time of the last input."""
+
+    def __init__(self) -> None:
+        self.steps = 0
+        self.saturated = 0
+        self.last_input = time.monotonic()
+        self._since = time.monotonic()
+
+    def tick(self, saturated: bool = False) -> None:
+        """Count one handled control period."""
+        self.steps += 1
+        self.saturated += int(saturated)
+        self.last_input = time.monotonic()
+
+    def report(self, stale_after_s: float) -> tuple[int, str, dict[str, str]]:
+        """(level, message, values) for Diagnostics; resets the counters."""
+        now = time.monotonic()
+        span = max(now - self._since, 1e-9)
+        values = {'rate_hz': f'{self.steps / span:.1f}',
+                  'saturated_fraction': f'{self.saturated / self.steps:.3f}' if self.steps else 'n/a',
+                  'seconds_since_input': f'{now - self.last_input:.2f}'}
+        self.steps = self.saturated = 0
+        self._since = now
+        if now - self.last_input > stale_after_s:
+            return 1, f'inputs stale for {now - self.last_input:.1f} s', values
+        return 0, 'ok', values

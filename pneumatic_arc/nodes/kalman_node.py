@@ -10,7 +10,15 @@ from sensor_msgs.msg import FluidPressure
 
 from pneumatic_arc.estimation.kalman import KalmanParams, PressureKalman
 from pneumatic_arc.experiment import scenario as scenario_file
-from pneumatic_arc.nodes.common import SENSOR_QOS, DataclassParameters, declare, run_node, stamp_ns
+from pneumatic_arc.nodes.common import (
+    SENSOR_QOS,
+    DataclassParameters,
+    Diagnostics,
+    RateCounter,
+    declare,
+    run_node,
+    stamp_ns,
+)
 
 
 class KalmanNode(Node):
@@ -22,6 +30,11 @@ class KalmanNode(Node):
         self.period_s = scenario_file.load(path).period_s
         self.params = DataclassParameters(self, KalmanParams(), on_change=self._on_params)
         self.filters: dict[str, PressureKalman] = {}
+        self.input_timeout_s = declare(self, 'input_timeout_s', 0.5, 'inputs older than this are reported stale [s]',
+                                       read_only=False)
+        self.rate = RateCounter()
+        self._innovation_sq = 0.0
+        Diagnostics(self, self._report)
         self.last: dict[str, tuple[int, PressureEstimate]] = {}
         self.pubs = {name: self.create_publisher(PressureEstimate, f'{name}/pressure_estimate', SENSOR_QOS)
                      for name in ('chamber_b', 'supply')}
@@ -30,6 +43,18 @@ class KalmanNode(Node):
 
     def _callback(self, name: str) -> Callable[[FluidPressure], None]:
         return lambda msg: self._on_pressure(name, msg)
+
+    def _report(self) -> tuple[int, str, dict[str, str]]:
+        steps = self.rate.steps
+        level, message, values = self.rate.report(self.input_timeout_s)
+        if steps:
+            rms = (self._innovation_sq / steps) ** 0.5
+            values['innovation_rms_pa'] = f'{rms:.1f}'
+            # a healthy filter's innovation is about the sensor noise; far more means the model is off
+            if level == 0 and rms > 10.0 * self.params.value.measurement_noise_pa:
+                level, message = 1, f'innovation {rms:.0f} Pa RMS, far above the sensor noise'
+        self._innovation_sq = 0.0
+        return level, message, values
 
     def _on_params(self, params: KalmanParams) -> None:
         for f in self.filters.values():
@@ -49,6 +74,9 @@ class KalmanNode(Node):
                                innovation_pa=kf.innovation_pa)
         out.header.stamp = msg.header.stamp
         self.last[name] = (ns, out)
+        if name == 'chamber_b':
+            self.rate.tick()
+            self._innovation_sq += kf.innovation_pa**2
         self.pubs[name].publish(out)
 
 

@@ -14,6 +14,8 @@ from pneumatic_arc.nodes.common import (
     COMMAND_QOS,
     SENSOR_QOS,
     DataclassParameters,
+    Diagnostics,
+    RateCounter,
     StampSync,
     declare,
     run_node,
@@ -34,6 +36,10 @@ class PidNode(Node):
         self.pub_valve = self.create_publisher(ValveCommand, 'valve_b/command', COMMAND_QOS)
         self.pub_state = self.create_publisher(PidState, 'pid/state', COMMAND_QOS)
         self.sync = StampSync(('p', 'ref'), self._on_step)
+        self.input_timeout_s = declare(self, 'input_timeout_s', 0.5, 'inputs older than this are reported stale [s]',
+                                       read_only=False)
+        self.rate = RateCounter()
+        Diagnostics(self, lambda: self.rate.report(self.input_timeout_s))
         self._answer: list[tuple[Any, Any]] = []
         if self.params.value.use_estimate:
             self.create_subscription(PressureEstimate, 'chamber_b/pressure_estimate',
@@ -58,6 +64,7 @@ class PidNode(Node):
         state = PidState(header=ref.header, error_pa=o.error_pa, p_term_v=o.p_term_v, i_term_v=o.i_term_v,
                          d_term_v=o.d_term_v, voltage_v=o.voltage_v, saturated=o.saturated)
         self._answer = [(self.pub_valve, valve), (self.pub_state, state)]
+        self.rate.tick(o.saturated)
         for publisher, out in self._answer:
             publisher.publish(out)
 

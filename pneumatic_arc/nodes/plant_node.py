@@ -9,7 +9,9 @@ commands are counted.
 
 from __future__ import annotations
 
+import json
 import time
+from pathlib import Path
 from typing import Any
 
 from pneumatic_arc_msgs.msg import CylinderState, ValveCommand
@@ -19,7 +21,7 @@ from sensor_msgs.msg import FluidPressure
 
 from plant_sim import Plant
 from pneumatic_arc.experiment import scenario as scenario_file
-from pneumatic_arc.nodes.common import COMMAND_QOS, SENSOR_QOS, declare, run_node, stamp, stamp_ns
+from pneumatic_arc.nodes.common import COMMAND_QOS, SENSOR_QOS, Diagnostics, declare, run_node, stamp, stamp_ns
 
 
 class PlantNode(Node):
@@ -33,6 +35,10 @@ class PlantNode(Node):
         self.expected_subscribers = declare(self, 'expected_subscribers', 1,
                                             'subscribers of chamber_b/pressure to wait for before step 0')
         self.resend_timeout_s = declare(self, 'resend_timeout_s', 0.5, 'lockstep: re-send an unanswered step after')
+        self.command_timeout_s = declare(self, 'command_timeout_s', 0.05,
+                                         'realtime: commands older than this put both valves in the safe state [s]')
+        self.safe_voltage_v = declare(self, 'safe_voltage_v', 5.0, 'safe state of both valves (5 V: closed centre)')
+        self.stats_file = declare(self, 'stats_file', '', 'write timing statistics (JSON) here at the end')
         if self.mode not in ('lockstep', 'realtime'):
             raise ValueError(f"mode must be 'lockstep' or 'realtime', not {self.mode!r}.")
         self.scenario = scenario_file.load(path)
@@ -49,6 +55,12 @@ class PlantNode(Node):
         self._sent_at = 0.0
         self._started = False
         self._cache: list[tuple[Any, Any]] = []
+        self.published_at: dict[int, float] = {}
+        self.latencies_s: list[float] = []
+        self.safe_periods = 0
+        self._last_command_at = time.monotonic()
+        self._started_at = 0.0
+        Diagnostics(self, self._report)
         pub = self.create_publisher
         self.pub_pa = pub(FluidPressure, 'chamber_a/pressure', SENSOR_QOS)
         self.pub_pb = pub(FluidPressure, 'chamber_b/pressure', SENSOR_QOS)
@@ -81,7 +93,16 @@ class PlantNode(Node):
             msgs.append((publisher, cyl))
         msgs.append((self.pub_clock, Clock(clock=header_stamp)))
         self._cache = msgs
+        self.published_at[self.k] = time.monotonic()
         self._resend()
+
+    def _report(self) -> tuple[int, str, dict[str, str]]:
+        values = {'step': str(self.k), 'steps': str(self.steps), 'missing_commands': str(self.missing),
+                  'safe_state_periods': str(self.safe_periods)}
+        if self._started and not self.finished and time.monotonic() - self._last_command_at > max(
+                self.command_timeout_s, self.resend_timeout_s if self.mode == 'lockstep' else 0.0):
+            return 1, 'valve commands stale' + (', valves in the safe state' if self.mode == 'realtime' else ''), values
+        return 0, 'ok', values
 
     def _resend(self) -> None:
         for publisher, msg in self._cache:
@@ -92,6 +113,11 @@ class PlantNode(Node):
     def _on_command(self, valve: str, msg: ValveCommand) -> None:
         k = stamp_ns(msg.header.stamp) // self.period_ns
         self.commands[valve][k] = msg.voltage_v
+        now = time.monotonic()
+        self._last_command_at = now
+        sent = self.published_at.pop(k, None) if valve == 'b' else None
+        if sent is not None:
+            self.latencies_s.append(now - sent)
         if self.mode != 'lockstep' or not self._started or self.finished:
             return
         if self.k in self.commands['a'] and self.k in self.commands['b']:
@@ -101,9 +127,23 @@ class PlantNode(Node):
             if self.k % max(1, self.steps // 10) == 0:
                 self.get_logger().info(f'step {self.k}/{self.steps} ({self.k / self.steps:.0%})')
             if self.k >= self.steps:
-                self.finished = True
+                self._finish()
                 return
             self._publish_step()
+
+    def _finish(self) -> None:
+        self.finished = True
+        wall = time.monotonic() - self._started_at
+        stats = {'mode': self.mode, 'steps': self.steps, 'wall_time_s': wall,
+                 'real_time_factor': self.steps * self.scenario.period_s / wall if wall > 0 else None,
+                 'missing_commands': self.missing, 'safe_state_periods': self.safe_periods}
+        if self.latencies_s:
+            lat = sorted(self.latencies_s)
+            stats['latency_p50_ms'] = 1e3 * lat[len(lat) // 2]
+            stats['latency_p99_ms'] = 1e3 * lat[min(len(lat) - 1, int(0.99 * len(lat)))]
+        self.get_logger().info(f'finished: {json.dumps(stats)}')
+        if self.stats_file:
+            Path(self.stats_file).write_text(json.dumps(stats, indent=2) + '\n')
 
     def _on_timer(self) -> None:
         if self.finished:
@@ -114,6 +154,8 @@ class PlantNode(Node):
                      and self.count_publishers('valve_b/command') >= 1)
             if ready:
                 self._started = True
+                self._started_at = time.monotonic()
+                self._last_command_at = self._started_at
                 self.get_logger().info(f'graph connected, running {self.steps} steps in {self.mode} mode')
                 self._publish_step()
             return
@@ -131,14 +173,19 @@ class PlantNode(Node):
         if u_a is None or u_b is None:
             self.missing += 1
         self.held = (self.held[0] if u_a is None else u_a, self.held[1] if u_b is None else u_b)
+        if time.monotonic() - self._last_command_at > self.command_timeout_s:
+            # never hold a stale command: both valves to the safe state until commands return
+            self.held = (self.safe_voltage_v, self.safe_voltage_v)
+            self.safe_periods += 1
         for table in self.commands.values():
             for old in [s for s in table if s < previous]:
                 del table[old]
+        for old in [s for s in self.published_at if s < previous - 100]:
+            del self.published_at[old]
         self.plant.step(self.held[0], self.held[1], self.scenario.period_s)
         self.k += 1
         if self.k >= self.steps:
-            self.finished = True
-            self.get_logger().info(f'real time: {self.missing} of {self.steps} periods without a fresh command')
+            self._finish()
             return
         self._publish_step()
 

@@ -21,7 +21,16 @@ from pneumatic_arc.control.flow_model import FlowModelParams
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.experiment.runner import make_motion
-from pneumatic_arc.nodes.common import COMMAND_QOS, SENSOR_QOS, StampSync, declare, run_node, stamp_ns
+from pneumatic_arc.nodes.common import (
+    COMMAND_QOS,
+    SENSOR_QOS,
+    Diagnostics,
+    RateCounter,
+    StampSync,
+    declare,
+    run_node,
+    stamp_ns,
+)
 
 
 class TrajectoryNode(Node):
@@ -41,6 +50,10 @@ class TrajectoryNode(Node):
         self.pub_pos = self.create_publisher(CylinderState, 'cylinder/position_reference', COMMAND_QOS)
         self.pub_valve = self.create_publisher(ValveCommand, 'valve_a/command', COMMAND_QOS)
         self.sync = StampSync(('pa', 'pb', 'ps', 'cyl'), self._on_step)
+        self.input_timeout_s = declare(self, 'input_timeout_s', 0.5, 'inputs older than this are reported stale [s]',
+                                       read_only=False)
+        self.rate = RateCounter()
+        Diagnostics(self, lambda: self.rate.report(self.input_timeout_s))
         self._answer: list[tuple[Any, Any]] = []
         for key, msg_type, topic in (('pa', FluidPressure, 'chamber_a/pressure'),
                                      ('pb', FluidPressure, 'chamber_b/pressure'),
@@ -68,6 +81,7 @@ class TrajectoryNode(Node):
         valve = ValveCommand(header=header, voltage_v=u_a, saturated=False)
         pos = CylinderState(header=header, position_m=float('nan') if x_d is None else x_d, velocity_m_per_s=0.0)
         self._answer = [(self.pub_ref, ref), (self.pub_valve, valve), (self.pub_pos, pos)]
+        self.rate.tick(False)
         for publisher, out in self._answer:
             publisher.publish(out)
 
