@@ -232,20 +232,34 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
+    """Both reference scenarios with ARC and PID: sessions through the node graph (default) or in process."""
+    from pneumatic_arc.experiment import session
+
     root = config_file.SCENARIO_DIR
+    out = Path(args.bags) / time.strftime('demo_%Y%m%d-%H%M%S')
     rows = []
     for name in REFERENCE_SCENARIOS:
         sc = scenario.load(root / f'{name}.yaml')
         for kind in ('arc', 'pid'):
-            result = runner.run(sc, kind, progress=_progress(f'{name} {kind}'))
-            summary = _summary(result)
-            print(f"ran {name} with {kind.upper()}: {summary['sim_time_s']:.0f} s simulated in "
+            if args.in_process:
+                result = runner.run(sc, kind, progress=_progress(f'{name} {kind}'))
+                summary = _summary(result)
+                where = 'in process'
+            else:
+                print(f'session {name} / {kind.upper()} ...', flush=True)
+                try:
+                    ran = session.run_session(sc, kind, out / f'{name}_{kind}', compose=args.compose, quiet=True)
+                except session.SessionError as exc:
+                    raise UserError(str(exc)) from None
+                _, _, summary, _ = _bag_summary(ran.bag)
+                summary['wall_time_s'] = ran.wall_time_s
+                where = f'through the node graph, bag {ran.bag}'
+            print(f"ran {name} with {kind.upper()} {where}: {summary['sim_time_s']:.0f} s simulated in "
                   f"{summary['wall_time_s']:.1f} s", flush=True)
-            if args.out:
-                _save_series(result, Path(args.out), summary)
             rows.append((sc, kind, summary))
     print()
-    print('In-process runs of the reference scenarios (scenario seed 1); errors e = p_b - p_bd.')
+    how = 'In-process runs' if args.in_process else 'Lockstep sessions through the node graph, evaluated from bags'
+    print(f'{how}, reference scenarios (seed 1); errors e = p_b - p_bd.')
     print(comparison_table(rows))
     return 0
 
@@ -301,7 +315,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.set_defaults(func=cmd_evaluate)
 
     demo = sub.add_parser('demo', help='the reference scenarios with ARC and PID, beside the seed\'s results')
-    demo.add_argument('--out', help='directory for the time series')
+    demo.add_argument('--bags', default='bags', help='where the four bags go (default: bags/)')
+    demo.add_argument('--compose', action='store_true', help='all nodes of a session in one process')
+    demo.add_argument('--in-process', action='store_true', help='skip ROS: run the core loop in this process')
     demo.set_defaults(func=cmd_demo)
     return parser
 

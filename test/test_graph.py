@@ -167,3 +167,68 @@ def test_arc_node_takes_a_valid_gain_and_refuses_an_invalid_one(short_scenario: 
                 os.environ[k] = v
         proc.terminate()
         proc.wait(timeout=10)
+
+
+def _start_cli(args: list[str]) -> subprocess.Popen[str]:
+    import sys
+    return subprocess.Popen([sys.executable, '-m', 'pneumatic_arc.cli', *args], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for_progress(bag: Path, timeout_s: float = 60.0) -> None:
+    """Until the recorder has written its first chunk of data (the session is really running)."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if any(f.stat().st_size > 0 for f in bag.glob('*.mcap')):
+            return
+        time.sleep(0.2)
+
+
+@needs_install
+@pytest.mark.slow
+def test_ctrl_c_stops_every_node_and_keeps_a_readable_bag(tmp_path: Path) -> None:
+    import signal
+
+    path = tmp_path / 'long.yaml'
+    path.write_text(SHORT.replace('duration: 1.2', 'duration: 30.0').replace('end_s: 1.1', 'end_s: 20.0'))
+    bag = tmp_path / 'bag'
+    cli = _start_cli(['experiment', str(path), '--controller', 'arc', '--bag', str(bag), '--quiet'])
+    _wait_for_progress(bag)
+    time.sleep(2.0)
+    cli.send_signal(signal.SIGINT)
+    out, err = cli.communicate(timeout=60)
+    assert cli.returncode == 130, err
+    assert 'Traceback' not in err
+    assert 'partial' in out
+    recorded = bag_reader.read(bag)
+    assert recorded.partial and 100 < len(recorded.data['u_b_v']) < 30000
+    leftover = subprocess.run(['pgrep', '-f', f'scenario_file:={path}'], capture_output=True, text=True)
+    assert leftover.stdout.strip() == '', 'a node outlived the session'
+
+
+@needs_install
+@pytest.mark.slow
+def test_a_node_that_dies_ends_the_session_naming_it(tmp_path: Path) -> None:
+    path = tmp_path / 'long.yaml'
+    path.write_text(SHORT.replace('duration: 1.2', 'duration: 30.0').replace('end_s: 1.1', 'end_s: 20.0'))
+    bag = tmp_path / 'bag'
+    cli = _start_cli(['experiment', str(path), '--controller', 'arc', '--bag', str(bag), '--quiet'])
+    _wait_for_progress(bag)
+    subprocess.run(['pkill', '-KILL', '-f', f'kalman_node --ros-args -p scenario_file:={path}'], check=True)
+    _out, err = cli.communicate(timeout=60)
+    assert cli.returncode == 2
+    assert 'kalman_node' in err and str(bag) in err and 'Traceback' not in err
+    assert bag_reader.read(bag).data['u_b_v'].size > 0
+    leftover = subprocess.run(['pgrep', '-f', f'scenario_file:={path}'], capture_output=True, text=True)
+    assert leftover.stdout.strip() == '', 'a node outlived the session'
+
+
+def test_evaluate_refuses_what_is_not_a_session_bag(tmp_path: Path) -> None:
+    import sys
+    (tmp_path / 'notabag').mkdir()
+    (tmp_path / 'notabag' / 'metadata.yaml').write_text('hello: world\n')
+    for target in (tmp_path / 'missing', tmp_path / 'notabag'):
+        out = subprocess.run([sys.executable, '-m', 'pneumatic_arc.cli', 'evaluate', str(target)], cwd=ROOT,
+                             capture_output=True, text=True)
+        assert out.returncode == 2, out.stderr
+        assert 'Traceback' not in out.stderr and str(target) in out.stderr

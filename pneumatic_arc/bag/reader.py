@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from rosbags.highlevel import AnyReader
+from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.rosbag2.errors import ReaderError
 from rosbags.typesys import Stores, get_typestore
 
@@ -95,8 +95,8 @@ def read(path: Path, *, period_s: float | None = None) -> Recording:
                 k = round((stamp.sec * 1_000_000_000 + stamp.nanosec) / period_ns)
                 for field, col in by_topic[connection.topic]:
                     rows[col][k] = _value(message, field)
-    except ReaderError as exc:
-        msg = f'{path}: not a readable bag ({exc}); try `pneumatic-arc bag repair`.'
+    except (ReaderError, AnyReaderError, FileNotFoundError, OSError) as exc:
+        msg = f'{path}: not a readable bag ({exc}).'
         raise BagError(msg) from None
     steps = max((max(v) + 1 for v in rows.values() if v), default=0)
     data = {'time_s': np.arange(steps) * period_ns / 1e9}
