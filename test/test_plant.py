@@ -61,6 +61,19 @@ def test_choked_filling_rate_of_a_chamber_matches_the_valve_area() -> None:
     assert dy[plant.PB] == pytest.approx(1.4 * 287.0 * p.ambient_temperature_k * q / volume, rel=1e-4)
 
 
+def test_closed_adiabatic_chamber_compresses_isentropically() -> None:
+    """No flow, no heat: the energy balance reduces to p V^k = const while the piston moves."""
+    def f(t: float, y: np.ndarray) -> list[float]:
+        volume = 1e-4 * (1.0 + 0.5 * math.sin(20.0 * t))
+        rate = 1e-4 * 0.5 * 20.0 * math.cos(20.0 * t)
+        return [chamber.pressure_rate(y[0], 1.0, volume, rate, 0.0, 293.15, 293.15, 0.0, 1.0, 287.0, 1.4)]
+
+    sol = solve_ivp(f, (0.0, 0.3), [2e5], rtol=1e-11, atol=1e-6, dense_output=True)
+    for t in np.linspace(0.0, 0.3, 7):
+        volume = 1e-4 * (1.0 + 0.5 * math.sin(20.0 * t))
+        assert sol.sol(t)[0] * volume**1.4 == pytest.approx(2e5 * 1e-4**1.4, rel=1e-8)
+
+
 def test_mass_is_conserved_while_both_valves_work() -> None:
     rig = Plant(quiet(), seed=0, initial_pressure_b_pa=3e5)
     before = rig.total_gas_mass_kg()

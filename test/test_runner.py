@@ -72,24 +72,25 @@ VARIANTS = {
     '3 kg, 313 K': {'moving_mass_kg': 3.0, 'ambient_temperature_k': 313.0},
     '32 mm bore': {'bore_m': 0.032},
 }
-
-
-KNOWN_SHORTFALL = {'valve area +25 %': 'a 25 % larger valve: ARC stays stable but its peak error exceeds PID\'s'}
+KNOWN_SHORTFALL = {('step_moving', 'valve area -25 %'):
+                   'a 25 % smaller valve on the step: ARC stays stable but its peak error exceeds PID\'s'}
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize('name', ['step_moving', 'sine_moving'])
 @pytest.mark.parametrize('variant', list(VARIANTS))
-def test_arc_stays_stable_and_ahead_of_pid_far_from_the_defaults(variant: str, sine_scenario: scenario.Scenario
-                                                                 ) -> None:
-    plant = dataclasses.replace(sine_scenario.plant, **VARIANTS[variant])  # type: ignore[arg-type]
-    sc = dataclasses.replace(sine_scenario, plant=plant)
+def test_arc_stays_stable_and_ahead_of_pid_far_from_the_defaults(variant: str, name: str) -> None:
+    base = scenario.load(ROOT / 'config' / 'scenarios' / f'{name}.yaml')
+    plant = dataclasses.replace(base.plant, **VARIANTS[variant])  # type: ignore[arg-type]
+    sc = dataclasses.replace(base, plant=plant)
     arc, pid = metrics(runner.run(sc, 'arc')), metrics(runner.run(sc, 'pid'))
     arc_true, pid_true = arc['true'], pid['true']
     assert isinstance(arc_true, dict) and isinstance(pid_true, dict)
     assert arc_true['max_abs_error_pa'] < 10e3  # stable
-    if variant in KNOWN_SHORTFALL:
-        pytest.xfail(KNOWN_SHORTFALL[variant]) if arc_true['max_abs_error_pa'] >= pid_true['max_abs_error_pa'] \
-            else pytest.fail(f'{variant}: ARC is now ahead of PID; remove it from KNOWN_SHORTFALL')
+    if (name, variant) in KNOWN_SHORTFALL:
+        if arc_true['max_abs_error_pa'] >= pid_true['max_abs_error_pa']:
+            pytest.xfail(KNOWN_SHORTFALL[(name, variant)])
+        pytest.fail(f'{name}, {variant}: ARC is now ahead of PID; remove it from KNOWN_SHORTFALL')
     assert arc_true['max_abs_error_pa'] < pid_true['max_abs_error_pa']
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.errors import WriterError
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
@@ -11,6 +12,10 @@ from rosbags.typesys.store import Typestore
 
 from pneumatic_arc import paths
 from pneumatic_arc.bag.topics import CUSTOM_TYPES, TOPICS
+
+# What every publisher of the graph offers (pneumatic_arc.nodes.common): reliable, keep last 1000, volatile.
+GRAPH_QOS = Qos(QosHistory.KEEP_LAST, 1000, QosReliability.RELIABLE, QosDurability.VOLATILE, QosTime(0, 0),
+                QosTime(0, 0), QosLiveliness.AUTOMATIC, QosTime(0, 0), False)
 
 
 class BagError(Exception):
@@ -41,7 +46,8 @@ class BagWriter:
             self._writer.open()
         except WriterError as exc:
             raise BagError(f'{path}: {exc}') from None
-        self._connections = {topic: self._writer.add_connection(topic, msgtype, typestore=store)
+        self._connections = {topic: self._writer.add_connection(topic, msgtype, typestore=store,
+                                                                offered_qos_profiles=[GRAPH_QOS])
                              for topic, msgtype in TOPICS.items()}
         for key, value in custom_data.items():
             self._writer.set_custom_data(key, value)

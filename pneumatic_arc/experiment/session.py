@@ -112,7 +112,9 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
     try:
         for node, extra in plan:
             cmd = [str(executable(node)), '--ros-args', *common, *extra]
-            processes[node] = subprocess.Popen(cmd, env=env, stdout=output, stderr=output)
+            # the plant's log carries the session's progress (step k/N), so it always reaches the terminal
+            shown = None if node in ('plant_node', 'composed_session') else output
+            processes[node] = subprocess.Popen(cmd, env=env, stdout=shown, stderr=shown)
         while True:
             time.sleep(0.05)
             plant = processes['composed_session' if compose else 'plant_node'].poll()
