@@ -124,7 +124,10 @@ def bench_sessions(sine: scenario.Scenario, in_process: float) -> None:
         print(f'  lockstep, {label}: {factor:5.2f}x real time ({r.wall_time_s:.1f} s wall incl. start-up; '
               f'loop alone {r.stats.get("real_time_factor", float("nan")):.2f}x), in-process runner '
               f'{in_process / r.stats.get("real_time_factor", float("nan")):.0f}x faster')
-    long = dataclasses.replace(sine, duration_s=30.0)
+    # the nodes read the scenario from its file: write the 30 s variant to one
+    long_path = out / 'sine_moving_30s.yaml'
+    long_path.write_text(sine.path.read_text().replace('duration: 10.0', 'duration: 30.0'))
+    long = scenario.load(long_path)
     r = session.run_session(long, 'arc', out / 'realtime', mode='realtime', quiet=True)
     s = r.stats
     print(f'  real time, 30 s at 1 kHz, per process: sensor-to-command latency p50 {s.get("latency_p50_ms", 0):.2f} ms,'

@@ -79,7 +79,20 @@ def session_environment(domain_id: int | None = None) -> dict[str, str]:
 def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: Path | None = None,
                 mode: str = 'lockstep', compose: bool = False, domain_id: int | None = None,
                 timeout_s: float | None = None, quiet: bool = False) -> SessionResult:
-    """Run one session to its end (see module docstring)."""
+    """Run one session to its end (see module docstring).
+
+    The nodes read the scenario from ``scenario.path``: a Scenario changed in memory after loading
+    is refused, since the graph would run the file's version.
+    """
+    from pneumatic_arc.experiment import scenario as scenario_file
+
+    try:
+        on_disk = scenario_file.load(scenario.path)
+    except scenario_file.ScenarioError as exc:
+        raise SessionError(str(exc)) from None
+    if on_disk != scenario:
+        msg = f'{scenario.path} differs from the scenario passed in; the nodes would run the file. Save it first.'
+        raise SessionError(msg)
     if bag.exists():
         msg = f'{bag} exists already, not overwriting; choose another --bag directory.'
         raise SessionError(msg)

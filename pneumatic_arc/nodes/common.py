@@ -126,7 +126,7 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
         node = factory()
         executor = EventsExecutor()
         executor.add_node(node)
-        while not stop['now'] and rclpy.ok() and not getattr(node, 'finished', False):
+        while not stop['now'] and not getattr(node, 'finished', False):
             executor.spin_once(timeout_sec=0.1)
         finish = getattr(node, 'close', None)
         if callable(finish):

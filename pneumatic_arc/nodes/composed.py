@@ -44,7 +44,7 @@ def main(args: list[str] | None = None) -> int:
         executor = EventsExecutor()
         for node in nodes:
             executor.add_node(node)
-        while not stop['now'] and rclpy.ok() and not recorder.finished:
+        while not stop['now'] and not recorder.finished:
             executor.spin_once(timeout_sec=0.1)
         recorder.close()
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -51,6 +51,10 @@ class PlantNode(Node):
         self.finished = False
         self.commands: dict[str, dict[int, float]] = {'a': {}, 'b': {}}
         self.held = (0.0, 5.0)
+        self.latest = {'a': 0.0, 'b': 5.0}
+        self.latest_stamp = {'a': -1, 'b': -1}
+        self.fresh = {'a': False, 'b': False}
+        self._handshake_done = False
         self.missing = 0
         self._sent_at = 0.0
         self._started = False
@@ -112,8 +116,15 @@ class PlantNode(Node):
     # --- lockstep -------------------------------------------------------------------------
     def _on_command(self, valve: str, msg: ValveCommand) -> None:
         k = stamp_ns(msg.header.stamp) // self.period_ns
-        self.commands[valve][k] = msg.voltage_v
         now = time.monotonic()
+        if self.mode == 'realtime':
+            # a rig applies the newest command it has, whatever period it was computed for
+            if k > self.latest_stamp[valve]:
+                self.latest_stamp[valve] = k
+                self.latest[valve] = msg.voltage_v
+                self.fresh[valve] = True
+        else:
+            self.commands[valve][k] = msg.voltage_v
         self._last_command_at = now
         sent = self.published_at.pop(k, None) if valve == 'b' else None
         if sent is not None:
@@ -159,27 +170,30 @@ class PlantNode(Node):
                 self.get_logger().info(f'graph connected, running {self.steps} steps in {self.mode} mode')
                 self._publish_step()
             return
-        if self.mode == 'lockstep':
-            if time.monotonic() - self._sent_at > self.resend_timeout_s:
+        if self.mode == 'lockstep' or not self._handshake_done:
+            # real time starts only once step 0 has made the whole round (every node warm and matched)
+            if self.mode == 'realtime' and self.fresh['a'] and self.fresh['b']:
+                self._handshake_done = True
+                self._started_at = time.monotonic()
+                self.published_at.clear()
+                self._realtime_tick()
+            elif time.monotonic() - self._sent_at > self.resend_timeout_s:
                 self._resend()
             return
         self._realtime_tick()
 
     # --- real time ------------------------------------------------------------------------
     def _realtime_tick(self) -> None:
+        """One wall-clock period: apply the newest commands (or the safe state), integrate, publish."""
         previous = self.k
-        u_a = self.commands['a'].pop(previous, None)
-        u_b = self.commands['b'].pop(previous, None)
-        if u_a is None or u_b is None:
-            self.missing += 1
-        self.held = (self.held[0] if u_a is None else u_a, self.held[1] if u_b is None else u_b)
+        if not (self.fresh['a'] and self.fresh['b']):
+            self.missing += 1  # no new command since the last period: the old one is held
+        self.fresh = {'a': False, 'b': False}
+        self.held = (self.latest['a'], self.latest['b'])
         if time.monotonic() - self._last_command_at > self.command_timeout_s:
             # never hold a stale command: both valves to the safe state until commands return
             self.held = (self.safe_voltage_v, self.safe_voltage_v)
             self.safe_periods += 1
-        for table in self.commands.values():
-            for old in [s for s in table if s < previous]:
-                del table[old]
         for old in [s for s in self.published_at if s < previous - 100]:
             del self.published_at[old]
         self.plant.step(self.held[0], self.held[1], self.scenario.period_s)
