@@ -1,0 +1,79 @@
+"""`make robustness`: ARC and PID (shipped gains) on plants far from the defaults, in process.
+
+Each variant changes the reference scenarios' plant (the controllers are not told) and prints
+the true-pressure max and mean error of both controllers. The last rows are a falling step that
+ends with the carriage striking chamber A's end stop, and a CSV trajectory.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tempfile
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+from pneumatic_arc.evaluation.metrics import summarize
+from pneumatic_arc.experiment import runner, scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = ROOT / 'config' / 'scenarios'
+VARIANTS: dict[str, dict[str, float]] = {
+    'defaults': {},
+    'valve area -25 %': {'valve_area_scale': 0.75},
+    'valve area +25 %': {'valve_area_scale': 1.25},
+    'supply 0.4 MPa abs': {'supply_pressure_pa': 4.0e5},
+    'supply 0.7 MPa abs': {'supply_pressure_pa': 7.0e5},
+    'mass 1 kg': {'moving_mass_kg': 1.0},
+    'mass 3 kg, 313 K': {'moving_mass_kg': 3.0, 'ambient_temperature_k': 313.0},
+    'bore 32 mm': {'bore_m': 0.032},
+}
+
+
+def errors(sc: scenario.Scenario) -> str:
+    cells = []
+    for kind in ('arc', 'pid'):
+        m = summarize(runner.run(sc, kind).data, start_s=sc.metrics_start_s, steady=sc.is_step(),
+                      motion=sc.motion_interval())
+        true = m['true']
+        assert isinstance(true, dict)
+        cells.append(f"{true['max_abs_error_pa'] / 1e3:5.2f} / {true['mean_abs_error_pa'] / 1e3:4.2f}")
+    return ' | '.join(cells)
+
+
+def variant_row(name: str) -> str:
+    cells = []
+    for scn in ('step_moving', 'sine_moving'):
+        base = scenario.load(SCENARIOS / f'{scn}.yaml')
+        sc = dataclasses.replace(base, plant=dataclasses.replace(base.plant, **VARIANTS[name]))  # type: ignore[arg-type]
+        cells.append(errors(sc))
+    return f'| {name} | ' + ' | '.join(cells) + ' |'
+
+
+def special_rows() -> list[str]:
+    tmp = Path(tempfile.mkdtemp(prefix='pneumatic_arc_robust_'))
+    step = (SCENARIOS / 'step_moving.yaml').read_text()
+    falling = tmp / 'falling.yaml'
+    falling.write_text(step.replace('initial_pa: 250000.0', 'initial_pa: 400000.0')
+                       .replace('final_pa: 350000.0', 'final_pa: 200000.0'))
+    (tmp / 'ref.csv').write_text('time_s,pressure_pa\n0,250000\n1,250000\n2,320000\n3,280000\n4.5,360000\n'
+                                 '6,240000\n7.5,300000\n8,300000\n10,330000\n')
+    csv = tmp / 'csv.yaml'
+    csv.write_text(step.split('reference:')[0] + 'reference:\n  type: csv\n  path: ref.csv\n'
+                   + 'motion:' + step.split('motion:')[1])
+    return [f'| falling step 400 -> 200 kPa, end stop | {errors(scenario.load(falling))} | - | - |',
+            f'| CSV trajectory (piecewise linear) | {errors(scenario.load(csv))} | - | - |']
+
+
+def main() -> None:
+    print('True chamber B error, max / mean [kPa], shipped gains, scenario seed 1:')
+    print('| plant | step ARC | step PID | sine ARC | sine PID |')
+    print('|---|---|---|---|---|')
+    with ProcessPoolExecutor(2) as pool:
+        for row in pool.map(variant_row, VARIANTS):
+            print(row, flush=True)
+    for row in special_rows():
+        print(row, flush=True)
+
+
+if __name__ == '__main__':
+    main()
