@@ -218,16 +218,33 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
+    from pneumatic_arc.evaluation import figures
+
     rows = []
+    series = []
+    notes = []
     for name in args.bag:
         sc, controller, summary, partial = _bag_summary(Path(name))
         rows.append((sc, controller, summary))
+        series.append(figures.Series(f'{controller.upper()}', sc.name, controller, bag_reader.read(Path(name)).data))
+        note = f"{name}: {sc.name} / {controller.upper()}" + (' (partial bag: the session ended early)' if partial
+                                                               else '')
+        notes.append(note)
         if args.json:
             print(json.dumps(summary, indent=2))
         else:
-            print(f"{name}: {sc.name} / {controller.upper()}" + (' (partial bag)' if partial else ''))
+            print(note)
+    table = comparison_table(rows)
     if not args.json:
-        print(comparison_table(rows))
+        print(table)
+    drawn: list[Path] = []
+    if args.plots or args.report:
+        out = Path(args.plots) if args.plots else Path(args.report).with_suffix('') .parent / 'figures'
+        drawn = figures.draw(series, out)
+        print(f'{len(drawn)} figures written to {out}/', file=sys.stderr)
+    if args.report:
+        figures.markdown_report(table, drawn, Path(args.report), notes)
+        print(f'report written to {args.report}', file=sys.stderr)
     return 0
 
 
@@ -312,6 +329,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev = sub.add_parser('evaluate', help='metrics of recorded session bags (no ROS needed)')
     ev.add_argument('bag', nargs='+', help='bag directories')
     ev.add_argument('--json', action='store_true', help='one JSON object per bag')
+    ev.add_argument('--plots', help='directory for the PNG figures (seed Fig. 4-9, ARC estimates, innovation)')
+    ev.add_argument('--report', help='Markdown report with the table and the figures')
     ev.set_defaults(func=cmd_evaluate)
 
     demo = sub.add_parser('demo', help='the reference scenarios with ARC and PID, beside the seed\'s results')

@@ -1,0 +1,134 @@
+"""The seed's figures (and a few it does not show) from recorded series, as PNG files.
+
+Fig. 4 open-loop motion, Fig. 5/7 pressure tracking, Fig. 6/8 tracking errors, Fig. 9 control
+inputs; beyond the seed: ARC's estimates (d_p0_hat, C_q coefficients) and the Kalman innovation.
+Runs of one scenario share their axes, so ARC and PID are compared on one figure. Units: kPa, s,
+V, mm.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use('Agg')
+import matplotlib.pyplot as plt
+import numpy as np
+
+COLOURS = {'arc': 'tab:blue', 'pid': 'tab:red'}
+
+
+@dataclass(frozen=True)
+class Series:
+    """One run to draw: its label, scenario name, controller and columns (runner/bag names)."""
+
+    label: str
+    scenario: str
+    controller: str
+    data: dict[str, np.ndarray]
+
+
+def _save(fig: plt.Figure, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _axes(title: str, ylabel: str, rows: int = 1) -> tuple[plt.Figure, list[plt.Axes]]:
+    fig, axes = plt.subplots(rows, 1, figsize=(9, 3.2 * rows), sharex=True, squeeze=False)
+    axs = [a for a in axes[:, 0]]
+    axs[0].set_title(title)
+    for a in axs:
+        a.grid(True, alpha=0.3)
+        a.set_ylabel(ylabel)
+    axs[-1].set_xlabel('time [s]')
+    return fig, axs
+
+
+def draw(runs: Sequence[Series], out_dir: Path) -> list[Path]:
+    """Every figure for each scenario among ``runs``; returns the files written."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    for name in sorted({r.scenario for r in runs}):
+        group = sorted((r for r in runs if r.scenario == name), key=lambda r: r.controller == 'arc')  # ARC on top
+        written += _scenario_figures(name, group, out_dir)
+    return written
+
+
+def _scenario_figures(name: str, group: list[Series], out: Path) -> list[Path]:
+    files = []
+    first = group[0].data
+    t0 = first['time_s']
+    # Fig. 4: open-loop motion
+    fig, (ax_x, ax_u) = _axes(f'{name}: open-loop motion of the carriage (seed Fig. 4)', 'position [mm]', rows=2)
+    if np.any(np.isfinite(first['x_desired_m'])):
+        ax_x.plot(t0, 1e3 * first['x_desired_m'], 'k--', lw=1, label='desired')
+    for r in group:
+        ax_x.plot(r.data['time_s'], 1e3 * r.data['x_true_m'], color=COLOURS.get(r.controller), label=r.label)
+        ax_u.plot(r.data['time_s'], r.data['u_a_v'], color=COLOURS.get(r.controller), lw=0.8, label=r.label)
+    ax_u.set_ylabel('valve A [V]')
+    ax_x.legend()
+    files.append(_save(fig, out / f'{name}_fig4_motion.png'))
+    # Fig. 5/7: tracking
+    fig, (ax,) = _axes(f'{name}: chamber B pressure (seed Fig. 5/7)', 'pressure [kPa abs]')
+    ax.plot(t0, first['p_b_desired_pa'] / 1e3, 'k--', lw=1, label='desired p_bd')
+    for r in group:
+        ax.plot(r.data['time_s'], r.data['p_b_measured_pa'] / 1e3, color=COLOURS.get(r.controller), lw=0.6,
+                alpha=0.6, label=f'{r.label} measured')
+        ax.plot(r.data['time_s'], r.data['p_b_true_pa'] / 1e3, color=COLOURS.get(r.controller), lw=1.2,
+                label=f'{r.label} true')
+    ax.legend()
+    files.append(_save(fig, out / f'{name}_fig5_tracking.png'))
+    # Fig. 6/8: errors
+    fig, axs = _axes(f'{name}: tracking error e = p_b - p_bd (seed Fig. 6/8)', 'error [kPa]', rows=2)
+    for r in group:
+        d = r.data
+        axs[0].plot(d['time_s'], (d['p_b_measured_pa'] - d['p_b_desired_pa']) / 1e3, color=COLOURS.get(r.controller),
+                    lw=0.6, label=r.label)
+        axs[1].plot(d['time_s'], (d['p_b_true_pa'] - d['p_b_desired_pa']) / 1e3, color=COLOURS.get(r.controller),
+                    lw=0.8, label=r.label)
+    axs[0].set_ylabel('measured error [kPa]')
+    axs[1].set_ylabel('true error [kPa]')
+    axs[0].legend()
+    files.append(_save(fig, out / f'{name}_fig6_errors.png'))
+    # Fig. 9: control inputs
+    fig, (ax,) = _axes(f'{name}: control input of valve B (seed Fig. 9)', 'valve B [V]')
+    for r in group:
+        ax.plot(r.data['time_s'], r.data['u_b_v'], color=COLOURS.get(r.controller), lw=0.7, label=r.label)
+    ax.legend()
+    files.append(_save(fig, out / f'{name}_fig9_control.png'))
+    # beyond the seed: ARC's estimates and the Kalman innovation
+    arc_runs = [r for r in group if r.controller == 'arc' and np.any(np.isfinite(r.data['d_p0_hat_pa_per_s']))]
+    if arc_runs:
+        fig, axs = _axes(f'{name}: ARC estimates', 'd_p0_hat [kPa/s]', rows=2)
+        for r in arc_runs:
+            d = r.data
+            axs[0].plot(d['time_s'], d['d_p0_hat_pa_per_s'] / 1e3, label=r.label)
+            for key in ('cq_in_a0', 'cq_in_a1', 'cq_in_a2', 'cq_out_a0', 'cq_out_a1', 'cq_out_a2'):
+                axs[1].plot(d['time_s'], d[key], lw=0.9, label=key)
+        axs[1].set_ylabel('C_q coefficients [1]')
+        axs[1].legend(ncol=3, fontsize=8)
+        files.append(_save(fig, out / f'{name}_arc_estimates.png'))
+    fig, (ax,) = _axes(f'{name}: Kalman innovation of chamber B', 'innovation [kPa]')
+    for r in group:
+        ax.plot(r.data['time_s'], r.data['innovation_b_pa'] / 1e3, color=COLOURS.get(r.controller), lw=0.5,
+                label=r.label)
+    ax.legend()
+    files.append(_save(fig, out / f'{name}_kalman_innovation.png'))
+    return files
+
+
+def markdown_report(table: str, figures: Sequence[Path], report: Path, notes: Sequence[str] = ()) -> None:
+    """A Markdown report: the metrics table, notes, then every figure (paths relative to the report)."""
+    lines = ['# pneumatic_arc evaluation', '', table, '']
+    lines += [f'- {n}' for n in notes]
+    lines.append('')
+    for f in figures:
+        rel = f.resolve().relative_to(report.resolve().parent) if f.resolve().is_relative_to(
+            report.resolve().parent) else f.resolve()
+        lines += [f'![{f.stem}]({rel})', '']
+    report.write_text('\n'.join(lines))
