@@ -6,6 +6,7 @@ Errors a user can cause (a scenario file, a parameter, a path) print one sentenc
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import shlex
 import sys
@@ -21,13 +22,15 @@ from pneumatic_arc import __version__
 from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.bag.writer import BagError
 from pneumatic_arc.control.area_map import AreaMap, AreaMapError
+from pneumatic_arc.control.identification import SweepFileError
 from pneumatic_arc.evaluation.metrics import summarize
 from pneumatic_arc.evaluation.report import comparison_table
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import runner, scenario, tuning
 from pneumatic_arc.experiment.trajectories import TrajectoryError
 
-USER_ERRORS = (BagError, scenario.ScenarioError, config_file.ConfigError, AreaMapError, ParameterError, TrajectoryError)
+USER_ERRORS = (BagError, SweepFileError, scenario.ScenarioError, config_file.ConfigError, AreaMapError, ParameterError,
+               TrajectoryError)
 REFERENCE_SCENARIOS = ('step_moving', 'sine_moving')
 
 
@@ -147,24 +150,37 @@ def cmd_tune(args: argparse.Namespace) -> int:
 def cmd_identify(args: argparse.Namespace) -> int:
     from plant_sim.flow_bench import sweep
     from plant_sim.params import PlantParams
+    from pneumatic_arc.control import identification
     from pneumatic_arc.control.flow_model import FlowModelParams
     from pneumatic_arc.control.identification import fit_from_sweep
 
-    plant = PlantParams()
-    if args.scenario:
-        plant = scenario.load(args.scenario).plant
-    voltages = np.round(np.linspace(0.0, 10.0, args.points), 6)
-    data = sweep(plant, voltages, rng=np.random.default_rng(args.seed))
-    amap = fit_from_sweep(data.voltage_v, data.charging_flow_kg_s, data.discharging_flow_kg_s,
-                          test_pressure_pa=data.test_pressure_pa, ambient_pressure_pa=data.ambient_pressure_pa,
-                          temperature_k=data.temperature_k, model=FlowModelParams())
+    if args.from_csv:
+        u, q_in, q_out = identification.read_sweep_csv(Path(args.from_csv))
+        p_test, p_amb, temp = args.test_pressure_pa, args.ambient_pressure_pa, args.temperature_k
+        origin = f'Flow sweep measured on a rig ({args.from_csv}) at {p_test:.0f} Pa upstream'
+    else:
+        plant = scenario.load(args.scenario).plant if args.scenario else PlantParams()
+        data = sweep(plant, np.round(np.linspace(0.0, 10.0, args.points), 6), rng=np.random.default_rng(args.seed))
+        u, q_in, q_out = data.voltage_v, data.charging_flow_kg_s, data.discharging_flow_kg_s
+        p_test, p_amb, temp = data.test_pressure_pa, data.ambient_pressure_pa, data.temperature_k
+        origin = f'Flow sweep of the simulated valve at {p_test:.0f} Pa upstream, seed {args.seed}'
+        if args.save_sweep:
+            identification.write_sweep_csv(Path(args.save_sweep), u, q_in, q_out)
+    amap = fit_from_sweep(u, q_in, q_out, test_pressure_pa=p_test, ambient_pressure_pa=p_amb, temperature_k=temp,
+                          model=FlowModelParams())
     out = Path(args.out) if args.out else config_file.DEFAULT_AREA_MAP
     command = 'pneumatic-arc identify-valve ' + ' '.join(shlex.quote(a) for a in sys.argv[2:])
     amap.save(out, f'Effective throttling area A_e(u) per flow path (seed Fig. 2), fitted off line.\n'
                    f'Produced by: {command.strip()}\n'
-                   f'Flow sweep of the simulated valve at {data.test_pressure_pa:.0f} Pa upstream, '
-                   f'{len(voltages)} voltages, seed {args.seed}.')
-    print(f'wrote {out}: {len(voltages)} points, A_in(10 V) = {amap.charging_area_m2[-1]:.3e} m^2, '
+                   f'{origin}, {len(u)} voltages.')
+    if args.plot:
+        from pneumatic_arc.control.flow_model import path_gain
+        from pneumatic_arc.evaluation.figures import area_map_figure
+
+        gain, _ = path_gain(p_test, p_amb, temp, FlowModelParams())
+        area_map_figure(u, q_in / gain, q_out / gain, amap, Path(args.plot))
+        print(f'fit plotted to {args.plot}')
+    print(f'wrote {out}: {len(u)} points, A_in(10 V) = {amap.charging_area_m2[-1]:.3e} m^2, '
           f'A_out(0 V) = {amap.discharging_area_m2[0]:.3e} m^2')
     return 0
 
@@ -248,6 +264,64 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_replay(args: argparse.Namespace) -> int:
+    from pneumatic_arc.experiment import replay
+
+    rec = bag_reader.read(Path(args.bag))
+    try:
+        result = replay.replay(rec, _parse_sets(args.set))
+    except replay.ReplayError as exc:
+        raise UserError(str(exc)) from None
+    changed = ', '.join(args.set) if args.set else 'none (the bag\'s own parameters)'
+    print(f'replayed {args.bag} ({result.controller.upper()}, {len(rec.data["time_s"])} periods), overrides: {changed}')
+    print(f"{'column':<26}{'max |replayed - recorded|':>28}")
+    for name, value in result.max_abs_difference.items():
+        print(f'{name:<26}{value:>28.6g}')
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        names = ['time_s', *result.data]
+        table = np.column_stack([rec.data['time_s'], *result.data.values()])
+        np.savetxt(out / 'replay.csv', table, delimiter=',', header=','.join(names), comments='', fmt='%.9g')
+        print(f'replayed series written to {out}/replay.csv')
+    return 0
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from pneumatic_arc.experiment import sweep
+
+    if args.variants < 1:
+        msg = f'--variants must be at least 1, not {args.variants}.'
+        raise UserError(msg)
+    sc = scenario.load(args.scenario)
+    print(f'{sc.name}: ARC and PID on {args.variants} plants drawn from '
+          + ', '.join(f'{k} {lo:g}..{hi:g}' for k, (lo, hi) in sweep.RANGES.items()), flush=True)
+    outcomes = sweep.sweep(sc, args.variants, seed=args.seed, jobs=args.jobs)
+    print(f"{'controller':<11}{'stable':>8}{'unstable':>10}{'max: median':>13}{'p90':>8}{'worst':>8}"
+          f"{'mean: median':>14}{'p90':>8}{'worst':>8}   [kPa, true pressure]")
+    summary = {}
+    for kind in ('arc', 'pid'):
+        s = sweep.statistics(outcomes, kind)
+        summary[kind] = s
+        cells = [f"{s.get(f'true_{m}_pa_{q}', float('nan')) / 1e3:8.2f}" for m in ('max', 'mean')
+                 for q in ('median', 'p90', 'worst')]
+        print(f"{kind.upper():<11}{s['runs'] - s['unstable']:>8}{s['unstable']:>10}{cells[0]:>13}{cells[1]}{cells[2]}"
+              f"{cells[3]:>14}{cells[4]}{cells[5]}")
+    for o in outcomes:
+        if not o.stable:
+            print(f'unstable: variant {o.variant}, {o.controller.upper()}, true max {o.true_max_pa / 1e3:.1f} kPa, '
+                  + ', '.join(f'{k}={v:.4g}' for k, v in o.plant.items()))
+    print(f'ARC ahead of PID on the true peak error in {sweep.arc_ahead(outcomes)} of {args.variants} plants')
+    if args.plot:
+        from pneumatic_arc.evaluation.figures import sweep_histogram
+        sweep_histogram(outcomes, Path(args.plot), sc.name)
+        print(f'histogram written to {args.plot}')
+    if args.json:
+        print(json.dumps({'scenario': sc.name, 'variants': args.variants, 'seed': args.seed, 'statistics': summary,
+                          'runs': [dataclasses.asdict(o) for o in outcomes]}, indent=2))
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     """Both reference scenarios with ARC and PID: sessions through the node graph (default) or in process."""
     from pneumatic_arc.experiment import session
@@ -313,6 +387,15 @@ def build_parser() -> argparse.ArgumentParser:
     ident.add_argument('--points', type=int, default=201, help='voltages in the sweep over 0..10 V')
     ident.add_argument('--seed', type=int, default=0, help='seed of the flow meter noise')
     ident.add_argument('--out', help='map file to write (default: config/valve_area_map.yaml)')
+    ident.add_argument('--from-csv', help='measured sweep of a real valve: voltage_v,charging_flow_kg_s,'
+                                          'discharging_flow_kg_s')
+    ident.add_argument('--test-pressure-pa', type=float, default=551325.0,
+                       help='with --from-csv: upstream pressure of the sweep [Pa abs]')
+    ident.add_argument('--ambient-pressure-pa', type=float, default=101325.0,
+                       help='with --from-csv: downstream (exhaust) pressure [Pa abs]')
+    ident.add_argument('--temperature-k', type=float, default=293.15, help='with --from-csv: upstream temperature [K]')
+    ident.add_argument('--save-sweep', help='write the simulated sweep as CSV (the --from-csv format)')
+    ident.add_argument('--plot', help='PNG of the measured areas and the fitted map')
     ident.set_defaults(func=cmd_identify)
 
     exp = sub.add_parser('experiment', help='run a session through the node graph, record it, evaluate the bag')
@@ -332,6 +415,22 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument('--plots', help='directory for the PNG figures (seed Fig. 4-9, ARC estimates, innovation)')
     ev.add_argument('--report', help='Markdown report with the table and the figures')
     ev.set_defaults(func=cmd_evaluate)
+
+    rep = sub.add_parser('replay', help='re-run the Kalman filter and the controller on a bag\'s recorded inputs')
+    rep.add_argument('bag', help='bag directory')
+    rep.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                     help='change one Kalman or controller parameter (repeatable)')
+    rep.add_argument('--out', help='directory for the replayed series (CSV)')
+    rep.set_defaults(func=cmd_replay)
+
+    sw = sub.add_parser('sweep', help='ARC and PID over many plants drawn around the scenario\'s')
+    sw.add_argument('scenario', help='scenario YAML file')
+    sw.add_argument('--variants', type=int, required=True, help='number of plants to draw')
+    sw.add_argument('--jobs', type=int, default=2, help='parallel worker processes')
+    sw.add_argument('--seed', type=int, default=0, help='seed of the draw')
+    sw.add_argument('--plot', help='histogram PNG of the true peak errors')
+    sw.add_argument('--json', action='store_true', help='also print every run as JSON')
+    sw.set_defaults(func=cmd_sweep)
 
     demo = sub.add_parser('demo', help='the reference scenarios with ARC and PID, beside the seed\'s results')
     demo.add_argument('--bags', default='bags', help='where the four bags go (default: bags/)')

@@ -80,6 +80,16 @@ def test_bag_reads_the_same_with_mcap_and_rosbags(short_scenario: scenario.Scena
     assert {'/chamber_b/pressure', '/arc/state', '/valve_a/command'} <= topics
     second = np.array([voltages[k] for k in range(short_scenario.steps)])
     np.testing.assert_array_equal(second, recorded.data['u_b_v'])
+    # the same bag offline: replayed with its own parameters it reproduces the recorded estimates
+    from pneumatic_arc.experiment import replay
+    same = replay.replay(recorded)
+    assert all(v == 0.0 for v in same.max_abs_difference.values()), same.max_abs_difference
+    import sys
+    out = subprocess.run([sys.executable, '-m', 'pneumatic_arc.cli', 'evaluate', str(result.bag), '--json',
+                          '--report', str(tmp_path / 'report' / 'report.md')], cwd=ROOT, capture_output=True, text=True,
+                         check=True)
+    assert '"partial": false' in out.stdout
+    assert len(list((tmp_path / 'report' / 'figures').glob('*.png'))) == 6
 
 
 @needs_install

@@ -31,6 +31,7 @@ FIELDS: tuple[tuple[str, str, str], ...] = (
     ('/chamber_b/pressure_reference', 'pressure_pa', 'p_b_desired_pa'),
     ('/chamber_b/pressure_reference', 'rate_pa_per_s', 'dp_b_desired_pa_per_s'),
     ('/cylinder/state', 'position_m', 'x_measured_m'),
+    ('/cylinder/state', 'velocity_m_per_s', 'v_measured_m_per_s'),
     ('/cylinder/state_true', 'position_m', 'x_true_m'),
     ('/cylinder/state_true', 'velocity_m_per_s', 'v_true_m_per_s'),
     ('/cylinder/position_reference', 'position_m', 'x_desired_m'),

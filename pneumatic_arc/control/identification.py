@@ -7,6 +7,8 @@ strictly monotone per path (:func:`pneumatic_arc.control.area_map.fit_area_map`)
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from pneumatic_arc.control.area_map import AreaMap, fit_area_map
@@ -23,3 +25,43 @@ def fit_from_sweep(voltage_v: np.ndarray, charging_flow_kg_s: np.ndarray, discha
     centre = int(np.argmin(np.abs(np.asarray(voltage_v) - 5.0)))
     leak_floor = max(float(min(a_in[centre], a_out[centre])), 1e-12)
     return fit_area_map(voltage_v, a_in, a_out, leak_floor_m2=leak_floor, source=source)
+
+
+SWEEP_COLUMNS = ('voltage_v', 'charging_flow_kg_s', 'discharging_flow_kg_s')
+
+
+class SweepFileError(ValueError):
+    """A flow-sweep CSV a user supplied is unusable; the message names the file and line."""
+
+
+def read_sweep_csv(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A measured flow sweep: header ``voltage_v,charging_flow_kg_s,discharging_flow_kg_s``, one row per voltage."""
+    try:
+        lines = path.read_text().strip().splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        msg = f'{path}: cannot read it ({exc}).'
+        raise SweepFileError(msg) from None
+    if not lines or [h.strip() for h in lines[0].split(',')][:3] != list(SWEEP_COLUMNS):
+        msg = f'{path}: the first line must be the header "{",".join(SWEEP_COLUMNS)}".'
+        raise SweepFileError(msg)
+    rows = []
+    for number, line in enumerate(lines[1:], start=2):
+        try:
+            values = [float(c) for c in line.split(',')[:3]]
+        except ValueError:
+            values = []
+        if len(values) != 3 or not all(np.isfinite(values)) or values[1] < 0 or values[2] < 0:
+            msg = f'{path}, line {number}: expected a voltage and two non-negative mass flows, got "{line.strip()}".'
+            raise SweepFileError(msg)
+        rows.append(values)
+    data = np.array(rows)
+    if len(data) < 3 or np.any(np.diff(data[:, 0]) <= 0) or data[0, 0] < 0 or data[-1, 0] > 10:
+        msg = f'{path}: needs at least 3 rows with voltages rising strictly within 0..10 V.'
+        raise SweepFileError(msg)
+    return data[:, 0].copy(), data[:, 1].copy(), data[:, 2].copy()
+
+
+def write_sweep_csv(path: Path, voltage_v: np.ndarray, charging: np.ndarray, discharging: np.ndarray) -> None:
+    """The sweep in the format :func:`read_sweep_csv` reads."""
+    table = np.column_stack([voltage_v, charging, discharging])
+    np.savetxt(path, table, delimiter=',', header=','.join(SWEEP_COLUMNS), comments='', fmt='%.9g')

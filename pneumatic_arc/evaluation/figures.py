@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -132,3 +133,45 @@ def markdown_report(table: str, figures: Sequence[Path], report: Path, notes: Se
             report.resolve().parent) else f.resolve()
         lines += [f'![{f.stem}]({rel})', '']
     report.write_text('\n'.join(lines))
+
+
+def sweep_histogram(outcomes: Sequence[Any], path: Path, scenario: str) -> Path:
+    """Histograms of the true peak and mean error of both controllers over a sweep (stable runs)."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    for ax, key, title in ((axes[0], 'true_max_pa', 'true peak error'), (axes[1], 'true_mean_pa', 'true mean error')):
+        for kind in ('pid', 'arc'):
+            values = [getattr(o, key) / 1e3 for o in outcomes if o.controller == kind and o.stable]
+            if values:
+                ax.hist(values, bins=15, alpha=0.6, color=COLOURS[kind], label=kind.upper())
+        ax.set_xlabel(f'{title} [kPa]')
+        ax.set_ylabel('plants')
+        ax.grid(True, alpha=0.3)
+        ax.legend()
+    fig.suptitle(f'{scenario}: sweep over drawn plants')
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return _save(fig, path)
+
+
+def area_map_figure(voltage_v: np.ndarray, charging_m2: np.ndarray, discharging_m2: np.ndarray, fitted: Any,
+                    path: Path) -> Path:
+    """Measured effective areas per flow path and the fitted strictly monotone map (seed Fig. 2)."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    grid = np.linspace(0.0, 10.0, 801)
+    fit_in = [fitted.areas(u)[0] for u in grid]
+    fit_out = [fitted.areas(u)[1] for u in grid]
+    for ax, scale, unit in ((axes[0], 1e6, 'mm^2'), (axes[1], 1e6, 'mm^2 (log)')):
+        ax.plot(voltage_v, charging_m2 * scale, 'o', ms=3, color='tab:blue', label='charging, measured')
+        ax.plot(grid, np.asarray(fit_in) * scale, '-', color='tab:blue', label='charging, fitted')
+        ax.plot(voltage_v, discharging_m2 * scale, 'o', ms=3, color='tab:orange', label='discharging, measured')
+        ax.plot(grid, np.asarray(fit_out) * scale, '-', color='tab:orange', label='discharging, fitted')
+        ax.set_xlabel('valve voltage u [V]')
+        ax.set_ylabel(f'effective area A_e [{unit}]')
+        ax.grid(True, alpha=0.3)
+    axes[1].set_yscale('log')
+    axes[1].set_ylim(1e-3, 30)
+    axes[1].set_xlim(4.0, 6.0)
+    axes[1].set_title('closed centre: leakage')
+    axes[0].set_title('effective throttling area (seed Fig. 2)')
+    axes[0].legend(fontsize=8)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return _save(fig, path)

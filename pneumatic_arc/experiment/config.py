@@ -51,10 +51,17 @@ class ControllerConfig:
 def read_sections(path: Path) -> dict[str, dict[str, Any]]:
     """``{node: {param: value}}`` from a ROS 2 parameter file."""
     try:
-        data = YAML(typ='safe', pure=True).load(path.read_text())
+        text = path.read_text()
     except FileNotFoundError:
         msg = f'{path}: no such parameter file.'
         raise ConfigError(msg) from None
+    return parse_sections(text, path)
+
+
+def parse_sections(text: str, path: Path | str) -> dict[str, dict[str, Any]]:
+    """``{node: {param: value}}`` from the text of a ROS 2 parameter file (``path`` names it in errors)."""
+    try:
+        data = YAML(typ='safe', pure=True).load(text)
     except YAMLError as exc:
         msg = f'{path}: not valid YAML: {exc}'.replace('\n', ' ')
         raise ConfigError(msg) from None
@@ -75,7 +82,11 @@ def read_sections(path: Path) -> dict[str, dict[str, Any]]:
 
 def load(path: Path) -> ControllerConfig:
     """The controller parameters of a file; sections for other nodes are left to those nodes."""
-    sections = read_sections(path)
+    return from_sections(read_sections(path), path)
+
+
+def from_sections(sections: dict[str, dict[str, Any]], path: Path | str) -> ControllerConfig:
+    """ControllerConfig from parsed sections (see :func:`load`)."""
     values: dict[str, Any] = {}
     for node, cls in NODE_SECTIONS.items():
         overrides = {k: v for k, v in sections.get(node, {}).items() if k != 'use_sim_time'}

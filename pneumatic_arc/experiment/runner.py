@@ -31,7 +31,8 @@ ControllerKind = Literal['arc', 'pid']
 COLUMNS = (
     'time_s', 'p_b_measured_pa', 'p_b_true_pa', 'p_b_estimate_pa', 'dp_b_estimate_pa_per_s', 'p_b_desired_pa',
     'dp_b_desired_pa_per_s', 'p_a_measured_pa', 'p_a_true_pa', 'p_s_measured_pa', 'p_s_true_pa',
-    'p_s_estimate_pa', 'x_true_m', 'x_measured_m', 'v_true_m_per_s', 'x_desired_m', 'u_a_v', 'u_b_v',
+    'p_s_estimate_pa', 'x_true_m', 'x_measured_m', 'v_true_m_per_s', 'v_measured_m_per_s', 'x_desired_m', 'u_a_v',
+    'u_b_v',
     'saturated', 'temperature_b_k', 'innovation_b_pa',
     'q_md_kg_per_s', 'q_mda_kg_per_s', 'q_mds1_kg_per_s', 'q_mds2_kg_per_s', 'd_p0_hat_pa_per_s',
     'cq_in_a0', 'cq_in_a1', 'cq_in_a2', 'cq_out_a0', 'cq_out_a1', 'cq_out_a2',
@@ -124,7 +125,7 @@ def run(scenario: Scenario, controller: ControllerKind, *, seed: int | None = No
         x_d = motion.desired_position(t)
         row = [t, meas.pressure_b_pa, truth.pressure_b_pa, p_b, dp_b, p_d, dp_d, meas.pressure_a_pa,
                truth.pressure_a_pa, meas.supply_pressure_pa, truth.supply_pressure_pa, p_s, truth.position_m,
-               meas.position_m, truth.velocity_m_per_s, np.nan if x_d is None else x_d, u_a]
+               meas.position_m, truth.velocity_m_per_s, meas.velocity_m_per_s, np.nan if x_d is None else x_d, u_a]
         if arc is not None:
             a = arc.step(p_b, p_s, meas.position_m, meas.velocity_m_per_s, p_d, dp_d)
             u_b = a.voltage_v

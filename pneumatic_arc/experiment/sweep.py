@@ -1,0 +1,98 @@
+"""ARC and PID over many plants drawn around a scenario's (in process, in parallel).
+
+Each variant draws, uniformly and seeded: valve area scale 0.75-1.25, supply 0.4-0.7 MPa
+absolute, moving mass 1-3 kg, Coulomb friction 10-40 N (static friction kept >= 1.5x Coulomb),
+ambient temperature 283-313 K and sensor noise 0.25-1 kPa. A run whose true error exceeds
+``UNSTABLE_PA`` or turns non-finite is counted as unstable and left out of the statistics, never
+averaged in.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from plant_sim.params import PlantParams
+from pneumatic_arc.evaluation.metrics import summarize
+from pneumatic_arc.experiment import runner
+from pneumatic_arc.experiment.scenario import Scenario
+
+UNSTABLE_PA = 50e3
+RANGES: dict[str, tuple[float, float]] = {
+    'valve_area_scale': (0.75, 1.25),
+    'supply_pressure_pa': (4.0e5, 7.0e5),
+    'moving_mass_kg': (1.0, 3.0),
+    'coulomb_friction_n': (10.0, 40.0),
+    'ambient_temperature_k': (283.0, 313.0),
+    'pressure_noise_std_pa': (250.0, 1000.0),
+}
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """One controller on one drawn plant."""
+
+    variant: int
+    controller: str
+    plant: dict[str, float]
+    true_max_pa: float
+    true_mean_pa: float
+    stable: bool
+
+
+def draw_plants(base: PlantParams, count: int, seed: int) -> list[dict[str, float]]:
+    """``count`` override sets drawn from RANGES."""
+    rng = np.random.default_rng(seed)
+    plants = []
+    for _ in range(count):
+        values = {k: float(rng.uniform(lo, hi)) for k, (lo, hi) in RANGES.items()}
+        values['static_friction_n'] = max(base.static_friction_n, 1.5 * values['coulomb_friction_n'])
+        plants.append(values)
+    return plants
+
+
+def _run(args: tuple[Scenario, int, str, dict[str, float]]) -> Outcome:
+    sc, index, kind, overrides = args
+    variant = dataclasses.replace(sc, plant=dataclasses.replace(sc.plant, **overrides))  # type: ignore[arg-type]
+    result = runner.run(variant, kind)  # type: ignore[arg-type]
+    m = summarize(result.data, start_s=sc.metrics_start_s, steady=sc.is_step(), motion=sc.motion_interval())
+    true = m['true']
+    assert isinstance(true, dict)
+    peak, mean = float(true['max_abs_error_pa']), float(true['mean_abs_error_pa'])
+    stable = math.isfinite(peak) and peak < UNSTABLE_PA
+    return Outcome(index, kind, overrides, peak, mean, stable)
+
+
+def sweep(sc: Scenario, count: int, *, seed: int = 0, jobs: int = 2) -> list[Outcome]:
+    """Both controllers on ``count`` drawn plants."""
+    plants = draw_plants(sc.plant, count, seed)
+    work = [(sc, i, kind, plant) for i, plant in enumerate(plants) for kind in ('arc', 'pid')]
+    if jobs > 1:
+        with ProcessPoolExecutor(jobs) as pool:
+            return list(pool.map(_run, work))
+    return [_run(w) for w in work]
+
+
+def statistics(outcomes: list[Outcome], controller: str) -> dict[str, float | int]:
+    """Median, 90th percentile and worst of the true errors of the stable runs, and the unstable count."""
+    runs = [o for o in outcomes if o.controller == controller]
+    stable = [o for o in runs if o.stable]
+    result: dict[str, float | int] = {'runs': len(runs), 'unstable': len(runs) - len(stable)}
+    for key in ('true_max_pa', 'true_mean_pa'):
+        values = np.array([getattr(o, key) for o in stable])
+        if len(values):
+            result[f'{key}_median'] = float(np.median(values))
+            result[f'{key}_p90'] = float(np.percentile(values, 90))
+            result[f'{key}_worst'] = float(np.max(values))
+    return result
+
+
+def arc_ahead(outcomes: list[Outcome]) -> int:
+    """On how many plants a stable ARC run had a smaller true peak error than PID's."""
+    by_key = {(o.variant, o.controller): o for o in outcomes}
+    return sum(1 for (variant, kind), o in by_key.items()
+               if kind == 'arc' and o.stable and o.true_max_pa < by_key[(variant, 'pid')].true_max_pa)

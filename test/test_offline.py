@@ -1,0 +1,113 @@
+"""Offline tools without ROS: figures, replay of recorded inputs, sweeps, valve identification files."""
+
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pneumatic_arc.bag.reader import Recording
+from pneumatic_arc.control.identification import SweepFileError, read_sweep_csv, write_sweep_csv
+from pneumatic_arc.evaluation import figures
+from pneumatic_arc.experiment import config as config_file
+from pneumatic_arc.experiment import replay, runner, scenario, sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def short(name: str, duration: float = 1.5) -> scenario.Scenario:
+    return dataclasses.replace(scenario.load(ROOT / 'config' / 'scenarios' / f'{name}.yaml'), duration_s=duration)
+
+
+def as_recording(result: runner.RunResult, tmp_path: Path) -> Recording:
+    """What a recorder would have stored for this run: its series, scenario and parameter file."""
+    custom = {'controller': result.controller, 'scenario': result.scenario.path.read_text(),
+              'parameters_0': config_file.session_file(result.controller).read_text()}
+    return Recording(tmp_path, dict(result.data), custom, partial=False)
+
+
+@pytest.mark.parametrize('controller', ['arc', 'pid'])
+def test_replay_with_the_recorded_parameters_reproduces_the_recording(controller: str, tmp_path: Path) -> None:
+    text = (ROOT / 'config' / 'scenarios' / 'sine_moving.yaml').read_text()
+    path = tmp_path / 'short.yaml'
+    path.write_text(text.replace('duration: 10.0', 'duration: 2.0').replace('start_s: 4.0', 'start_s: 1.2')
+                    .replace('end_s: 7.0', 'end_s: 1.9'))
+    rec = as_recording(runner.run(scenario.load(path), controller), tmp_path)  # type: ignore[arg-type]
+    same = replay.replay(rec)
+    assert same.max_abs_difference
+    assert all(v == 0.0 for v in same.max_abs_difference.values()), same.max_abs_difference
+    other = replay.replay(rec, {'process_noise_pa_per_s2': 3e7})
+    assert other.max_abs_difference['p_b_estimate_pa'] > 10.0  # a faster filter, visibly other estimates
+    with pytest.raises(replay.ReplayError, match='not a parameter'):
+        replay.replay(rec, {'warp_drive': 1.0})
+    with pytest.raises(replay.ReplayError, match='process_noise_pa_per_s2'):
+        replay.replay(rec, {'process_noise_pa_per_s2': -1.0})
+
+
+def test_figures_are_drawn_for_arc_and_pid_on_shared_axes(tmp_path: Path) -> None:
+    sc = short('step_moving', 1.0)
+    runs = [figures.Series(kind.upper(), sc.name, kind, runner.run(sc, kind).data) for kind in ('arc', 'pid')]
+    files = figures.draw(runs, tmp_path / 'figs')
+    names = {f.name for f in files}
+    assert {'step_moving_fig4_motion.png', 'step_moving_fig5_tracking.png', 'step_moving_fig6_errors.png',
+            'step_moving_fig9_control.png', 'step_moving_arc_estimates.png',
+            'step_moving_kalman_innovation.png'} <= names
+    assert all(f.stat().st_size > 10_000 for f in files)
+    report = tmp_path / 'report.md'
+    figures.markdown_report('| table |', files, report, ['a note'])
+    assert '](figs/step_moving_fig5_tracking.png)' in report.read_text()
+
+
+def test_sweep_reports_every_run_and_flags_none_as_unstable_on_gentle_plants() -> None:
+    sc = short('sine_moving', 1.2)
+    outcomes = sweep.sweep(sc, 2, seed=3, jobs=1)
+    assert len(outcomes) == 4 and all(o.stable for o in outcomes)
+    stats = sweep.statistics(outcomes, 'arc')
+    assert stats['runs'] == 2 and stats['unstable'] == 0
+    assert stats['true_max_pa_median'] <= stats['true_max_pa_worst']
+    plants = sweep.draw_plants(sc.plant, 50, seed=3)
+    for p in plants:
+        for key, (lo, hi) in sweep.RANGES.items():
+            assert lo <= p[key] <= hi
+        assert p['static_friction_n'] >= p['coulomb_friction_n']
+
+
+def test_unstable_runs_are_counted_not_averaged() -> None:
+    stable = sweep.Outcome(0, 'arc', {}, 1e3, 1e2, True)
+    wild = sweep.Outcome(1, 'arc', {}, 9e9, 9e8, False)
+    stats = sweep.statistics([stable, wild], 'arc')
+    assert stats['unstable'] == 1 and stats['true_max_pa_worst'] == 1e3
+
+
+def test_sweep_csv_round_trip_and_bad_files(tmp_path: Path) -> None:
+    u = np.linspace(0, 10, 11)
+    path = tmp_path / 's.csv'
+    write_sweep_csv(path, u, u * 1e-3, (10 - u) * 1e-3)
+    back = read_sweep_csv(path)
+    np.testing.assert_allclose(back[1], u * 1e-3)
+    bad = tmp_path / 'bad.csv'
+    bad.write_text('voltage_v,charging_flow_kg_s,discharging_flow_kg_s\n0,1,1\n1,x,2\n')
+    with pytest.raises(SweepFileError, match='line 3'):
+        read_sweep_csv(bad)
+    bad.write_text('u,q\n')
+    with pytest.raises(SweepFileError, match='header'):
+        read_sweep_csv(bad)
+
+
+def test_identify_valve_from_csv_fits_the_same_map_as_from_the_simulator(tmp_path: Path) -> None:
+    cli = [sys.executable, '-m', 'pneumatic_arc.cli', 'identify-valve']
+    subprocess.run([*cli, '--out', str(tmp_path / 'sim.yaml'), '--save-sweep', str(tmp_path / 's.csv'),
+                    '--plot', str(tmp_path / 'fit.png')], cwd=ROOT, check=True, capture_output=True)
+    subprocess.run([*cli, '--from-csv', str(tmp_path / 's.csv'), '--out', str(tmp_path / 'csv.yaml')], cwd=ROOT,
+                   check=True, capture_output=True)
+    from pneumatic_arc.control.area_map import AreaMap
+    a, b = AreaMap.load(tmp_path / 'sim.yaml'), AreaMap.load(tmp_path / 'csv.yaml')
+    np.testing.assert_allclose(a.charging_area_m2, b.charging_area_m2, rtol=1e-6)
+    assert (tmp_path / 'fit.png').stat().st_size > 10_000
+    out = subprocess.run([*cli, '--from-csv', str(tmp_path / 'missing.csv')], cwd=ROOT, capture_output=True,
+                         text=True)
+    assert out.returncode == 2 and 'Traceback' not in out.stderr
