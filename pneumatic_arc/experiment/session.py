@@ -100,7 +100,8 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
     params = params_file if params_file is not None else config_file.session_file(controller)
     scenario_path = str(scenario.path.resolve())
     stats_path = Path(tempfile.mkdtemp(prefix='pneumatic_arc_')) / 'plant_stats.json'
-    common = ['-p', f'scenario_file:={scenario_path}']
+    qos = 'best_effort' if mode == 'realtime' else 'reliable'
+    common = ['-p', f'scenario_file:={scenario_path}', '-p', f'sensor_qos:={qos}']
     controller_node = 'arc_node' if controller == 'arc' else 'pid_node'
     subscribers = 4  # kalman, trajectory, recorder, and the PID on raw pressure or not: at least these
     plan = [

@@ -17,13 +17,13 @@ from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.nodes.common import (
     COMMAND_QOS,
-    SENSOR_QOS,
     DataclassParameters,
     Diagnostics,
     RateCounter,
     StampSync,
     declare,
     run_node,
+    sensor_qos,
     stamp_ns,
 )
 
@@ -33,6 +33,7 @@ class ArcNode(Node):
 
     def __init__(self) -> None:
         super().__init__('arc_node')
+        qos = sensor_qos(self)
         path = declare(self, 'scenario_file', '', 'scenario YAML (rig geometry and control period)')
         area_map = declare(self, 'area_map_file', str(config_file.DEFAULT_AREA_MAP), 'valve A_e(u) map')
         sc = scenario_file.load(path)
@@ -53,7 +54,7 @@ class ArcNode(Node):
                                      ('cyl', CylinderState, 'cylinder/state'),
                                      ('ref', PressureReference, 'chamber_b/pressure_reference')):
             self.create_subscription(msg_type, topic, self._callback(key),
-                                     COMMAND_QOS if key == 'ref' else SENSOR_QOS)
+                                     COMMAND_QOS if key == 'ref' else qos)
 
     def _callback(self, key: str) -> Callable[[Any], None]:
         return lambda msg: self._on_input(key, msg)

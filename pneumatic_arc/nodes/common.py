@@ -25,9 +25,16 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from plant_sim.param_spec import ParameterError, with_overrides
 
-# Lockstep needs every sample: the sensor streams are reliable with a deep queue here, which a
-# best-effort subscriber (a plotting tool, a rig-side monitor) still accepts.
+# Lockstep needs every sample: by default the sensor streams are reliable with a deep queue, which a
+# best-effort subscriber (a plotting tool, a rig-side monitor) still accepts. In real time a late
+# sample is worthless, so sessions there set every node's ``sensor_qos`` to best_effort.
 SENSOR_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+BEST_EFFORT_SENSOR_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
+                                    history=HistoryPolicy.KEEP_LAST)
+SENSOR_TOPICS = ('chamber_a/pressure', 'chamber_b/pressure', 'supply/pressure', 'chamber_b/pressure_true',
+                 'cylinder/state', 'cylinder/state_true', 'chamber_b/pressure_estimate', 'supply/pressure_estimate',
+                 '/clock')
+"""The sensor streams (and their estimates); commands and references are always reliable."""
 COMMAND_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 NANOSECONDS = 1_000_000_000
 
@@ -97,6 +104,15 @@ class DataclassParameters:
         self.value = self._pending
         if self._on_change is not None:
             self._on_change(self.value)
+
+
+def sensor_qos(node: Node) -> QoSProfile:
+    """The QoS of this node's sensor streams, from its read-only parameter ``sensor_qos``."""
+    choice = declare(node, 'sensor_qos', 'reliable', 'sensor streams: reliable (lockstep) | best_effort (real time)')
+    if choice not in ('reliable', 'best_effort'):
+        msg = f"sensor_qos must be 'reliable' or 'best_effort', not {choice!r}."
+        raise ValueError(msg)
+    return SENSOR_QOS if choice == 'reliable' else BEST_EFFORT_SENSOR_QOS
 
 
 def declare(node: Node, name: str, default: Any, description: str, *, read_only: bool = True) -> Any:

@@ -11,12 +11,12 @@ from sensor_msgs.msg import FluidPressure
 from pneumatic_arc.estimation.kalman import KalmanParams, PressureKalman
 from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.nodes.common import (
-    SENSOR_QOS,
     DataclassParameters,
     Diagnostics,
     RateCounter,
     declare,
     run_node,
+    sensor_qos,
     stamp_ns,
 )
 
@@ -26,6 +26,7 @@ class KalmanNode(Node):
 
     def __init__(self) -> None:
         super().__init__('kalman_node')
+        qos = sensor_qos(self)
         path = declare(self, 'scenario_file', '', 'scenario YAML (for the control period)')
         self.period_s = scenario_file.load(path).period_s
         self.params = DataclassParameters(self, KalmanParams(), on_change=self._on_params)
@@ -36,10 +37,10 @@ class KalmanNode(Node):
         self._innovation_sq = 0.0
         Diagnostics(self, self._report)
         self.last: dict[str, tuple[int, PressureEstimate]] = {}
-        self.pubs = {name: self.create_publisher(PressureEstimate, f'{name}/pressure_estimate', SENSOR_QOS)
+        self.pubs = {name: self.create_publisher(PressureEstimate, f'{name}/pressure_estimate', qos)
                      for name in ('chamber_b', 'supply')}
         for name in self.pubs:
-            self.create_subscription(FluidPressure, f'{name}/pressure', self._callback(name), SENSOR_QOS)
+            self.create_subscription(FluidPressure, f'{name}/pressure', self._callback(name), qos)
 
     def _callback(self, name: str) -> Callable[[FluidPressure], None]:
         return lambda msg: self._on_pressure(name, msg)

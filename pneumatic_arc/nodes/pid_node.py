@@ -12,13 +12,13 @@ from pneumatic_arc.control.pid import PidController, PidParams
 from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.nodes.common import (
     COMMAND_QOS,
-    SENSOR_QOS,
     DataclassParameters,
     Diagnostics,
     RateCounter,
     StampSync,
     declare,
     run_node,
+    sensor_qos,
     stamp_ns,
 )
 
@@ -28,6 +28,7 @@ class PidNode(Node):
 
     def __init__(self) -> None:
         super().__init__('pid_node')
+        qos = sensor_qos(self)
         path = declare(self, 'scenario_file', '', 'scenario YAML (control period)')
         sc = scenario_file.load(path)
         self.params = DataclassParameters(self, PidParams(), read_only=('use_estimate',),
@@ -43,9 +44,9 @@ class PidNode(Node):
         self._answer: list[tuple[Any, Any]] = []
         if self.params.value.use_estimate:
             self.create_subscription(PressureEstimate, 'chamber_b/pressure_estimate',
-                                     lambda m: self._on_input('p', m), SENSOR_QOS)
+                                     lambda m: self._on_input('p', m), qos)
         else:
-            self.create_subscription(FluidPressure, 'chamber_b/pressure', lambda m: self._on_input('p', m), SENSOR_QOS)
+            self.create_subscription(FluidPressure, 'chamber_b/pressure', lambda m: self._on_input('p', m), qos)
         self.create_subscription(PressureReference, 'chamber_b/pressure_reference',
                                  lambda m: self._on_input('ref', m), COMMAND_QOS)
 

@@ -21,7 +21,7 @@ from sensor_msgs.msg import FluidPressure
 
 from plant_sim import Plant
 from pneumatic_arc.experiment import scenario as scenario_file
-from pneumatic_arc.nodes.common import COMMAND_QOS, SENSOR_QOS, Diagnostics, declare, run_node, stamp, stamp_ns
+from pneumatic_arc.nodes.common import COMMAND_QOS, Diagnostics, declare, run_node, sensor_qos, stamp, stamp_ns
 
 
 class PlantNode(Node):
@@ -29,6 +29,7 @@ class PlantNode(Node):
 
     def __init__(self) -> None:
         super().__init__('plant_node')
+        qos = sensor_qos(self)
         path = declare(self, 'scenario_file', '', 'scenario YAML the plant is built from')
         seed = declare(self, 'seed', -1, 'noise seed; -1: the scenario\'s')
         self.mode = declare(self, 'mode', 'lockstep', 'lockstep | realtime')
@@ -66,13 +67,13 @@ class PlantNode(Node):
         self._started_at = 0.0
         Diagnostics(self, self._report)
         pub = self.create_publisher
-        self.pub_pa = pub(FluidPressure, 'chamber_a/pressure', SENSOR_QOS)
-        self.pub_pb = pub(FluidPressure, 'chamber_b/pressure', SENSOR_QOS)
-        self.pub_ps = pub(FluidPressure, 'supply/pressure', SENSOR_QOS)
-        self.pub_pb_true = pub(FluidPressure, 'chamber_b/pressure_true', SENSOR_QOS)
-        self.pub_cyl = pub(CylinderState, 'cylinder/state', SENSOR_QOS)
-        self.pub_cyl_true = pub(CylinderState, 'cylinder/state_true', SENSOR_QOS)
-        self.pub_clock = pub(Clock, '/clock', SENSOR_QOS)
+        self.pub_pa = pub(FluidPressure, 'chamber_a/pressure', qos)
+        self.pub_pb = pub(FluidPressure, 'chamber_b/pressure', qos)
+        self.pub_ps = pub(FluidPressure, 'supply/pressure', qos)
+        self.pub_pb_true = pub(FluidPressure, 'chamber_b/pressure_true', qos)
+        self.pub_cyl = pub(CylinderState, 'cylinder/state', qos)
+        self.pub_cyl_true = pub(CylinderState, 'cylinder/state_true', qos)
+        self.pub_clock = pub(Clock, '/clock', qos)
         self.create_subscription(ValveCommand, 'valve_a/command', lambda m: self._on_command('a', m), COMMAND_QOS)
         self.create_subscription(ValveCommand, 'valve_b/command', lambda m: self._on_command('b', m), COMMAND_QOS)
         self.create_timer(0.05 if self.mode == 'lockstep' else 1.0 / sc.control_rate_hz, self._on_timer)

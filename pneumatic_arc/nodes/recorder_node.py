@@ -21,7 +21,7 @@ from pneumatic_arc import __version__
 from pneumatic_arc.bag.topics import TOPICS
 from pneumatic_arc.bag.writer import BagWriter
 from pneumatic_arc.experiment import scenario as scenario_file
-from pneumatic_arc.nodes.common import COMMAND_QOS, declare, run_node
+from pneumatic_arc.nodes.common import COMMAND_QOS, SENSOR_TOPICS, declare, run_node, sensor_qos
 
 
 def message_class(msgtype: str) -> Any:
@@ -62,8 +62,10 @@ class RecorderNode(Node):
         self.finished = False
         self._closed = False
         self._last_at: float | None = None
+        sensors = sensor_qos(self)
         for topic, msgtype in TOPICS.items():
-            self.create_subscription(message_class(msgtype), topic, self._callback(topic), COMMAND_QOS, raw=True)
+            qos = sensors if topic.lstrip('/') in SENSOR_TOPICS else COMMAND_QOS
+            self.create_subscription(message_class(msgtype), topic, self._callback(topic), qos, raw=True)
         self.create_timer(0.1, self._on_timer)
 
     def _callback(self, topic: str) -> Callable[[Any], None]:

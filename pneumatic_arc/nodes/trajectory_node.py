@@ -23,12 +23,12 @@ from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.experiment.runner import make_motion
 from pneumatic_arc.nodes.common import (
     COMMAND_QOS,
-    SENSOR_QOS,
     Diagnostics,
     RateCounter,
     StampSync,
     declare,
     run_node,
+    sensor_qos,
     stamp_ns,
 )
 
@@ -38,6 +38,7 @@ class TrajectoryNode(Node):
 
     def __init__(self) -> None:
         super().__init__('trajectory_node')
+        qos = sensor_qos(self)
         path = declare(self, 'scenario_file', '', 'scenario YAML with reference and motion')
         area_map = declare(self, 'area_map_file', str(config_file.DEFAULT_AREA_MAP), 'valve A_e(u) map')
         sc = scenario_file.load(path)
@@ -59,7 +60,7 @@ class TrajectoryNode(Node):
                                      ('pb', FluidPressure, 'chamber_b/pressure'),
                                      ('ps', PressureEstimate, 'supply/pressure_estimate'),
                                      ('cyl', CylinderState, 'cylinder/state')):
-            self.create_subscription(msg_type, topic, self._callback(key), SENSOR_QOS)
+            self.create_subscription(msg_type, topic, self._callback(key), qos)
 
     def _callback(self, key: str) -> Callable[[Any], None]:
         return lambda msg: self._on_input(key, msg)
