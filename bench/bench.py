@@ -117,13 +117,25 @@ def bench_sessions(sine: scenario.Scenario, in_process: float) -> None:
         return
     out = Path(tempfile.mkdtemp(prefix='pneumatic_arc_bench_'))
     print('sessions through the node graph (sine_moving, ARC, recorder on):')
-    for compose in (False, True):
-        r = session.run_session(sine, 'arc', out / f'lockstep_{compose}', compose=compose, quiet=True)
-        factor = sine.duration_s / r.wall_time_s
+    # the nodes read the scenario from its file: variants are written to files
+    sixty = out / 'sine_moving_60s.yaml'
+    sixty.write_text(sine.path.read_text().replace('duration: 10.0', 'duration: 60.0'))
+    for compose, sc in ((False, sine), (True, scenario.load(sixty))):
+        r = session.run_session(sc, 'arc', out / f'lockstep_{compose}', compose=compose, quiet=True)
+        factor = sc.duration_s / r.wall_time_s
         label = 'one process ' if compose else 'per process '
-        print(f'  lockstep, {label}: {factor:5.2f}x real time ({r.wall_time_s:.1f} s wall incl. start-up; '
-              f'loop alone {r.stats.get("real_time_factor", float("nan")):.2f}x), in-process runner '
+        print(f'  lockstep, {label}, {sc.duration_s:.0f} s: {factor:5.2f}x real time ({r.wall_time_s:.1f} s wall incl. '
+              f'start-up; loop alone {r.stats.get("real_time_factor", float("nan")):.2f}x, step p50 '
+              f'{r.stats.get("latency_p50_ms", float("nan")):.2f} ms), in-process runner '
               f'{in_process / r.stats.get("real_time_factor", float("nan")):.0f}x faster')
+    from pneumatic_arc.bag import reader
+    from pneumatic_arc.evaluation.metrics import summarize
+
+    started = time.perf_counter()
+    rec = reader.read(out / 'lockstep_True')
+    summarize(rec.data, start_s=0.5, steady=False, motion=(4.0, 7.0))
+    print(f'  evaluate a 60 s bag ({len(rec.data["time_s"])} periods, 13 topics): '
+          f'{time.perf_counter() - started:.1f} s (read with rosbags, metrics)')
     # the nodes read the scenario from its file: write the 30 s variant to one
     long_path = out / 'sine_moving_30s.yaml'
     long_path.write_text(sine.path.read_text().replace('duration: 10.0', 'duration: 30.0'))

@@ -185,11 +185,12 @@ def cmd_identify(args: argparse.Namespace) -> int:
     return 0
 
 
-def _bag_summary(path: Path) -> tuple[scenario.Scenario, str, dict[str, Any], bool]:
+def _bag_summary(path: Path, rec: bag_reader.Recording | None = None
+                 ) -> tuple[scenario.Scenario, str, dict[str, Any], bool]:
     """Metrics of a recorded session, with the scenario and controller the bag names."""
     from ruamel.yaml import YAML
 
-    rec = bag_reader.read(path)
+    rec = rec if rec is not None else bag_reader.read(path)
     text = rec.custom_data.get('scenario')
     if text is None:
         msg = f'{path}: the bag has no scenario in its custom data; was it recorded by pneumatic_arc?'
@@ -240,9 +241,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     series = []
     notes = []
     for name in args.bag:
-        sc, controller, summary, partial = _bag_summary(Path(name))
+        rec = bag_reader.read(Path(name))
+        sc, controller, summary, partial = _bag_summary(Path(name), rec)
         rows.append((sc, controller, summary))
-        series.append(figures.Series(f'{controller.upper()}', sc.name, controller, bag_reader.read(Path(name)).data))
+        series.append(figures.Series(f'{controller.upper()}', sc.name, controller, rec.data))
         note = f"{name}: {sc.name} / {controller.upper()}" + (' (partial bag: the session ended early)' if partial
                                                                else '')
         notes.append(note)

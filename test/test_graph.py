@@ -242,3 +242,12 @@ def test_evaluate_refuses_what_is_not_a_session_bag(tmp_path: Path) -> None:
                              capture_output=True, text=True)
         assert out.returncode == 2, out.stderr
         assert 'Traceback' not in out.stderr and str(target) in out.stderr
+
+
+@needs_install
+def test_columnar_bag_decoding_equals_message_by_message(short_scenario: scenario.Scenario, tmp_path: Path) -> None:
+    result = session.run_session(short_scenario, 'pid', tmp_path / 'bag', compose=True, quiet=True)
+    fast, slow = bag_reader.read(result.bag), bag_reader.read(result.bag, fast=False)
+    assert fast.data.keys() == slow.data.keys()
+    for name in fast.data:
+        np.testing.assert_array_equal(fast.data[name], slow.data[name])

@@ -16,6 +16,7 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.rosbag2.errors import ReaderError
 from rosbags.typesys import Stores, get_typestore
 
+from pneumatic_arc import paths
 from pneumatic_arc.bag.writer import BagError
 
 # (topic, field path, column)
@@ -67,8 +68,74 @@ def _value(msg: Any, field: str) -> float:
     return float(value[int(index)]) if index else float(value)
 
 
-def read(path: Path, *, period_s: float | None = None) -> Recording:
-    """All recorded series of a session bag; raises BagError for what is not a usable bag."""
+FLUID_PRESSURE_FIELDS = (('float64', 'fluid_pressure'), ('float64', 'variance'))
+
+
+def _msg_fields(msgtype: str) -> tuple[tuple[str, str], ...] | None:
+    """(type, name) of the fields after the Header, for the graph's fixed-size messages; None otherwise."""
+    if msgtype == 'sensor_msgs/msg/FluidPressure':
+        return FLUID_PRESSURE_FIELDS
+    package, _, name = msgtype.split('/')
+    if package != 'pneumatic_arc_msgs':
+        return None
+    fields = []
+    for line in (paths.msg_dir() / f'{name}.msg').read_text().splitlines():
+        words = line.split('#')[0].split()
+        if len(words) >= 2 and words[0] != 'std_msgs/Header':
+            fields.append((words[0], words[1]))
+    return tuple(fields)
+
+
+def _cdr_offsets(fields: tuple[tuple[str, str], ...], frame_id_length: int) -> dict[str, tuple[int, str, int]] | None:
+    """Byte offsets in a little-endian CDR buffer (4-byte encapsulation header first) of each field.
+
+    Alignment is relative to the payload after the encapsulation header: the Header's stamp (int32,
+    uint32), the frame_id string (uint32 length, then the bytes with their NUL), then the fields.
+    """
+    offsets: dict[str, tuple[int, str, int]] = {}
+    position = 12 + frame_id_length
+    for type_name, name in fields:
+        base, _, size = type_name.partition('[')
+        count = int(size.rstrip(']')) if size else 1
+        if base == 'float64':
+            position = (position + 7) // 8 * 8
+            offsets[name] = (4 + position, '<f8', count)
+            position += 8 * count
+        elif base == 'bool':
+            offsets[name] = (4 + position, '|b1', count)
+            position += count
+        else:
+            return None
+    return offsets
+
+
+def _columnar(raws: list[bytes], msgtype: str) -> tuple[np.ndarray, dict[str, np.ndarray]] | None:
+    """Stamps [ns] and every field of same-length messages straight from the CDR bytes, or None."""
+    fields = _msg_fields(msgtype)
+    if fields is None or not raws or len({len(r) for r in raws}) != 1 or raws[0][:2] != b'\x00\x01':
+        return None
+    block = np.frombuffer(b''.join(raws), dtype=np.uint8).reshape(len(raws), len(raws[0]))
+    frame_id_length = int(np.frombuffer(raws[0][12:16], dtype='<u4')[0])
+    offsets = _cdr_offsets(fields, frame_id_length)
+    if offsets is None:
+        return None
+    sec = block[:, 4:8].copy().view('<i4')[:, 0].astype(np.int64)
+    nanosec = block[:, 8:12].copy().view('<u4')[:, 0].astype(np.int64)
+    columns = {}
+    for name, (offset, dtype, count) in offsets.items():
+        width = 8 if dtype == '<f8' else 1
+        values = block[:, offset:offset + width * count].copy().view(dtype).astype(float)
+        for i in range(count):
+            columns[name if count == 1 else f'{name}.{i}'] = values[:, i]
+    return sec * 1_000_000_000 + nanosec, columns
+
+
+def read(path: Path, *, period_s: float | None = None, fast: bool = True) -> Recording:
+    """All recorded series of a session bag; raises BagError for what is not a usable bag.
+
+    The graph's messages are fixed-size, so each topic is decoded column-wise from its CDR bytes
+    (``fast``); a topic whose messages differ in size is deserialized message by message.
+    """
     if not path.exists():
         msg = f'{path}: no such bag.'
         raise BagError(msg)
@@ -85,27 +152,37 @@ def read(path: Path, *, period_s: float | None = None) -> Recording:
             rate = float(custom.get('control_rate_hz', 0.0)) or (1.0 / period_s if period_s else 1000.0)
             period_ns = round(1e9 / rate)
             wanted = {t for t, _, _ in FIELDS}
-            rows: dict[str, dict[int, float]] = {col: {} for _, _, col in FIELDS}
             by_topic: dict[str, list[tuple[str, str]]] = {}
             for topic, field, col in FIELDS:
                 by_topic.setdefault(topic, []).append((field, col))
             connections = [c for c in reader.connections if c.topic in wanted]
+            types = {c.topic: c.msgtype for c in connections}
+            raws: dict[str, list[bytes]] = {t: [] for t in types}
             for connection, _t, raw in reader.messages(connections=connections):
-                message: Any = reader.deserialize(raw, connection.msgtype)
-                stamp = message.header.stamp
-                k = round((stamp.sec * 1_000_000_000 + stamp.nanosec) / period_ns)
-                for field, col in by_topic[connection.topic]:
-                    rows[col][k] = _value(message, field)
+                raws[connection.topic].append(bytes(raw))
+            columns: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+            for topic, messages in raws.items():
+                decoded = _columnar(messages, types[topic]) if fast else None
+                if decoded is not None:
+                    stamps, values = decoded
+                    for field, col in by_topic[topic]:
+                        columns[col] = (stamps, values[field])
+                    continue
+                objects: list[Any] = [reader.deserialize(r, types[topic]) for r in messages]
+                stamps = np.array([o.header.stamp.sec * 1_000_000_000 + o.header.stamp.nanosec for o in objects],
+                                  dtype=np.int64)
+                for field, col in by_topic[topic]:
+                    columns[col] = (stamps, np.array([_value(o, field) for o in objects], dtype=float))
     except (ReaderError, AnyReaderError, FileNotFoundError, OSError) as exc:
         msg = f'{path}: not a readable bag ({exc}).'
         raise BagError(msg) from None
-    steps = max((max(v) + 1 for v in rows.values() if v), default=0)
+    steps = max((int(np.max(np.rint(st / period_ns))) + 1 for st, _ in columns.values() if len(st)), default=0)
     data = {'time_s': np.arange(steps) * period_ns / 1e9}
-    for col, values in rows.items():
+    for _topic, _field, col in FIELDS:
         arr = np.full(steps, np.nan)
-        if values:
-            idx = np.fromiter(values.keys(), dtype=int)
-            arr[idx] = np.fromiter(values.values(), dtype=float)
+        if col in columns:
+            col_stamps, col_values = columns[col]
+            arr[np.rint(col_stamps / period_ns).astype(int)] = col_values
         data[col] = arr
     expected = int(custom.get('steps', steps) or steps)
     return Recording(path, data, custom, partial=steps < expected)
