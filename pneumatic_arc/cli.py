@@ -199,7 +199,8 @@ def _bag_summary(path: Path, rec: bag_reader.Recording | None = None
     controller = rec.custom_data.get('controller', '?')
     m = summarize(rec.data, start_s=sc.metrics_start_s, steady=sc.is_step(), motion=sc.motion_interval())
     summary = {'scenario': sc.name, 'controller': controller, 'seed': sc.seed, **m,
-               'sim_time_s': float(len(rec.data['time_s']) * sc.period_s), 'bag': str(path), 'partial': rec.partial}
+               'sim_time_s': float(len(rec.data['time_s']) * sc.period_s), 'bag': str(path), 'partial': rec.partial,
+               'missing_periods': rec.missing_periods}
     return sc, controller, summary, rec.partial
 
 
@@ -247,6 +248,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         series.append(figures.Series(f'{controller.upper()}', sc.name, controller, rec.data))
         note = f"{name}: {sc.name} / {controller.upper()}" + (' (partial bag: the session ended early)' if partial
                                                                else '')
+        if rec.missing_periods:
+            note += (f' ({rec.missing_periods} control periods have no data: the bag is damaged; the metrics '
+                     'cover the rest)')
         notes.append(note)
         if args.json:
             print(json.dumps(summary, indent=2))

@@ -251,3 +251,36 @@ def test_columnar_bag_decoding_equals_message_by_message(short_scenario: scenari
     assert fast.data.keys() == slow.data.keys()
     for name in fast.data:
         np.testing.assert_array_equal(fast.data[name], slow.data[name])
+    # the same bag damaged three ways: each an error naming the bag, exit 2, no traceback
+    import shutil
+    import sys
+    bad = {}
+    for kind in ('zeroed', 'truncated'):
+        copy = tmp_path / kind
+        shutil.copytree(result.bag, copy)
+        mcap = next(copy.glob('*.mcap'))
+        data = bytearray(mcap.read_bytes())
+        if kind == 'zeroed':
+            data[len(data) // 3:len(data) // 3 + 5000] = bytes(5000)
+        else:
+            data = data[:len(data) // 2]
+        mcap.write_bytes(bytes(data))
+        bad[kind] = copy
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+    other = tmp_path / 'other'
+    with Writer(other, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        store = get_typestore(Stores.ROS2_JAZZY)
+        conn = writer.add_connection('/chatter', 'std_msgs/msg/String', typestore=store)
+        writer.write(conn, 1, store.serialize_cdr(store.types['std_msgs/msg/String'](data='hi'), 'std_msgs/msg/String'))
+    bad['other topics'] = other
+    for kind, path in bad.items():
+        out = subprocess.run([sys.executable, '-m', 'pneumatic_arc.cli', 'evaluate', str(path)], cwd=ROOT,
+                             capture_output=True, text=True)
+        assert 'Traceback' not in out.stderr, kind
+        if out.returncode == 0:  # damage inside a chunk that still parses: said, not hidden
+            assert kind == 'zeroed' and 'the bag is damaged' in out.stdout, (kind, out.stdout)
+            continue
+        assert out.returncode == 2 and str(path) in out.stderr, (kind, out.stderr)
+    assert 'missing topics' in subprocess.run([sys.executable, '-m', 'pneumatic_arc.cli', 'evaluate', str(other)],
+                                              cwd=ROOT, capture_output=True, text=True).stderr

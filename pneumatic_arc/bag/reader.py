@@ -60,6 +60,8 @@ class Recording:
     data: dict[str, np.ndarray]
     custom_data: dict[str, str]
     partial: bool
+    missing_periods: int = 0
+    """Control periods inside the recording without a valve B command (a damaged bag has some)."""
 
 
 def _value(msg: Any, field: str) -> float:
@@ -173,8 +175,13 @@ def read(path: Path, *, period_s: float | None = None, fast: bool = True) -> Rec
                                   dtype=np.int64)
                 for field, col in by_topic[topic]:
                     columns[col] = (stamps, np.array([_value(o, field) for o in objects], dtype=float))
+    except BagError:
+        raise
     except (ReaderError, AnyReaderError, FileNotFoundError, OSError) as exc:
         msg = f'{path}: not a readable bag ({exc}).'
+        raise BagError(msg) from None
+    except Exception as exc:  # a corrupt file makes the MCAP and CDR readers fail in many ways
+        msg = f'{path}: the bag is corrupt ({type(exc).__name__}: {exc}).'
         raise BagError(msg) from None
     steps = max((int(np.max(np.rint(st / period_ns))) + 1 for st, _ in columns.values() if len(st)), default=0)
     data = {'time_s': np.arange(steps) * period_ns / 1e9}
@@ -185,4 +192,5 @@ def read(path: Path, *, period_s: float | None = None, fast: bool = True) -> Rec
             arr[np.rint(col_stamps / period_ns).astype(int)] = col_values
         data[col] = arr
     expected = int(custom.get('steps', steps) or steps)
-    return Recording(path, data, custom, partial=steps < expected)
+    gaps = int(np.sum(np.isnan(data['u_b_v']))) if 'u_b_v' in data else steps
+    return Recording(path, data, custom, partial=steps < expected, missing_periods=gaps)
