@@ -284,3 +284,67 @@ def test_columnar_bag_decoding_equals_message_by_message(short_scenario: scenari
         assert out.returncode == 2 and str(path) in out.stderr, (kind, out.stderr)
     assert 'missing topics' in subprocess.run([sys.executable, '-m', 'pneumatic_arc.cli', 'evaluate', str(other)],
                                               cwd=ROOT, capture_output=True, text=True).stderr
+
+
+@needs_install
+def test_real_time_plant_goes_to_the_safe_state_when_commands_stop(tmp_path: Path) -> None:
+    import json
+
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from pneumatic_arc_msgs.msg import ValveCommand
+    from sensor_msgs.msg import FluidPressure
+
+    from pneumatic_arc.nodes.common import BEST_EFFORT_SENSOR_QOS, COMMAND_QOS
+
+    path = tmp_path / 's.yaml'
+    path.write_text(SHORT.replace('duration: 1.2', 'duration: 3.0'))
+    stats = tmp_path / 'stats.json'
+    env = session.session_environment()
+    proc = subprocess.Popen([str(session.executable('plant_node')), '--ros-args', '-p', f'scenario_file:={path}',
+                             '-p', 'mode:=realtime', '-p', 'sensor_qos:=best_effort', '-p', f'stats_file:={stats}',
+                             '-p', 'expected_subscribers:=1'], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
+    os.environ.update({k: env[k] for k in saved})
+    rclpy.init()
+    node = rclpy.create_node('test_controller')
+    try:
+        pub_a = node.create_publisher(ValveCommand, 'valve_a/command', COMMAND_QOS)
+        pub_b = node.create_publisher(ValveCommand, 'valve_b/command', COMMAND_QOS)
+        answered = {'count': 0, 'stop': False}
+        warnings: list[str] = []
+
+        def on_pressure(msg: FluidPressure) -> None:
+            if answered['stop']:
+                return
+            for pub, volts in ((pub_a, 0.0), (pub_b, 5.0)):
+                pub.publish(ValveCommand(header=msg.header, voltage_v=volts))
+            answered['count'] += 1
+
+        def on_diagnostics(msg: DiagnosticArray) -> None:
+            warnings.extend(s.message for s in msg.status if s.name == 'plant_node' and s.level == b'\x01')
+
+        node.create_subscription(FluidPressure, 'chamber_b/pressure', on_pressure, BEST_EFFORT_SENSOR_QOS)
+        node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
+        end = time.monotonic() + 60.0
+        while answered['count'] < 300 and time.monotonic() < end:  # about 0.3 s of answers
+            rclpy.spin_once(node, timeout_sec=0.01)
+        answered['stop'] = True  # the controller goes silent
+        while proc.poll() is None and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        assert proc.poll() == 0
+        result = json.loads(stats.read_text())
+        assert result['safe_state_periods'] > 1000  # most of the remaining ~2.7 s at 1 kHz
+        assert any('safe state' in w for w in warnings), warnings
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+        if proc.poll() is None:
+            proc.terminate()
+            proc.wait(timeout=10)
