@@ -248,6 +248,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         series.append(figures.Series(f'{controller.upper()}', sc.name, controller, rec.data))
         note = f"{name}: {sc.name} / {controller.upper()}" + (' (partial bag: the session ended early)' if partial
                                                                else '')
+        if rec.custom_data.get('recovered') == 'true':
+            note += f" (recovered by `bag repair` after a crash: {rec.custom_data.get('recovered_messages')} messages)"
         if rec.missing_periods:
             note += (f' ({rec.missing_periods} control periods have no data: the bag is damaged; the metrics '
                      'cover the rest)')
@@ -325,6 +327,18 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps({'scenario': sc.name, 'variants': args.variants, 'seed': args.seed, 'statistics': summary,
                           'runs': [dataclasses.asdict(o) for o in outcomes]}, indent=2))
+    return 0
+
+
+def cmd_bag_repair(args: argparse.Namespace) -> int:
+    from pneumatic_arc.bag.repair import repair
+
+    result = repair(Path(args.bag))
+    if not result.repaired:
+        print(f'{result.bag}: {result.reason}')
+        return 0
+    print(f'{result.bag}: rebuilt from {result.messages} messages up to bag time {result.last_stamp_ns / 1e9:.3f} s '
+          f'({result.reason}); the original file is kept as *.mcap.crashed')
     return 0
 
 
@@ -437,6 +451,12 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument('--plot', help='histogram PNG of the true peak errors')
     sw.add_argument('--json', action='store_true', help='also print every run as JSON')
     sw.set_defaults(func=cmd_sweep)
+
+    bag = sub.add_parser('bag', help='bag maintenance')
+    bag_sub = bag.add_subparsers(dest='bag_command', required=True)
+    rep_bag = bag_sub.add_parser('repair', help='rebuild index and metadata of a bag a crash left incomplete')
+    rep_bag.add_argument('bag', help='bag directory')
+    rep_bag.set_defaults(func=cmd_bag_repair)
 
     demo = sub.add_parser('demo', help='the reference scenarios with ARC and PID, beside the seed\'s results')
     demo.add_argument('--bags', default='bags', help='where the four bags go (default: bags/)')

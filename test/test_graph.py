@@ -348,3 +348,74 @@ def test_real_time_plant_goes_to_the_safe_state_when_commands_stop(tmp_path: Pat
         if proc.poll() is None:
             proc.terminate()
             proc.wait(timeout=10)
+
+
+@needs_install
+@pytest.mark.slow
+def test_recorder_killed_at_a_random_moment_loses_at_most_a_second(tmp_path: Path) -> None:
+    import random
+    import threading
+
+    import rclpy
+    from pneumatic_arc_msgs.msg import ValveCommand
+
+    from pneumatic_arc.bag.repair import repair
+    from pneumatic_arc.nodes.common import COMMAND_QOS
+
+    path = tmp_path / 'long.yaml'
+    path.write_text(SHORT.replace('duration: 1.2', 'duration: 40.0').replace('end_s: 1.1', 'end_s: 30.0'))
+    sc = scenario.load(path)
+    bag = tmp_path / 'bag'
+    domain = random.SystemRandom().randint(1, 200)
+    failure: dict[str, Exception] = {}
+
+    def run() -> None:
+        try:
+            session.run_session(sc, 'arc', bag, domain_id=domain, quiet=True)
+        except session.SessionError as exc:
+            failure['error'] = exc
+
+    worker = threading.Thread(target=run)
+    worker.start()
+    env = session.session_environment(domain)
+    saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
+    os.environ.update({k: env[k] for k in saved})
+    rclpy.init()
+    node = rclpy.create_node('test_observer')
+    last = {'k': -1}
+
+    def on_command(msg: ValveCommand) -> None:
+        last['k'] = max(last['k'], (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec) // 1_000_000)
+
+    node.create_subscription(ValveCommand, 'valve_b/command', on_command, COMMAND_QOS)
+    try:
+        end = time.monotonic() + 60.0
+        while last['k'] < 0 and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        kill_after = random.Random(7).uniform(2.0, 6.0)  # seeded: the same "random" moment every run
+        until = time.monotonic() + kill_after
+        while time.monotonic() < until:
+            rclpy.spin_once(node, timeout_sec=0.01)
+        subprocess.run(['pkill', '-KILL', '-f', f'recorder_node --ros-args -p scenario_file:={path.resolve()}'],
+                       check=True)
+        seen_at_kill = last['k']
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    worker.join(timeout=60)
+    assert 'recorder_node' in str(failure.get('error')), failure
+    result = repair(bag)
+    assert result.repaired
+    recovered = bag_reader.read(bag)
+    assert recovered.custom_data['recovered'] == 'true' and recovered.custom_data['controller'] == 'arc'
+    last_recovered = int(np.max(np.nonzero(np.isfinite(recovered.data['u_b_v']))[0]))
+    lost_steps = seen_at_kill - last_recovered
+    print(f'killed after {kill_after:.1f} s: {seen_at_kill} steps seen, {last_recovered} recovered, '
+          f'lost {lost_steps} steps ({lost_steps} ms of session time)')
+    assert 0 <= lost_steps <= 1000
+    assert recovered.missing_periods == 0

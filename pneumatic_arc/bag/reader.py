@@ -192,5 +192,6 @@ def read(path: Path, *, period_s: float | None = None, fast: bool = True) -> Rec
             arr[np.rint(col_stamps / period_ns).astype(int)] = col_values
         data[col] = arr
     expected = int(custom.get('steps', steps) or steps)
-    gaps = int(np.sum(np.isnan(data['u_b_v']))) if 'u_b_v' in data else steps
+    # periods without a valve B command before the last one recorded (a cut-off tail is 'partial', not a gap)
+    gaps = int(np.sum(np.isnan(data['u_b_v'][:-1]))) if 'u_b_v' in data and steps else 0
     return Recording(path, data, custom, partial=steps < expected, missing_periods=gaps)

@@ -1,7 +1,16 @@
-"""Write raw (CDR) messages to a rosbag2 MCAP bag (version 9) with the definitions embedded."""
+"""Write raw (CDR) messages to a rosbag2 MCAP bag (version 9) with the definitions embedded.
+
+Crash safety: rosbags closes an MCAP chunk at 1 MiB and writes the index and ``metadata.yaml``
+only at close, so a killed writer used to leave nothing. Here the pending chunk is closed and
+flushed to the file at least every ``flush_interval_s`` of wall time, and the session's custom
+data is written at once to ``session.yaml`` beside the MCAP file, so ``pneumatic-arc bag repair``
+can rebuild index and metadata from what reached the disk.
+"""
 
 from __future__ import annotations
 
+import io
+import time
 from pathlib import Path
 
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
@@ -9,6 +18,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.errors import WriterError
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
+from ruamel.yaml import YAML
 
 from pneumatic_arc import paths
 from pneumatic_arc.bag.topics import CUSTOM_TYPES, TOPICS
@@ -33,10 +43,14 @@ def typestore() -> Typestore:
     return store
 
 
+SIDECAR = 'session.yaml'
+"""Beside the MCAP file: the custom data, written when the bag is opened (for repair after a crash)."""
+
+
 class BagWriter:
     """One MCAP bag; ``write`` takes a topic, a stamp [ns] and serialized CDR bytes."""
 
-    def __init__(self, path: Path, custom_data: dict[str, str]) -> None:
+    def __init__(self, path: Path, custom_data: dict[str, str], *, flush_interval_s: float = 0.5) -> None:
         if path.exists():
             msg = f'{path} exists already, not overwriting; choose another --bag directory.'
             raise BagError(msg)
@@ -51,12 +65,30 @@ class BagWriter:
                              for topic, msgtype in TOPICS.items()}
         for key, value in custom_data.items():
             self._writer.set_custom_data(key, value)
+        buffer = io.StringIO()
+        YAML(typ='safe', pure=True).dump(dict(custom_data), buffer)
+        (path / SIDECAR).write_text(buffer.getvalue())
         self.count = 0
+        self.flush_interval_s = flush_interval_s
+        self._flushed_at = time.monotonic()
 
     def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
         """Append one message (bag time = its header stamp)."""
         self._writer.write(self._connections[topic], stamp_ns, data)
         self.count += 1
+        if time.monotonic() - self._flushed_at > self.flush_interval_s:
+            self.flush()
+
+    def flush(self) -> None:
+        """Close the pending chunk and push it to the file (what a crash cannot take back)."""
+        storage = getattr(self._writer, 'storage', None)
+        chunk = getattr(storage, 'chunk', None)
+        if chunk is not None and chunk.msgs:
+            storage.close_chunk()  # type: ignore[union-attr]
+        bio = getattr(storage, 'bio', None)
+        if bio is not None:
+            bio.flush()
+        self._flushed_at = time.monotonic()
 
     def close(self) -> None:
         """Write the index and metadata.yaml."""

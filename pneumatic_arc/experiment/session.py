@@ -135,7 +135,9 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
             for node, proc in processes.items():
                 code = proc.poll()
                 if code not in (None, 0):
-                    msg = f'{node} exited with status {code}; the bag so far is kept at {bag}.'
+                    hint = f'; rebuild it with `pneumatic-arc bag repair {bag}`' if node in (
+                        'recorder_node', 'composed_session') else ''
+                    msg = f'{node} exited with status {code}; the bag so far is kept at {bag}{hint}.'
                     raise SessionError(msg)
             if plant == 0:
                 break
