@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import subprocess
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -419,3 +420,87 @@ def test_recorder_killed_at_a_random_moment_loses_at_most_a_second(tmp_path: Pat
           f'lost {lost_steps} steps ({lost_steps} ms of session time)')
     assert 0 <= lost_steps <= 1000
     assert recovered.missing_periods == 0
+
+
+@needs_install
+def test_over_pressure_limit_vents_chamber_b(short_scenario: scenario.Scenario, tmp_path: Path) -> None:
+    """The reference asks 330 kPa; the rig's limit is 300 kPa: the plant side vents and holds the limit."""
+    result = session.run_session(short_scenario, 'arc', tmp_path / 'bag', compose=True, quiet=True,
+                                 plant_overrides={'max_pressure_b_pa': '300000.0'})
+    recorded = bag_reader.read(result.bag)
+    assert result.stats['overpressure_periods'] > 100
+    assert np.nanmax(recorded.data['p_b_true_pa']) < 300e3 + 5e3
+
+
+class _Chaos:
+    """Re-publishes what the plant sends: every message twice, and the one before it once more."""
+
+    def __init__(self, node: object) -> None:
+        from pneumatic_arc_msgs.msg import CylinderState
+        from sensor_msgs.msg import FluidPressure
+
+        from pneumatic_arc.nodes.common import SENSOR_QOS
+
+        self.sent = 0
+        self.previous: dict[str, object] = {}
+        self.pubs = {}
+        for topic, msg_type in (('chamber_b/pressure', FluidPressure), ('cylinder/state', CylinderState)):
+            self.pubs[topic] = node.create_publisher(msg_type, topic, SENSOR_QOS)  # type: ignore[attr-defined]
+            node.create_subscription(msg_type, topic, self._relay(topic), SENSOR_QOS)  # type: ignore[attr-defined]
+
+    def _relay(self, topic: str) -> Callable[[object], None]:
+        def relay(msg: object) -> None:
+            old = self.previous.get(topic)
+            if old is not None and old is not msg:
+                self.pubs[topic].publish(old)  # out of order: an older stamp after a newer one
+            self.pubs[topic].publish(msg)  # duplicate
+            self.previous[topic] = msg
+            self.sent += 2
+        return relay
+
+
+@needs_install
+def test_lockstep_shrugs_off_duplicated_and_out_of_order_messages(short_scenario: scenario.Scenario,
+                                                                   tmp_path: Path) -> None:
+    import random
+    import threading
+
+    import rclpy
+
+    domain = random.SystemRandom().randint(1, 200)
+    outcome: dict[str, object] = {}
+
+    def run() -> None:
+        try:
+            outcome['result'] = session.run_session(short_scenario, 'pid', tmp_path / 'bag', domain_id=domain,
+                                                    quiet=True)
+        except session.SessionError as exc:
+            outcome['error'] = exc
+
+    env = session.session_environment(domain)
+    saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
+    os.environ.update({k: env[k] for k in saved})
+    rclpy.init()
+    node = rclpy.create_node('test_chaos')
+    chaos = _Chaos(node)
+    worker = threading.Thread(target=run)
+    try:
+        # the chaos node must be in the graph before step 0: the plant waits for 3 subscribers of
+        # chamber_b/pressure, and this node is a fourth
+        worker.start()
+        while worker.is_alive():
+            rclpy.spin_once(node, timeout_sec=0.01)
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    worker.join()
+    assert 'error' not in outcome, outcome
+    assert chaos.sent > 1000
+    recorded = bag_reader.read(tmp_path / 'bag')
+    reference = runner.run(short_scenario, 'pid')
+    np.testing.assert_array_equal(recorded.data['u_b_v'], reference.data['u_b_v'])

@@ -78,7 +78,8 @@ def session_environment(domain_id: int | None = None) -> dict[str, str]:
 
 def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: Path | None = None,
                 mode: str = 'lockstep', compose: bool = False, domain_id: int | None = None,
-                timeout_s: float | None = None, quiet: bool = False) -> SessionResult:
+                timeout_s: float | None = None, quiet: bool = False,
+                plant_overrides: dict[str, str] | None = None) -> SessionResult:
     """Run one session to its end (see module docstring).
 
     The nodes read the scenario from ``scenario.path``: a Scenario changed in memory after loading
@@ -111,7 +112,8 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
         ('trajectory_node', []),
         (controller_node, ['--params-file', str(params)]),
         ('plant_node', ['-p', f'mode:={mode}', '-p', f'expected_subscribers:={subscribers - 1}',
-                        '-p', f'stats_file:={stats_path}']),
+                        '-p', f'stats_file:={stats_path}',
+                        *[arg for k, v in (plant_overrides or {}).items() for arg in ('-p', f'{k}:={v}')]]),
     ]
     if compose:
         merged = [arg for _, extra in plan for arg in extra if not arg.startswith('--params-file')]

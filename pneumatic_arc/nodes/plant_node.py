@@ -40,6 +40,12 @@ class PlantNode(Node):
                                          'realtime: commands older than this put both valves in the safe state [s]')
         self.safe_voltage_v = declare(self, 'safe_voltage_v', 5.0, 'safe state of both valves (5 V: closed centre)')
         self.stats_file = declare(self, 'stats_file', '', 'write timing statistics (JSON) here at the end')
+        self.max_pressure_b_pa = declare(self, 'max_pressure_b_pa', 8.0e5,
+                                         'over-pressure limit: above it valve B vents chamber B [Pa abs]')
+        self.overpressure_margin_pa = declare(self, 'overpressure_margin_pa', 20e3,
+                                              'no charging of chamber B closer than this to the limit [Pa]')
+        self.overpressure_periods = 0
+        self._venting = False
         if self.mode not in ('lockstep', 'realtime'):
             raise ValueError(f"mode must be 'lockstep' or 'realtime', not {self.mode!r}.")
         self.scenario = scenario_file.load(path)
@@ -65,6 +71,8 @@ class PlantNode(Node):
         self.safe_periods = 0
         self._last_command_at = time.monotonic()
         self._started_at = 0.0
+        self._last_measured_b = 0.0
+        self.resends = 0
         Diagnostics(self, self._report)
         pub = self.create_publisher
         self.pub_pa = pub(FluidPressure, 'chamber_a/pressure', qos)
@@ -82,6 +90,7 @@ class PlantNode(Node):
     def _publish_step(self) -> None:
         ns = self.k * self.period_ns
         m, truth = self.plant.measure(), self.plant.truth()
+        self._last_measured_b = m.pressure_b_pa
         variance = self.scenario.plant.pressure_noise_std_pa ** 2
         header_stamp = stamp(ns)
         msgs = []
@@ -101,9 +110,34 @@ class PlantNode(Node):
         self.published_at[self.k] = time.monotonic()
         self._resend()
 
+    def _interlock(self, command_b_v: float) -> float:
+        """Over-pressure interlock on chamber B, on the measured pressure.
+
+        Within ``overpressure_margin_pa`` below the limit, valve B may no longer charge (the command
+        is held at the closed centre at most); above the limit it vents (0 V) until the pressure is
+        20 kPa below it. The margin covers what the tube and the spool still deliver after the cut.
+        """
+        measured = self._last_measured_b
+        if measured > self.max_pressure_b_pa:
+            if not self._venting:
+                self.get_logger().error(f'chamber B at {measured:.0f} Pa, above max_pressure_b_pa: venting')
+            self._venting = True
+        elif measured < self.max_pressure_b_pa - 20e3:
+            self._venting = False
+        if self._venting:
+            self.overpressure_periods += 1
+            return 0.0
+        if measured > self.max_pressure_b_pa - self.overpressure_margin_pa and command_b_v > 5.0:
+            self.overpressure_periods += 1
+            return 5.0
+        return command_b_v
+
     def _report(self) -> tuple[int, str, dict[str, str]]:
         values = {'step': str(self.k), 'steps': str(self.steps), 'missing_commands': str(self.missing),
-                  'safe_state_periods': str(self.safe_periods)}
+                  'safe_state_periods': str(self.safe_periods), 'overpressure_periods': str(self.overpressure_periods),
+                  'resends': str(self.resends)}
+        if self._venting:
+            return 2, 'chamber B over-pressure: venting', values
         if self._started and not self.finished and time.monotonic() - self._last_command_at > max(
                 self.command_timeout_s, self.resend_timeout_s if self.mode == 'lockstep' else 0.0):
             return 1, 'valve commands stale' + (', valves in the safe state' if self.mode == 'realtime' else ''), values
@@ -134,7 +168,7 @@ class PlantNode(Node):
             return
         if self.k in self.commands['a'] and self.k in self.commands['b']:
             u_a, u_b = self.commands['a'].pop(self.k), self.commands['b'].pop(self.k)
-            self.plant.step(u_a, u_b, self.scenario.period_s)
+            self.plant.step(u_a, self._interlock(u_b), self.scenario.period_s)
             self.k += 1
             if self.k % max(1, self.steps // 10) == 0:
                 self.get_logger().info(f'step {self.k}/{self.steps} ({self.k / self.steps:.0%})')
@@ -148,7 +182,8 @@ class PlantNode(Node):
         wall = time.monotonic() - self._started_at
         stats = {'mode': self.mode, 'steps': self.steps, 'wall_time_s': wall,
                  'real_time_factor': self.steps * self.scenario.period_s / wall if wall > 0 else None,
-                 'missing_commands': self.missing, 'safe_state_periods': self.safe_periods}
+                 'missing_commands': self.missing, 'safe_state_periods': self.safe_periods,
+                 'overpressure_periods': self.overpressure_periods, 'resends': self.resends}
         if self.latencies_s:
             lat = sorted(self.latencies_s)
             stats['latency_p50_ms'] = 1e3 * lat[len(lat) // 2]
@@ -179,6 +214,7 @@ class PlantNode(Node):
                 self.published_at.clear()
                 self._realtime_tick()
             elif time.monotonic() - self._sent_at > self.resend_timeout_s:
+                self.resends += 1
                 self._resend()
             return
         self._realtime_tick()
@@ -197,7 +233,7 @@ class PlantNode(Node):
             self.safe_periods += 1
         for old in [s for s in self.published_at if s < previous - 100]:
             del self.published_at[old]
-        self.plant.step(self.held[0], self.held[1], self.scenario.period_s)
+        self.plant.step(self.held[0], self._interlock(self.held[1]), self.scenario.period_s)
         self.k += 1
         if self.k >= self.steps:
             self._finish()
