@@ -142,3 +142,19 @@ def test_inconsistent_pid_limits_are_refused() -> None:
         PidParams(antiwindup_strategy='magic')
     with pytest.raises(ParameterError, match='cq_lower'):
         ArcParams(cq_lower='1.1 0 0')
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.floats(allow_nan=True, allow_infinity=True),
+                          st.floats(allow_nan=True, allow_infinity=True)), min_size=1, max_size=40))
+def test_pid_and_kalman_never_emit_nan_or_leave_0_10_v(inputs: list[tuple[float, float]]) -> None:
+    from pneumatic_arc.estimation.kalman import KalmanParams, PressureKalman
+
+    pid = PidController(PidParams(), 1e-3)
+    kalman = PressureKalman(1e-3, KalmanParams(), 3e5)
+    for measured, desired in inputs:
+        out = pid.step(measured, desired)
+        assert 0.0 <= out.voltage_v <= 10.0 and math.isfinite(out.voltage_v)
+        assert math.isfinite(pid.integral_v)
+        p, rate = kalman.update(measured if abs(measured) < 1e12 or not math.isfinite(measured) else float('nan'))
+        assert math.isfinite(p) and math.isfinite(rate)

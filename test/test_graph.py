@@ -504,3 +504,67 @@ def test_lockstep_shrugs_off_duplicated_and_out_of_order_messages(short_scenario
     recorded = bag_reader.read(tmp_path / 'bag')
     reference = runner.run(short_scenario, 'pid')
     np.testing.assert_array_equal(recorded.data['u_b_v'], reference.data['u_b_v'])
+
+
+@needs_install
+def test_parameter_service_refuses_each_kind_of_bad_value(short_scenario: scenario.Scenario) -> None:
+    import rclpy
+    from rcl_interfaces.msg import Parameter as ParameterMsg
+    from rcl_interfaces.msg import ParameterType, ParameterValue
+    from rcl_interfaces.srv import GetParameters, SetParameters
+
+    from pneumatic_arc.control.pid import PidParams
+
+    env = session.session_environment()
+    proc = subprocess.Popen([str(session.executable('pid_node')), '--ros-args', '-p',
+                             f'scenario_file:={short_scenario.path}'], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
+    os.environ.update({k: env[k] for k in saved})
+    rclpy.init()
+    node = rclpy.create_node('test_parameters')
+    try:
+        setter = node.create_client(SetParameters, '/pid_node/set_parameters')
+        getter = node.create_client(GetParameters, '/pid_node/get_parameters')
+        assert setter.wait_for_service(timeout_sec=20.0) and getter.wait_for_service(timeout_sec=5.0)
+
+        def call(client: object, request: object) -> object:
+            future = client.call_async(request)  # type: ignore[attr-defined]
+            rclpy.spin_until_future_complete(node, future, timeout_sec=10.0)
+            return future.result()
+
+        def double(name: str, value: float) -> ParameterMsg:
+            return ParameterMsg(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                                                double_value=value))
+
+        cases = {
+            'wrong type': [ParameterMsg(name='p', value=ParameterValue(type=ParameterType.PARAMETER_STRING,
+                                                                       string_value='fast'))],
+            'NaN': [double('p', float('nan'))],
+            'out of range': [double('u_clamp_max', 12.0)],
+            'min above max': [double('i_clamp_min', 3.0), double('i_clamp_max', 1.0)],
+            'unknown strategy': [ParameterMsg(name='antiwindup_strategy', value=ParameterValue(
+                type=ParameterType.PARAMETER_STRING, string_value='hope'))],
+            'read-only': [ParameterMsg(name='use_estimate', value=ParameterValue(
+                type=ParameterType.PARAMETER_BOOL, bool_value=False))],
+        }
+        for label, params in cases.items():
+            results = call(setter, SetParameters.Request(parameters=params)).results  # type: ignore[attr-defined]
+            assert not all(r.successful for r in results), label
+            assert any(r.reason for r in results), label
+        current = call(getter, GetParameters.Request(names=['p', 'i_clamp_min', 'i_clamp_max', 'u_clamp_max']))
+        p, i_min, i_max, u_max = [v.double_value for v in current.values]  # type: ignore[attr-defined]
+        # each set is checked on its own: whatever was applied left a consistent set (min <= max, in range)
+        assert p == PidParams().p and i_min <= i_max and u_max <= 10.0
+        ok = call(setter, SetParameters.Request(parameters=[double('p', 0.2)])).results  # type: ignore[attr-defined]
+        assert ok[0].successful
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+        proc.terminate()
+        proc.wait(timeout=10)

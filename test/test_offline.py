@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from pneumatic_arc.bag.reader import Recording
 from pneumatic_arc.control.identification import SweepFileError, read_sweep_csv, write_sweep_csv
@@ -111,3 +113,35 @@ def test_identify_valve_from_csv_fits_the_same_map_as_from_the_simulator(tmp_pat
     out = subprocess.run([*cli, '--from-csv', str(tmp_path / 'missing.csv')], cwd=ROOT, capture_output=True,
                          text=True)
     assert out.returncode == 2 and 'Traceback' not in out.stderr
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.text(max_size=400))
+def test_csv_readers_refuse_junk_with_a_clear_error(tmp_path_factory: pytest.TempPathFactory, text: str) -> None:
+    from pneumatic_arc.experiment.trajectories import TrajectoryError, read_table
+
+    path = tmp_path_factory.mktemp('csv') / 'x.csv'
+    path.write_text(text)
+    try:
+        times, values = read_table(path, ('time_s', 'pressure_pa'), lo=1e3, hi=1e6)
+        assert np.all(np.diff(times) > 0) and np.all((values >= 1e3) & (values <= 1e6))
+    except TrajectoryError as exc:
+        assert str(path) in str(exc)
+    try:
+        read_sweep_csv(path)
+    except SweepFileError as exc:
+        assert str(path) in str(exc)
+
+
+def test_huge_and_empty_csv_files(tmp_path: Path) -> None:
+    from pneumatic_arc.experiment.trajectories import TrajectoryError, read_table
+
+    empty = tmp_path / 'empty.csv'
+    empty.write_text('')
+    with pytest.raises(TrajectoryError, match='empty'):
+        read_table(empty, ('time_s', 'pressure_pa'), lo=1e3, hi=1e6)
+    huge = tmp_path / 'huge.csv'
+    rows = np.column_stack([np.arange(200_000) * 1e-3, np.full(200_000, 3e5)])
+    np.savetxt(huge, rows, delimiter=',', header='time_s,pressure_pa', comments='')
+    times, _ = read_table(huge, ('time_s', 'pressure_pa'), lo=1e3, hi=1e6)
+    assert len(times) == 200_000
