@@ -215,7 +215,8 @@ def cmd_experiment(args: argparse.Namespace) -> int:
           f'{"one process" if args.compose else "a process per node"}, bag {bag}', file=sys.stderr, flush=True)
     try:
         result = session.run_session(sc, args.controller, bag, params_file=params, mode=args.mode,
-                                     compose=args.compose, quiet=args.quiet)
+                                     compose=args.compose, quiet=args.quiet,
+                                     respawn=(f'{args.controller}_node',) if args.respawn_controller else ())
     except session.SessionError as exc:
         raise UserError(str(exc)) from None
     _, _, summary, partial = _bag_summary(result.bag)
@@ -427,6 +428,8 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument('--config', help='parameter file (default: config/<controller>.yaml)')
     exp.add_argument('--json', action='store_true', help='print the metrics as one JSON object')
     exp.add_argument('--quiet', action='store_true', help='hide the nodes\' log output')
+    exp.add_argument('--respawn-controller', action='store_true',
+                     help='start the controller node again if it dies (it resumes from its parameters)')
     exp.set_defaults(func=cmd_experiment)
 
     ev = sub.add_parser('evaluate', help='metrics of recorded session bags (no ROS needed)')

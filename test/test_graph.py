@@ -568,3 +568,41 @@ def test_parameter_service_refuses_each_kind_of_bad_value(short_scenario: scenar
                 os.environ[k] = v
         proc.terminate()
         proc.wait(timeout=10)
+
+
+@needs_install
+@pytest.mark.slow
+def test_a_restarted_controller_resumes_without_a_pressure_spike(tmp_path: Path) -> None:
+    import threading
+
+    path = tmp_path / 'hold.yaml'
+    path.write_text(SHORT.replace('duration: 1.2', 'duration: 8.0').replace('end_s: 1.1', 'end_s: 7.0'))
+    sc = scenario.load(path)
+    outcome: dict[str, object] = {}
+
+    def run() -> None:
+        outcome['result'] = session.run_session(sc, 'arc', tmp_path / 'bag', quiet=True, respawn=('arc_node',))
+
+    worker = threading.Thread(target=run)
+    worker.start()
+    time.sleep(8.0)  # well into the session (lockstep runs at about half real time)
+    subprocess.run(['pkill', '-KILL', '-f', f'arc_node --ros-args -p scenario_file:={path.resolve()}'], check=True)
+    worker.join(timeout=120)
+    result = outcome['result']
+    assert isinstance(result, session.SessionResult)
+    assert result.stats['restarts'] == {'arc_node': 1}
+    data = bag_reader.read(result.bag).data
+    d_hat = data['d_p0_hat_pa_per_s']
+    # the restart shows as the disturbance estimate starting again from zero
+    jumps = np.abs(np.diff(d_hat))
+    restart = int(np.argmax(jumps)) + 1  # the largest step of the estimate: back to (nearly) zero
+    assert abs(d_hat[restart]) < 0.1 * abs(d_hat[restart - 1]), (d_hat[restart - 3:restart + 3])
+    error = np.abs(data['p_b_true_pa'] - data['p_b_desired_pa'])
+    before = float(np.max(error[restart - 1000:restart]))
+    after = float(np.max(error[restart:restart + 1000]))
+    print(f'restart at step {restart}: true error max {before:.0f} Pa before, {after:.0f} Pa after')
+    assert after < 5e3 and not recorded_gaps(data)
+
+
+def recorded_gaps(data: dict[str, np.ndarray]) -> bool:
+    return bool(np.any(np.isnan(data['u_b_v'][:-1])))

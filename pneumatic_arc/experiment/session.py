@@ -79,11 +79,12 @@ def session_environment(domain_id: int | None = None) -> dict[str, str]:
 def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: Path | None = None,
                 mode: str = 'lockstep', compose: bool = False, domain_id: int | None = None,
                 timeout_s: float | None = None, quiet: bool = False,
-                plant_overrides: dict[str, str] | None = None) -> SessionResult:
+                plant_overrides: dict[str, str] | None = None, respawn: tuple[str, ...] = ()) -> SessionResult:
     """Run one session to its end (see module docstring).
 
     The nodes read the scenario from ``scenario.path``: a Scenario changed in memory after loading
-    is refused, since the graph would run the file's version.
+    is refused, since the graph would run the file's version. A node named in ``respawn`` that dies
+    is started again with its parameters (as launch's respawn does) instead of ending the session.
     """
     from pneumatic_arc.experiment import scenario as scenario_file
 
@@ -122,20 +123,28 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
     env = session_environment(domain_id)
     output = subprocess.DEVNULL if quiet else None
     processes: dict[str, subprocess.Popen[bytes]] = {}
+    commands: dict[str, list[str]] = {}
+    restarts: dict[str, int] = {}
     started = time.monotonic()
     deadline = started + (timeout_s if timeout_s is not None else 60.0 + 20.0 * scenario.duration_s)
     interrupted = False
     try:
         for node, extra in plan:
             cmd = [str(executable(node)), '--ros-args', *common, *extra]
+            commands[node] = cmd
             # the plant's log carries the session's progress (step k/N), so it always reaches the terminal
             shown = None if node in ('plant_node', 'composed_session') else output
             processes[node] = subprocess.Popen(cmd, env=env, stdout=shown, stderr=shown)
         while True:
             time.sleep(0.05)
             plant = processes['composed_session' if compose else 'plant_node'].poll()
-            for node, proc in processes.items():
+            for node, proc in list(processes.items()):
                 code = proc.poll()
+                if code not in (None, 0) and node in respawn:
+                    restarts[node] = restarts.get(node, 0) + 1
+                    print(f'{node} exited with status {code}; starting it again', file=sys.stderr, flush=True)
+                    processes[node] = subprocess.Popen(commands[node], env=env, stdout=output, stderr=output)
+                    continue
                 if code not in (None, 0):
                     hint = f'; rebuild it with `pneumatic-arc bag repair {bag}`' if node in (
                         'recorder_node', 'composed_session') else ''
@@ -154,6 +163,7 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
     finally:
         stop_all(processes)
     stats = json.loads(stats_path.read_text()) if stats_path.exists() else {}
+    stats['restarts'] = restarts
     return SessionResult(bag, time.monotonic() - started, interrupted, stats)
 
 
