@@ -231,6 +231,11 @@ def cmd_experiment(args: argparse.Namespace) -> int:
             print(f"timing: {t.get('real_time_factor', 0):.2f}x real time in the loop, sensor-to-command latency "
                   f"p50 {t['latency_p50_ms']:.2f} ms, p99 {t['latency_p99_ms']:.2f} ms, "
                   f"{t.get('missing_commands', 0)} periods without a fresh command")
+        if t.get('safe_state_periods') or t.get('overpressure_periods'):
+            print(f"safety: {t.get('safe_state_periods', 0)} periods with both valves in the safe state (stale "
+                  f"commands), {t.get('overpressure_periods', 0)} periods held or vented by the over-pressure limit")
+        if t.get('restarts'):
+            print('restarted: ' + ', '.join(f'{n} x{c}' for n, c in t['restarts'].items()))
         print(f'bag: {result.bag}' + (' (partial: the session was interrupted)' if partial or result.interrupted
                                       else ''))
     return 130 if result.interrupted else 0

@@ -606,3 +606,26 @@ def test_a_restarted_controller_resumes_without_a_pressure_spike(tmp_path: Path)
 
 def recorded_gaps(data: dict[str, np.ndarray]) -> bool:
     return bool(np.any(np.isnan(data['u_b_v'][:-1])))
+
+
+@needs_install
+@pytest.mark.slow
+def test_real_time_under_load_counts_misses_and_keeps_commands_in_range(tmp_path: Path) -> None:
+    import sys
+
+    path = tmp_path / 's.yaml'
+    path.write_text(SHORT.replace('duration: 1.2', 'duration: 5.0').replace('end_s: 1.1', 'end_s: 4.5'))
+    sc = scenario.load(path)
+    hog = subprocess.Popen([sys.executable, '-c', 'while True: pass'])  # keeps the second core busy
+    try:
+        result = session.run_session(sc, 'arc', tmp_path / 'bag', mode='realtime', compose=True, quiet=True)
+    finally:
+        hog.kill()
+        hog.wait()
+    stats = result.stats
+    assert stats['steps'] == sc.steps and 'missing_commands' in stats
+    data = bag_reader.read(result.bag).data
+    u = data['u_b_v'][np.isfinite(data['u_b_v'])]
+    assert len(u) > 0.5 * sc.steps and np.all((u >= 0.0) & (u <= 10.0))
+    print(f'real time with a busy second core: {stats["missing_commands"]} of {stats["steps"]} periods without a '
+          f'fresh command, latency p99 {stats.get("latency_p99_ms", float("nan")):.1f} ms')

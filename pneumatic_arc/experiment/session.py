@@ -76,15 +76,30 @@ def session_environment(domain_id: int | None = None) -> dict[str, str]:
     return env
 
 
+def resident_memory_mb(pid: int) -> float | None:
+    """VmRSS of a process [MiB] from /proc, or None where it cannot be read."""
+    try:
+        for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+            if line.startswith('VmRSS:'):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        return None
+    return None
+
+
 def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: Path | None = None,
                 mode: str = 'lockstep', compose: bool = False, domain_id: int | None = None,
                 timeout_s: float | None = None, quiet: bool = False,
-                plant_overrides: dict[str, str] | None = None, respawn: tuple[str, ...] = ()) -> SessionResult:
+                plant_overrides: dict[str, str] | None = None, respawn: tuple[str, ...] = (),
+                wrappers: dict[str, list[str]] | None = None, env_overrides: dict[str, str] | None = None
+                ) -> SessionResult:
     """Run one session to its end (see module docstring).
 
     The nodes read the scenario from ``scenario.path``: a Scenario changed in memory after loading
     is refused, since the graph would run the file's version. A node named in ``respawn`` that dies
     is started again with its parameters (as launch's respawn does) instead of ending the session.
+    ``wrappers`` puts a command in front of a node's (``ip netns exec HOST`` runs it on another
+    host of a network namespace pair); ``env_overrides`` changes the nodes' environment.
     """
     from pneumatic_arc.experiment import scenario as scenario_file
 
@@ -121,16 +136,19 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
         merged = [a for a in merged if a != str(params)] + ['--params-file', str(params)]
         plan = [('composed_session', merged)]
     env = session_environment(domain_id)
+    env.update(env_overrides or {})
     output = subprocess.DEVNULL if quiet else None
     processes: dict[str, subprocess.Popen[bytes]] = {}
     commands: dict[str, list[str]] = {}
     restarts: dict[str, int] = {}
+    memory: dict[str, list[tuple[float, float]]] = {}
+    sampled_at = 0.0
     started = time.monotonic()
     deadline = started + (timeout_s if timeout_s is not None else 60.0 + 20.0 * scenario.duration_s)
     interrupted = False
     try:
         for node, extra in plan:
-            cmd = [str(executable(node)), '--ros-args', *common, *extra]
+            cmd = [*(wrappers or {}).get(node, []), str(executable(node)), '--ros-args', *common, *extra]
             commands[node] = cmd
             # the plant's log carries the session's progress (step k/N), so it always reaches the terminal
             shown = None if node in ('plant_node', 'composed_session') else output
@@ -138,6 +156,12 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
         while True:
             time.sleep(0.05)
             plant = processes['composed_session' if compose else 'plant_node'].poll()
+            if time.monotonic() - sampled_at > 5.0:
+                sampled_at = time.monotonic()
+                for node, proc in processes.items():
+                    rss = resident_memory_mb(proc.pid)
+                    if rss is not None:
+                        memory.setdefault(node, []).append((sampled_at - started, rss))
             for node, proc in list(processes.items()):
                 code = proc.poll()
                 if code not in (None, 0) and node in respawn:
@@ -164,6 +188,7 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
         stop_all(processes)
     stats = json.loads(stats_path.read_text()) if stats_path.exists() else {}
     stats['restarts'] = restarts
+    stats['memory_mb'] = memory
     return SessionResult(bag, time.monotonic() - started, interrupted, stats)
 
 
