@@ -7,6 +7,7 @@ import subprocess
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -35,6 +36,28 @@ motion:
 metrics:
   start_s: 0.1
 """
+
+
+def _enter_domain(env: dict[str, str], name: str) -> tuple[Any, dict[str, str | None]]:
+    """An rclpy node of this test process on a session's domain (the environment is restored by _leave_domain)."""
+    import rclpy
+
+    saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
+    os.environ.update({k: env[k] for k in saved})
+    rclpy.init()
+    return rclpy.create_node(name), saved
+
+
+def _leave_domain(node: Any, saved: dict[str, str | None]) -> None:
+    import rclpy
+
+    node.destroy_node()
+    rclpy.shutdown()
+    for k, v in saved.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
 
 
 @pytest.fixture
@@ -112,10 +135,7 @@ def test_arc_node_takes_a_valid_gain_and_refuses_an_invalid_one(short_scenario: 
     proc = subprocess.Popen([str(session.executable('arc_node')), '--ros-args', '-p',
                              f'scenario_file:={short_scenario.path}'], env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
-    saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
-    os.environ.update({k: env[k] for k in saved})
-    rclpy.init()
-    node = rclpy.create_node('test_client')
+    node, saved = _enter_domain(env, 'test_client')
     try:
         commands: dict[int, float] = {}
         def on_command(m: ValveCommand) -> None:
@@ -169,13 +189,7 @@ def test_arc_node_takes_a_valid_gain_and_refuses_an_invalid_one(short_scenario: 
         assert second == pytest.approx(expected_second, abs=1e-12)
         assert second != pytest.approx(first, abs=1e-6)
     finally:
-        node.destroy_node()
-        rclpy.shutdown()
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+        _leave_domain(node, saved)
         proc.terminate()
         proc.wait(timeout=10)
 
@@ -306,10 +320,7 @@ def test_real_time_plant_goes_to_the_safe_state_when_commands_stop(tmp_path: Pat
                              '-p', 'mode:=realtime', '-p', 'sensor_qos:=best_effort', '-p', f'stats_file:={stats}',
                              '-p', 'expected_subscribers:=1'], env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
-    saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
-    os.environ.update({k: env[k] for k in saved})
-    rclpy.init()
-    node = rclpy.create_node('test_controller')
+    node, saved = _enter_domain(env, 'test_controller')
     try:
         pub_a = node.create_publisher(ValveCommand, 'valve_a/command', COMMAND_QOS)
         pub_b = node.create_publisher(ValveCommand, 'valve_b/command', COMMAND_QOS)
@@ -339,13 +350,7 @@ def test_real_time_plant_goes_to_the_safe_state_when_commands_stop(tmp_path: Pat
         assert result['safe_state_periods'] > 1000  # most of the remaining ~2.7 s at 1 kHz
         assert any('safe state' in w for w in warnings), warnings
     finally:
-        node.destroy_node()
-        rclpy.shutdown()
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+        _leave_domain(node, saved)
         if proc.poll() is None:
             proc.terminate()
             proc.wait(timeout=10)
@@ -379,10 +384,7 @@ def test_recorder_killed_at_a_random_moment_loses_at_most_a_second(tmp_path: Pat
     worker = threading.Thread(target=run)
     worker.start()
     env = session.session_environment(domain)
-    saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
-    os.environ.update({k: env[k] for k in saved})
-    rclpy.init()
-    node = rclpy.create_node('test_observer')
+    node, saved = _enter_domain(env, 'test_observer')
     last = {'k': -1}
 
     def on_command(msg: ValveCommand) -> None:
@@ -401,13 +403,7 @@ def test_recorder_killed_at_a_random_moment_loses_at_most_a_second(tmp_path: Pat
                        check=True)
         seen_at_kill = last['k']
     finally:
-        node.destroy_node()
-        rclpy.shutdown()
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+        _leave_domain(node, saved)
     worker.join(timeout=60)
     assert 'recorder_node' in str(failure.get('error')), failure
     result = repair(bag)
@@ -478,10 +474,7 @@ def test_lockstep_shrugs_off_duplicated_and_out_of_order_messages(short_scenario
             outcome['error'] = exc
 
     env = session.session_environment(domain)
-    saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
-    os.environ.update({k: env[k] for k in saved})
-    rclpy.init()
-    node = rclpy.create_node('test_chaos')
+    node, saved = _enter_domain(env, 'test_chaos')
     chaos = _Chaos(node)
     worker = threading.Thread(target=run)
     try:
@@ -491,13 +484,7 @@ def test_lockstep_shrugs_off_duplicated_and_out_of_order_messages(short_scenario
         while worker.is_alive():
             rclpy.spin_once(node, timeout_sec=0.01)
     finally:
-        node.destroy_node()
-        rclpy.shutdown()
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+        _leave_domain(node, saved)
     worker.join()
     assert 'error' not in outcome, outcome
     assert chaos.sent > 1000
@@ -519,10 +506,7 @@ def test_parameter_service_refuses_each_kind_of_bad_value(short_scenario: scenar
     proc = subprocess.Popen([str(session.executable('pid_node')), '--ros-args', '-p',
                              f'scenario_file:={short_scenario.path}'], env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
-    saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
-    os.environ.update({k: env[k] for k in saved})
-    rclpy.init()
-    node = rclpy.create_node('test_parameters')
+    node, saved = _enter_domain(env, 'test_parameters')
     try:
         setter = node.create_client(SetParameters, '/pid_node/set_parameters')
         getter = node.create_client(GetParameters, '/pid_node/get_parameters')
@@ -559,13 +543,7 @@ def test_parameter_service_refuses_each_kind_of_bad_value(short_scenario: scenar
         ok = call(setter, SetParameters.Request(parameters=[double('p', 0.2)])).results  # type: ignore[attr-defined]
         assert ok[0].successful
     finally:
-        node.destroy_node()
-        rclpy.shutdown()
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+        _leave_domain(node, saved)
         proc.terminate()
         proc.wait(timeout=10)
 
@@ -585,7 +563,8 @@ def test_a_restarted_controller_resumes_without_a_pressure_spike(tmp_path: Path)
 
     worker = threading.Thread(target=run)
     worker.start()
-    time.sleep(8.0)  # well into the session (lockstep runs at about half real time)
+    _wait_for_progress(tmp_path / 'bag')
+    time.sleep(2.0)  # well into the session, whatever the load on the machine
     subprocess.run(['pkill', '-KILL', '-f', f'arc_node --ros-args -p scenario_file:={path.resolve()}'], check=True)
     worker.join(timeout=120)
     result = outcome['result']
@@ -629,3 +608,12 @@ def test_real_time_under_load_counts_misses_and_keeps_commands_in_range(tmp_path
     assert len(u) > 0.5 * sc.steps and np.all((u >= 0.0) & (u <= 10.0))
     print(f'real time with a busy second core: {stats["missing_commands"]} of {stats["steps"]} periods without a '
           f'fresh command, latency p99 {stats.get("latency_p99_ms", float("nan")):.1f} ms')
+
+
+@needs_install
+def test_a_number_like_git_revision_reaches_the_bag_as_text(short_scenario: scenario.Scenario, tmp_path: Path,
+                                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    """A short hash such as 871e168 reads as a float in YAML; the session must pass it as a string."""
+    monkeypatch.setattr(session, 'git_revision', lambda: '871e168')
+    result = session.run_session(short_scenario, 'pid', tmp_path / 'bag', compose=True, quiet=True)
+    assert bag_reader.read(result.bag).custom_data['git_revision'] == '871e168'

@@ -35,3 +35,19 @@ def test_installed_executable_and_messages_run_from_a_sourced_shell() -> None:
     out = subprocess.run(['bash', '-c', script], capture_output=True, text=True, check=True)
     assert 'pneumatic_arc 0.1.0' in out.stdout
     assert out.stdout.strip().endswith('0.0')
+
+
+def test_latency_histogram_percentiles_match_numpy_within_a_bin() -> None:
+    import numpy as np
+
+    from pneumatic_arc.nodes.common import LatencyHistogram
+
+    samples = np.random.default_rng(0).gamma(2.0, 0.0008, 20000)
+    h = LatencyHistogram()
+    for s in samples:
+        h.add(float(s))
+    for q in (50.0, 99.0):
+        value = h.percentile_ms(q)
+        assert value is not None
+        assert abs(value - 1e3 * float(np.percentile(samples, q))) <= 0.011  # one 10 µs bin
+    assert LatencyHistogram().percentile_ms(50.0) is None

@@ -123,7 +123,7 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
     subscribers = 4  # kalman, trajectory, recorder, and the PID on raw pressure or not: at least these
     plan = [
         ('recorder_node', ['-p', f'bag_path:={bag.resolve()}', '-p', f'controller:={controller}',
-                           '-p', f'params_files:=[{params.resolve()}]', '-p', f'git_revision:={git_revision()}']),
+                           '-p', f'params_files:=[{params.resolve()}]', '-p', f"git_revision:='{git_revision()}'"]),
         ('kalman_node', ['--params-file', str(params)]),
         ('trajectory_node', []),
         (controller_node, ['--params-file', str(params)]),

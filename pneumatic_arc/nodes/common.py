@@ -242,3 +242,30 @@ class RateCounter:
         if now - self.last_input > stale_after_s:
             return 1, f'inputs stale for {now - self.last_input:.1f} s', values
         return 0, 'ok', values
+
+
+class LatencyHistogram:
+    """Latencies in 10 µs bins up to 1 s (and an overflow bin): constant memory over any run length."""
+
+    BIN_S = 1e-5
+    BINS = 100_000
+
+    def __init__(self) -> None:
+        import numpy as np
+
+        self.counts = np.zeros(self.BINS + 1, dtype=np.int64)
+        self.total = 0
+
+    def add(self, seconds: float) -> None:
+        """Count one latency."""
+        self.counts[min(int(seconds / self.BIN_S), self.BINS)] += 1
+        self.total += 1
+
+    def percentile_ms(self, q: float) -> float | None:
+        """The q-th percentile [ms] (upper edge of its bin), None before any sample."""
+        if not self.total:
+            return None
+        import numpy as np
+
+        index = int(np.searchsorted(np.cumsum(self.counts), q / 100.0 * self.total))
+        return (index + 1) * self.BIN_S * 1e3

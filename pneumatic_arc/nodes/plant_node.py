@@ -21,7 +21,16 @@ from sensor_msgs.msg import FluidPressure
 
 from plant_sim import Plant
 from pneumatic_arc.experiment import scenario as scenario_file
-from pneumatic_arc.nodes.common import COMMAND_QOS, Diagnostics, declare, run_node, sensor_qos, stamp, stamp_ns
+from pneumatic_arc.nodes.common import (
+    COMMAND_QOS,
+    Diagnostics,
+    LatencyHistogram,
+    declare,
+    run_node,
+    sensor_qos,
+    stamp,
+    stamp_ns,
+)
 
 
 class PlantNode(Node):
@@ -67,7 +76,7 @@ class PlantNode(Node):
         self._started = False
         self._cache: list[tuple[Any, Any]] = []
         self.published_at: dict[int, float] = {}
-        self.latencies_s: list[float] = []
+        self.latencies = LatencyHistogram()
         self.safe_periods = 0
         self._last_command_at = time.monotonic()
         self._started_at = 0.0
@@ -163,7 +172,7 @@ class PlantNode(Node):
         self._last_command_at = now
         sent = self.published_at.pop(k, None) if valve == 'b' else None
         if sent is not None:
-            self.latencies_s.append(now - sent)
+            self.latencies.add(now - sent)
         if self.mode != 'lockstep' or not self._started or self.finished:
             return
         if self.k in self.commands['a'] and self.k in self.commands['b']:
@@ -184,10 +193,9 @@ class PlantNode(Node):
                  'real_time_factor': self.steps * self.scenario.period_s / wall if wall > 0 else None,
                  'missing_commands': self.missing, 'safe_state_periods': self.safe_periods,
                  'overpressure_periods': self.overpressure_periods, 'resends': self.resends}
-        if self.latencies_s:
-            lat = sorted(self.latencies_s)
-            stats['latency_p50_ms'] = 1e3 * lat[len(lat) // 2]
-            stats['latency_p99_ms'] = 1e3 * lat[min(len(lat) - 1, int(0.99 * len(lat)))]
+        if self.latencies.total:
+            stats['latency_p50_ms'] = self.latencies.percentile_ms(50.0)
+            stats['latency_p99_ms'] = self.latencies.percentile_ms(99.0)
         self.get_logger().info(f'finished: {json.dumps(stats)}')
         if self.stats_file:
             Path(self.stats_file).write_text(json.dumps(stats, indent=2) + '\n')
