@@ -564,7 +564,7 @@ def test_a_restarted_controller_resumes_without_a_pressure_spike(tmp_path: Path)
     worker = threading.Thread(target=run)
     worker.start()
     _wait_for_progress(tmp_path / 'bag')
-    time.sleep(2.0)  # well into the session, whatever the load on the machine
+    time.sleep(4.0)  # well into the session, whatever the load on the machine
     subprocess.run(['pkill', '-KILL', '-f', f'arc_node --ros-args -p scenario_file:={path.resolve()}'], check=True)
     worker.join(timeout=120)
     result = outcome['result']
@@ -577,7 +577,8 @@ def test_a_restarted_controller_resumes_without_a_pressure_spike(tmp_path: Path)
     restart = int(np.argmax(jumps)) + 1  # the largest step of the estimate: back to (nearly) zero
     assert abs(d_hat[restart]) < 0.1 * abs(d_hat[restart - 1]), (d_hat[restart - 3:restart + 3])
     error = np.abs(data['p_b_true_pa'] - data['p_b_desired_pa'])
-    before = float(np.max(error[restart - 1000:restart]))
+    assert restart > 200
+    before = float(np.max(error[max(0, restart - 1000):restart]))
     after = float(np.max(error[restart:restart + 1000]))
     print(f'restart at step {restart}: true error max {before:.0f} Pa before, {after:.0f} Pa after')
     assert after < 5e3 and not recorded_gaps(data)
