@@ -618,3 +618,33 @@ def test_a_number_like_git_revision_reaches_the_bag_as_text(short_scenario: scen
     monkeypatch.setattr(session, 'git_revision', lambda: '871e168')
     result = session.run_session(short_scenario, 'pid', tmp_path / 'bag', compose=True, quiet=True)
     assert bag_reader.read(result.bag).custom_data['git_revision'] == '871e168'
+
+
+@needs_install
+@pytest.mark.slow
+def test_lockstep_survives_lost_messages_without_deadlock(tmp_path: Path) -> None:
+    """The Kalman node is killed and respawned: the plant's messages to it are lost meanwhile; the
+    plant re-sends the unanswered step (counted) and the session runs to its end."""
+    import threading
+
+    path = tmp_path / 'lossy.yaml'
+    path.write_text(SHORT.replace('duration: 1.2', 'duration: 6.0').replace('end_s: 1.1', 'end_s: 5.0'))
+    sc = scenario.load(path)
+    outcome: dict[str, object] = {}
+
+    def run() -> None:
+        outcome['result'] = session.run_session(sc, 'pid', tmp_path / 'bag', quiet=True, respawn=('kalman_node',))
+
+    worker = threading.Thread(target=run)
+    worker.start()
+    _wait_for_progress(tmp_path / 'bag')
+    time.sleep(2.0)
+    subprocess.run(['pkill', '-KILL', '-f', f'kalman_node --ros-args -p scenario_file:={path.resolve()}'], check=True)
+    worker.join(timeout=120)
+    result = outcome['result']
+    assert isinstance(result, session.SessionResult)
+    assert result.stats['restarts'] == {'kalman_node': 1}
+    assert result.stats['resends'] >= 1
+    recorded = bag_reader.read(result.bag)
+    assert not recorded.partial and recorded.missing_periods == 0
+    print(f"lost messages: {result.stats['resends']} re-sends, session complete")
