@@ -128,6 +128,7 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
         ('trajectory_node', []),
         (controller_node, ['--params-file', str(params)]),
         ('plant_node', ['-p', f'mode:={mode}', '-p', f'expected_subscribers:={subscribers - 1}',
+                        '-p', 'wait_for_recorder:=true',
                         '-p', f'stats_file:={stats_path}',
                         *[arg for k, v in (plant_overrides or {}).items() for arg in ('-p', f'{k}:={v}')]]),
     ]

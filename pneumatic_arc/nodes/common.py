@@ -21,7 +21,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from plant_sim.param_spec import ParameterError, with_overrides
 
@@ -29,6 +29,9 @@ from plant_sim.param_spec import ParameterError, with_overrides
 # best-effort subscriber (a plotting tool, a rig-side monitor) still accepts. In real time a late
 # sample is worthless, so sessions there set every node's ``sensor_qos`` to best_effort.
 SENSOR_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+READY_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+"""The recorder's one-off 'every topic matched' signal, kept for late subscribers."""
 BEST_EFFORT_SENSOR_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
                                     history=HistoryPolicy.KEEP_LAST)
 SENSOR_TOPICS = ('chamber_a/pressure', 'chamber_b/pressure', 'supply/pressure', 'chamber_b/pressure_true',

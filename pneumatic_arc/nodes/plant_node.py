@@ -18,11 +18,13 @@ from pneumatic_arc_msgs.msg import CylinderState, ValveCommand
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure
+from std_msgs.msg import Bool
 
 from plant_sim import Plant
 from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.nodes.common import (
     COMMAND_QOS,
+    READY_QOS,
     Diagnostics,
     LatencyHistogram,
     declare,
@@ -45,6 +47,9 @@ class PlantNode(Node):
         self.expected_subscribers = declare(self, 'expected_subscribers', 1,
                                             'subscribers of chamber_b/pressure to wait for before step 0')
         self.resend_timeout_s = declare(self, 'resend_timeout_s', 0.5, 'lockstep: re-send an unanswered step after')
+        self.wait_for_recorder = declare(self, 'wait_for_recorder', False,
+                                         'start only once the recorder reports every topic matched')
+        self._recorder_ready = False
         self.command_timeout_s = declare(self, 'command_timeout_s', 0.05,
                                          'realtime: commands older than this put both valves in the safe state [s]')
         self.safe_voltage_v = declare(self, 'safe_voltage_v', 5.0, 'safe state of both valves (5 V: closed centre)')
@@ -91,6 +96,7 @@ class PlantNode(Node):
         self.pub_cyl = pub(CylinderState, 'cylinder/state', qos)
         self.pub_cyl_true = pub(CylinderState, 'cylinder/state_true', qos)
         self.pub_clock = pub(Clock, '/clock', qos)
+        self.create_subscription(Bool, 'recorder/ready', self._on_recorder_ready, READY_QOS)
         self.create_subscription(ValveCommand, 'valve_a/command', lambda m: self._on_command('a', m), COMMAND_QOS)
         self.create_subscription(ValveCommand, 'valve_b/command', lambda m: self._on_command('b', m), COMMAND_QOS)
         self.create_timer(0.05 if self.mode == 'lockstep' else 1.0 / sc.control_rate_hz, self._on_timer)
@@ -118,6 +124,9 @@ class PlantNode(Node):
         self._cache = msgs
         self.published_at[self.k] = time.monotonic()
         self._resend()
+
+    def _on_recorder_ready(self, msg: Bool) -> None:
+        self._recorder_ready = bool(msg.data)
 
     def _interlock(self, command_b_v: float) -> float:
         """Over-pressure interlock on chamber B, on the measured pressure.
@@ -206,7 +215,8 @@ class PlantNode(Node):
         if not self._started:
             ready = (self.count_subscribers('chamber_b/pressure') >= self.expected_subscribers
                      and self.count_publishers('valve_a/command') >= 1
-                     and self.count_publishers('valve_b/command') >= 1)
+                     and self.count_publishers('valve_b/command') >= 1
+                     and (self._recorder_ready or not self.wait_for_recorder))
             if ready:
                 self._started = True
                 self._started_at = time.monotonic()

@@ -16,12 +16,13 @@ from pathlib import Path
 from typing import Any
 
 from rclpy.node import Node
+from std_msgs.msg import Bool
 
 from pneumatic_arc import __version__
 from pneumatic_arc.bag.topics import TOPICS
 from pneumatic_arc.bag.writer import BagWriter
 from pneumatic_arc.experiment import scenario as scenario_file
-from pneumatic_arc.nodes.common import COMMAND_QOS, SENSOR_TOPICS, declare, run_node, sensor_qos
+from pneumatic_arc.nodes.common import COMMAND_QOS, READY_QOS, SENSOR_TOPICS, declare, run_node, sensor_qos
 
 
 def message_class(msgtype: str) -> Any:
@@ -63,9 +64,16 @@ class RecorderNode(Node):
         self._closed = False
         self._last_at: float | None = None
         sensors = sensor_qos(self)
+        self.subscriptions_by_topic = {}
         for topic, msgtype in TOPICS.items():
             qos = sensors if topic.lstrip('/') in SENSOR_TOPICS else COMMAND_QOS
-            self.create_subscription(message_class(msgtype), topic, self._callback(topic), qos, raw=True)
+            self.subscriptions_by_topic[topic] = self.create_subscription(
+                message_class(msgtype), topic, self._callback(topic), qos, raw=True)
+        # the session's topics: every one but the state of the controller that is not running
+        other = '/pid/state' if controller == 'arc' else '/arc/state' if controller == 'pid' else ''
+        self.expected = [t for t in TOPICS if t != other]
+        self.ready_pub = self.create_publisher(Bool, 'recorder/ready', READY_QOS)
+        self._ready = False
         self.create_timer(0.1, self._on_timer)
 
     def _callback(self, topic: str) -> Callable[[Any], None]:
@@ -81,6 +89,11 @@ class RecorderNode(Node):
             self._last_at = time.monotonic()
 
     def _on_timer(self) -> None:
+        if not self._ready and all(self.subscriptions_by_topic[t].get_publisher_count() >= 1 for t in self.expected):
+            # every publisher of the session is matched: nothing from step 0 on can be missed
+            self._ready = True
+            self.ready_pub.publish(Bool(data=True))
+            self.get_logger().info('recording: every topic of the session is matched')
         if self._last_at is not None and time.monotonic() - self._last_at > 0.3:
             self.finished = True
 
