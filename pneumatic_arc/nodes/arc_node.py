@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -18,13 +17,11 @@ from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.nodes.common import (
     COMMAND_QOS,
     DataclassParameters,
-    Diagnostics,
-    RateCounter,
-    StampSync,
+    StampedAnswers,
     declare,
     run_node,
     sensor_qos,
-    stamp_ns,
+    watch_inputs,
 )
 
 
@@ -43,29 +40,15 @@ class ArcNode(Node):
                                  FlowModelParams(), sc.period_s)
         self.pub_valve = self.create_publisher(ValveCommand, 'valve_b/command', COMMAND_QOS)
         self.pub_state = self.create_publisher(ArcState, 'arc/state', COMMAND_QOS)
-        self.sync = StampSync(('pb', 'ps', 'cyl', 'ref'), self._on_step)
-        self.input_timeout_s = declare(self, 'input_timeout_s', 0.5, 'inputs older than this are reported stale [s]',
-                                       read_only=False)
-        self.rate = RateCounter()
-        Diagnostics(self, lambda: self.rate.report(self.input_timeout_s))
-        self._answer: list[tuple[Any, Any]] = []
+        self.io = StampedAnswers(('pb', 'ps', 'cyl', 'ref'), self._on_step)
+        self.rate = watch_inputs(self)
         for key, msg_type, topic in (('pb', PressureEstimate, 'chamber_b/pressure_estimate'),
                                      ('ps', PressureEstimate, 'supply/pressure_estimate'),
                                      ('cyl', CylinderState, 'cylinder/state'),
                                      ('ref', PressureReference, 'chamber_b/pressure_reference')):
-            self.create_subscription(msg_type, topic, self._callback(key),
-                                     COMMAND_QOS if key == 'ref' else qos)
+            self.create_subscription(msg_type, topic, self.io.callback(key), COMMAND_QOS if key == 'ref' else qos)
 
-    def _callback(self, key: str) -> Callable[[Any], None]:
-        return lambda msg: self._on_input(key, msg)
-
-    def _on_input(self, key: str, msg: Any) -> None:
-        ns = stamp_ns(msg.header.stamp)
-        if not self.sync.put(key, ns, msg) and ns == self.sync.last_done:
-            for publisher, out in self._answer:
-                publisher.publish(out)
-
-    def _on_step(self, ns: int, inputs: dict[str, Any]) -> None:
+    def _on_step(self, ns: int, inputs: dict[str, Any]) -> list[tuple[Any, Any]]:
         ref, cyl = inputs['ref'], inputs['cyl']
         o = self.arc.step(inputs['pb'].pressure_pa, inputs['ps'].pressure_pa, cyl.position_m, cyl.velocity_m_per_s,
                           ref.pressure_pa, ref.rate_pa_per_s)
@@ -76,10 +59,8 @@ class ArcNode(Node):
                          q_mds2_kg_per_s=o.q_mds2_kg_per_s, d_p0_hat_pa_per_s=o.d_p0_hat_pa_per_s,
                          cq_charging=list(o.cq_charging), cq_discharging=list(o.cq_discharging),
                          effective_area_m2=o.effective_area_m2, voltage_v=o.voltage_v, saturated=o.saturated)
-        self._answer = [(self.pub_valve, valve), (self.pub_state, state)]
         self.rate.tick(o.saturated)
-        for publisher, out in self._answer:
-            publisher.publish(out)
+        return [(self.pub_valve, valve), (self.pub_state, state)]
 
 
 def main(args: list[str] | None = None) -> int:

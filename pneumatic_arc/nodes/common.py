@@ -272,3 +272,52 @@ class LatencyHistogram:
 
         index = int(np.searchsorted(np.cumsum(self.counts), q / 100.0 * self.total))
         return (index + 1) * self.BIN_S * 1e3
+
+
+class StampedAnswers:
+    """One control period's inputs in (by stamp), the node's answer out, and the same answer again
+    for a re-sent step: what every node between the plant and the valves does.
+
+    ``on_step(ns, inputs)`` computes the answer as (publisher, message) pairs; it is published
+    once, and re-published whenever an input for the stamp just handled arrives again.
+    """
+
+    def __init__(self, names: Sequence[str], on_step: Callable[[int, dict[str, Any]], list[tuple[Any, Any]]]) -> None:
+        self.sync = StampSync(names, self._step)
+        self._on_step = on_step
+        self.answer: list[tuple[Any, Any]] = []
+
+    def callback(self, key: str) -> Callable[[Any], None]:
+        """The subscription callback for input ``key``."""
+        return lambda msg: self.put(key, msg)
+
+    def put(self, key: str, msg: Any) -> None:
+        """File one stamped input; answer a duplicate of the last step with the last answer."""
+        ns = stamp_ns(msg.header.stamp)
+        if not self.sync.put(key, ns, msg) and ns == self.sync.last_done:
+            self.publish()
+
+    def _step(self, ns: int, inputs: dict[str, Any]) -> None:
+        self.answer = self._on_step(ns, inputs)
+        self.publish()
+
+    def publish(self) -> None:
+        """(Re-)publish the last answer."""
+        for publisher, message in self.answer:
+            publisher.publish(message)
+
+
+def watch_inputs(node: Node) -> RateCounter:
+    """Declare ``input_timeout_s`` and report the node's rate and stale inputs on /diagnostics."""
+    timeout = {'s': declare(node, 'input_timeout_s', 0.5, 'inputs older than this are reported stale [s]',
+                            read_only=False)}
+    rate = RateCounter()
+
+    def on_set(params: list[Parameter]) -> None:
+        for p in params:
+            if p.name == 'input_timeout_s':
+                timeout['s'] = float(p.value)
+
+    node.add_post_set_parameters_callback(on_set)
+    Diagnostics(node, lambda: rate.report(timeout['s']))
+    return rate

@@ -13,13 +13,11 @@ from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.nodes.common import (
     COMMAND_QOS,
     DataclassParameters,
-    Diagnostics,
-    RateCounter,
-    StampSync,
+    StampedAnswers,
     declare,
     run_node,
     sensor_qos,
-    stamp_ns,
+    watch_inputs,
 )
 
 
@@ -36,27 +34,16 @@ class PidNode(Node):
         self.pid = PidController(self.params.value, sc.period_s)
         self.pub_valve = self.create_publisher(ValveCommand, 'valve_b/command', COMMAND_QOS)
         self.pub_state = self.create_publisher(PidState, 'pid/state', COMMAND_QOS)
-        self.sync = StampSync(('p', 'ref'), self._on_step)
-        self.input_timeout_s = declare(self, 'input_timeout_s', 0.5, 'inputs older than this are reported stale [s]',
-                                       read_only=False)
-        self.rate = RateCounter()
-        Diagnostics(self, lambda: self.rate.report(self.input_timeout_s))
-        self._answer: list[tuple[Any, Any]] = []
+        self.io = StampedAnswers(('p', 'ref'), self._on_step)
+        self.rate = watch_inputs(self)
         if self.params.value.use_estimate:
-            self.create_subscription(PressureEstimate, 'chamber_b/pressure_estimate',
-                                     lambda m: self._on_input('p', m), qos)
+            self.create_subscription(PressureEstimate, 'chamber_b/pressure_estimate', self.io.callback('p'), qos)
         else:
-            self.create_subscription(FluidPressure, 'chamber_b/pressure', lambda m: self._on_input('p', m), qos)
-        self.create_subscription(PressureReference, 'chamber_b/pressure_reference',
-                                 lambda m: self._on_input('ref', m), COMMAND_QOS)
+            self.create_subscription(FluidPressure, 'chamber_b/pressure', self.io.callback('p'), qos)
+        self.create_subscription(PressureReference, 'chamber_b/pressure_reference', self.io.callback('ref'),
+                                 COMMAND_QOS)
 
-    def _on_input(self, key: str, msg: Any) -> None:
-        ns = stamp_ns(msg.header.stamp)
-        if not self.sync.put(key, ns, msg) and ns == self.sync.last_done:
-            for publisher, out in self._answer:
-                publisher.publish(out)
-
-    def _on_step(self, ns: int, inputs: dict[str, Any]) -> None:
+    def _on_step(self, ns: int, inputs: dict[str, Any]) -> list[tuple[Any, Any]]:
         p = inputs['p']
         pressure = p.pressure_pa if isinstance(p, PressureEstimate) else p.fluid_pressure
         ref = inputs['ref']
@@ -64,10 +51,8 @@ class PidNode(Node):
         valve = ValveCommand(header=ref.header, voltage_v=o.voltage_v, saturated=o.saturated)
         state = PidState(header=ref.header, error_pa=o.error_pa, p_term_v=o.p_term_v, i_term_v=o.i_term_v,
                          d_term_v=o.d_term_v, voltage_v=o.voltage_v, saturated=o.saturated)
-        self._answer = [(self.pub_valve, valve), (self.pub_state, state)]
         self.rate.tick(o.saturated)
-        for publisher, out in self._answer:
-            publisher.publish(out)
+        return [(self.pub_valve, valve), (self.pub_state, state)]
 
 
 def main(args: list[str] | None = None) -> int:

@@ -7,7 +7,6 @@ valve A command, all stamped k.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -23,13 +22,11 @@ from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.experiment.runner import make_motion
 from pneumatic_arc.nodes.common import (
     COMMAND_QOS,
-    Diagnostics,
-    RateCounter,
-    StampSync,
+    StampedAnswers,
     declare,
     run_node,
     sensor_qos,
-    stamp_ns,
+    watch_inputs,
 )
 
 
@@ -50,28 +47,15 @@ class TrajectoryNode(Node):
         self.pub_ref = self.create_publisher(PressureReference, 'chamber_b/pressure_reference', COMMAND_QOS)
         self.pub_pos = self.create_publisher(CylinderState, 'cylinder/position_reference', COMMAND_QOS)
         self.pub_valve = self.create_publisher(ValveCommand, 'valve_a/command', COMMAND_QOS)
-        self.sync = StampSync(('pa', 'pb', 'ps', 'cyl'), self._on_step)
-        self.input_timeout_s = declare(self, 'input_timeout_s', 0.5, 'inputs older than this are reported stale [s]',
-                                       read_only=False)
-        self.rate = RateCounter()
-        Diagnostics(self, lambda: self.rate.report(self.input_timeout_s))
-        self._answer: list[tuple[Any, Any]] = []
+        self.io = StampedAnswers(('pa', 'pb', 'ps', 'cyl'), self._on_step)
+        self.rate = watch_inputs(self)
         for key, msg_type, topic in (('pa', FluidPressure, 'chamber_a/pressure'),
                                      ('pb', FluidPressure, 'chamber_b/pressure'),
                                      ('ps', PressureEstimate, 'supply/pressure_estimate'),
                                      ('cyl', CylinderState, 'cylinder/state')):
-            self.create_subscription(msg_type, topic, self._callback(key), qos)
+            self.create_subscription(msg_type, topic, self.io.callback(key), qos)
 
-    def _callback(self, key: str) -> Callable[[Any], None]:
-        return lambda msg: self._on_input(key, msg)
-
-    def _on_input(self, key: str, msg: Any) -> None:
-        ns = stamp_ns(msg.header.stamp)
-        if not self.sync.put(key, ns, msg) and ns == self.sync.last_done:
-            for publisher, out in self._answer:
-                publisher.publish(out)
-
-    def _on_step(self, ns: int, inputs: dict[str, Any]) -> None:
+    def _on_step(self, ns: int, inputs: dict[str, Any]) -> list[tuple[Any, Any]]:
         t = (ns // self.period_ns) * self.period_s
         p_d, dp_d = self.reference.sample(t)
         u_a = self.motion.command(t, inputs['pa'].fluid_pressure, inputs['pb'].fluid_pressure,
@@ -81,10 +65,8 @@ class TrajectoryNode(Node):
         ref = PressureReference(header=header, pressure_pa=p_d, rate_pa_per_s=dp_d)
         valve = ValveCommand(header=header, voltage_v=u_a, saturated=False)
         pos = CylinderState(header=header, position_m=float('nan') if x_d is None else x_d, velocity_m_per_s=0.0)
-        self._answer = [(self.pub_ref, ref), (self.pub_valve, valve), (self.pub_pos, pos)]
         self.rate.tick(False)
-        for publisher, out in self._answer:
-            publisher.publish(out)
+        return [(self.pub_ref, ref), (self.pub_valve, valve), (self.pub_pos, pos)]
 
 
 def main(args: list[str] | None = None) -> int:
