@@ -414,7 +414,8 @@ def test_recorder_killed_at_a_random_moment_loses_at_most_a_second(tmp_path: Pat
     lost_steps = seen_at_kill - last_recovered
     print(f'killed after {kill_after:.1f} s: {seen_at_kill} steps seen, {last_recovered} recovered, '
           f'lost {lost_steps} steps ({lost_steps} ms of session time)')
-    assert 0 <= lost_steps <= 1000
+    # the observer stopped listening a few ms before the kill, so the recorder may hold a few steps more
+    assert lost_steps <= 1000
     assert recovered.missing_periods == 0
 
 
