@@ -25,6 +25,7 @@ from pneumatic_arc.control.area_map import AreaMap, AreaMapError
 from pneumatic_arc.control.identification import SweepFileError
 from pneumatic_arc.evaluation.metrics import summarize
 from pneumatic_arc.evaluation.report import comparison_table
+from pneumatic_arc.evaluation.tables import write_columns_csv
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import runner, scenario, tuning
 from pneumatic_arc.experiment.trajectories import TrajectoryError
@@ -90,10 +91,8 @@ def _print_summary(s: dict[str, Any]) -> None:
 
 def _save_series(result: runner.RunResult, out: Path, summary: dict[str, Any]) -> None:
     out.mkdir(parents=True, exist_ok=True)
-    names = list(result.data)
-    table = np.column_stack([result.data[n] for n in names])
     stem = f'{result.scenario.name}_{result.controller}'
-    np.savetxt(out / f'{stem}.csv', table, delimiter=',', header=','.join(names), comments='', fmt='%.9g')
+    write_columns_csv(out / f'{stem}.csv', result.data)
     (out / f'{stem}.json').write_text(json.dumps(summary, indent=2) + '\n')
 
 
@@ -294,9 +293,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        names = ['time_s', *result.data]
-        table = np.column_stack([rec.data['time_s'], *result.data.values()])
-        np.savetxt(out / 'replay.csv', table, delimiter=',', header=','.join(names), comments='', fmt='%.9g')
+        write_columns_csv(out / 'replay.csv', {'time_s': rec.data['time_s'], **result.data})
         print(f'replayed series written to {out}/replay.csv')
     return 0
 

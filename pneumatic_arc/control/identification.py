@@ -63,5 +63,6 @@ def read_sweep_csv(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def write_sweep_csv(path: Path, voltage_v: np.ndarray, charging: np.ndarray, discharging: np.ndarray) -> None:
     """The sweep in the format :func:`read_sweep_csv` reads."""
-    table = np.column_stack([voltage_v, charging, discharging])
-    np.savetxt(path, table, delimiter=',', header=','.join(SWEEP_COLUMNS), comments='', fmt='%.9g')
+    from pneumatic_arc.evaluation.tables import write_columns_csv
+
+    write_columns_csv(path, dict(zip(SWEEP_COLUMNS, (voltage_v, charging, discharging), strict=True)))
