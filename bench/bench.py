@@ -20,6 +20,7 @@ from filterpy.kalman import KalmanFilter
 from scipy.integrate import solve_ivp
 
 from plant_sim import Plant, PlantParams
+from plant_sim.plant import steps_per_period
 from pneumatic_arc.control.arc import ArcController
 from pneumatic_arc.control.area_map import AreaMap
 from pneumatic_arc.control.chamber_model import ChamberModel
@@ -90,12 +91,13 @@ def main() -> None:
         kf.update(3e5 + noise[next(counter) % 100000])
 
     plant = Plant(PlantParams(), seed=0, initial_pressure_b_pa=3e5)
+    steps = steps_per_period(PlantParams(), 1e-3)
     costs = {
         'ARC step (Eq. 8-22 and Step 3)': per_call_us(lambda: arc.step(3.01e5, 5.5e5, 0.1, 0.05, 3e5, 1e4), 20000),
         'Kalman update, written out': per_call_us(lambda: kal.update(3e5 + noise[next(counter) % 100000]), 50000),
         'Kalman predict+update, filterpy': per_call_us(filterpy_step, 20000),
         'PID step': per_call_us(lambda: pid.step(3.01e5, 3e5), 50000),
-        'plant: one 1 ms period (25 RK4 steps)': per_call_us(lambda: plant.step(5.0, 5.2, 1e-3), 5000),
+        f'plant: one 1 ms period ({steps} RK4 steps)': per_call_us(lambda: plant.step(5.0, 5.2, 1e-3), 5000),
         'plant: sensor sample': per_call_us(plant.measure, 50000),
     }
     base = costs['Kalman update, written out']

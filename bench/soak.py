@@ -10,6 +10,8 @@ import argparse
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 from pneumatic_arc.bag import reader
 from pneumatic_arc.experiment import scenario, session
 
@@ -44,6 +46,11 @@ def main() -> None:
                   f'({m1 - m0:+.1f} MiB, {60.0 * (m1 - m0) / max(t1 - t0, 1.0):+.2f} MiB/min)')
     rec = reader.read(r.bag)
     print(f'bag: {len(rec.data["time_s"])} periods recorded, partial: {rec.partial}')
+    # a build-up of missed messages would show as a share of unanswered periods growing minute by minute
+    unanswered = np.isnan(rec.data['u_b_v'])
+    per_minute = [100.0 * float(np.mean(unanswered[i:i + 60_000])) for i in range(0, len(unanswered), 60_000)]
+    print('periods without a controller answer in the bag, per minute [%]: '
+          + ' '.join(f'{m:.1f}' for m in per_minute))
 
 
 if __name__ == '__main__':

@@ -90,7 +90,9 @@ class PlantParams:
     position_noise_std_m: float = param(5e-6, unit='m', lo=0.0, hi=0.01, doc='position sensor noise std')
     velocity_noise_std_m_per_s: float = param(1e-3, unit='m/s', lo=0.0, hi=1.0, doc='reported velocity noise std')
     # integration
-    integration_step_s: float = param(4e-5, unit='s', lo=1e-7, hi=1e-3, doc='fixed RK4 step of the plant')
+    integration_step_s: float = param(0.0, unit='s', lo=0.0, hi=1e-3,
+                                      doc='fixed RK4 step of the plant; 0: the largest step RK4 keeps stable '
+                                          'for the stiffest mode, at most 0.1 ms (plant.stable_step_s)')
 
     def __post_init__(self) -> None:
         validate(self, 'PlantParams')

@@ -217,6 +217,59 @@ def integrate(y: np.ndarray, u_a: float, u_b: float, k: np.ndarray, n: int, step
                     y[s + 1] = 0.0
 
 
+RK4_STABILITY_LIMIT = 2.78
+"""|h lambda| at the edge of classical RK4's stability region on the negative real axis (2.785)."""
+STEP_SAFETY = 0.8
+"""Share of the stability limit the automatic step uses."""
+MAX_AUTO_STEP_S = 1e-4
+"""Upper bound of the automatic step (accuracy: chamber pressure within 0.1 Pa of Radau over 40 ms)."""
+
+
+def fastest_mode_per_s(p: PlantParams) -> float:
+    """|lambda| [1/s] of the stiffest linearised mode of the rig, from the parameters alone.
+
+    Almost always the valve port in the laminar tail of the flow law: with the port pressure
+    within (1 - lambda) of the upstream one, q = c_d A C_ch psi(lambda) (p_up - p) / (sqrt(T)
+    (1 - lambda)), so the node of volume V_n relaxes at R T / V_n * dq/dp. The others: the tube's
+    highest acoustic mode 2 c / l, the spool (omega_n max(1, 2 zeta)), the end stop (sqrt(k/m) and
+    c/m), the sensor lag 1/tau and the stick law's time constant.
+    """
+    r, t = p.gas_constant_j_per_kg_k, p.ambient_temperature_k
+    lam, b = p.valve_laminar_ratio, p.valve_critical_ratio
+    z = (lam - b) / (1.0 - b)
+    psi_lam = math.sqrt(max(0.0, 1.0 - z * z))
+    cd = abs(p.valve_cd_at_zero_ratio + p.valve_cd_slope * lam)  # C_d in the tail, p_r >= lambda
+    c_ch = gas.choked_flow_constant(r, p.heat_capacity_ratio)
+    area = (p.valve_max_area_m2 + p.valve_leak_area_m2) * p.valve_area_scale
+    slope = cd * area * c_ch * psi_lam / (math.sqrt(t) * (1.0 - lam))  # dq/dp [kg/(s Pa)]
+    node_m3 = (p.valve_port_volume_m3 + p.tube_volume_m3 / p.tube_segments) if p.tube_enabled else p.dead_volume_m3
+    modes = [r * t / node_m3 * slope]
+    if p.tube_enabled:
+        modes.append(2.0 * math.sqrt(r * t) * p.tube_segments / p.tube_length_m)
+    if p.valve_dynamics_enabled:
+        modes.append(2.0 * math.pi * p.valve_bandwidth_hz * max(1.0, 2.0 * p.valve_damping_ratio))
+    modes.append(math.sqrt(p.end_stop_stiffness_n_per_m / p.moving_mass_kg)
+                 + p.end_stop_damping_ns_per_m / p.moving_mass_kg)
+    if p.sensor_lag_enabled:
+        modes.append(1.0 / p.pressure_sensor_lag_s)
+    if p.friction_enabled:
+        modes.append(1.0 / piston.STICK_TIME_CONSTANT_S)
+    return max(modes)
+
+
+def stable_step_s(p: PlantParams) -> float:
+    """The RK4 step the plant uses: ``integration_step_s`` if set, else STEP_SAFETY of the stability
+    limit of :func:`fastest_mode_per_s`, at most MAX_AUTO_STEP_S."""
+    if p.integration_step_s > 0.0:
+        return p.integration_step_s
+    return min(MAX_AUTO_STEP_S, STEP_SAFETY * RK4_STABILITY_LIMIT / fastest_mode_per_s(p))
+
+
+def steps_per_period(p: PlantParams, period_s: float) -> int:
+    """RK4 steps in one control period: the fewest whose step does not exceed :func:`stable_step_s`."""
+    return max(1, math.ceil(period_s / stable_step_s(p) - 1e-9))
+
+
 def initial_state(p: PlantParams, pressure_b_pa: float) -> np.ndarray:
     """Rest: carriage at its start position, chambers at their start pressures and ambient
     temperature, tubes at their chamber's pressure, supply at its set pressure, spools centred
@@ -286,6 +339,11 @@ class Plant:
         self.time_s = 0.0
         self._held_a = 0.0
         self._held_b = valve.CENTRE_V
+        self._steps: dict[float, int] = {}
+        self._sensor: dict[str, Any] = {
+            'ambient_pa': params.ambient_pressure_pa, 'noise_std_pa': params.pressure_noise_std_pa,
+            'range_pa': params.pressure_sensor_range_pa, 'bits': params.pressure_sensor_bits,
+            'quantise': params.sensor_quantisation_enabled}
 
     def step(self, command_a_v: float, command_b_v: float, period_s: float) -> None:
         """Hold the two commands (after spool hysteresis) for ``period_s`` and integrate."""
@@ -295,38 +353,39 @@ class Plant:
         if p.valve_hysteresis_enabled:
             ua = self._held_a = valve.backlash(self._held_a, ua, p.valve_hysteresis_v)
             ub = self._held_b = valve.backlash(self._held_b, ub, p.valve_hysteresis_v)
-        steps = max(1, round(period_s / p.integration_step_s))
+        steps = self._steps.get(period_s)
+        if steps is None:
+            steps = self._steps[period_s] = steps_per_period(p, period_s)
         integrate(self.state, ua, ub, self.packed, self.segments, period_s / steps, steps)
         self.time_s += period_s
 
     def measure(self) -> PlantMeasurement:
         """Sample every sensor once (draws five normals from the plant's generator)."""
         p, y = self.params, self.state
-        noise = standard_normals(self.rng, 5, p.sensor_noise_enabled)
-        lagged = (y[YA], y[YB], y[YS]) if p.sensor_lag_enabled else (y[PA], y[PB], y[PS])
-        kw: dict[str, Any] = {'ambient_pa': p.ambient_pressure_pa, 'noise_std_pa': p.pressure_noise_std_pa,
-              'range_pa': p.pressure_sensor_range_pa, 'bits': p.pressure_sensor_bits,
-              'quantise': p.sensor_quantisation_enabled}
+        noise = standard_normals(self.rng, 5, p.sensor_noise_enabled).tolist()
+        slots = (YA, YB, YS) if p.sensor_lag_enabled else (PA, PB, PS)
+        kw = self._sensor
         return PlantMeasurement(
             time_s=self.time_s,
-            pressure_a_pa=read_pressure_pa(lagged[0], noise[0], **kw),
-            pressure_b_pa=read_pressure_pa(lagged[1], noise[1], **kw),
-            supply_pressure_pa=read_pressure_pa(lagged[2], noise[2], **kw),
-            position_m=y[X] + p.position_noise_std_m * noise[3],
-            velocity_m_per_s=y[V] + p.velocity_noise_std_m_per_s * noise[4],
+            pressure_a_pa=read_pressure_pa(y.item(slots[0]), noise[0], **kw),
+            pressure_b_pa=read_pressure_pa(y.item(slots[1]), noise[1], **kw),
+            supply_pressure_pa=read_pressure_pa(y.item(slots[2]), noise[2], **kw),
+            position_m=y.item(X) + p.position_noise_std_m * noise[3],
+            velocity_m_per_s=y.item(V) + p.velocity_noise_std_m_per_s * noise[4],
         )
 
     def truth(self) -> PlantTruth:
         """The true state now."""
-        p, y = self.params, self.state
+        p = self.params
+        x, v, pa, ma, pb, mb, ps, sa, _, sb = self.state[:10].tolist()
         area, r = p.piston_area_m2, p.gas_constant_j_per_kg_k
-        vol_a = p.dead_volume_m3 + area * y[X]
-        vol_b = p.dead_volume_m3 + area * (p.stroke_m - y[X])
+        vol_a = p.dead_volume_m3 + area * x
+        vol_b = p.dead_volume_m3 + area * (p.stroke_m - x)
         return PlantTruth(
-            time_s=self.time_s, pressure_a_pa=y[PA], pressure_b_pa=y[PB], supply_pressure_pa=y[PS],
-            position_m=y[X], velocity_m_per_s=y[V],
-            temperature_a_k=y[PA] * vol_a / (y[MA] * r), temperature_b_k=y[PB] * vol_b / (y[MB] * r),
-            spool_a_v=y[SA], spool_b_v=y[SB],
+            time_s=self.time_s, pressure_a_pa=pa, pressure_b_pa=pb, supply_pressure_pa=ps,
+            position_m=x, velocity_m_per_s=v,
+            temperature_a_k=pa * vol_a / (ma * r), temperature_b_k=pb * vol_b / (mb * r),
+            spool_a_v=sa, spool_b_v=sb,
         )
 
     def total_gas_mass_kg(self) -> float:

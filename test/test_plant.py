@@ -112,7 +112,7 @@ def test_spool_step_response_is_the_second_order_closed_form() -> None:
         t = k * 1e-3
         expected = 5.0 + 2.0 * (1 - math.exp(-zeta * wn * t) * (math.cos(wd * t) + zeta / math.sqrt(1 - zeta**2)
                                                                 * math.sin(wd * t)))
-        assert rig.truth().spool_b_v == pytest.approx(expected, abs=1e-7)
+        assert rig.truth().spool_b_v == pytest.approx(expected, abs=1e-6)  # 5e-7 of the step
 
 
 def test_tube_delays_the_pressure_wave_by_length_over_wave_speed() -> None:
@@ -135,21 +135,44 @@ def test_tube_delays_the_pressure_wave_by_length_over_wave_speed() -> None:
 
 
 def test_fixed_step_integrator_matches_solve_ivp_at_tight_tolerance() -> None:
-    """Reference scenario conditions, commands changing every period: RK4 against Radau at 1e-10."""
+    """Reference scenario conditions, commands changing every period: RK4 at the automatic step
+    against Radau at 1e-10."""
     p = quiet(valve_hysteresis_enabled=False, initial_position_m=0.1)
+    assert p.integration_step_s == 0.0  # the default: plant.stable_step_s chooses
     rig = Plant(p, seed=0, initial_pressure_b_pa=3e5)
     y = rig.state.copy()
     scale = np.maximum(np.abs(y), 1.0)
     scale[plant.MA] = scale[plant.MB] = 1e-4
-    worst = 0.0
+    worst = worst_pa = 0.0
     for k in range(40):
         u_a, u_b = 7.0, 5.0 + 2.0 * math.sin(k / 5.0)
         sol = solve_ivp(rig.rhs(u_a, u_b), (0.0, 1e-3), y, method='Radau', rtol=1e-10, atol=1e-10 * scale)
         y = sol.y[:, -1]
         rig.step(u_a, u_b, 1e-3)
         worst = max(worst, float(np.max(np.abs(rig.state - y) / scale)))
-    assert worst < 1e-5
-    print(f'worst scaled state error of RK4 against Radau over 40 ms: {worst:.2e}')
+        worst_pa = max(worst_pa, abs(rig.state[plant.PA] - y[plant.PA]), abs(rig.state[plant.PB] - y[plant.PB]))
+    print(f'RK4 at {plant.stable_step_s(p) * 1e6:.1f} us against Radau over 40 ms: worst scaled state error '
+          f'{worst:.2e}, chamber pressures {worst_pa:.3f} Pa')
+    assert worst < 1e-3
+    assert worst_pa < 0.2  # sensor noise is 500 Pa, one 16-bit count 15 Pa
+
+
+def test_automatic_step_stays_inside_rk4_stability_for_the_stiffest_mode() -> None:
+    """Filling chamber B to the supply holds the valve port in the laminar tail, the rig's stiffest
+    mode: the automatic step matches a fine step there, a step 20 % beyond the predicted RK4 limit
+    does not (so the predicted limit is the real one)."""
+    p = quiet(initial_position_m=0.0)
+    limit_s = plant.RK4_STABILITY_LIMIT / plant.fastest_mode_per_s(p)
+    final = {}
+    for name, step_s in (('fine', 1e-5), ('auto', 0.0), ('beyond', 1.2 * limit_s)):
+        rig = Plant(dataclasses.replace(p, integration_step_s=step_s), seed=0, initial_pressure_b_pa=1.2e5)
+        for _ in range(1500):
+            rig.step(0.0, 10.0, 1e-3)
+        final[name] = rig.state[plant.PB]
+    print(f"limit {limit_s * 1e6:.1f} us, auto {plant.stable_step_s(p) * 1e6:.1f} us; final chamber B pressure "
+          f"fine {final['fine']:.2f}, auto {final['auto']:.2f}, beyond {final['beyond']:.2f} Pa")
+    assert abs(final['auto'] - final['fine']) < 1.0
+    assert abs(final['beyond'] - final['fine']) > 10.0
 
 
 def test_supply_droops_under_heavy_flow_by_a_few_percent() -> None:

@@ -133,7 +133,8 @@ class ArcController:
         # states of the regression filter H(s) = 1/(tau s + 1)
         self._p_f = math.nan  # set from the first pressure the controller sees
         self._known_f = 0.0
-        self._phi_f = np.zeros(7)
+        self._phi_f = [0.0] * 7
+        self._filter_weight = (math.nan, 0.0)  # (tau it was computed for, 1 - exp(-T/tau))
         self._last_voltage = 5.0
         self._fallback = 5.0
 
@@ -144,25 +145,26 @@ class ArcController:
         self.rls.normalisation = params.rls_normalisation
         self.rls.gain_limit = params.rls_gain_limit
 
-    def _regressor(self, voltage_v: float, p_b: float, p_s: float, volume_m3: float) -> np.ndarray:
-        """phi of Eq. (19): dp_b/dt's flow terms per coefficient [Pa/s], unscaled."""
+    def _regressor(self, voltage_v: float, gains: tuple[float, float, float, float], volume_m3: float) -> list[float]:
+        """phi of Eq. (19): dp_b/dt's flow terms per coefficient [Pa/s], unscaled; ``gains`` are
+        (g_in, p_r,in, g_out, p_r,out) of :func:`path_gain` at this period's pressures."""
         m, c = self.model, self.chamber
+        g_in, pr_in, g_out, pr_out = gains
         a_in, a_out = self.area_map.areas(voltage_v)
         rt_v = m.gas_constant_j_per_kg_k * c.supply_temperature_k / volume_m3
-        g_in, pr_in = path_gain(p_s, p_b, c.supply_temperature_k, m)
-        g_out, pr_out = path_gain(p_b, c.ambient_pressure_pa, c.supply_temperature_k, m)
         w_in = rt_v * m.alpha_in * a_in * g_in
         w_out = -rt_v * m.alpha_out * a_out * g_out
         # the last entry is the regression's own constant offset (in Pa/s), see the module docstring
-        return np.array([w_in, w_in * pr_in, w_in * pr_in**2, w_out, w_out * pr_out, w_out * pr_out**2,
-                         REGRESSION_SCALE_PA_PER_S])
+        return [w_in, w_in * pr_in, w_in * pr_in**2, w_out, w_out * pr_out, w_out * pr_out**2,
+                REGRESSION_SCALE_PA_PER_S]
 
     def step(self, pressure_pa: float, supply_pressure_pa: float, position_m: float, velocity_m_per_s: float,
              desired_pa: float, desired_rate_pa_per_s: float) -> ArcOutput:
         """One control period: Steps 1-3, then the adaptation laws for the next period."""
         prm, m, c = self.params, self.model, self.chamber
         inputs = (pressure_pa, supply_pressure_pa, position_m, velocity_m_per_s, desired_pa, desired_rate_pa_per_s)
-        if not all(math.isfinite(v) for v in inputs) or not self._plausible(*inputs):
+        # one sum is non-finite when any input is (or when they overflow, which _plausible refuses too)
+        if not math.isfinite(math.fsum(inputs)) or not self._plausible(*inputs):
             return self._safe_output()
         p_b, p_s, x, v = pressure_pa, supply_pressure_pa, position_m, velocity_m_per_s
         volume = c.volume_b_m3(x)
@@ -185,13 +187,13 @@ class ArcController:
         voltage, saturated = self.area_map.invert(q_md, c_in, c_out)
         a_in, a_out = self.area_map.areas(voltage)
         effective_area = a_in if voltage >= 5.0 else a_out
-        self._adapt(e_p, p_b, p_s, v, volume)
+        self._adapt(e_p, p_b, v, volume, (g_in, pr_in, g_out, pr_out))
         self._last_voltage = voltage
         return ArcOutput(voltage, saturated, e_p, q_md, q_mda, q_mds1, q_mds2, self.d_p0_hat,
                          (float(beta[0]), float(beta[1]), float(beta[2])),
                          (float(beta[3]), float(beta[4]), float(beta[5])), effective_area)
 
-    def _adapt(self, e_p: float, p_b: float, p_s: float, v: float, volume: float) -> None:
+    def _adapt(self, e_p: float, p_b: float, v: float, volume: float, gains: tuple[float, float, float, float]) -> None:
         prm, t = self.params, self.period_s
         # Eq. (16)-(17): d_p0_hat <- Proj(d_p0_hat + T Gamma_1 e_p), phi_1 = 1
         bound = prm.d_p0_max_pa_per_s
@@ -199,17 +201,20 @@ class ArcController:
         if not prm.adapt_cq:
             return
         # Step 2: filter both sides of Eq. (5) with H(s) = 1/(tau s + 1) (exact discretisation)
-        w = 1.0 - math.exp(-t / prm.rls_filter_time_constant_s)  # exact discretisation of H(s)
-        phi = self._regressor(self._last_voltage, p_b, p_s, volume)
+        tau = prm.rls_filter_time_constant_s
+        if self._filter_weight[0] != tau:
+            self._filter_weight = (tau, 1.0 - math.exp(-t / tau))  # exact discretisation of H(s)
+        w = self._filter_weight[1]
+        phi = self._regressor(self._last_voltage, gains, volume)
         known = self.model.alpha * p_b * self.chamber.piston_area_m2 * v / volume
         if math.isnan(self._p_f):
             self._p_f = p_b
         self._p_f += w * (p_b - self._p_f)
         self._known_f += w * (known - self._known_f)
-        self._phi_f += w * (phi - self._phi_f)
+        self._phi_f = [f + w * (x - f) for f, x in zip(self._phi_f, phi, strict=True)]
         # y = H[dp_b/dt] - H[known] = (p_b - H[p_b]) / tau - H[known], Eq. (19)
-        y = (p_b - self._p_f) / prm.rls_filter_time_constant_s - self._known_f
-        self.rls.update(self._phi_f / REGRESSION_SCALE_PA_PER_S, y / REGRESSION_SCALE_PA_PER_S, t)
+        y = (p_b - self._p_f) / tau - self._known_f
+        self.rls.update(np.array(self._phi_f) / REGRESSION_SCALE_PA_PER_S, y / REGRESSION_SCALE_PA_PER_S, t)
 
     def _plausible(self, p_b: float, p_s: float, x: float, v: float, p_d: float, dp_d: float) -> bool:
         """Inputs a working rig can produce: absolute pressures in (0, 100 MPa], the carriage

@@ -8,7 +8,10 @@ inverse exists even across the closed centre, where the valve sits when pressure
 
 from __future__ import annotations
 
+import math
+from bisect import bisect_right
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -68,10 +71,22 @@ class AreaMap:
             msg = f'area map {self.source}: areas must not be negative.'
             raise AreaMapError(msg)
 
+    @cached_property
+    def _grid(self) -> tuple[list[float], list[float], list[float]]:
+        """The three columns as Python lists: scalar look-ups in the 1 kHz loop skip numpy."""
+        return ([float(v) for v in self.voltage_v], [float(a) for a in self.charging_area_m2],
+                [float(a) for a in self.discharging_area_m2])
+
     def areas(self, voltage_v: float) -> tuple[float, float]:
-        """(A_in, A_out) [m^2] at ``voltage_v``, interpolated linearly."""
-        return (float(np.interp(voltage_v, self.voltage_v, self.charging_area_m2)),
-                float(np.interp(voltage_v, self.voltage_v, self.discharging_area_m2)))
+        """(A_in, A_out) [m^2] at ``voltage_v``, interpolated linearly (held constant beyond the grid)."""
+        u, a_in, a_out = self._grid
+        if not voltage_v > u[0]:  # also NaN, like np.interp's left end
+            return a_in[0], a_out[0]
+        if voltage_v >= u[-1]:
+            return a_in[-1], a_out[-1]
+        i = bisect_right(u, voltage_v) - 1
+        w = (voltage_v - u[i]) / (u[i + 1] - u[i])
+        return float(a_in[i] + w * (a_in[i + 1] - a_in[i])), float(a_out[i] + w * (a_out[i + 1] - a_out[i]))
 
     def net_flow_nodes(self, charging_gain: float, discharging_gain: float) -> np.ndarray:
         """q_m at every grid voltage for q_m(u) = c_in A_in(u) - c_out A_out(u) [kg/s]."""
@@ -84,14 +99,25 @@ class AreaMap:
         positive, so the inverse is exact; outside [q_m(0), q_m(10)] the end voltage is returned
         and ``saturated`` is true.
         """
-        q = self.net_flow_nodes(charging_gain, discharging_gain)
-        if not q[-1] > q[0] or not np.isfinite(desired_flow_kg_s):
-            return float(self.voltage_v[len(self.voltage_v) // 2]), True
-        if desired_flow_kg_s <= q[0]:
-            return float(self.voltage_v[0]), bool(desired_flow_kg_s < q[0])
-        if desired_flow_kg_s >= q[-1]:
-            return float(self.voltage_v[-1]), bool(desired_flow_kg_s > q[-1])
-        return float(np.interp(desired_flow_kg_s, q, self.voltage_v)), False
+        u, a_in, a_out = self._grid
+        c_in, c_out, q_d = float(charging_gain), float(discharging_gain), float(desired_flow_kg_s)
+        q_lo, q_hi = c_in * a_in[0] - c_out * a_out[0], c_in * a_in[-1] - c_out * a_out[-1]
+        if not q_hi > q_lo or not math.isfinite(q_d):
+            return u[len(u) // 2], True
+        if q_d <= q_lo:
+            return u[0], bool(q_d < q_lo)
+        if q_d >= q_hi:
+            return u[-1], bool(q_d > q_hi)
+        # bisection on the grid: q_m(u_lo) < q_d <= q_m(u_hi), q_m evaluated only where needed
+        lo, hi = 0, len(u) - 1
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            q_mid = c_in * a_in[mid] - c_out * a_out[mid]
+            if q_mid < q_d:
+                lo, q_lo = mid, q_mid
+            else:
+                hi, q_hi = mid, q_mid
+        return u[lo] + (q_d - q_lo) / (q_hi - q_lo) * (u[hi] - u[lo]), False
 
     # --- files ---------------------------------------------------------------------------
     def save(self, path: Path, header: str) -> None:

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -59,11 +60,22 @@ class FlowModelParams:
         return choked_constant(self.gas_constant_j_per_kg_k, self.heat_capacity_ratio) / subsonic_constant(
             self.gas_constant_j_per_kg_k, self.heat_capacity_ratio)
 
+    @cached_property
+    def choked_flow_parameter(self) -> float:
+        """C_t sqrt(2k/(R(k-1))), the value of C_m at and below b [s K^0.5/m] (computed once)."""
+        return self.c_t * subsonic_constant(self.gas_constant_j_per_kg_k, self.heat_capacity_ratio)
+
+    @cached_property
+    def laminar_edge_root(self) -> float:
+        """sqrt(1 - ((lambda - b)/(1 - b))^2), the subsonic root at lambda (computed once)."""
+        z = (self.laminar_ratio - self.critical_ratio) / (1.0 - self.critical_ratio)
+        return math.sqrt(1.0 - z * z)
+
 
 def flow_parameter(pressure_ratio: float, m: FlowModelParams) -> float:
     """C_m(p_r) of Eq. (3), corrected [s K^0.5/m]."""
     pr, b, lam = pressure_ratio, m.critical_ratio, m.laminar_ratio
-    sub = m.c_t * subsonic_constant(m.gas_constant_j_per_kg_k, m.heat_capacity_ratio)
+    sub = m.choked_flow_parameter
     if pr <= b:
         return sub
     if pr <= lam:
@@ -71,8 +83,7 @@ def flow_parameter(pressure_ratio: float, m: FlowModelParams) -> float:
         return sub * math.sqrt(1.0 - z * z)
     if pr >= 1.0:
         return 0.0
-    z = (lam - b) / (1.0 - b)
-    return (pr - 1.0) / (lam - 1.0) * sub * math.sqrt(1.0 - z * z)
+    return (pr - 1.0) / (lam - 1.0) * sub * m.laminar_edge_root
 
 
 def flow_coefficient(pressure_ratio: float, beta: Sequence[float] | np.ndarray) -> float:

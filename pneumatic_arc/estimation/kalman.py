@@ -15,6 +15,7 @@ Written out for two states (about 1 µs a step in CPython); the tests check it a
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -98,7 +99,7 @@ class PressureKalman:
         p00 = self.p00 + 2.0 * t * self.p01 + t * t * self.p11 + self._q00
         p01 = self.p01 + t * self.p11 + self._q01
         p11 = self.p11 + self._q11
-        if not np.isfinite(measured_pa):
+        if not math.isfinite(measured_pa):
             self.pressure_pa, self.rate_pa_per_s = p_pred, r_pred
             self.p00, self.p01, self.p11 = p00, p01, p11
             self.innovation_pa = 0.0
