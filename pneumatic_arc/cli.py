@@ -121,7 +121,11 @@ def cmd_tune(args: argparse.Namespace) -> int:
     if args.budget < 1:
         msg = f'--budget must be at least 1, not {args.budget}.'
         raise UserError(msg)
-    scenarios = [scenario.load(p) for p in args.scenario]
+    try:
+        variants = [tuning.parse_variant(text) for text in args.plant_variant or []]
+        scenarios = tuning.with_variants([scenario.load(p) for p in args.scenario], variants)
+    except ParameterError as exc:
+        raise UserError(str(exc)) from None
     cfg_path = Path(args.config) if args.config else config_file.session_file(args.controller)
     cfg = config_file.load(cfg_path)
 
@@ -182,6 +186,59 @@ def cmd_identify(args: argparse.Namespace) -> int:
     print(f'wrote {out}: {len(u)} points, A_in(10 V) = {amap.charging_area_m2[-1]:.3e} m^2, '
           f'A_out(0 V) = {amap.discharging_area_m2[0]:.3e} m^2')
     return 0
+
+
+def cmd_identify_thermal(args: argparse.Namespace) -> int:
+    from plant_sim.chamber_bench import run_test
+    from plant_sim.params import PlantParams
+    from pneumatic_arc.control import thermal_identification as thermal
+
+    plant = scenario.load(args.scenario).plant if args.scenario else PlantParams()
+    low, high = args.low_pa, args.high_pa
+    if not 0.0 < low < high < plant.supply_pressure_pa:
+        msg = (f'need 0 < --low-pa < --high-pa < the supply pressure ({plant.supply_pressure_pa:.0f} Pa abs); '
+               f'got {low:g} and {high:g}.')
+        raise UserError(msg)
+    voltages_in, voltages_out = _voltages(args.charging_voltages, 5.0, 10.0), _voltages(args.discharging_voltages,
+                                                                                        0.0, 5.0)
+    charging = [run_test(plant, u, low, high, seed=args.seed + i) for i, u in enumerate(voltages_in)]
+    discharging = [run_test(plant, u, high, low, seed=args.seed + 100 + i) for i, u in enumerate(voltages_out)]
+    try:
+        model, fits = thermal.identify(charging, discharging)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    print('| path | valve [V] | from -> to [kPa] | duration [s] | a |')
+    print('|---|---|---|---|---|')
+    for f in fits:
+        path = 'charging' if f.voltage_v > 5.0 else 'discharging'
+        print(f'| {path} | {f.voltage_v:.2f} | {f.start_pa / 1e3:.0f} -> {f.end_pa / 1e3:.0f} | '
+              f'{f.duration_s:.3f} | {f.alpha:.3f} |')
+    out = Path(args.out) if args.out else config_file.DEFAULT_FLOW_MODEL
+    command = 'pneumatic-arc identify-thermal ' + ' '.join(shlex.quote(a) for a in sys.argv[2:])
+    thermal.save(out, model, 'Polytropic factors a_in, a_out of Eq. (1), fitted to chamber tests at fixed volume.\n'
+                             f'Produced by: {command.strip()}\n'
+                             f'Chamber B between {low:.0f} and {high:.0f} Pa abs; valve B at '
+                             f'{", ".join(f"{u:g}" for u in voltages_in + voltages_out)} V; seed {args.seed}.\n'
+                             'The seed uses a_in = 1.4, a_out = 1.0; a (volume change) keeps the seed\'s 1.2.')
+    if args.plot:
+        from pneumatic_arc.evaluation.figures import thermal_figure
+
+        thermal_figure(charging + discharging, fits, Path(args.plot))
+        print(f'fits plotted to {args.plot}')
+    print(f'wrote {out}: alpha_in = {model.alpha_in:.4f}, alpha_out = {model.alpha_out:.4f}')
+    return 0
+
+
+def _voltages(text: str, lo: float, hi: float) -> list[float]:
+    """A list of valve voltages strictly inside (lo, hi) from "u1 u2 ..."."""
+    try:
+        values = [float(v) for v in text.replace(',', ' ').split()]
+    except ValueError:
+        values = []
+    if not values or not all(lo < v < hi for v in values):
+        msg = f'voltages {text!r}: give numbers between {lo:g} and {hi:g} V, e.g. "{(lo + hi) / 2:g}".'
+        raise UserError(msg)
+    return values
 
 
 def _bag_summary(path: Path, rec: bag_reader.Recording | None = None
@@ -403,6 +460,9 @@ def build_parser() -> argparse.ArgumentParser:
     tune.add_argument('--jobs', type=int, default=2, help='parallel worker processes')
     tune.add_argument('--config', help='parameter file to update (default: config/<controller>.yaml)')
     tune.add_argument('--dry-run', action='store_true', help='print the best gains, write nothing')
+    tune.add_argument('--plant-variant', action='append', metavar='KEY=VALUE[,KEY=VALUE]',
+                      help='also score every scenario on its plant with these changes (repeatable), '
+                           'e.g. valve_area_scale=0.75: the cost averages over all of them')
     tune.set_defaults(func=cmd_tune)
 
     ident = sub.add_parser('identify-valve', help='fit the valve area map A_e(u) from a simulated flow sweep')
@@ -420,6 +480,19 @@ def build_parser() -> argparse.ArgumentParser:
     ident.add_argument('--save-sweep', help='write the simulated sweep as CSV (the --from-csv format)')
     ident.add_argument('--plot', help='PNG of the measured areas and the fitted map')
     ident.set_defaults(func=cmd_identify)
+
+    therm = sub.add_parser('identify-thermal',
+                           help='fit the polytropic factors a_in, a_out of Eq. (1) from simulated chamber tests')
+    therm.add_argument('--scenario', help='take the plant from this scenario (default: plant defaults)')
+    therm.add_argument('--low-pa', type=float, default=2.0e5, help='lower test pressure [Pa abs]')
+    therm.add_argument('--high-pa', type=float, default=4.0e5, help='upper test pressure [Pa abs]')
+    therm.add_argument('--charging-voltages', default='5.5 5.8 6.5', help='valve B voltages of the charging tests')
+    therm.add_argument('--discharging-voltages', default='4.5 4.2 3.5',
+                       help='valve B voltages of the discharging tests')
+    therm.add_argument('--seed', type=int, default=0, help='seed of the sensor and flow meter noise')
+    therm.add_argument('--out', help='file to write (default: config/flow_model.yaml)')
+    therm.add_argument('--plot', help='PNG of pressure change against delivered mass with the fits')
+    therm.set_defaults(func=cmd_identify_thermal)
 
     exp = sub.add_parser('experiment', help='run a session through the node graph, record it, evaluate the bag')
     exp.add_argument('scenario', help='scenario YAML file')

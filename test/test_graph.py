@@ -127,7 +127,6 @@ def test_arc_node_takes_a_valid_gain_and_refuses_an_invalid_one(short_scenario: 
     from pneumatic_arc.control.arc import ArcController, ArcParams
     from pneumatic_arc.control.area_map import AreaMap
     from pneumatic_arc.control.chamber_model import ChamberModel
-    from pneumatic_arc.control.flow_model import FlowModelParams
     from pneumatic_arc.experiment import config as config_file
     from pneumatic_arc.nodes.common import COMMAND_QOS, SENSOR_QOS, stamp
 
@@ -181,7 +180,8 @@ def test_arc_node_takes_a_valid_gain_and_refuses_an_invalid_one(short_scenario: 
         # the same two steps through the core: default gains, then k_p = 90 from the second step
         # (the node was started without a parameter file: the defaults)
         arc = ArcController(ArcParams(), ChamberModel.from_plant(short_scenario.plant),
-                            AreaMap.load(config_file.DEFAULT_AREA_MAP), FlowModelParams(), short_scenario.period_s)
+                            AreaMap.load(config_file.DEFAULT_AREA_MAP), config_file.flow_model(),
+                            short_scenario.period_s)
         expected_first = arc.step(3.02e5, 5.5e5, 0.1, 0.0, 3e5, 0.0).voltage_v
         arc.set_params(ArcParams(k_p_per_s=90.0))
         expected_second = arc.step(3.02e5, 5.5e5, 0.1, 0.0, 3e5, 0.0).voltage_v

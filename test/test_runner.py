@@ -110,9 +110,8 @@ def test_discharging_step_and_end_stop(tmp_path: Path) -> None:
     arc, pid = metrics(arc_run), metrics(pid_run)
     assert isinstance(arc['true'], dict) and isinstance(pid['true'], dict)
     assert arc['true']['max_abs_error_pa'] < 10e3
-    if arc['true']['max_abs_error_pa'] >= pid['true']['max_abs_error_pa']:
-        pytest.xfail('falling step: ARC stays stable but its peak error exceeds PID\'s (README, Results)')
-    pytest.fail('ARC is now ahead of PID on the falling step; make this a plain assertion')
+    # ahead since a_out is identified on the rig (config/flow_model.yaml) instead of the seed's 1.0
+    assert arc['true']['max_abs_error_pa'] < pid['true']['max_abs_error_pa']
 
 
 def test_simulate_json_has_the_documented_keys(tmp_path: Path) -> None:

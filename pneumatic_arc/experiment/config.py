@@ -20,12 +20,15 @@ from ruamel.yaml.error import YAMLError
 
 from plant_sim.param_spec import ParameterError, with_overrides
 from pneumatic_arc import paths
+from pneumatic_arc.control import thermal_identification
 from pneumatic_arc.control.arc import ArcParams
+from pneumatic_arc.control.flow_model import FlowModelParams
 from pneumatic_arc.control.pid import PidParams
 from pneumatic_arc.estimation.kalman import KalmanParams
 
 CONFIG_DIR = paths.config_dir()
 DEFAULT_AREA_MAP = CONFIG_DIR / 'valve_area_map.yaml'
+DEFAULT_FLOW_MODEL = CONFIG_DIR / 'flow_model.yaml'
 SCENARIO_DIR = CONFIG_DIR / 'scenarios'
 
 
@@ -117,3 +120,9 @@ def write(path: Path, config: ControllerConfig, controller: str, header: str) ->
             text = _yaml_scalar(getattr(obj, f.name))
             lines.append(f'    {f.name}: {text}  # [{f.metadata["unit"]}] {f.metadata["doc"]}')
     path.write_text('\n'.join(lines) + '\n')
+
+
+def flow_model(path: Path | None = None) -> FlowModelParams:
+    """The controller's flow model: FlowModelParams with the polytropic factors identified on the rig
+    (config/flow_model.yaml, written by ``pneumatic-arc identify-thermal``)."""
+    return thermal_identification.load(path if path is not None else DEFAULT_FLOW_MODEL)

@@ -21,7 +21,6 @@ from pneumatic_arc.bag.reader import Recording
 from pneumatic_arc.control.arc import ArcController, ArcParams
 from pneumatic_arc.control.area_map import AreaMap
 from pneumatic_arc.control.chamber_model import ChamberModel
-from pneumatic_arc.control.flow_model import FlowModelParams
 from pneumatic_arc.control.pid import PidController, PidParams
 from pneumatic_arc.estimation.kalman import KalmanParams, PressureKalman
 from pneumatic_arc.experiment import config as config_file
@@ -80,7 +79,7 @@ def replay(rec: Recording, overrides: dict[str, Any] | None = None, area_map: Ar
     kal_b = PressureKalman(sc.period_s, kalman, float(d['p_b_measured_pa'][0]))
     kal_s = PressureKalman(sc.period_s, kalman, float(d['p_s_measured_pa'][0]))
     amap = area_map if area_map is not None else AreaMap.load(config_file.DEFAULT_AREA_MAP)
-    arc = ArcController(own, ChamberModel.from_plant(sc.plant), amap, FlowModelParams(), sc.period_s) \
+    arc = ArcController(own, ChamberModel.from_plant(sc.plant), amap, config_file.flow_model(), sc.period_s) \
         if isinstance(own, ArcParams) else None
     pid = PidController(own, sc.period_s) if isinstance(own, PidParams) else None
     for k in range(n):

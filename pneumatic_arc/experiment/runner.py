@@ -92,7 +92,7 @@ def run(scenario: Scenario, controller: ControllerKind, *, seed: int | None = No
     """Run ``scenario`` with ``controller`` in process; deterministic for a seed."""
     cfg = config if config is not None else config_file.load(config_file.session_file(controller))
     amap = area_map if area_map is not None else AreaMap.load(config_file.DEFAULT_AREA_MAP)
-    flow = model if model is not None else FlowModelParams()
+    flow = model if model is not None else config_file.flow_model()
     seed = scenario.seed if seed is None else seed
     params = controller_params(controller, scenario, cfg, overrides)
     period = scenario.period_s
@@ -108,8 +108,7 @@ def run(scenario: Scenario, controller: ControllerKind, *, seed: int | None = No
         params, ArcParams) else None
     pid = PidController(params, period) if isinstance(params, PidParams) else None
     n = scenario.steps
-    out = {name: np.full(n, np.nan) for name in COLUMNS}
-    cols = [out[name] for name in COLUMNS]
+    table = np.full((n, len(COLUMNS)), np.nan)
     started = time.perf_counter()
     meas = first
     report_every = max(1, n // 20)
@@ -139,10 +138,10 @@ def run(scenario: Scenario, controller: ControllerKind, *, seed: int | None = No
             u_b = o.voltage_v
             row += [u_b, float(o.saturated), truth.temperature_b_k, kal_b.innovation_pa] + [np.nan] * 11 + [
                 o.p_term_v, o.i_term_v, o.d_term_v]
-        for col, value in zip(cols, row, strict=False):
-            col[k] = value
+        table[k, :len(row)] = row
         plant.step(u_a, u_b, period)
         if progress is not None and (k + 1) % report_every == 0:
             progress((k + 1) / n)
     wall = time.perf_counter() - started
+    out = {name: np.ascontiguousarray(table[:, i]) for i, name in enumerate(COLUMNS)}
     return RunResult(scenario, controller, seed, out, wall, params={'controller': params, 'kalman': cfg.kalman})

@@ -9,7 +9,9 @@ controller can improve; the measured error has the sensor-noise floor on top):
 ``J = mean|e| + 0.2 max|e| [kPa] + 0.01 TV(u) [V/s]``, the last term a mild price on chattering.
 A run that saturates more than half the time, or yields a non-finite error, costs infinity.
 Tuning runs use seed ``scenario.seed + 1000`` so the reported runs (the scenario's own seed) see
-a noise realisation the tuner never saw.
+a noise realisation the tuner never saw. Plant variants (``tune --plant-variant``) add copies of
+every scenario on a changed plant, so gains are scored on the nominal rig and on rigs the
+controllers are not told about (robust tuning), the same set for both controllers.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from plant_sim.param_spec import ParameterError, with_overrides
 from pneumatic_arc.control.arc import ArcParams
 from pneumatic_arc.control.pid import PidParams
 from pneumatic_arc.estimation.kalman import KalmanParams
@@ -40,6 +43,34 @@ SEARCH_SPACE: dict[str, dict[str, tuple[float, float]]] = {
 }
 KALMAN_KEYS = ('process_noise_pa_per_s2',)
 """Searched for both controllers alike: each gets the Kalman filter that suits it."""
+
+
+def parse_variant(text: str) -> dict[str, Any]:
+    """``KEY=VALUE[,KEY=VALUE]`` of PlantParams fields; values read as YAML scalars; ParameterError."""
+    from ruamel.yaml import YAML
+
+    changes: dict[str, Any] = {}
+    for item in filter(None, (part.strip() for part in text.split(','))):
+        key, sep, value = item.partition('=')
+        if not sep or not key.strip():
+            msg = f'plant variant {text!r}: write KEY=VALUE[,KEY=VALUE], e.g. valve_area_scale=0.75.'
+            raise ParameterError(msg)
+        changes[key.strip()] = YAML(typ='safe', pure=True).load(value)
+    if not changes:
+        msg = f'plant variant {text!r} changes nothing.'
+        raise ParameterError(msg)
+    return changes
+
+
+def with_variants(scenarios: Sequence[Scenario], variants: Sequence[dict[str, Any]]) -> list[Scenario]:
+    """The scenarios, then each of them on every varied plant (validated like a scenario file)."""
+    out = list(scenarios)
+    for changes in variants:
+        label = ','.join(f'{k}={v}' for k, v in changes.items())
+        for sc in scenarios:
+            plant = with_overrides(sc.plant, changes, f'plant variant {label}')
+            out.append(dataclasses.replace(sc, name=f'{sc.name} [{label}]', plant=plant))
+    return out
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,6 @@ from rclpy.node import Node
 from pneumatic_arc.control.arc import ArcController, ArcParams
 from pneumatic_arc.control.area_map import AreaMap
 from pneumatic_arc.control.chamber_model import ChamberModel
-from pneumatic_arc.control.flow_model import FlowModelParams
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.nodes.common import (
@@ -33,11 +32,13 @@ class ArcNode(Node):
         qos = sensor_qos(self)
         path = declare(self, 'scenario_file', '', 'scenario YAML (rig geometry and control period)')
         area_map = declare(self, 'area_map_file', str(config_file.DEFAULT_AREA_MAP), 'valve A_e(u) map')
+        flow_model = declare(self, 'flow_model_file', str(config_file.DEFAULT_FLOW_MODEL),
+                             'polytropic factors a_in, a_out of Eq. (1)')
         sc = scenario_file.load(path)
         self.params = DataclassParameters(self, ArcParams(), read_only=('cq_initial',),
                                           on_change=lambda p: self.arc.set_params(p))
         self.arc = ArcController(self.params.value, ChamberModel.from_plant(sc.plant), AreaMap.load(Path(area_map)),
-                                 FlowModelParams(), sc.period_s)
+                                 config_file.flow_model(Path(flow_model)), sc.period_s)
         self.pub_valve = self.create_publisher(ValveCommand, 'valve_b/command', COMMAND_QOS)
         self.pub_state = self.create_publisher(ArcState, 'arc/state', COMMAND_QOS)
         self.io = StampedAnswers(('pb', 'ps', 'cyl', 'ref'), self._on_step)

@@ -16,7 +16,6 @@ from sensor_msgs.msg import FluidPressure
 
 from pneumatic_arc.control.area_map import AreaMap
 from pneumatic_arc.control.chamber_model import ChamberModel
-from pneumatic_arc.control.flow_model import FlowModelParams
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.experiment.runner import make_motion
@@ -38,12 +37,14 @@ class TrajectoryNode(Node):
         qos = sensor_qos(self)
         path = declare(self, 'scenario_file', '', 'scenario YAML with reference and motion')
         area_map = declare(self, 'area_map_file', str(config_file.DEFAULT_AREA_MAP), 'valve A_e(u) map')
+        flow_model = declare(self, 'flow_model_file', str(config_file.DEFAULT_FLOW_MODEL),
+                             'polytropic factors a_in, a_out of Eq. (1)')
         sc = scenario_file.load(path)
         self.period_s = sc.period_s
         self.period_ns = round(1e9 / sc.control_rate_hz)
         self.reference = sc.reference()
         self.motion = make_motion(sc, ChamberModel.from_plant(sc.plant), AreaMap.load(Path(area_map)),
-                                  FlowModelParams())
+                                  config_file.flow_model(Path(flow_model)))
         self.pub_ref = self.create_publisher(PressureReference, 'chamber_b/pressure_reference', COMMAND_QOS)
         self.pub_pos = self.create_publisher(CylinderState, 'cylinder/position_reference', COMMAND_QOS)
         self.pub_valve = self.create_publisher(ValveCommand, 'valve_a/command', COMMAND_QOS)

@@ -1,0 +1,84 @@
+"""The polytropic factors a_in and a_out of Eq. (1), fitted to chamber tests at fixed volume.
+
+With the volume fixed, Eq. (1) integrates to p_b(t) - p_b(0) = a R T_s / V_b (m(t) - m(0)): the
+pressure change is linear in the mass delivered, with slope a R T_s / V_b. Each test's a is the
+least-squares slope (with an intercept, for the sensor's offset at the start); a path's factor is
+the mean over its tests, which span the opening speeds the controller uses. Heat exchange with the
+wall makes a fast fill nearly adiabatic (a -> k) and a slow one nearer isothermal (a -> 1), so
+the spread across tests is reported beside the mean.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from ruamel.yaml import YAML
+
+from plant_sim.chamber_bench import ChamberTest
+from plant_sim.param_spec import ParameterError, with_overrides
+from pneumatic_arc.control.flow_model import FlowModelParams
+
+IDENTIFIED_KEYS = ('alpha_in', 'alpha_out')
+"""What a flow-model file may set; the rest of FlowModelParams keeps its defaults."""
+
+
+@dataclass(frozen=True)
+class TestFit:
+    """The fitted factor of one test and what the test covered."""
+
+    voltage_v: float
+    duration_s: float
+    start_pa: float
+    end_pa: float
+    alpha: float
+
+
+def fit_test(test: ChamberTest, gas_constant_j_per_kg_k: float = 287.0) -> TestFit:
+    """a of one test: least squares of p - p(0) on R T_s / V_b (m - m(0)) with an intercept."""
+    x = gas_constant_j_per_kg_k * test.supply_temperature_k / test.volume_m3 * test.delivered_mass_kg
+    y = test.pressure_pa - test.pressure_pa[0]
+    if len(x) < 10 or not np.ptp(x) > 0.0:
+        msg = f'chamber test at {test.voltage_v:g} V has too few samples or no flow; open the valve further.'
+        raise ValueError(msg)
+    slope, _ = np.polyfit(x, y, 1)
+    return TestFit(test.voltage_v, float(test.time_s[-1]), float(test.pressure_pa[0]), float(test.pressure_pa[-1]),
+                   float(slope))
+
+
+def identify(charging: list[ChamberTest], discharging: list[ChamberTest]) -> tuple[FlowModelParams, list[TestFit]]:
+    """FlowModelParams with a_in, a_out the mean factor of each path's tests, and every test's fit."""
+    fits_in = [fit_test(t) for t in charging]
+    fits_out = [fit_test(t) for t in discharging]
+    model = FlowModelParams(alpha_in=float(np.mean([f.alpha for f in fits_in])),
+                            alpha_out=float(np.mean([f.alpha for f in fits_out])))
+    return model, fits_in + fits_out
+
+
+def save(path: Path, model: FlowModelParams, header: str) -> None:
+    """Write the identified factors as YAML under a comment header saying where they came from."""
+    lines = [f'# {line}' for line in header.splitlines()]
+    lines += [f'{key}: {getattr(model, key):.4f}' for key in IDENTIFIED_KEYS]
+    path.write_text('\n'.join(lines) + '\n')
+
+
+def load(path: Path) -> FlowModelParams:
+    """FlowModelParams with the factors of a file written by :func:`save`; raises ParameterError."""
+    try:
+        data = YAML(typ='safe', pure=True).load(path.read_text())
+    except FileNotFoundError:
+        msg = f'flow model {path} does not exist; create it with `pneumatic-arc identify-thermal`.'
+        raise ParameterError(msg) from None
+    except Exception as exc:  # ruamel raises many types for bad YAML
+        msg = f'flow model {path} is not valid YAML: {exc}'
+        raise ParameterError(msg) from None
+    if not isinstance(data, dict):
+        msg = f'flow model {path}: expected the keys {", ".join(IDENTIFIED_KEYS)}.'
+        raise ParameterError(msg)
+    unknown = sorted(set(data) - set(IDENTIFIED_KEYS))
+    if unknown:
+        msg = (f'flow model {path}: unknown key(s) {", ".join(map(str, unknown))}; '
+               f'allowed: {", ".join(IDENTIFIED_KEYS)}.')
+        raise ParameterError(msg)
+    return with_overrides(FlowModelParams(), data, str(path))
