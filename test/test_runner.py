@@ -72,8 +72,6 @@ VARIANTS = {
     '3 kg, 313 K': {'moving_mass_kg': 3.0, 'ambient_temperature_k': 313.0},
     '32 mm bore': {'bore_m': 0.032},
 }
-KNOWN_SHORTFALL = {('step_moving', 'valve area -25 %'):
-                   'a 25 % smaller valve on the step: ARC stays stable but its peak error exceeds PID\'s'}
 
 
 @pytest.mark.slow
@@ -87,10 +85,6 @@ def test_arc_stays_stable_and_ahead_of_pid_far_from_the_defaults(variant: str, n
     arc_true, pid_true = arc['true'], pid['true']
     assert isinstance(arc_true, dict) and isinstance(pid_true, dict)
     assert arc_true['max_abs_error_pa'] < 10e3  # stable
-    if (name, variant) in KNOWN_SHORTFALL:
-        if arc_true['max_abs_error_pa'] >= pid_true['max_abs_error_pa']:
-            pytest.xfail(KNOWN_SHORTFALL[(name, variant)])
-        pytest.fail(f'{name}, {variant}: ARC is now ahead of PID; remove it from KNOWN_SHORTFALL')
     assert arc_true['max_abs_error_pa'] < pid_true['max_abs_error_pa']
 
 
