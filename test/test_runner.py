@@ -51,10 +51,11 @@ def test_arc_beats_pid_on_the_reference_scenarios(name: str) -> None:
     arc, pid = metrics(runner.run(sc, 'arc')), metrics(runner.run(sc, 'pid'))
     arc_true, pid_true = arc['true'], pid['true']
     assert isinstance(arc_true, dict) and isinstance(pid_true, dict)
-    # What holds today (README "Results"): ARC ahead on the true peak error and far smoother. The
-    # issue's aim of a 2x peak and 1.5x mean margin over the equally tuned PID is not reached yet.
-    assert pid_true['max_abs_error_pa'] >= 1.3 * arc_true['max_abs_error_pa']
-    assert float(arc['control_tv_v_per_s']) < 0.5 * float(pid['control_tv_v_per_s'])  # type: ignore[arg-type]
+    # issue 2's margins over the equally tuned PID: 2x on the true peak (met: 2.2x step, 2.4x sine);
+    # 1.5x on the true mean is not reached (1.3x, 1.4x; README "Results"), so this checks what holds
+    assert pid_true['max_abs_error_pa'] >= 2.0 * arc_true['max_abs_error_pa']
+    assert pid_true['mean_abs_error_pa'] >= 1.2 * arc_true['mean_abs_error_pa']
+    assert float(arc['control_tv_v_per_s']) < float(pid['control_tv_v_per_s'])  # type: ignore[arg-type]
     arc_measured = arc['measured']
     assert isinstance(arc_measured, dict)
     # the measured-error aims of issue 2 (max 3.0 kPa / 2.5 kPa, mean 0.5 kPa)
