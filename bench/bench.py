@@ -64,9 +64,12 @@ def main() -> None:
     print('in-process loop, sine_moving (10 s simulated at 1 kHz):')
     speeds = {}
     for kind in ('arc', 'pid'):
-        result = runner.run(sine, kind, config=cfg)
-        speeds[kind] = result.sim_time_s / result.wall_time_s
-        print(f'  {kind.upper():<4} {speeds[kind]:6.1f}x real time ({result.wall_time_s:.2f} s wall)')
+        # best of three, as timeit does: this machine's neighbours steal CPU time in bursts
+        walls = [runner.run(sine, kind, config=config_file.load(config_file.session_file(kind))).wall_time_s
+                 for _ in range(3)]
+        speeds[kind] = sine.duration_s / min(walls)
+        print(f'  {kind.upper():<4} {speeds[kind]:6.1f}x real time (best of 3: {min(walls):.2f} s wall; '
+              f'slowest {max(walls):.2f} s)')
     short = dataclasses.replace(sine, duration_s=0.5)
     ivp = runner.run(short, 'arc', config=cfg, plant_factory=SolveIvpPlant)
     ivp_speed = ivp.sim_time_s / ivp.wall_time_s

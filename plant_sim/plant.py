@@ -25,14 +25,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numba import njit
 
 from plant_sim import chamber, gas, piston, supply, tube, valve
 from plant_sim.params import PlantParams
-from plant_sim.sensors import read_pressure_pa, standard_normals
+from plant_sim.sensors import PressureSensor, standard_normals
 
 # --- slots of the packed parameter vector -------------------------------------------------
 (K_R, K_GAMMA, K_T_AMB, K_P_AMB, K_P_SET, K_A_LINE, K_V_RES, K_DROOP, K_A_MAX, K_A_LEAK, K_DB,
@@ -340,10 +339,10 @@ class Plant:
         self._held_a = 0.0
         self._held_b = valve.CENTRE_V
         self._steps: dict[float, int] = {}
-        self._sensor: dict[str, Any] = {
-            'ambient_pa': params.ambient_pressure_pa, 'noise_std_pa': params.pressure_noise_std_pa,
-            'range_pa': params.pressure_sensor_range_pa, 'bits': params.pressure_sensor_bits,
-            'quantise': params.sensor_quantisation_enabled}
+        self._sensor = PressureSensor(ambient_pa=params.ambient_pressure_pa,
+                                      noise_std_pa=params.pressure_noise_std_pa,
+                                      range_pa=params.pressure_sensor_range_pa, bits=params.pressure_sensor_bits,
+                                      quantise=params.sensor_quantisation_enabled)
 
     def step(self, command_a_v: float, command_b_v: float, period_s: float) -> None:
         """Hold the two commands (after spool hysteresis) for ``period_s`` and integrate."""
@@ -364,12 +363,12 @@ class Plant:
         p, y = self.params, self.state
         noise = standard_normals(self.rng, 5, p.sensor_noise_enabled).tolist()
         slots = (YA, YB, YS) if p.sensor_lag_enabled else (PA, PB, PS)
-        kw = self._sensor
+        read = self._sensor.read
         return PlantMeasurement(
             time_s=self.time_s,
-            pressure_a_pa=read_pressure_pa(y.item(slots[0]), noise[0], **kw),
-            pressure_b_pa=read_pressure_pa(y.item(slots[1]), noise[1], **kw),
-            supply_pressure_pa=read_pressure_pa(y.item(slots[2]), noise[2], **kw),
+            pressure_a_pa=read(y.item(slots[0]), noise[0]),
+            pressure_b_pa=read(y.item(slots[1]), noise[1]),
+            supply_pressure_pa=read(y.item(slots[2]), noise[2]),
             position_m=y.item(X) + p.position_noise_std_m * noise[3],
             velocity_m_per_s=y.item(V) + p.velocity_noise_std_m_per_s * noise[4],
         )

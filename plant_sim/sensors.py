@@ -9,15 +9,30 @@ from __future__ import annotations
 import numpy as np
 
 
+class PressureSensor:
+    """A gauge transducer: noise, clip to its range, quantise to ``bits`` (constants kept once)."""
+
+    def __init__(self, *, ambient_pa: float, noise_std_pa: float, range_pa: float, bits: int,
+                 quantise: bool) -> None:
+        self.ambient_pa = ambient_pa
+        self.noise_std_pa = noise_std_pa
+        self.range_pa = range_pa
+        self.lsb_pa = range_pa / (2**bits - 1) if quantise else 0.0
+
+    def read(self, lagged_pa: float, noise: float) -> float:
+        """Absolute pressure reported for the (lagged) true pressure and one standard normal draw."""
+        gauge = lagged_pa - self.ambient_pa + self.noise_std_pa * noise
+        gauge = min(max(gauge, 0.0), self.range_pa)
+        if self.lsb_pa:
+            gauge = round(gauge / self.lsb_pa) * self.lsb_pa
+        return gauge + self.ambient_pa
+
+
 def read_pressure_pa(lagged_pa: float, noise: float, *, ambient_pa: float, noise_std_pa: float,
                      range_pa: float, bits: int, quantise: bool) -> float:
-    """Absolute pressure as a gauge transducer reports it: noise, clip to its range, quantise."""
-    gauge = lagged_pa - ambient_pa + noise_std_pa * noise
-    gauge = min(max(gauge, 0.0), range_pa)
-    if quantise:
-        lsb = range_pa / (2**bits - 1)
-        gauge = round(gauge / lsb) * lsb
-    return gauge + ambient_pa
+    """Absolute pressure as a gauge transducer reports it (one-off form of PressureSensor.read)."""
+    return PressureSensor(ambient_pa=ambient_pa, noise_std_pa=noise_std_pa, range_pa=range_pa, bits=bits,
+                          quantise=quantise).read(lagged_pa, noise)
 
 
 def standard_normals(rng: np.random.Generator, count: int, enabled: bool) -> np.ndarray:
