@@ -13,6 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pneumatic_arc.bag.reader import Recording
+from pneumatic_arc.control.flow_model import FlowModelParams
 from pneumatic_arc.control.identification import SweepFileError, read_sweep_csv, write_sweep_csv
 from pneumatic_arc.evaluation import figures
 from pneumatic_arc.experiment import config as config_file
@@ -30,6 +31,23 @@ def as_recording(result: runner.RunResult, tmp_path: Path) -> Recording:
     custom = {'controller': result.controller, 'scenario': result.scenario.path.read_text(),
               'parameters_0': config_file.session_file(result.controller).read_text()}
     return Recording(tmp_path, dict(result.data), custom, partial=False)
+
+
+def test_replay_uses_the_flow_model_and_valve_map_stored_in_the_bag(tmp_path: Path) -> None:
+    """A bag run with other polytropic factors replays exactly with them, not with the shipped file."""
+    text = (ROOT / 'config' / 'scenarios' / 'step_moving.yaml').read_text()
+    path = tmp_path / 'short.yaml'
+    path.write_text(text.replace('duration: 10.0', 'duration: 2.0').replace('start_s: 4.0', 'start_s: 1.2')
+                    .replace('end_s: 7.0', 'end_s: 1.9'))
+    seed_model = FlowModelParams()  # the seed's 1.4 / 1.0, not config/flow_model.yaml
+    rec = as_recording(runner.run(scenario.load(path), 'arc', model=seed_model), tmp_path)
+    assert replay.replay(rec).max_abs_difference['u_b_v'] > 1e-3  # the shipped file: other commands
+    rec.custom_data['flow_model'] = f'alpha_in: {seed_model.alpha_in}\nalpha_out: {seed_model.alpha_out}\n'
+    rec.custom_data['area_map'] = config_file.DEFAULT_AREA_MAP.read_text()
+    assert all(v == 0.0 for v in replay.replay(rec).max_abs_difference.values())
+    rec.custom_data['flow_model'] = 'alpha_in: 7.0\n'
+    with pytest.raises(replay.ReplayError, match='alpha_in'):
+        replay.replay(rec)
 
 
 @pytest.mark.parametrize('controller', ['arc', 'pid'])

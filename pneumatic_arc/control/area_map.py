@@ -132,19 +132,26 @@ class AreaMap:
     def load(cls, path: Path) -> AreaMap:
         """Read a map written by :meth:`save`."""
         try:
-            data = YAML(typ='safe', pure=True).load(path.read_text())
+            text = path.read_text()
         except FileNotFoundError:
             msg = f'area map {path} does not exist; create it with `pneumatic-arc identify-valve`.'
             raise AreaMapError(msg) from None
+        return cls.parse(text, str(path))
+
+    @classmethod
+    def parse(cls, text: str, source: str) -> AreaMap:
+        """A map from the text of a map file (``source`` names it in errors)."""
+        try:
+            data = YAML(typ='safe', pure=True).load(text)
         except Exception as exc:  # ruamel raises many types for bad YAML
-            msg = f'area map {path} is not valid YAML: {exc}'
+            msg = f'area map {source} is not valid YAML: {exc}'
             raise AreaMapError(msg) from None
         keys = ('voltage_v', 'charging_area_m2', 'discharging_area_m2')
         if not isinstance(data, dict) or any(k not in data for k in keys):
-            msg = f'area map {path} must have the keys {", ".join(keys)}.'
+            msg = f'area map {source} must have the keys {", ".join(keys)}.'
             raise AreaMapError(msg)
         arrays = [np.asarray(data[k], dtype=float) for k in keys]
-        return cls(arrays[0], arrays[1], arrays[2], source=str(path))
+        return cls(arrays[0], arrays[1], arrays[2], source=source)
 
 
 def fit_area_map(voltage_v: np.ndarray, charging_area_m2: np.ndarray, discharging_area_m2: np.ndarray,

@@ -66,19 +66,26 @@ def save(path: Path, model: FlowModelParams, header: str) -> None:
 def load(path: Path) -> FlowModelParams:
     """FlowModelParams with the factors of a file written by :func:`save`; raises ParameterError."""
     try:
-        data = YAML(typ='safe', pure=True).load(path.read_text())
+        text = path.read_text()
     except FileNotFoundError:
         msg = f'flow model {path} does not exist; create it with `pneumatic-arc identify-thermal`.'
         raise ParameterError(msg) from None
+    return parse(text, str(path))
+
+
+def parse(text: str, source: str) -> FlowModelParams:
+    """FlowModelParams from the text of a flow-model file (``source`` names it in errors)."""
+    try:
+        data = YAML(typ='safe', pure=True).load(text)
     except Exception as exc:  # ruamel raises many types for bad YAML
-        msg = f'flow model {path} is not valid YAML: {exc}'
+        msg = f'flow model {source} is not valid YAML: {exc}'
         raise ParameterError(msg) from None
     if not isinstance(data, dict):
-        msg = f'flow model {path}: expected the keys {", ".join(IDENTIFIED_KEYS)}.'
+        msg = f'flow model {source}: expected the keys {", ".join(IDENTIFIED_KEYS)}.'
         raise ParameterError(msg)
     unknown = sorted(set(data) - set(IDENTIFIED_KEYS))
     if unknown:
-        msg = (f'flow model {path}: unknown key(s) {", ".join(map(str, unknown))}; '
+        msg = (f'flow model {source}: unknown key(s) {", ".join(map(str, unknown))}; '
                f'allowed: {", ".join(IDENTIFIED_KEYS)}.')
         raise ParameterError(msg)
-    return with_overrides(FlowModelParams(), data, str(path))
+    return with_overrides(FlowModelParams(), data, source)

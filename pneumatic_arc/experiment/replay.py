@@ -18,8 +18,9 @@ from ruamel.yaml import YAML
 
 from plant_sim.param_spec import ParameterError, with_overrides
 from pneumatic_arc.bag.reader import Recording
+from pneumatic_arc.control import thermal_identification
 from pneumatic_arc.control.arc import ArcController, ArcParams
-from pneumatic_arc.control.area_map import AreaMap
+from pneumatic_arc.control.area_map import AreaMap, AreaMapError
 from pneumatic_arc.control.chamber_model import ChamberModel
 from pneumatic_arc.control.pid import PidController, PidParams
 from pneumatic_arc.estimation.kalman import KalmanParams, PressureKalman
@@ -78,8 +79,16 @@ def replay(rec: Recording, overrides: dict[str, Any] | None = None, area_map: Ar
     out = {name: np.full(n, np.nan) for name in COMPARED}
     kal_b = PressureKalman(sc.period_s, kalman, float(d['p_b_measured_pa'][0]))
     kal_s = PressureKalman(sc.period_s, kalman, float(d['p_s_measured_pa'][0]))
-    amap = area_map if area_map is not None else AreaMap.load(config_file.DEFAULT_AREA_MAP)
-    arc = ArcController(own, ChamberModel.from_plant(sc.plant), amap, config_file.flow_model(), sc.period_s) \
+    # the bag's own valve map and flow model (bags before they were recorded: the shipped files)
+    try:
+        amap = area_map if area_map is not None else (
+            AreaMap.parse(custom['area_map'], 'area map (custom data)') if 'area_map' in custom
+            else AreaMap.load(config_file.DEFAULT_AREA_MAP))
+        flow = (thermal_identification.parse(custom['flow_model'], 'flow model (custom data)')
+                if 'flow_model' in custom else config_file.flow_model())
+    except (AreaMapError, ParameterError) as exc:
+        raise ReplayError(f'{rec.path}: {exc}') from None
+    arc = ArcController(own, ChamberModel.from_plant(sc.plant), amap, flow, sc.period_s) \
         if isinstance(own, ArcParams) else None
     pid = PidController(own, sc.period_s) if isinstance(own, PidParams) else None
     for k in range(n):

@@ -21,6 +21,7 @@ from std_msgs.msg import Bool
 from pneumatic_arc import __version__
 from pneumatic_arc.bag.topics import TOPICS
 from pneumatic_arc.bag.writer import BagWriter
+from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.nodes.common import COMMAND_QOS, READY_QOS, SENSOR_TOPICS, declare, run_node, sensor_qos
 
@@ -50,6 +51,10 @@ class RecorderNode(Node):
         params_files = declare(self, 'params_files', [''], 'parameter files of the session, stored in the bag')
         controller = declare(self, 'controller', '', 'arc | pid, stored in the bag')
         revision = declare(self, 'git_revision', 'unknown', 'git revision of the code, stored in the bag')
+        models = {'area_map': declare(self, 'area_map_file', str(config_file.DEFAULT_AREA_MAP),
+                                      'valve A_e(u) map of the session, stored in the bag'),
+                  'flow_model': declare(self, 'flow_model_file', str(config_file.DEFAULT_FLOW_MODEL),
+                                        'a_in, a_out of the session, stored in the bag')}
         sc = scenario_file.load(path)
         self.steps = sc.steps
         self.period_ns = round(1e9 / sc.control_rate_hz)
@@ -58,6 +63,7 @@ class RecorderNode(Node):
                   'package_version': __version__, 'git_revision': revision}
         for i, f in enumerate(p for p in params_files if p):
             custom[f'parameters_{i}'] = Path(f).read_text()
+        custom.update({key: Path(f).read_text() for key, f in models.items()})
         self.writer = BagWriter(Path(bag), custom)
         self.seen: dict[str, int] = {}
         self.finished = False
