@@ -573,10 +573,12 @@ def test_a_restarted_controller_resumes_without_a_pressure_spike(tmp_path: Path)
     assert result.stats['restarts'] == {'arc_node': 1}
     data = bag_reader.read(result.bag).data
     d_hat = data['d_p0_hat_pa_per_s']
-    # the restart shows as the disturbance estimate starting again from zero
-    jumps = np.abs(np.diff(d_hat))
-    restart = int(np.argmax(jumps)) + 1  # the largest step of the estimate: back to (nearly) zero
-    assert abs(d_hat[restart]) < 0.1 * abs(d_hat[restart - 1]), (d_hat[restart - 3:restart + 3])
+    # the restart shows as the estimates starting again from their initial values: the C_q estimate
+    # jumps back (its own steps are 1e-4 at most) and d_p0_hat collapses toward zero
+    cq_change = np.abs(np.diff(data['cq_in_a0'])) + np.abs(np.diff(data['cq_out_a0']))
+    restart = int(np.argmax(cq_change)) + 1
+    assert cq_change[restart - 1] > 10.0 * np.sort(cq_change)[-2]
+    assert abs(d_hat[restart]) < 0.1 * abs(d_hat[restart - 1]), d_hat[restart - 3:restart + 3]
     error = np.abs(data['p_b_true_pa'] - data['p_b_desired_pa'])
     assert restart > 200
     before = float(np.max(error[max(0, restart - 1000):restart]))
