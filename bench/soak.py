@@ -1,7 +1,8 @@
-"""`make soak`: a long real-time session (default 10 min, ARC, composed) with the memory of every node.
+"""`make soak`: a long real-time session (default 10 min, ARC, a process per node) with the memory of every node.
 
 Prints each node's resident memory at the start and the end and its growth, the share of periods
-without a fresh command, and whether anything died. ``--minutes`` and ``--separate`` change it.
+without a fresh command, and the share of periods the controller never answered, minute by minute
+(a build-up of missed messages would show as that share growing). ``--minutes`` and ``--compose`` change it.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument('--minutes', type=float, default=10.0)
-    parser.add_argument('--separate', action='store_true', help='a process per node instead of one')
+    parser.add_argument('--compose', action='store_true', help='all nodes in one process instead of one each')
     args = parser.parse_args()
     out = Path(tempfile.mkdtemp(prefix='pneumatic_arc_soak_'))
     text = (ROOT / 'config' / 'scenarios' / 'sine_moving.yaml').read_text()
@@ -29,8 +30,8 @@ def main() -> None:
     path.write_text(text.replace('duration: 10.0', f'duration: {60.0 * args.minutes}'))
     sc = scenario.load(path)
     print(f'soak: {args.minutes:g} min in real time at 1 kHz, ARC, '
-          f'{"a process per node" if args.separate else "one process"}, bag in {out}', flush=True)
-    r = session.run_session(sc, 'arc', out / 'bag', mode='realtime', compose=not args.separate, quiet=True,
+          f'{"a process per node" if not args.compose else "one process"}, bag in {out}', flush=True)
+    r = session.run_session(sc, 'arc', out / 'bag', mode='realtime', compose=args.compose, quiet=True,
                             timeout_s=120.0 * args.minutes + 120.0)
     s = r.stats
     steps = max(1, int(s.get('steps', 1)))
