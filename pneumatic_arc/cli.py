@@ -308,13 +308,16 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         sc, controller, summary, partial = _bag_summary(Path(name), rec)
         rows.append((sc, controller, summary))
         series.append(figures.Series(f'{controller.upper()}', sc.name, controller, rec.data))
-        note = f"{name}: {sc.name} / {controller.upper()}" + (' (partial bag: the session ended early)' if partial
-                                                               else '')
+        damaged = bool(rec.missing_periods or rec.unreadable_messages)
+        note = f"{name}: {sc.name} / {controller.upper()}" + (
+            ' (partial bag: the session ended early)' if partial and not damaged else '')
         if rec.custom_data.get('recovered') == 'true':
             note += f" (recovered by `bag repair` after a crash: {rec.custom_data.get('recovered_messages')} messages)"
-        if rec.missing_periods:
-            note += (f' ({rec.missing_periods} control periods have no data: the bag is damaged; the metrics '
-                     'cover the rest)')
+        if damaged:
+            lost = [f'{rec.unreadable_messages} messages unreadable'] if rec.unreadable_messages else []
+            lost += [f'{rec.missing_periods} control periods without data'] if rec.missing_periods else []
+            note += f' (the bag is damaged: {", ".join(lost)}; the metrics cover the rest)'
+
         notes.append(note)
         if args.json:
             print(json.dumps(summary, indent=2))

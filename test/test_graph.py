@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from pneumatic_arc.bag import reader as bag_reader
+from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import runner, scenario, session
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -127,7 +128,6 @@ def test_arc_node_takes_a_valid_gain_and_refuses_an_invalid_one(short_scenario: 
     from pneumatic_arc.control.arc import ArcController, ArcParams
     from pneumatic_arc.control.area_map import AreaMap
     from pneumatic_arc.control.chamber_model import ChamberModel
-    from pneumatic_arc.experiment import config as config_file
     from pneumatic_arc.nodes.common import COMMAND_QOS, SENSOR_QOS, stamp
 
     env = session.session_environment()
@@ -578,7 +578,10 @@ def test_a_restarted_controller_resumes_without_a_pressure_spike(tmp_path: Path)
     cq_change = np.abs(np.diff(data['cq_in_a0'])) + np.abs(np.diff(data['cq_out_a0']))
     restart = int(np.argmax(cq_change)) + 1
     assert cq_change[restart - 1] > 10.0 * np.sort(cq_change)[-2]
-    assert abs(d_hat[restart]) < 0.1 * abs(d_hat[restart - 1]), d_hat[restart - 3:restart + 3]
+    # and d_p0_hat is one adaptation step from zero there: T Gamma_1 e_p, Eq. (16)
+    gamma = config_file.load(config_file.session_file('arc')).arc.gamma_d_per_s
+    e_p = data['p_b_estimate_pa'][restart] - data['p_b_desired_pa'][restart]
+    assert d_hat[restart] == pytest.approx(sc.period_s * gamma * e_p, rel=1e-9), d_hat[restart - 3:restart + 3]
     error = np.abs(data['p_b_true_pa'] - data['p_b_desired_pa'])
     assert restart > 200
     before = float(np.max(error[max(0, restart - 1000):restart]))

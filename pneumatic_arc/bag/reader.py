@@ -62,6 +62,8 @@ class Recording:
     partial: bool
     missing_periods: int = 0
     """Control periods inside the recording without a valve B command (a damaged bag has some)."""
+    unreadable_messages: int = 0
+    """Messages the bag's metadata counts that could not be read (damage inside the file)."""
 
 
 def _value(msg: Any, field: str) -> float:
@@ -162,6 +164,8 @@ def read(path: Path, *, period_s: float | None = None, fast: bool = True) -> Rec
             raws: dict[str, list[bytes]] = {t: [] for t in types}
             for connection, _t, raw in reader.messages(connections=connections):
                 raws[connection.topic].append(bytes(raw))
+            declared = sum(int(getattr(c, 'msgcount', 0) or 0) for c in connections)
+            unreadable = max(0, declared - sum(len(r) for r in raws.values()))
             columns: dict[str, tuple[np.ndarray, np.ndarray]] = {}
             for topic, messages in raws.items():
                 decoded = _columnar(messages, types[topic]) if fast else None
@@ -194,4 +198,5 @@ def read(path: Path, *, period_s: float | None = None, fast: bool = True) -> Rec
     expected = int(custom.get('steps', steps) or steps)
     # periods without a valve B command before the last one recorded (a cut-off tail is 'partial', not a gap)
     gaps = int(np.sum(np.isnan(data['u_b_v'][:-1]))) if 'u_b_v' in data and steps else 0
-    return Recording(path, data, custom, partial=steps < expected, missing_periods=gaps)
+    return Recording(path, data, custom, partial=steps < expected, missing_periods=gaps,
+                     unreadable_messages=unreadable)
