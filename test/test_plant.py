@@ -87,6 +87,31 @@ def test_mass_is_conserved_while_both_valves_work() -> None:
     assert abs(budget) > 1e-4  # air really moved
 
 
+def test_energy_is_conserved_between_two_gas_springs() -> None:
+    """Valves shut (no leakage), no friction, no heat, no tube: the carriage oscillates between the
+    two chambers and U_a + U_b + m v^2 / 2 = (p_a V_a + p_b V_b)/(k - 1) + m v^2 / 2 stays put."""
+    p = quiet(valve_leakage_enabled=False, friction_enabled=False, viscous_friction_ns_per_m=0.0,
+              heat_transfer_enabled=False, tube_enabled=False, initial_position_m=0.25,
+              initial_pressure_a_pa=3.2e5)
+    rig = Plant(p, seed=0, initial_pressure_b_pa=3e5)
+    area, k, m = p.piston_area_m2, p.heat_capacity_ratio, p.moving_mass_kg
+
+    def energy_j() -> float:
+        y = rig.state
+        vol_a = p.dead_volume_m3 + area * y[plant.X]
+        vol_b = p.dead_volume_m3 + area * (p.stroke_m - y[plant.X])
+        return (y[plant.PA] * vol_a + y[plant.PB] * vol_b) / (k - 1.0) + 0.5 * m * y[plant.V] ** 2
+
+    rig.state[plant.SA] = valve.CENTRE_V  # valve A's spool starts at 0 V (venting): start it closed
+    start, travel, kinetic = energy_j(), [], 0.0
+    for _ in range(300):
+        rig.step(valve.CENTRE_V, valve.CENTRE_V, 1e-3)
+        travel.append(rig.state[plant.X])
+        kinetic = max(kinetic, 0.5 * m * rig.state[plant.V] ** 2)
+        assert energy_j() == pytest.approx(start, rel=1e-9)
+    assert np.ptp(travel) > 0.01 and kinetic > 1e4 * 1e-9 * start  # it swung: 10^4 times the tolerance moved
+
+
 def test_static_friction_holds_a_pressure_difference_below_breakaway() -> None:
     p = quiet(initial_position_m=0.25, valve_leakage_enabled=False, supply_droop_enabled=False)
     area = p.piston_area_m2
