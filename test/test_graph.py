@@ -195,9 +195,13 @@ def test_arc_node_takes_a_valid_gain_and_refuses_an_invalid_one(short_scenario: 
 
 
 def _start_cli(args: list[str]) -> subprocess.Popen[str]:
+    """The CLI as a terminal's foreground job: SIGINT at its default even when these tests run in
+    the background (a shell starts background jobs with SIGINT ignored, and children inherit it)."""
+    import signal
     import sys
     return subprocess.Popen([sys.executable, '-m', 'pneumatic_arc.cli', *args], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
 def _wait_for_progress(bag: Path, timeout_s: float = 60.0) -> None:
