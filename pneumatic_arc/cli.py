@@ -22,15 +22,14 @@ from pneumatic_arc import __version__
 from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.bag.writer import BagError
 from pneumatic_arc.control.area_map import AreaMap, AreaMapError
-from pneumatic_arc.control.identification import SweepFileError
 from pneumatic_arc.evaluation.metrics import summarize
 from pneumatic_arc.evaluation.report import comparison_table
-from pneumatic_arc.evaluation.tables import write_columns_csv
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import runner, scenario, tuning
 from pneumatic_arc.experiment.trajectories import TrajectoryError
+from pneumatic_arc.tables import TableError, write_columns_csv
 
-USER_ERRORS = (BagError, SweepFileError, scenario.ScenarioError, config_file.ConfigError, AreaMapError, ParameterError,
+USER_ERRORS = (BagError, TableError, scenario.ScenarioError, config_file.ConfigError, AreaMapError, ParameterError,
                TrajectoryError)
 REFERENCE_SCENARIOS = ('step_moving', 'sine_moving')
 
@@ -189,41 +188,66 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 
 def cmd_identify_thermal(args: argparse.Namespace) -> int:
-    from plant_sim.chamber_bench import run_test
+    from plant_sim.chamber_bench import ChamberTest, run_test
     from plant_sim.params import PlantParams
     from pneumatic_arc.control import thermal_identification as thermal
 
-    plant = scenario.load(args.scenario).plant if args.scenario else PlantParams()
-    low, high = args.low_pa, args.high_pa
-    if not 0.0 < low < high < plant.supply_pressure_pa:
-        msg = (f'need 0 < --low-pa < --high-pa < the supply pressure ({plant.supply_pressure_pa:.0f} Pa abs); '
-               f'got {low:g} and {high:g}.')
+    tests: list[tuple[str, ChamberTest]] = []
+    if args.from_csv:
+        if args.volume_m3 is None or not args.volume_m3 > 0.0:
+            msg = '--from-csv needs --volume-m3, the chamber volume of the tests [m^3], > 0.'
+            raise UserError(msg)
+        for name in args.from_csv:
+            test = thermal.read_test_csv(Path(name), volume_m3=args.volume_m3,
+                                         supply_temperature_k=args.temperature_k)
+            tests.append((name, test))
+        origin = f'Chamber tests measured on a rig: {", ".join(args.from_csv)}; V = {args.volume_m3:g} m^3.'
+    else:
+        plant = scenario.load(args.scenario).plant if args.scenario else PlantParams()
+        low, high = args.low_pa, args.high_pa
+        if not 0.0 < low < high < plant.supply_pressure_pa:
+            msg = (f'need 0 < --low-pa < --high-pa < the supply pressure ({plant.supply_pressure_pa:.0f} Pa abs); '
+                   f'got {low:g} and {high:g}.')
+            raise UserError(msg)
+        voltages_in = _voltages(args.charging_voltages, 5.0, 10.0)
+        voltages_out = _voltages(args.discharging_voltages, 0.0, 5.0)
+        for i, u in enumerate(voltages_in):
+            tests.append((f'{u:.2f} V', run_test(plant, u, low, high, seed=args.seed + i)))
+        for i, u in enumerate(voltages_out):
+            tests.append((f'{u:.2f} V', run_test(plant, u, high, low, seed=args.seed + 100 + i)))
+        origin = (f'Chamber B between {low:.0f} and {high:.0f} Pa abs; valve B at '
+                  f'{", ".join(f"{u:g}" for u in voltages_in + voltages_out)} V; seed {args.seed}.')
+        if args.save_tests:
+            folder = Path(args.save_tests)
+            folder.mkdir(parents=True, exist_ok=True)
+            for label, test in tests:
+                thermal.write_test_csv(folder / f'chamber_test_{label.replace(" ", "")}.csv', test)
+            print(f'tests written to {folder} (the --from-csv format)')
+    charging = [(label, t) for label, t in tests if t.delivered_mass_kg[-1] > 0.0]
+    discharging = [(label, t) for label, t in tests if t.delivered_mass_kg[-1] <= 0.0]
+    if not charging or not discharging:
+        msg = 'need at least one charging and one discharging test (delivered mass rising and falling).'
         raise UserError(msg)
-    voltages_in, voltages_out = _voltages(args.charging_voltages, 5.0, 10.0), _voltages(args.discharging_voltages,
-                                                                                        0.0, 5.0)
-    charging = [run_test(plant, u, low, high, seed=args.seed + i) for i, u in enumerate(voltages_in)]
-    discharging = [run_test(plant, u, high, low, seed=args.seed + 100 + i) for i, u in enumerate(voltages_out)]
     try:
-        model, fits = thermal.identify(charging, discharging)
+        model, fits = thermal.identify([t for _, t in charging], [t for _, t in discharging])
     except ValueError as exc:
         raise UserError(str(exc)) from None
-    print('| path | valve [V] | from -> to [kPa] | duration [s] | a |')
+    print('| path | test | from -> to [kPa] | duration [s] | a |')
     print('|---|---|---|---|---|')
-    for f in fits:
-        path = 'charging' if f.voltage_v > 5.0 else 'discharging'
-        print(f'| {path} | {f.voltage_v:.2f} | {f.start_pa / 1e3:.0f} -> {f.end_pa / 1e3:.0f} | '
+    for (label, _), f, path in zip(charging + discharging, fits,
+                                   ['charging'] * len(charging) + ['discharging'] * len(discharging), strict=True):
+        print(f'| {path} | {label} | {f.start_pa / 1e3:.0f} -> {f.end_pa / 1e3:.0f} | '
               f'{f.duration_s:.3f} | {f.alpha:.3f} |')
     out = Path(args.out) if args.out else config_file.DEFAULT_FLOW_MODEL
     command = 'pneumatic-arc identify-thermal ' + ' '.join(shlex.quote(a) for a in sys.argv[2:])
     thermal.save(out, model, 'Polytropic factors a_in, a_out of Eq. (1), fitted to chamber tests at fixed volume.\n'
-                             f'Produced by: {command.strip()}\n'
-                             f'Chamber B between {low:.0f} and {high:.0f} Pa abs; valve B at '
-                             f'{", ".join(f"{u:g}" for u in voltages_in + voltages_out)} V; seed {args.seed}.\n'
+                             f'Produced by: {command.strip()}\n{origin}\n'
                              'The seed uses a_in = 1.4, a_out = 1.0; a (volume change) keeps the seed\'s 1.2.')
     if args.plot:
         from pneumatic_arc.evaluation.figures import thermal_figure
 
-        thermal_figure(charging + discharging, fits, Path(args.plot))
+        thermal_figure([t for _, t in charging + discharging], fits, [label for label, _ in charging + discharging],
+                       Path(args.plot))
         print(f'fits plotted to {args.plot}')
     print(f'wrote {out}: alpha_in = {model.alpha_in:.4f}, alpha_out = {model.alpha_out:.4f}')
     return 0
@@ -495,6 +519,12 @@ def build_parser() -> argparse.ArgumentParser:
     therm.add_argument('--seed', type=int, default=0, help='seed of the sensor and flow meter noise')
     therm.add_argument('--out', help='file to write (default: config/flow_model.yaml)')
     therm.add_argument('--plot', help='PNG of pressure change against delivered mass with the fits')
+    therm.add_argument('--from-csv', nargs='+', metavar='CSV',
+                       help='chamber tests measured on a rig instead: time_s,pressure_pa,delivered_mass_kg')
+    therm.add_argument('--volume-m3', type=float, help='with --from-csv: chamber volume of the tests [m^3]')
+    therm.add_argument('--temperature-k', type=float, default=293.15,
+                       help='with --from-csv: supply temperature T_s [K]')
+    therm.add_argument('--save-tests', metavar='DIR', help='write the simulated tests as CSV (the --from-csv format)')
     therm.set_defaults(func=cmd_identify_thermal)
 
     exp = sub.add_parser('experiment', help='run a session through the node graph, record it, evaluate the bag')

@@ -13,6 +13,7 @@ from plant_sim.chamber_bench import run_test
 from plant_sim.param_spec import ParameterError
 from pneumatic_arc.control import thermal_identification as thermal
 from pneumatic_arc.experiment import config as config_file
+from pneumatic_arc.tables import TableError
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -79,3 +80,24 @@ def test_identify_thermal_refuses_bad_arguments_without_a_traceback() -> None:
                                *extra], capture_output=True, text=True, cwd=ROOT, check=False)
         assert done.returncode == 2
         assert 'Traceback' not in done.stderr and done.stderr.strip()
+
+
+def test_rig_tests_from_csv_give_the_same_factors(tmp_path: Path) -> None:
+    """A rig's tests as tables (the --from-csv format) fit like the tests themselves."""
+    p = PlantParams()
+    tests = [run_test(p, 6.0, 2e5, 4e5, seed=0), run_test(p, 4.0, 4e5, 2e5, seed=1)]
+    volume = p.dead_volume_m3 + p.piston_area_m2 * p.stroke_m
+    back = []
+    for i, test in enumerate(tests):
+        path = tmp_path / f'test_{i}.csv'
+        thermal.write_test_csv(path, test)
+        back.append(thermal.read_test_csv(path, volume_m3=volume, supply_temperature_k=p.ambient_temperature_k))
+    for test, again in zip(tests, back, strict=True):
+        assert thermal.fit_test(again).alpha == pytest.approx(thermal.fit_test(test).alpha, rel=1e-6)
+    bad = tmp_path / 'bad.csv'
+    for text, needle in (('time_s,pressure_pa,delivered_mass_kg\n0,-5,0\n', 'line 2'),
+                         ('time,p,m\n', 'header'),
+                         ('time_s,pressure_pa,delivered_mass_kg\n' + '0,2e5,0\n' * 12, 'rising strictly')):
+        bad.write_text(text)
+        with pytest.raises(TableError, match=needle):
+            thermal.read_test_csv(bad, volume_m3=volume, supply_temperature_k=293.15)

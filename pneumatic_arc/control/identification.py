@@ -13,6 +13,7 @@ import numpy as np
 
 from pneumatic_arc.control.area_map import AreaMap, fit_area_map
 from pneumatic_arc.control.flow_model import FlowModelParams, path_gain
+from pneumatic_arc.tables import TableError, read_columns_csv, write_columns_csv
 
 
 def fit_from_sweep(voltage_v: np.ndarray, charging_flow_kg_s: np.ndarray, discharging_flow_kg_s: np.ndarray, *,
@@ -30,31 +31,17 @@ def fit_from_sweep(voltage_v: np.ndarray, charging_flow_kg_s: np.ndarray, discha
 SWEEP_COLUMNS = ('voltage_v', 'charging_flow_kg_s', 'discharging_flow_kg_s')
 
 
-class SweepFileError(ValueError):
+class SweepFileError(TableError):
     """A flow-sweep CSV a user supplied is unusable; the message names the file and line."""
 
 
 def read_sweep_csv(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A measured flow sweep: header ``voltage_v,charging_flow_kg_s,discharging_flow_kg_s``, one row per voltage."""
     try:
-        lines = path.read_text().strip().splitlines()
-    except (OSError, UnicodeDecodeError) as exc:
-        msg = f'{path}: cannot read it ({exc}).'
-        raise SweepFileError(msg) from None
-    if not lines or [h.strip() for h in lines[0].split(',')][:3] != list(SWEEP_COLUMNS):
-        msg = f'{path}: the first line must be the header "{",".join(SWEEP_COLUMNS)}".'
-        raise SweepFileError(msg)
-    rows = []
-    for number, line in enumerate(lines[1:], start=2):
-        try:
-            values = [float(c) for c in line.split(',')[:3]]
-        except ValueError:
-            values = []
-        if len(values) != 3 or not all(np.isfinite(values)) or values[1] < 0 or values[2] < 0:
-            msg = f'{path}, line {number}: expected a voltage and two non-negative mass flows, got "{line.strip()}".'
-            raise SweepFileError(msg)
-        rows.append(values)
-    data = np.array(rows)
+        data = read_columns_csv(path, SWEEP_COLUMNS, row_hint='a voltage and two non-negative mass flows',
+                                row_ok=lambda row: row[1] >= 0 and row[2] >= 0)
+    except TableError as exc:
+        raise SweepFileError(str(exc)) from None
     if len(data) < 3 or np.any(np.diff(data[:, 0]) <= 0) or data[0, 0] < 0 or data[-1, 0] > 10:
         msg = f'{path}: needs at least 3 rows with voltages rising strictly within 0..10 V.'
         raise SweepFileError(msg)
@@ -63,6 +50,4 @@ def read_sweep_csv(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def write_sweep_csv(path: Path, voltage_v: np.ndarray, charging: np.ndarray, discharging: np.ndarray) -> None:
     """The sweep in the format :func:`read_sweep_csv` reads."""
-    from pneumatic_arc.evaluation.tables import write_columns_csv
-
     write_columns_csv(path, dict(zip(SWEEP_COLUMNS, (voltage_v, charging, discharging), strict=True)))

@@ -10,6 +10,7 @@ the spread across tests is reported beside the mean.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,9 +20,12 @@ from ruamel.yaml import YAML
 from plant_sim.chamber_bench import ChamberTest
 from plant_sim.param_spec import ParameterError, with_overrides
 from pneumatic_arc.control.flow_model import FlowModelParams
+from pneumatic_arc.tables import TableError, read_columns_csv, write_columns_csv
 
 IDENTIFIED_KEYS = ('alpha_in', 'alpha_out')
 """What a flow-model file may set; the rest of FlowModelParams keeps its defaults."""
+TEST_COLUMNS = ('time_s', 'pressure_pa', 'delivered_mass_kg')
+"""A chamber test as a table: time since the valve step, measured pressure (absolute), totaliser."""
 
 
 @dataclass(frozen=True)
@@ -54,6 +58,23 @@ def identify(charging: list[ChamberTest], discharging: list[ChamberTest]) -> tup
     model = FlowModelParams(alpha_in=float(np.mean([f.alpha for f in fits_in])),
                             alpha_out=float(np.mean([f.alpha for f in fits_out])))
     return model, fits_in + fits_out
+
+
+def read_test_csv(path: Path, *, volume_m3: float, supply_temperature_k: float) -> ChamberTest:
+    """A chamber test measured on a rig (TEST_COLUMNS, one row per sample; valve voltage unknown)."""
+    data = read_columns_csv(path, TEST_COLUMNS, row_hint='a time, an absolute pressure > 0 and a mass',
+                            row_ok=lambda row: row[1] > 0.0)
+    if len(data) < 10 or np.any(np.diff(data[:, 0]) <= 0):
+        msg = f'{path}: needs at least 10 rows with time_s rising strictly.'
+        raise TableError(msg)
+    return ChamberTest(math.nan, data[:, 0].copy(), data[:, 1].copy(), data[:, 2].copy(), volume_m3,
+                       supply_temperature_k)
+
+
+def write_test_csv(path: Path, test: ChamberTest) -> None:
+    """A chamber test in the format :func:`read_test_csv` reads."""
+    write_columns_csv(path, dict(zip(TEST_COLUMNS, (test.time_s, test.pressure_pa, test.delivered_mass_kg),
+                                     strict=True)))
 
 
 def save(path: Path, model: FlowModelParams, header: str) -> None:

@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from pneumatic_arc.tables import TableError, read_columns_csv
+
 
 class TrajectoryError(ValueError):
     """A trajectory file or specification a user supplied is unusable."""
@@ -80,40 +82,18 @@ Reference = StepReference | SineReference | CsvReference
 
 def read_table(path: Path, columns: tuple[str, str], *, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
     """Two named numeric columns of a CSV file with a header; times strictly increasing, values in [lo, hi]."""
-    try:
-        lines = path.read_text().strip().splitlines()
-    except FileNotFoundError:
+    if not path.exists():
         msg = f'{path} does not exist.'
-        raise TrajectoryError(msg) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        msg = f'{path} cannot be read: {exc}'
-        raise TrajectoryError(msg) from None
-    if not lines:
-        msg = f'{path} is empty; it needs a header "{",".join(columns)}" and at least two rows.'
         raise TrajectoryError(msg)
-    header = [h.strip() for h in lines[0].split(',')]
-    if header[:2] != list(columns):
-        msg = f'{path}: the header must be "{",".join(columns)}", not "{lines[0].strip()}".'
-        raise TrajectoryError(msg)
-    rows = []
-    for number, line in enumerate(lines[1:], start=2):
-        cells = line.split(',')
-        try:
-            rows.append((float(cells[0]), float(cells[1])))
-        except (ValueError, IndexError):
-            msg = f'{path}, line {number}: expected two numbers, got "{line.strip()}".'
-            raise TrajectoryError(msg) from None
-    if len(rows) < 2:
+    try:
+        data = read_columns_csv(path, columns, row_hint=f'two finite numbers, {columns[1]} within [{lo:g}, {hi:g}]',
+                                row_ok=lambda row: lo <= row[1] <= hi)
+    except TableError as exc:
+        raise TrajectoryError(str(exc)) from None
+    if len(data) < 2:
         msg = f'{path} needs at least two rows of data.'
-        raise TrajectoryError(msg)
-    data = np.array(rows)
-    if not np.all(np.isfinite(data)):
-        msg = f'{path} contains a NaN or infinite value.'
         raise TrajectoryError(msg)
     if np.any(np.diff(data[:, 0]) <= 0):
         msg = f'{path}: {columns[0]} must increase strictly from row to row.'
-        raise TrajectoryError(msg)
-    if np.any(data[:, 1] < lo) or np.any(data[:, 1] > hi):
-        msg = f'{path}: {columns[1]} must lie within [{lo:g}, {hi:g}].'
         raise TrajectoryError(msg)
     return data[:, 0].copy(), data[:, 1].copy()
