@@ -167,9 +167,7 @@ def test_arc_node_takes_a_valid_gain_and_refuses_an_invalid_one(short_scenario: 
         def set_kp(value: float) -> SetParametersResult:
             request = SetParameters.Request(parameters=[ParameterMsg(name='k_p_per_s', value=ParameterValue(
                 type=ParameterType.PARAMETER_DOUBLE, double_value=value))])
-            future = client.call_async(request)
-            rclpy.spin_until_future_complete(node, future, timeout_sec=10.0)
-            return future.result().results[0]
+            return _call_service(node, client, request).results[0]
 
         first = send(0)
         refused = set_kp(-5.0)
@@ -192,6 +190,20 @@ def test_arc_node_takes_a_valid_gain_and_refuses_an_invalid_one(short_scenario: 
         _leave_domain(node, saved)
         proc.terminate()
         proc.wait(timeout=10)
+
+
+def _call_service(node: Any, client: Any, request: Any, *, attempts: int = 3, timeout_s: float = 10.0) -> Any:
+    """A service call, sent again when no answer comes: a request sent just after discovery can be
+    lost before the server's response path has matched (every request here is idempotent)."""
+    import rclpy
+    for _ in range(attempts):
+        future = client.call_async(request)
+        rclpy.spin_until_future_complete(node, future, timeout_sec=timeout_s)
+        if future.done() and future.result() is not None:
+            return future.result()
+        client.remove_pending_request(future)
+    msg = f'no answer from {client.srv_name} after {attempts} tries of {timeout_s:g} s'
+    raise AssertionError(msg)
 
 
 def _start_cli(args: list[str]) -> subprocess.Popen[str]:
@@ -500,7 +512,6 @@ def test_lockstep_shrugs_off_duplicated_and_out_of_order_messages(short_scenario
 
 @needs_install
 def test_parameter_service_refuses_each_kind_of_bad_value(short_scenario: scenario.Scenario) -> None:
-    import rclpy
     from rcl_interfaces.msg import Parameter as ParameterMsg
     from rcl_interfaces.msg import ParameterType, ParameterValue
     from rcl_interfaces.srv import GetParameters, SetParameters
@@ -518,9 +529,7 @@ def test_parameter_service_refuses_each_kind_of_bad_value(short_scenario: scenar
         assert setter.wait_for_service(timeout_sec=20.0) and getter.wait_for_service(timeout_sec=5.0)
 
         def call(client: object, request: object) -> object:
-            future = client.call_async(request)  # type: ignore[attr-defined]
-            rclpy.spin_until_future_complete(node, future, timeout_sec=10.0)
-            return future.result()
+            return _call_service(node, client, request)
 
         def double(name: str, value: float) -> ParameterMsg:
             return ParameterMsg(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
