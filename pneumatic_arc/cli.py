@@ -338,7 +338,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         if rec.custom_data.get('recovered') == 'true':
             note += f" (recovered by `bag repair` after a crash: {rec.custom_data.get('recovered_messages')} messages)"
         if damaged:
-            lost = [f'{rec.unreadable_messages} messages unreadable'] if rec.unreadable_messages else []
+            lost = [f'{rec.unreadable_messages} unreadable message(s)'] if rec.unreadable_messages else []
             lost += [f'{rec.missing_periods} control periods without data'] if rec.missing_periods else []
             note += f' (the bag is damaged: {", ".join(lost)}; the metrics cover the rest)'
 

@@ -297,6 +297,23 @@ def test_columnar_bag_decoding_equals_message_by_message(short_scenario: scenari
             data = data[:len(data) // 2]
         mcap.write_bytes(bytes(data))
         bad[kind] = copy
+    # damage that still parses: one valve command's stamp overwritten inside its (unchecked) chunk
+    from rosbags.highlevel import AnyReader
+    with AnyReader([result.bag]) as r:
+        conn = next(c for c in r.connections if c.topic == '/valve_b/command')
+        raw = bytes(next(m for i, m in enumerate(r.messages(connections=[conn])) if i == 100)[2])
+    copy = tmp_path / 'stamp'
+    shutil.copytree(result.bag, copy)
+    mcap = next(copy.glob('*.mcap'))
+    data = bytearray(mcap.read_bytes())
+    at = data.find(raw)
+    assert at > 0 and data.find(raw, at + 1) < 0  # uncompressed chunks: the message's bytes, once
+    data[at + 4:at + 12] = (7).to_bytes(4, 'little') + bytes(4)  # after the 4-byte CDR header: sec, nanosec
+    mcap.write_bytes(bytes(data))
+    out = subprocess.run([sys.executable, '-m', 'pneumatic_arc.cli', 'evaluate', str(copy)], cwd=ROOT,
+                         capture_output=True, text=True)
+    assert out.returncode == 0 and 'the bag is damaged: 1 unreadable message(s)' in out.stdout, out.stdout
+    assert np.isnan(bag_reader.read(copy).data['u_b_v'][100])  # left out, not put at 7 s
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
     other = tmp_path / 'other'

@@ -63,7 +63,8 @@ class Recording:
     missing_periods: int = 0
     """Control periods inside the recording without a valve B command (a damaged bag has some)."""
     unreadable_messages: int = 0
-    """Messages the bag's metadata counts that could not be read (damage inside the file)."""
+    """Messages the metadata counts that could not be read, or whose stamp disagrees with their bag
+    time (damage inside the file); left out of ``data``."""
 
 
 def _value(msg: Any, field: str) -> float:
@@ -162,23 +163,31 @@ def read(path: Path, *, period_s: float | None = None, fast: bool = True) -> Rec
             connections = [c for c in reader.connections if c.topic in wanted]
             types = {c.topic: c.msgtype for c in connections}
             raws: dict[str, list[bytes]] = {t: [] for t in types}
-            for connection, _t, raw in reader.messages(connections=connections):
+            log_times: dict[str, list[int]] = {t: [] for t in types}
+            for connection, log_time, raw in reader.messages(connections=connections):
                 raws[connection.topic].append(bytes(raw))
+                log_times[connection.topic].append(log_time)
             declared = sum(int(getattr(c, 'msgcount', 0) or 0) for c in connections)
             unreadable = max(0, declared - sum(len(r) for r in raws.values()))
             columns: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+            inconsistent = 0
             for topic, messages in raws.items():
                 decoded = _columnar(messages, types[topic]) if fast else None
                 if decoded is not None:
                     stamps, values = decoded
-                    for field, col in by_topic[topic]:
-                        columns[col] = (stamps, values[field])
-                    continue
-                objects: list[Any] = [reader.deserialize(r, types[topic]) for r in messages]
-                stamps = np.array([o.header.stamp.sec * 1_000_000_000 + o.header.stamp.nanosec for o in objects],
-                                  dtype=np.int64)
+                    fields = {field: values[field] for field, _ in by_topic[topic]}
+                else:
+                    objects: list[Any] = [reader.deserialize(r, types[topic]) for r in messages]
+                    stamps = np.array([o.header.stamp.sec * 1_000_000_000 + o.header.stamp.nanosec
+                                       for o in objects], dtype=np.int64)
+                    fields = {field: np.array([_value(o, field) for o in objects], dtype=float)
+                              for field, _ in by_topic[topic]}
+                # bag time is the header stamp: a message whose stamp disagrees was damaged in the file
+                # (a chunk without a checksum reads back whatever overwrote it); it is left out, not placed
+                intact = stamps == np.asarray(log_times[topic], dtype=np.int64)
+                inconsistent += int(np.sum(~intact))
                 for field, col in by_topic[topic]:
-                    columns[col] = (stamps, np.array([_value(o, field) for o in objects], dtype=float))
+                    columns[col] = (stamps[intact], fields[field][intact])
     except BagError:
         raise
     except (ReaderError, AnyReaderError, FileNotFoundError, OSError) as exc:
@@ -199,4 +208,4 @@ def read(path: Path, *, period_s: float | None = None, fast: bool = True) -> Rec
     # periods without a valve B command before the last one recorded (a cut-off tail is 'partial', not a gap)
     gaps = int(np.sum(np.isnan(data['u_b_v'][:-1]))) if 'u_b_v' in data and steps else 0
     return Recording(path, data, custom, partial=steps < expected, missing_periods=gaps,
-                     unreadable_messages=unreadable)
+                     unreadable_messages=unreadable + inconsistent)
