@@ -327,7 +327,10 @@ def test_columnar_bag_decoding_equals_message_by_message(short_scenario: scenari
                              capture_output=True, text=True)
         assert 'Traceback' not in out.stderr, kind
         if out.returncode == 0:  # damage inside a chunk that still parses: said, not hidden
-            assert kind == 'zeroed' and 'the bag is damaged' in out.stdout, (kind, out.stdout)
+            assert kind == 'zeroed', (kind, out.stdout)
+            if 'the bag is damaged' not in out.stdout:  # or it hit only what evaluate does not read
+                same = bag_reader.read(path).data
+                assert all(np.array_equal(same[k], fast.data[k], equal_nan=True) for k in fast.data), out.stdout
             continue
         assert out.returncode == 2 and str(path) in out.stderr, (kind, out.stderr)
     assert 'missing topics' in subprocess.run([sys.executable, '-m', 'pneumatic_arc.cli', 'evaluate', str(other)],
