@@ -341,7 +341,6 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             lost = [f'{rec.unreadable_messages} unreadable message(s)'] if rec.unreadable_messages else []
             lost += [f'{rec.missing_periods} control periods without data'] if rec.missing_periods else []
             note += f' (the bag is damaged: {", ".join(lost)}; the metrics cover the rest)'
-
         notes.append(note)
         if args.json:
             print(json.dumps(summary, indent=2))
@@ -352,7 +351,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         print(table)
     drawn: list[Path] = []
     if args.plots or args.report:
-        out = Path(args.plots) if args.plots else Path(args.report).with_suffix('') .parent / 'figures'
+        out = Path(args.plots) if args.plots else Path(args.report).parent / 'figures'
         drawn = figures.draw(series, out)
         print(f'{len(drawn)} figures written to {out}/', file=sys.stderr)
     if args.report:

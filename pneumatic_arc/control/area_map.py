@@ -88,10 +88,6 @@ class AreaMap:
         w = (voltage_v - u[i]) / (u[i + 1] - u[i])
         return float(a_in[i] + w * (a_in[i + 1] - a_in[i])), float(a_out[i] + w * (a_out[i + 1] - a_out[i]))
 
-    def net_flow_nodes(self, charging_gain: float, discharging_gain: float) -> np.ndarray:
-        """q_m at every grid voltage for q_m(u) = c_in A_in(u) - c_out A_out(u) [kg/s]."""
-        return charging_gain * self.charging_area_m2 - discharging_gain * self.discharging_area_m2
-
     def invert(self, desired_flow_kg_s: float, charging_gain: float, discharging_gain: float) -> tuple[float, bool]:
         """Step 3: the voltage whose net flow is ``desired_flow_kg_s``; (u, saturated).
 
