@@ -307,8 +307,15 @@ class StampedAnswers:
             publisher.publish(message)
 
 
-def watch_inputs(node: Node) -> RateCounter:
-    """Declare ``input_timeout_s`` and report the node's rate and stale inputs on /diagnostics."""
+Status = tuple[int, str, dict[str, str]]
+
+
+def watch_inputs(node: Node, refine: Callable[[int, Status], Status] | None = None) -> RateCounter:
+    """Declare ``input_timeout_s`` and report the node's rate and stale inputs on /diagnostics.
+
+    ``refine(steps, status)`` may add to the status before it is published; ``steps`` are the
+    periods handled since the last report.
+    """
     timeout = {'s': declare(node, 'input_timeout_s', 0.5, 'inputs older than this are reported stale [s]',
                             read_only=False)}
     rate = RateCounter()
@@ -318,6 +325,11 @@ def watch_inputs(node: Node) -> RateCounter:
             if p.name == 'input_timeout_s':
                 timeout['s'] = float(p.value)
 
+    def report() -> Status:
+        steps = rate.steps
+        status = rate.report(timeout['s'])
+        return refine(steps, status) if refine is not None else status
+
     node.add_post_set_parameters_callback(on_set)
-    Diagnostics(node, lambda: rate.report(timeout['s']))
+    Diagnostics(node, report)
     return rate

@@ -12,12 +12,12 @@ from pneumatic_arc.estimation.kalman import KalmanParams, PressureKalman
 from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.nodes.common import (
     DataclassParameters,
-    Diagnostics,
-    RateCounter,
+    Status,
     declare,
     run_node,
     sensor_qos,
     stamp_ns,
+    watch_inputs,
 )
 
 
@@ -31,11 +31,8 @@ class KalmanNode(Node):
         self.period_s = scenario_file.load(path).period_s
         self.params = DataclassParameters(self, KalmanParams(), on_change=self._on_params)
         self.filters: dict[str, PressureKalman] = {}
-        self.input_timeout_s = declare(self, 'input_timeout_s', 0.5, 'inputs older than this are reported stale [s]',
-                                       read_only=False)
-        self.rate = RateCounter()
         self._innovation_sq = 0.0
-        Diagnostics(self, self._report)
+        self.rate = watch_inputs(self, self._refine)
         self.last: dict[str, tuple[int, PressureEstimate]] = {}
         self.pubs = {name: self.create_publisher(PressureEstimate, f'{name}/pressure_estimate', qos)
                      for name in ('chamber_b', 'supply')}
@@ -45,9 +42,9 @@ class KalmanNode(Node):
     def _callback(self, name: str) -> Callable[[FluidPressure], None]:
         return lambda msg: self._on_pressure(name, msg)
 
-    def _report(self) -> tuple[int, str, dict[str, str]]:
-        steps = self.rate.steps
-        level, message, values = self.rate.report(self.input_timeout_s)
+    def _refine(self, steps: int, status: Status) -> Status:
+        """The innovation's RMS over the report period beside the input rate."""
+        level, message, values = status
         if steps:
             rms = (self._innovation_sq / steps) ** 0.5
             values['innovation_rms_pa'] = f'{rms:.1f}'
