@@ -39,9 +39,16 @@ class TestFit:
     alpha: float
 
 
-def fit_test(test: ChamberTest, gas_constant_j_per_kg_k: float = 287.0) -> TestFit:
+def isothermal_rise_pa(test: ChamberTest, gas_constant_j_per_kg_k: float | None = None) -> np.ndarray:
+    """R T_s / V_b (m - m(0)) [Pa]: the pressure change the delivered mass makes at a = 1 (R from
+    FlowModelParams unless given)."""
+    r = FlowModelParams().gas_constant_j_per_kg_k if gas_constant_j_per_kg_k is None else gas_constant_j_per_kg_k
+    return r * test.supply_temperature_k / test.volume_m3 * test.delivered_mass_kg
+
+
+def fit_test(test: ChamberTest, gas_constant_j_per_kg_k: float | None = None) -> TestFit:
     """a of one test: least squares of p - p(0) on R T_s / V_b (m - m(0)) with an intercept."""
-    x = gas_constant_j_per_kg_k * test.supply_temperature_k / test.volume_m3 * test.delivered_mass_kg
+    x = isothermal_rise_pa(test, gas_constant_j_per_kg_k)
     y = test.pressure_pa - test.pressure_pa[0]
     if len(x) < 10 or not np.ptp(x) > 0.0:
         msg = f'chamber test at {test.voltage_v:g} V has too few samples or no flow; open the valve further.'

@@ -180,10 +180,12 @@ def area_map_figure(voltage_v: np.ndarray, charging_m2: np.ndarray, discharging_
 def thermal_figure(tests: list[Any], fits: list[Any], labels: list[str], path: Path) -> Path:
     """Chamber tests at fixed volume: pressure change against R T_s / V_b times the delivered mass,
     with each test's fitted slope a and the adiabatic (k = 1.4) and isothermal (1.0) lines."""
+    from pneumatic_arc.control.thermal_identification import isothermal_rise_pa
+
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
     span = 0.0
     for test, fit, label in zip(tests, fits, labels, strict=True):
-        x = 287.0 * test.supply_temperature_k / test.volume_m3 * test.delivered_mass_kg / 1e3
+        x = isothermal_rise_pa(test) / 1e3
         y = (test.pressure_pa - test.pressure_pa[0]) / 1e3
         span = max(span, float(np.max(np.abs(x))))
         ax.plot(x, y, '.', ms=1.5, label=f'{label}: a = {fit.alpha:.3f}')
