@@ -462,6 +462,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from plant_sim.params import PlantParams
+
+    rig = PlantParams()  # the rig's defaults, for options that describe a rig
     parser = argparse.ArgumentParser(prog='pneumatic-arc', description=__doc__)
     parser.add_argument('--version', action='version', version=f'pneumatic_arc {__version__}')
     sub = parser.add_subparsers(dest='command', required=True)
@@ -498,11 +501,12 @@ def build_parser() -> argparse.ArgumentParser:
     ident.add_argument('--out', help='map file to write (default: config/valve_area_map.yaml)')
     ident.add_argument('--from-csv', help='measured sweep of a real valve: voltage_v,charging_flow_kg_s,'
                                           'discharging_flow_kg_s')
-    ident.add_argument('--test-pressure-pa', type=float, default=551325.0,
+    ident.add_argument('--test-pressure-pa', type=float, default=rig.supply_pressure_pa,
                        help='with --from-csv: upstream pressure of the sweep [Pa abs]')
-    ident.add_argument('--ambient-pressure-pa', type=float, default=101325.0,
+    ident.add_argument('--ambient-pressure-pa', type=float, default=rig.ambient_pressure_pa,
                        help='with --from-csv: downstream (exhaust) pressure [Pa abs]')
-    ident.add_argument('--temperature-k', type=float, default=293.15, help='with --from-csv: upstream temperature [K]')
+    ident.add_argument('--temperature-k', type=float, default=rig.ambient_temperature_k,
+                       help='with --from-csv: upstream temperature [K]')
     ident.add_argument('--save-sweep', help='write the simulated sweep as CSV (the --from-csv format)')
     ident.add_argument('--plot', help='PNG of the measured areas and the fitted map')
     ident.set_defaults(func=cmd_identify)
@@ -521,7 +525,7 @@ def build_parser() -> argparse.ArgumentParser:
     therm.add_argument('--from-csv', nargs='+', metavar='CSV',
                        help='chamber tests measured on a rig instead: time_s,pressure_pa,delivered_mass_kg')
     therm.add_argument('--volume-m3', type=float, help='with --from-csv: chamber volume of the tests [m^3]')
-    therm.add_argument('--temperature-k', type=float, default=293.15,
+    therm.add_argument('--temperature-k', type=float, default=rig.ambient_temperature_k,
                        help='with --from-csv: supply temperature T_s [K]')
     therm.add_argument('--save-tests', metavar='DIR', help='write the simulated tests as CSV (the --from-csv format)')
     therm.set_defaults(func=cmd_identify_thermal)
