@@ -7,28 +7,15 @@ ends with the carriage striking chamber A's end stop, and a CSV trajectory.
 
 from __future__ import annotations
 
-import dataclasses
 import tempfile
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from pneumatic_arc.evaluation.metrics import summarize
-from pneumatic_arc.experiment import runner, scenario
+from pneumatic_arc.experiment import runner, scenario, sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / 'config' / 'scenarios'
-VARIANTS: dict[str, dict[str, float]] = {
-    'defaults': {},
-    'valve area -25 %': {'valve_area_scale': 0.75},
-    'valve area +25 %': {'valve_area_scale': 1.25},
-    'supply 0.4 MPa abs': {'supply_pressure_pa': 4.0e5},
-    'supply 0.7 MPa abs': {'supply_pressure_pa': 7.0e5},
-    'mass 1 kg': {'moving_mass_kg': 1.0},
-    'mass 3 kg, 313 K': {'moving_mass_kg': 3.0, 'ambient_temperature_k': 313.0},
-    'bore 32 mm': {'bore_m': 0.032},
-}
-
-
 def errors(sc: scenario.Scenario) -> str:
     cells = []
     for kind in ('arc', 'pid'):
@@ -43,8 +30,7 @@ def errors(sc: scenario.Scenario) -> str:
 def variant_row(name: str) -> str:
     cells = []
     for scn in ('step_moving', 'sine_moving'):
-        base = scenario.load(SCENARIOS / f'{scn}.yaml')
-        sc = dataclasses.replace(base, plant=dataclasses.replace(base.plant, **VARIANTS[name]))  # type: ignore[arg-type]
+        sc = sweep.on_plant(scenario.load(SCENARIOS / f'{scn}.yaml'), sweep.FAR_FROM_DEFAULTS[name])
         cells.append(errors(sc))
     return f'| {name} | ' + ' | '.join(cells) + ' |'
 
@@ -52,15 +38,13 @@ def variant_row(name: str) -> str:
 def special_rows() -> list[str]:
     tmp = Path(tempfile.mkdtemp(prefix='pneumatic_arc_robust_'))
     step = (SCENARIOS / 'step_moving.yaml').read_text()
-    falling = tmp / 'falling.yaml'
-    falling.write_text(step.replace('initial_pa: 250000.0', 'initial_pa: 400000.0')
-                       .replace('final_pa: 350000.0', 'final_pa: 200000.0'))
+    falling = sweep.falling_step(SCENARIOS / 'step_moving.yaml', tmp)
     (tmp / 'ref.csv').write_text('time_s,pressure_pa\n0,250000\n1,250000\n2,320000\n3,280000\n4.5,360000\n'
                                  '6,240000\n7.5,300000\n8,300000\n10,330000\n')
     csv = tmp / 'csv.yaml'
     csv.write_text(step.split('reference:')[0] + 'reference:\n  type: csv\n  path: ref.csv\n'
                    + 'motion:' + step.split('motion:')[1])
-    return [f'| falling step 400 -> 200 kPa, end stop | {errors(scenario.load(falling))} | - | - |',
+    return [f'| falling step 400 -> 200 kPa, end stop | {errors(falling)} | - | - |',
             f'| CSV trajectory (piecewise linear) | {errors(scenario.load(csv))} | - | - |']
 
 
@@ -69,7 +53,7 @@ def main() -> None:
     print('| plant | step ARC | step PID | sine ARC | sine PID |')
     print('|---|---|---|---|---|')
     with ProcessPoolExecutor(2) as pool:
-        for row in pool.map(variant_row, VARIANTS):
+        for row in pool.map(variant_row, sweep.FAR_FROM_DEFAULTS):
             print(row, flush=True)
     for row in special_rows():
         print(row, flush=True)

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from pneumatic_arc.evaluation.metrics import summarize
-from pneumatic_arc.experiment import runner, scenario
+from pneumatic_arc.experiment import runner, scenario, sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -65,23 +65,12 @@ def test_arc_beats_pid_on_the_reference_scenarios(name: str) -> None:
         assert arc_measured['steady_state_error_pa'] < 0.5e3
 
 
-VARIANTS = {
-    'valve area -25 %': {'valve_area_scale': 0.75},
-    'valve area +25 %': {'valve_area_scale': 1.25},
-    'supply 0.4 MPa': {'supply_pressure_pa': 4.0e5},
-    'supply 0.7 MPa': {'supply_pressure_pa': 7.0e5},
-    '3 kg, 313 K': {'moving_mass_kg': 3.0, 'ambient_temperature_k': 313.0},
-    '32 mm bore': {'bore_m': 0.032},
-}
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize('name', ['step_moving', 'sine_moving'])
-@pytest.mark.parametrize('variant', list(VARIANTS))
+@pytest.mark.parametrize('variant', [v for v in sweep.FAR_FROM_DEFAULTS if v != 'defaults'])
 def test_arc_stays_stable_and_ahead_of_pid_far_from_the_defaults(variant: str, name: str) -> None:
     base = scenario.load(ROOT / 'config' / 'scenarios' / f'{name}.yaml')
-    plant = dataclasses.replace(base.plant, **VARIANTS[variant])  # type: ignore[arg-type]
-    sc = dataclasses.replace(base, plant=plant)
+    sc = sweep.on_plant(base, sweep.FAR_FROM_DEFAULTS[variant])
     arc, pid = metrics(runner.run(sc, 'arc')), metrics(runner.run(sc, 'pid'))
     arc_true, pid_true = arc['true'], pid['true']
     assert isinstance(arc_true, dict) and isinstance(pid_true, dict)
@@ -92,12 +81,7 @@ def test_arc_stays_stable_and_ahead_of_pid_far_from_the_defaults(variant: str, n
 @pytest.mark.slow
 def test_discharging_step_and_end_stop(tmp_path: Path) -> None:
     """A falling step while the carriage moves out and strikes chamber A's end stop on its return."""
-    text = (ROOT / 'config' / 'scenarios' / 'step_moving.yaml').read_text()
-    text = text.replace('initial_pa: 250000.0', 'initial_pa: 400000.0').replace('final_pa: 350000.0',
-                                                                                  'final_pa: 200000.0')
-    path = tmp_path / 'down.yaml'
-    path.write_text(text)
-    sc = scenario.load(path)
+    sc = sweep.falling_step(ROOT / 'config' / 'scenarios' / 'step_moving.yaml', tmp_path)
     arc_run, pid_run = runner.run(sc, 'arc'), runner.run(sc, 'pid')
     t, x = arc_run.data['time_s'], arc_run.data['x_true_m']
     assert np.max(x) > 0.05  # it moved

@@ -13,15 +13,27 @@ import dataclasses
 import math
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from plant_sim.params import PlantParams
 from pneumatic_arc.evaluation.metrics import summarize
 from pneumatic_arc.experiment import runner
-from pneumatic_arc.experiment.scenario import Scenario
+from pneumatic_arc.experiment.scenario import Scenario, load
 
 UNSTABLE_PA = 50e3
+FAR_FROM_DEFAULTS: dict[str, dict[str, float]] = {
+    'defaults': {},
+    'valve area -25 %': {'valve_area_scale': 0.75},
+    'valve area +25 %': {'valve_area_scale': 1.25},
+    'supply 0.4 MPa abs': {'supply_pressure_pa': 4.0e5},
+    'supply 0.7 MPa abs': {'supply_pressure_pa': 7.0e5},
+    'mass 1 kg': {'moving_mass_kg': 1.0},
+    'mass 3 kg, 313 K': {'moving_mass_kg': 3.0, 'ambient_temperature_k': 313.0},
+    'bore 32 mm': {'bore_m': 0.032},
+}
+"""Named plants far from the defaults (issue 2's robustness check): `make robustness` and the tests."""
 RANGES: dict[str, tuple[float, float]] = {
     'valve_area_scale': (0.75, 1.25),
     'supply_pressure_pa': (4.0e5, 7.0e5),
@@ -96,3 +108,18 @@ def arc_ahead(outcomes: list[Outcome]) -> int:
     by_key = {(o.variant, o.controller): o for o in outcomes}
     return sum(1 for (variant, kind), o in by_key.items()
                if kind == 'arc' and o.stable and o.true_max_pa < by_key[(variant, 'pid')].true_max_pa)
+
+
+def on_plant(sc: Scenario, changes: dict[str, float]) -> Scenario:
+    """``sc`` on its plant with ``changes`` (the controllers are not told)."""
+    return dataclasses.replace(sc, plant=dataclasses.replace(sc.plant, **changes))  # type: ignore[arg-type]
+
+
+def falling_step(step_scenario: Path, folder: Path) -> Scenario:
+    """The step reference scenario turned into a falling step, 400 -> 200 kPa, with the same motion
+    (its return strikes chamber A's end stop), written to ``folder``: the nodes read scenarios from files."""
+    text = step_scenario.read_text()
+    path = folder / 'falling_step.yaml'
+    path.write_text(text.replace('initial_pa: 250000.0', 'initial_pa: 400000.0')
+                    .replace('final_pa: 350000.0', 'final_pa: 200000.0'))
+    return load(path)
