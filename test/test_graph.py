@@ -5,7 +5,8 @@ from __future__ import annotations
 import os
 import subprocess
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +38,23 @@ motion:
 metrics:
   start_s: 0.1
 """
+
+
+@contextmanager
+def _node_and_client(node: str, args: list[str], client_name: str) -> Iterator[tuple[subprocess.Popen[bytes], Any]]:
+    """One installed node as its own process on a fresh domain, and an rclpy node of this test beside
+    it; on the way out the client leaves the domain and the node is stopped."""
+    env = session.session_environment()
+    proc = subprocess.Popen([str(session.executable(node)), '--ros-args', *args], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    client, saved = _enter_domain(env, client_name)
+    try:
+        yield proc, client
+    finally:
+        _leave_domain(client, saved)
+        if proc.poll() is None:
+            proc.terminate()
+            proc.wait(timeout=10)
 
 
 def _enter_domain(env: dict[str, str], name: str) -> tuple[Any, dict[str, str | None]]:
@@ -130,12 +148,7 @@ def test_arc_node_takes_a_valid_gain_and_refuses_an_invalid_one(short_scenario: 
     from pneumatic_arc.control.chamber_model import ChamberModel
     from pneumatic_arc.nodes.common import COMMAND_QOS, SENSOR_QOS, stamp
 
-    env = session.session_environment()
-    proc = subprocess.Popen([str(session.executable('arc_node')), '--ros-args', '-p',
-                             f'scenario_file:={short_scenario.path}'], env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
-    node, saved = _enter_domain(env, 'test_client')
-    try:
+    with _node_and_client('arc_node', ['-p', f'scenario_file:={short_scenario.path}'], 'test_client') as (_, node):
         commands: dict[int, float] = {}
         def on_command(m: ValveCommand) -> None:
             commands[m.header.stamp.nanosec // 1_000_000] = m.voltage_v
@@ -186,10 +199,6 @@ def test_arc_node_takes_a_valid_gain_and_refuses_an_invalid_one(short_scenario: 
         assert first == pytest.approx(expected_first, abs=1e-12)
         assert second == pytest.approx(expected_second, abs=1e-12)
         assert second != pytest.approx(first, abs=1e-6)
-    finally:
-        _leave_domain(node, saved)
-        proc.terminate()
-        proc.wait(timeout=10)
 
 
 def _call_service(node: Any, client: Any, request: Any, *, attempts: int = 3, timeout_s: float = 10.0) -> Any:
@@ -351,13 +360,9 @@ def test_real_time_plant_goes_to_the_safe_state_when_commands_stop(tmp_path: Pat
     path = tmp_path / 's.yaml'
     path.write_text(SHORT.replace('duration: 1.2', 'duration: 3.0'))
     stats = tmp_path / 'stats.json'
-    env = session.session_environment()
-    proc = subprocess.Popen([str(session.executable('plant_node')), '--ros-args', '-p', f'scenario_file:={path}',
-                             '-p', 'mode:=realtime', '-p', 'sensor_qos:=best_effort', '-p', f'stats_file:={stats}',
-                             '-p', 'expected_subscribers:=1'], env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
-    node, saved = _enter_domain(env, 'test_controller')
-    try:
+    args = ['-p', f'scenario_file:={path}', '-p', 'mode:=realtime', '-p', 'sensor_qos:=best_effort',
+            '-p', f'stats_file:={stats}', '-p', 'expected_subscribers:=1']
+    with _node_and_client('plant_node', args, 'test_controller') as (proc, node):
         pub_a = node.create_publisher(ValveCommand, 'valve_a/command', COMMAND_QOS)
         pub_b = node.create_publisher(ValveCommand, 'valve_b/command', COMMAND_QOS)
         answered = {'count': 0, 'stop': False}
@@ -385,11 +390,6 @@ def test_real_time_plant_goes_to_the_safe_state_when_commands_stop(tmp_path: Pat
         result = json.loads(stats.read_text())
         assert result['safe_state_periods'] > 1000  # most of the remaining ~2.7 s at 1 kHz
         assert any('safe state' in w for w in warnings), warnings
-    finally:
-        _leave_domain(node, saved)
-        if proc.poll() is None:
-            proc.terminate()
-            proc.wait(timeout=10)
 
 
 @needs_install
@@ -538,12 +538,7 @@ def test_parameter_service_refuses_each_kind_of_bad_value(short_scenario: scenar
 
     from pneumatic_arc.control.pid import PidParams
 
-    env = session.session_environment()
-    proc = subprocess.Popen([str(session.executable('pid_node')), '--ros-args', '-p',
-                             f'scenario_file:={short_scenario.path}'], env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
-    node, saved = _enter_domain(env, 'test_parameters')
-    try:
+    with _node_and_client('pid_node', ['-p', f'scenario_file:={short_scenario.path}'], 'test_parameters') as (_, node):
         setter = node.create_client(SetParameters, '/pid_node/set_parameters')
         getter = node.create_client(GetParameters, '/pid_node/get_parameters')
         assert setter.wait_for_service(timeout_sec=20.0) and getter.wait_for_service(timeout_sec=5.0)
@@ -576,10 +571,6 @@ def test_parameter_service_refuses_each_kind_of_bad_value(short_scenario: scenar
         assert p == PidParams().p and i_min <= i_max and u_max <= 10.0
         ok = call(setter, SetParameters.Request(parameters=[double('p', 0.2)])).results  # type: ignore[attr-defined]
         assert ok[0].successful
-    finally:
-        _leave_domain(node, saved)
-        proc.terminate()
-        proc.wait(timeout=10)
 
 
 @needs_install
