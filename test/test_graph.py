@@ -40,6 +40,17 @@ metrics:
 """
 
 
+def _short(tmp_path: Path, duration_s: float, motion_end_s: float | None = None) -> Path:
+    """SHORT run for ``duration_s`` (motion ending at ``motion_end_s``), written to a file: the
+    nodes read their scenario from one."""
+    text = SHORT.replace('duration: 1.2', f'duration: {duration_s}')
+    if motion_end_s is not None:
+        text = text.replace('end_s: 1.1', f'end_s: {motion_end_s}')
+    path = tmp_path / 'short_variant.yaml'
+    path.write_text(text)
+    return path
+
+
 @contextmanager
 def _node_and_client(node: str, args: list[str], client_name: str) -> Iterator[tuple[subprocess.Popen[bytes], Any]]:
     """One installed node as its own process on a fresh domain, and an rclpy node of this test beside
@@ -239,8 +250,7 @@ def _wait_for_progress(bag: Path, timeout_s: float = 60.0) -> None:
 def test_ctrl_c_stops_every_node_and_keeps_a_readable_bag(tmp_path: Path) -> None:
     import signal
 
-    path = tmp_path / 'long.yaml'
-    path.write_text(SHORT.replace('duration: 1.2', 'duration: 30.0').replace('end_s: 1.1', 'end_s: 20.0'))
+    path = _short(tmp_path, 30.0, 20.0)
     bag = tmp_path / 'bag'
     cli = _start_cli(['experiment', str(path), '--controller', 'arc', '--bag', str(bag), '--quiet'])
     _wait_for_progress(bag)
@@ -259,8 +269,7 @@ def test_ctrl_c_stops_every_node_and_keeps_a_readable_bag(tmp_path: Path) -> Non
 @needs_install
 @pytest.mark.slow
 def test_a_node_that_dies_ends_the_session_naming_it(tmp_path: Path) -> None:
-    path = tmp_path / 'long.yaml'
-    path.write_text(SHORT.replace('duration: 1.2', 'duration: 30.0').replace('end_s: 1.1', 'end_s: 20.0'))
+    path = _short(tmp_path, 30.0, 20.0)
     bag = tmp_path / 'bag'
     cli = _start_cli(['experiment', str(path), '--controller', 'arc', '--bag', str(bag), '--quiet'])
     _wait_for_progress(bag)
@@ -357,8 +366,7 @@ def test_real_time_plant_goes_to_the_safe_state_when_commands_stop(tmp_path: Pat
 
     from pneumatic_arc.nodes.common import BEST_EFFORT_SENSOR_QOS, COMMAND_QOS
 
-    path = tmp_path / 's.yaml'
-    path.write_text(SHORT.replace('duration: 1.2', 'duration: 3.0'))
+    path = _short(tmp_path, 3.0)
     stats = tmp_path / 'stats.json'
     args = ['-p', f'scenario_file:={path}', '-p', 'mode:=realtime', '-p', 'sensor_qos:=best_effort',
             '-p', f'stats_file:={stats}', '-p', 'expected_subscribers:=1']
@@ -404,8 +412,7 @@ def test_recorder_killed_at_a_random_moment_loses_at_most_a_second(tmp_path: Pat
     from pneumatic_arc.bag.repair import repair
     from pneumatic_arc.nodes.common import COMMAND_QOS
 
-    path = tmp_path / 'long.yaml'
-    path.write_text(SHORT.replace('duration: 1.2', 'duration: 40.0').replace('end_s: 1.1', 'end_s: 30.0'))
+    path = _short(tmp_path, 40.0, 30.0)
     sc = scenario.load(path)
     bag = tmp_path / 'bag'
     domain = random.SystemRandom().randint(1, 200)
@@ -578,8 +585,7 @@ def test_parameter_service_refuses_each_kind_of_bad_value(short_scenario: scenar
 def test_a_restarted_controller_resumes_without_a_pressure_spike(tmp_path: Path) -> None:
     import threading
 
-    path = tmp_path / 'hold.yaml'
-    path.write_text(SHORT.replace('duration: 1.2', 'duration: 8.0').replace('end_s: 1.1', 'end_s: 7.0'))
+    path = _short(tmp_path, 8.0, 7.0)
     sc = scenario.load(path)
     outcome: dict[str, object] = {}
 
@@ -623,8 +629,7 @@ def recorded_gaps(data: dict[str, np.ndarray]) -> bool:
 def test_real_time_under_load_counts_misses_and_keeps_commands_in_range(tmp_path: Path) -> None:
     import sys
 
-    path = tmp_path / 's.yaml'
-    path.write_text(SHORT.replace('duration: 1.2', 'duration: 5.0').replace('end_s: 1.1', 'end_s: 4.5'))
+    path = _short(tmp_path, 5.0, 4.5)
     sc = scenario.load(path)
     hog = subprocess.Popen([sys.executable, '-c', 'while True: pass'])  # keeps the second core busy
     try:
@@ -657,8 +662,7 @@ def test_lockstep_survives_lost_messages_without_deadlock(tmp_path: Path) -> Non
     plant re-sends the unanswered step (counted) and the session runs to its end."""
     import threading
 
-    path = tmp_path / 'lossy.yaml'
-    path.write_text(SHORT.replace('duration: 1.2', 'duration: 6.0').replace('end_s: 1.1', 'end_s: 5.0'))
+    path = _short(tmp_path, 6.0, 5.0)
     sc = scenario.load(path)
     outcome: dict[str, object] = {}
 
