@@ -605,9 +605,13 @@ def test_a_restarted_controller_resumes_without_a_pressure_spike(tmp_path: Path)
     d_hat = data['d_p0_hat_pa_per_s']
     # the restart shows as the estimates starting again from their initial values: the C_q estimate
     # jumps back (its own steps are 1e-4 at most) and d_p0_hat collapses toward zero
-    cq_change = np.abs(np.diff(data['cq_in_a0'])) + np.abs(np.diff(data['cq_out_a0']))
-    restart = int(np.argmax(cq_change)) + 1
-    assert cq_change[restart - 1] > 10.0 * np.sort(cq_change)[-2]
+    # (between recorded states: a SIGKILL after the valve command leaves that period's state unrecorded)
+    cq_in, cq_out = data['cq_in_a0'], data['cq_out_a0']
+    recorded = np.flatnonzero(np.isfinite(cq_in) & np.isfinite(cq_out))
+    cq_change = np.abs(np.diff(cq_in[recorded])) + np.abs(np.diff(cq_out[recorded]))
+    jump = int(np.argmax(cq_change))
+    restart = int(recorded[jump + 1])
+    assert cq_change[jump] > 10.0 * np.sort(cq_change)[-2]
     # and d_p0_hat is one adaptation step from zero there: T Gamma_1 e_p, Eq. (16)
     gamma = config_file.load(config_file.session_file('arc')).arc.gamma_d_per_s
     e_p = data['p_b_estimate_pa'][restart] - data['p_b_desired_pa'][restart]
