@@ -236,6 +236,29 @@ def _start_cli(args: list[str]) -> subprocess.Popen[str]:
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
+def _kill_and_respawn(tmp_path: Path, path: Path, controller: str, node: str, after_s: float) -> session.SessionResult:
+    """A lockstep session of the scenario at ``path`` whose ``node`` is SIGKILLed ``after_s`` into its
+    run and started again (respawn); returns once the session has ended."""
+    import threading
+
+    sc = scenario.load(path)
+    outcome: dict[str, object] = {}
+
+    def run() -> None:
+        outcome['result'] = session.run_session(sc, controller, tmp_path / 'bag', quiet=True, respawn=(node,))
+
+    worker = threading.Thread(target=run)
+    worker.start()
+    _wait_for_progress(tmp_path / 'bag')
+    time.sleep(after_s)
+    subprocess.run(['pkill', '-KILL', '-f', f'{node} --ros-args -p scenario_file:={path.resolve()}'], check=True)
+    worker.join(timeout=120)
+    result = outcome['result']
+    assert isinstance(result, session.SessionResult)
+    assert result.stats['restarts'] == {node: 1}
+    return result
+
+
 def _wait_for_progress(bag: Path, timeout_s: float = 60.0) -> None:
     """Until the recorder has written its first chunk of data (the session is really running)."""
     end = time.monotonic() + timeout_s
@@ -583,24 +606,9 @@ def test_parameter_service_refuses_each_kind_of_bad_value(short_scenario: scenar
 @needs_install
 @pytest.mark.slow
 def test_a_restarted_controller_resumes_without_a_pressure_spike(tmp_path: Path) -> None:
-    import threading
-
     path = _short(tmp_path, 8.0, 7.0)
     sc = scenario.load(path)
-    outcome: dict[str, object] = {}
-
-    def run() -> None:
-        outcome['result'] = session.run_session(sc, 'arc', tmp_path / 'bag', quiet=True, respawn=('arc_node',))
-
-    worker = threading.Thread(target=run)
-    worker.start()
-    _wait_for_progress(tmp_path / 'bag')
-    time.sleep(4.0)  # well into the session, whatever the load on the machine
-    subprocess.run(['pkill', '-KILL', '-f', f'arc_node --ros-args -p scenario_file:={path.resolve()}'], check=True)
-    worker.join(timeout=120)
-    result = outcome['result']
-    assert isinstance(result, session.SessionResult)
-    assert result.stats['restarts'] == {'arc_node': 1}
+    result = _kill_and_respawn(tmp_path, path, 'arc', 'arc_node', 4.0)  # well into the session, whatever the load
     data = bag_reader.read(result.bag).data
     d_hat = data['d_p0_hat_pa_per_s']
     # the restart shows as the estimates starting again from their initial values: the C_q estimate
@@ -668,24 +676,8 @@ def test_a_number_like_git_revision_reaches_the_bag_as_text(short_scenario: scen
 def test_lockstep_survives_lost_messages_without_deadlock(tmp_path: Path) -> None:
     """The Kalman node is killed and respawned: the plant's messages to it are lost meanwhile; the
     plant re-sends the unanswered step (counted) and the session runs to its end."""
-    import threading
-
     path = _short(tmp_path, 6.0, 5.0)
-    sc = scenario.load(path)
-    outcome: dict[str, object] = {}
-
-    def run() -> None:
-        outcome['result'] = session.run_session(sc, 'pid', tmp_path / 'bag', quiet=True, respawn=('kalman_node',))
-
-    worker = threading.Thread(target=run)
-    worker.start()
-    _wait_for_progress(tmp_path / 'bag')
-    time.sleep(2.0)
-    subprocess.run(['pkill', '-KILL', '-f', f'kalman_node --ros-args -p scenario_file:={path.resolve()}'], check=True)
-    worker.join(timeout=120)
-    result = outcome['result']
-    assert isinstance(result, session.SessionResult)
-    assert result.stats['restarts'] == {'kalman_node': 1}
+    result = _kill_and_respawn(tmp_path, path, 'pid', 'kalman_node', 2.0)
     assert result.stats['resends'] >= 1
     recorded = bag_reader.read(result.bag)
     assert not recorded.partial and recorded.missing_periods == 0
