@@ -111,8 +111,18 @@ def main() -> None:
         bench_sessions(sine, speeds['arc'])
 
 
+def _cpu(stats: dict[str, object]) -> str:
+    cpu = stats.get('cpu_ms_per_period') or {}
+    assert isinstance(cpu, dict)
+    return ', '.join(f'{n.replace("_node", "")} {v:.3f}' for n, v in cpu.items() if v is not None)
+
+
 def bench_sessions(sine: scenario.Scenario, in_process: float) -> None:
-    """Lockstep sessions (separate and composed) and a 30 s real-time session, ARC, recorder included."""
+    """Sessions through the graph (ARC, recorder on): lockstep 10 s and real time 60 s, per process and composed.
+
+    For each: wall time, the loop against the wall clock, sensor-to-command latency, periods without
+    a fresh command, and CPU per period in steady state by node process (issue 13's aims).
+    """
     from pneumatic_arc.experiment import session
 
     try:
@@ -121,36 +131,35 @@ def bench_sessions(sine: scenario.Scenario, in_process: float) -> None:
         print(f'sessions skipped: {exc}')
         return
     out = Path(tempfile.mkdtemp(prefix='pneumatic_arc_bench_'))
-    print('sessions through the node graph (sine_moving, ARC, recorder on):')
-    # the nodes read the scenario from its file: variants are written to files
+    print('sessions through the node graph (sine_moving, ARC, recorder on); CPU per period [ms] in steady state:')
+    for compose in (False, True):
+        label = 'composed        ' if compose else 'a process a node'
+        r = session.run_session(sine, 'arc', out / f'lockstep_{compose}', compose=compose, quiet=True)
+        s = r.stats
+        print(f'  lockstep,  {label}, {sine.duration_s:.0f} s: {r.wall_time_s:5.1f} s wall incl. start-up '
+              f'(loop {s.get("real_time_factor", float("nan")):.2f}x real time, step p50 '
+              f'{s.get("latency_p50_ms", float("nan")):.2f} ms; in-process runner '
+              f'{in_process / s.get("real_time_factor", float("nan")):.0f}x faster); CPU {_cpu(s)}')
     sixty = out / 'sine_moving_60s.yaml'
     sixty.write_text(sine.path.read_text().replace('duration: 10.0', 'duration: 60.0'))
-    for compose, sc in ((False, sine), (True, scenario.load(sixty))):
-        r = session.run_session(sc, 'arc', out / f'lockstep_{compose}', compose=compose, quiet=True)
-        factor = sc.duration_s / r.wall_time_s
-        label = 'one process ' if compose else 'per process '
-        print(f'  lockstep, {label}, {sc.duration_s:.0f} s: {factor:5.2f}x real time ({r.wall_time_s:.1f} s wall incl. '
-              f'start-up; loop alone {r.stats.get("real_time_factor", float("nan")):.2f}x, step p50 '
-              f'{r.stats.get("latency_p50_ms", float("nan")):.2f} ms), in-process runner '
-              f'{in_process / r.stats.get("real_time_factor", float("nan")):.0f}x faster')
+    long = scenario.load(sixty)
+    for compose in (False, True):
+        label = 'composed        ' if compose else 'a process a node'
+        r = session.run_session(long, 'arc', out / f'realtime_{compose}', mode='realtime', compose=compose, quiet=True)
+        s = r.stats
+        steps = max(1, int(s.get('steps', 1)))
+        print(f'  real time, {label}, 60 s at 1 kHz: {100.0 * s.get("missing_commands", 0) / steps:5.2f} % of periods '
+              f'without a fresh command, latency p50 {s.get("latency_p50_ms", 0):.2f} / p99 '
+              f'{s.get("latency_p99_ms", 0):.2f} ms, loop {s.get("real_time_factor", 0):.3f}x the wall clock, '
+              f'{s.get("overruns", 0)} overruns; CPU {_cpu(s)}')
     from pneumatic_arc.bag import reader
     from pneumatic_arc.evaluation.metrics import summarize
 
     started = time.perf_counter()
-    rec = reader.read(out / 'lockstep_True')
+    rec = reader.read(out / 'realtime_True')
     summarize(rec.data, start_s=0.5, steady=False, motion=(4.0, 7.0))
-    print(f'  evaluate a 60 s bag ({len(rec.data["time_s"])} periods, 13 topics): '
+    print(f'  evaluate a 60 s bag ({len(rec.data["time_s"])} periods): '
           f'{time.perf_counter() - started:.1f} s (read with rosbags, metrics)')
-    # the nodes read the scenario from its file: write the 30 s variant to one
-    long_path = out / 'sine_moving_30s.yaml'
-    long_path.write_text(sine.path.read_text().replace('duration: 10.0', 'duration: 30.0'))
-    long = scenario.load(long_path)
-    r = session.run_session(long, 'arc', out / 'realtime', mode='realtime', quiet=True)
-    s = r.stats
-    print(f'  real time, 30 s at 1 kHz, per process: sensor-to-command latency p50 {s.get("latency_p50_ms", 0):.2f} ms,'
-          f' p99 {s.get("latency_p99_ms", 0):.2f} ms; periods without a fresh command '
-          f'{s.get("missing_commands", 0)} of {s.get("steps", 0)} '
-          f'({100.0 * s.get("missing_commands", 0) / max(1, s.get("steps", 1)):.2f} %)')
 
 
 if __name__ == '__main__':

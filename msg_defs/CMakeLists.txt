@@ -4,15 +4,18 @@ project(pneumatic_arc_msgs)
 find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
 find_package(std_msgs REQUIRED)
+find_package(builtin_interfaces REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
-  "msg/CylinderState.msg"
-  "msg/PressureEstimate.msg"
-  "msg/PressureReference.msg"
+  "msg/RigSample.msg"
+  "msg/RigTruth.msg"
+  "msg/ChannelEstimate.msg"
+  "msg/PressureEstimates.msg"
+  "msg/ReferencePreview.msg"
   "msg/ValveCommand.msg"
   "msg/ArcState.msg"
   "msg/PidState.msg"
-  DEPENDENCIES std_msgs
+  DEPENDENCIES std_msgs builtin_interfaces
 )
 
 ament_export_dependencies(rosidl_default_runtime)

@@ -293,10 +293,13 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     params = Path(args.config) if args.config else None
     print(f'session {sc.name} / {args.controller.upper()}: {args.mode}, '
           f'{"one process" if args.compose else "a process per node"}, bag {bag}', file=sys.stderr, flush=True)
+    if not 0 <= args.realtime_priority <= 98:
+        raise UserError(f'--realtime-priority {args.realtime_priority} is impossible: it must be 0 (off) or 1..98.')
     try:
         result = session.run_session(sc, args.controller, bag, params_file=params, mode=args.mode,
                                      compose=args.compose, quiet=args.quiet,
-                                     respawn=(f'{args.controller}_node',) if args.respawn_controller else ())
+                                     respawn=(f'{args.controller}_node',) if args.respawn_controller else (),
+                                     realtime=session.realtime_setup(args.realtime_priority, args.lock_memory))
     except session.SessionError as exc:
         raise UserError(str(exc)) from None
     _, _, summary, partial = _bag_summary(result.bag)
@@ -310,7 +313,10 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         if t.get('latency_p50_ms') is not None:
             print(f"timing: {t.get('real_time_factor', 0):.2f}x real time in the loop, sensor-to-command latency "
                   f"p50 {t['latency_p50_ms']:.2f} ms, p99 {t['latency_p99_ms']:.2f} ms, "
-                  f"{t.get('missing_commands', 0)} periods without a fresh command")
+                  f"{t.get('missing_commands', 0)} periods without a fresh command, {t.get('overruns', 0)} overruns")
+        cpu = {n: v for n, v in t.get('cpu_ms_per_period', {}).items() if v is not None}
+        if cpu:
+            print('CPU per period in steady state [ms]: ' + ', '.join(f'{n} {v:.3f}' for n, v in cpu.items()))
         if t.get('safe_state_periods') or t.get('overpressure_periods'):
             print(f"safety: {t.get('safe_state_periods', 0)} periods with both valves in the safe state (stale "
                   f"commands), {t.get('overpressure_periods', 0)} periods held or vented by the over-pressure limit")
@@ -541,6 +547,10 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument('--quiet', action='store_true', help='hide the nodes\' log output')
     exp.add_argument('--respawn-controller', action='store_true',
                      help='start the controller node again if it dies (it resumes from its parameters)')
+    exp.add_argument('--realtime-priority', type=int, default=0, metavar='P',
+                     help='SCHED_FIFO priority P for the rig side and the control chain (the recorder stays below '
+                          'them); 0: the default scheduler')
+    exp.add_argument('--lock-memory', action='store_true', help='mlockall every node process')
     exp.set_defaults(func=cmd_experiment)
 
     ev = sub.add_parser('evaluate', help='metrics of recorded session bags (no ROS needed)')

@@ -131,7 +131,8 @@ def test_bag_reads_the_same_with_mcap_and_rosbags(short_scenario: scenario.Scena
             if channel.topic == '/valve_b/command':
                 k = round((decoded.header.stamp.sec * 1e9 + decoded.header.stamp.nanosec) / 1e6)
                 voltages[k] = decoded.voltage_v
-    assert {'/chamber_b/pressure', '/arc/state', '/valve_a/command'} <= topics
+    assert {'/rig/sample', '/rig/truth', '/estimator/pressures', '/reference/preview', '/arc/state',
+            '/valve_a/command'} <= topics
     second = np.array([voltages[k] for k in range(short_scenario.steps)])
     np.testing.assert_array_equal(second, recorded.data['u_b_v'])
     # the same bag offline: replayed with its own parameters it reproduces the recorded estimates
@@ -149,7 +150,8 @@ def test_bag_reads_the_same_with_mcap_and_rosbags(short_scenario: scenario.Scena
 @needs_install
 def test_arc_node_takes_a_valid_gain_and_refuses_an_invalid_one(short_scenario: scenario.Scenario) -> None:
     import rclpy
-    from pneumatic_arc_msgs.msg import CylinderState, PressureEstimate, PressureReference, ValveCommand
+    from builtin_interfaces.msg import Duration
+    from pneumatic_arc_msgs.msg import PressureEstimates, ReferencePreview, RigSample, ValveCommand
     from rcl_interfaces.msg import Parameter as ParameterMsg
     from rcl_interfaces.msg import ParameterType, ParameterValue, SetParametersResult
     from rcl_interfaces.srv import SetParameters
@@ -157,7 +159,7 @@ def test_arc_node_takes_a_valid_gain_and_refuses_an_invalid_one(short_scenario: 
     from pneumatic_arc.control.arc import ArcController, ArcParams
     from pneumatic_arc.control.area_map import AreaMap
     from pneumatic_arc.control.chamber_model import ChamberModel
-    from pneumatic_arc.nodes.common import COMMAND_QOS, SENSOR_QOS, stamp
+    from pneumatic_arc.nodes.common import COMMAND_QOS, PREVIEW_QOS, SENSOR_QOS, stamp
 
     with _node_and_client('arc_node', ['-p', f'scenario_file:={short_scenario.path}'], 'test_client') as (_, node):
         commands: dict[int, float] = {}
@@ -165,22 +167,27 @@ def test_arc_node_takes_a_valid_gain_and_refuses_an_invalid_one(short_scenario: 
             commands[m.header.stamp.nanosec // 1_000_000] = m.voltage_v
 
         node.create_subscription(ValveCommand, 'valve_b/command', on_command, COMMAND_QOS)
-        pubs = {t: node.create_publisher(m, t, SENSOR_QOS if t != 'chamber_b/pressure_reference' else COMMAND_QOS)
-                for t, m in (('chamber_b/pressure_estimate', PressureEstimate),
-                             ('supply/pressure_estimate', PressureEstimate), ('cylinder/state', CylinderState),
-                             ('chamber_b/pressure_reference', PressureReference))}
+        pubs = {t: node.create_publisher(m, t, PREVIEW_QOS if t == 'reference/preview' else SENSOR_QOS)
+                for t, m in (('rig/sample', RigSample), ('estimator/pressures', PressureEstimates),
+                             ('reference/preview', ReferencePreview))}
         client = node.create_client(SetParameters, '/arc_node/set_parameters')
         assert client.wait_for_service(timeout_sec=20.0)
         deadline = time.monotonic() + 20.0
         while any(p.get_subscription_count() == 0 for p in pubs.values()) and time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.05)
 
+        # the reference at 300 kPa for the first 100 periods, handed ahead as one preview
+        preview = ReferencePreview(sample_period=Duration(sec=0, nanosec=1_000_000))
+        preview.header.stamp = stamp(0)
+        preview.pressure_pa, preview.rate_pa_per_s, preview.position_m = [3e5] * 100, [0.0] * 100, [0.1] * 100
+        pubs['reference/preview'].publish(preview)
+
         def send(k: int) -> float:
             header_stamp = stamp(k * 1_000_000)
-            for topic, msg in (('chamber_b/pressure_estimate', PressureEstimate(pressure_pa=3.02e5)),
-                               ('supply/pressure_estimate', PressureEstimate(pressure_pa=5.5e5)),
-                               ('cylinder/state', CylinderState(position_m=0.1, velocity_m_per_s=0.0)),
-                               ('chamber_b/pressure_reference', PressureReference(pressure_pa=3e5))):
+            estimates = PressureEstimates()
+            estimates.chamber_b.pressure_pa, estimates.supply.pressure_pa = 3.02e5, 5.5e5
+            for topic, msg in (('rig/sample', RigSample(position_m=0.1, velocity_m_per_s=0.0)),
+                               ('estimator/pressures', estimates)):
                 msg.header.stamp = header_stamp
                 pubs[topic].publish(msg)
             end = time.monotonic() + 10.0
@@ -384,8 +391,7 @@ def test_real_time_plant_goes_to_the_safe_state_when_commands_stop(tmp_path: Pat
 
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
-    from pneumatic_arc_msgs.msg import ValveCommand
-    from sensor_msgs.msg import FluidPressure
+    from pneumatic_arc_msgs.msg import RigSample, ValveCommand
 
     from pneumatic_arc.nodes.common import BEST_EFFORT_SENSOR_QOS, COMMAND_QOS
 
@@ -396,20 +402,25 @@ def test_real_time_plant_goes_to_the_safe_state_when_commands_stop(tmp_path: Pat
     with _node_and_client('plant_node', args, 'test_controller') as (proc, node):
         pub_a = node.create_publisher(ValveCommand, 'valve_a/command', COMMAND_QOS)
         pub_b = node.create_publisher(ValveCommand, 'valve_b/command', COMMAND_QOS)
-        answered = {'count': 0, 'stop': False}
+        answered = {'count': 0, 'stop': False, 'last_k': -1}
+        safe_from: list[int] = []
         warnings: list[str] = []
 
-        def on_pressure(msg: FluidPressure) -> None:
+        def on_sample(msg: RigSample) -> None:
+            k = msg.header.stamp.sec * 1000 + msg.header.stamp.nanosec // 1_000_000
+            if msg.status & RigSample.STATUS_SAFE_STATE and not safe_from and answered['stop']:
+                safe_from.append(k)
             if answered['stop']:
                 return
             for pub, volts in ((pub_a, 0.0), (pub_b, 5.0)):
                 pub.publish(ValveCommand(header=msg.header, voltage_v=volts))
             answered['count'] += 1
+            answered['last_k'] = k
 
         def on_diagnostics(msg: DiagnosticArray) -> None:
             warnings.extend(s.message for s in msg.status if s.name == 'plant_node' and s.level == b'\x01')
 
-        node.create_subscription(FluidPressure, 'chamber_b/pressure', on_pressure, BEST_EFFORT_SENSOR_QOS)
+        node.create_subscription(RigSample, 'rig/sample', on_sample, BEST_EFFORT_SENSOR_QOS)
         node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
         end = time.monotonic() + 60.0
         while answered['count'] < 300 and time.monotonic() < end:  # about 0.3 s of answers
@@ -420,6 +431,8 @@ def test_real_time_plant_goes_to_the_safe_state_when_commands_stop(tmp_path: Pat
         assert proc.poll() == 0
         result = json.loads(stats.read_text())
         assert result['safe_state_periods'] > 1000  # most of the remaining ~2.7 s at 1 kHz
+        # the samples say so from command_timeout_s (50 ms) after the last command on, give or take a few periods
+        assert safe_from and 45 <= safe_from[0] - answered['last_k'] <= 60, (safe_from, answered['last_k'])
         assert any('safe state' in w for w in warnings), warnings
 
 
@@ -499,15 +512,14 @@ class _Chaos:
     """Re-publishes what the plant sends: every message twice, and the one before it once more."""
 
     def __init__(self, node: object) -> None:
-        from pneumatic_arc_msgs.msg import CylinderState
-        from sensor_msgs.msg import FluidPressure
+        from pneumatic_arc_msgs.msg import PressureEstimates, RigSample
 
         from pneumatic_arc.nodes.common import SENSOR_QOS
 
         self.sent = 0
         self.previous: dict[str, object] = {}
         self.pubs = {}
-        for topic, msg_type in (('chamber_b/pressure', FluidPressure), ('cylinder/state', CylinderState)):
+        for topic, msg_type in (('rig/sample', RigSample), ('estimator/pressures', PressureEstimates)):
             self.pubs[topic] = node.create_publisher(msg_type, topic, SENSOR_QOS)  # type: ignore[attr-defined]
             node.create_subscription(msg_type, topic, self._relay(topic), SENSOR_QOS)  # type: ignore[attr-defined]
 
@@ -546,7 +558,7 @@ def test_lockstep_shrugs_off_duplicated_and_out_of_order_messages(short_scenario
     worker = threading.Thread(target=run)
     try:
         # the chaos node must be in the graph before step 0: the plant waits for 3 subscribers of
-        # chamber_b/pressure, and this node is a fourth
+        # rig/sample, and this node is a fourth
         worker.start()
         while worker.is_alive():
             rclpy.spin_once(node, timeout_sec=0.01)

@@ -16,26 +16,27 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.rosbag2.errors import ReaderError
 from rosbags.typesys import Stores, get_typestore
 
-from pneumatic_arc import paths
 from pneumatic_arc.bag.writer import BagError
+from pneumatic_arc.cdr import cdr_offsets, msg_fields
 
-# (topic, field path, column)
+# (topic, field path, column): the layout of rig/sample, one message per period for each stream
 FIELDS: tuple[tuple[str, str, str], ...] = (
-    ('/chamber_b/pressure', 'fluid_pressure', 'p_b_measured_pa'),
-    ('/chamber_b/pressure_true', 'fluid_pressure', 'p_b_true_pa'),
-    ('/chamber_a/pressure', 'fluid_pressure', 'p_a_measured_pa'),
-    ('/supply/pressure', 'fluid_pressure', 'p_s_measured_pa'),
-    ('/chamber_b/pressure_estimate', 'pressure_pa', 'p_b_estimate_pa'),
-    ('/chamber_b/pressure_estimate', 'rate_pa_per_s', 'dp_b_estimate_pa_per_s'),
-    ('/chamber_b/pressure_estimate', 'innovation_pa', 'innovation_b_pa'),
-    ('/supply/pressure_estimate', 'pressure_pa', 'p_s_estimate_pa'),
-    ('/chamber_b/pressure_reference', 'pressure_pa', 'p_b_desired_pa'),
-    ('/chamber_b/pressure_reference', 'rate_pa_per_s', 'dp_b_desired_pa_per_s'),
-    ('/cylinder/state', 'position_m', 'x_measured_m'),
-    ('/cylinder/state', 'velocity_m_per_s', 'v_measured_m_per_s'),
-    ('/cylinder/state_true', 'position_m', 'x_true_m'),
-    ('/cylinder/state_true', 'velocity_m_per_s', 'v_true_m_per_s'),
-    ('/cylinder/position_reference', 'position_m', 'x_desired_m'),
+    ('/rig/sample', 'pressure_b_pa', 'p_b_measured_pa'),
+    ('/rig/sample', 'pressure_a_pa', 'p_a_measured_pa'),
+    ('/rig/sample', 'supply_pressure_pa', 'p_s_measured_pa'),
+    ('/rig/sample', 'position_m', 'x_measured_m'),
+    ('/rig/sample', 'velocity_m_per_s', 'v_measured_m_per_s'),
+    ('/rig/sample', 'status', 'rig_status'),
+    ('/rig/truth', 'pressure_b_pa', 'p_b_true_pa'),
+    ('/rig/truth', 'pressure_a_pa', 'p_a_true_pa'),
+    ('/rig/truth', 'supply_pressure_pa', 'p_s_true_pa'),
+    ('/rig/truth', 'position_m', 'x_true_m'),
+    ('/rig/truth', 'velocity_m_per_s', 'v_true_m_per_s'),
+    ('/rig/truth', 'temperature_b_k', 'temperature_b_k'),
+    ('/estimator/pressures', 'chamber_b.pressure_pa', 'p_b_estimate_pa'),
+    ('/estimator/pressures', 'chamber_b.rate_pa_per_s', 'dp_b_estimate_pa_per_s'),
+    ('/estimator/pressures', 'chamber_b.innovation_pa', 'innovation_b_pa'),
+    ('/estimator/pressures', 'supply.pressure_pa', 'p_s_estimate_pa'),
     ('/valve_a/command', 'voltage_v', 'u_a_v'),
     ('/valve_b/command', 'voltage_v', 'u_b_v'),
     ('/valve_b/command', 'saturated', 'saturated'),
@@ -49,7 +50,14 @@ FIELDS: tuple[tuple[str, str, str], ...] = (
     ('/arc/state', 'cq_discharging.1', 'cq_out_a1'), ('/arc/state', 'cq_discharging.2', 'cq_out_a2'),
     ('/pid/state', 'p_term_v', 'pid_p_v'), ('/pid/state', 'i_term_v', 'pid_i_v'), ('/pid/state', 'd_term_v', 'pid_d_v'),
 )
-REQUIRED = ('/chamber_b/pressure', '/chamber_b/pressure_reference', '/valve_b/command')
+PREVIEW_TOPIC = '/reference/preview'
+PREVIEW_COLUMNS = (('pressure_pa', 'p_b_desired_pa'), ('rate_pa_per_s', 'dp_b_desired_pa_per_s'),
+                   ('position_m', 'x_desired_m'))
+"""The reference arrives as previews: each point lands on its period, a newer preview wins."""
+COLUMNS = tuple(col for _, _, col in FIELDS) + tuple(col for _, col in PREVIEW_COLUMNS)
+REQUIRED = ('/rig/sample', PREVIEW_TOPIC, '/valve_b/command')
+OLD_LAYOUT_TOPICS = ('/chamber_b/pressure', '/chamber_b/pressure_reference')
+"""Bags of pneumatic_arc 0.1-0.2 (one topic per sensor and a reference message per period)."""
 
 
 @dataclass
@@ -68,67 +76,25 @@ class Recording:
 
 
 def _value(msg: Any, field: str) -> float:
-    name, _, index = field.partition('.')
-    value = getattr(msg, name)
-    return float(value[int(index)]) if index else float(value)
-
-
-FLUID_PRESSURE_FIELDS = (('float64', 'fluid_pressure'), ('float64', 'variance'))
-
-
-def _msg_fields(msgtype: str) -> tuple[tuple[str, str], ...] | None:
-    """(type, name) of the fields after the Header, for the graph's fixed-size messages; None otherwise."""
-    if msgtype == 'sensor_msgs/msg/FluidPressure':
-        return FLUID_PRESSURE_FIELDS
-    package, _, name = msgtype.split('/')
-    if package != 'pneumatic_arc_msgs':
-        return None
-    fields = []
-    for line in (paths.msg_dir() / f'{name}.msg').read_text().splitlines():
-        words = line.split('#')[0].split()
-        if len(words) >= 2 and words[0] != 'std_msgs/Header':
-            fields.append((words[0], words[1]))
-    return tuple(fields)
-
-
-def _cdr_offsets(fields: tuple[tuple[str, str], ...], frame_id_length: int) -> dict[str, tuple[int, str, int]] | None:
-    """Byte offsets in a little-endian CDR buffer (4-byte encapsulation header first) of each field.
-
-    Alignment is relative to the payload after the encapsulation header: the Header's stamp (int32,
-    uint32), the frame_id string (uint32 length, then the bytes with their NUL), then the fields.
-    """
-    offsets: dict[str, tuple[int, str, int]] = {}
-    position = 12 + frame_id_length
-    for type_name, name in fields:
-        base, _, size = type_name.partition('[')
-        count = int(size.rstrip(']')) if size else 1
-        if base == 'float64':
-            position = (position + 7) // 8 * 8
-            offsets[name] = (4 + position, '<f8', count)
-            position += 8 * count
-        elif base == 'bool':
-            offsets[name] = (4 + position, '|b1', count)
-            position += count
-        else:
-            return None
-    return offsets
+    value = msg
+    for part in field.split('.'):
+        value = value[int(part)] if part.isdigit() else getattr(value, part)
+    return float(value)
 
 
 def _columnar(raws: list[bytes], msgtype: str) -> tuple[np.ndarray, dict[str, np.ndarray]] | None:
     """Stamps [ns] and every field of same-length messages straight from the CDR bytes, or None."""
-    fields = _msg_fields(msgtype)
+    fields = msg_fields(msgtype)
     if fields is None or not raws or len({len(r) for r in raws}) != 1 or raws[0][:2] != b'\x00\x01':
         return None
     block = np.frombuffer(b''.join(raws), dtype=np.uint8).reshape(len(raws), len(raws[0]))
     frame_id_length = int(np.frombuffer(raws[0][12:16], dtype='<u4')[0])
-    offsets = _cdr_offsets(fields, frame_id_length)
-    if offsets is None:
-        return None
+    offsets = cdr_offsets(fields, frame_id_length)
     sec = block[:, 4:8].copy().view('<i4')[:, 0].astype(np.int64)
     nanosec = block[:, 8:12].copy().view('<u4')[:, 0].astype(np.int64)
     columns = {}
     for name, (offset, dtype, count) in offsets.items():
-        width = 8 if dtype == '<f8' else 1
+        width = np.dtype(dtype).itemsize
         values = block[:, offset:offset + width * count].copy().view(dtype).astype(float)
         for i in range(count):
             columns[name if count == 1 else f'{name}.{i}'] = values[:, i]
@@ -150,13 +116,17 @@ def read(path: Path, *, period_s: float | None = None, fast: bool = True) -> Rec
             metadata = getattr(storage, 'metadata', None)
             custom = dict(getattr(metadata, 'custom', None) or {})
             topics = {c.topic for c in reader.connections}
+            if '/rig/sample' not in topics and all(t in topics for t in OLD_LAYOUT_TOPICS):
+                msg = (f'{path} is of the old layout (one topic per sensor, pneumatic_arc 0.2 and before); '
+                       'evaluate it with that version, or record the session again.')
+                raise BagError(msg)
             missing = [t for t in REQUIRED if t not in topics]
             if missing:
                 msg = f'{path}: not a pneumatic_arc session bag; missing topics {", ".join(missing)}.'
                 raise BagError(msg)
             rate = float(custom.get('control_rate_hz', 0.0)) or (1.0 / period_s if period_s else 1000.0)
             period_ns = round(1e9 / rate)
-            wanted = {t for t, _, _ in FIELDS}
+            wanted = {t for t, _, _ in FIELDS} | {PREVIEW_TOPIC}
             by_topic: dict[str, list[tuple[str, str]]] = {}
             for topic, field, col in FIELDS:
                 by_topic.setdefault(topic, []).append((field, col))
@@ -171,6 +141,8 @@ def read(path: Path, *, period_s: float | None = None, fast: bool = True) -> Rec
             unreadable = max(0, declared - sum(len(r) for r in raws.values()))
             columns: dict[str, tuple[np.ndarray, np.ndarray]] = {}
             inconsistent = 0
+            previews: list[Any] = [reader.deserialize(r, types[PREVIEW_TOPIC]) for r in raws.pop(PREVIEW_TOPIC, [])]
+            preview_times = log_times.pop(PREVIEW_TOPIC, [])
             for topic, messages in raws.items():
                 decoded = _columnar(messages, types[topic]) if fast else None
                 if decoded is not None:
@@ -204,6 +176,19 @@ def read(path: Path, *, period_s: float | None = None, fast: bool = True) -> Rec
             col_stamps, col_values = columns[col]
             arr[np.rint(col_stamps / period_ns).astype(int)] = col_values
         data[col] = arr
+    for _field, col in PREVIEW_COLUMNS:
+        data[col] = np.full(steps, np.nan)
+    for preview, log_time in zip(previews, preview_times, strict=True):
+        start_ns = preview.header.stamp.sec * 1_000_000_000 + preview.header.stamp.nanosec
+        if start_ns != log_time:
+            inconsistent += 1  # damaged in the file, as above
+            continue
+        first = round(start_ns / period_ns)
+        for name, col in PREVIEW_COLUMNS:
+            # a newer preview replaces what older ones said from its first point on
+            points = np.asarray(getattr(preview, name), dtype=float)[:max(0, steps - first)]
+            data[col][first:] = np.nan
+            data[col][first:first + len(points)] = points
     expected = int(custom.get('steps', steps) or steps)
     # periods without a valve B command before the last one recorded (a cut-off tail is 'partial', not a gap)
     gaps = int(np.sum(np.isnan(data['u_b_v'][:-1]))) if 'u_b_v' in data and steps else 0

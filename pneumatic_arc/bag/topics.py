@@ -1,26 +1,25 @@
-"""Every topic of the graph: its message type and how it is delivered (DESIGN.md, "Node graph")."""
+"""Every topic of the graph and its message type (DESIGN.md, "Node graph"; docs/graph.md).
+
+Per control period the graph carries one rig/sample (and, simulated, one rig/truth), one
+estimator/pressures, one command per valve and the controller's state; the reference goes
+ahead as reference/preview a few times a second.
+"""
 
 from __future__ import annotations
 
 from typing import Final
 
-FLUID = 'sensor_msgs/msg/FluidPressure'
-CYLINDER = 'pneumatic_arc_msgs/msg/CylinderState'
-ESTIMATE = 'pneumatic_arc_msgs/msg/PressureEstimate'
-REFERENCE = 'pneumatic_arc_msgs/msg/PressureReference'
+SAMPLE = 'pneumatic_arc_msgs/msg/RigSample'
+TRUTH = 'pneumatic_arc_msgs/msg/RigTruth'
+ESTIMATES = 'pneumatic_arc_msgs/msg/PressureEstimates'
+PREVIEW = 'pneumatic_arc_msgs/msg/ReferencePreview'
 VALVE = 'pneumatic_arc_msgs/msg/ValveCommand'
 
 TOPICS: Final[dict[str, str]] = {
-    '/chamber_a/pressure': FLUID,
-    '/chamber_b/pressure': FLUID,
-    '/supply/pressure': FLUID,
-    '/chamber_b/pressure_true': FLUID,
-    '/cylinder/state': CYLINDER,
-    '/cylinder/state_true': CYLINDER,
-    '/chamber_b/pressure_estimate': ESTIMATE,
-    '/supply/pressure_estimate': ESTIMATE,
-    '/chamber_b/pressure_reference': REFERENCE,
-    '/cylinder/position_reference': CYLINDER,
+    '/rig/sample': SAMPLE,
+    '/rig/truth': TRUTH,
+    '/estimator/pressures': ESTIMATES,
+    '/reference/preview': PREVIEW,
     '/valve_a/command': VALVE,
     '/valve_b/command': VALVE,
     '/arc/state': 'pneumatic_arc_msgs/msg/ArcState',
@@ -28,5 +27,6 @@ TOPICS: Final[dict[str, str]] = {
 }
 """Recorded topics. ``/clock`` is published in sim time but not recorded (the stamps carry it)."""
 
-CUSTOM_TYPES: Final[tuple[str, ...]] = ('CylinderState', 'PressureEstimate', 'PressureReference', 'ValveCommand',
-                                        'ArcState', 'PidState')
+CUSTOM_TYPES: Final[tuple[str, ...]] = ('RigSample', 'RigTruth', 'ChannelEstimate', 'PressureEstimates',
+                                        'ReferencePreview', 'ValveCommand', 'ArcState', 'PidState')
+"""pneumatic_arc_msgs types, in an order where each type's members come before it."""

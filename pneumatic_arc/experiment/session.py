@@ -87,19 +87,35 @@ def resident_memory_mb(pid: int) -> float | None:
     return None
 
 
+CHAIN = ('plant_node', 'kalman_node', 'trajectory_node', 'arc_node', 'pid_node')
+"""The rig side and the control chain: what gets a real-time priority; the recorder stays below."""
+
+
+def realtime_setup(priority: int, lock_memory: bool) -> dict[str, dict[str, str]]:
+    """Per node, the real-time parameters of a session: FIFO ``priority`` for the chain, memory locked if asked."""
+    setup: dict[str, dict[str, str]] = {}
+    for node in (*CHAIN, 'recorder_node'):
+        params = {'lock_memory': str(lock_memory).lower()}
+        if priority and node in CHAIN:
+            params['realtime_priority'] = str(priority)
+        setup[node] = params
+    return setup
+
+
 def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: Path | None = None,
                 mode: str = 'lockstep', compose: bool = False, domain_id: int | None = None,
                 timeout_s: float | None = None, quiet: bool = False,
                 plant_overrides: dict[str, str] | None = None, respawn: tuple[str, ...] = (),
-                wrappers: dict[str, list[str]] | None = None, env_overrides: dict[str, str] | None = None
-                ) -> SessionResult:
+                wrappers: dict[str, list[str]] | None = None, env_overrides: dict[str, str] | None = None,
+                realtime: dict[str, dict[str, str]] | None = None) -> SessionResult:
     """Run one session to its end (see module docstring).
 
     The nodes read the scenario from ``scenario.path``: a Scenario changed in memory after loading
     is refused, since the graph would run the file's version. A node named in ``respawn`` that dies
     is started again with its parameters (as launch's respawn does) instead of ending the session.
     ``wrappers`` puts a command in front of a node's (``ip netns exec HOST`` runs it on another
-    host of a network namespace pair); ``env_overrides`` changes the nodes' environment.
+    host of a network namespace pair); ``env_overrides`` changes the nodes' environment;
+    ``realtime`` gives nodes their real-time set-up parameters (``{node: {'realtime_priority': '20'}}``).
     """
     from pneumatic_arc.experiment import scenario as scenario_file
 
@@ -116,7 +132,8 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
     bag.parent.mkdir(parents=True, exist_ok=True)
     params = params_file if params_file is not None else config_file.session_file(controller)
     scenario_path = str(scenario.path.resolve())
-    stats_path = Path(tempfile.mkdtemp(prefix='pneumatic_arc_')) / 'plant_stats.json'
+    stats_dir = Path(tempfile.mkdtemp(prefix='pneumatic_arc_'))
+    stats_path = stats_dir / 'plant_node.json'
     qos = 'best_effort' if mode == 'realtime' else 'reliable'
     common = ['-p', f'scenario_file:={scenario_path}', '-p', f'sensor_qos:={qos}']
     controller_node = 'arc_node' if controller == 'arc' else 'pid_node'
@@ -129,12 +146,17 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
         (controller_node, ['--params-file', str(params)]),
         ('plant_node', ['-p', f'mode:={mode}', '-p', f'expected_subscribers:={subscribers - 1}',
                         '-p', 'wait_for_recorder:=true',
-                        '-p', f'stats_file:={stats_path}',
                         *[arg for k, v in (plant_overrides or {}).items() for arg in ('-p', f'{k}:={v}')]]),
     ]
+    for node, extra in plan:
+        extra += ['-p', f'stats_file:={stats_dir / node}.json']
+        extra += [arg for k, v in (realtime or {}).get(node, {}).items() for arg in ('-p', f'{k}:={v}')]
     if compose:
-        merged = [arg for _, extra in plan for arg in extra if not arg.startswith('--params-file')]
-        merged = [a for a in merged if a != str(params)] + ['--params-file', str(params)]
+        # one process: the nodes' (flag, value) pairs as global arguments, one parameter file, one stats file
+        pairs = [(extra[i], extra[i + 1]) for _, extra in plan for i in range(0, len(extra), 2)]
+        merged = [arg for flag, value in pairs if flag == '-p' and not value.startswith('stats_file:=')
+                  for arg in (flag, value)]
+        merged += ['--params-file', str(params), '-p', f'stats_file:={stats_path}']
         plan = [('composed_session', merged)]
     env = session_environment(domain_id)
     env.update(env_overrides or {})
@@ -188,6 +210,19 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
     finally:
         stop_all(processes)
     stats = json.loads(stats_path.read_text()) if stats_path.exists() else {}
+    cpu: dict[str, float | None] = {}
+    realtime_got: dict[str, Any] = {}
+    for node in processes:
+        path = stats_path if node == 'composed_session' else stats_dir / f'{node}.json'
+        if path.exists():
+            node_stats = json.loads(path.read_text())
+            cpu[node] = node_stats.get('cpu_ms_per_period')
+            realtime_got[node] = node_stats.get('realtime')
+    if cpu and all(v is not None for v in cpu.values()):
+        cpu['total'] = sum(v for v in cpu.values() if v is not None)
+    stats['cpu_ms_per_period'] = cpu
+    stats['realtime_setup'] = realtime_got
+    stats['composed'] = compose
     stats['restarts'] = restarts
     stats['memory_mb'] = memory
     return SessionResult(bag, time.monotonic() - started, interrupted, stats)

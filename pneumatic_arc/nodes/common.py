@@ -9,10 +9,12 @@ refused with that error as the reason, and an accepted one reaches the core from
 from __future__ import annotations
 
 import dataclasses
+import json
 import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import rclpy
@@ -24,6 +26,8 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from plant_sim.param_spec import ParameterError, with_overrides
+from pneumatic_arc.cdr import Codec
+from pneumatic_arc.realtime import CpuMeter, RealtimeReport, RealtimeRequest, set_up
 
 # Lockstep needs every sample: by default the sensor streams are reliable with a deep queue, which a
 # best-effort subscriber (a plotting tool, a rig-side monitor) still accepts. In real time a late
@@ -34,10 +38,14 @@ READY_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=
 """The recorder's one-off 'every topic matched' signal, kept for late subscribers."""
 BEST_EFFORT_SENSOR_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
                                     history=HistoryPolicy.KEEP_LAST)
-SENSOR_TOPICS = ('chamber_a/pressure', 'chamber_b/pressure', 'supply/pressure', 'chamber_b/pressure_true',
-                 'cylinder/state', 'cylinder/state_true', 'chamber_b/pressure_estimate', 'supply/pressure_estimate',
-                 '/clock')
+SAMPLE, TRUTH = Codec('RigSample'), Codec('RigTruth')
+ESTIMATES, VALVE = Codec('PressureEstimates'), Codec('ValveCommand')
+"""The per-period messages' CDR codecs (the controllers' states have theirs in their nodes)."""
+SENSOR_TOPICS = ('rig/sample', 'rig/truth', 'estimator/pressures', '/clock')
 """The sensor streams (and their estimates); commands and references are always reliable."""
+PREVIEW_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+"""The reference preview: a few messages a second, kept for a controller that joins late."""
 COMMAND_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 NANOSECONDS = 1_000_000_000
 
@@ -124,14 +132,91 @@ def declare(node: Node, name: str, default: Any, description: str, *, read_only:
                                                                     read_only=read_only)).value
 
 
-def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
-    """rclpy.init, build the node, spin an EventsExecutor with spin_once until shutdown, clean exit.
+class Runtime:
+    """Every node's process-level parameters: its real-time set-up and where its statistics go.
 
-    SIGTERM is turned into a normal shutdown, so a session can stop every node the same way.
+    ``realtime_priority``, ``lock_memory``, ``freeze_gc``, ``cpu_affinity`` (read-only) choose the
+    set-up of :mod:`pneumatic_arc.realtime`; ``stats_file`` gets the node's statistics (CPU per
+    period in steady state, what the set-up got, and what the node adds) as JSON at the end.
+    """
+
+    def __init__(self, node: Node) -> None:
+        self.node = node
+        priority = declare(node, 'realtime_priority', 0, 'SCHED_FIFO priority of the loop thread, 0: off')
+        lock = declare(node, 'lock_memory', False, 'mlockall the process (no page faults in the loop)')
+        freeze = declare(node, 'freeze_gc', True, 'gc.freeze() after start-up and a high gen-0 threshold')
+        cpus = declare(node, 'cpu_affinity', '', 'CPUs for the process, e.g. "1" or "0,1"; empty: all')
+        self.stats_file = declare(node, 'stats_file', '', 'write this node\'s statistics (JSON) here at the end')
+        try:
+            wanted = tuple(int(c) for c in str(cpus).replace(' ', '').split(',') if c)
+        except ValueError:
+            msg = f'{node.get_name()}: cpu_affinity = {cpus!r} is not a comma-separated list of CPU numbers.'
+            raise ValueError(msg) from None
+        try:
+            self.request = RealtimeRequest(priority=int(priority), lock_memory=bool(lock), freeze_gc=bool(freeze),
+                                           cpus=wanted)
+        except ValueError as exc:
+            raise ValueError(f'{node.get_name()}: {exc}') from None
+        self.report: RealtimeReport | None = None
+        self.cpu = CpuMeter()
+        self.extra: Callable[[], dict[str, Any]] | None = None
+
+    def apply(self) -> RealtimeReport:
+        """Set the process up as asked (once, after start-up); a refusal is logged once, not fatal."""
+        self.report = set_up(self.request)
+        for what in self.report.refused:
+            self.node.get_logger().warning(f'real-time set-up refused, carrying on without it: {what}')
+        return self.report
+
+    def values(self) -> dict[str, str]:
+        """What the process got, for /diagnostics."""
+        r = self.report
+        if r is None:
+            return {}
+        return {'scheduler': f'{r.scheduler}' + (f' {r.priority}' if r.priority else ''),
+                'memory_locked': str(r.memory_locked), 'gc_frozen': str(r.gc_frozen),
+                'cpu_ms_per_period': 'n/a' if self.cpu.ms_per_period is None else f'{self.cpu.ms_per_period:.3f}'}
+
+    def write_stats(self) -> None:
+        """The statistics file, if one was asked for."""
+        if not self.stats_file:
+            return
+        stats: dict[str, Any] = {'node': self.node.get_name(), 'cpu_ms_per_period': self.cpu.ms_per_period,
+                                 'cpu_periods': self.cpu.periods,
+                                 'realtime': self.report.as_dict() if self.report else None}
+        if self.extra is not None:
+            stats.update(self.extra())
+        Path(self.stats_file).write_text(json.dumps(stats, indent=2, allow_nan=False, default=str) + '\n')
+
+
+def spin(nodes: Sequence[Node], stop: dict[str, bool], until: Callable[[], bool]) -> None:
+    """Spin every node on one EventsExecutor until ``stop['now']`` or ``until()``.
+
+    A node with a wall-clock loop (the bridge in real time) has ``next_deadline()`` (monotonic
+    seconds) and ``on_deadline()``: the executor sleeps in ``spin_once`` up to the earliest
+    deadline, handling callbacks as they come, and never busy-waits.
     """
     from rclpy.experimental import EventsExecutor
 
-    rclpy.init(args=sys.argv if args is None else args)
+    executor = EventsExecutor()
+    for node in nodes:
+        executor.add_node(node)
+    clocked: list[Any] = [n for n in nodes if hasattr(n, 'next_deadline')]
+    while not stop['now'] and not until():
+        timeout = 0.1
+        now = time.monotonic()
+        for n in clocked:
+            timeout = min(timeout, n.next_deadline() - now)
+        if timeout > 0.0:
+            executor.spin_once(timeout_sec=timeout)
+        now = time.monotonic()
+        for n in clocked:
+            if now >= n.next_deadline():
+                n.on_deadline()
+
+
+def stop_on_signals() -> dict[str, bool]:
+    """SIGTERM and SIGINT set the returned flag: every node stops the same way."""
     stop = {'now': False}
 
     def on_signal(_sig: int, _frame: object) -> None:
@@ -139,22 +224,36 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
+    return stop
+
+
+def start_error(exc: Exception) -> int:
+    """A user's mistake at start-up (a bad parameter, a scenario file): one sentence, exit 2."""
+    print(f'{Path(sys.argv[0]).name}: error: {exc}', file=sys.stderr)
+    return 2
+
+
+def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
+    """rclpy.init, build the node, set the process up, spin until shutdown, clean exit."""
+    rclpy.init(args=sys.argv if args is None else args)
+    stop = stop_on_signals()
     node = None
     status = 0
     try:
         node = factory()
-        executor = EventsExecutor()
-        executor.add_node(node)
-        while not stop['now'] and not getattr(node, 'finished', False):
-            executor.spin_once(timeout_sec=0.1)
+        runtime: Runtime | None = getattr(node, 'runtime', None)
+        if runtime is not None:
+            runtime.apply()
+        spin([node], stop, lambda: bool(getattr(node, 'finished', False)))
         finish = getattr(node, 'close', None)
         if callable(finish):
             finish()
+        if runtime is not None:
+            runtime.write_stats()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ParameterError, ValueError) as exc:
-        print(f'{sys.argv[0]}: error: {exc}', file=sys.stderr)
-        status = 2
+        status = start_error(exc)
     finally:
         if node is not None:
             node.destroy_node()
@@ -171,9 +270,11 @@ class StampSync:
     instead of computing again, so a re-send never changes a controller's state.
     """
 
-    def __init__(self, names: Sequence[str], callback: Callable[[int, dict[str, Any]], None]) -> None:
+    def __init__(self, names: Sequence[str], callback: Callable[[int, dict[str, Any]], None],
+                 ready: Callable[[int], bool] | None = None) -> None:
         self.names = frozenset(names)
         self.callback = callback
+        self.ready = ready
         self.pending: dict[int, dict[str, Any]] = {}
         self.last_done = -1
 
@@ -183,12 +284,21 @@ class StampSync:
             return False
         slot = self.pending.setdefault(ns, {})
         slot[name] = msg
-        if slot.keys() >= self.names:
+        self._fire(ns, slot)
+        return True
+
+    def retry(self) -> None:
+        """Answer complete stamps that waited for ``ready`` (a reference preview that came later)."""
+        for ns in sorted(self.pending):
+            if ns in self.pending:
+                self._fire(ns, self.pending[ns])
+
+    def _fire(self, ns: int, slot: dict[str, Any]) -> None:
+        if slot.keys() >= self.names and (self.ready is None or self.ready(ns)):
             for old in [s for s in self.pending if s <= ns]:
                 del self.pending[old]
             self.last_done = ns
             self.callback(ns, slot)
-        return True
 
 
 class Diagnostics:
@@ -210,6 +320,9 @@ class Diagnostics:
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
         level, message, values = self.report()
+        runtime = getattr(self.node, 'runtime', None)
+        if runtime is not None:
+            values = {**values, **runtime.values()}
         status = DiagnosticStatus(level=bytes([level]), name=self.node.get_name(), message=message,
                                   hardware_id='pneumatic_arc',
                                   values=[KeyValue(key=k, value=v) for k, v in values.items()])
@@ -278,23 +391,26 @@ class StampedAnswers:
     """One control period's inputs in (by stamp), the node's answer out, and the same answer again
     for a re-sent step: what every node between the plant and the valves does.
 
-    ``on_step(ns, inputs)`` computes the answer as (publisher, message) pairs; it is published
-    once, and re-published whenever an input for the stamp just handled arrives again.
+    Inputs arrive as raw CDR (``raw=True`` subscriptions) and are unpacked by their
+    :class:`~pneumatic_arc.cdr.Codec`; ``on_step(ns, inputs)`` returns the answer as (publisher,
+    CDR bytes) pairs. It is published once, and re-published whenever an input for the stamp just
+    handled arrives again.
     """
 
-    def __init__(self, names: Sequence[str], on_step: Callable[[int, dict[str, Any]], list[tuple[Any, Any]]]) -> None:
-        self.sync = StampSync(names, self._step)
+    def __init__(self, names: Sequence[str], on_step: Callable[[int, dict[str, Any]], list[tuple[Any, bytes]]],
+                 ready: Callable[[int], bool] | None = None) -> None:
+        self.sync = StampSync(names, self._step, ready)
         self._on_step = on_step
-        self.answer: list[tuple[Any, Any]] = []
+        self.answer: list[tuple[Any, bytes]] = []
 
-    def callback(self, key: str) -> Callable[[Any], None]:
-        """The subscription callback for input ``key``."""
-        return lambda msg: self.put(key, msg)
+    def callback(self, key: str, codec: Codec) -> Callable[[bytes], None]:
+        """The raw subscription callback for input ``key``."""
+        unpack = codec.unpack
+        return lambda data: self.put(key, *unpack(data))
 
-    def put(self, key: str, msg: Any) -> None:
+    def put(self, key: str, ns: int, values: Any) -> None:
         """File one stamped input; answer a duplicate of the last step with the last answer."""
-        ns = stamp_ns(msg.header.stamp)
-        if not self.sync.put(key, ns, msg) and ns == self.sync.last_done:
+        if not self.sync.put(key, ns, values) and ns == self.sync.last_done:
             self.publish()
 
     def _step(self, ns: int, inputs: dict[str, Any]) -> None:
@@ -303,8 +419,8 @@ class StampedAnswers:
 
     def publish(self) -> None:
         """(Re-)publish the last answer."""
-        for publisher, message in self.answer:
-            publisher.publish(message)
+        for publisher, data in self.answer:
+            publisher.publish(data)
 
 
 Status = tuple[int, str, dict[str, str]]
@@ -333,3 +449,40 @@ def watch_inputs(node: Node, refine: Callable[[int, Status], Status] | None = No
     node.add_post_set_parameters_callback(on_set)
     Diagnostics(node, report)
     return rate
+
+
+class PreviewInput:
+    """A controller's reference/preview subscription: previews in, the reference at a stamp out."""
+
+    def __init__(self) -> None:
+        from pneumatic_arc.experiment.preview import PreviewBuffer
+
+        self.buffer = PreviewBuffer()
+        self._last: tuple[int, tuple[float, float, float] | None] = (-1, None)
+
+    def callback(self, io: StampedAnswers) -> Callable[[Any], None]:
+        """The subscription callback: take the preview, then answer steps that waited for it."""
+        from pneumatic_arc.experiment.preview import Preview
+
+        def on_preview(msg: Any) -> None:
+            period_ns = int(msg.sample_period.sec) * NANOSECONDS + int(msg.sample_period.nanosec)
+            self.buffer.add(Preview(stamp_ns(msg.header.stamp), period_ns, msg.pressure_pa, msg.rate_pa_per_s,
+                                    msg.position_m))
+            self._last = (-1, None)
+            io.sync.retry()
+
+        return on_preview
+
+    def covers(self, ns: int) -> bool:
+        """True when a preview holds the reference at stamp ``ns``."""
+        value = self.buffer.sample(ns)
+        self._last = (ns, value)
+        return value is not None
+
+    def sample(self, ns: int) -> tuple[float, float, float]:
+        """(p_bd, dp_bd/dt, x_d) at ``ns``; only for a stamp ``covers`` accepted."""
+        last_ns, value = self._last
+        if last_ns != ns or value is None:
+            value = self.buffer.sample(ns)
+        assert value is not None
+        return value

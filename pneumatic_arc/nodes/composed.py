@@ -1,19 +1,22 @@
 """composed_session: every node of a session in one process, on one EventsExecutor.
 
 Same nodes, same topics, same parameters (``--params-file`` sections per node, ``-p`` for all);
-only the process boundary is gone, which makes lockstep sessions faster.
+only the process boundary is gone, which makes sessions cheaper. The process is set up for real
+time once, as the plant node's parameters ask, and its statistics go to the plant's
+``stats_file`` (CPU per period is the whole process's).
 """
 
 from __future__ import annotations
 
-import signal
 import sys
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
+from plant_sim.param_spec import ParameterError
 from pneumatic_arc.nodes.arc_node import ArcNode
+from pneumatic_arc.nodes.common import spin, start_error, stop_on_signals
 from pneumatic_arc.nodes.kalman_node import KalmanNode
 from pneumatic_arc.nodes.pid_node import PidNode
 from pneumatic_arc.nodes.plant_node import PlantNode
@@ -22,18 +25,10 @@ from pneumatic_arc.nodes.trajectory_node import TrajectoryNode
 
 
 def main(args: list[str] | None = None) -> int:
-    from rclpy.experimental import EventsExecutor
-
     argv = sys.argv if args is None else args
     rclpy.init(args=argv)
     controller = 'pid' if any(a == 'controller:=pid' for a in argv) else 'arc'
-    stop = {'now': False}
-
-    def on_signal(_sig: int, _frame: object) -> None:
-        stop['now'] = True
-
-    signal.signal(signal.SIGTERM, on_signal)
-    signal.signal(signal.SIGINT, on_signal)
+    stop = stop_on_signals()
     nodes: list[Node] = []
     status = 0
     try:
@@ -41,17 +36,14 @@ def main(args: list[str] | None = None) -> int:
         nodes = [recorder, KalmanNode(), TrajectoryNode(), ArcNode() if controller == 'arc' else PidNode()]
         plant = PlantNode()
         nodes.append(plant)
-        executor = EventsExecutor()
-        for node in nodes:
-            executor.add_node(node)
-        while not stop['now'] and not recorder.finished:
-            executor.spin_once(timeout_sec=0.1)
+        plant.runtime.apply()
+        spin(nodes, stop, lambda: recorder.finished)
         recorder.close()
+        plant.runtime.write_stats()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ValueError as exc:
-        print(f'composed_session: error: {exc}', file=sys.stderr)
-        status = 2
+    except (ParameterError, ValueError) as exc:
+        status = start_error(exc)
     finally:
         for node in nodes:
             node.destroy_node()

@@ -1,46 +1,51 @@
-"""kalman_node: the seed's Kalman filter (Eq. 23-25) on chamber B and supply pressure."""
+"""kalman_node: the seed's Kalman filter (Eq. 23-25) on chamber B and supply pressure.
+
+Per period: one rig/sample in, one estimator/pressures out (both channels, the sample's stamp),
+both as raw CDR through their codecs (the cheap per-period path, see pneumatic_arc.cdr).
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import math
+from typing import Any
 
-from pneumatic_arc_msgs.msg import PressureEstimate
+from pneumatic_arc_msgs.msg import PressureEstimates, RigSample
 from rclpy.node import Node
-from sensor_msgs.msg import FluidPressure
 
 from pneumatic_arc.estimation.kalman import KalmanParams, PressureKalman
 from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.nodes.common import (
+    ESTIMATES,
+    SAMPLE,
     DataclassParameters,
+    Runtime,
     Status,
     declare,
     run_node,
     sensor_qos,
-    stamp_ns,
     watch_inputs,
 )
 
 
 class KalmanNode(Node):
-    """One filter per pressure channel; each estimate carries its measurement's stamp."""
+    """One filter per pressure channel; each estimate carries its sample's stamp."""
 
     def __init__(self) -> None:
         super().__init__('kalman_node')
+        self.runtime = Runtime(self)
         qos = sensor_qos(self)
         path = declare(self, 'scenario_file', '', 'scenario YAML (for the control period)')
-        self.period_s = scenario_file.load(path).period_s
+        sc = scenario_file.load(path)
+        self.period_s = sc.period_s
+        self.period_ns = round(1e9 / sc.control_rate_hz)
         self.params = DataclassParameters(self, KalmanParams(), on_change=self._on_params)
-        self.filters: dict[str, PressureKalman] = {}
+        self.filters: tuple[PressureKalman, PressureKalman] | None = None
         self._innovation_sq = 0.0
         self.rate = watch_inputs(self, self._refine)
-        self.last: dict[str, tuple[int, PressureEstimate]] = {}
-        self.pubs = {name: self.create_publisher(PressureEstimate, f'{name}/pressure_estimate', qos)
-                     for name in ('chamber_b', 'supply')}
-        for name in self.pubs:
-            self.create_subscription(FluidPressure, f'{name}/pressure', self._callback(name), qos)
-
-    def _callback(self, name: str) -> Callable[[FluidPressure], None]:
-        return lambda msg: self._on_pressure(name, msg)
+        self.last_ns = -1
+        self.out = b''
+        self.pub = self.create_publisher(PressureEstimates, 'estimator/pressures', qos)
+        self.create_subscription(RigSample, 'rig/sample', self._on_sample, qos, raw=True)
 
     def _refine(self, steps: int, status: Status) -> Status:
         """The innovation's RMS over the report period beside the input rate."""
@@ -55,27 +60,31 @@ class KalmanNode(Node):
         return level, message, values
 
     def _on_params(self, params: KalmanParams) -> None:
-        for f in self.filters.values():
+        for f in self.filters or ():
             f.set_params(params)
 
-    def _on_pressure(self, name: str, msg: FluidPressure) -> None:
-        ns = stamp_ns(msg.header.stamp)
-        last = self.last.get(name)
-        if last is not None and ns <= last[0]:  # a re-sent step: answer as before
-            self.pubs[name].publish(last[1])
+    def _on_sample(self, data: bytes) -> None:
+        ns, sample = SAMPLE.unpack(data)
+        if ns <= self.last_ns:  # a re-sent step: answer as before
+            if ns == self.last_ns:
+                self.pub.publish(self.out)
             return
-        kf = self.filters.get(name)
-        if kf is None:
-            kf = self.filters[name] = PressureKalman(self.period_s, self.params.value, msg.fluid_pressure)
-        p, rate = kf.update(msg.fluid_pressure)
-        out = PressureEstimate(pressure_pa=p, rate_pa_per_s=rate, covariance=list(kf.covariance),
-                               innovation_pa=kf.innovation_pa)
-        out.header.stamp = msg.header.stamp
-        self.last[name] = (ns, out)
-        if name == 'chamber_b':
-            self.rate.tick()
-            self._innovation_sq += kf.innovation_pa**2
-        self.pubs[name].publish(out)
+        if self.filters is None:
+            self.filters = (PressureKalman(self.period_s, self.params.value, sample.pressure_b_pa),
+                            PressureKalman(self.period_s, self.params.value, sample.supply_pressure_pa))
+        values: list[Any] = []
+        rejected = 0
+        for bit, (kf, reading) in enumerate(((self.filters[0], sample.pressure_b_pa),
+                                             (self.filters[1], sample.supply_pressure_pa))):
+            values += (*kf.update(reading), kf.p00, kf.p01, kf.p01, kf.p11, kf.innovation_pa)
+            if not math.isfinite(reading):
+                rejected |= 1 << bit
+        self.out = ESTIMATES.pack(ns, *values, rejected)
+        self.last_ns = ns
+        self.rate.tick()
+        self._innovation_sq += self.filters[0].innovation_pa ** 2
+        self.runtime.cpu.tick(ns // self.period_ns)
+        self.pub.publish(self.out)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -1,18 +1,28 @@
-"""pid_node: the PID comparator for chamber B, on the Kalman estimate or the raw pressure."""
+"""pid_node: the PID comparator for chamber B, on the Kalman estimate or the raw pressure.
+
+Per period: estimator/pressures (or rig/sample with ``use_estimate: false``) stamped k in, the
+reference at k from the newest reference/preview, valve_b/command and pid/state stamped k out.
+"""
 
 from __future__ import annotations
 
 from typing import Any
 
-from pneumatic_arc_msgs.msg import PidState, PressureEstimate, PressureReference, ValveCommand
+from pneumatic_arc_msgs.msg import PidState, PressureEstimates, ReferencePreview, RigSample, ValveCommand
 from rclpy.node import Node
-from sensor_msgs.msg import FluidPressure
 
+from pneumatic_arc.cdr import Codec
 from pneumatic_arc.control.pid import PidController, PidParams
 from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.nodes.common import (
     COMMAND_QOS,
+    ESTIMATES,
+    PREVIEW_QOS,
+    SAMPLE,
+    VALVE,
     DataclassParameters,
+    PreviewInput,
+    Runtime,
     StampedAnswers,
     declare,
     run_node,
@@ -20,39 +30,43 @@ from pneumatic_arc.nodes.common import (
     watch_inputs,
 )
 
+PID_STATE = Codec('PidState')
+
 
 class PidNode(Node):
-    """Pressure and reference stamped k in; valve B command and PID terms out."""
+    """Pressure stamped k and the previewed reference in; valve B command and PID terms out."""
 
     def __init__(self) -> None:
         super().__init__('pid_node')
+        self.runtime = Runtime(self)
         qos = sensor_qos(self)
         path = declare(self, 'scenario_file', '', 'scenario YAML (control period)')
         sc = scenario_file.load(path)
+        self.period_ns = round(1e9 / sc.control_rate_hz)
         self.params = DataclassParameters(self, PidParams(), read_only=('use_estimate',),
                                           on_change=lambda p: self.pid.set_params(p))
         self.pid = PidController(self.params.value, sc.period_s)
         self.pub_valve = self.create_publisher(ValveCommand, 'valve_b/command', COMMAND_QOS)
         self.pub_state = self.create_publisher(PidState, 'pid/state', COMMAND_QOS)
-        self.io = StampedAnswers(('p', 'ref'), self._on_step)
+        self.preview = PreviewInput()
+        self.io = StampedAnswers(('p',), self._on_step, self.preview.covers)
         self.rate = watch_inputs(self)
         if self.params.value.use_estimate:
-            self.create_subscription(PressureEstimate, 'chamber_b/pressure_estimate', self.io.callback('p'), qos)
+            self.create_subscription(PressureEstimates, 'estimator/pressures', self.io.callback('p', ESTIMATES), qos,
+                                     raw=True)
         else:
-            self.create_subscription(FluidPressure, 'chamber_b/pressure', self.io.callback('p'), qos)
-        self.create_subscription(PressureReference, 'chamber_b/pressure_reference', self.io.callback('ref'),
-                                 COMMAND_QOS)
+            self.create_subscription(RigSample, 'rig/sample', self.io.callback('p', SAMPLE), qos, raw=True)
+        self.create_subscription(ReferencePreview, 'reference/preview', self.preview.callback(self.io), PREVIEW_QOS)
 
-    def _on_step(self, ns: int, inputs: dict[str, Any]) -> list[tuple[Any, Any]]:
+    def _on_step(self, ns: int, inputs: dict[str, Any]) -> list[tuple[Any, bytes]]:
         p = inputs['p']
-        pressure = p.pressure_pa if isinstance(p, PressureEstimate) else p.fluid_pressure
-        ref = inputs['ref']
-        o = self.pid.step(pressure, ref.pressure_pa)
-        valve = ValveCommand(header=ref.header, voltage_v=o.voltage_v, saturated=o.saturated)
-        state = PidState(header=ref.header, error_pa=o.error_pa, p_term_v=o.p_term_v, i_term_v=o.i_term_v,
-                         d_term_v=o.d_term_v, voltage_v=o.voltage_v, saturated=o.saturated)
+        pressure = p.chamber_b_pressure_pa if self.params.value.use_estimate else p.pressure_b_pa
+        p_d, _, _ = self.preview.sample(ns)
+        o = self.pid.step(pressure, p_d)
         self.rate.tick(o.saturated)
-        return [(self.pub_valve, valve), (self.pub_state, state)]
+        self.runtime.cpu.tick(ns // self.period_ns)
+        state = PID_STATE.pack(ns, o.error_pa, o.p_term_v, o.i_term_v, o.d_term_v, o.voltage_v, o.saturated)
+        return [(self.pub_valve, VALVE.pack(ns, o.voltage_v, o.saturated)), (self.pub_state, state)]
 
 
 def main(args: list[str] | None = None) -> int:

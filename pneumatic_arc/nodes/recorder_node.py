@@ -23,7 +23,16 @@ from pneumatic_arc.bag.topics import TOPICS
 from pneumatic_arc.bag.writer import BagWriter
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import scenario as scenario_file
-from pneumatic_arc.nodes.common import COMMAND_QOS, READY_QOS, SENSOR_TOPICS, declare, run_node, sensor_qos
+from pneumatic_arc.nodes.common import (
+    COMMAND_QOS,
+    PREVIEW_QOS,
+    READY_QOS,
+    SENSOR_TOPICS,
+    Runtime,
+    declare,
+    run_node,
+    sensor_qos,
+)
 
 
 def message_class(msgtype: str) -> Any:
@@ -46,6 +55,7 @@ class RecorderNode(Node):
 
     def __init__(self) -> None:
         super().__init__('recorder_node')
+        self.runtime = Runtime(self)
         bag = declare(self, 'bag_path', '', 'bag directory to create (must not exist)')
         path = declare(self, 'scenario_file', '', 'scenario YAML, stored in the bag')
         params_files = declare(self, 'params_files', [''], 'parameter files of the session, stored in the bag')
@@ -72,7 +82,8 @@ class RecorderNode(Node):
         sensors = sensor_qos(self)
         self.subscriptions_by_topic = {}
         for topic, msgtype in TOPICS.items():
-            qos = sensors if topic.lstrip('/') in SENSOR_TOPICS else COMMAND_QOS
+            name = topic.lstrip('/')
+            qos = sensors if name in SENSOR_TOPICS else PREVIEW_QOS if name == 'reference/preview' else COMMAND_QOS
             self.subscriptions_by_topic[topic] = self.create_subscription(
                 message_class(msgtype), topic, self._callback(topic), qos, raw=True)
         # the session's topics: every one but the state of the controller that is not running
@@ -91,8 +102,11 @@ class RecorderNode(Node):
             return
         self.seen[topic] = ns
         self.writer.write(topic, ns, bytes(data))
-        if topic == '/valve_b/command' and ns // self.period_ns >= self.steps - 1:
-            self._last_at = time.monotonic()
+        if topic == '/valve_b/command':
+            k = ns // self.period_ns
+            self.runtime.cpu.tick(k)
+            if k >= self.steps - 1:
+                self._last_at = time.monotonic()
 
     def _on_timer(self) -> None:
         if not self._ready and all(self.subscriptions_by_topic[t].get_publisher_count() >= 1 for t in self.expected):

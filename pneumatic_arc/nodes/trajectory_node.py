@@ -1,8 +1,10 @@
-"""trajectory_node: chamber B's desired pressure and chamber A's open-loop motion command.
+"""trajectory_node: chamber B's desired pressure (as a preview) and chamber A's open-loop motion.
 
-Per control period it needs chamber A and B pressures, the supply estimate and the cylinder
-state stamped k; it answers with the reference p_bd, dp_bd/dt, the desired position and the
-valve A command, all stamped k.
+Per period: rig/sample and estimator/pressures stamped k in (the motion's flow-model feedforward
+reads the chamber pressures, the supply estimate and the position), valve_a/command stamped k
+out. The reference is not sent per period: every half ``preview_horizon_s`` the next horizon of
+p_bd, dp_bd/dt and the desired position goes out as one reference/preview (transient local, so
+a controller that joins late gets the newest), the first at start-up.
 """
 
 from __future__ import annotations
@@ -10,64 +12,93 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from pneumatic_arc_msgs.msg import CylinderState, PressureEstimate, PressureReference, ValveCommand
+from builtin_interfaces.msg import Duration
+from pneumatic_arc_msgs.msg import PressureEstimates, ReferencePreview, RigSample, ValveCommand
 from rclpy.node import Node
-from sensor_msgs.msg import FluidPressure
 
 from pneumatic_arc.control.area_map import AreaMap
 from pneumatic_arc.control.chamber_model import ChamberModel
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import scenario as scenario_file
+from pneumatic_arc.experiment.preview import make_preview
 from pneumatic_arc.experiment.runner import make_motion
 from pneumatic_arc.nodes.common import (
     COMMAND_QOS,
+    ESTIMATES,
+    PREVIEW_QOS,
+    SAMPLE,
+    VALVE,
+    Runtime,
     StampedAnswers,
     declare,
     run_node,
     sensor_qos,
+    stamp,
     watch_inputs,
 )
 
 
 class TrajectoryNode(Node):
-    """Reference and open-loop motion for one scenario."""
+    """Reference preview and open-loop motion for one scenario."""
 
     def __init__(self) -> None:
         super().__init__('trajectory_node')
+        self.runtime = Runtime(self)
         qos = sensor_qos(self)
         path = declare(self, 'scenario_file', '', 'scenario YAML with reference and motion')
         area_map = declare(self, 'area_map_file', str(config_file.DEFAULT_AREA_MAP), 'valve A_e(u) map')
         flow_model = declare(self, 'flow_model_file', str(config_file.DEFAULT_FLOW_MODEL),
                              'polytropic factors a_in, a_out of Eq. (1)')
+        horizon_s = declare(self, 'preview_horizon_s', 0.5, 'reference handed ahead per preview [s]')
         sc = scenario_file.load(path)
+        if not 0.01 <= horizon_s <= 10.0:
+            msg = f'trajectory_node: preview_horizon_s = {horizon_s} s is impossible: it must be in 0.01..10 s.'
+            raise ValueError(msg)
         self.period_s = sc.period_s
         self.period_ns = round(1e9 / sc.control_rate_hz)
+        self.steps = sc.steps
+        self.points = max(2, round(horizon_s / sc.period_s))
         self.reference = sc.reference()
         self.motion = make_motion(sc, ChamberModel.from_plant(sc.plant), AreaMap.load(Path(area_map)),
                                   config_file.flow_model(Path(flow_model)))
-        self.pub_ref = self.create_publisher(PressureReference, 'chamber_b/pressure_reference', COMMAND_QOS)
-        self.pub_pos = self.create_publisher(CylinderState, 'cylinder/position_reference', COMMAND_QOS)
+        self.pub_preview = self.create_publisher(ReferencePreview, 'reference/preview', PREVIEW_QOS)
         self.pub_valve = self.create_publisher(ValveCommand, 'valve_a/command', COMMAND_QOS)
-        self.io = StampedAnswers(('pa', 'pb', 'ps', 'cyl'), self._on_step)
+        self.io = StampedAnswers(('sample', 'est'), self._on_step)
         self.rate = watch_inputs(self)
-        for key, msg_type, topic in (('pa', FluidPressure, 'chamber_a/pressure'),
-                                     ('pb', FluidPressure, 'chamber_b/pressure'),
-                                     ('ps', PressureEstimate, 'supply/pressure_estimate'),
-                                     ('cyl', CylinderState, 'cylinder/state')):
-            self.create_subscription(msg_type, topic, self.io.callback(key), qos)
+        self.create_subscription(RigSample, 'rig/sample', self.io.callback('sample', SAMPLE), qos, raw=True)
+        self.create_subscription(PressureEstimates, 'estimator/pressures', self.io.callback('est', ESTIMATES), qos,
+                                 raw=True)
+        self.next_preview_step = 0
+        self._publish_preview(0)
 
-    def _on_step(self, ns: int, inputs: dict[str, Any]) -> list[tuple[Any, Any]]:
-        t = (ns // self.period_ns) * self.period_s
-        p_d, dp_d = self.reference.sample(t)
-        u_a = self.motion.command(t, inputs['pa'].fluid_pressure, inputs['pb'].fluid_pressure,
-                                  inputs['ps'].pressure_pa, inputs['cyl'].position_m)
-        x_d = self.motion.desired_position(t)
-        header = inputs['pb'].header
-        ref = PressureReference(header=header, pressure_pa=p_d, rate_pa_per_s=dp_d)
-        valve = ValveCommand(header=header, voltage_v=u_a, saturated=False)
-        pos = CylinderState(header=header, position_m=float('nan') if x_d is None else x_d, velocity_m_per_s=0.0)
+    def _publish_preview(self, first_step: int) -> None:
+        """The reference from ``first_step`` on, one horizon long (the scenario's end at most)."""
+        points = min(self.points, self.steps - first_step)
+        if points <= 0:
+            return
+        p = make_preview(self.reference, self.motion, first_step, points, self.period_s, self.period_ns)
+        msg = ReferencePreview(header=self._header(p.start_ns),
+                               sample_period=Duration(sec=0, nanosec=self.period_ns))
+        msg.pressure_pa, msg.rate_pa_per_s, msg.position_m = p.pressure_pa, p.rate_pa_per_s, p.position_m
+        self.pub_preview.publish(msg)
+        self.next_preview_step = first_step + max(1, points // 2)
+
+    @staticmethod
+    def _header(ns: int) -> Any:
+        from std_msgs.msg import Header
+        return Header(stamp=stamp(ns))
+
+    def _on_step(self, ns: int, inputs: dict[str, Any]) -> list[tuple[Any, bytes]]:
+        k = ns // self.period_ns
+        if k >= self.next_preview_step:
+            # half a horizon is still ahead of the controller: hand it the next one
+            self._publish_preview(k + self.points // 2)
+        s, est = inputs['sample'], inputs['est']
+        u_a = self.motion.command(k * self.period_s, s.pressure_a_pa, s.pressure_b_pa, est.supply_pressure_pa,
+                                  s.position_m)
         self.rate.tick(False)
-        return [(self.pub_ref, ref), (self.pub_valve, valve), (self.pub_pos, pos)]
+        self.runtime.cpu.tick(k)
+        return [(self.pub_valve, VALVE.pack(ns, u_a, False))]
 
 
 def main(args: list[str] | None = None) -> int:

@@ -1,0 +1,97 @@
+"""The per-period data flow's pieces: the CDR codec against rclpy's serializer, the reference preview."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from pneumatic_arc.cdr import Codec
+from pneumatic_arc.experiment import scenario
+from pneumatic_arc.experiment.preview import Preview, PreviewBuffer, make_preview
+from pneumatic_arc.experiment.runner import make_motion
+from pneumatic_arc.realtime import CpuMeter, RealtimeRequest
+
+MESSAGES = ('RigSample', 'RigTruth', 'PressureEstimates', 'ValveCommand', 'ArcState', 'PidState')
+
+
+@pytest.mark.parametrize('name', MESSAGES)
+def test_codec_bytes_are_what_rclpy_reads_and_writes(name: str) -> None:
+    """A second implementation of CDR (rclpy's generated type support) reads our bytes and writes them back."""
+    msg_module = pytest.importorskip('pneumatic_arc_msgs.msg')
+    serialization = pytest.importorskip('rclpy.serialization')
+    codec = Codec(name)
+    rng = np.random.default_rng(3)
+    values: list[float | bool | int] = []
+    for n in codec.names:
+        kind = next(t for t, f in codec.fields if n == f or n.startswith(f + '.'))
+        values.append(bool(rng.integers(2)) if kind == 'bool' else int(rng.integers(2**32)) if kind == 'uint32'
+                      else float(rng.normal() * 1e5))
+    stamp_ns = 12_345_678_901_234
+    data = codec.pack(stamp_ns, *values)
+    msg = serialization.deserialize_message(data, getattr(msg_module, name))
+    assert msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec == stamp_ns
+    again = serialization.serialize_message(msg)
+    assert len(again) == len(data)
+    ns, view = codec.unpack(again)
+    assert ns == stamp_ns and tuple(view) == tuple(values)
+    msg.header.frame_id = 'rig_frame'  # a peer with a frame_id: other offsets, same values
+    ns, view = codec.unpack(serialization.serialize_message(msg))
+    assert ns == stamp_ns and tuple(view) == tuple(values)
+
+
+def test_codec_refuses_a_variable_length_type() -> None:
+    with pytest.raises(ValueError, match='ReferencePreview is not a fixed-size'):
+        Codec('ReferencePreview')
+
+
+def _preview(start_k: int, values: list[float]) -> Preview:
+    arr = np.array(values)
+    return Preview(start_k * 1_000_000, 1_000_000, arr, arr / 10.0, arr * 0.0)
+
+
+def test_preview_buffer_newer_replaces_older_from_its_first_point() -> None:
+    buf = PreviewBuffer()
+    assert buf.sample(0) is None
+    buf.add(_preview(0, [1.0, 2.0, 3.0, 4.0, 5.0]))
+    assert buf.sample(1_000_000) == (2.0, 0.2, 0.0)
+    buf.add(_preview(3, [30.0]))  # shorter and newer: points 3.. of the older one are gone
+    assert buf.sample(2_000_000) == (3.0, 0.3, 0.0)
+    assert buf.sample(3_000_000) == (30.0, 3.0, 0.0)
+    assert buf.sample(4_000_000) is None  # the older preview's point 4 was replaced, and nothing covers it
+    assert buf.sample(5_000_000) is None
+
+
+def test_preview_points_are_the_runners_reference_samples() -> None:
+    """Point i of a preview from step k0 is reference.sample((k0 + i) * T): what the in-process runner computes."""
+    from pathlib import Path
+
+    from pneumatic_arc.control.area_map import AreaMap
+    from pneumatic_arc.control.chamber_model import ChamberModel
+    from pneumatic_arc.experiment import config as config_file
+
+    sc = scenario.load(Path(__file__).resolve().parents[1] / 'config' / 'scenarios' / 'sine_moving.yaml')
+    ref = sc.reference()
+    motion = make_motion(sc, ChamberModel.from_plant(sc.plant), AreaMap.load(config_file.DEFAULT_AREA_MAP),
+                         config_file.flow_model())
+    p = make_preview(ref, motion, 4321, 50, sc.period_s, 1_000_000)
+    for i in (0, 17, 49):
+        t = (4321 + i) * sc.period_s
+        assert (p.pressure_pa[i], p.rate_pa_per_s[i]) == ref.sample(t)
+        x_d = motion.desired_position(t)
+        assert p.position_m[i] == x_d or (x_d is None and math.isnan(p.position_m[i]))
+    assert p.end_ns == (4321 + 50) * 1_000_000
+
+
+def test_cpu_meter_counts_from_warm_up_and_real_time_request_is_validated() -> None:
+    meter = CpuMeter(warmup=10, every=5)
+    for k in range(200):
+        sum(range(2000))  # some CPU per period
+        meter.tick(k)
+    assert meter.periods == 185  # from period 10 to the last reading at 195
+    assert meter.ms_per_period is not None and meter.ms_per_period > 0.0
+    with pytest.raises(ValueError, match='realtime_priority = 99 is impossible'):
+        RealtimeRequest(priority=99)
+    with pytest.raises(ValueError, match='names CPUs this machine lacks'):
+        RealtimeRequest(cpus=(4096,))
