@@ -25,7 +25,8 @@ def test_ros2_run_layout() -> None:
         exe = INSTALL / 'pneumatic_arc' / 'lib' / 'pneumatic_arc' / name
         assert exe.exists() and os.access(exe, os.X_OK), name
     msgs = INSTALL / 'pneumatic_arc_msgs' / 'share' / 'pneumatic_arc_msgs' / 'msg'
-    assert {p.name for p in msgs.glob('*.msg')} >= {'ArcState.msg', 'ValveCommand.msg', 'RigSample.msg', 'PressureEstimates.msg', 'ReferencePreview.msg'}
+    assert {p.name for p in msgs.glob('*.msg')} >= {'ArcState.msg', 'ValveCommand.msg', 'RigSample.msg',
+                                                   'PressureEstimates.msg', 'ReferencePreview.msg'}
 
 
 @pytest.mark.skipif(not (INSTALL / 'setup.bash').exists(), reason='no colcon install/ (run make setup)')
