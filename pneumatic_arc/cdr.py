@@ -22,6 +22,8 @@ ENCAPSULATION = b'\x00\x01\x00\x00'
 """CDR little-endian, no options."""
 FLUID_PRESSURE_FIELDS = (('float64', 'fluid_pressure'), ('float64', 'variance'))
 _TYPES = {'float64': ('<f8', 'd', 8), 'bool': ('|b1', '?', 1), 'uint32': ('<u4', 'I', 4)}
+"""ROS type: (numpy dtype, struct code, width in bytes)."""
+_BY_DTYPE = {dtype: (code, width) for dtype, code, width in _TYPES.values()}
 NANOSECONDS = 1_000_000_000
 
 
@@ -86,15 +88,15 @@ class Codec:
         self.names = tuple(f'{n}.{i}' if c > 1 else n for n, (_, _, c) in cdr_offsets(fields, 1).items()
                            for i in range(c))
         self.view: Any = namedtuple(name, [n.replace('.', '_') for n in self.names])  # type: ignore[misc]
-        self._pack = self._struct(1).pack
-        self._structs: dict[int, struct.Struct] = {}
+        empty_frame_id = self._struct(1)
+        self._pack = empty_frame_id.pack
+        self._structs = {1: empty_frame_id}
 
     def _struct(self, frame_id_length: int) -> struct.Struct:
         fmt = f'<4siII{frame_id_length}s'
         position = 16 + frame_id_length
         for offset, dtype, count in cdr_offsets(self.fields, frame_id_length).values():
-            code = next(c for d, c, _ in _TYPES.values() if d == dtype)
-            width = next(w for d, _, w in _TYPES.values() if d == dtype)
+            code, width = _BY_DTYPE[dtype]
             if offset > position:
                 fmt += f'{offset - position}x'
             fmt += code * count

@@ -286,6 +286,12 @@ def _bag_summary(path: Path, rec: bag_reader.Recording | None = None
 
 def cmd_experiment(args: argparse.Namespace) -> int:
     from pneumatic_arc.experiment import session
+    from pneumatic_arc.realtime import RealtimeRequest
+
+    try:
+        RealtimeRequest(priority=args.realtime_priority)  # the nodes' own rule, checked before any starts
+    except ValueError as exc:
+        raise UserError(str(exc).replace('realtime_priority =', '--realtime-priority')) from None
 
     sc = scenario.load(args.scenario)
     stamp = time.strftime('%Y%m%d-%H%M%S')
@@ -293,8 +299,6 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     params = Path(args.config) if args.config else None
     print(f'session {sc.name} / {args.controller.upper()}: {args.mode}, '
           f'{"one process" if args.compose else "a process per node"}, bag {bag}', file=sys.stderr, flush=True)
-    if not 0 <= args.realtime_priority <= 98:
-        raise UserError(f'--realtime-priority {args.realtime_priority} is impossible: it must be 0 (off) or 1..98.')
     try:
         result = session.run_session(sc, args.controller, bag, params_file=params, mode=args.mode,
                                      compose=args.compose, quiet=args.quiet,

@@ -458,7 +458,6 @@ class PreviewInput:
         from pneumatic_arc.experiment.preview import PreviewBuffer
 
         self.buffer = PreviewBuffer()
-        self._last: tuple[int, tuple[float, float, float] | None] = (-1, None)
 
     def callback(self, io: StampedAnswers) -> Callable[[Any], None]:
         """The subscription callback: take the preview, then answer steps that waited for it."""
@@ -468,21 +467,16 @@ class PreviewInput:
             period_ns = int(msg.sample_period.sec) * NANOSECONDS + int(msg.sample_period.nanosec)
             self.buffer.add(Preview(stamp_ns(msg.header.stamp), period_ns, msg.pressure_pa, msg.rate_pa_per_s,
                                     msg.position_m))
-            self._last = (-1, None)
             io.sync.retry()
 
         return on_preview
 
     def covers(self, ns: int) -> bool:
         """True when a preview holds the reference at stamp ``ns``."""
-        value = self.buffer.sample(ns)
-        self._last = (ns, value)
-        return value is not None
+        return self.buffer.sample(ns) is not None
 
     def sample(self, ns: int) -> tuple[float, float, float]:
         """(p_bd, dp_bd/dt, x_d) at ``ns``; only for a stamp ``covers`` accepted."""
-        last_ns, value = self._last
-        if last_ns != ns or value is None:
-            value = self.buffer.sample(ns)
+        value = self.buffer.sample(ns)
         assert value is not None
         return value

@@ -77,16 +77,11 @@ class TrajectoryNode(Node):
         if points <= 0:
             return
         p = make_preview(self.reference, self.motion, first_step, points, self.period_s, self.period_ns)
-        msg = ReferencePreview(header=self._header(p.start_ns),
-                               sample_period=Duration(sec=0, nanosec=self.period_ns))
+        msg = ReferencePreview(sample_period=Duration(sec=0, nanosec=self.period_ns))
+        msg.header.stamp = stamp(p.start_ns)
         msg.pressure_pa, msg.rate_pa_per_s, msg.position_m = p.pressure_pa, p.rate_pa_per_s, p.position_m
         self.pub_preview.publish(msg)
         self.next_preview_step = first_step + max(1, points // 2)
-
-    @staticmethod
-    def _header(ns: int) -> Any:
-        from std_msgs.msg import Header
-        return Header(stamp=stamp(ns))
 
     def _on_step(self, ns: int, inputs: dict[str, Any]) -> list[tuple[Any, bytes]]:
         k = ns // self.period_ns
