@@ -216,7 +216,7 @@ class PlantNode(Node):
         self.k += periods
         tenth = max(1, self.steps // 10)
         if self.k // tenth > before // tenth:
-            self.get_logger().info(f'step {min(self.k, self.steps)}/{self.steps} ({min(self.k / self.steps, 1.0):.0%})')
+            self.get_logger().info(f'step {self.k}/{self.steps} ({self.k / self.steps:.0%})')
         if self.k >= self.steps:
             self._finish()
             return
@@ -224,7 +224,7 @@ class PlantNode(Node):
 
     def _stats(self) -> dict[str, Any]:
         wall = (time.monotonic() if not self.finished else self._finished_at) - self._started_at
-        sim = min(self.k, self.steps) * self.period_s
+        sim = self.k * self.period_s
         stats: dict[str, Any] = {
             'mode': self.mode, 'steps': self.steps, 'wall_time_s': wall,
             'real_time_factor': sim / wall if wall > 0 else None,
@@ -279,8 +279,8 @@ class PlantNode(Node):
     def _realtime_tick(self) -> None:
         """One wall-clock period: apply the newest commands (or the safe state), integrate, publish."""
         now = time.monotonic()
-        # whole periods that have really passed since sample k: more than one is an overrun
-        periods = max(1, int((now - self._t0) / self.period_s) - self.k)
+        # whole periods that have really passed since sample k (not past the end): more than one is an overrun
+        periods = min(max(1, int((now - self._t0) / self.period_s) - self.k), self.steps - self.k)
         self._status = OVERRUN if periods > 1 else 0
         self.overruns += periods - 1
         if not (self.fresh['a'] and self.fresh['b']):
