@@ -4,4 +4,4 @@ The ROS-free core lives here (``control``, ``estimation``, ``experiment``, ``eva
 ``nodes`` is the only subpackage that imports rclpy.
 """
 
-__version__ = '0.1.0'
+__version__ = '0.2.0'

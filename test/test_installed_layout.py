@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pytest
 
+import pneumatic_arc
+
 ROOT = Path(__file__).resolve().parents[1]
 INSTALL = ROOT / 'install'
 
@@ -34,7 +36,7 @@ def test_installed_executable_and_messages_run_from_a_sourced_shell() -> None:
     script = (f'source {ROOT}/env.sh >/dev/null && cd /tmp && pneumatic-arc --version && '
               'python -c "from pneumatic_arc_msgs.msg import ArcState; print(ArcState().voltage_v)"')
     out = subprocess.run(['bash', '-c', script], capture_output=True, text=True, check=True)
-    assert 'pneumatic_arc 0.1.0' in out.stdout
+    assert f'pneumatic_arc {pneumatic_arc.__version__}' in out.stdout  # the installed copy is this checkout's
     assert out.stdout.strip().endswith('0.0')
 
 

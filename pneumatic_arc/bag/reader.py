@@ -54,10 +54,9 @@ PREVIEW_TOPIC = '/reference/preview'
 PREVIEW_COLUMNS = (('pressure_pa', 'p_b_desired_pa'), ('rate_pa_per_s', 'dp_b_desired_pa_per_s'),
                    ('position_m', 'x_desired_m'))
 """The reference arrives as previews: each point lands on its period, a newer preview wins."""
-COLUMNS = tuple(col for _, _, col in FIELDS) + tuple(col for _, col in PREVIEW_COLUMNS)
 REQUIRED = ('/rig/sample', PREVIEW_TOPIC, '/valve_b/command')
 OLD_LAYOUT_TOPICS = ('/chamber_b/pressure', '/chamber_b/pressure_reference')
-"""Bags of pneumatic_arc 0.1-0.2 (one topic per sensor and a reference message per period)."""
+"""Bags of pneumatic_arc 0.1 (one topic per sensor and a reference message per period)."""
 
 
 @dataclass
@@ -117,7 +116,7 @@ def read(path: Path, *, period_s: float | None = None, fast: bool = True) -> Rec
             custom = dict(getattr(metadata, 'custom', None) or {})
             topics = {c.topic for c in reader.connections}
             if '/rig/sample' not in topics and all(t in topics for t in OLD_LAYOUT_TOPICS):
-                msg = (f'{path} is of the old layout (one topic per sensor, pneumatic_arc 0.2 and before); '
+                msg = (f'{path} is of the old layout (one topic per sensor, pneumatic_arc 0.1); '
                        'evaluate it with that version, or record the session again.')
                 raise BagError(msg)
             missing = [t for t in REQUIRED if t not in topics]
