@@ -27,6 +27,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from plant_sim.param_spec import ParameterError, with_overrides
 from pneumatic_arc.cdr import Codec
+from pneumatic_arc.experiment.preview import Preview, PreviewBuffer
 from pneumatic_arc.realtime import CpuMeter, RealtimeReport, RealtimeRequest, set_up
 
 # Lockstep needs every sample: by default the sensor streams are reliable with a deep queue, which a
@@ -455,14 +456,10 @@ class PreviewInput:
     """A controller's reference/preview subscription: previews in, the reference at a stamp out."""
 
     def __init__(self) -> None:
-        from pneumatic_arc.experiment.preview import PreviewBuffer
-
         self.buffer = PreviewBuffer()
 
     def callback(self, io: StampedAnswers) -> Callable[[Any], None]:
         """The subscription callback: take the preview, then answer steps that waited for it."""
-        from pneumatic_arc.experiment.preview import Preview
-
         def on_preview(msg: Any) -> None:
             period_ns = int(msg.sample_period.sec) * NANOSECONDS + int(msg.sample_period.nanosec)
             self.buffer.add(Preview(stamp_ns(msg.header.stamp), period_ns, msg.pressure_pa, msg.rate_pa_per_s,
