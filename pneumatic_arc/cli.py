@@ -80,6 +80,8 @@ def _print_summary(s: dict[str, Any]) -> None:
     for key in ('measured', 'true', 'moving'):
         w = s[key]
         if w is None:
+            if key == 'true':
+                print(f"{key:<10}{'n/a (a rig has no true pressure)':>34}")
             continue
         print(f"{key:<10}{kpa(w['max_abs_error_pa']):>11}{kpa(w['mean_abs_error_pa']):>12}"
               f"{kpa(w['rms_error_pa']):>11}{kpa(w['steady_state_error_pa']):>14}")
@@ -293,15 +295,24 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise UserError(str(exc).replace('realtime_priority =', '--realtime-priority')) from None
 
+    rig: dict[str, str] = {}
+    if args.rig is not None:
+        from pneumatic_arc.rig.udp import parse_address
+        try:
+            host, port = parse_address(args.rig)
+        except ValueError as exc:
+            raise UserError(f'--rig: {exc}.') from None
+        rig = {'backend': 'udp', 'rig_address': f'udp://{host}:{port}'}
     sc = scenario.load(args.scenario)
     stamp = time.strftime('%Y%m%d-%H%M%S')
     bag = Path(args.bag) if args.bag else Path('bags') / f'{sc.name}_{args.controller}_{stamp}'
     params = Path(args.config) if args.config else None
     print(f'session {sc.name} / {args.controller.upper()}: {args.mode}, '
-          f'{"one process" if args.compose else "a process per node"}, bag {bag}', file=sys.stderr, flush=True)
+          f'{"one process" if args.compose else "a process per node"}, '
+          f'rig {rig.get("rig_address", "simulated in the bridge")}, bag {bag}', file=sys.stderr, flush=True)
     try:
         result = session.run_session(sc, args.controller, bag, params_file=params, mode=args.mode,
-                                     compose=args.compose, quiet=args.quiet,
+                                     compose=args.compose, quiet=args.quiet, plant_overrides=rig,
                                      respawn=(f'{args.controller}_node',) if args.respawn_controller else (),
                                      realtime=session.realtime_setup(args.realtime_priority, args.lock_memory))
     except session.SessionError as exc:
@@ -471,6 +482,50 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_rig_target(args: argparse.Namespace) -> int:
+    import socket
+
+    from pneumatic_arc.rig.target import ReferenceTarget, TargetConfig, write_stats
+    from pneumatic_arc.rig.udp import parse_address
+
+    try:
+        host, port = parse_address(args.listen)
+    except ValueError as exc:
+        raise UserError(f'--listen: {exc}.') from None
+    try:
+        config = TargetConfig(mode=args.mode, watchdog_ms=args.watchdog_ms, max_pressure_pa=args.max_pressure_pa,
+                              seed=args.seed)
+    except ValueError as exc:
+        raise UserError(f'{exc}.') from None
+    sc = scenario.load(args.scenario)
+    stats_path = Path(args.stats) if args.stats else None
+    if stats_path is not None and not stats_path.parent.is_dir():
+        raise UserError(f'--stats: the directory {stats_path.parent} does not exist.')
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+    try:
+        sock.bind((host, port))
+    except OSError as exc:
+        raise UserError(f'cannot listen on {host}:{port}: {exc.strerror}.') from None
+    bound_host, bound_port = sock.getsockname()[:2]
+    print(f'rig-target: listening on udp://{bound_host}:{bound_port} ({sc.name}, {sc.steps} periods of '
+          f'{sc.period_s * 1e3:g} ms, {args.mode}, watchdog up to {args.watchdog_ms} ms)', flush=True)
+    target = ReferenceTarget(sc, sock, config)
+    try:
+        stats = target.serve()
+    except KeyboardInterrupt:
+        stats = target.finish()
+        stats['end'] = 'interrupted'
+    finally:
+        sock.close()
+    if stats_path is not None:
+        write_stats(stats, stats_path)
+    print(f"rig-target: session {stats['end']}: {stats['periods']} periods, {stats['commands_applied']} commands "
+          f"applied, {stats['missed_periods']} missed, {stats['safe_state_periods']} in the safe state, "
+          f"{stats['watchdog_trips']} watchdog trips, {stats['bad_datagrams']} bad datagrams", flush=True)
+    return {'finished': 0, 'stopped': 0, 'interrupted': 130}.get(stats['end'], 1)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from plant_sim.params import PlantParams
 
@@ -555,6 +610,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help='SCHED_FIFO priority P for the rig side and the control chain (the recorder stays below '
                           'them); 0: the default scheduler')
     exp.add_argument('--lock-memory', action='store_true', help='mlockall every node process')
+    exp.add_argument('--rig', metavar='udp://HOST:PORT',
+                     help='run a rig through its I/O target (docs/rig_protocol.md) instead of the simulator')
     exp.set_defaults(func=cmd_experiment)
 
     ev = sub.add_parser('evaluate', help='metrics of recorded session bags (no ROS needed)')
@@ -585,6 +642,19 @@ def build_parser() -> argparse.ArgumentParser:
     rep_bag = bag_sub.add_parser('repair', help='rebuild index and metadata of a bag a crash left incomplete')
     rep_bag.add_argument('bag', help='bag directory')
     rep_bag.set_defaults(func=cmd_bag_repair)
+
+    tgt = sub.add_parser('rig-target', help='serve the simulator behind the rig protocol (a reference I/O target)')
+    tgt.add_argument('scenario', help='scenario YAML file: the plant, the period and the number of periods')
+    tgt.add_argument('--listen', default='127.0.0.1:5800', metavar='HOST:PORT',
+                     help='UDP address to serve (port 0: any free port; the address is printed)')
+    tgt.add_argument('--mode', choices=('lockstep', 'realtime'), default='realtime')
+    tgt.add_argument('--watchdog-ms', type=int, default=50, metavar='MS',
+                     help='longest watchdog accepted from the bridge: no valid command for this long, safe state')
+    tgt.add_argument('--max-pressure-pa', type=float, default=9.0e5,
+                     help='the target\'s own hard limit on either chamber [Pa abs]: above it the valve vents')
+    tgt.add_argument('--seed', type=int, default=-1, help='noise seed (default: the scenario\'s)')
+    tgt.add_argument('--stats', metavar='FILE', help='write the session\'s statistics here (JSON)')
+    tgt.set_defaults(func=cmd_rig_target)
 
     demo = sub.add_parser('demo', help='the reference scenarios with ARC and PID, beside the seed\'s results')
     demo.add_argument('--bags', default='bags', help='where the four bags go (default: bags/)')

@@ -20,6 +20,8 @@ import os
 import time
 from dataclasses import dataclass, field
 
+import numpy as np
+
 MCL_CURRENT = 1
 MCL_FUTURE = 2
 GC_THRESHOLD = 100_000
@@ -130,3 +132,26 @@ class CpuMeter:
         if self._first is None or self._last is None:
             return 0
         return self._last[0] - self._first[0]
+
+
+class LatencyHistogram:
+    """Latencies in 10 µs bins up to 1 s (and an overflow bin): constant memory over any run length."""
+
+    BIN_S = 1e-5
+    BINS = 100_000
+
+    def __init__(self) -> None:
+        self.counts = np.zeros(self.BINS + 1, dtype=np.int64)
+        self.total = 0
+
+    def add(self, seconds: float) -> None:
+        """Count one latency."""
+        self.counts[min(int(seconds / self.BIN_S), self.BINS)] += 1
+        self.total += 1
+
+    def percentile_ms(self, q: float) -> float | None:
+        """The q-th percentile [ms] (upper edge of its bin), None before any sample."""
+        if not self.total:
+            return None
+        index = int(np.searchsorted(np.cumsum(self.counts), q / 100.0 * self.total))
+        return (index + 1) * self.BIN_S * 1e3

@@ -43,7 +43,7 @@ def test_installed_executable_and_messages_run_from_a_sourced_shell() -> None:
 def test_latency_histogram_percentiles_match_numpy_within_a_bin() -> None:
     import numpy as np
 
-    from pneumatic_arc.nodes.common import LatencyHistogram
+    from pneumatic_arc.realtime import LatencyHistogram
 
     samples = np.random.default_rng(0).gamma(2.0, 0.0008, 20000)
     h = LatencyHistogram()

@@ -58,18 +58,23 @@ def total_variation_per_s(time_s: np.ndarray, control_v: np.ndarray, *, start_s:
 
 def summarize(data: dict[str, np.ndarray], *, start_s: float, steady: bool,
               motion: tuple[float, float] | None) -> dict[str, object]:
-    """The metrics block of ``simulate --json`` and ``evaluate --json`` for one run's series."""
+    """The metrics block of ``simulate --json`` and ``evaluate --json`` for one run's series.
+
+    A real rig has no true pressure: where the true series is all NaN, ``true`` is None (n/a) and
+    the travel is taken from the measured position.
+    """
     t = data['time_s']
     measured = data['p_b_measured_pa'] - data['p_b_desired_pa']
     true = data['p_b_true_pa'] - data['p_b_desired_pa']
+    has_truth = bool(np.any(np.isfinite(data['p_b_true_pa'])))
     result: dict[str, object] = {
         'measured': error_metrics(t, measured, start_s=start_s, steady=steady).as_dict(),
-        'true': error_metrics(t, true, start_s=start_s, steady=steady).as_dict(),
+        'true': error_metrics(t, true, start_s=start_s, steady=steady).as_dict() if has_truth else None,
         'moving': (error_metrics(t, measured, start_s=motion[0], end_s=motion[1]).as_dict() if motion else None),
         'control_tv_v_per_s': total_variation_per_s(t, data['u_b_v'], start_s=start_s),
         'saturated_fraction': float(np.mean(data['saturated'][t >= start_s] > 0.5)),
     }
-    x = data['x_true_m']
+    x = data['x_true_m'] if has_truth else data['x_measured_m']
     if motion is not None:
         inside = (t >= motion[0]) & (t <= motion[1])
         result['travel_achieved_m'] = float(np.max(x[inside]) - x[0]) if np.any(inside) else None

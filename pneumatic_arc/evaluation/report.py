@@ -34,7 +34,13 @@ def noise_floor_kpa(scenario: Scenario) -> tuple[float, float]:
     return float(np.max(e)) / 1000.0, float(np.mean(e)) / 1000.0
 
 
+_NA = object()
+"""A value the recording cannot have (the true pressure of a real rig)."""
+
+
 def _kpa(value: object) -> str:
+    if value is _NA:
+        return 'n/a'
     return '-' if value is None else f'{float(value) / 1000.0:6.2f}'  # type: ignore[arg-type]
 
 
@@ -46,14 +52,15 @@ def comparison_table(rows: list[tuple[Scenario, str, dict[str, object]]]) -> str
     floors: dict[str, tuple[float, float]] = {}
     for scenario, kind, m in rows:
         meas, true, moving = m['measured'], m['true'], m['moving']
-        assert isinstance(meas, dict) and isinstance(true, dict)
+        assert isinstance(meas, dict)
+        true = true if isinstance(true, dict) else {}  # a real rig: no true pressure, n/a
         seed = SEED_RESULTS_KPA.get((scenario.name, kind))
         seed_text = ' / '.join('-' if v is None else f'{v:g}' for v in seed) if seed else '-'
         moving_max = _kpa(moving['max_abs_error_pa']) if isinstance(moving, dict) else '-'
         tv = m['control_tv_v_per_s']
         lines.append(f'| {scenario.name} | {kind.upper()} | {_kpa(meas["max_abs_error_pa"])} | '
                      f'{_kpa(meas["mean_abs_error_pa"])} | {_kpa(meas["steady_state_error_pa"])} | '
-                     f'{_kpa(true["max_abs_error_pa"])} | {_kpa(true["mean_abs_error_pa"])} | {moving_max} | '
+                     f'{_kpa(true.get("max_abs_error_pa", _NA))} | {_kpa(true.get("mean_abs_error_pa", _NA))} | {moving_max} | '
                      f'{float(tv):6.2f} | {seed_text} |')  # type: ignore[arg-type]
         if scenario.name not in floors:
             floors[scenario.name] = noise_floor_kpa(scenario)

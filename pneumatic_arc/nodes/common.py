@@ -29,6 +29,7 @@ from plant_sim.param_spec import ParameterError, with_overrides
 from pneumatic_arc.cdr import Codec
 from pneumatic_arc.experiment.preview import Preview, PreviewBuffer
 from pneumatic_arc.realtime import CpuMeter, RealtimeReport, RealtimeRequest, set_up
+from pneumatic_arc.rig.backend import RigError
 
 # Lockstep needs every sample: by default the sensor streams are reliable with a deep queue, which a
 # best-effort subscriber (a plotting tool, a rig-side monitor) still accepts. In real time a late
@@ -251,9 +252,10 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
             finish()
         if runtime is not None:
             runtime.write_stats()
+        status = int(getattr(node, 'exit_status', 0))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ParameterError, ValueError) as exc:
+    except (ParameterError, ValueError, RigError) as exc:
         status = start_error(exc)
     finally:
         if node is not None:
@@ -359,33 +361,6 @@ class RateCounter:
         if now - self.last_input > stale_after_s:
             return 1, f'inputs stale for {now - self.last_input:.1f} s', values
         return 0, 'ok', values
-
-
-class LatencyHistogram:
-    """Latencies in 10 µs bins up to 1 s (and an overflow bin): constant memory over any run length."""
-
-    BIN_S = 1e-5
-    BINS = 100_000
-
-    def __init__(self) -> None:
-        import numpy as np
-
-        self.counts = np.zeros(self.BINS + 1, dtype=np.int64)
-        self.total = 0
-
-    def add(self, seconds: float) -> None:
-        """Count one latency."""
-        self.counts[min(int(seconds / self.BIN_S), self.BINS)] += 1
-        self.total += 1
-
-    def percentile_ms(self, q: float) -> float | None:
-        """The q-th percentile [ms] (upper edge of its bin), None before any sample."""
-        if not self.total:
-            return None
-        import numpy as np
-
-        index = int(np.searchsorted(np.cumsum(self.counts), q / 100.0 * self.total))
-        return (index + 1) * self.BIN_S * 1e3
 
 
 class StampedAnswers:

@@ -22,6 +22,7 @@ from pneumatic_arc.nodes.pid_node import PidNode
 from pneumatic_arc.nodes.plant_node import PlantNode
 from pneumatic_arc.nodes.recorder_node import RecorderNode
 from pneumatic_arc.nodes.trajectory_node import TrajectoryNode
+from pneumatic_arc.rig.backend import RigError
 
 
 def main(args: list[str] | None = None) -> int:
@@ -39,10 +40,12 @@ def main(args: list[str] | None = None) -> int:
         plant.runtime.apply()
         spin(nodes, stop, lambda: recorder.finished)
         recorder.close()
+        plant.close()
         plant.runtime.write_stats()
+        status = plant.exit_status
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ParameterError, ValueError) as exc:
+    except (ParameterError, ValueError, RigError) as exc:
         status = start_error(exc)
     finally:
         for node in nodes:

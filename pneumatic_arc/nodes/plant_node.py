@@ -1,33 +1,38 @@
-"""plant_node: the rig bridge, here with the simulator (sim backend) behind it.
+"""plant_node: the rig bridge, a managed (lifecycle) node with a backend behind it.
 
-Per period it publishes one rig/sample (every sensor of the sample instant) and, in simulation,
-one rig/truth, and takes one valve_a/command and one valve_b/command; /clock goes out at
-``clock_rate_hz``, not every period.
+``backend:=sim`` (default) is the simulator in this process; ``backend:=udp`` an I/O target at
+``rig_address`` speaking docs/rig_protocol.md (``pneumatic-arc rig-target`` or a real rig). The
+backend does I/O only (:mod:`pneumatic_arc.rig.backend`); this node keeps what is the same for
+every rig: the topics, the timing statistics, the safe state on stale commands, the over-pressure
+interlock and /diagnostics.
 
-lockstep (default): publish sample k, wait for both valve commands stamped k, integrate one
-period, publish k+1. A step without an answer is re-sent after ``resend_timeout_s`` (so a
-subscriber that matched late still gets it).
+Lifecycle: configure opens the backend and handshakes with the rig; activate lets commands
+through (the rig starts sampling once the graph is connected); deactivate puts both valves in
+the safe state; cleanup closes the backend. With ``autostart`` (default) the node configures and
+activates itself at start-up; with ``autostart:=false`` drive it with ``ros2 lifecycle set``.
 
-realtime: the node keeps the wall clock itself (the spin loop sleeps to each period's deadline;
-no ROS timer, no busy-waiting). At each deadline it applies the newest commands, or the safe
-state when they are older than ``command_timeout_s``, integrates, and publishes. A late tick is
-an overrun: the plant integrates the time that really passed (whole periods), so the simulated
-rig never runs on a slower clock than the wall.
+Per sample it publishes one rig/sample (and, simulated, one rig/truth) and takes one
+valve_a/command and one valve_b/command; /clock goes out at ``clock_rate_hz``.
+lockstep: the rig integrates a period once both commands answering the sample are in.
+realtime: the rig keeps the clock; a command older than ``command_timeout_s`` at a sample puts
+both valves in the safe state (the rig's own watchdog, set to the same time, does it too).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
+import threading
 import time
 from collections.abc import Callable
 from typing import Any
 
 from pneumatic_arc_msgs.msg import RigSample, RigTruth, ValveCommand
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, State, TransitionCallbackReturn
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Bool
+from std_msgs.msg import Bool, String
 
-from plant_sim import Plant
 from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.nodes.common import (
     COMMAND_QOS,
@@ -36,13 +41,14 @@ from pneumatic_arc.nodes.common import (
     TRUTH,
     VALVE,
     Diagnostics,
-    LatencyHistogram,
     Runtime,
     declare,
     run_node,
     sensor_qos,
     stamp,
 )
+from pneumatic_arc.realtime import LatencyHistogram
+from pneumatic_arc.rig.backend import Backend, LinkSetup, Reading, RigError, TargetInfo
 
 SAFE, INTERLOCK, VENTING, OVERRUN = (RigSample.STATUS_SAFE_STATE, RigSample.STATUS_INTERLOCK,
                                      RigSample.STATUS_VENTING, RigSample.STATUS_OVERRUN)
@@ -50,62 +56,71 @@ VENT_RELEASE_PA = 20e3
 """The venting interlock releases this far below ``max_pressure_b_pa``."""
 
 
-class PlantNode(Node):
-    """Publishes the rig's samples and steps the simulator on the valve commands."""
+class PlantNode(LifecycleNode):
+    """The bridge between the graph's topics and a rig backend."""
 
     def __init__(self) -> None:
         super().__init__('plant_node')
         self.runtime = Runtime(self)
         self.runtime.extra = self._stats
         qos = sensor_qos(self)
-        path = declare(self, 'scenario_file', '', 'scenario YAML the plant is built from')
-        seed = declare(self, 'seed', -1, 'noise seed; -1: the scenario\'s')
+        path = declare(self, 'scenario_file', '', 'scenario YAML: the period, the length and (sim) the plant')
+        self.seed = declare(self, 'seed', -1, 'sim: noise seed; -1: the scenario\'s')
+        self.backend_name = declare(self, 'backend', 'sim', 'sim (simulator in this process) | udp (an I/O target)')
+        self.rig_address = declare(self, 'rig_address', '', 'udp: the target, udp://HOST:PORT')
+        autostart = declare(self, 'autostart', True, 'configure and activate at start-up (false: ros2 lifecycle)')
         self.mode = declare(self, 'mode', 'lockstep', 'lockstep | realtime')
         self.expected_subscribers = declare(self, 'expected_subscribers', 1,
                                             'subscribers of rig/sample to wait for before step 0')
-        self.resend_timeout_s = declare(self, 'resend_timeout_s', 0.5, 'lockstep: re-send an unanswered step after')
+        self.resend_timeout_s = declare(self, 'resend_timeout_s', 0.5, 're-publish an unanswered sample after [s]')
         self.wait_for_recorder = declare(self, 'wait_for_recorder', False,
                                          'start only once the recorder reports every topic matched')
         self.command_timeout_s = declare(self, 'command_timeout_s', 0.05,
-                                         'realtime: commands older than this put both valves in the safe state [s]')
+                                         'realtime: commands older than this put both valves in the safe state; '
+                                         'also the rig\'s watchdog [s]')
         self.safe_voltage_v = declare(self, 'safe_voltage_v', 5.0, 'safe state of both valves (5 V: closed centre)')
         self.max_pressure_b_pa = declare(self, 'max_pressure_b_pa', 8.0e5,
                                          'over-pressure limit: above it valve B vents chamber B [Pa abs]')
         self.overpressure_margin_pa = declare(self, 'overpressure_margin_pa', 20e3,
                                               'no charging of chamber B closer than this to the limit [Pa]')
         clock_rate_hz = declare(self, 'clock_rate_hz', 100.0, '/clock publications per simulated second; 0: none')
-        if self.mode not in ('lockstep', 'realtime'):
-            raise ValueError(f"plant_node: mode must be 'lockstep' or 'realtime', not {self.mode!r}.")
         self.scenario = sc = scenario_file.load(path)
+        if self.backend_name not in ('sim', 'udp'):
+            raise ValueError(f"plant_node: backend must be 'sim' or 'udp', not {self.backend_name!r}.")
+        if not 0.0 <= self.safe_voltage_v <= 10.0:
+            raise ValueError(f'plant_node: safe_voltage_v = {self.safe_voltage_v} V is outside the valves\' 0..10 V.')
+        try:
+            self.setup = LinkSetup(self.mode, sc.period_s, self.command_timeout_s, self.safe_voltage_v)
+        except ValueError as exc:
+            msg = str(exc).replace('period_s', 'the period').replace('watchdog_s', 'command_timeout_s')
+            raise ValueError(f'plant_node: {msg}.') from None
         if not 0.0 <= clock_rate_hz <= sc.control_rate_hz:
             msg = (f'plant_node: clock_rate_hz = {clock_rate_hz} is impossible: it must be in 0..'
                    f'{sc.control_rate_hz:g} (the control rate).')
             raise ValueError(msg)
-        p_d0, _ = sc.reference().sample(0.0)
-        self.plant = Plant(sc.plant, seed=sc.seed if seed < 0 else seed, initial_pressure_b_pa=p_d0)
-        self.period_s = sc.period_s
+        if self.backend_name == 'udp':
+            from pneumatic_arc.rig.udp import parse_address
+            self.address = parse_address(self.rig_address)  # a bad address is a start error
         self.period_ns = round(1e9 / sc.control_rate_hz)
         self.clock_every = round(sc.control_rate_hz / clock_rate_hz) if clock_rate_hz > 0 else 0
         self.steps = sc.steps
-        self.k = 0
+        self.backend: Backend | None = None
+        self.info: TargetInfo | None = None
+        self.active = False
+        self.k = -1
         self.finished = False
+        self.failure: str | None = None
+        self.exit_status = 0
         self.overpressure_periods = 0
         self._venting = False
         self._recorder_ready = False
         self.commands: dict[str, dict[int, float]] = {'a': {}, 'b': {}}
-        self.latest = {'a': 0.0, 'b': self.safe_voltage_v}
-        self.latest_stamp = {'a': -1, 'b': -1}
-        self.fresh = {'a': False, 'b': False}
-        self._handshake_done = False
-        self.missing = 0
-        self.overruns = 0
-        self.safe_periods = 0
-        self.resends = 0
+        self.written = -1
+        self.fresh = False
+        self.missing = self.overruns = self.safe_periods = self.resends = 0
         self._sent_at = 0.0
         self._started = False
-        self._started_at = 0.0
-        self._t0 = 0.0
-        self._finished_at = 0.0
+        self._started_at = self._finished_at = 0.0
         self._last_command_at = time.monotonic()
         self._next_check = time.monotonic()
         self.published_at: dict[int, float] = {}
@@ -119,27 +134,137 @@ class PlantNode(Node):
         self.pub_sample = self.create_publisher(RigSample, 'rig/sample', qos)
         self.pub_truth = self.create_publisher(RigTruth, 'rig/truth', qos)
         self.pub_clock = self.create_publisher(Clock, '/clock', qos)
+        self.pub_info = self.create_publisher(String, 'rig/info', READY_QOS)
         self.create_subscription(Bool, 'recorder/ready', self._on_recorder_ready, READY_QOS)
         for valve in ('a', 'b'):
             self.create_subscription(ValveCommand, f'valve_{valve}/command', self._command_callback(valve),
                                      COMMAND_QOS, raw=True)
+        # a backend with its own receiving thread hands samples over from there (the EventsExecutor
+        # has no guard conditions); the lock keeps that thread and the executor's callbacks apart
+        self.lock = threading.RLock()
+        self._configure_error = ''
+        self.link_stats: dict[str, Any] | None = None
+        if autostart:
+            self.trigger_configure()
+            if self.backend is None:  # a rig that cannot be reached is a start error (one sentence, exit 2)
+                raise RigError(self._configure_error)
+            self.trigger_activate()
 
-    # --- the period's publications: one sample, one truth, /clock every clock_every periods ---------
-    def _publish_step(self) -> None:
-        ns = self.k * self.period_ns
-        m, tr = self.plant.measure(), self.plant.truth()
-        self._last_measured_b = m.pressure_b_pa
-        self.sample = SAMPLE.pack(ns, m.pressure_a_pa, m.pressure_b_pa, m.supply_pressure_pa, self.variance_pa2,
-                                  m.position_m, m.velocity_m_per_s, self._status)
-        self.truth = TRUTH.pack(ns, tr.pressure_a_pa, tr.pressure_b_pa, tr.supply_pressure_pa, tr.position_m,
-                                tr.velocity_m_per_s, tr.temperature_b_k)
-        self.published_at[self.k] = time.monotonic()
-        self.runtime.cpu.tick(self.k)
-        self._resend()
+    # --- lifecycle -------------------------------------------------------------------------------
+    def _configure(self) -> None:
+        """Open the backend and handshake with the rig (raises RigError)."""
+        if self.backend_name == 'udp':
+            from pneumatic_arc.rig.udp import UdpBackend
+            backend: Backend = UdpBackend(self.address)
+        else:
+            from pneumatic_arc.rig.sim import SimBackend
+            backend = SimBackend(self.scenario, self.seed)
+        self.info = backend.open(self.setup)
+        if self.info.periods and self.info.periods != self.steps:
+            self.get_logger().warning(f'the rig runs {self.info.periods} periods, the scenario {self.steps}')
+            self.steps = self.info.periods
+        backend.notify = self._on_notify
+        self.backend = backend
+        info = {'backend': self.backend_name, 'address': self.rig_address, 'mode': self.mode, **self.info.as_dict()}
+        self.pub_info.publish(String(data=json.dumps(info)))
+        self.get_logger().info(f'rig configured: {self.info.identity} ({self.backend_name}, {self.mode})')
 
-    def _resend(self) -> None:
+    def _set_active(self) -> None:
+        self.active = True
+        self._last_command_at = time.monotonic()
+
+    def on_configure(self, state: State) -> TransitionCallbackReturn:
+        try:
+            self._configure()
+        except RigError as exc:
+            self._configure_error = str(exc)
+            self.get_logger().error(str(exc))
+            return TransitionCallbackReturn.FAILURE
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: State) -> TransitionCallbackReturn:
+        self._set_active()
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: State) -> TransitionCallbackReturn:
+        self.active = False
+        self._write_safe()
+        self.get_logger().info('deactivated: both valves in the safe state')
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: State) -> TransitionCallbackReturn:
+        self.close()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: State) -> TransitionCallbackReturn:
+        self.close()
+        return TransitionCallbackReturn.SUCCESS
+
+    def close(self) -> None:
+        """Release the rig (the valves stay in the safe state: the rig's watchdog sees to it)."""
+        if self.backend is not None:
+            self._write_safe()
+            self.backend.close()
+            self.backend = None
+
+    # --- samples in: the period's publications ----------------------------------------------------
+    def _on_notify(self) -> None:
+        with self.lock:
+            self._pump()
+
+    def _pump(self) -> None:
+        """Publish every sample the backend has; notice the end or a lost link."""
+        backend = self.backend
+        if backend is None:
+            return
+        while (reading := backend.read()) is not None:
+            self._on_reading(reading)
+        if backend.failure is not None and not self.finished:
+            self.failure = backend.failure
+            self.get_logger().error(f'{backend.failure}; both valves commanded to the safe state')
+            self._write_safe()
+            self.exit_status = 1
+            self._finish()
+        elif backend.finished and not self.finished:
+            self._finish()
+
+    def _on_reading(self, r: Reading) -> None:
+        now = time.monotonic()
+        skipped = r.index - self.k - 1
+        if self.k >= 0 and skipped > 0:
+            self.overruns += skipped
+        self._last_measured_b = r.pressure_b_pa
+        if self.mode == 'realtime' and self.written >= 0:
+            if not self.fresh:
+                self.missing += 1 + max(skipped, 0)  # no new command since the last sample: the rig holds the old
+            self.fresh = False
+            if not self.active or now - self._last_command_at > self.command_timeout_s:
+                # never hold a stale command: both valves to the safe state until commands return
+                self._write_safe(r.index)
+                self.safe_periods += 1 + max(skipped, 0)
+        self.k = r.index
+        status = self._status | r.status | (OVERRUN if skipped > 0 and self.written >= 0 else 0)
+        self._status = 0
+        ns = r.index * self.period_ns
+        self.sample = SAMPLE.pack(ns, r.pressure_a_pa, r.pressure_b_pa, r.supply_pressure_pa, self.variance_pa2,
+                                  r.position_m, r.velocity_m_per_s, status)
+        t = r.truth
+        self.truth = b'' if t is None else TRUTH.pack(ns, t.pressure_a_pa, t.pressure_b_pa, t.supply_pressure_pa,
+                                                       t.position_m, t.velocity_m_per_s, t.temperature_b_k)
+        self.published_at[r.index] = now
+        if len(self.published_at) > 200:
+            for old in [s for s in self.published_at if s < r.index - 100]:
+                del self.published_at[old]
+        self.runtime.cpu.tick(r.index)
+        tenth = max(1, self.steps // 10)
+        if r.index and r.index % tenth < 1 + max(skipped, 0):
+            self.get_logger().info(f'step {r.index}/{self.steps} ({r.index / self.steps:.0%})')
+        self._publish()
+
+    def _publish(self) -> None:
         self.pub_sample.publish(self.sample)
-        self.pub_truth.publish(self.truth)
+        if self.truth:
+            self.pub_truth.publish(self.truth)
         if self.clock_every and self.k % self.clock_every == 0:
             self.clock.clock = stamp(self.k * self.period_ns)
             self.pub_clock.publish(self.clock)
@@ -147,6 +272,52 @@ class PlantNode(Node):
 
     def _on_recorder_ready(self, msg: Bool) -> None:
         self._recorder_ready = bool(msg.data)
+
+    # --- commands out ----------------------------------------------------------------------------
+    def _command_callback(self, valve: str) -> Callable[[bytes], None]:
+        return lambda data: self._on_command(valve, *VALVE.unpack(data))
+
+    def _on_command(self, valve: str, ns: int, command: Any) -> None:
+        with self.lock:
+            self._take_command(valve, ns, command)
+
+    def _take_command(self, valve: str, ns: int, command: Any) -> None:
+        k = ns // self.period_ns
+        now = time.monotonic()
+        if k <= self.written:
+            return  # a repeated answer to a sample already answered
+        self.commands[valve][k] = command.voltage_v
+        sent = self.published_at.pop(k, None) if valve == 'b' else None
+        if sent is not None:
+            self.latencies.add(now - sent)
+        if k in self.commands['a'] and k in self.commands['b'] and self.active and not self.finished:
+            u_a, u_b = self.commands['a'].pop(k), self.commands['b'].pop(k)
+            for v in ('a', 'b'):
+                for old in [s for s in self.commands[v] if s < k]:
+                    del self.commands[v][old]
+            self._last_command_at = now
+            self.fresh = True
+            self._write(k, u_a, u_b)
+
+    def _write(self, k: int, u_a: float, u_b: float, *, safe: bool = False) -> None:
+        """Both voltages answering sample k, through the interlock; then publish what the rig has."""
+        if self.backend is None:
+            return
+        if self.written < 0 and self.mode == 'realtime':
+            self._started_at = time.monotonic()  # the rig's clock runs from the first answer
+        self.written = max(self.written, k)
+        self.backend.write(k, u_a, self._interlock(u_b), safe=safe)
+        if k >= self.steps - 1 and not safe:
+            self._pump()
+            self._finish()
+            return
+        self._pump()
+
+    def _write_safe(self, k: int | None = None) -> None:
+        if self.backend is not None and self.written >= 0:
+            self._status |= SAFE
+            self.backend.write(self.k if k is None else k, self.safe_voltage_v,
+                               self._interlock(self.safe_voltage_v), safe=True)
 
     def _interlock(self, command_b_v: float) -> float:
         """Over-pressure interlock on chamber B, on the measured pressure.
@@ -172,10 +343,16 @@ class PlantNode(Node):
             return 5.0
         return command_b_v
 
+    # --- statistics and health -------------------------------------------------------------------
     def _report(self) -> tuple[int, str, dict[str, str]]:
-        values = {'step': str(self.k), 'steps': str(self.steps), 'missing_commands': str(self.missing),
+        values = {'step': str(max(self.k, 0)), 'steps': str(self.steps), 'missing_commands': str(self.missing),
                   'safe_state_periods': str(self.safe_periods), 'overpressure_periods': str(self.overpressure_periods),
-                  'overruns': str(self.overruns), 'resends': str(self.resends)}
+                  'overruns': str(self.overruns), 'resends': str(self.resends), 'backend': self.backend_name,
+                  'rig': self.info.identity if self.info else 'not configured'}
+        if self.backend is not None:
+            values.update({k: str(v) for k, v in dataclasses.asdict(self.backend.link).items() if k != 'extra'})
+        if self.failure is not None:
+            return 2, self.failure, values
         if self._venting:
             return 2, 'chamber B over-pressure: venting', values
         if self._started and not self.finished and time.monotonic() - self._last_command_at > max(
@@ -183,77 +360,54 @@ class PlantNode(Node):
             return 1, 'valve commands stale' + (', valves in the safe state' if self.mode == 'realtime' else ''), values
         return 0, 'ok', values
 
-    # --- commands ---------------------------------------------------------------------------------
-    def _command_callback(self, valve: str) -> Callable[[bytes], None]:
-        return lambda data: self._on_command(valve, *VALVE.unpack(data))
-
-    def _on_command(self, valve: str, ns: int, command: Any) -> None:
-        k = ns // self.period_ns
-        now = time.monotonic()
-        if self.mode == 'realtime':
-            # a rig applies the newest command it has, whatever period it was computed for
-            if k > self.latest_stamp[valve]:
-                self.latest_stamp[valve] = k
-                self.latest[valve] = command.voltage_v
-                self.fresh[valve] = True
-        else:
-            self.commands[valve][k] = command.voltage_v
-        self._last_command_at = now
-        sent = self.published_at.pop(k, None) if valve == 'b' else None
-        if sent is not None:
-            self.latencies.add(now - sent)
-        if self.mode != 'lockstep' or not self._started or self.finished:
-            return
-        if self.k in self.commands['a'] and self.k in self.commands['b']:
-            u_a, u_b = self.commands['a'].pop(self.k), self.commands['b'].pop(self.k)
-            self._status = 0
-            self.plant.step(u_a, self._interlock(u_b), self.period_s)
-            self._advance(1)
-
-    def _advance(self, periods: int) -> None:
-        """``periods`` have been integrated: publish the next sample, or finish."""
-        before = self.k
-        self.k += periods
-        tenth = max(1, self.steps // 10)
-        if self.k // tenth > before // tenth:
-            self.get_logger().info(f'step {self.k}/{self.steps} ({self.k / self.steps:.0%})')
-        if self.k >= self.steps:
-            self._finish()
-            return
-        self._publish_step()
-
     def _stats(self) -> dict[str, Any]:
         wall = (time.monotonic() if not self.finished else self._finished_at) - self._started_at
-        sim = self.k * self.period_s
+        sim = max(self.k + 1, 0) * self.period_ns * 1e-9
         stats: dict[str, Any] = {
-            'mode': self.mode, 'steps': self.steps, 'wall_time_s': wall,
+            'mode': self.mode, 'backend': self.backend_name, 'steps': self.steps, 'wall_time_s': wall,
             'real_time_factor': sim / wall if wall > 0 else None,
             'missing_commands': self.missing, 'safe_state_periods': self.safe_periods, 'overruns': self.overruns,
             'overpressure_periods': self.overpressure_periods, 'resends': self.resends,
-            'latency_p50_ms': self.latencies.percentile_ms(50.0), 'latency_p99_ms': self.latencies.percentile_ms(99.0)}
+            'latency_p50_ms': self.latencies.percentile_ms(50.0), 'latency_p99_ms': self.latencies.percentile_ms(99.0),
+            'rig': self.info.as_dict() if self.info else None, 'failure': self.failure}
+        if self.link_stats is not None:
+            stats['link'] = self.link_stats
         return stats
 
     def _finish(self) -> None:
+        if self.finished:
+            return
         self.finished = True
         self._finished_at = time.monotonic()
+        if self.backend is not None:
+            self.link_stats = dataclasses.asdict(self.backend.link)
+            if hasattr(self.backend, 'overruns'):
+                self.link_stats['rig_overruns'] = self.backend.overruns
         self.get_logger().info(f'finished: {self._stats()}')
+        self.close()
 
-    # --- the loop: lockstep re-sends and start-up, the real-time clock ------------------------------
+    # --- the loop: start-up, re-sends, a simulator's clock -----------------------------------------
     def next_deadline(self) -> float:
         """Monotonic time of the next thing the loop must do (the spin loop sleeps until then)."""
-        if self.mode == 'realtime' and self._handshake_done and not self.finished:
-            return self._t0 + (self.k + 1) * self.period_s
-        return self._next_check
+        due = self.backend.next_due() if self.backend is not None else math.inf
+        return min(due, self._next_check)
 
     def on_deadline(self) -> None:
-        """Start-up and re-sends (every 50 ms), or one real-time period."""
+        """Start-up and re-sends (every 50 ms), and whatever sample the backend has due."""
+        with self.lock:
+            self._on_deadline()
+
+    def _on_deadline(self) -> None:
         if self.finished:
             self._next_check = math.inf
             return
-        if self.mode == 'realtime' and self._handshake_done:
-            self._realtime_tick()
+        self._pump()
+        now = time.monotonic()
+        if now < self._next_check:
             return
-        self._next_check = time.monotonic() + 0.05
+        self._next_check = now + 0.05
+        if self.backend is None or not self.active:
+            return
         if not self._started:
             ready = (self.count_subscribers('rig/sample') >= self.expected_subscribers
                      and self.count_publishers('valve_a/command') >= 1
@@ -264,41 +418,14 @@ class PlantNode(Node):
                 self._started_at = time.monotonic()
                 self._last_command_at = self._started_at
                 self.get_logger().info(f'graph connected, running {self.steps} steps in {self.mode} mode')
-                self._publish_step()
+                self.backend.start()
+                self._pump()
             return
-        if self.mode == 'realtime' and self.fresh['a'] and self.fresh['b']:
-            # real time starts only once step 0 has made the whole round (every node warm and matched)
-            self._handshake_done = True
-            self._started_at = self._t0 = time.monotonic() - self.period_s
-            self.published_at.clear()
-            self._realtime_tick()
-        elif time.monotonic() - self._sent_at > self.resend_timeout_s:
+        if self.sample and now - self._sent_at > self.resend_timeout_s and (
+                self.mode == 'lockstep' or self.written < 0):
+            # lockstep, or real time before the rig's clock runs: a subscriber that matched late gets it again
             self.resends += 1
-            self._resend()
-
-    def _realtime_tick(self) -> None:
-        """One wall-clock period: apply the newest commands (or the safe state), integrate, publish."""
-        now = time.monotonic()
-        # whole periods that have really passed since sample k (not past the end): more than one is an overrun
-        periods = min(max(1, int((now - self._t0) / self.period_s) - self.k), self.steps - self.k)
-        self._status = OVERRUN if periods > 1 else 0
-        self.overruns += periods - 1
-        if not (self.fresh['a'] and self.fresh['b']):
-            self.missing += 1  # no new command since the last period: the old one is held
-        self.fresh['a'] = self.fresh['b'] = False
-        u_a, u_b = self.latest['a'], self.latest['b']
-        if now - self._last_command_at > self.command_timeout_s:
-            # never hold a stale command: both valves to the safe state until commands return
-            u_a = u_b = self.safe_voltage_v
-            self.safe_periods += periods
-            self._status |= SAFE
-        if len(self.published_at) > 200:
-            for old in [s for s in self.published_at if s < self.k - 100]:
-                del self.published_at[old]
-        u_b = self._interlock(u_b)
-        for _ in range(periods):
-            self.plant.step(u_a, u_b, self.period_s)
-        self._advance(periods)
+            self._publish()
 
 
 def main(args: list[str] | None = None) -> int:

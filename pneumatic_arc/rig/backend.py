@@ -1,0 +1,144 @@
+"""What a rig backend does for the bridge node: I/O only.
+
+The bridge (``plant_node``) keeps what is the same for every rig: topics, timing statistics,
+the safe state on stale commands, the over-pressure interlock, /diagnostics. A backend only
+
+- ``open``: reaches the rig and agrees the period and the watchdog (configure);
+- ``start``: lets the rig sample (activate);
+- ``read``: hands over the next sample, if one has come (never blocks);
+- ``write``: sends both valve voltages answering a sample, or the safe state;
+- ``close``: ends the session and releases the rig (cleanup).
+
+A backend whose samples arrive on their own (a socket, a DAQ card's interrupt) calls ``notify``
+from its receiving thread; the node then reads. One whose next sample is due at a known time (a
+simulator in real time) says so with ``next_due``. docs/rig_backends.md shows a DAQ-card skeleton.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+
+class RigError(RuntimeError):
+    """The rig cannot be reached or refused the session (the message says why and what to do)."""
+
+
+@dataclass(frozen=True)
+class LinkSetup:
+    """What the bridge asks of the rig."""
+
+    mode: str
+    """'lockstep' (one period per command: simulators only) or 'realtime' (the rig's clock)."""
+    period_s: float
+    watchdog_s: float
+    """The rig puts both valves in the safe state by itself when no valid command came for this long."""
+    safe_voltage_v: float
+
+    def __post_init__(self) -> None:
+        if self.mode not in ('lockstep', 'realtime'):
+            msg = f"mode must be 'lockstep' or 'realtime', not {self.mode!r}"
+            raise ValueError(msg)
+        if not (0.0 < self.period_s <= 1.0):
+            msg = f'period_s = {self.period_s} must be in (0, 1] s'
+            raise ValueError(msg)
+        if not (self.period_s <= self.watchdog_s <= 1.0):
+            msg = f'watchdog_s = {self.watchdog_s} must be at least one period ({self.period_s} s) and at most 1 s'
+            raise ValueError(msg)
+
+
+@dataclass(frozen=True)
+class TargetInfo:
+    """Who the rig is and what it allows, as its handshake reported."""
+
+    identity: str
+    period_s: float
+    watchdog_s: float
+    periods: int
+    """Periods the rig runs the session for (0: until the bridge ends it)."""
+    min_voltage_v: float
+    max_voltage_v: float
+    max_pressure_pa: float
+    """The rig's own hard limit on a chamber [Pa abs]; 0: it has none (the bridge's interlock is all)."""
+    has_truth: bool = False
+
+    def as_dict(self) -> dict[str, Any]:
+        """For bag metadata and statistics."""
+        return {'identity': self.identity, 'period_s': self.period_s, 'watchdog_s': self.watchdog_s,
+                'periods': self.periods, 'min_voltage_v': self.min_voltage_v, 'max_voltage_v': self.max_voltage_v,
+                'max_pressure_pa': self.max_pressure_pa}
+
+
+@dataclass(frozen=True)
+class Reading:
+    """One sample of the rig: every sensor at sample ``index`` (absolute pressures, SI)."""
+
+    index: int
+    time_ns: int
+    pressure_a_pa: float
+    pressure_b_pa: float
+    supply_pressure_pa: float
+    position_m: float
+    velocity_m_per_s: float
+    status: int = 0
+    """STATUS_* bits of :mod:`pneumatic_arc.rig.protocol` the rig set (safe state, watchdog, overrun ...)."""
+    truth: Any = None
+    """A simulator's true state (``plant_sim.PlantTruth``); None for a real rig."""
+
+
+@dataclass
+class LinkStats:
+    """What the bridge saw of the link."""
+
+    samples: int = 0
+    stale_samples: int = 0
+    """Duplicated, reordered or late samples dropped (an index not newer than the last)."""
+    lost_samples: int = 0
+    """Indices skipped: lost on the link, or periods the rig ran late."""
+    superseded_samples: int = 0
+    """Samples a newer one replaced before the node took them (the node was late)."""
+    bad_datagrams: int = 0
+    commands_sent: int = 0
+    command_resends: int = 0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+class Backend(ABC):
+    """The rig as the bridge sees it (see the module docstring)."""
+
+    notify: Callable[[], None] | None = None
+    """Set by the node: called from the backend's own thread when a sample has arrived."""
+    finished = False
+    """The rig ended the session (its periods are done)."""
+    failure: str | None = None
+    """Set when the link is lost for good (the rig restarted, went silent): one sentence."""
+
+    def __init__(self) -> None:
+        self.link = LinkStats()
+
+    @abstractmethod
+    def open(self, setup: LinkSetup) -> TargetInfo:
+        """Reach the rig and agree the session; raises :class:`RigError`."""
+
+    @abstractmethod
+    def start(self) -> None:
+        """Let the rig sample: the first :meth:`read` after it returns sample 0."""
+
+    @abstractmethod
+    def read(self) -> Reading | None:
+        """The next sample, if one is there; never blocks."""
+
+    def next_due(self) -> float:
+        """Monotonic time at which :meth:`read` will have a sample without a notify (inf: none)."""
+        return math.inf
+
+    @abstractmethod
+    def write(self, index: int, valve_a_v: float, valve_b_v: float, *, safe: bool = False) -> None:
+        """Both valve voltages answering sample ``index``; ``safe``: this is the safe state."""
+
+    @abstractmethod
+    def close(self) -> None:
+        """End the session (the rig keeps its valves in the safe state) and release the rig."""

@@ -1,0 +1,115 @@
+"""The simulated rig: the plant of a scenario behind the backend interface (``backend:=sim``).
+
+:class:`SimRig` is the simulator as a rig sees it (sample the sensors, hold two voltages for whole
+periods); the in-process :class:`SimBackend` and the UDP reference target both drive one.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from plant_sim import Plant
+from pneumatic_arc.experiment.scenario import Scenario
+from pneumatic_arc.rig.backend import Backend, LinkSetup, Reading, TargetInfo
+from pneumatic_arc.rig.protocol import STATUS_OVERRUN, STATUS_SAFE_STATE
+
+NANOSECONDS = 1_000_000_000
+
+
+class SimRig:
+    """The scenario's plant, started at the reference's first pressure, seeded as asked (-1: the scenario's)."""
+
+    def __init__(self, scenario: Scenario, seed: int = -1) -> None:
+        p_d0, _ = scenario.reference().sample(0.0)
+        self.plant = Plant(scenario.plant, seed=scenario.seed if seed < 0 else seed, initial_pressure_b_pa=p_d0)
+        self.period_s = scenario.period_s
+        self.period_ns = round(NANOSECONDS * scenario.period_s)
+        self.periods = scenario.steps
+        self.index = 0
+
+    def sample(self, status: int = 0) -> Reading:
+        """Sample every sensor now (draws the sensor noise), with the true state beside it."""
+        m = self.plant.measure()
+        return Reading(self.index, self.index * self.period_ns, m.pressure_a_pa, m.pressure_b_pa,
+                       m.supply_pressure_pa, m.position_m, m.velocity_m_per_s, status, self.plant.truth())
+
+    def hold(self, valve_a_v: float, valve_b_v: float, periods: int = 1) -> None:
+        """Hold both voltages for ``periods`` periods."""
+        for _ in range(periods):
+            self.plant.step(valve_a_v, valve_b_v, self.period_s)
+        self.index += periods
+
+
+class SimBackend(Backend):
+    """The simulator in the bridge's own process.
+
+    lockstep: a write integrates one period and makes the next sample ready. realtime: the
+    simulator keeps the wall clock from the first command on (sample 0 waits for the whole graph
+    to answer once); at each period's deadline it integrates the newest command, or every period
+    that really passed when the node was late (an overrun).
+    """
+
+    def __init__(self, scenario: Scenario, seed: int = -1) -> None:
+        super().__init__()
+        self.rig = SimRig(scenario, seed)
+        self.mode = 'lockstep'
+        self.safe_voltage_v = 5.0
+        self._pending: Reading | None = None
+        self._held = (0.0, 5.0)
+        self._safe = False
+        self._t0: float | None = None
+        self.overruns = 0
+
+    def open(self, setup: LinkSetup) -> TargetInfo:
+        self.mode = setup.mode
+        self.safe_voltage_v = setup.safe_voltage_v
+        self._held = (setup.safe_voltage_v, setup.safe_voltage_v)
+        return TargetInfo('plant_sim in-process', self.rig.period_s, setup.watchdog_s, self.rig.periods,
+                          0.0, 10.0, 0.0, has_truth=True)
+
+    def start(self) -> None:
+        self._pending = self.rig.sample()
+
+    def read(self) -> Reading | None:
+        if self._pending is not None:
+            reading, self._pending = self._pending, None
+            return reading
+        if self._t0 is None or self.finished:
+            return None
+        now = time.monotonic()
+        if now < self._t0 + (self.rig.index + 1) * self.rig.period_s:
+            return None
+        # whole periods that have really passed since the last sample (not past the end): >1 is an overrun
+        k = self.rig.index
+        periods = min(max(1, int((now - self._t0) / self.rig.period_s) - k), self.rig.periods - k)
+        self.overruns += periods - 1
+        self.rig.hold(*self._held, periods)
+        if self.rig.index >= self.rig.periods:
+            self.finished = True
+            return None
+        return self.rig.sample((STATUS_OVERRUN if periods > 1 else 0) | (STATUS_SAFE_STATE if self._safe else 0))
+
+    def next_due(self) -> float:
+        if self._t0 is None or self.finished:
+            return math.inf
+        return self._t0 + (self.rig.index + 1) * self.rig.period_s
+
+    def write(self, index: int, valve_a_v: float, valve_b_v: float, *, safe: bool = False) -> None:
+        self.link.commands_sent += 1
+        if self.mode == 'lockstep':
+            if index != self.rig.index or self.finished:
+                return  # a repeated answer to a sample already integrated
+            self.rig.hold(valve_a_v, valve_b_v)
+            if self.rig.index >= self.rig.periods:
+                self.finished = True
+            else:
+                self._pending = self.rig.sample()
+            return
+        self._held, self._safe = (valve_a_v, valve_b_v), safe
+        if self._t0 is None:
+            # the clock starts at the first answer: sample 1 is due now
+            self._t0 = time.monotonic() - self.rig.period_s
+
+    def close(self) -> None:
+        self.finished = True

@@ -1,0 +1,201 @@
+"""The bridge's side of the UDP link to a real-time I/O target (``backend:=udp``).
+
+A receiving thread decodes the target's datagrams as they come (blocking in ``recv_into``, so
+it costs nothing between samples), keeps the newest sample, and calls ``notify``. Samples whose
+index is not newer than the last (duplicated, reordered, late) are dropped and counted; a bad
+datagram is counted and dropped. In lockstep the target re-sends a sample it has no answer to;
+the backend then re-sends its answer, if it has one.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import random
+import socket
+import threading
+import time
+from collections import deque
+
+from pneumatic_arc.rig import protocol as p
+from pneumatic_arc.rig.backend import Backend, LinkSetup, Reading, RigError, TargetInfo
+
+RETRY_S = 0.2
+"""HELLO and START are re-sent this often until answered."""
+
+
+def parse_address(text: str) -> tuple[str, int]:
+    """(host, port) of 'udp://HOST:PORT' or 'HOST:PORT'; ValueError with one sentence otherwise."""
+    rest = text[len('udp://'):] if text.startswith('udp://') else text
+    host, sep, port = rest.rpartition(':')
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        msg = f'{text!r} is not a rig address of the form udp://HOST:PORT'
+        raise ValueError(msg)
+    return host, int(port)
+
+
+class UdpBackend(Backend):
+    """An I/O target at ``address`` that speaks docs/rig_protocol.md."""
+
+    def __init__(self, address: tuple[str, int], *, open_timeout_s: float = 5.0,
+                 silence_timeout_s: float = 1.0) -> None:
+        super().__init__()
+        self.address = address
+        self.open_timeout_s = open_timeout_s
+        self.silence_timeout_s = silence_timeout_s
+        self.session = random.SystemRandom().randrange(1, 2**32)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self.sock.connect(address)
+        self._sequence = 0
+        self._mode = p.Mode.REALTIME
+        self._samples: deque[Reading] = deque(maxlen=1)
+        self._last_index = -1
+        self._answered: tuple[int, bytes] | None = None
+        self._started = False
+        self._first_sample = threading.Event()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.last_heard = time.monotonic()
+        self.info: TargetInfo | None = None
+
+    @property
+    def name(self) -> str:
+        return f'udp://{self.address[0]}:{self.address[1]}'
+
+    def _send(self, datagram: p.Datagram) -> bytes:
+        data = p.encode(datagram, self._sequence)
+        self._sequence += 1
+        with contextlib.suppress(OSError):  # nobody listening yet (ICMP port unreachable): retry or watchdog
+            self.sock.send(data)
+        return data
+
+    def open(self, setup: LinkSetup) -> TargetInfo:
+        self._mode = p.Mode.LOCKSTEP if setup.mode == 'lockstep' else p.Mode.REALTIME
+        hello = p.Hello(self.session, self._mode, round(setup.period_s * 1e9), round(setup.watchdog_s * 1e3),
+                        setup.safe_voltage_v, setup.safe_voltage_v)
+        deadline = time.monotonic() + self.open_timeout_s
+        buffer = bytearray(2048)
+        while time.monotonic() < deadline:
+            self._send(hello)
+            self.sock.settimeout(RETRY_S)
+            try:
+                n = self.sock.recv_into(buffer)
+            except TimeoutError:
+                continue
+            except ConnectionRefusedError:
+                time.sleep(RETRY_S)  # nothing listens there (yet)
+                continue
+            try:
+                _, reply = p.decode(bytes(buffer[:n]))
+            except p.VersionError as exc:
+                msg = (f'the target at {self.name} speaks rig protocol version {exc.version}, this bridge speaks '
+                       f'version {p.VERSION}; update one of them.')
+                raise RigError(msg) from None
+            except p.ProtocolError:
+                self.link.bad_datagrams += 1
+                continue
+            if isinstance(reply, p.Refuse):
+                if reply.reason == p.Refusal.VERSION:
+                    msg = (f'the target at {self.name} speaks rig protocol version {reply.target_version}, this '
+                           f'bridge speaks version {p.VERSION}; update one of them.')
+                else:
+                    msg = f'the target at {self.name} refused the session: {reply.text}.'
+                raise RigError(msg)
+            if isinstance(reply, p.Welcome) and reply.session == self.session:
+                self.info = TargetInfo(reply.identity, reply.period_ns * 1e-9, reply.watchdog_ms * 1e-3, reply.periods,
+                                       reply.min_voltage_v, reply.max_voltage_v, reply.max_pressure_pa)
+                self._thread = threading.Thread(target=self._receive, name='rig-udp-receive', daemon=True)
+                self._thread.start()
+                return self.info
+        msg = (f'no answer from a rig target at {self.name} within {self.open_timeout_s:g} s; is '
+               '`pneumatic-arc rig-target` (or your target) listening there?')
+        raise RigError(msg)
+
+    def start(self) -> None:
+        self._started = True
+        self.last_heard = time.monotonic()
+        self._send(p.Start(self.session))
+
+    def _receive(self) -> None:
+        buffer = bytearray(2048)
+        self.sock.settimeout(0.05)
+        last_start = time.monotonic()
+        while not self._stop.is_set():
+            now = time.monotonic()
+            if self._started and not self._first_sample.is_set() and now - last_start > RETRY_S:
+                last_start = now
+                self._send(p.Start(self.session))
+            if self._started and not self.finished and self.failure is None \
+                    and now - self.last_heard > self.silence_timeout_s:
+                self.failure = (f'the rig target at {self.name} has been silent for {now - self.last_heard:.1f} s '
+                                '(gone, or the link is cut)')
+                self._wake()
+            try:
+                n = self.sock.recv_into(buffer)
+            except (TimeoutError, ConnectionRefusedError):
+                continue
+            except OSError:
+                return  # closed
+            try:
+                _, datagram = p.decode(bytes(buffer[:n]))
+            except p.ProtocolError:
+                self.link.bad_datagrams += 1
+                continue
+            self._on_datagram(datagram)
+
+    def _on_datagram(self, d: p.Datagram) -> None:
+        if isinstance(d, p.Refuse) and d.reason == p.Refusal.NO_SESSION and self._started:
+            self.failure = (f'the rig target at {self.name} no longer knows this session (it was restarted); '
+                            'stopping')
+            self._wake()
+            return
+        if getattr(d, 'session', None) != self.session:
+            self.link.stale_samples += isinstance(d, p.Sample)
+            return
+        self.last_heard = time.monotonic()
+        if isinstance(d, p.Bye):
+            self.finished = True
+            self._wake()
+        elif isinstance(d, p.Sample):
+            if d.index <= self._last_index:
+                self.link.stale_samples += 1
+                answered = self._answered
+                if d.index == self._last_index and answered is not None and answered[0] == d.index:
+                    # lockstep: the target did not get our answer; say it again
+                    self.link.command_resends += 1
+                    with contextlib.suppress(OSError):
+                        self.sock.send(answered[1])
+                return
+            if self._last_index >= 0:
+                self.link.lost_samples += d.index - self._last_index - 1
+            self._last_index = d.index
+            self.link.samples += 1
+            self._first_sample.set()
+            self.link.superseded_samples += len(self._samples)
+            self._samples.append(Reading(d.index, d.target_time_ns, d.pressure_a_pa, d.pressure_b_pa,
+                                         d.supply_pressure_pa, d.position_m, d.velocity_m_per_s, d.status))
+            self._wake()
+
+    def _wake(self) -> None:
+        if self.notify is not None:
+            self.notify()
+
+    def read(self) -> Reading | None:
+        try:
+            return self._samples.popleft()
+        except IndexError:
+            return None
+
+    def write(self, index: int, valve_a_v: float, valve_b_v: float, *, safe: bool = False) -> None:
+        data = self._send(p.Command(self.session, index, valve_a_v, valve_b_v, p.COMMAND_SAFE_STATE if safe else 0))
+        self._answered = (index, data)
+        self.link.commands_sent += 1
+
+    def close(self) -> None:
+        if self.info is not None and not self.finished:
+            for _ in range(3):
+                self._send(p.Bye(self.session, p.ByeReason.STOPPED))
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=1.0)
+        self.sock.close()
