@@ -25,8 +25,8 @@ class ErrorMetrics:
     steady_state_error_pa: float | None
 
     def as_dict(self) -> dict[str, float | None]:
-        """Plain dict for JSON."""
-        return asdict(self)
+        """Plain dict for strict JSON: a value the window cannot have (no samples) is None, never NaN."""
+        return {k: None if isinstance(v, float) and not np.isfinite(v) else v for k, v in asdict(self).items()}
 
 
 def error_metrics(time_s: np.ndarray, error_pa: np.ndarray, *, start_s: float, end_s: float | None = None,
@@ -47,8 +47,11 @@ def error_metrics(time_s: np.ndarray, error_pa: np.ndarray, *, start_s: float, e
 
 
 def total_variation_per_s(time_s: np.ndarray, control_v: np.ndarray, *, start_s: float) -> float:
-    """sum |u_k - u_{k-1}| over the window divided by its length [V/s]."""
-    mask = time_s >= start_s
+    """sum |u_k - u_{k-1}| over the window divided by its length [V/s].
+
+    A period without a command (real time: the rig held the last one) adds no variation.
+    """
+    mask = (time_s >= start_s) & np.isfinite(control_v)
     u = control_v[mask]
     if len(u) < 2:
         return float('nan')
@@ -77,5 +80,6 @@ def summarize(data: dict[str, np.ndarray], *, start_s: float, steady: bool,
     x = data['x_true_m'] if has_truth else data['x_measured_m']
     if motion is not None:
         inside = (t >= motion[0]) & (t <= motion[1])
-        result['travel_achieved_m'] = float(np.max(x[inside]) - x[0]) if np.any(inside) else None
+        travel = float(np.nanmax(x[inside]) - x[np.isfinite(x)][0]) if np.any(np.isfinite(x[inside])) else None
+        result['travel_achieved_m'] = travel
     return result

@@ -60,7 +60,8 @@ def comparison_table(rows: list[tuple[Scenario, str, dict[str, object]]]) -> str
         tv = m['control_tv_v_per_s']
         lines.append(f'| {scenario.name} | {kind.upper()} | {_kpa(meas["max_abs_error_pa"])} | '
                      f'{_kpa(meas["mean_abs_error_pa"])} | {_kpa(meas["steady_state_error_pa"])} | '
-                     f'{_kpa(true.get("max_abs_error_pa", _NA))} | {_kpa(true.get("mean_abs_error_pa", _NA))} | {moving_max} | '
+                     f'{_kpa(true.get("max_abs_error_pa", _NA))} | {_kpa(true.get("mean_abs_error_pa", _NA))} | '
+                     f'{moving_max} | '
                      f'{float(tv):6.2f} | {seed_text} |')  # type: ignore[arg-type]
         if scenario.name not in floors:
             floors[scenario.name] = noise_floor_kpa(scenario)

@@ -15,7 +15,10 @@ against it is tested against the document:
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import json
+import select
 import socket
 import time
 from dataclasses import dataclass
@@ -28,6 +31,8 @@ from pneumatic_arc.realtime import LatencyHistogram
 from pneumatic_arc.rig import protocol as p
 from pneumatic_arc.rig.sim import SimRig
 
+SPIN_S = 150e-6
+"""Real time: the last part of a period is polled, not slept (a sleep overshoots by 50-100 µs here)."""
 RESEND_S = 0.05
 """An unanswered sample (lockstep, or sample 0 before the clock starts) is re-sent this often."""
 
@@ -61,6 +66,7 @@ class ReferenceTarget:
     def __init__(self, scenario: Scenario, sock: socket.socket, config: TargetConfig) -> None:
         self.scenario = scenario
         self.sock = sock
+        self.sock.setblocking(False)
         self.config = config
         self.rig = SimRig(scenario, config.seed)
         self.mode = p.Mode.LOCKSTEP if config.mode == 'lockstep' else p.Mode.REALTIME
@@ -94,10 +100,12 @@ class ReferenceTarget:
 
     def _receive(self, timeout_s: float) -> tuple[p.Datagram, Any] | None:
         """One valid datagram within ``timeout_s``, or None; a bad one is counted (and refused for a version)."""
-        self.sock.settimeout(max(timeout_s, 1e-6))
+        # select's timeout is a timeval (µs); a socket timeout would be rounded up to whole ms by poll()
+        if not select.select((self.sock,), (), (), max(timeout_s, 0.0))[0]:
+            return None
         try:
             n, addr = self.sock.recvfrom_into(self.buffer)
-        except TimeoutError:
+        except (BlockingIOError, ConnectionRefusedError):
             return None
         try:
             _, datagram = p.decode(bytes(self.buffer[:n]))
@@ -174,6 +182,7 @@ class ReferenceTarget:
     # --- the session ---------------------------------------------------------------------------
     def serve(self) -> dict[str, Any]:
         """Serve one session to its end; the statistics (also written by the caller)."""
+        _timer_slack(1000)
         while self.peer is None or not self.started:
             got = self._receive(0.5)
             if got is None:
@@ -271,7 +280,8 @@ class ReferenceTarget:
             k = self.rig.index
             deadline = self.t0 + (k + 1) * period
             while (remaining := deadline - time.monotonic()) > 0:
-                got = self._receive(remaining)
+                # sleep in select to SPIN_S before the deadline, then poll: the tick lands within a few µs
+                got = self._receive(remaining - SPIN_S if remaining > SPIN_S else 0.0)
                 if got is not None and self._handle(*got, k) == 'stopped':
                     return 'stopped'
             now = time.monotonic()
@@ -300,6 +310,12 @@ class ReferenceTarget:
         self.stats['latency_p50_ms'] = self.latency.percentile_ms(50.0)
         self.stats['latency_p99_ms'] = self.latency.percentile_ms(99.0)
         return self.stats
+
+
+def _timer_slack(ns: int) -> None:
+    """Linux: wake-ups of this thread may be ``ns`` late at most (the default slack is 50 µs)."""
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None).prctl(29, ns, 0, 0, 0)  # PR_SET_TIMERSLACK
 
 
 def write_stats(stats: dict[str, Any], path: Path) -> None:
