@@ -84,6 +84,8 @@ class ReferenceTarget:
             'bad_datagrams': 0, 'stale_commands': 0, 'overruns': 0, 'venting_periods': 0, 'end': None}
         # the newest valid command: (sample it answers, valve A, valve B, safe flag), and when it came
         self.held: tuple[int, float, float, bool] = (-1, 5.0, 5.0, True)
+        self.applied: tuple[int, float, float] = (-1, 5.0, 5.0)
+        """What the valves got in the last period: the command's sample (-1: safe state), both voltages."""
         self.last_valid_at = 0.0
         self.fresh = False
         self.in_watchdog = False
@@ -131,6 +133,7 @@ class ReferenceTarget:
         self.watchdog_s = hello.watchdog_ms * 1e-3
         self.safe = (hello.safe_voltage_a_v, hello.safe_voltage_b_v)
         self.held = (-1, *self.safe, True)
+        self.applied = (-1, *self.safe)
         self._send(p.Welcome(self.session, self.rig.period_ns, hello.watchdog_ms, self.rig.periods, 0.0, 10.0,
                              self.config.max_pressure_pa, self.config.identity))
 
@@ -200,8 +203,9 @@ class ReferenceTarget:
                     self.stats['bad_datagrams'] += 1
                 else:
                     self.stats['bad_datagrams'] += 1
-            else:
-                self._handle(datagram, addr, -1)
+            elif self._handle(datagram, addr, -1) == 'stopped':
+                self.stats['end'] = 'stopped'
+                return self.finish()
         end = self._lockstep() if self.mode == p.Mode.LOCKSTEP else self._realtime()
         self.stats['end'] = end
         if end == 'finished':
@@ -221,9 +225,10 @@ class ReferenceTarget:
 
     def _apply(self, safe_by_watchdog: bool, periods: int) -> None:
         """Hold the newest command (or the safe state) for ``periods`` periods; vent above the hard limit."""
-        _, u_a, u_b, safe = self.held
+        index, u_a, u_b, safe = self.held
         self.status = 0
         if safe or safe_by_watchdog:
+            index = -1
             u_a, u_b = self.safe
             self.status |= p.STATUS_SAFE_STATE | (p.STATUS_WATCHDOG if safe_by_watchdog else 0)
             self.stats['safe_state_periods'] += periods
@@ -233,6 +238,7 @@ class ReferenceTarget:
             u_b = 0.0 if p_b > self.config.max_pressure_pa else u_b
             self.status |= p.STATUS_VENTING
             self.stats['venting_periods'] += periods
+        self.applied = (index, u_a, u_b)
         self.rig.hold(u_a, u_b, periods)
         self.stats['periods'] = self.rig.index
 
@@ -261,8 +267,7 @@ class ReferenceTarget:
 
     def _send_again(self) -> None:
         """Re-send the unanswered sample (the same bytes of measurement: the noise is drawn once)."""
-        index, u_a, u_b, safe = self.held
-        self._send(p.Sample(self.session, *self._last_sample, self.status, -1 if safe else index, u_a, u_b))
+        self._send(p.Sample(self.session, *self._last_sample, self.status, *self.applied))
 
     def _realtime(self) -> str:
         self._sample()

@@ -27,7 +27,7 @@ def parse_address(text: str) -> tuple[str, int]:
     """(host, port) of 'udp://HOST:PORT' or 'HOST:PORT'; ValueError with one sentence otherwise."""
     rest = text[len('udp://'):] if text.startswith('udp://') else text
     host, sep, port = rest.rpartition(':')
-    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+    if not sep or not host or '/' in host or not port.isdigit() or not 0 < int(port) < 65536:
         msg = f'{text!r} is not a rig address of the form udp://HOST:PORT'
         raise ValueError(msg)
     return host, int(port)
