@@ -489,7 +489,7 @@ def cmd_rig_target(args: argparse.Namespace) -> int:
     from pneumatic_arc.rig.udp import parse_address
 
     try:
-        host, port = parse_address(args.listen)
+        host, port = parse_address(args.listen, any_port=True)
     except ValueError as exc:
         raise UserError(f'--listen: {exc}.') from None
     try:

@@ -242,3 +242,158 @@ def test_target_refuses_a_watchdog_longer_than_its_own(tmp_path: Path) -> None:
         ok.open(LinkSetup('realtime', 0.001, 0.02, 5.0))
         ok.close()
     assert stats['end'] == 'stopped'
+
+
+# --- sessions through the bridge against the target (real sockets, a faulty relay between) --------
+
+SESSION = """name: short_step
+duration: 1.2
+control_rate: 1000.0
+seed: 3
+reference:
+  type: step
+  initial_pa: 250000.0
+  final_pa: 330000.0
+  time_s: 0.2
+  bandwidth_hz: 3.0
+motion:
+  type: back_and_forth
+  start_s: 0.5
+  end_s: 1.1
+  travel_m: 0.1
+metrics:
+  start_s: 0.1
+"""
+INSTALLED = (ROOT / 'install' / 'pneumatic_arc' / 'lib' / 'pneumatic_arc' / 'plant_node').exists()
+needs_install = pytest.mark.skipif(not INSTALLED, reason='no colcon install/ (run make setup)')
+
+
+@contextmanager
+def _target_process(path: Path, mode: str, stats: Path, *extra: str) -> Iterator[tuple[Any, tuple[str, int]]]:
+    """``pneumatic-arc rig-target`` in its own process on a free port; stopped on the way out."""
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, '-m', 'pneumatic_arc.cli', 'rig-target', str(path), '--listen',
+                             '127.0.0.1:0', '--mode', mode, '--stats', str(stats), *extra],
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        line = proc.stdout.readline()
+        address = parse_address(line.split('listening on ')[1].split()[0])
+        yield proc, address
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait(timeout=10)
+
+
+def _session_scenario(tmp_path: Path, duration_s: float = 1.2) -> scenario.Scenario:
+    path = tmp_path / 'session.yaml'
+    path.write_text(SESSION.replace('duration: 1.2', f'duration: {duration_s}')
+                    .replace('end_s: 1.1', f'end_s: {min(1.1, duration_s)}'))
+    return scenario.load(path)
+
+
+@needs_install
+def test_lockstep_over_a_faulty_link_equals_the_in_process_run(tmp_path: Path) -> None:
+    import numpy as np
+
+    from pneumatic_arc.bag import reader as bag_reader
+    from pneumatic_arc.experiment import runner, session
+    from pneumatic_arc.rig.relay import FaultyRelay, Faults
+
+    sc = _session_scenario(tmp_path)
+    faults = Faults(loss=0.03, corrupt=0.02, duplicate=0.03, reorder=0.03, delay=0.02)
+    with _target_process(sc.path, 'lockstep', tmp_path / 'target.json') as (proc, address), \
+            FaultyRelay(address, faults, seed=4) as relay:
+        host, port = relay.address
+        result = session.run_session(sc, 'arc', tmp_path / 'bag', compose=True, quiet=True,
+                                     plant_overrides={'backend': 'udp', 'rig_address': f'udp://{host}:{port}'})
+        assert proc.wait(timeout=10) == 0
+    recorded = bag_reader.read(result.bag)
+    reference = runner.run(sc, 'arc')
+    # every fault of the link was met, and none reached the control loop
+    assert min(relay.counts.values()) > 0
+    np.testing.assert_array_equal(recorded.data['p_b_measured_pa'], reference.data['p_b_measured_pa'])
+    np.testing.assert_allclose(recorded.data['u_b_v'], reference.data['u_b_v'], rtol=0, atol=1e-9)
+    assert np.all(np.isnan(recorded.data['p_b_true_pa']))  # a rig records what it measures, nothing else
+    import json
+    target = json.loads((tmp_path / 'target.json').read_text())
+    assert target['periods'] == sc.steps and target['commands_applied'] == sc.steps
+    assert target['bad_datagrams'] > 0 and result.stats['link']['bad_datagrams'] > 0
+    assert result.stats['rig']['identity'].startswith('pneumatic_arc rig-target')
+
+
+@needs_install
+@pytest.mark.slow
+def test_bridge_killed_in_real_time_leaves_the_rig_safe_within_the_watchdog(tmp_path: Path) -> None:
+    import json
+    import signal
+    import subprocess
+
+    from pneumatic_arc.experiment import session
+
+    sc = _session_scenario(tmp_path, duration_s=6.0)
+    with _target_process(sc.path, 'realtime', tmp_path / 'target.json') as (proc, address):
+        env = session.session_environment()
+        bridge = subprocess.Popen(
+            [str(session.executable('composed_session')), '--ros-args', '-p', f'scenario_file:={sc.path}',
+             '-p', 'mode:=realtime', '-p', 'backend:=udp', '-p', f'rig_address:=udp://{address[0]}:{address[1]}',
+             '-p', 'sensor_qos:=best_effort', '-p', 'expected_subscribers:=3', '-p', f'bag_path:={tmp_path / "bag"}',
+             '-p', 'controller:=arc', '--params-file', str(ROOT / 'config' / 'arc.yaml')],
+            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            time.sleep(3.0)
+            assert bridge.poll() is None
+            bridge.send_signal(signal.SIGKILL)
+            bridge.wait(timeout=10)
+        finally:
+            if bridge.poll() is None:
+                bridge.kill()
+        assert proc.wait(timeout=20) == 0
+    stats = json.loads((tmp_path / 'target.json').read_text())
+    assert stats['end'] == 'finished' and stats['periods'] == sc.steps
+    assert stats['watchdog_trips'] == 1
+    assert stats['watchdog_reaction_ms_max'] <= 50.0 + 2.0
+    assert stats['commands_applied'] > 500 and stats['safe_state_periods'] > 2000
+
+
+@needs_install
+@pytest.mark.slow
+@pytest.mark.parametrize('what', ['killed', 'restarted'])
+def test_a_target_that_dies_or_restarts_ends_the_session_with_a_reason_and_the_bag(tmp_path: Path, what: str) -> None:
+    import subprocess
+    import sys
+
+    from pneumatic_arc.bag import reader as bag_reader
+    from pneumatic_arc.experiment import session
+
+    sc = _session_scenario(tmp_path, duration_s=30.0)
+    errors: list[str] = []
+    with _target_process(sc.path, 'realtime', tmp_path / 'target.json') as (proc, address):
+        def run() -> None:
+            try:
+                session.run_session(sc, 'arc', tmp_path / 'bag', compose=True, quiet=True, mode='realtime',
+                                    plant_overrides={'backend': 'udp', 'rig_address': f'udp://{address[0]}:{address[1]}',
+                                                     'rig_silence_timeout_s': '1.0' if what == 'killed' else '8.0'})
+            except session.SessionError as exc:
+                errors.append(str(exc))
+
+        thread = threading.Thread(target=run)
+        thread.start()
+        time.sleep(6.0)
+        proc.kill()
+        proc.wait()
+        again = None
+        if what == 'restarted':
+            again = subprocess.Popen([sys.executable, '-m', 'pneumatic_arc.cli', 'rig-target', str(sc.path),
+                                      '--listen', f'{address[0]}:{address[1]}'], stdout=subprocess.DEVNULL)
+        thread.join(timeout=60)
+        if again is not None:
+            again.kill()
+            again.wait()
+    assert not thread.is_alive() and len(errors) == 1
+    reason = 'has been silent for' if what == 'killed' else 'no longer knows this session'
+    assert reason in errors[0] and 'the bag so far is kept' in errors[0]
+    assert len(bag_reader.read(tmp_path / 'bag').data['time_s']) > 1000

@@ -195,7 +195,8 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
                 if code not in (None, 0):
                     hint = f'; rebuild it with `pneumatic-arc bag repair {bag}`' if node in (
                         'recorder_node', 'composed_session') else ''
-                    msg = f'{node} exited with status {code}; the bag so far is kept at {bag}{hint}.'
+                    reason = _failure(stats_dir / f'{node}.json' if not compose else stats_path)
+                    msg = f'{node} exited with status {code}{reason}; the bag so far is kept at {bag}{hint}.'
                     raise SessionError(msg)
             if plant == 0:
                 break
@@ -226,6 +227,15 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
     stats['restarts'] = restarts
     stats['memory_mb'] = memory
     return SessionResult(bag, time.monotonic() - started, interrupted, stats)
+
+
+def _failure(stats_file: Path) -> str:
+    """': <why>' when a node wrote why it stopped (the bridge: the rig link lost), else ''."""
+    try:
+        failure = json.loads(stats_file.read_text()).get('failure')
+    except (OSError, ValueError):
+        return ''
+    return f' ({failure})' if failure else ''
 
 
 def stop_all(processes: dict[str, subprocess.Popen[bytes]], grace_s: float = 10.0) -> None:

@@ -38,7 +38,7 @@ def main(args: list[str] | None = None) -> int:
         plant = PlantNode()
         nodes.append(plant)
         plant.runtime.apply()
-        spin(nodes, stop, lambda: recorder.finished)
+        spin(nodes, stop, lambda: recorder.finished or plant.failure is not None)
         recorder.close()
         plant.close()
         plant.runtime.write_stats()

@@ -68,6 +68,8 @@ class PlantNode(LifecycleNode):
         self.seed = declare(self, 'seed', -1, 'sim: noise seed; -1: the scenario\'s')
         self.backend_name = declare(self, 'backend', 'sim', 'sim (simulator in this process) | udp (an I/O target)')
         self.rig_address = declare(self, 'rig_address', '', 'udp: the target, udp://HOST:PORT')
+        self.silence_timeout_s = declare(self, 'rig_silence_timeout_s', 1.0,
+                                         'udp: a target silent this long ends the session (ERROR) [s]')
         autostart = declare(self, 'autostart', True, 'configure and activate at start-up (false: ros2 lifecycle)')
         self.mode = declare(self, 'mode', 'lockstep', 'lockstep | realtime')
         self.expected_subscribers = declare(self, 'expected_subscribers', 1,
@@ -155,7 +157,7 @@ class PlantNode(LifecycleNode):
         """Open the backend and handshake with the rig (raises RigError)."""
         if self.backend_name == 'udp':
             from pneumatic_arc.rig.udp import UdpBackend
-            backend: Backend = UdpBackend(self.address)
+            backend: Backend = UdpBackend(self.address, silence_timeout_s=self.silence_timeout_s)
         else:
             from pneumatic_arc.rig.sim import SimBackend
             backend = SimBackend(self.scenario, self.seed)

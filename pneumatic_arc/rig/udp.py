@@ -23,11 +23,11 @@ RETRY_S = 0.2
 """HELLO and START are re-sent this often until answered."""
 
 
-def parse_address(text: str) -> tuple[str, int]:
-    """(host, port) of 'udp://HOST:PORT' or 'HOST:PORT'; ValueError with one sentence otherwise."""
+def parse_address(text: str, *, any_port: bool = False) -> tuple[str, int]:
+    """(host, port) of 'udp://HOST:PORT' or 'HOST:PORT' (port 0 too where ``any_port``); ValueError otherwise."""
     rest = text[len('udp://'):] if text.startswith('udp://') else text
     host, sep, port = rest.rpartition(':')
-    if not sep or not host or '/' in host or not port.isdigit() or not 0 < int(port) < 65536:
+    if not sep or not host or '/' in host or not port.isdigit() or not (0 if any_port else 1) <= int(port) < 65536:
         msg = f'{text!r} is not a rig address of the form udp://HOST:PORT'
         raise ValueError(msg)
     return host, int(port)
@@ -122,9 +122,16 @@ class UdpBackend(Backend):
         last_start = time.monotonic()
         while not self._stop.is_set():
             now = time.monotonic()
-            if self._started and not self._first_sample.is_set() and now - last_start > RETRY_S:
+            if self._started and now - max(self.last_heard, last_start) > RETRY_S:
+                # nothing heard: START again before the first sample, else the last command again, so that a
+                # target that restarted in between answers that it knows no such session
                 last_start = now
-                self._send(p.Start(self.session))
+                answered = self._answered
+                if not self._first_sample.is_set() or answered is None:
+                    self._send(p.Start(self.session))
+                else:
+                    with contextlib.suppress(OSError):
+                        self.sock.send(answered[1])
             if self._started and not self.finished and self.failure is None \
                     and now - self.last_heard > self.silence_timeout_s:
                 self.failure = (f'the rig target at {self.name} has been silent for {now - self.last_heard:.1f} s '
@@ -196,6 +203,6 @@ class UdpBackend(Backend):
             for _ in range(3):
                 self._send(p.Bye(self.session, p.ByeReason.STOPPED))
         self._stop.set()
-        if self._thread is not None:
+        if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=1.0)
         self.sock.close()
