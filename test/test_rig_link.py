@@ -3,6 +3,7 @@ against a peer written from that document, the bridge against the target through
 
 from __future__ import annotations
 
+import contextlib
 import socket
 import struct
 import threading
@@ -75,19 +76,15 @@ def test_another_version_is_named() -> None:
 @settings(max_examples=400, deadline=None)
 @given(st.binary(max_size=200))
 def test_random_bytes_never_raise_anything_but_a_protocol_error(data: bytes) -> None:
-    try:
+    with contextlib.suppress(p.ProtocolError):
         p.decode(data)
-    except p.ProtocolError:
-        pass
 
 
 @settings(max_examples=300, deadline=None)
 @given(st.sampled_from(sorted(p.Kind)), st.binary(min_size=0, max_size=120))
 def test_a_valid_checksum_over_any_payload_never_raises_anything_else(kind: p.Kind, payload: bytes) -> None:
-    try:
+    with contextlib.suppress(p.ProtocolError):
         p.decode(_doc_datagram(int(kind), payload))
-    except p.ProtocolError:
-        pass
 
 
 def test_rig_addresses() -> None:
@@ -227,7 +224,7 @@ def test_bridge_refuses_a_target_of_another_version() -> None:
 
 def test_bridge_says_where_it_looked_when_no_target_answers() -> None:
     backend = UdpBackend(('127.0.0.1', 9), open_timeout_s=0.5)
-    with pytest.raises(RigError, match='no answer from a rig target at udp://127.0.0.1:9 within 0.5 s'):
+    with pytest.raises(RigError, match=r'no answer from a rig target at udp://127\.0\.0\.1:9 within 0\.5 s'):
         backend.open(LinkSetup('realtime', 0.001, 0.05, 5.0))
     backend.close()
 
@@ -301,7 +298,7 @@ def test_lockstep_over_a_faulty_link_equals_the_in_process_run(tmp_path: Path) -
 
     from pneumatic_arc.bag import reader as bag_reader
     from pneumatic_arc.experiment import runner, session
-    from pneumatic_arc.rig.relay import FaultyRelay, Faults
+    from pneumatic_arc.rig.relay import Faults, FaultyRelay
 
     sc = _session_scenario(tmp_path)
     faults = Faults(loss=0.03, corrupt=0.02, duplicate=0.03, reorder=0.03, delay=0.02)
