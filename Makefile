@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 DEPS_STAMP := $(VENV)/.deps-stamp
 BUILD_STAMP := install/.build-stamp
 ROS_ENV := AMENT_PREFIX_PATH=$(VENV) CMAKE_PREFIX_PATH=$(VENV) PATH=$(VENV)/bin:$$PATH
-SOURCES := $(shell find msg_defs pneumatic_arc plant_sim config resource -type f \
+SOURCES := $(shell find msg_defs pneumatic_arc plant_sim config launch resource -type f \
              -not -path '*/__pycache__/*' -not -name '*.pyc' 2>/dev/null) package.xml setup.py setup.cfg
 RUN := source ./env.sh >/dev/null &&
 

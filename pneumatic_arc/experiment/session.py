@@ -102,6 +102,27 @@ def realtime_setup(priority: int, lock_memory: bool) -> dict[str, dict[str, str]
     return setup
 
 
+def session_plan(scenario_path: str, controller: str, bag: Path, params: Path, mode: str,
+                 plant_overrides: dict[str, str]) -> tuple[list[str], list[tuple[str, list[str]]]]:
+    """The arguments every node gets, and per node (in start order) its own: what
+    launch/session.launch.xml gives the same nodes (a test holds the two together)."""
+    qos = 'best_effort' if mode == 'realtime' else 'reliable'
+    common = ['-p', f'scenario_file:={scenario_path}', '-p', f'sensor_qos:={qos}']
+    controller_node = 'arc_node' if controller == 'arc' else 'pid_node'
+    subscribers = 4  # kalman, trajectory, recorder, and the PID on raw pressure or not: at least these
+    plan = [
+        ('recorder_node', ['-p', f'bag_path:={bag.resolve()}', '-p', f'controller:={controller}',
+                           '-p', f'params_files:=[{params.resolve()}]', '-p', f"git_revision:='{git_revision()}'"]),
+        ('kalman_node', ['--params-file', str(params)]),
+        ('trajectory_node', []),
+        (controller_node, ['--params-file', str(params)]),
+        ('plant_node', ['-p', f'mode:={mode}', '-p', f'expected_subscribers:={subscribers - 1}',
+                        '-p', 'wait_for_recorder:=true',
+                        *[arg for k, v in plant_overrides.items() for arg in ('-p', f'{k}:={v}')]]),
+    ]
+    return common, plan
+
+
 def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: Path | None = None,
                 mode: str = 'lockstep', compose: bool = False, domain_id: int | None = None,
                 timeout_s: float | None = None, quiet: bool = False,
@@ -134,20 +155,7 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
     scenario_path = str(scenario.path.resolve())
     stats_dir = Path(tempfile.mkdtemp(prefix='pneumatic_arc_'))
     stats_path = stats_dir / 'plant_node.json'
-    qos = 'best_effort' if mode == 'realtime' else 'reliable'
-    common = ['-p', f'scenario_file:={scenario_path}', '-p', f'sensor_qos:={qos}']
-    controller_node = 'arc_node' if controller == 'arc' else 'pid_node'
-    subscribers = 4  # kalman, trajectory, recorder, and the PID on raw pressure or not: at least these
-    plan = [
-        ('recorder_node', ['-p', f'bag_path:={bag.resolve()}', '-p', f'controller:={controller}',
-                           '-p', f'params_files:=[{params.resolve()}]', '-p', f"git_revision:='{git_revision()}'"]),
-        ('kalman_node', ['--params-file', str(params)]),
-        ('trajectory_node', []),
-        (controller_node, ['--params-file', str(params)]),
-        ('plant_node', ['-p', f'mode:={mode}', '-p', f'expected_subscribers:={subscribers - 1}',
-                        '-p', 'wait_for_recorder:=true',
-                        *[arg for k, v in (plant_overrides or {}).items() for arg in ('-p', f'{k}:={v}')]]),
-    ]
+    common, plan = session_plan(scenario_path, controller, bag, params, mode, plant_overrides or {})
     for node, extra in plan:
         extra += ['-p', f'stats_file:={stats_dir / node}.json']
         extra += [arg for k, v in (realtime or {}).get(node, {}).items() for arg in ('-p', f'{k}:={v}')]

@@ -1,0 +1,54 @@
+<?xml version="1.0"?>
+<!--
+  One session of pneumatic_arc: the bridge, the Kalman filter, the trajectory generator, the controller
+  and the recorder, with the parameters `pneumatic-arc experiment` gives them.
+
+    ros2 launch pneumatic_arc session.launch.xml scenario:=/abs/path/sine_moving.yaml bag:=/abs/path/bag
+    ros2 launch pneumatic_arc session.launch.xml scenario:=... bag:=... controller:=pid mode:=realtime \
+        backend:=udp rig_address:=udp://192.168.1.50:5800
+
+  The session ends when the bridge has run the scenario's periods (the recorder closes its bag by itself);
+  stop the launch with Ctrl-C then. `pneumatic-arc evaluate BAG` reads the bag.
+-->
+<launch>
+  <arg name="scenario" description="scenario YAML file (absolute path)"/>
+  <arg name="bag" description="bag directory to create (absolute path; must not exist)"/>
+  <arg name="controller" default="arc" description="arc | pid"/>
+  <arg name="mode" default="lockstep" description="lockstep | realtime"/>
+  <arg name="backend" default="sim" description="sim (the simulator in the bridge) | udp (an I/O target)"/>
+  <arg name="rig_address" default="" description="backend udp: the target, udp://HOST:PORT"/>
+  <arg name="params_file" default="$(find-pkg-share pneumatic_arc)/config/$(var controller).yaml"
+       description="parameter file of the Kalman filter and the controller"/>
+  <let name="sensor_qos" value="$(eval &quot;'best_effort' if '$(var mode)' == 'realtime' else 'reliable'&quot;)"/>
+
+  <node pkg="pneumatic_arc" exec="recorder_node" name="recorder_node" output="screen">
+    <param name="scenario_file" value="$(var scenario)"/>
+    <param name="sensor_qos" value="$(var sensor_qos)"/>
+    <param name="bag_path" value="$(var bag)"/>
+    <param name="controller" value="$(var controller)"/>
+    <param name="params_files" value="[$(var params_file)]"/>
+  </node>
+  <node pkg="pneumatic_arc" exec="kalman_node" name="kalman_node" output="screen">
+    <param from="$(var params_file)"/>
+    <param name="scenario_file" value="$(var scenario)"/>
+    <param name="sensor_qos" value="$(var sensor_qos)"/>
+  </node>
+  <node pkg="pneumatic_arc" exec="trajectory_node" name="trajectory_node" output="screen">
+    <param name="scenario_file" value="$(var scenario)"/>
+    <param name="sensor_qos" value="$(var sensor_qos)"/>
+  </node>
+  <node pkg="pneumatic_arc" exec="$(var controller)_node" name="$(var controller)_node" output="screen">
+    <param from="$(var params_file)"/>
+    <param name="scenario_file" value="$(var scenario)"/>
+    <param name="sensor_qos" value="$(var sensor_qos)"/>
+  </node>
+  <node pkg="pneumatic_arc" exec="plant_node" name="plant_node" output="screen">
+    <param name="scenario_file" value="$(var scenario)"/>
+    <param name="sensor_qos" value="$(var sensor_qos)"/>
+    <param name="mode" value="$(var mode)"/>
+    <param name="backend" value="$(var backend)"/>
+    <param name="rig_address" value="$(var rig_address)"/>
+    <param name="expected_subscribers" value="3"/>
+    <param name="wait_for_recorder" value="true"/>
+  </node>
+</launch>
