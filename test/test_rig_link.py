@@ -394,3 +394,65 @@ def test_a_target_that_dies_or_restarts_ends_the_session_with_a_reason_and_the_b
     reason = 'has been silent for' if what == 'killed' else 'no longer knows this session'
     assert reason in errors[0] and 'the bag so far is kept' in errors[0]
     assert len(bag_reader.read(tmp_path / 'bag').data['time_s']) > 1000
+
+
+@needs_install
+@pytest.mark.slow
+def test_lifecycle_drives_the_bridge_configure_activate_deactivate_cleanup(tmp_path: Path) -> None:
+    import rclpy
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+    from pneumatic_arc_msgs.msg import RigSample, ValveCommand
+    from test_graph import _call_service, _node_and_client
+
+    from pneumatic_arc.nodes.common import BEST_EFFORT_SENSOR_QOS, COMMAND_QOS
+
+    with _target(tmp_path, 'realtime', watchdog_ms=50) as (address, stats):
+        sc_path = tmp_path / 'short.yaml'
+        short = sc_path.read_text().replace('duration: 0.6', 'duration: 20.0').replace('end_s: 0.5', 'end_s: 19.0')
+        sc_path.write_text(short)
+        # the target read the 0.6 s scenario already: it runs 600 periods; the bridge follows the target
+        args = ['-p', f'scenario_file:={sc_path}', '-p', 'mode:=realtime', '-p', 'sensor_qos:=best_effort',
+                '-p', 'backend:=udp', '-p', f'rig_address:=udp://{address[0]}:{address[1]}', '-p', 'autostart:=false']
+        with _node_and_client('plant_node', args, 'test_lifecycle') as (proc, node):
+            get = node.create_client(GetState, '/plant_node/get_state')
+            change = node.create_client(ChangeState, '/plant_node/change_state')
+            assert get.wait_for_service(timeout_sec=20) and change.wait_for_service(timeout_sec=20)
+
+            def state() -> str:
+                return str(_call_service(node, get, GetState.Request()).current_state.label)
+
+            def transition(t: int) -> bool:
+                return bool(_call_service(node, change, ChangeState.Request(transition=Transition(id=t))).success)
+
+            assert state() == 'unconfigured'
+            assert transition(Transition.TRANSITION_CONFIGURE) and state() == 'inactive'
+            pub_a = node.create_publisher(ValveCommand, 'valve_a/command', COMMAND_QOS)
+            pub_b = node.create_publisher(ValveCommand, 'valve_b/command', COMMAND_QOS)
+            seen: list[tuple[int, int]] = []
+
+            def on_sample(msg: RigSample) -> None:
+                k = msg.header.stamp.sec * 1000 + msg.header.stamp.nanosec // 1_000_000
+                seen.append((k, msg.status))
+                for pub, volts in ((pub_a, 0.0), (pub_b, 5.6)):
+                    pub.publish(ValveCommand(header=msg.header, voltage_v=volts))
+
+            node.create_subscription(RigSample, 'rig/sample', on_sample, BEST_EFFORT_SENSOR_QOS)
+            assert transition(Transition.TRANSITION_ACTIVATE) and state() == 'active'
+            end = time.monotonic() + 30
+            while len(seen) < 200 and time.monotonic() < end:
+                rclpy.spin_once(node, timeout_sec=0.01)
+            assert transition(Transition.TRANSITION_DEACTIVATE) and state() == 'inactive'
+            deactivated_at = seen[-1][0]
+            while len(seen) < 400 and time.monotonic() < end:
+                rclpy.spin_once(node, timeout_sec=0.01)
+            assert transition(Transition.TRANSITION_CLEANUP) and state() == 'unconfigured'
+            proc.terminate()
+            proc.wait(timeout=10)
+    # the target heard the bridge all along (no watchdog trip): commands while active, the safe state
+    # from the bridge after deactivate, and the end at cleanup
+    assert stats['end'] == 'stopped' and stats['watchdog_trips'] == 0
+    assert stats['commands_applied'] >= 190
+    assert stats['safe_state_periods'] >= 150
+    after = [status for k, status in seen if k > deactivated_at + 2]
+    assert after and all(status & p.STATUS_SAFE_STATE for status in after)

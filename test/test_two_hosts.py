@@ -151,3 +151,36 @@ def test_cutting_the_link_puts_the_rig_in_its_safe_state_and_restoring_it_resume
     # commands came back after the link did: most periods of the last second have one again (in real time
     # with best-effort sensor streams some periods always go without)
     assert np.mean(np.isfinite(recorded.data['u_b_v'][-1000:-1])) > 0.5
+
+
+@pytest.mark.skipif(not INSTALLED, reason='no colcon install/ (run make setup)')
+@pytest.mark.slow
+def test_bridge_and_rig_target_on_two_hosts_lockstep_equals_one_host(two_hosts: tuple[str, str, str],
+                                                                     tmp_path: Path) -> None:
+    import sys
+
+    rig, lab, veth_rig = two_hosts
+    shown = subprocess.run(['ip', '-n', rig, '-4', '-o', 'addr', 'show', 'dev', veth_rig], capture_output=True,
+                           text=True, check=True).stdout
+    host = shown.split(' inet ')[1].split('/')[0]
+    path = tmp_path / 's.yaml'
+    path.write_text(SHORT)
+    sc = scenario.load(path)
+    target = subprocess.Popen(['ip', 'netns', 'exec', rig, sys.executable, '-m', 'pneumatic_arc.cli', 'rig-target',
+                               str(path), '--listen', f'{host}:5800', '--mode', 'lockstep',
+                               '--stats', str(tmp_path / 'target.json')], stdout=subprocess.DEVNULL)
+    try:
+        result = session.run_session(sc, 'arc', tmp_path / 'bag', quiet=True, compose=True, timeout_s=120.0,
+                                     wrappers={'composed_session': ['ip', 'netns', 'exec', lab]},
+                                     plant_overrides={'backend': 'udp', 'rig_address': f'udp://{host}:5800'})
+        assert target.wait(timeout=20) == 0
+    finally:
+        if target.poll() is None:
+            target.kill()
+            target.wait()
+    recorded = bag_reader.read(result.bag)
+    reference = runner.run(sc, 'arc')
+    np.testing.assert_array_equal(recorded.data['p_b_measured_pa'], reference.data['p_b_measured_pa'])
+    np.testing.assert_allclose(recorded.data['u_b_v'], reference.data['u_b_v'], rtol=0, atol=1e-9)
+    print(f'bridge and target on two hosts, lockstep: step p50 {result.stats.get("latency_p50_ms", 0):.2f} ms, '
+          f'p99 {result.stats.get("latency_p99_ms", 0):.2f} ms')
