@@ -342,6 +342,18 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     return 130 if result.interrupted else 0
 
 
+def _rig_of(custom: dict[str, str]) -> str:
+    """'<identity> over udp, realtime' for a bag of a rig session ('' for the in-process simulator)."""
+    try:
+        info = json.loads(custom.get('rig', '{}'))
+    except ValueError:
+        return ''
+    if info.get('backend') != 'udp':
+        return ''
+    target = info.get('target') or {}
+    return f"{target.get('identity', '?')} over udp at {info.get('address', '?')}, {info.get('mode', '?')}"
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from pneumatic_arc.evaluation import figures
 
@@ -356,6 +368,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         damaged = bool(rec.missing_periods or rec.unreadable_messages)
         note = f"{name}: {sc.name} / {controller.upper()}" + (
             ' (partial bag: the session ended early)' if partial and not damaged else '')
+        rig = _rig_of(rec.custom_data)
+        if rig:
+            note += f' (rig: {rig})'
         if rec.custom_data.get('recovered') == 'true':
             note += f" (recovered by `bag repair` after a crash: {rec.custom_data.get('recovered_messages')} messages)"
         if damaged:

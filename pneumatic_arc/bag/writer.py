@@ -63,14 +63,25 @@ class BagWriter:
         self._connections = {topic: self._writer.add_connection(topic, msgtype, typestore=store,
                                                                 offered_qos_profiles=[GRAPH_QOS])
                              for topic, msgtype in TOPICS.items()}
+        self.path = path
+        self.custom = dict(custom_data)
         for key, value in custom_data.items():
             self._writer.set_custom_data(key, value)
-        buffer = io.StringIO()
-        YAML(typ='safe', pure=True).dump(dict(custom_data), buffer)
-        (path / SIDECAR).write_text(buffer.getvalue())
+        self._write_sidecar()
         self.count = 0
         self.flush_interval_s = flush_interval_s
         self._flushed_at = time.monotonic()
+
+    def _write_sidecar(self) -> None:
+        buffer = io.StringIO()
+        YAML(typ='safe', pure=True).dump(self.custom, buffer)
+        (self.path / SIDECAR).write_text(buffer.getvalue())
+
+    def set_custom(self, key: str, value: str) -> None:
+        """Add or replace one custom-data entry (in the metadata at close, in the sidecar at once)."""
+        self.custom[key] = value
+        self._writer.set_custom_data(key, value)
+        self._write_sidecar()
 
     def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
         """Append one message (bag time = its header stamp)."""

@@ -167,9 +167,16 @@ class PlantNode(LifecycleNode):
             self.steps = self.info.periods
         backend.notify = self._on_notify
         self.backend = backend
-        info = {'backend': self.backend_name, 'address': self.rig_address, 'mode': self.mode, **self.info.as_dict()}
-        self.pub_info.publish(String(data=json.dumps(info)))
+        self._publish_info()
         self.get_logger().info(f'rig configured: {self.info.identity} ({self.backend_name}, {self.mode})')
+
+    def _publish_info(self, stats: dict[str, Any] | None = None) -> None:
+        """rig/info (latched): the backend, the rig's identity and limits; at the end the session's statistics."""
+        info: dict[str, Any] = {'backend': self.backend_name, 'address': self.rig_address, 'mode': self.mode,
+                                'target': self.info.as_dict() if self.info else None}
+        if stats is not None:
+            info['statistics'] = stats
+        self.pub_info.publish(String(data=json.dumps(info, default=str)))
 
     def _set_active(self) -> None:
         self.active = True
@@ -385,7 +392,9 @@ class PlantNode(LifecycleNode):
             self.link_stats = dataclasses.asdict(self.backend.link)
             if hasattr(self.backend, 'overruns'):
                 self.link_stats['rig_overruns'] = self.backend.overruns
-        self.get_logger().info(f'finished: {self._stats()}')
+        stats = self._stats()
+        self.get_logger().info(f'finished: {stats}')
+        self._publish_info(stats)
         self.close()
 
     # --- the loop: start-up, re-sends, a simulator's clock -----------------------------------------

@@ -2,7 +2,9 @@
 
 Raw subscriptions hand over the CDR bytes; each (topic, stamp) is written once (a re-sent
 lockstep step is not recorded twice), bag time is the header stamp. The bag's custom data holds
-the scenario, the parameter files, the package version and the git revision. With a known
+the scenario, the parameter files, the package version, the git revision and, under ``rig``, what
+the bridge says of its rig (``rig/info``: backend, mode, the target's identity and limits, and at
+the end the bridge's and the link's statistics). With a known
 number of steps the recorder finishes by itself once the last valve B command is in.
 """
 
@@ -16,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from rclpy.node import Node
-from std_msgs.msg import Bool
+from std_msgs.msg import Bool, String
 
 from pneumatic_arc import __version__
 from pneumatic_arc.bag.topics import TOPICS
@@ -89,9 +91,15 @@ class RecorderNode(Node):
         # the session's topics: every one but the state of the controller that is not running
         other = '/pid/state' if controller == 'arc' else '/arc/state' if controller == 'pid' else ''
         self.expected = [t for t in TOPICS if t != other]
+        # the bridge's rig: which backend, the target's identity and limits, and at the end its statistics
+        self.create_subscription(String, 'rig/info', self._on_rig_info, READY_QOS)
         self.ready_pub = self.create_publisher(Bool, 'recorder/ready', READY_QOS)
         self._ready = False
         self.create_timer(0.1, self._on_timer)
+
+    def _on_rig_info(self, msg: String) -> None:
+        if not self._closed:
+            self.writer.set_custom('rig', msg.data)
 
     def _callback(self, topic: str) -> Callable[[Any], None]:
         return lambda data: self._on_raw(topic, data)
