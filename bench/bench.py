@@ -152,6 +152,7 @@ def bench_sessions(sine: scenario.Scenario, in_process: float) -> None:
               f'without a fresh command, latency p50 {s.get("latency_p50_ms", 0):.2f} / p99 '
               f'{s.get("latency_p99_ms", 0):.2f} ms, loop {s.get("real_time_factor", 0):.3f}x the wall clock, '
               f'{s.get("overruns", 0)} overruns; CPU {_cpu(s)}')
+    bench_rig_link(long, out)
     from pneumatic_arc.bag import reader
     from pneumatic_arc.evaluation.metrics import summarize
 
@@ -160,6 +161,38 @@ def bench_sessions(sine: scenario.Scenario, in_process: float) -> None:
     summarize(rec.data, start_s=0.5, steady=False, motion=(4.0, 7.0))
     print(f'  evaluate a 60 s bag ({len(rec.data["time_s"])} periods): '
           f'{time.perf_counter() - started:.1f} s (read with rosbags, metrics)')
+
+
+def bench_rig_link(long: scenario.Scenario, out: Path) -> None:
+    """Real time over UDP: the graph against ``pneumatic-arc rig-target`` (its own process and clock),
+    60 s at 1 kHz, measured by the target's own statistics (what a rig would see)."""
+    import json
+    import subprocess
+
+    from pneumatic_arc.experiment import session
+
+    for compose in (False, True):
+        label = 'composed        ' if compose else 'a process a node'
+        stats_file = out / f'target_{compose}.json'
+        target = subprocess.Popen([sys.executable, '-m', 'pneumatic_arc.cli', 'rig-target', str(long.path),
+                                   '--listen', '127.0.0.1:0', '--mode', 'realtime', '--stats', str(stats_file)],
+                                  stdout=subprocess.PIPE, text=True)
+        assert target.stdout is not None
+        address = target.stdout.readline().split('listening on ')[1].split()[0]
+        try:
+            r = session.run_session(long, 'arc', out / f'udp_{compose}', mode='realtime', compose=compose, quiet=True,
+                                    plant_overrides={'backend': 'udp', 'rig_address': address})
+            target.wait(timeout=30)
+        finally:
+            if target.poll() is None:
+                target.kill()
+                target.wait()
+        t = json.loads(stats_file.read_text())
+        periods = max(1, int(t['periods']))
+        missed = 100.0 * t['missed_periods'] / periods
+        print(f'  real time over UDP, {label}, 60 s at 1 kHz, at the target: {missed:5.2f} % of periods without a '
+              f'fresh command, latency p50 {t["latency_p50_ms"]:.2f} / p99 {t["latency_p99_ms"]:.2f} ms, '
+              f'{t["overruns"]} target overruns, {t["safe_state_periods"]} safe-state periods; CPU {_cpu(r.stats)}')
 
 
 if __name__ == '__main__':
