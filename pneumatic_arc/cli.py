@@ -522,6 +522,14 @@ def cmd_rig_target(args: argparse.Namespace) -> int:
         sock.bind((host, port))
     except OSError as exc:
         raise UserError(f'cannot listen on {host}:{port}: {exc.strerror}.') from None
+    if args.realtime_priority:
+        from pneumatic_arc.realtime import RealtimeRequest, set_up
+        try:
+            report = set_up(RealtimeRequest(priority=args.realtime_priority, lock_memory=True))
+        except ValueError as exc:
+            raise UserError(str(exc).replace('realtime_priority =', '--realtime-priority')) from None
+        for what in report.refused:
+            print(f'rig-target: real-time set-up refused, carrying on without it: {what}', file=sys.stderr)
     bound_host, bound_port = sock.getsockname()[:2]
     print(f'rig-target: listening on udp://{bound_host}:{bound_port} ({sc.name}, {sc.steps} periods of '
           f'{sc.period_s * 1e3:g} ms, {args.mode}, watchdog up to {args.watchdog_ms} ms)', flush=True)
@@ -669,6 +677,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help='the target\'s own hard limit on either chamber [Pa abs]: above it the valve vents')
     tgt.add_argument('--seed', type=int, default=-1, help='noise seed (default: the scenario\'s)')
     tgt.add_argument('--stats', metavar='FILE', help='write the session\'s statistics here (JSON)')
+    tgt.add_argument('--realtime-priority', type=int, default=0, metavar='P',
+                     help='SCHED_FIFO priority of the target\'s loop (1-98, needs root), memory locked; 0: off')
     tgt.set_defaults(func=cmd_rig_target)
 
     demo = sub.add_parser('demo', help='the reference scenarios with ARC and PID, beside the seed\'s results')

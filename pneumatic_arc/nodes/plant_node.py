@@ -23,6 +23,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -52,6 +53,8 @@ from pneumatic_arc.rig.backend import Backend, LinkSetup, Reading, RigError, Tar
 
 SAFE, INTERLOCK, VENTING, OVERRUN = (RigSample.STATUS_SAFE_STATE, RigSample.STATUS_INTERLOCK,
                                      RigSample.STATUS_VENTING, RigSample.STATUS_OVERRUN)
+GIL_SWITCH_INTERVAL_S = 2e-4
+"""udp: how long the receiving thread may wait for the interpreter (CPython's default is 5 ms)."""
 VENT_RELEASE_PA = 20e3
 """The venting interlock releases this far below ``max_pressure_b_pa``."""
 
@@ -158,6 +161,9 @@ class PlantNode(LifecycleNode):
         if self.backend_name == 'udp':
             from pneumatic_arc.rig.udp import UdpBackend
             backend: Backend = UdpBackend(self.address, silence_timeout_s=self.silence_timeout_s)
+            # the receiving thread must get the interpreter within a fraction of a period, not after
+            # CPython's default 5 ms switch interval while the executor's thread runs callbacks
+            sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         else:
             from pneumatic_arc.rig.sim import SimBackend
             backend = SimBackend(self.scenario, self.seed)
