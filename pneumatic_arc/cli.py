@@ -286,6 +286,11 @@ def _bag_summary(path: Path, rec: bag_reader.Recording | None = None
     return sc, controller, summary, rec.partial
 
 
+BRIDGE_PARAMETERS = ('command_timeout_s', 'safe_voltage_v', 'max_pressure_b_pa', 'overpressure_margin_pa',
+                     'rig_silence_timeout_s', 'resend_timeout_s', 'clock_rate_hz', 'seed')
+"""plant_node parameters a session may set (--bridge-param); the node checks the values."""
+
+
 def cmd_experiment(args: argparse.Namespace) -> int:
     from pneumatic_arc.experiment import session
     from pneumatic_arc.realtime import RealtimeRequest
@@ -303,6 +308,15 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         except ValueError as exc:
             raise UserError(f'--rig: {exc}.') from None
         rig = {'backend': 'udp', 'rig_address': f'udp://{host}:{port}'}
+    for pair in args.bridge_param:
+        name, sep, value = pair.partition('=')
+        if not sep or not value:
+            raise UserError(f'--bridge-param takes NAME=VALUE, not {pair!r}.')
+        if name not in BRIDGE_PARAMETERS:
+            known = ', '.join(BRIDGE_PARAMETERS)
+            raise UserError(f'--bridge-param: {name!r} is not a bridge parameter; one of {known}.')
+        # the bridge's parameters are floats but for the seed: 5 means 5.0 (ROS parameters are typed)
+        rig[name] = f'{value}.0' if name != 'seed' and value.lstrip('-').isdigit() else value
     sc = scenario.load(args.scenario)
     stamp = time.strftime('%Y%m%d-%H%M%S')
     bag = Path(args.bag) if args.bag else Path('bags') / f'{sc.name}_{args.controller}_{stamp}'
@@ -633,6 +647,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help='SCHED_FIFO priority P for the rig side and the control chain (the recorder stays below '
                           'them); 0: the default scheduler')
     exp.add_argument('--lock-memory', action='store_true', help='mlockall every node process')
+    exp.add_argument('--bridge-param', action='append', default=[], metavar='NAME=VALUE',
+                     help='a parameter of the bridge (plant_node), e.g. max_pressure_b_pa=500000; repeatable')
     exp.add_argument('--rig', metavar='udp://HOST:PORT',
                      help='run a rig through its I/O target (docs/rig_protocol.md) instead of the simulator')
     exp.set_defaults(func=cmd_experiment)

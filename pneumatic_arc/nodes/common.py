@@ -88,7 +88,7 @@ class DataclassParameters:
         self._on_change = on_change
         values = {}
         for f in dataclasses.fields(initial):
-            declared = node.declare_parameter(f.name, getattr(initial, f.name), _descriptor(f, f.name in read_only))
+            declared = declare_checked(node, f.name, getattr(initial, f.name), _descriptor(f, f.name in read_only))
             values[f.name] = declared.value
         try:
             self.value = with_overrides(initial, values, node.get_name())
@@ -130,8 +130,27 @@ def sensor_qos(node: Node) -> QoSProfile:
 
 def declare(node: Node, name: str, default: Any, description: str, *, read_only: bool = True) -> Any:
     """Declare one plain parameter and return its value."""
-    return node.declare_parameter(name, default, ParameterDescriptor(description=description,
+    return declare_checked(node, name, default, ParameterDescriptor(description=description,
                                                                     read_only=read_only)).value
+
+
+def declare_checked(node: Node, name: str, default: Any, descriptor: ParameterDescriptor) -> Parameter:
+    """``node.declare_parameter``, with a value of the wrong type or out of the descriptor's range
+    given at start-up (``-p name:=value``) turned into one sentence (a ValueError, exit 2)."""
+    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+
+    try:
+        return node.declare_parameter(name, default, descriptor)
+    except InvalidParameterTypeException:
+        hint = ' (write 5.0, not 5, for a float)' if isinstance(default, float) else ''
+        msg = (f'{node.get_name()}: parameter {name} must be a {type(default).__name__} like the default '
+               f'{default!r}{hint}.')
+        raise ValueError(msg) from None
+    except InvalidParameterValueException as exc:
+        ranges = list(descriptor.floating_point_range) + list(descriptor.integer_range)
+        allowed = f'it must be within {ranges[0].from_value:g}..{ranges[0].to_value:g}' if ranges else str(exc)
+        msg = f'{node.get_name()}: parameter {name} as given is refused: {allowed}.'
+        raise ValueError(msg) from None
 
 
 class Runtime:
