@@ -460,3 +460,41 @@ def test_lifecycle_drives_the_bridge_configure_activate_deactivate_cleanup(tmp_p
     assert stats['safe_state_periods'] >= 150
     after = [status for k, status in seen if k > deactivated_at + 2]
     assert after and all(status & p.STATUS_SAFE_STATE for status in after)
+
+
+@needs_install
+@pytest.mark.slow
+def test_real_time_over_a_faulty_link_drops_what_is_bad_and_never_trips_the_watchdog(tmp_path: Path) -> None:
+    import json
+
+    from pneumatic_arc.bag import reader as bag_reader
+    from pneumatic_arc.experiment import session
+    from pneumatic_arc.rig.relay import Faults, FaultyRelay
+
+    sc = _session_scenario(tmp_path, duration_s=5.0)
+    faults = Faults(loss=0.02, corrupt=0.01, duplicate=0.02, reorder=0.02, delay=0.01, delay_s=0.003)
+    with _target_process(sc.path, 'realtime', tmp_path / 'target.json') as (proc, address), \
+            FaultyRelay(address, faults, seed=11) as relay:
+        host, port = relay.address
+        result = session.run_session(sc, 'arc', tmp_path / 'bag', mode='realtime', compose=True, quiet=True,
+                                     plant_overrides={'backend': 'udp', 'rig_address': f'udp://{host}:{port}'})
+        assert proc.wait(timeout=10) == 0
+    target = json.loads((tmp_path / 'target.json').read_text())
+    link = result.stats['link']
+    to_target, to_bridge = relay.directions
+    print(f'real time through the faulty relay (to target {to_target}, to bridge {to_bridge}): target missed '
+          f'{target["missed_periods"]} of {target["periods"]}, watchdog trips {target["watchdog_trips"]}; bridge '
+          f'lost {link["lost_samples"]}, stale {link["stale_samples"]}, bad {link["bad_datagrams"]}')
+    assert target['end'] == 'finished' and target['periods'] == sc.steps
+    # a flipped bit never passes the CRC-32: every corrupted datagram is counted bad, on the side it reached
+    assert target['bad_datagrams'] == to_target['corrupted'] and link['bad_datagrams'] == to_bridge['corrupted']
+    # isolated losses never leave the rig without a valid command for its 50 ms watchdog
+    assert target['watchdog_trips'] == 0 and target['safe_state_periods'] == 0
+    # a sample lost, corrupted or held back behind the next one leaves a gap; one that comes again or late is dropped
+    assert link['lost_samples'] >= to_bridge['lost'] + to_bridge['corrupted']
+    assert link['stale_samples'] >= to_bridge['duplicated'] - to_bridge['corrupted']
+    # a duplicated command is applied once
+    assert target['stale_commands'] >= to_target['duplicated'] - to_target['corrupted']
+    assert target['commands_applied'] <= sc.steps
+    recorded = bag_reader.read(result.bag)
+    assert len(recorded.data['time_s']) == sc.steps

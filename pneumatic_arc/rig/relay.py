@@ -42,12 +42,19 @@ class FaultyRelay:
         self.back.connect(target)
         self.bridge: tuple[str, int] | None = None
         self.cut = False
-        self.counts = {'forwarded': 0, 'lost': 0, 'corrupted': 0, 'duplicated': 0, 'reordered': 0, 'delayed': 0}
-        self._held: dict[int, bytes | None] = {0: None, 1: None}
+        kinds = ('forwarded', 'lost', 'corrupted', 'duplicated', 'reordered', 'delayed')
+        self.directions: tuple[dict[str, int], dict[str, int]] = ({k: 0 for k in kinds}, {k: 0 for k in kinds})
+        """What happened to the datagrams bridge -> target [0] and target -> bridge [1]."""
+        self._held: dict[int, tuple[bytes, int] | None] = {0: None, 1: None}
         self._due: list[tuple[float, int, int, bytes]] = []
         self._n = 0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name='faulty-relay', daemon=True)
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Both directions together."""
+        return {k: self.directions[0][k] + self.directions[1][k] for k in self.directions[0]}
 
     @property
     def address(self) -> tuple[str, int]:
@@ -74,31 +81,37 @@ class FaultyRelay:
             pass
 
     def _forward(self, direction: int, data: bytes) -> None:
+        """One datagram through the faults; ``counts`` count datagrams as they leave (a duplicated
+        corrupted one is two corrupted datagrams)."""
         f, r = self.faults, self.rng.random
+        counts = self.directions[direction]
         if self.cut or r() < f.loss:
-            self.counts['lost'] += 1
+            counts['lost'] += 1
             return
-        if r() < f.corrupt:
-            self.counts['corrupted'] += 1
+        corrupted = r() < f.corrupt
+        if corrupted:
             i = self.rng.randrange(len(data))
             data = data[:i] + bytes([data[i] ^ (1 << self.rng.randrange(8))]) + data[i + 1:]
         copies = 2 if r() < f.duplicate else 1
-        self.counts['duplicated'] += copies - 1
+        counts['duplicated'] += copies - 1
+        counts['corrupted'] += copies if corrupted else 0
         if r() < f.delay:
-            self.counts['delayed'] += 1
-            self._n += 1
-            heapq.heappush(self._due, (time.monotonic() + f.delay_s, self._n, direction, data))
+            counts['delayed'] += 1
+            for _ in range(copies):
+                self._n += 1
+                heapq.heappush(self._due, (time.monotonic() + f.delay_s, self._n, direction, data))
             return
         if self._held[direction] is None and r() < f.reorder:
-            self.counts['reordered'] += 1
-            self._held[direction] = data  # goes out after the next datagram of this direction
+            counts['reordered'] += 1
+            self._held[direction] = (data, copies)  # goes out after the next datagram of this direction
             return
         for _ in range(copies):
             self._out(direction, data)
-        self.counts['forwarded'] += 1
+        counts['forwarded'] += 1
         held, self._held[direction] = self._held[direction], None
         if held is not None:
-            self._out(direction, held)
+            for _ in range(held[1]):
+                self._out(direction, held[0])
 
     def _run(self) -> None:
         while not self._stop.is_set():
