@@ -33,8 +33,11 @@ def main(args: list[str] | None = None) -> int:
     nodes: list[Node] = []
     status = 0
     try:
+        # the control chain's subscriptions first: a sample's deliveries are handled in that order, the
+        # recorder's after the controller's
+        nodes = [KalmanNode(), TrajectoryNode(), ArcNode() if controller == 'arc' else PidNode()]
         recorder = RecorderNode()
-        nodes = [recorder, KalmanNode(), TrajectoryNode(), ArcNode() if controller == 'arc' else PidNode()]
+        nodes.append(recorder)
         plant = PlantNode()
         nodes.append(plant)
         plant.runtime.apply()
