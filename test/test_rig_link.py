@@ -311,6 +311,7 @@ def test_lockstep_over_a_faulty_link_equals_the_in_process_run(tmp_path: Path) -
     recorded = bag_reader.read(result.bag)
     reference = runner.run(sc, 'arc')
     # every fault of the link was met, and none reached the control loop
+    print(f'lockstep through the faulty relay: {relay.counts}')
     assert min(relay.counts.values()) > 0
     np.testing.assert_array_equal(recorded.data['p_b_measured_pa'], reference.data['p_b_measured_pa'])
     np.testing.assert_allclose(recorded.data['u_b_v'], reference.data['u_b_v'], rtol=0, atol=1e-9)
@@ -354,6 +355,8 @@ def test_bridge_killed_in_real_time_leaves_the_rig_safe_within_the_watchdog(tmp_
                 bridge.kill()
         assert proc.wait(timeout=20) == 0
     stats = json.loads((tmp_path / 'target.json').read_text())
+    print(f'bridge killed: the target went to the safe state {stats["watchdog_reaction_ms_max"]:.1f} ms after the '
+          f'last valid command (watchdog 50 ms), {stats["safe_state_periods"]} safe periods to the end')
     assert stats['end'] == 'finished' and stats['periods'] == sc.steps
     assert stats['watchdog_trips'] == 1
     assert stats['watchdog_reaction_ms_max'] <= 50.0 + 2.0
@@ -498,3 +501,57 @@ def test_real_time_over_a_faulty_link_drops_what_is_bad_and_never_trips_the_watc
     assert target['commands_applied'] <= sc.steps
     recorded = bag_reader.read(result.bag)
     assert len(recorded.data['time_s']) == sc.steps
+
+
+@needs_install
+def test_a_silent_target_puts_an_error_on_diagnostics_and_the_bridge_stops_with_the_reason(tmp_path: Path) -> None:
+    import json
+
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from pneumatic_arc_msgs.msg import ValveCommand
+    from test_graph import _node_and_client
+
+    from pneumatic_arc.nodes.common import COMMAND_QOS
+
+    path = tmp_path / 'short.yaml'
+    path.write_text(SHORT)
+    fake = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    fake.bind(('127.0.0.1', 0))
+    fake.settimeout(20.0)
+
+    def target_that_goes_silent() -> None:
+        data, addr = fake.recvfrom(2048)
+        _, hello = p.decode(data)
+        assert isinstance(hello, p.Hello)
+        fake.sendto(p.encode(p.Welcome(hello.session, 1_000_000, hello.watchdog_ms, 600, 0.0, 10.0, 0.0, 'silent'),
+                             0), addr)
+        while not isinstance(p.decode(fake.recvfrom(2048)[0])[1], p.Start):
+            pass
+        for k in range(300):  # 0.3 s of samples, then nothing: the target's power is cut
+            fake.sendto(p.encode(p.Sample(hello.session, k, k * 1_000_000, 2e5, 3e5, 5.5e5, 0.0, 0.0, 0, -1, 5.0, 5.0),
+                                 k + 1), addr)
+            time.sleep(0.001)
+
+    threading.Thread(target=target_that_goes_silent, daemon=True).start()
+    stats = tmp_path / 'plant.json'
+    host, port = fake.getsockname()
+    args = ['-p', f'scenario_file:={path}', '-p', 'mode:=realtime', '-p', 'sensor_qos:=best_effort',
+            '-p', 'backend:=udp', '-p', f'rig_address:=udp://{host}:{port}', '-p', 'rig_silence_timeout_s:=0.5',
+            '-p', 'expected_subscribers:=0',
+            '-p', f'stats_file:={stats}']
+    with _node_and_client('plant_node', args, 'test_silent') as (proc, node):
+        node.create_publisher(ValveCommand, 'valve_a/command', COMMAND_QOS)
+        node.create_publisher(ValveCommand, 'valve_b/command', COMMAND_QOS)
+        errors: list[str] = []
+        node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: errors.extend(
+            s.message for s in m.status if s.name == 'plant_node' and s.level == b'\x02'), 10)
+        end = time.monotonic() + 30
+        while proc.poll() is None and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.02)
+        for _ in range(20):
+            rclpy.spin_once(node, timeout_sec=0.02)
+        assert proc.poll() == 1
+    fake.close()
+    assert any('has been silent for' in e for e in errors), errors
+    assert 'has been silent for 0.5 s' in json.loads(stats.read_text())['failure']

@@ -338,6 +338,10 @@ class Diagnostics:
         self.pub = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
         node.create_timer(period_s, self._publish)
 
+    def publish_now(self) -> None:
+        """Publish the status at once (an ERROR that ends the node must not wait for the timer)."""
+        self._publish()
+
     def _publish(self) -> None:
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 

@@ -132,7 +132,7 @@ class PlantNode(LifecycleNode):
         self.latencies = LatencyHistogram()
         self._status = 0
         self._last_measured_b = 0.0
-        Diagnostics(self, self._report)
+        self.diagnostics = Diagnostics(self, self._report)
         self.variance_pa2 = sc.plant.pressure_noise_std_pa ** 2
         self.sample = self.truth = b''
         self.clock = Clock()
@@ -239,6 +239,7 @@ class PlantNode(LifecycleNode):
             self.get_logger().error(f'{backend.failure}; both valves commanded to the safe state')
             self._write_safe()
             self.exit_status = 1
+            self.diagnostics.publish_now()  # ERROR: the rig link is lost
             self._finish()
         elif backend.finished and not self.finished:
             self._finish()
