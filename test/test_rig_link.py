@@ -186,7 +186,9 @@ def test_real_time_target_goes_safe_within_its_watchdog_when_the_bridge_goes_sil
     safe = [i for i, status, applied in statuses if status & p.STATUS_WATCHDOG]
     assert safe and all(status & p.STATUS_SAFE_STATE and applied == -1 for i, status, applied in statuses
                         if i in set(safe))
-    assert 200 + 19 <= safe[0] <= 200 + 23 and safe == list(range(safe[0], 600))
+    # from 20 ms after the last command to the end, every sample says the watchdog holds the valves (a late
+    # period of the target may skip an index, never the flag)
+    assert 200 + 19 <= safe[0] <= 200 + 23 and safe == [i for i, _, _ in statuses if i >= safe[0]]
     assert stats['safe_state_periods'] == 600 - (safe[0] - 1)
 
 
