@@ -327,6 +327,14 @@ def test_lockstep_over_a_faulty_link_equals_the_in_process_run(tmp_path: Path) -
     rig = json.loads(recorded.custom_data['rig'])
     assert rig['backend'] == 'udp' and rig['target']['identity'] == target['identity']
     assert rig['statistics']['link']['bad_datagrams'] == result.stats['link']['bad_datagrams']
+    # the evaluation of a rig bag: no true errors (None in strict JSON, n/a in the table), figures drawn
+    from pneumatic_arc.evaluation import figures, report
+    from pneumatic_arc.evaluation.metrics import summarize
+    metrics = summarize(recorded.data, start_s=sc.metrics_start_s, steady=sc.is_step(), motion=sc.motion_interval())
+    assert metrics['true'] is None and 'NaN' not in json.dumps(metrics)
+    assert '| n/a | n/a |' in report.comparison_table([(sc, 'arc', metrics)])
+    drawn = figures.draw([figures.Series('ARC', sc.name, 'arc', recorded.data)], tmp_path)
+    assert len(drawn) >= 4 and all(f.stat().st_size > 10_000 for f in drawn)
 
 
 @needs_install

@@ -60,6 +60,11 @@ def draw(runs: Sequence[Series], out_dir: Path) -> list[Path]:
     return written
 
 
+def _has_truth(r: Series) -> bool:
+    """False for a rig's recording (the true series are all NaN)."""
+    return bool(np.any(np.isfinite(r.data['p_b_true_pa'])))
+
+
 def _scenario_figures(name: str, group: list[Series], out: Path) -> list[Path]:
     files = []
     first = group[0].data
@@ -69,7 +74,9 @@ def _scenario_figures(name: str, group: list[Series], out: Path) -> list[Path]:
     if np.any(np.isfinite(first['x_desired_m'])):
         ax_x.plot(t0, 1e3 * first['x_desired_m'], 'k--', lw=1, label='desired')
     for r in group:
-        ax_x.plot(r.data['time_s'], 1e3 * r.data['x_true_m'], color=COLOURS.get(r.controller), label=r.label)
+        # a rig has no true position: its measured one
+        x = r.data['x_true_m'] if _has_truth(r) else r.data['x_measured_m']
+        ax_x.plot(r.data['time_s'], 1e3 * x, color=COLOURS.get(r.controller), label=r.label)
         ax_u.plot(r.data['time_s'], r.data['u_a_v'], color=COLOURS.get(r.controller), lw=0.8, label=r.label)
     ax_u.set_ylabel('valve A [V]')
     ax_x.legend()
@@ -80,8 +87,9 @@ def _scenario_figures(name: str, group: list[Series], out: Path) -> list[Path]:
     for r in group:
         ax.plot(r.data['time_s'], r.data['p_b_measured_pa'] / 1e3, color=COLOURS.get(r.controller), lw=0.6,
                 alpha=0.6, label=f'{r.label} measured')
-        ax.plot(r.data['time_s'], r.data['p_b_true_pa'] / 1e3, color=COLOURS.get(r.controller), lw=1.2,
-                label=f'{r.label} true')
+        if _has_truth(r):
+            ax.plot(r.data['time_s'], r.data['p_b_true_pa'] / 1e3, color=COLOURS.get(r.controller), lw=1.2,
+                    label=f'{r.label} true')
     ax.legend()
     files.append(_save(fig, out / f'{name}_fig5_tracking.png'))
     # Fig. 6/8: errors
@@ -94,6 +102,8 @@ def _scenario_figures(name: str, group: list[Series], out: Path) -> list[Path]:
                     lw=0.8, label=r.label)
     axs[0].set_ylabel('measured error [kPa]')
     axs[1].set_ylabel('true error [kPa]')
+    if not any(_has_truth(r) for r in group):
+        axs[1].text(0.5, 0.5, 'n/a: a rig has no true pressure', ha='center', va='center', transform=axs[1].transAxes)
     axs[0].legend()
     files.append(_save(fig, out / f'{name}_fig6_errors.png'))
     # Fig. 9: control inputs
