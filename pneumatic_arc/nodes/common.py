@@ -38,8 +38,13 @@ SENSOR_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, hist
 READY_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 """The recorder's one-off 'every topic matched' signal, kept for late subscribers."""
-BEST_EFFORT_SENSOR_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
+BEST_EFFORT_SENSOR_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
                                     history=HistoryPolicy.KEEP_LAST)
+"""Real time: a node of the control chain that falls behind sees only the newest sample, never a
+backlog of stale ones (a command computed from a sample 100 ms old is worse than none)."""
+RECORDER_BEST_EFFORT_QOS = QoSProfile(depth=200, reliability=ReliabilityPolicy.BEST_EFFORT,
+                                      history=HistoryPolicy.KEEP_LAST)
+"""Real time, the recorder: it may fall behind for a moment and catch up; it keeps what it can."""
 SAMPLE, TRUTH = Codec('RigSample'), Codec('RigTruth')
 ESTIMATES, VALVE = Codec('PressureEstimates'), Codec('ValveCommand')
 """The per-period messages' CDR codecs (the controllers' states have theirs in their nodes)."""
@@ -119,13 +124,15 @@ class DataclassParameters:
             self._on_change(self.value)
 
 
-def sensor_qos(node: Node) -> QoSProfile:
+def sensor_qos(node: Node, *, recorder: bool = False) -> QoSProfile:
     """The QoS of this node's sensor streams, from its read-only parameter ``sensor_qos``."""
     choice = declare(node, 'sensor_qos', 'reliable', 'sensor streams: reliable (lockstep) | best_effort (real time)')
     if choice not in ('reliable', 'best_effort'):
         msg = f"sensor_qos must be 'reliable' or 'best_effort', not {choice!r}."
         raise ValueError(msg)
-    return SENSOR_QOS if choice == 'reliable' else BEST_EFFORT_SENSOR_QOS
+    if choice == 'reliable':
+        return SENSOR_QOS
+    return RECORDER_BEST_EFFORT_QOS if recorder else BEST_EFFORT_SENSOR_QOS
 
 
 def declare(node: Node, name: str, default: Any, description: str, *, read_only: bool = True) -> Any:

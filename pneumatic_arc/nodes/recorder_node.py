@@ -81,7 +81,7 @@ class RecorderNode(Node):
         self.finished = False
         self._closed = False
         self._last_at: float | None = None
-        sensors = sensor_qos(self)
+        sensors = sensor_qos(self, recorder=True)
         self.subscriptions_by_topic = {}
         for topic, msgtype in TOPICS.items():
             name = topic.lstrip('/')
