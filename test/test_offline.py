@@ -163,3 +163,31 @@ def test_huge_and_empty_csv_files(tmp_path: Path) -> None:
     np.savetxt(huge, rows, delimiter=',', header='time_s,pressure_pa', comments='')
     times, _ = read_table(huge, ('time_s', 'pressure_pa'), lo=1e3, hi=1e6)
     assert len(times) == 200_000
+
+
+
+@pytest.mark.parametrize(('commanded', 'gaps'), [
+    ([k for k in range(10) if k != 5], 1),  # one command lost in the middle
+    (list(range(8)), 0),                    # the last two periods' commands cut off: no gap
+    ([k for k in range(8) if k != 2], 1),   # both
+])
+def test_reader_counts_a_gap_inside_the_bag_but_not_a_cut_off_tail(tmp_path: Path, commanded: list[int],
+                                                                    gaps: int) -> None:
+    """A period without a valve B command before the last recorded one is a gap; the periods after the
+    last recorded command (a crash cut the recording, samples of later periods came in first) are not."""
+    from pneumatic_arc.bag import reader
+    from pneumatic_arc.bag.writer import BagWriter
+    from pneumatic_arc.cdr import Codec
+
+    sample, valve = Codec('RigSample'), Codec('ValveCommand')
+    sc_text = (ROOT / 'config' / 'scenarios' / 'step_moving.yaml').read_text()
+    writer = BagWriter(tmp_path / 'bag', {'scenario': sc_text, 'controller': 'arc', 'steps': '10'})
+    for k in range(10):
+        writer.write('/rig/sample', k * 1_000_000, sample.pack(k * 1_000_000, 2e5, 3e5, 5.5e5, 0.0, 0.0, 0.0, 0))
+        if k in commanded:
+            writer.write('/valve_b/command', k * 1_000_000, valve.pack(k * 1_000_000, 5.5, False))
+    writer.close()
+    rec = reader.read(tmp_path / 'bag')
+    assert rec.missing_periods == gaps
+    assert len(rec.data['time_s']) == 10  # ten periods of samples every time
+    assert int(np.sum(np.isfinite(rec.data['u_b_v']))) == len(commanded)

@@ -190,6 +190,7 @@ def read(path: Path, *, period_s: float | None = None, fast: bool = True) -> Rec
             data[col][first:first + len(points)] = points
     expected = int(custom.get('steps', steps) or steps)
     # periods without a valve B command before the last one recorded (a cut-off tail is 'partial', not a gap)
-    gaps = int(np.sum(np.isnan(data['u_b_v'][:-1]))) if 'u_b_v' in data and steps else 0
+    commanded = np.nonzero(np.isfinite(data['u_b_v']))[0] if steps else np.zeros(0, dtype=int)
+    gaps = int(np.sum(np.isnan(data['u_b_v'][:commanded[-1]]))) if len(commanded) else 0
     return Recording(path, data, custom, partial=steps < expected, missing_periods=gaps,
                      unreadable_messages=unreadable + inconsistent)
