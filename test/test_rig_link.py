@@ -37,9 +37,9 @@ def _doc_datagram(kind: int, payload: bytes, *, version: int = 1, sequence: int 
 
 
 def test_sizes_are_the_documented_ones() -> None:
-    # docs/rig_protocol.md: HELLO 48, WELCOME 88, REFUSE 84, START 20, SAMPLE 96, COMMAND 44, BYE 24 bytes
+    # docs/rig_protocol.md: HELLO 48, WELCOME 88, REFUSE 84, START 20, SAMPLE 96, COMMAND 44, BYE 24, STATS 60 bytes
     assert {k.name: v for k, v in p.SIZES.items()} == {
-        'HELLO': 48, 'WELCOME': 88, 'REFUSE': 84, 'START': 20, 'SAMPLE': 96, 'COMMAND': 44, 'BYE': 24}
+        'HELLO': 48, 'WELCOME': 88, 'REFUSE': 84, 'START': 20, 'SAMPLE': 96, 'COMMAND': 44, 'BYE': 24, 'STATS': 60}
 
 
 def test_a_sample_built_from_the_document_decodes_to_its_values() -> None:
@@ -58,7 +58,7 @@ def test_a_sample_built_from_the_document_decodes_to_its_values() -> None:
     p.Welcome(1, 1_000_000, 50, 10_000, 0.0, 10.0, 9e5, 'a target'),
     p.Refuse(p.Refusal.VERSION, 1, 'speaks version 1'), p.Start(1),
     p.Sample(1, 2, 3, 1.0, 2.0, 3.0, 4.0, 5.0, 6, 7, 8.0, 9.0), p.Command(1, 2, 3.0, 4.0, 1),
-    p.Bye(1, p.ByeReason.FINISHED)])
+    p.Bye(1, p.ByeReason.FINISHED), p.Stats(1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11)])
 def test_every_datagram_round_trips_and_a_flipped_bit_is_caught(datagram: p.Datagram) -> None:
     data = p.encode(datagram, 41)
     assert p.decode(data) == (41, datagram)
@@ -327,6 +327,10 @@ def test_lockstep_over_a_faulty_link_equals_the_in_process_run(tmp_path: Path) -
     rig = json.loads(recorded.custom_data['rig'])
     assert rig['backend'] == 'udp' and rig['target']['identity'] == target['identity']
     assert rig['statistics']['link']['bad_datagrams'] == result.stats['link']['bad_datagrams']
+    # and the target's own account of the session, as its STATS datagram gave it
+    theirs = rig['statistics']['link']['extra']['target']
+    assert {k: theirs[k] for k in ('periods', 'commands_applied', 'missed_periods', 'bad_datagrams')} == {
+        k: target[k] for k in ('periods', 'commands_applied', 'missed_periods', 'bad_datagrams')}
     # the evaluation of a rig bag: no true errors (None in strict JSON, n/a in the table), figures drawn
     from pneumatic_arc.evaluation import figures, report
     from pneumatic_arc.evaluation.metrics import summarize

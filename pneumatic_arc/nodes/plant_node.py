@@ -55,6 +55,8 @@ SAFE, INTERLOCK, VENTING, OVERRUN = (RigSample.STATUS_SAFE_STATE, RigSample.STAT
                                      RigSample.STATUS_VENTING, RigSample.STATUS_OVERRUN)
 GIL_SWITCH_INTERVAL_S = 2e-4
 """udp: how long the receiving thread may wait for the interpreter (CPython's default is 5 ms)."""
+FINAL_GRACE_S = 0.5
+"""udp: after the last period's command the rig has this long to send its statistics and BYE."""
 VENT_RELEASE_PA = 20e3
 """The venting interlock releases this far below ``max_pressure_b_pa``."""
 
@@ -149,6 +151,7 @@ class PlantNode(LifecycleNode):
         self.lock = threading.RLock()
         self._configure_error = ''
         self.link_stats: dict[str, Any] | None = None
+        self._last_answered_at: float | None = None
         if autostart:
             self.trigger_configure()
             if self.backend is None:  # a rig that cannot be reached is a start error (one sentence, exit 2)
@@ -323,11 +326,13 @@ class PlantNode(LifecycleNode):
             self._started_at = time.monotonic()  # the rig's clock runs from the first answer
         self.written = max(self.written, k)
         self.backend.write(k, u_a, self._interlock(u_b), safe=safe)
-        if k >= self.steps - 1 and not safe:
-            self._pump()
-            self._finish()
-            return
         self._pump()
+        if k >= self.steps - 1 and not safe and not self.finished:
+            if self.backend_name == 'sim':
+                self._finish()
+            elif self._last_answered_at is None:
+                # a remote rig ends the session itself (its statistics, then BYE); wait a moment for it
+                self._last_answered_at = time.monotonic()
 
     def _write_safe(self, k: int | None = None) -> None:
         if self.backend is not None and self.written >= 0:
@@ -425,6 +430,10 @@ class PlantNode(LifecycleNode):
             return
         self._next_check = now + 0.05
         if self.backend is None or not self.active:
+            return
+        if self._last_answered_at is not None and now - self._last_answered_at > FINAL_GRACE_S:
+            self.get_logger().warning(f'no end of session from the rig within {FINAL_GRACE_S} s of the last command')
+            self._finish()
             return
         if not self._started:
             ready = (self.count_subscribers('rig/sample') >= self.expected_subscribers

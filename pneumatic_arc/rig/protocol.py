@@ -49,6 +49,7 @@ class Kind(enum.IntEnum):
     SAMPLE = 5
     COMMAND = 6
     BYE = 7
+    STATS = 8
 
 
 class Mode(enum.IntEnum):
@@ -184,8 +185,29 @@ class Bye:
     LAYOUT: ClassVar[struct.Struct] = struct.Struct('<IB3x')
 
 
-Datagram = Hello | Welcome | Refuse | Start | Sample | Command | Bye
-TYPES: dict[Kind, Any] = {t.KIND: t for t in (Hello, Welcome, Refuse, Start, Sample, Command, Bye)}
+@dataclass(frozen=True)
+class Stats:
+    """Target to bridge, before its BYE: the session as the target saw it."""
+
+    session: int
+    periods: int
+    commands_applied: int
+    missed_periods: int
+    """Periods at whose start no new valid command had come."""
+    safe_state_periods: int
+    watchdog_trips: int
+    bad_datagrams: int
+    stale_commands: int
+    overruns: int
+    latency_p50_us: int
+    """Sample sent to the first valid command answering it, median [µs]; 0: none."""
+    latency_p99_us: int
+    KIND: ClassVar[Kind] = Kind.STATS
+    LAYOUT: ClassVar[struct.Struct] = struct.Struct('<11I')
+
+
+Datagram = Hello | Welcome | Refuse | Start | Sample | Command | Bye | Stats
+TYPES: dict[Kind, Any] = {t.KIND: t for t in (Hello, Welcome, Refuse, Start, Sample, Command, Bye, Stats)}
 SIZES: dict[Kind, int] = {kind: HEADER.size + t.LAYOUT.size + CRC.size for kind, t in TYPES.items()}
 
 

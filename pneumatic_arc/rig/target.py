@@ -208,10 +208,16 @@ class ReferenceTarget:
                 return self.finish()
         end = self._lockstep() if self.mode == p.Mode.LOCKSTEP else self._realtime()
         self.stats['end'] = end
+        stats = self.finish()
         if end == 'finished':
+            summary = p.Stats(self.session, *(int(stats[k]) for k in (
+                'periods', 'commands_applied', 'missed_periods', 'safe_state_periods', 'watchdog_trips',
+                'bad_datagrams', 'stale_commands', 'overruns')),
+                *(round(1e3 * (stats[k] or 0.0)) for k in ('latency_p50_ms', 'latency_p99_ms')))
             for _ in range(3):
+                self._send(summary)
                 self._send(p.Bye(self.session, p.ByeReason.FINISHED))
-        return self.finish()
+        return stats
 
     def _sample(self) -> None:
         r = self.rig.sample()

@@ -10,6 +10,7 @@ the backend then re-sends its answer, if it has one.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import random
 import socket
 import threading
@@ -160,7 +161,11 @@ class UdpBackend(Backend):
             self.link.stale_samples += isinstance(d, p.Sample)
             return
         self.last_heard = time.monotonic()
-        if isinstance(d, p.Bye):
+        if isinstance(d, p.Stats):
+            # the target's own account of the session (sent before its BYE): into the bridge's statistics
+            fields = dataclasses.fields(d)
+            self.link.extra['target'] = {f.name: getattr(d, f.name) for f in fields if f.name != 'session'}
+        elif isinstance(d, p.Bye):
             self.finished = True
             self._wake()
         elif isinstance(d, p.Sample):
