@@ -148,9 +148,11 @@ def test_lockstep_target_runs_every_period_once_and_counts_bad_datagrams(tmp_pat
         assert (session, period_ns, watchdog_ms, periods) == (5, 1_000_000, 20, 600)
         peer.send(4, struct.pack('<I', 5))
         seen: list[int] = []
+        summary: tuple[int, ...] = ()
         while True:
             kind, payload = peer.receive()
-            if kind == 7:
+            if kind in (7, 8):  # STATS, then BYE: the session is over
+                summary = struct.unpack('<11I', payload) if kind == 8 else summary
                 break
             _, index = struct.unpack_from('<II', payload)
             if not seen or index != seen[-1]:
@@ -161,6 +163,9 @@ def test_lockstep_target_runs_every_period_once_and_counts_bad_datagrams(tmp_pat
         peer.close()
     assert seen == list(range(600))
     assert stats['periods'] == 600 and stats['commands_applied'] == 600 and stats['end'] == 'finished'
+    # STATS (docs: session, periods, commands applied, missed, safe, trips, bad, stale, overruns, p50, p99 [µs])
+    assert summary[:7] == (5, 600, 600, 0, 0, 0, stats['bad_datagrams'])
+    assert summary[9] == round(1e3 * stats['latency_p50_ms'])
     assert stats['bad_datagrams'] == 1
 
 
@@ -173,7 +178,7 @@ def test_real_time_target_goes_safe_within_its_watchdog_when_the_bridge_goes_sil
         statuses: list[tuple[int, int, int]] = []
         while True:
             kind, payload = peer.receive()
-            if kind == 7:
+            if kind in (7, 8):  # STATS, then BYE: the session is over
                 break
             index = struct.unpack_from('<II', payload)[1]
             status, applied = struct.unpack_from('<Ii', payload, 56)
