@@ -17,6 +17,8 @@ from typing import Any
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from test_graph import SHORT as SESSION  # the graph tests' short step scenario
+from test_graph import needs_install
 
 from pneumatic_arc.experiment import scenario
 from pneumatic_arc.rig import protocol as p
@@ -250,26 +252,6 @@ def test_target_refuses_a_watchdog_longer_than_its_own(tmp_path: Path) -> None:
 
 # --- sessions through the bridge against the target (real sockets, a faulty relay between) --------
 
-SESSION = """name: short_step
-duration: 1.2
-control_rate: 1000.0
-seed: 3
-reference:
-  type: step
-  initial_pa: 250000.0
-  final_pa: 330000.0
-  time_s: 0.2
-  bandwidth_hz: 3.0
-motion:
-  type: back_and_forth
-  start_s: 0.5
-  end_s: 1.1
-  travel_m: 0.1
-metrics:
-  start_s: 0.1
-"""
-INSTALLED = (ROOT / 'install' / 'pneumatic_arc' / 'lib' / 'pneumatic_arc' / 'plant_node').exists()
-needs_install = pytest.mark.skipif(not INSTALLED, reason='no colcon install/ (run make setup)')
 
 
 @contextmanager
