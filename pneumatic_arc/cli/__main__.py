@@ -1,0 +1,5 @@
+"""``python -m pneumatic_arc.cli``."""
+
+from pneumatic_arc.cli.main import main
+
+raise SystemExit(main())

@@ -1,0 +1,111 @@
+"""Shared by the commands: the user error, progress lines, run summaries, a bag's metrics."""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from plant_sim.param_spec import ParameterError
+from pneumatic_arc.bag import reader as bag_reader
+from pneumatic_arc.bag.writer import BagError
+from pneumatic_arc.control.area_map import AreaMap, AreaMapError
+from pneumatic_arc.evaluation.metrics import summarize
+from pneumatic_arc.experiment import config as config_file
+from pneumatic_arc.experiment import runner, scenario
+from pneumatic_arc.experiment.trajectories import TrajectoryError
+from pneumatic_arc.tables import TableError, write_columns_csv
+
+USER_ERRORS = (BagError, TableError, scenario.ScenarioError, config_file.ConfigError, AreaMapError, ParameterError,
+               TrajectoryError)
+
+
+REFERENCE_SCENARIOS = ('step_moving', 'sine_moving')
+
+
+class UserError(Exception):
+    """A mistake in the command line; printed without a traceback."""
+
+
+def _progress(label: str) -> Callable[[float], None]:
+    def report(fraction: float) -> None:
+        if sys.stderr.isatty():
+            print(f'\r{label}: {fraction:4.0%}', end='' if fraction < 1 else '\n', file=sys.stderr, flush=True)
+    return report
+
+
+def _parse_sets(pairs: list[str]) -> dict[str, Any]:
+    values: dict[str, Any] = {}
+    for pair in pairs:
+        if '=' not in pair:
+            msg = f'--set takes name=value, not {pair!r}.'
+            raise UserError(msg)
+        name, text = pair.split('=', 1)
+        lowered = text.strip().lower()
+        if lowered in ('true', 'false'):
+            values[name.strip()] = lowered == 'true'
+            continue
+        try:
+            values[name.strip()] = int(text) if text.strip().lstrip('-').isdigit() else float(text)
+        except ValueError:
+            values[name.strip()] = text
+    return values
+
+
+def _summary(result: runner.RunResult) -> dict[str, Any]:
+    sc = result.scenario
+    m = summarize(result.data, start_s=sc.metrics_start_s, steady=sc.is_step(), motion=sc.motion_interval())
+    return {'scenario': sc.name, 'controller': result.controller, 'seed': result.seed, **m,
+            'sim_time_s': result.sim_time_s, 'wall_time_s': result.wall_time_s}
+
+
+def _print_summary(s: dict[str, Any]) -> None:
+    def kpa(v: float | None) -> str:
+        return '-' if v is None else f'{v / 1000:.2f}'
+    print(f"{s['scenario']} / {s['controller'].upper()} (seed {s['seed']}): "
+          f"{s['sim_time_s']:.1f} s simulated in {s['wall_time_s']:.2f} s "
+          f"({s['sim_time_s'] / s['wall_time_s']:.1f}x real time)")
+    print(f"{'window':<10}{'max [kPa]':>11}{'mean [kPa]':>12}{'rms [kPa]':>11}{'steady [kPa]':>14}")
+    for key in ('measured', 'true', 'moving'):
+        w = s[key]
+        if w is None:
+            if key == 'true':
+                print(f"{key:<10}{'n/a (a rig has no true pressure)':>34}")
+            continue
+        print(f"{key:<10}{kpa(w['max_abs_error_pa']):>11}{kpa(w['mean_abs_error_pa']):>12}"
+              f"{kpa(w['rms_error_pa']):>11}{kpa(w['steady_state_error_pa']):>14}")
+    travel = s.get('travel_achieved_m')
+    print(f"control TV {s['control_tv_v_per_s']:.2f} V/s, saturated {s['saturated_fraction']:.1%}"
+          + (f', travel achieved {travel * 1000:.0f} mm' if travel is not None else ''))
+
+
+def _save_series(result: runner.RunResult, out: Path, summary: dict[str, Any]) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    stem = f'{result.scenario.name}_{result.controller}'
+    write_columns_csv(out / f'{stem}.csv', result.data)
+    (out / f'{stem}.json').write_text(json.dumps(summary, indent=2) + '\n')
+
+
+def _load_area_map(path: str | None) -> AreaMap:
+    return AreaMap.load(Path(path) if path else config_file.DEFAULT_AREA_MAP)
+
+
+def _bag_summary(path: Path, rec: bag_reader.Recording | None = None
+                 ) -> tuple[scenario.Scenario, str, dict[str, Any], bool]:
+    """Metrics of a recorded session, with the scenario and controller the bag names."""
+    from ruamel.yaml import YAML
+
+    rec = rec if rec is not None else bag_reader.read(path)
+    text = rec.custom_data.get('scenario')
+    if text is None:
+        msg = f'{path}: the bag has no scenario in its custom data; was it recorded by pneumatic_arc?'
+        raise UserError(msg)
+    sc = scenario.parse(YAML(typ='safe', pure=True).load(text), Path(rec.custom_data.get('scenario_file', str(path))))
+    controller = rec.custom_data.get('controller', '?')
+    m = summarize(rec.data, start_s=sc.metrics_start_s, steady=sc.is_step(), motion=sc.motion_interval())
+    summary = {'scenario': sc.name, 'controller': controller, 'seed': sc.seed, **m,
+               'sim_time_s': float(len(rec.data['time_s']) * sc.period_s), 'bag': str(path), 'partial': rec.partial,
+               'missing_periods': rec.missing_periods}
+    return sc, controller, summary, rec.partial

@@ -1,0 +1,223 @@
+"""Commands on the node graph and its bags: experiment, evaluate, replay, bag repair, rig-target."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from pneumatic_arc.bag import reader as bag_reader
+from pneumatic_arc.cli.common import UserError, _bag_summary, _parse_sets, _print_summary
+from pneumatic_arc.evaluation.report import comparison_table
+from pneumatic_arc.experiment import scenario
+from pneumatic_arc.tables import write_columns_csv
+
+BRIDGE_PARAMETERS = ('command_timeout_s', 'safe_voltage_v', 'max_pressure_b_pa', 'overpressure_margin_pa',
+                     'rig_silence_timeout_s', 'resend_timeout_s', 'clock_rate_hz', 'seed')
+"""plant_node parameters a session may set (--bridge-param); the node checks the values."""
+
+
+def cmd_experiment(args: argparse.Namespace) -> int:
+    from pneumatic_arc.experiment import session
+    from pneumatic_arc.realtime import RealtimeRequest
+
+    try:
+        RealtimeRequest(priority=args.realtime_priority)  # the nodes' own rule, checked before any starts
+    except ValueError as exc:
+        raise UserError(str(exc).replace('realtime_priority =', '--realtime-priority')) from None
+
+    rig: dict[str, str] = {}
+    if args.rig is not None:
+        from pneumatic_arc.rig.udp import parse_address
+        try:
+            host, port = parse_address(args.rig)
+        except ValueError as exc:
+            raise UserError(f'--rig: {exc}.') from None
+        rig = {'backend': 'udp', 'rig_address': f'udp://{host}:{port}'}
+    for pair in args.bridge_param:
+        name, sep, value = pair.partition('=')
+        if not sep or not value:
+            raise UserError(f'--bridge-param takes NAME=VALUE, not {pair!r}.')
+        if name not in BRIDGE_PARAMETERS:
+            known = ', '.join(BRIDGE_PARAMETERS)
+            raise UserError(f'--bridge-param: {name!r} is not a bridge parameter; one of {known}.')
+        # the bridge's parameters are floats but for the seed: 5 means 5.0 (ROS parameters are typed)
+        rig[name] = f'{value}.0' if name != 'seed' and value.lstrip('-').isdigit() else value
+    sc = scenario.load(args.scenario)
+    stamp = time.strftime('%Y%m%d-%H%M%S')
+    bag = Path(args.bag) if args.bag else Path('bags') / f'{sc.name}_{args.controller}_{stamp}'
+    params = Path(args.config) if args.config else None
+    print(f'session {sc.name} / {args.controller.upper()}: {args.mode}, '
+          f'{"one process" if args.compose else "a process per node"}, '
+          f'rig {rig.get("rig_address", "simulated in the bridge")}, bag {bag}', file=sys.stderr, flush=True)
+    try:
+        result = session.run_session(sc, args.controller, bag, params_file=params, mode=args.mode,
+                                     compose=args.compose, quiet=args.quiet, plant_overrides=rig,
+                                     respawn=(f'{args.controller}_node',) if args.respawn_controller else (),
+                                     realtime=session.realtime_setup(args.realtime_priority, args.lock_memory))
+    except session.SessionError as exc:
+        raise UserError(str(exc)) from None
+    _, _, summary, partial = _bag_summary(result.bag)
+    summary['wall_time_s'] = result.wall_time_s
+    summary['timing'] = result.stats
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        _print_summary(summary)
+        t = result.stats
+        if t.get('latency_p50_ms') is not None:
+            print(f"timing: {t.get('real_time_factor', 0):.2f}x real time in the loop, sensor-to-command latency "
+                  f"p50 {t['latency_p50_ms']:.2f} ms, p99 {t['latency_p99_ms']:.2f} ms, "
+                  f"{t.get('missing_commands', 0)} periods without a fresh command, {t.get('overruns', 0)} overruns")
+        cpu = {n: v for n, v in t.get('cpu_ms_per_period', {}).items() if v is not None}
+        if cpu:
+            print('CPU per period in steady state [ms]: ' + ', '.join(f'{n} {v:.3f}' for n, v in cpu.items()))
+        if t.get('safe_state_periods') or t.get('overpressure_periods'):
+            print(f"safety: {t.get('safe_state_periods', 0)} periods with both valves in the safe state (stale "
+                  f"commands), {t.get('overpressure_periods', 0)} periods held or vented by the over-pressure limit")
+        if t.get('restarts'):
+            print('restarted: ' + ', '.join(f'{n} x{c}' for n, c in t['restarts'].items()))
+        print(f'bag: {result.bag}' + (' (partial: the session was interrupted)' if partial or result.interrupted
+                                      else ''))
+    return 130 if result.interrupted else 0
+
+
+def _rig_of(custom: dict[str, str]) -> str:
+    """'<identity> over udp, realtime' for a bag of a rig session ('' for the in-process simulator)."""
+    try:
+        info = json.loads(custom.get('rig', '{}'))
+    except ValueError:
+        return ''
+    if info.get('backend') != 'udp':
+        return ''
+    target = info.get('target') or {}
+    return f"{target.get('identity', '?')} over udp at {info.get('address', '?')}, {info.get('mode', '?')}"
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from pneumatic_arc.evaluation import figures
+
+    rows = []
+    series = []
+    notes = []
+    for name in args.bag:
+        rec = bag_reader.read(Path(name))
+        sc, controller, summary, partial = _bag_summary(Path(name), rec)
+        rows.append((sc, controller, summary))
+        series.append(figures.Series(f'{controller.upper()}', sc.name, controller, rec.data))
+        damaged = bool(rec.missing_periods or rec.unreadable_messages)
+        note = f"{name}: {sc.name} / {controller.upper()}" + (
+            ' (partial bag: the session ended early)' if partial and not damaged else '')
+        rig = _rig_of(rec.custom_data)
+        if rig:
+            note += f' (rig: {rig})'
+        if rec.custom_data.get('recovered') == 'true':
+            note += f" (recovered by `bag repair` after a crash: {rec.custom_data.get('recovered_messages')} messages)"
+        if damaged:
+            lost = [f'{rec.unreadable_messages} unreadable message(s)'] if rec.unreadable_messages else []
+            lost += [f'{rec.missing_periods} control periods without data'] if rec.missing_periods else []
+            note += f' (the bag is damaged: {", ".join(lost)}; the metrics cover the rest)'
+        notes.append(note)
+        if args.json:
+            print(json.dumps(summary, indent=2))
+        else:
+            print(note)
+    table = comparison_table(rows)
+    if not args.json:
+        print(table)
+    drawn: list[Path] = []
+    if args.plots or args.report:
+        out = Path(args.plots) if args.plots else Path(args.report).parent / 'figures'
+        drawn = figures.draw(series, out)
+        print(f'{len(drawn)} figures written to {out}/', file=sys.stderr)
+    if args.report:
+        figures.markdown_report(table, drawn, Path(args.report), notes)
+        print(f'report written to {args.report}', file=sys.stderr)
+    return 0
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from pneumatic_arc.experiment import replay
+
+    rec = bag_reader.read(Path(args.bag))
+    try:
+        result = replay.replay(rec, _parse_sets(args.set))
+    except replay.ReplayError as exc:
+        raise UserError(str(exc)) from None
+    changed = ', '.join(args.set) if args.set else 'none (the bag\'s own parameters)'
+    print(f'replayed {args.bag} ({result.controller.upper()}, {len(rec.data["time_s"])} periods), overrides: {changed}')
+    print(f"{'column':<26}{'max |replayed - recorded|':>28}")
+    for name, value in result.max_abs_difference.items():
+        print(f'{name:<26}{value:>28.6g}')
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        write_columns_csv(out / 'replay.csv', {'time_s': rec.data['time_s'], **result.data})
+        print(f'replayed series written to {out}/replay.csv')
+    return 0
+
+
+def cmd_bag_repair(args: argparse.Namespace) -> int:
+    from pneumatic_arc.bag.repair import repair
+
+    result = repair(Path(args.bag))
+    if not result.repaired:
+        print(f'{result.bag}: {result.reason}')
+        return 0
+    print(f'{result.bag}: rebuilt from {result.messages} messages up to bag time {result.last_stamp_ns / 1e9:.3f} s '
+          f'({result.reason}); the original file is kept as *.mcap.crashed')
+    return 0
+
+
+def cmd_rig_target(args: argparse.Namespace) -> int:
+    import socket
+
+    from pneumatic_arc.rig.target import ReferenceTarget, TargetConfig, write_stats
+    from pneumatic_arc.rig.udp import parse_address
+
+    try:
+        host, port = parse_address(args.listen, any_port=True)
+    except ValueError as exc:
+        raise UserError(f'--listen: {exc}.') from None
+    try:
+        config = TargetConfig(mode=args.mode, watchdog_ms=args.watchdog_ms, max_pressure_pa=args.max_pressure_pa,
+                              seed=args.seed)
+    except ValueError as exc:
+        raise UserError(f'{exc}.') from None
+    sc = scenario.load(args.scenario)
+    stats_path = Path(args.stats) if args.stats else None
+    if stats_path is not None and not stats_path.parent.is_dir():
+        raise UserError(f'--stats: the directory {stats_path.parent} does not exist.')
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+    try:
+        sock.bind((host, port))
+    except OSError as exc:
+        raise UserError(f'cannot listen on {host}:{port}: {exc.strerror}.') from None
+    if args.realtime_priority:
+        from pneumatic_arc.realtime import RealtimeRequest, set_up
+        try:
+            report = set_up(RealtimeRequest(priority=args.realtime_priority, lock_memory=True))
+        except ValueError as exc:
+            raise UserError(str(exc).replace('realtime_priority =', '--realtime-priority')) from None
+        for what in report.refused:
+            print(f'rig-target: real-time set-up refused, carrying on without it: {what}', file=sys.stderr)
+    bound_host, bound_port = sock.getsockname()[:2]
+    print(f'rig-target: listening on udp://{bound_host}:{bound_port} ({sc.name}, {sc.steps} periods of '
+          f'{sc.period_s * 1e3:g} ms, {args.mode}, watchdog up to {args.watchdog_ms} ms)', flush=True)
+    target = ReferenceTarget(sc, sock, config)
+    try:
+        stats = target.serve()
+    except KeyboardInterrupt:
+        stats = target.finish()
+        stats['end'] = 'interrupted'
+    finally:
+        sock.close()
+    if stats_path is not None:
+        write_stats(stats, stats_path)
+    print(f"rig-target: session {stats['end']}: {stats['periods']} periods, {stats['commands_applied']} commands "
+          f"applied, {stats['missed_periods']} missed, {stats['safe_state_periods']} in the safe state, "
+          f"{stats['watchdog_trips']} watchdog trips, {stats['bad_datagrams']} bad datagrams", flush=True)
+    return {'finished': 0, 'stopped': 0, 'interrupted': 130}.get(stats['end'], 1)

@@ -1,0 +1,146 @@
+"""Commands on the in-process loop: simulate, tune, sweep, demo."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import shlex
+import sys
+import time
+from pathlib import Path
+
+from plant_sim.param_spec import ParameterError
+from pneumatic_arc import __version__
+from pneumatic_arc.cli.common import (
+    REFERENCE_SCENARIOS,
+    UserError,
+    _bag_summary,
+    _load_area_map,
+    _parse_sets,
+    _print_summary,
+    _progress,
+    _save_series,
+    _summary,
+)
+from pneumatic_arc.evaluation.report import comparison_table
+from pneumatic_arc.experiment import config as config_file
+from pneumatic_arc.experiment import runner, scenario, tuning
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    sc = scenario.load(args.scenario)
+    cfg = config_file.load(Path(args.config) if args.config else config_file.session_file(args.controller))
+    result = runner.run(sc, args.controller, seed=args.seed, config=cfg, area_map=_load_area_map(args.area_map),
+                        overrides=_parse_sets(args.set), progress=None if args.json else _progress(sc.name))
+    summary = _summary(result)
+    if args.out:
+        _save_series(result, Path(args.out), summary)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        _print_summary(summary)
+        if args.out:
+            print(f'time series written to {args.out}/')
+    return 0
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    if args.budget < 1:
+        msg = f'--budget must be at least 1, not {args.budget}.'
+        raise UserError(msg)
+    try:
+        variants = [tuning.parse_variant(text) for text in args.plant_variant or []]
+        scenarios = tuning.with_variants([scenario.load(p) for p in args.scenario], variants)
+    except ParameterError as exc:
+        raise UserError(str(exc)) from None
+    cfg_path = Path(args.config) if args.config else config_file.session_file(args.controller)
+    cfg = config_file.load(cfg_path)
+
+    def report(n: int, trial: tuning.Trial, best: tuning.Trial) -> None:
+        print(f'[{n:>3}/{args.budget}] cost {trial.cost:8.4f}  best {best.cost:8.4f}  '
+              + ' '.join(f'{k}={v:.4g}' for k, v in best.values.items()), flush=True)
+
+    trials = tuning.tune(args.controller, scenarios, cfg, budget=args.budget, seed=args.seed, jobs=args.jobs,
+                         progress=report)
+    best = min(trials, key=lambda t: t.cost)
+    print(f'best cost {best.cost:.4f}: ' + ', '.join(f'{k} = {v:.6g}' for k, v in best.values.items()))
+    if args.dry_run:
+        return 0
+    new = tuning.apply(cfg, args.controller, best.values)
+    command = 'pneumatic-arc tune ' + ' '.join(shlex.quote(a) for a in sys.argv[2:])
+    header_lines = [f'{args.controller.upper()} session parameters of pneumatic_arc {__version__} '
+                    '(ROS 2 parameter file).',
+                    'Values not searched by the command below are the dataclass defaults.']
+    kept = [f'tuned {args.controller}: {command}  (cost {best.cost:.4f})']
+    config_file.write(cfg_path, new, args.controller, '\n'.join(header_lines + kept))
+    print(f'wrote {cfg_path}')
+    return 0
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from pneumatic_arc.experiment import sweep
+
+    if args.variants < 1:
+        msg = f'--variants must be at least 1, not {args.variants}.'
+        raise UserError(msg)
+    sc = scenario.load(args.scenario)
+    print(f'{sc.name}: ARC and PID on {args.variants} plants drawn from '
+          + ', '.join(f'{k} {lo:g}..{hi:g}' for k, (lo, hi) in sweep.RANGES.items()), flush=True)
+    outcomes = sweep.sweep(sc, args.variants, seed=args.seed, jobs=args.jobs)
+    print(f"{'controller':<11}{'stable':>8}{'unstable':>10}{'max: median':>13}{'p90':>8}{'worst':>8}"
+          f"{'mean: median':>14}{'p90':>8}{'worst':>8}   [kPa, true pressure]")
+    summary = {}
+    for kind in ('arc', 'pid'):
+        s = sweep.statistics(outcomes, kind)
+        summary[kind] = s
+        cells = [f"{s.get(f'true_{m}_pa_{q}', float('nan')) / 1e3:8.2f}" for m in ('max', 'mean')
+                 for q in ('median', 'p90', 'worst')]
+        print(f"{kind.upper():<11}{s['runs'] - s['unstable']:>8}{s['unstable']:>10}{cells[0]:>13}{cells[1]}{cells[2]}"
+              f"{cells[3]:>14}{cells[4]}{cells[5]}")
+    for o in outcomes:
+        if not o.stable:
+            print(f'unstable: variant {o.variant}, {o.controller.upper()}, true max {o.true_max_pa / 1e3:.1f} kPa, '
+                  + ', '.join(f'{k}={v:.4g}' for k, v in o.plant.items()))
+    print(f'ARC ahead of PID on the true peak error in {sweep.arc_ahead(outcomes)} of {args.variants} plants')
+    if args.plot:
+        from pneumatic_arc.evaluation.figures import sweep_histogram
+        sweep_histogram(outcomes, Path(args.plot), sc.name)
+        print(f'histogram written to {args.plot}')
+    if args.json:
+        print(json.dumps({'scenario': sc.name, 'variants': args.variants, 'seed': args.seed, 'statistics': summary,
+                          'runs': [dataclasses.asdict(o) for o in outcomes]}, indent=2))
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """Both reference scenarios with ARC and PID: sessions through the node graph (default) or in process."""
+    from pneumatic_arc.experiment import session
+
+    root = config_file.SCENARIO_DIR
+    out = Path(args.bags) / time.strftime('demo_%Y%m%d-%H%M%S')
+    rows = []
+    for name in REFERENCE_SCENARIOS:
+        sc = scenario.load(root / f'{name}.yaml')
+        for kind in ('arc', 'pid'):
+            if args.in_process:
+                result = runner.run(sc, kind, progress=_progress(f'{name} {kind}'))
+                summary = _summary(result)
+                where = 'in process'
+            else:
+                print(f'session {name} / {kind.upper()} ...', flush=True)
+                try:
+                    ran = session.run_session(sc, kind, out / f'{name}_{kind}', compose=args.compose, quiet=True)
+                except session.SessionError as exc:
+                    raise UserError(str(exc)) from None
+                _, _, summary, _ = _bag_summary(ran.bag)
+                summary['wall_time_s'] = ran.wall_time_s
+                where = f'through the node graph, bag {ran.bag}'
+            print(f"ran {name} with {kind.upper()} {where}: {summary['sim_time_s']:.0f} s simulated in "
+                  f"{summary['wall_time_s']:.1f} s", flush=True)
+            rows.append((sc, kind, summary))
+    print()
+    how = 'In-process runs' if args.in_process else 'Lockstep sessions through the node graph, evaluated from bags'
+    print(f'{how}, reference scenarios (seed 1); errors e = p_b - p_bd.')
+    print(comparison_table(rows))
+    return 0
