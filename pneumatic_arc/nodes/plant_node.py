@@ -26,6 +26,7 @@ import math
 import sys
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from typing import Any
 
@@ -137,7 +138,6 @@ class PlantNode(LifecycleNode):
         self.diagnostics = Diagnostics(self, self._report)
         self.variance_pa2 = sc.plant.pressure_noise_std_pa ** 2
         self.sample = self.truth = b''
-        self.clock = Clock()
         self.pub_sample = self.create_publisher(RigSample, 'rig/sample', qos)
         self.pub_truth = self.create_publisher(RigTruth, 'rig/truth', qos)
         self.pub_clock = self.create_publisher(Clock, '/clock', qos)
@@ -149,6 +149,8 @@ class PlantNode(LifecycleNode):
         # a backend with its own receiving thread hands samples over from there (the EventsExecutor
         # has no guard conditions); the lock keeps that thread and the executor's callbacks apart
         self.lock = threading.RLock()
+        self.outbox: deque[tuple[Any, Any]] = deque()
+        """Messages to publish once the lock is released (see :meth:`_flush`)."""
         self._configure_error = ''
         self.link_stats: dict[str, Any] | None = None
         self._last_answered_at: float | None = None
@@ -185,7 +187,7 @@ class PlantNode(LifecycleNode):
                                 'target': self.info.as_dict() if self.info else None}
         if stats is not None:
             info['statistics'] = stats
-        self.pub_info.publish(String(data=json.dumps(info, default=str)))
+        self.outbox.append((self.pub_info, String(data=json.dumps(info, default=str))))
 
     def _set_active(self) -> None:
         self.active = True
@@ -205,8 +207,9 @@ class PlantNode(LifecycleNode):
         return super().on_activate(state)
 
     def on_deactivate(self, state: State) -> TransitionCallbackReturn:
-        self.active = False
-        self._write_safe()
+        with self.lock:
+            self.active = False
+            self._write_safe()
         self.get_logger().info('deactivated: both valves in the safe state')
         return super().on_deactivate(state)
 
@@ -220,15 +223,20 @@ class PlantNode(LifecycleNode):
 
     def close(self) -> None:
         """Release the rig (the valves stay in the safe state: the rig's watchdog sees to it)."""
-        if self.backend is not None:
-            self._write_safe()
-            self.backend.close()
-            self.backend = None
+        with self.lock:
+            backend, self.backend = self.backend, None
+            if backend is not None and self.written >= 0:
+                self._status |= SAFE
+                backend.write(self.k, self.safe_voltage_v, self._interlock(self.safe_voltage_v), safe=True)
+        if backend is not None:
+            backend.close()  # joins the backend's thread: not under the lock that thread may be waiting for
+        self._flush()
 
     # --- samples in: the period's publications ----------------------------------------------------
     def _on_notify(self) -> None:
         with self.lock:
             self._pump()
+        self._after()
 
     def _pump(self) -> None:
         """Publish every sample the backend has; notice the end or a lost link."""
@@ -281,13 +289,29 @@ class PlantNode(LifecycleNode):
         self._publish()
 
     def _publish(self) -> None:
-        self.pub_sample.publish(self.sample)
+        """Queue the sample's messages; they go out by :meth:`_flush`, after the lock is released."""
+        self.outbox.append((self.pub_sample, self.sample))
         if self.truth:
-            self.pub_truth.publish(self.truth)
+            self.outbox.append((self.pub_truth, self.truth))
         if self.clock_every and self.k % self.clock_every == 0:
-            self.clock.clock = stamp(self.k * self.period_ns)
-            self.pub_clock.publish(self.clock)
+            self.outbox.append((self.pub_clock, Clock(clock=stamp(self.k * self.period_ns))))
         self._sent_at = time.monotonic()
+
+    def _after(self) -> None:
+        """What an entry point does once it has released the lock: publish, and release a finished rig."""
+        self._flush()
+        if self.finished and self.backend is not None:
+            self.close()
+
+    def _flush(self) -> None:
+        """Publish what is queued. Never under the lock: a publication from the backend's thread must not
+        wait on the middleware while the executor's thread, in a callback, waits for the lock."""
+        while True:
+            try:
+                publisher, message = self.outbox.popleft()
+            except IndexError:
+                return
+            publisher.publish(message)
 
     def _on_recorder_ready(self, msg: Bool) -> None:
         self._recorder_ready = bool(msg.data)
@@ -299,6 +323,7 @@ class PlantNode(LifecycleNode):
     def _on_command(self, valve: str, ns: int, command: Any) -> None:
         with self.lock:
             self._take_command(valve, ns, command)
+        self._after()
 
     def _take_command(self, valve: str, ns: int, command: Any) -> None:
         k = ns // self.period_ns
@@ -406,8 +431,7 @@ class PlantNode(LifecycleNode):
                 self.link_stats['rig_overruns'] = self.backend.overruns
         stats = self._stats()
         self.get_logger().info(f'finished: {stats}')
-        self._publish_info(stats)
-        self.close()
+        self._publish_info(stats)  # the rig is released by the entry point, once it has let go of the lock
 
     # --- the loop: start-up, re-sends, a simulator's clock -----------------------------------------
     def next_deadline(self) -> float:
@@ -419,6 +443,7 @@ class PlantNode(LifecycleNode):
         """Start-up and re-sends (every 50 ms), and whatever sample the backend has due."""
         with self.lock:
             self._on_deadline()
+        self._after()
 
     def _on_deadline(self) -> None:
         if self.finished:

@@ -1,253 +1,26 @@
-"""The rig link: the datagrams against the byte table of docs/rig_protocol.md, the reference target
-against a peer written from that document, the bridge against the target through a faulty relay."""
+"""Sessions through the bridge against the reference target: real sockets, a faulty relay
+between, the bridge's lifecycle, a target that dies, restarts or goes silent."""
 
 from __future__ import annotations
 
-import contextlib
 import socket
-import struct
 import threading
 import time
-import zlib
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 from test_graph import SHORT as SESSION  # the graph tests' short step scenario
 from test_graph import needs_install
+from test_rig_protocol import SHORT, _target
 
 from pneumatic_arc.experiment import scenario
 from pneumatic_arc.rig import protocol as p
-from pneumatic_arc.rig.backend import LinkSetup, RigError
-from pneumatic_arc.rig.target import ReferenceTarget, TargetConfig
-from pneumatic_arc.rig.udp import UdpBackend, parse_address
+from pneumatic_arc.rig.udp import parse_address
 
 ROOT = Path(__file__).resolve().parents[1]
-SHORT = ((ROOT / 'config' / 'scenarios' / 'sine_moving.yaml').read_text().replace('duration: 10.0', 'duration: 0.6')
-         .replace('start_s: 4.0', 'start_s: 0.2').replace('end_s: 7.0', 'end_s: 0.5'))
-
-
-def _doc_datagram(kind: int, payload: bytes, *, version: int = 1, sequence: int = 0) -> bytes:
-    """A datagram built from the document's header table alone: magic, u16 version, u8 type, u8 flags,
-    u32 sequence, payload, u32 CRC-32 of all before it; little-endian."""
-    body = b'PARC' + struct.pack('<HBBI', version, kind, 0, sequence) + payload
-    return body + struct.pack('<I', zlib.crc32(body))
-
-
-def test_sizes_are_the_documented_ones() -> None:
-    # docs/rig_protocol.md: HELLO 48, WELCOME 88, REFUSE 84, START 20, SAMPLE 96, COMMAND 44, BYE 24, STATS 60 bytes
-    assert {k.name: v for k, v in p.SIZES.items()} == {
-        'HELLO': 48, 'WELCOME': 88, 'REFUSE': 84, 'START': 20, 'SAMPLE': 96, 'COMMAND': 44, 'BYE': 24, 'STATS': 60}
-
-
-def test_a_sample_built_from_the_document_decodes_to_its_values() -> None:
-    # SAMPLE payload: u32 session, u32 index, u64 target time [ns], 5 x f64 (p_a, p_b, p_s [Pa abs], x [m],
-    # v [m/s]), u32 status, i32 applied index, 2 x f64 applied voltages [V]
-    payload = struct.pack('<IIQdddddIidd', 77, 12, 12_000_000, 2.5e5, 3.1e5, 5.5e5, 0.12, -0.3, 1 | 32, -1, 5.0, 5.0)
-    seq, d = p.decode(_doc_datagram(5, payload, sequence=9))
-    assert seq == 9
-    assert d == p.Sample(77, 12, 12_000_000, 2.5e5, 3.1e5, 5.5e5, 0.12, -0.3, 33, -1, 5.0, 5.0)
-    command = struct.pack('<IIddB3x', 77, 12, 4.25, 6.5, 0)
-    assert p.encode(p.Command(77, 12, 4.25, 6.5, 0), 3) == _doc_datagram(6, command, sequence=3)
-
-
-@pytest.mark.parametrize('datagram', [
-    p.Hello(1, p.Mode.REALTIME, 1_000_000, 50, 5.0, 5.0),
-    p.Welcome(1, 1_000_000, 50, 10_000, 0.0, 10.0, 9e5, 'a target'),
-    p.Refuse(p.Refusal.VERSION, 1, 'speaks version 1'), p.Start(1),
-    p.Sample(1, 2, 3, 1.0, 2.0, 3.0, 4.0, 5.0, 6, 7, 8.0, 9.0), p.Command(1, 2, 3.0, 4.0, 1),
-    p.Bye(1, p.ByeReason.FINISHED), p.Stats(1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11)])
-def test_every_datagram_round_trips_and_a_flipped_bit_is_caught(datagram: p.Datagram) -> None:
-    data = p.encode(datagram, 41)
-    assert p.decode(data) == (41, datagram)
-    for i in range(len(data)):
-        flipped = data[:i] + bytes([data[i] ^ 0x10]) + data[i + 1:]
-        with pytest.raises(p.ProtocolError):
-            p.decode(flipped)
-
-
-def test_another_version_is_named() -> None:
-    with pytest.raises(p.VersionError, match='version 2, this side speaks version 1'):
-        p.decode(_doc_datagram(1, bytes(32), version=2))
-
-
-@settings(max_examples=400, deadline=None)
-@given(st.binary(max_size=200))
-def test_random_bytes_never_raise_anything_but_a_protocol_error(data: bytes) -> None:
-    with contextlib.suppress(p.ProtocolError):
-        p.decode(data)
-
-
-@settings(max_examples=300, deadline=None)
-@given(st.sampled_from(sorted(p.Kind)), st.binary(min_size=0, max_size=120))
-def test_a_valid_checksum_over_any_payload_never_raises_anything_else(kind: p.Kind, payload: bytes) -> None:
-    with contextlib.suppress(p.ProtocolError):
-        p.decode(_doc_datagram(int(kind), payload))
-
-
-def test_rig_addresses() -> None:
-    assert parse_address('udp://10.0.0.2:5800') == ('10.0.0.2', 5800)
-    for bad in ('udp://host', 'tcp//x:1', 'udp://:5800', 'udp://h:99999'):
-        with pytest.raises(ValueError, match='udp://HOST:PORT'):
-            parse_address(bad)
-
-
-# --- the reference target against a peer written from the document ------------------------------
-
-@contextmanager
-def _target(tmp_path: Path, mode: str, watchdog_ms: int = 50) -> Iterator[tuple[tuple[str, int], dict[str, Any]]]:
-    path = tmp_path / 'short.yaml'
-    path.write_text(SHORT)
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.bind(('127.0.0.1', 0))
-    target = ReferenceTarget(scenario.load(path), sock, TargetConfig(mode=mode, watchdog_ms=watchdog_ms,
-                                                                       idle_timeout_s=3.0))
-    out: dict[str, Any] = {}
-    thread = threading.Thread(target=lambda: out.update(target.serve()), daemon=True)
-    thread.start()
-    try:
-        yield sock.getsockname(), out
-    finally:
-        thread.join(timeout=15)
-        sock.close()
-    assert not thread.is_alive()
-
-
-class Peer:
-    """A bridge written from the document: struct and zlib only."""
-
-    def __init__(self, address: tuple[str, int]) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.connect(address)
-        self.sock.settimeout(2.0)
-        self.seq = 0
-
-    def send(self, kind: int, payload: bytes) -> None:
-        self.sock.send(_doc_datagram(kind, payload, sequence=self.seq))
-        self.seq += 1
-
-    def receive(self) -> tuple[int, bytes]:
-        data = self.sock.recv(2048)
-        assert zlib.crc32(data[:-4]) == struct.unpack_from('<I', data, len(data) - 4)[0]
-        return data[6], data[12:-4]
-
-    def close(self) -> None:
-        self.sock.close()
-
-
-def test_lockstep_target_runs_every_period_once_and_counts_bad_datagrams(tmp_path: Path) -> None:
-    with _target(tmp_path, 'lockstep') as (address, stats):
-        peer = Peer(address)
-        peer.sock.send(b'not a datagram')  # before the session: counted
-        peer.send(1, struct.pack('<IB3xIIdd', 5, 1, 1_000_000, 20, 5.0, 5.0))
-        kind, payload = peer.receive()
-        assert kind == 2
-        session, period_ns, watchdog_ms, periods = struct.unpack_from('<IIII', payload)
-        assert (session, period_ns, watchdog_ms, periods) == (5, 1_000_000, 20, 600)
-        peer.send(4, struct.pack('<I', 5))
-        seen: list[int] = []
-        summary: tuple[int, ...] = ()
-        while True:
-            kind, payload = peer.receive()
-            if kind in (7, 8):  # STATS, then BYE: the session is over
-                summary = struct.unpack('<11I', payload) if kind == 8 else summary
-                break
-            _, index = struct.unpack_from('<II', payload)
-            if not seen or index != seen[-1]:
-                seen.append(index)
-                if index == 100:
-                    continue  # no answer the first time: the target must send sample 100 again, not move on
-            peer.send(6, struct.pack('<IIddB3x', 5, index, 0.0, 5.5, 0))
-        peer.close()
-    assert seen == list(range(600))
-    assert stats['periods'] == 600 and stats['commands_applied'] == 600 and stats['end'] == 'finished'
-    # STATS (docs: session, periods, commands applied, missed, safe, trips, bad, stale, overruns, p50, p99 [µs])
-    assert summary[:7] == (5, 600, 600, 0, 0, 0, stats['bad_datagrams'])
-    assert summary[9] == round(1e3 * stats['latency_p50_ms'])
-    assert stats['bad_datagrams'] == 1
-
-
-def test_real_time_target_goes_safe_within_its_watchdog_when_the_bridge_goes_silent(tmp_path: Path) -> None:
-    with _target(tmp_path, 'realtime', watchdog_ms=20) as (address, stats):
-        peer = Peer(address)
-        peer.send(1, struct.pack('<IB3xIIdd', 9, 0, 1_000_000, 20, 5.0, 5.0))
-        assert peer.receive()[0] == 2
-        peer.send(4, struct.pack('<I', 9))
-        statuses: list[tuple[int, int, int]] = []
-        while True:
-            kind, payload = peer.receive()
-            if kind in (7, 8):  # STATS, then BYE: the session is over
-                break
-            index = struct.unpack_from('<II', payload)[1]
-            status, applied = struct.unpack_from('<Ii', payload, 56)
-            statuses.append((index, status, applied))
-            if index < 200:  # then silence, as a killed bridge
-                peer.send(6, struct.pack('<IIddB3x', 9, index, 0.0, 6.0, 0))
-        peer.close()
-    assert stats['watchdog_trips'] == 1
-    assert 20.0 <= stats['watchdog_reaction_ms_max'] <= 20.0 + 2.0  # the watchdog, plus at most the tick's lateness
-    safe = [i for i, status, applied in statuses if status & p.STATUS_WATCHDOG]
-    assert safe and all(status & p.STATUS_SAFE_STATE and applied == -1 for i, status, applied in statuses
-                        if i in set(safe))
-    # from 20 ms after the last command to the end, every sample says the watchdog holds the valves (a late
-    # period of the target may skip an index, never the flag)
-    assert 200 + 19 <= safe[0] <= 200 + 23 and safe == [i for i, _, _ in statuses if i >= safe[0]]
-    assert stats['safe_state_periods'] == 600 - (safe[0] - 1)
-
-
-def test_target_refuses_another_version_and_the_bridge_names_both(tmp_path: Path) -> None:
-    with _target(tmp_path, 'lockstep') as (address, stats):
-        peer = Peer(address)
-        peer.sock.send(_doc_datagram(1, struct.pack('<IB3xIIdd', 5, 1, 1_000_000, 20, 5.0, 5.0), version=2))
-        kind, payload = peer.receive()
-        reason, version = struct.unpack_from('<BxH', payload)
-        assert (kind, reason, version) == (3, 1, 1)
-        peer.close()
-        # then a bridge opens the session properly and ends it at once
-        backend = UdpBackend(address)
-        info = backend.open(LinkSetup('lockstep', 0.001, 0.02, 5.0))
-        assert info.periods == 600 and info.identity.startswith('pneumatic_arc rig-target')
-        backend.close()
-    assert stats['end'] == 'stopped' and stats['bad_datagrams'] == 1
-
-
-def test_bridge_refuses_a_target_of_another_version() -> None:
-    fake = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    fake.bind(('127.0.0.1', 0))
-
-    def answer() -> None:
-        _, addr = fake.recvfrom(2048)
-        fake.sendto(_doc_datagram(3, struct.pack('<BxH64s', 1, 3, b'v3 only'), version=3), addr)
-
-    threading.Thread(target=answer, daemon=True).start()
-    backend = UdpBackend(fake.getsockname(), open_timeout_s=2.0)
-    with pytest.raises(RigError, match='speaks rig protocol version 3, this bridge speaks version 1'):
-        backend.open(LinkSetup('realtime', 0.001, 0.05, 5.0))
-    backend.close()
-    fake.close()
-
-
-def test_bridge_says_where_it_looked_when_no_target_answers() -> None:
-    backend = UdpBackend(('127.0.0.1', 9), open_timeout_s=0.5)
-    with pytest.raises(RigError, match=r'no answer from a rig target at udp://127\.0\.0\.1:9 within 0\.5 s'):
-        backend.open(LinkSetup('realtime', 0.001, 0.05, 5.0))
-    backend.close()
-
-
-def test_target_refuses_a_watchdog_longer_than_its_own(tmp_path: Path) -> None:
-    with _target(tmp_path, 'realtime', watchdog_ms=20) as (address, stats):
-        backend = UdpBackend(address, open_timeout_s=2.0)
-        with pytest.raises(RigError, match='watchdog 50 ms is outside'):
-            backend.open(LinkSetup('realtime', 0.001, 0.05, 5.0))
-        backend.close()
-        ok = UdpBackend(address)
-        ok.open(LinkSetup('realtime', 0.001, 0.02, 5.0))
-        ok.close()
-    assert stats['end'] == 'stopped'
 
 
 # --- sessions through the bridge against the target (real sockets, a faulty relay between) --------
@@ -415,13 +188,15 @@ def test_lifecycle_drives_the_bridge_configure_activate_deactivate_cleanup(tmp_p
 
     from pneumatic_arc.nodes.common import BEST_EFFORT_SENSOR_QOS, COMMAND_QOS
 
-    with _target(tmp_path, 'realtime', watchdog_ms=50) as (address, stats):
+    # a watchdog of 200 ms: this test's Python client answers the samples and may stall for tens of ms
+    with _target(tmp_path, 'realtime', watchdog_ms=200) as (address, stats):
         sc_path = tmp_path / 'short.yaml'
         short = sc_path.read_text().replace('duration: 0.6', 'duration: 20.0').replace('end_s: 0.5', 'end_s: 19.0')
         sc_path.write_text(short)
         # the target read the 0.6 s scenario already: it runs 600 periods; the bridge follows the target
         args = ['-p', f'scenario_file:={sc_path}', '-p', 'mode:=realtime', '-p', 'sensor_qos:=best_effort',
-                '-p', 'backend:=udp', '-p', f'rig_address:=udp://{address[0]}:{address[1]}', '-p', 'autostart:=false']
+                '-p', 'backend:=udp', '-p', f'rig_address:=udp://{address[0]}:{address[1]}', '-p', 'autostart:=false',
+                '-p', 'command_timeout_s:=0.2']
         with _node_and_client('plant_node', args, 'test_lifecycle') as (proc, node):
             get = node.create_client(GetState, '/plant_node/get_state')
             change = node.create_client(ChangeState, '/plant_node/change_state')
