@@ -225,9 +225,7 @@ class PlantNode(LifecycleNode):
         """Release the rig (the valves stay in the safe state: the rig's watchdog sees to it)."""
         with self.lock:
             backend, self.backend = self.backend, None
-            if backend is not None and self.written >= 0:
-                self._status |= SAFE
-                backend.write(self.k, self.safe_voltage_v, self._interlock(self.safe_voltage_v), safe=True)
+            self._write_safe(backend=backend)
         if backend is not None:
             backend.close()  # joins the backend's thread: not under the lock that thread may be waiting for
         self._flush()
@@ -359,11 +357,13 @@ class PlantNode(LifecycleNode):
                 # a remote rig ends the session itself (its statistics, then BYE); wait a moment for it
                 self._last_answered_at = time.monotonic()
 
-    def _write_safe(self, k: int | None = None) -> None:
-        if self.backend is not None and self.written >= 0:
+    def _write_safe(self, k: int | None = None, backend: Backend | None = None) -> None:
+        """Both valves to the safe state (through the interlock), answering sample k (default: the last)."""
+        backend = backend if backend is not None else self.backend
+        if backend is not None and self.written >= 0:
             self._status |= SAFE
-            self.backend.write(self.k if k is None else k, self.safe_voltage_v,
-                               self._interlock(self.safe_voltage_v), safe=True)
+            backend.write(self.k if k is None else k, self.safe_voltage_v, self._interlock(self.safe_voltage_v),
+                          safe=True)
 
     def _interlock(self, command_b_v: float) -> float:
         """Over-pressure interlock on chamber B, on the measured pressure.
