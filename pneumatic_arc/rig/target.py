@@ -278,10 +278,13 @@ class ReferenceTarget:
     def _realtime(self) -> str:
         self._sample()
         sent = time.monotonic()
+        started = sent
         while not self.fresh:  # sample 0 waits for the whole graph to answer once
             got = self._receive(RESEND_S - (time.monotonic() - sent))
             if got is not None and self._handle(*got, 0) == 'stopped':
                 return 'stopped'
+            if time.monotonic() - started > self.config.idle_timeout_s:
+                return 'idle'  # the graph never answered sample 0
             if time.monotonic() - sent >= RESEND_S and not self.fresh:
                 self._send_again()
                 sent = time.monotonic()
