@@ -156,5 +156,23 @@ def test_pid_and_kalman_never_emit_nan_or_leave_0_10_v(inputs: list[tuple[float,
         out = pid.step(measured, desired)
         assert 0.0 <= out.voltage_v <= 10.0 and math.isfinite(out.voltage_v)
         assert math.isfinite(pid.integral_v)
-        p, rate = kalman.update(measured if abs(measured) < 1e12 or not math.isfinite(measured) else float('nan'))
+        p, rate = kalman.update(measured)  # whatever the sensor says, 1e308 included
         assert math.isfinite(p) and math.isfinite(rate)
+
+
+def test_one_wild_reading_does_not_poison_the_kalman_filter() -> None:
+    """1e308 after normal samples used to give (3.1e307, inf) and then NaN for ever; a reading no
+    absolute sensor can give is skipped, and the filter goes on as if that sample were missing."""
+    from pneumatic_arc.estimation.kalman import KalmanParams, PressureKalman
+
+    clean, wild = PressureKalman(1e-3, KalmanParams(), 3e5), PressureKalman(1e-3, KalmanParams(), 3e5)
+    readings = [3e5 + 100.0 * k for k in range(20)]
+    for k, z in enumerate(readings):
+        clean.update(z if k != 10 else float('nan'))
+        wild.update(z if k != 10 else 1e308)
+        assert wild.rejected == (k == 10)
+    assert (wild.pressure_pa, wild.rate_pa_per_s, wild.covariance) == (clean.pressure_pa, clean.rate_pa_per_s,
+                                                                       clean.covariance)
+    for bad in (-1.0, 0.0, 1.0e7 + 1.0, float('inf')):
+        before = (wild.pressure_pa + 1e-3 * wild.rate_pa_per_s, wild.rate_pa_per_s)
+        assert wild.update(bad) == pytest.approx(before) and wild.rejected

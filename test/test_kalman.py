@@ -34,9 +34,9 @@ def test_written_out_filter_equals_filterpy() -> None:
 
 def test_gain_converges_to_the_riccati_solution() -> None:
     params = KalmanParams(process_noise_pa_per_s2=2e6)
-    f = PressureKalman(1e-3, params, 0.0)
+    f = PressureKalman(1e-3, params, 3e5)  # an absolute pressure: 0 Pa is a sensor fault, not a signal
     for _ in range(5000):
-        f.update(0.0)
+        f.update(3e5)
     expected = steady_state_gain(1e-3, params)
     assert f.gain[0] == pytest.approx(expected[0], rel=1e-8)
     assert f.gain[1] == pytest.approx(expected[1], rel=1e-8)

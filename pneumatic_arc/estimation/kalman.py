@@ -15,7 +15,6 @@ Written out for two states (about 1 µs a step in CPython); the tests check it a
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,6 +35,9 @@ class KalmanParams:
                                            doc='std of the first estimate of p')
     initial_rate_std_pa_per_s: float = param(1e5, unit='Pa/s', lo=0.0, lo_open=True, hi=1e9,
                                              doc='std of the first estimate of dp/dt')
+    plausible_max_pa: float = param(1.0e7, unit='Pa', lo=1e5, hi=1e9,
+                                    doc='a reading above this, at or below 0 Pa abs, or not finite is a sensor '
+                                        'fault: skipped (predict only)')
 
     def __post_init__(self) -> None:
         validate(self, 'KalmanParams')
@@ -74,6 +76,8 @@ class PressureKalman:
         self.p11 = params.initial_rate_std_pa_per_s**2
         self.innovation_pa = 0.0
         self.gain = (0.0, 0.0)
+        self.rejected = False
+        """The last reading was not plausible and was skipped."""
 
     def set_params(self, params: KalmanParams) -> None:
         """New noise model from the next update on (state and covariance are kept)."""
@@ -90,7 +94,12 @@ class PressureKalman:
         return self.p00, self.p01, self.p01, self.p11
 
     def update(self, measured_pa: float) -> tuple[float, float]:
-        """One step of Eq. (25); returns (p, dp/dt). A non-finite measurement is skipped (predict only)."""
+        """One step of Eq. (25); returns (p, dp/dt).
+
+        A reading no absolute pressure sensor can give (not finite, at or below 0 Pa, above
+        ``plausible_max_pa``) is a sensor fault: it is skipped (predict only) and ``rejected`` is set,
+        so one wild value can neither overflow the state nor poison the filter for good.
+        """
         t = self.period_s
         # x(k|k-1) = A x(k-1)
         p_pred = self.pressure_pa + t * self.rate_pa_per_s
@@ -99,7 +108,8 @@ class PressureKalman:
         p00 = self.p00 + 2.0 * t * self.p01 + t * t * self.p11 + self._q00
         p01 = self.p01 + t * self.p11 + self._q01
         p11 = self.p11 + self._q11
-        if not math.isfinite(measured_pa):
+        self.rejected = not 0.0 < measured_pa <= self.params.plausible_max_pa  # NaN fails every comparison
+        if self.rejected:
             self.pressure_pa, self.rate_pa_per_s = p_pred, r_pred
             self.p00, self.p01, self.p11 = p00, p01, p11
             self.innovation_pa = 0.0

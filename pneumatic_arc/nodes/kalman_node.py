@@ -6,7 +6,6 @@ both as raw CDR through their codecs (the cheap per-period path, see pneumatic_a
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 from pneumatic_arc_msgs.msg import PressureEstimates, RigSample
@@ -77,7 +76,7 @@ class KalmanNode(Node):
         for bit, (kf, reading) in enumerate(((self.filters[0], sample.pressure_b_pa),
                                              (self.filters[1], sample.supply_pressure_pa))):
             values += (*kf.update(reading), kf.p00, kf.p01, kf.p01, kf.p11, kf.innovation_pa)
-            if not math.isfinite(reading):
+            if kf.rejected:
                 rejected |= 1 << bit
         self.out = ESTIMATES.pack(ns, *values, rejected)
         self.last_ns = ns
