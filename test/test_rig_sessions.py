@@ -84,7 +84,9 @@ def test_lockstep_over_a_faulty_link_equals_the_in_process_run(tmp_path: Path) -
     assert target['bad_datagrams'] > 0 and result.stats['link']['bad_datagrams'] > 0
     assert result.stats['rig']['identity'].startswith('pneumatic_arc rig-target')
     # the bag says which rig it came from and what the link did
+    assert recorded.custom_data['composed'] == 'true'  # how the session ran: composed, lockstep, over udp
     rig = json.loads(recorded.custom_data['rig'])
+    assert rig['mode'] == 'lockstep'
     assert rig['backend'] == 'udp' and rig['target']['identity'] == target['identity']
     assert rig['statistics']['link']['bad_datagrams'] == result.stats['link']['bad_datagrams']
     # and the target's own account of the session, as its STATS datagram gave it

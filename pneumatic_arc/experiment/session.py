@@ -164,7 +164,7 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
         pairs = [(extra[i], extra[i + 1]) for _, extra in plan for i in range(0, len(extra), 2)]
         merged = [arg for flag, value in pairs if flag == '-p' and not value.startswith('stats_file:=')
                   for arg in (flag, value)]
-        merged += ['--params-file', str(params), '-p', f'stats_file:={stats_path}']
+        merged += ['--params-file', str(params), '-p', f'stats_file:={stats_path}', '-p', 'composed:=true']
         plan = [('composed_session', merged)]
     env = session_environment(domain_id)
     env.update(env_overrides or {})
