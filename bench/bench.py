@@ -167,26 +167,17 @@ def bench_rig_link(long: scenario.Scenario, out: Path) -> None:
     """Real time over UDP: the graph against ``pneumatic-arc rig-target`` (its own process and clock),
     60 s at 1 kHz, measured by the target's own statistics (what a rig would see)."""
     import json
-    import subprocess
 
     from pneumatic_arc.experiment import session
+    from pneumatic_arc.rig.target import target_process
 
     for compose in (False, True):
         label = 'composed        ' if compose else 'a process a node'
         stats_file = out / f'target_{compose}.json'
-        target = subprocess.Popen([sys.executable, '-m', 'pneumatic_arc.cli', 'rig-target', str(long.path),
-                                   '--listen', '127.0.0.1:0', '--mode', 'realtime', '--stats', str(stats_file)],
-                                  stdout=subprocess.PIPE, text=True)
-        assert target.stdout is not None
-        address = target.stdout.readline().split('listening on ')[1].split()[0]
-        try:
+        with target_process(long.path, mode='realtime', stats=stats_file) as (target, (host, port)):
             r = session.run_session(long, 'arc', out / f'udp_{compose}', mode='realtime', compose=compose, quiet=True,
-                                    plant_overrides={'backend': 'udp', 'rig_address': address})
+                                    plant_overrides={'backend': 'udp', 'rig_address': f'udp://{host}:{port}'})
             target.wait(timeout=30)
-        finally:
-            if target.poll() is None:
-                target.kill()
-                target.wait()
         t = json.loads(stats_file.read_text())
         periods = max(1, int(t['periods']))
         missed = 100.0 * t['missed_periods'] / periods

@@ -6,10 +6,7 @@ from __future__ import annotations
 import socket
 import threading
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
 
 import pytest
 from test_graph import SHORT as SESSION  # the graph tests' short step scenario
@@ -18,33 +15,13 @@ from test_rig_protocol import SHORT, _target
 
 from pneumatic_arc.experiment import scenario
 from pneumatic_arc.rig import protocol as p
-from pneumatic_arc.rig.udp import parse_address
+from pneumatic_arc.rig.target import target_process
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 # --- sessions through the bridge against the target (real sockets, a faulty relay between) --------
 
-
-
-@contextmanager
-def _target_process(path: Path, mode: str, stats: Path, *extra: str) -> Iterator[tuple[Any, tuple[str, int]]]:
-    """``pneumatic-arc rig-target`` in its own process on a free port; stopped on the way out."""
-    import subprocess
-    import sys
-
-    proc = subprocess.Popen([sys.executable, '-m', 'pneumatic_arc.cli', 'rig-target', str(path), '--listen',
-                             '127.0.0.1:0', '--mode', mode, '--stats', str(stats), *extra],
-                            stdout=subprocess.PIPE, text=True)
-    try:
-        assert proc.stdout is not None
-        line = proc.stdout.readline()
-        address = parse_address(line.split('listening on ')[1].split()[0])
-        yield proc, address
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-        proc.wait(timeout=10)
 
 
 def _session_scenario(tmp_path: Path, duration_s: float = 1.2) -> scenario.Scenario:
@@ -64,7 +41,7 @@ def test_lockstep_over_a_faulty_link_equals_the_in_process_run(tmp_path: Path) -
 
     sc = _session_scenario(tmp_path)
     faults = Faults(loss=0.03, corrupt=0.02, duplicate=0.03, reorder=0.03, delay=0.02)
-    with _target_process(sc.path, 'lockstep', tmp_path / 'target.json') as (proc, address), \
+    with target_process(sc.path, mode='lockstep', stats=tmp_path / 'target.json') as (proc, address), \
             FaultyRelay(address, faults, seed=4) as relay:
         host, port = relay.address
         result = session.run_session(sc, 'arc', tmp_path / 'bag', compose=True, quiet=True,
@@ -113,7 +90,7 @@ def test_bridge_killed_in_real_time_leaves_the_rig_safe_within_the_watchdog(tmp_
     from pneumatic_arc.experiment import session
 
     sc = _session_scenario(tmp_path, duration_s=6.0)
-    with _target_process(sc.path, 'realtime', tmp_path / 'target.json') as (proc, address):
+    with target_process(sc.path, mode='realtime', stats=tmp_path / 'target.json') as (proc, address):
         env = session.session_environment()
         bridge = subprocess.Popen(
             [str(session.executable('composed_session')), '--ros-args', '-p', f'scenario_file:={sc.path}',
@@ -151,7 +128,7 @@ def test_a_target_that_dies_or_restarts_ends_the_session_with_a_reason_and_the_b
 
     sc = _session_scenario(tmp_path, duration_s=30.0)
     errors: list[str] = []
-    with _target_process(sc.path, 'realtime', tmp_path / 'target.json') as (proc, address):
+    with target_process(sc.path, mode='realtime', stats=tmp_path / 'target.json') as (proc, address):
         def run() -> None:
             try:
                 session.run_session(sc, 'arc', tmp_path / 'bag', compose=True, quiet=True, mode='realtime',
@@ -254,7 +231,7 @@ def test_real_time_over_a_faulty_link_drops_what_is_bad_and_never_trips_the_watc
 
     sc = _session_scenario(tmp_path, duration_s=5.0)
     faults = Faults(loss=0.02, corrupt=0.01, duplicate=0.02, reorder=0.02, delay=0.01, delay_s=0.003)
-    with _target_process(sc.path, 'realtime', tmp_path / 'target.json') as (proc, address), \
+    with target_process(sc.path, mode='realtime', stats=tmp_path / 'target.json') as (proc, address), \
             FaultyRelay(address, faults, seed=11) as relay:
         host, port = relay.address
         result = session.run_session(sc, 'arc', tmp_path / 'bag', mode='realtime', compose=True, quiet=True,

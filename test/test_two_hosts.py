@@ -157,7 +157,7 @@ def test_cutting_the_link_puts_the_rig_in_its_safe_state_and_restoring_it_resume
 @pytest.mark.slow
 def test_bridge_and_rig_target_on_two_hosts_lockstep_equals_one_host(two_hosts: tuple[str, str, str],
                                                                      tmp_path: Path) -> None:
-    import sys
+    from pneumatic_arc.rig.target import target_process
 
     rig, lab, veth_rig = two_hosts
     shown = subprocess.run(['ip', '-n', rig, '-4', '-o', 'addr', 'show', 'dev', veth_rig], capture_output=True,
@@ -166,18 +166,12 @@ def test_bridge_and_rig_target_on_two_hosts_lockstep_equals_one_host(two_hosts: 
     path = tmp_path / 's.yaml'
     path.write_text(SHORT)
     sc = scenario.load(path)
-    target = subprocess.Popen(['ip', 'netns', 'exec', rig, sys.executable, '-m', 'pneumatic_arc.cli', 'rig-target',
-                               str(path), '--listen', f'{host}:5800', '--mode', 'lockstep',
-                               '--stats', str(tmp_path / 'target.json')], stdout=subprocess.DEVNULL)
-    try:
+    with target_process(path, mode='lockstep', stats=tmp_path / 'target.json', listen=f'{host}:5800',
+                        wrapper=['ip', 'netns', 'exec', rig]) as (target, _):
         result = session.run_session(sc, 'arc', tmp_path / 'bag', quiet=True, compose=True, timeout_s=120.0,
                                      wrappers={'composed_session': ['ip', 'netns', 'exec', lab]},
                                      plant_overrides={'backend': 'udp', 'rig_address': f'udp://{host}:5800'})
         assert target.wait(timeout=20) == 0
-    finally:
-        if target.poll() is None:
-            target.kill()
-            target.wait()
     recorded = bag_reader.read(result.bag)
     reference = runner.run(sc, 'arc')
     np.testing.assert_array_equal(recorded.data['p_b_measured_pa'], reference.data['p_b_measured_pa'])

@@ -21,6 +21,7 @@ import json
 import select
 import socket
 import time
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -324,6 +325,29 @@ class ReferenceTarget:
         self.stats['latency_p50_ms'] = self.latency.percentile_ms(50.0)
         self.stats['latency_p99_ms'] = self.latency.percentile_ms(99.0)
         return self.stats
+
+
+@contextlib.contextmanager
+def target_process(scenario_path: Path, *, mode: str, stats: Path, listen: str = '127.0.0.1:0',
+                   wrapper: Sequence[str] = (), extra: Sequence[str] = ()) -> Iterator[tuple[Any, tuple[str, int]]]:
+    """``pneumatic-arc rig-target`` in its own process (behind ``wrapper``, e.g. ``ip netns exec HOST``),
+    with the (host, port) it printed it listens on; killed on the way out if it still runs."""
+    import subprocess
+    import sys
+
+    from pneumatic_arc.rig.udp import parse_address
+
+    proc = subprocess.Popen([*wrapper, sys.executable, '-m', 'pneumatic_arc.cli', 'rig-target', str(scenario_path),
+                             '--listen', listen, '--mode', mode, '--stats', str(stats), *extra],
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        line = proc.stdout.readline()  # "rig-target: listening on udp://HOST:PORT (...)"
+        yield proc, parse_address(line.split('listening on ')[1].split()[0])
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait(timeout=10)
 
 
 def _timer_slack(ns: int) -> None:
