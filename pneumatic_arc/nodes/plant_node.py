@@ -427,8 +427,6 @@ class PlantNode(LifecycleNode):
         self._finished_at = time.monotonic()
         if self.backend is not None:
             self.link_stats = dataclasses.asdict(self.backend.link)
-            if hasattr(self.backend, 'overruns'):
-                self.link_stats['rig_overruns'] = self.backend.overruns
         stats = self._stats()
         self.get_logger().info(f'finished: {stats}')
         self._publish_info(stats)  # the rig is released by the entry point, once it has let go of the lock

@@ -61,7 +61,6 @@ class SimBackend(Backend):
         self._held = (0.0, 5.0)
         self._safe = False
         self._t0: float | None = None
-        self.overruns = 0
 
     def open(self, setup: LinkSetup) -> TargetInfo:
         self.mode = setup.mode
@@ -85,7 +84,6 @@ class SimBackend(Backend):
         # whole periods that have really passed since the last sample (not past the end): >1 is an overrun
         k = self.rig.index
         periods = min(max(1, int((now - self._t0) / self.rig.period_s) - k), self.rig.periods - k)
-        self.overruns += periods - 1
         self.rig.hold(*self._held, periods)
         if self.rig.index >= self.rig.periods:
             self.finished = True

@@ -53,7 +53,6 @@ class UdpBackend(Backend):
         self._last_index = -1
         self._answered: tuple[int, bytes] | None = None
         self._started = False
-        self._first_sample = threading.Event()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.last_heard = time.monotonic()
@@ -128,7 +127,7 @@ class UdpBackend(Backend):
                 # target that restarted in between answers that it knows no such session
                 last_start = now
                 answered = self._answered
-                if not self._first_sample.is_set() or answered is None:
+                if self._last_index < 0 or answered is None:
                     self._send(p.Start(self.session))
                 else:
                     with contextlib.suppress(OSError):
@@ -182,7 +181,6 @@ class UdpBackend(Backend):
                 self.link.lost_samples += d.index - self._last_index - 1
             self._last_index = d.index
             self.link.samples += 1
-            self._first_sample.set()
             self.link.superseded_samples += len(self._samples)
             self._samples.append(Reading(d.index, d.target_time_ns, d.pressure_a_pa, d.pressure_b_pa,
                                          d.supply_pressure_pa, d.position_m, d.velocity_m_per_s, d.status))
