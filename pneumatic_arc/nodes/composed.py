@@ -9,6 +9,7 @@ time once, as the plant node's parameters ask, and its statistics go to the plan
 from __future__ import annotations
 
 import sys
+import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -41,7 +42,10 @@ def main(args: list[str] | None = None) -> int:
         plant = PlantNode()
         nodes.append(plant)
         plant.runtime.apply()
-        spin(nodes, stop, lambda: recorder.finished or plant.failure is not None)
+        # the recorder ends itself at the last period's command; if that period never came (a real-time
+        # rig whose last sample was lost) the session ends a second after the bridge did
+        spin(nodes, stop, lambda: recorder.finished or plant.failure is not None
+             or (plant.finished and time.monotonic() - plant.finished_at_s > 1.0))
         recorder.close()
         plant.close()
         plant.runtime.write_stats()

@@ -420,6 +420,11 @@ class PlantNode(LifecycleNode):
             stats['link'] = self.link_stats
         return stats
 
+    @property
+    def finished_at_s(self) -> float:
+        """Monotonic time the bridge finished."""
+        return self._finished_at
+
     def _finish(self) -> None:
         if self.finished:
             return
