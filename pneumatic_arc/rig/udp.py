@@ -22,6 +22,9 @@ from pneumatic_arc.rig.backend import Backend, LinkSetup, Reading, RigError, Tar
 
 RETRY_S = 0.2
 """HELLO and START are re-sent this often until answered."""
+END_LINGER_S = 0.05
+"""After the target's first BYE (FINISHED) the session is finished this much later: the target sends
+its STATS and BYE three times, and a copy that a link delayed or an earlier one it lost still counts."""
 
 
 def parse_address(text: str, *, any_port: bool = False) -> tuple[str, int]:
@@ -57,6 +60,7 @@ class UdpBackend(Backend):
         self._thread: threading.Thread | None = None
         self.last_heard = time.monotonic()
         self.info: TargetInfo | None = None
+        self._bye_at: float | None = None
 
     @property
     def name(self) -> str:
@@ -137,6 +141,9 @@ class UdpBackend(Backend):
                 self.failure = (f'the rig target at {self.name} has been silent for {now - self.last_heard:.1f} s '
                                 '(gone, or the link is cut)')
                 self._wake()
+            if self._bye_at is not None and not self.finished and now - self._bye_at >= END_LINGER_S:
+                self.finished = True
+                self._wake()
             try:
                 n = self.sock.recv_into(buffer)
             except (TimeoutError, ConnectionRefusedError):
@@ -165,6 +172,12 @@ class UdpBackend(Backend):
             fields = dataclasses.fields(d)
             self.link.extra['target'] = {f.name: getattr(d, f.name) for f in fields if f.name != 'session'}
         elif isinstance(d, p.Bye):
+            if d.reason == p.ByeReason.FINISHED or self._bye_at is not None:
+                # a copy of its STATS may still come, and bad copies the link made: listen a moment longer
+                if self._bye_at is None:
+                    self._bye_at = time.monotonic()
+                    self.sock.settimeout(END_LINGER_S / 5)
+                return
             self.finished = True
             self._wake()
         elif isinstance(d, p.Sample):
