@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from graph_support import SHORT
 
 from pneumatic_arc.experiment import scenario
 
@@ -20,3 +21,11 @@ def step_scenario() -> scenario.Scenario:
 @pytest.fixture
 def sine_scenario() -> scenario.Scenario:
     return scenario.load(SCENARIOS / 'sine_moving.yaml')
+
+
+@pytest.fixture
+def short_scenario(tmp_path: Path) -> scenario.Scenario:
+    """A 1.2 s step with motion (graph_support.SHORT), as a file the nodes can read."""
+    path = tmp_path / 'short.yaml'
+    path.write_text(SHORT)
+    return scenario.load(path)

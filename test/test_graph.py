@@ -2,99 +2,28 @@
 
 from __future__ import annotations
 
-import os
 import subprocess
 import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
+from graph_support import (
+    ROOT,
+    call_service,
+    enter_domain,
+    leave_domain,
+    needs_install,
+    node_and_client,
+    short_file,
+    start_cli,
+    wait_for_progress,
+)
 
 from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import runner, scenario, session
-
-ROOT = Path(__file__).resolve().parents[1]
-INSTALLED = (ROOT / 'install' / 'pneumatic_arc' / 'lib' / 'pneumatic_arc' / 'plant_node').exists()
-needs_install = pytest.mark.skipif(not INSTALLED, reason='no colcon install/ (run make setup)')
-SHORT = """name: short_step
-duration: 1.2
-control_rate: 1000.0
-seed: 3
-reference:
-  type: step
-  initial_pa: 250000.0
-  final_pa: 330000.0
-  time_s: 0.2
-  bandwidth_hz: 3.0
-motion:
-  type: back_and_forth
-  start_s: 0.5
-  end_s: 1.1
-  travel_m: 0.1
-metrics:
-  start_s: 0.1
-"""
-
-
-def _short(tmp_path: Path, duration_s: float, motion_end_s: float | None = None) -> Path:
-    """SHORT run for ``duration_s`` (motion ending at ``motion_end_s``), written to a file: the
-    nodes read their scenario from one."""
-    text = SHORT.replace('duration: 1.2', f'duration: {duration_s}')
-    if motion_end_s is not None:
-        text = text.replace('end_s: 1.1', f'end_s: {motion_end_s}')
-    path = tmp_path / 'short_variant.yaml'
-    path.write_text(text)
-    return path
-
-
-@contextmanager
-def _node_and_client(node: str, args: list[str], client_name: str) -> Iterator[tuple[subprocess.Popen[bytes], Any]]:
-    """One installed node as its own process on a fresh domain, and an rclpy node of this test beside
-    it; on the way out the client leaves the domain and the node is stopped."""
-    env = session.session_environment()
-    proc = subprocess.Popen([str(session.executable(node)), '--ros-args', *args], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    client, saved = _enter_domain(env, client_name)
-    try:
-        yield proc, client
-    finally:
-        _leave_domain(client, saved)
-        if proc.poll() is None:
-            proc.terminate()
-            proc.wait(timeout=10)
-
-
-def _enter_domain(env: dict[str, str], name: str) -> tuple[Any, dict[str, str | None]]:
-    """An rclpy node of this test process on a session's domain (the environment is restored by _leave_domain)."""
-    import rclpy
-
-    saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
-    os.environ.update({k: env[k] for k in saved})
-    rclpy.init()
-    return rclpy.create_node(name), saved
-
-
-def _leave_domain(node: Any, saved: dict[str, str | None]) -> None:
-    import rclpy
-
-    node.destroy_node()
-    rclpy.shutdown()
-    for k, v in saved.items():
-        if v is None:
-            os.environ.pop(k, None)
-        else:
-            os.environ[k] = v
-
-
-@pytest.fixture
-def short_scenario(tmp_path: Path) -> scenario.Scenario:
-    path = tmp_path / 'short.yaml'
-    path.write_text(SHORT)
-    return scenario.load(path)
 
 
 @needs_install
@@ -161,7 +90,7 @@ def test_arc_node_takes_a_valid_gain_and_refuses_an_invalid_one(short_scenario: 
     from pneumatic_arc.control.chamber_model import ChamberModel
     from pneumatic_arc.nodes.common import COMMAND_QOS, PREVIEW_QOS, SENSOR_QOS, stamp
 
-    with _node_and_client('arc_node', ['-p', f'scenario_file:={short_scenario.path}'], 'test_client') as (_, node):
+    with node_and_client('arc_node', ['-p', f'scenario_file:={short_scenario.path}'], 'test_client') as (_, node):
         commands: dict[int, float] = {}
         def on_command(m: ValveCommand) -> None:
             commands[m.header.stamp.nanosec // 1_000_000] = m.voltage_v
@@ -198,7 +127,7 @@ def test_arc_node_takes_a_valid_gain_and_refuses_an_invalid_one(short_scenario: 
         def set_kp(value: float) -> SetParametersResult:
             request = SetParameters.Request(parameters=[ParameterMsg(name='k_p_per_s', value=ParameterValue(
                 type=ParameterType.PARAMETER_DOUBLE, double_value=value))])
-            return _call_service(node, client, request).results[0]
+            return call_service(node, client, request).results[0]
 
         first = send(0)
         refused = set_kp(-5.0)
@@ -219,71 +148,15 @@ def test_arc_node_takes_a_valid_gain_and_refuses_an_invalid_one(short_scenario: 
         assert second != pytest.approx(first, abs=1e-6)
 
 
-def _call_service(node: Any, client: Any, request: Any, *, attempts: int = 3, timeout_s: float = 10.0) -> Any:
-    """A service call, sent again when no answer comes: a request sent just after discovery can be
-    lost before the server's response path has matched (every request here is idempotent)."""
-    import rclpy
-    for _ in range(attempts):
-        future = client.call_async(request)
-        rclpy.spin_until_future_complete(node, future, timeout_sec=timeout_s)
-        if future.done() and future.result() is not None:
-            return future.result()
-        client.remove_pending_request(future)
-    msg = f'no answer from {client.srv_name} after {attempts} tries of {timeout_s:g} s'
-    raise AssertionError(msg)
-
-
-def _start_cli(args: list[str]) -> subprocess.Popen[str]:
-    """The CLI as a terminal's foreground job: SIGINT at its default even when these tests run in
-    the background (a shell starts background jobs with SIGINT ignored, and children inherit it)."""
-    import signal
-    import sys
-    return subprocess.Popen([sys.executable, '-m', 'pneumatic_arc.cli', *args], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-
-
-def _kill_and_respawn(tmp_path: Path, path: Path, controller: str, node: str, after_s: float) -> session.SessionResult:
-    """A lockstep session of the scenario at ``path`` whose ``node`` is SIGKILLed ``after_s`` into its
-    run and started again (respawn); returns once the session has ended."""
-    import threading
-
-    sc = scenario.load(path)
-    outcome: dict[str, object] = {}
-
-    def run() -> None:
-        outcome['result'] = session.run_session(sc, controller, tmp_path / 'bag', quiet=True, respawn=(node,))
-
-    worker = threading.Thread(target=run)
-    worker.start()
-    _wait_for_progress(tmp_path / 'bag')
-    time.sleep(after_s)
-    subprocess.run(['pkill', '-KILL', '-f', f'{node} --ros-args -p scenario_file:={path.resolve()}'], check=True)
-    worker.join(timeout=120)
-    result = outcome['result']
-    assert isinstance(result, session.SessionResult)
-    assert result.stats['restarts'] == {node: 1}
-    return result
-
-
-def _wait_for_progress(bag: Path, timeout_s: float = 60.0) -> None:
-    """Until the recorder has written its first chunk of data (the session is really running)."""
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if any(f.stat().st_size > 0 for f in bag.glob('*.mcap')):
-            return
-        time.sleep(0.2)
-
-
 @needs_install
 @pytest.mark.slow
 def test_ctrl_c_stops_every_node_and_keeps_a_readable_bag(tmp_path: Path) -> None:
     import signal
 
-    path = _short(tmp_path, 30.0, 20.0)
+    path = short_file(tmp_path, 30.0, 20.0)
     bag = tmp_path / 'bag'
-    cli = _start_cli(['experiment', str(path), '--controller', 'arc', '--bag', str(bag), '--quiet'])
-    _wait_for_progress(bag)
+    cli = start_cli(['experiment', str(path), '--controller', 'arc', '--bag', str(bag), '--quiet'])
+    wait_for_progress(bag)
     time.sleep(2.0)
     cli.send_signal(signal.SIGINT)
     out, err = cli.communicate(timeout=60)
@@ -299,10 +172,10 @@ def test_ctrl_c_stops_every_node_and_keeps_a_readable_bag(tmp_path: Path) -> Non
 @needs_install
 @pytest.mark.slow
 def test_a_node_that_dies_ends_the_session_naming_it(tmp_path: Path) -> None:
-    path = _short(tmp_path, 30.0, 20.0)
+    path = short_file(tmp_path, 30.0, 20.0)
     bag = tmp_path / 'bag'
-    cli = _start_cli(['experiment', str(path), '--controller', 'arc', '--bag', str(bag), '--quiet'])
-    _wait_for_progress(bag)
+    cli = start_cli(['experiment', str(path), '--controller', 'arc', '--bag', str(bag), '--quiet'])
+    wait_for_progress(bag)
     subprocess.run(['pkill', '-KILL', '-f', f'kalman_node --ros-args -p scenario_file:={path}'], check=True)
     _out, err = cli.communicate(timeout=60)
     assert cli.returncode == 2
@@ -385,129 +258,6 @@ def test_columnar_bag_decoding_equals_message_by_message(short_scenario: scenari
                                               cwd=ROOT, capture_output=True, text=True).stderr
 
 
-@needs_install
-def test_real_time_plant_goes_to_the_safe_state_when_commands_stop(tmp_path: Path) -> None:
-    import json
-
-    import rclpy
-    from diagnostic_msgs.msg import DiagnosticArray
-    from pneumatic_arc_msgs.msg import RigSample, ValveCommand
-
-    from pneumatic_arc.nodes.common import BEST_EFFORT_SENSOR_QOS, COMMAND_QOS
-
-    path = _short(tmp_path, 3.0)
-    stats = tmp_path / 'stats.json'
-    args = ['-p', f'scenario_file:={path}', '-p', 'mode:=realtime', '-p', 'sensor_qos:=best_effort',
-            '-p', f'stats_file:={stats}', '-p', 'expected_subscribers:=1']
-    with _node_and_client('plant_node', args, 'test_controller') as (proc, node):
-        pub_a = node.create_publisher(ValveCommand, 'valve_a/command', COMMAND_QOS)
-        pub_b = node.create_publisher(ValveCommand, 'valve_b/command', COMMAND_QOS)
-        answered = {'count': 0, 'stop': False, 'last_k': -1}
-        safe_from: list[int] = []
-        warnings: list[str] = []
-
-        def on_sample(msg: RigSample) -> None:
-            k = msg.header.stamp.sec * 1000 + msg.header.stamp.nanosec // 1_000_000
-            if msg.status & RigSample.STATUS_SAFE_STATE and not safe_from and answered['stop']:
-                safe_from.append(k)
-            if answered['stop']:
-                return
-            for pub, volts in ((pub_a, 0.0), (pub_b, 5.0)):
-                pub.publish(ValveCommand(header=msg.header, voltage_v=volts))
-            answered['count'] += 1
-            answered['last_k'] = k
-
-        def on_diagnostics(msg: DiagnosticArray) -> None:
-            warnings.extend(s.message for s in msg.status if s.name == 'plant_node' and s.level == b'\x01')
-
-        node.create_subscription(RigSample, 'rig/sample', on_sample, BEST_EFFORT_SENSOR_QOS)
-        node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
-        end = time.monotonic() + 60.0
-        while answered['count'] < 300 and time.monotonic() < end:  # about 0.3 s of answers
-            rclpy.spin_once(node, timeout_sec=0.01)
-        answered['stop'] = True  # the controller goes silent
-        while proc.poll() is None and time.monotonic() < end:
-            rclpy.spin_once(node, timeout_sec=0.05)
-        assert proc.poll() == 0
-        result = json.loads(stats.read_text())
-        assert result['safe_state_periods'] > 1000  # most of the remaining ~2.7 s at 1 kHz
-        # the samples say so from command_timeout_s (50 ms) after the last command on, give or take a few periods
-        assert safe_from and 45 <= safe_from[0] - answered['last_k'] <= 60, (safe_from, answered['last_k'])
-        assert any('safe state' in w for w in warnings), warnings
-
-
-@needs_install
-@pytest.mark.slow
-def test_recorder_killed_at_a_random_moment_loses_at_most_a_second(tmp_path: Path) -> None:
-    import random
-    import threading
-
-    import rclpy
-    from pneumatic_arc_msgs.msg import ValveCommand
-
-    from pneumatic_arc.bag.repair import repair
-    from pneumatic_arc.nodes.common import COMMAND_QOS
-
-    path = _short(tmp_path, 40.0, 30.0)
-    sc = scenario.load(path)
-    bag = tmp_path / 'bag'
-    domain = random.SystemRandom().randint(1, 200)
-    failure: dict[str, Exception] = {}
-
-    def run() -> None:
-        try:
-            session.run_session(sc, 'arc', bag, domain_id=domain, quiet=True)
-        except session.SessionError as exc:
-            failure['error'] = exc
-
-    worker = threading.Thread(target=run)
-    worker.start()
-    env = session.session_environment(domain)
-    node, saved = _enter_domain(env, 'test_observer')
-    last = {'k': -1}
-
-    def on_command(msg: ValveCommand) -> None:
-        last['k'] = max(last['k'], (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec) // 1_000_000)
-
-    node.create_subscription(ValveCommand, 'valve_b/command', on_command, COMMAND_QOS)
-    try:
-        end = time.monotonic() + 60.0
-        while last['k'] < 0 and time.monotonic() < end:
-            rclpy.spin_once(node, timeout_sec=0.05)
-        kill_after = random.Random(7).uniform(2.0, 6.0)  # seeded: the same "random" moment every run
-        until = time.monotonic() + kill_after
-        while time.monotonic() < until:
-            rclpy.spin_once(node, timeout_sec=0.01)
-        subprocess.run(['pkill', '-KILL', '-f', f'recorder_node --ros-args -p scenario_file:={path.resolve()}'],
-                       check=True)
-        seen_at_kill = last['k']
-    finally:
-        _leave_domain(node, saved)
-    worker.join(timeout=60)
-    assert 'recorder_node' in str(failure.get('error')), failure
-    result = repair(bag)
-    assert result.repaired
-    recovered = bag_reader.read(bag)
-    assert recovered.custom_data['recovered'] == 'true' and recovered.custom_data['controller'] == 'arc'
-    last_recovered = int(np.max(np.nonzero(np.isfinite(recovered.data['u_b_v']))[0]))
-    lost_steps = seen_at_kill - last_recovered
-    print(f'killed after {kill_after:.1f} s: {seen_at_kill} steps seen, {last_recovered} recovered, '
-          f'lost {lost_steps} steps ({lost_steps} ms of session time)')
-    # the observer stopped listening a few ms before the kill, so the recorder may hold a few steps more
-    assert lost_steps <= 1000
-    assert recovered.missing_periods == 0
-
-
-@needs_install
-def test_over_pressure_limit_vents_chamber_b(short_scenario: scenario.Scenario, tmp_path: Path) -> None:
-    """The reference asks 330 kPa; the rig's limit is 300 kPa: the plant side vents and holds the limit."""
-    result = session.run_session(short_scenario, 'arc', tmp_path / 'bag', compose=True, quiet=True,
-                                 plant_overrides={'max_pressure_b_pa': '300000.0'})
-    recorded = bag_reader.read(result.bag)
-    assert result.stats['overpressure_periods'] > 100
-    assert np.nanmax(recorded.data['p_b_true_pa']) < 300e3 + 5e3
-
-
 class _Chaos:
     """Re-publishes what the plant sends: every message twice, and the one before it once more."""
 
@@ -553,7 +303,7 @@ def test_lockstep_shrugs_off_duplicated_and_out_of_order_messages(short_scenario
             outcome['error'] = exc
 
     env = session.session_environment(domain)
-    node, saved = _enter_domain(env, 'test_chaos')
+    node, saved = enter_domain(env, 'test_chaos')
     chaos = _Chaos(node)
     worker = threading.Thread(target=run)
     try:
@@ -563,7 +313,7 @@ def test_lockstep_shrugs_off_duplicated_and_out_of_order_messages(short_scenario
         while worker.is_alive():
             rclpy.spin_once(node, timeout_sec=0.01)
     finally:
-        _leave_domain(node, saved)
+        leave_domain(node, saved)
     worker.join()
     assert 'error' not in outcome, outcome
     assert chaos.sent > 1000
@@ -580,13 +330,13 @@ def test_parameter_service_refuses_each_kind_of_bad_value(short_scenario: scenar
 
     from pneumatic_arc.control.pid import PidParams
 
-    with _node_and_client('pid_node', ['-p', f'scenario_file:={short_scenario.path}'], 'test_parameters') as (_, node):
+    with node_and_client('pid_node', ['-p', f'scenario_file:={short_scenario.path}'], 'test_parameters') as (_, node):
         setter = node.create_client(SetParameters, '/pid_node/set_parameters')
         getter = node.create_client(GetParameters, '/pid_node/get_parameters')
         assert setter.wait_for_service(timeout_sec=20.0) and getter.wait_for_service(timeout_sec=5.0)
 
         def call(client: object, request: object) -> object:
-            return _call_service(node, client, request)
+            return call_service(node, client, request)
 
         def double(name: str, value: float) -> ParameterMsg:
             return ParameterMsg(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
@@ -616,81 +366,9 @@ def test_parameter_service_refuses_each_kind_of_bad_value(short_scenario: scenar
 
 
 @needs_install
-@pytest.mark.slow
-def test_a_restarted_controller_resumes_without_a_pressure_spike(tmp_path: Path) -> None:
-    path = _short(tmp_path, 8.0, 7.0)
-    sc = scenario.load(path)
-    result = _kill_and_respawn(tmp_path, path, 'arc', 'arc_node', 4.0)  # well into the session, whatever the load
-    data = bag_reader.read(result.bag).data
-    d_hat = data['d_p0_hat_pa_per_s']
-    # the restart shows as the estimates starting again from their initial values: the C_q estimate
-    # jumps back (its own steps are 1e-4 at most) and d_p0_hat collapses toward zero
-    # (between recorded states: a SIGKILL after the valve command leaves that period's state unrecorded)
-    cq_in, cq_out = data['cq_in_a0'], data['cq_out_a0']
-    recorded = np.flatnonzero(np.isfinite(cq_in) & np.isfinite(cq_out))
-    cq_change = np.abs(np.diff(cq_in[recorded])) + np.abs(np.diff(cq_out[recorded]))
-    jump = int(np.argmax(cq_change))
-    restart = int(recorded[jump + 1])
-    assert cq_change[jump] > 10.0 * np.sort(cq_change)[-2]
-    # and d_p0_hat there is the new controller's first adaptation steps from zero, T Gamma_1 sum(e_p),
-    # Eq. (16): its first states may be unrecorded (the recorder matches the new process's publisher a
-    # little later), so the sum starts somewhere in that gap
-    gamma = config_file.load(config_file.session_file('arc')).arc.gamma_d_per_s
-    e_p = data['p_b_estimate_pa'] - data['p_b_desired_pa']
-    gap = restart - int(recorded[jump]) - 1
-    from_zero = [sc.period_s * gamma * float(np.sum(e_p[restart - m:restart + 1])) for m in range(gap + 1)]
-    assert any(d_hat[restart] == pytest.approx(v, rel=1e-9) for v in from_zero), (d_hat[restart], from_zero)
-    error = np.abs(data['p_b_true_pa'] - data['p_b_desired_pa'])
-    assert restart > 200
-    before = float(np.max(error[max(0, restart - 1000):restart]))
-    after = float(np.max(error[restart:restart + 1000]))
-    print(f'restart at step {restart}: true error max {before:.0f} Pa before, {after:.0f} Pa after')
-    assert after < 5e3 and not recorded_gaps(data)
-
-
-def recorded_gaps(data: dict[str, np.ndarray]) -> bool:
-    return bool(np.any(np.isnan(data['u_b_v'][:-1])))
-
-
-@needs_install
-@pytest.mark.slow
-def test_real_time_under_load_counts_misses_and_keeps_commands_in_range(tmp_path: Path) -> None:
-    import sys
-
-    path = _short(tmp_path, 5.0, 4.5)
-    sc = scenario.load(path)
-    hog = subprocess.Popen([sys.executable, '-c', 'while True: pass'])  # keeps the second core busy
-    try:
-        result = session.run_session(sc, 'arc', tmp_path / 'bag', mode='realtime', compose=True, quiet=True)
-    finally:
-        hog.kill()
-        hog.wait()
-    stats = result.stats
-    assert stats['steps'] == sc.steps and 'missing_commands' in stats
-    data = bag_reader.read(result.bag).data
-    u = data['u_b_v'][np.isfinite(data['u_b_v'])]
-    assert len(u) > 0.5 * sc.steps and np.all((u >= 0.0) & (u <= 10.0))
-    print(f'real time with a busy second core: {stats["missing_commands"]} of {stats["steps"]} periods without a '
-          f'fresh command, latency p99 {stats.get("latency_p99_ms", float("nan")):.1f} ms')
-
-
-@needs_install
 def test_a_number_like_git_revision_reaches_the_bag_as_text(short_scenario: scenario.Scenario, tmp_path: Path,
                                                             monkeypatch: pytest.MonkeyPatch) -> None:
     """A short hash such as 871e168 reads as a float in YAML; the session must pass it as a string."""
     monkeypatch.setattr(session, 'git_revision', lambda: '871e168')
     result = session.run_session(short_scenario, 'pid', tmp_path / 'bag', compose=True, quiet=True)
     assert bag_reader.read(result.bag).custom_data['git_revision'] == '871e168'
-
-
-@needs_install
-@pytest.mark.slow
-def test_lockstep_survives_lost_messages_without_deadlock(tmp_path: Path) -> None:
-    """The Kalman node is killed and respawned: the plant's messages to it are lost meanwhile; the
-    plant re-sends the unanswered step (counted) and the session runs to its end."""
-    path = _short(tmp_path, 6.0, 5.0)
-    result = _kill_and_respawn(tmp_path, path, 'pid', 'kalman_node', 2.0)
-    assert result.stats['resends'] >= 1
-    recorded = bag_reader.read(result.bag)
-    assert not recorded.partial and recorded.missing_periods == 0
-    print(f"lost messages: {result.stats['resends']} re-sends, session complete")

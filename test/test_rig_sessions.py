@@ -9,8 +9,8 @@ import time
 from pathlib import Path
 
 import pytest
-from test_graph import SHORT as SESSION  # the graph tests' short step scenario
-from test_graph import needs_install
+from graph_support import SHORT as SESSION  # the graph tests' short step scenario
+from graph_support import needs_install
 from test_rig_protocol import SHORT, _target
 
 from pneumatic_arc.experiment import scenario
@@ -160,10 +160,10 @@ def test_a_target_that_dies_or_restarts_ends_the_session_with_a_reason_and_the_b
 @pytest.mark.slow
 def test_lifecycle_drives_the_bridge_configure_activate_deactivate_cleanup(tmp_path: Path) -> None:
     import rclpy
+    from graph_support import call_service, node_and_client
     from lifecycle_msgs.msg import Transition
     from lifecycle_msgs.srv import ChangeState, GetState
     from pneumatic_arc_msgs.msg import RigSample, ValveCommand
-    from test_graph import _call_service, _node_and_client
 
     from pneumatic_arc.nodes.common import BEST_EFFORT_SENSOR_QOS, COMMAND_QOS
 
@@ -176,16 +176,16 @@ def test_lifecycle_drives_the_bridge_configure_activate_deactivate_cleanup(tmp_p
         args = ['-p', f'scenario_file:={sc_path}', '-p', 'mode:=realtime', '-p', 'sensor_qos:=best_effort',
                 '-p', 'backend:=udp', '-p', f'rig_address:=udp://{address[0]}:{address[1]}', '-p', 'autostart:=false',
                 '-p', 'command_timeout_s:=0.2']
-        with _node_and_client('plant_node', args, 'test_lifecycle') as (proc, node):
+        with node_and_client('plant_node', args, 'test_lifecycle') as (proc, node):
             get = node.create_client(GetState, '/plant_node/get_state')
             change = node.create_client(ChangeState, '/plant_node/change_state')
             assert get.wait_for_service(timeout_sec=20) and change.wait_for_service(timeout_sec=20)
 
             def state() -> str:
-                return str(_call_service(node, get, GetState.Request()).current_state.label)
+                return str(call_service(node, get, GetState.Request()).current_state.label)
 
             def transition(t: int) -> bool:
-                return bool(_call_service(node, change, ChangeState.Request(transition=Transition(id=t))).success)
+                return bool(call_service(node, change, ChangeState.Request(transition=Transition(id=t))).success)
 
             assert state() == 'unconfigured'
             assert transition(Transition.TRANSITION_CONFIGURE) and state() == 'inactive'
@@ -264,8 +264,8 @@ def test_a_silent_target_puts_an_error_on_diagnostics_and_the_bridge_stops_with_
 
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
+    from graph_support import node_and_client
     from pneumatic_arc_msgs.msg import ValveCommand
-    from test_graph import _node_and_client
 
     from pneumatic_arc.nodes.common import COMMAND_QOS
 
@@ -295,7 +295,7 @@ def test_a_silent_target_puts_an_error_on_diagnostics_and_the_bridge_stops_with_
             '-p', 'backend:=udp', '-p', f'rig_address:=udp://{host}:{port}', '-p', 'rig_silence_timeout_s:=0.5',
             '-p', 'expected_subscribers:=0',
             '-p', f'stats_file:={stats}']
-    with _node_and_client('plant_node', args, 'test_silent') as (proc, node):
+    with node_and_client('plant_node', args, 'test_silent') as (proc, node):
         node.create_publisher(ValveCommand, 'valve_a/command', COMMAND_QOS)
         node.create_publisher(ValveCommand, 'valve_b/command', COMMAND_QOS)
         errors: list[str] = []

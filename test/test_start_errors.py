@@ -14,20 +14,53 @@ SINE = ROOT / 'config' / 'scenarios' / 'sine_moving.yaml'
 INSTALLED = (ROOT / 'install' / 'pneumatic_arc' / 'lib' / 'pneumatic_arc' / 'plant_node').exists()
 
 
-@pytest.mark.skipif(not INSTALLED, reason='no colcon install/ (run make setup)')
-@pytest.mark.parametrize(('node', 'params', 'says'), [
-    ('arc_node', ['k_p_per_s:=-5.0'], 'parameter k_p_per_s as given is refused: it must be within 0..'),
-    ('arc_node', ['k_p_per_s:=5'], 'parameter k_p_per_s must be a float like the default'),
-    ('plant_node', ['safe_voltage_v:=42.0'], "safe_voltage_v = 42.0 V is outside the valves' 0..10 V"),
-    ('plant_node', ['command_timeout_s:=-1.0'], 'command_timeout_s = -1.0 must be at least one period'),
+BAD = [
+    # (node, parameters, what the one sentence says): each node once per kind of bad value
+    ('arc_node', ['k_p_per_s:=-5.0'], 'parameter k_p_per_s = -5.0 is refused: it must be within 0..10000'),
+    ('arc_node', ['k_p_per_s:=5'], 'parameter k_p_per_s = 5 must be a float like the default 40.0 (write 5.0'),
+    ('arc_node', ['eta_pa:=0.0'], 'eta_pa = 0 Pa is impossible: it must be > 0'),
+    ('arc_node', ['cq_initial:=2.0 0.0 0.0'], 'need cq_lower <= cq_initial <= cq_upper'),
+    ('arc_node', ['area_map_file:=/nonexistent.yaml'], 'area map /nonexistent.yaml does not exist'),
+    ('pid_node', ['p:=-1.0'], 'parameter p = -1.0 is refused: it must be within 0..1000'),
+    ('pid_node', ['use_estimate:=3'], 'parameter use_estimate = 3 must be a bool'),
+    ('kalman_node', ['measurement_noise_pa:=0.0'], 'measurement_noise_pa = 0 Pa is impossible'),
+    ('kalman_node', ['process_noise_pa_per_s2:=abc'], "process_noise_pa_per_s2 = 'abc' must be a float"),
+    ('kalman_node', ['realtime_priority:=-3'], 'realtime_priority = -3 is impossible'),
+    ('trajectory_node', ['preview_horizon_s:=0.001'], 'preview_horizon_s = 0.001 s is impossible'),
+    ('trajectory_node', ['flow_model_file:=/nope.yaml'], 'flow model /nope.yaml does not exist'),
+    ('recorder_node', ['bag_path:=/tmp'], '/tmp exists already, not overwriting'),
+    ('recorder_node', ['bag_path:='], '-p bag_path:= gives bag_path no value'),
+    # the bridge: the settings that keep a rig safe get physical checks
+    ('plant_node', ['safe_voltage_v:=42.0'], 'safe_voltage_v = 42.0 is refused: it must be within 0..10'),
+    ('plant_node', ['safe_voltage_v:=4.0'], "safe_voltage_v = 4 V is not the valves' closed centre (5 V)"),
+    ('plant_node', ['command_timeout_s:=-1.0'], 'command_timeout_s = -1.0 is refused: it must be within 0..1'),
+    ('plant_node', ['command_timeout_s:=0.0'], 'command_timeout_s = 0 s is impossible: it must be > 0'),
+    ('plant_node', ['command_timeout_s:=0.0005'], 'command_timeout_s = 0.0005 s must be at least one period'),
+    ('plant_node', ['rig_silence_timeout_s:=0.0'], 'rig_silence_timeout_s = 0 s is impossible: it must be > 0'),
+    ('plant_node', ['max_pressure_b_pa:=2000000.0'], 'max_pressure_b_pa = 2e+06 Pa is at or above what the pressure '
+                                                     'sensor can read'),
+    ('plant_node', ['overpressure_margin_pa:=900000.0'], 'overpressure_margin_pa = 900000 Pa must be below'),
+    ('plant_node', ['mode:=fast'], "mode must be 'lockstep' or 'realtime', not 'fast'"),
+    ('plant_node', ['backend:=can'], "backend must be 'sim' or 'udp', not 'can'"),
+    ('plant_node', ['sensor_qos:=fast'], "sensor_qos must be 'reliable' or 'best_effort'"),
+    ('plant_node', ['cpu_affinity:=x'], "cpu_affinity = 'x' is not a comma-separated list of CPU numbers"),
     ('plant_node', ['backend:=udp', 'rig_address:=udp://nowhere'], 'is not a rig address of the form udp://HOST:PORT'),
     ('plant_node', ['backend:=udp', 'rig_address:=udp://127.0.0.1:9'], 'no answer from a rig target at udp://127.0.0.1:9'),
-])
+    *[(node, ['scenario_file:=/nonexistent.yaml'], '/nonexistent.yaml: no such scenario file')
+      for node in ('arc_node', 'pid_node', 'kalman_node', 'trajectory_node', 'recorder_node', 'plant_node')],
+    ('composed_session', ['k_p_per_s:=-5.0'], 'error: arc_node: parameter k_p_per_s = -5.0'),
+]
+
+
+@pytest.mark.skipif(not INSTALLED, reason='no colcon install/ (run make setup)')
+@pytest.mark.parametrize(('node', 'params', 'says'), BAD)
 def test_bad_start_parameter_is_one_sentence_and_exit_2(node: str, params: list[str], says: str) -> None:
-    args = [arg for p in [f'scenario_file:={SINE}', *params] for arg in ('-p', p)]
+    scenario = [] if any(p.startswith('scenario_file:=') for p in params) else [f'scenario_file:={SINE}']
+    args = [arg for p in [*scenario, *params] for arg in ('-p', p)]
     done = subprocess.run([str(session.executable(node)), '--ros-args', *args], env=session.session_environment(),
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 2
     assert 'Traceback' not in done.stderr
-    errors = [line for line in done.stderr.splitlines() if ': error: ' in line]
-    assert len(errors) == 1 and says in errors[0], done.stderr
+    said = done.stderr.strip().splitlines()
+    assert len(said) == 1 and f'{node}: error: ' in said[0] and says in said[0], done.stderr
+    assert said[0].count(f'{node}: ') == 1, said  # the node named once, not 'arc_node: error: arc_node: ...'

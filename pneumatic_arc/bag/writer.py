@@ -28,7 +28,7 @@ GRAPH_QOS = Qos(QosHistory.KEEP_LAST, 1000, QosReliability.RELIABLE, QosDurabili
                 QosTime(0, 0), QosLiveliness.AUTOMATIC, QosTime(0, 0), False)
 
 
-class BagError(Exception):
+class BagError(ValueError):
     """A bag path a user supplied is unusable (exists already, not a bag, missing topics)."""
 
 

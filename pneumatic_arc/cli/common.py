@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from plant_sim.param_spec import ParameterError
+from pneumatic_arc import strict_json
 from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.bag.writer import BagError
 from pneumatic_arc.control.area_map import AreaMap, AreaMapError
@@ -85,7 +85,7 @@ def _save_series(result: runner.RunResult, out: Path, summary: dict[str, Any]) -
     out.mkdir(parents=True, exist_ok=True)
     stem = f'{result.scenario.name}_{result.controller}'
     write_columns_csv(out / f'{stem}.csv', result.data)
-    (out / f'{stem}.json').write_text(json.dumps(summary, indent=2) + '\n')
+    (out / f'{stem}.json').write_text(strict_json.dumps(summary, indent=2) + '\n')
 
 
 def _load_area_map(path: str | None) -> AreaMap:

@@ -8,15 +8,31 @@ import sys
 import time
 from pathlib import Path
 
+import yaml
+
+from plant_sim.param_spec import ParameterError, check_value
+from pneumatic_arc import strict_json
 from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.cli.common import UserError, _bag_summary, _parse_sets, _print_summary
 from pneumatic_arc.evaluation.report import comparison_table
 from pneumatic_arc.experiment import scenario
+from pneumatic_arc.rig.bridge_params import FIELDS, BridgeParams
 from pneumatic_arc.tables import write_columns_csv
 
-BRIDGE_PARAMETERS = ('command_timeout_s', 'safe_voltage_v', 'max_pressure_b_pa', 'overpressure_margin_pa',
-                     'rig_silence_timeout_s', 'resend_timeout_s', 'clock_rate_hz', 'seed')
-"""plant_node parameters a session may set (--bridge-param); the node checks the values."""
+SESSION_SETS = ('backend', 'rig_address', 'mode', 'expected_subscribers', 'wait_for_recorder', 'autostart')
+BRIDGE_PARAMETERS = tuple(name for name in FIELDS if name not in SESSION_SETS)
+"""plant_node parameters a session may set (--bridge-param); the rest the session sets itself."""
+
+
+def _bridge_value(name: str, text: str) -> str:
+    """``text`` checked by the bridge's own rule for ``name``, as a ``-p`` value of the right ROS type."""
+    try:
+        value = check_value(BridgeParams, name, yaml.safe_load(text), '--bridge-param')
+    except (ParameterError, yaml.YAMLError) as exc:
+        raise UserError(str(exc).rstrip('.') + '.') from None
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    return repr(float(value)) if isinstance(value, float) else str(value)
 
 
 def cmd_experiment(args: argparse.Namespace) -> int:
@@ -43,8 +59,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         if name not in BRIDGE_PARAMETERS:
             known = ', '.join(BRIDGE_PARAMETERS)
             raise UserError(f'--bridge-param: {name!r} is not a bridge parameter; one of {known}.')
-        # the bridge's parameters are floats but for the seed: 5 means 5.0 (ROS parameters are typed)
-        rig[name] = f'{value}.0' if name != 'seed' and value.lstrip('-').isdigit() else value
+        rig[name] = _bridge_value(name, value)  # typed as the node declares it: 5 for a float means 5.0
     sc = scenario.load(args.scenario)
     stamp = time.strftime('%Y%m%d-%H%M%S')
     bag = Path(args.bag) if args.bag else Path('bags') / f'{sc.name}_{args.controller}_{stamp}'
@@ -63,7 +78,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     summary['wall_time_s'] = result.wall_time_s
     summary['timing'] = result.stats
     if args.json:
-        print(json.dumps(summary, indent=2))
+        print(strict_json.dumps(summary, indent=2))
     else:
         _print_summary(summary)
         t = result.stats
@@ -121,7 +136,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             note += f' (the bag is damaged: {", ".join(lost)}; the metrics cover the rest)'
         notes.append(note)
         if args.json:
-            print(json.dumps(summary, indent=2))
+            print(strict_json.dumps(summary, indent=2))
         else:
             print(note)
     table = comparison_table(rows)

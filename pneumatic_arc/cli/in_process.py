@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import shlex
 import sys
 import time
 from pathlib import Path
 
 from plant_sim.param_spec import ParameterError
-from pneumatic_arc import __version__
+from pneumatic_arc import __version__, strict_json
 from pneumatic_arc.cli.common import (
     REFERENCE_SCENARIOS,
     UserError,
@@ -37,7 +36,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.out:
         _save_series(result, Path(args.out), summary)
     if args.json:
-        print(json.dumps(summary, indent=2))
+        print(strict_json.dumps(summary, indent=2))
     else:
         _print_summary(summary)
         if args.out:
@@ -108,8 +107,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         sweep_histogram(outcomes, Path(args.plot), sc.name)
         print(f'histogram written to {args.plot}')
     if args.json:
-        print(json.dumps({'scenario': sc.name, 'variants': args.variants, 'seed': args.seed, 'statistics': summary,
-                          'runs': [dataclasses.asdict(o) for o in outcomes]}, indent=2))
+        print(strict_json.dumps({'scenario': sc.name, 'variants': args.variants, 'seed': args.seed,
+                                 'statistics': summary, 'runs': [dataclasses.asdict(o) for o in outcomes]}, indent=2))
     return 0
 
 

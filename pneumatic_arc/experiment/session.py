@@ -200,6 +200,10 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
                     print(f'{node} exited with status {code}; starting it again', file=sys.stderr, flush=True)
                     processes[node] = subprocess.Popen(commands[node], env=env, stdout=output, stderr=output)
                     continue
+                if code == 2:
+                    # a start error (the only exit 2 of a node), said by the node in one sentence above
+                    msg = f'{node} refused to start (exit 2, the reason above); no session ran, {bag} holds no data.'
+                    raise SessionError(msg)
                 if code not in (None, 0):
                     hint = f'; rebuild it with `pneumatic-arc bag repair {bag}`' if node in (
                         'recorder_node', 'composed_session') else ''

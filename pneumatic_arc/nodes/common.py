@@ -9,7 +9,7 @@ refused with that error as the reason, and an accepted one reaches the core from
 from __future__ import annotations
 
 import dataclasses
-import json
+import itertools
 import signal
 import sys
 import time
@@ -26,6 +26,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from plant_sim.param_spec import ParameterError, with_overrides
+from pneumatic_arc import strict_json
 from pneumatic_arc.cdr import Codec
 from pneumatic_arc.experiment.preview import Preview, PreviewBuffer
 from pneumatic_arc.realtime import CpuMeter, RealtimeReport, RealtimeRequest, set_up
@@ -53,7 +54,13 @@ SENSOR_TOPICS = ('rig/sample', 'rig/truth', 'estimator/pressures', '/clock')
 PREVIEW_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 """The reference preview: a few messages a second, kept for a controller that joins late."""
-COMMAND_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+COMMAND_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+"""Valve commands and controller states, published and recorded: a subscriber that matches a publisher
+late (the recorder, when a controller was restarted and its new process answers at once) still gets
+the last thousand. A volatile publisher (``ros2 topic pub``) reaches the bridge but not the recorder."""
+COMMAND_IN_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+"""The bridge's valve-command subscription: volatile, a command is for its own period, never replayed."""
 NANOSECONDS = 1_000_000_000
 
 
@@ -97,9 +104,10 @@ class DataclassParameters:
             values[f.name] = declared.value
         try:
             self.value = with_overrides(initial, values, node.get_name())
-        except ParameterError as exc:
-            node.get_logger().fatal(str(exc))
-            raise
+        except ParameterError as exc:  # one sentence, exit 2: name the node whichever rule refused it
+            text = str(exc).removeprefix(f'{type(initial).__name__}: ')
+            raise ParameterError(text if text.startswith(f'{node.get_name()}: ') else f'{node.get_name()}: {text}') \
+                from None
         self._pending = self.value
         node.add_on_set_parameters_callback(self._validate)
         node.add_post_set_parameters_callback(self._apply)
@@ -128,7 +136,7 @@ def sensor_qos(node: Node, *, recorder: bool = False) -> QoSProfile:
     """The QoS of this node's sensor streams, from its read-only parameter ``sensor_qos``."""
     choice = declare(node, 'sensor_qos', 'reliable', 'sensor streams: reliable (lockstep) | best_effort (real time)')
     if choice not in ('reliable', 'best_effort'):
-        msg = f"sensor_qos must be 'reliable' or 'best_effort', not {choice!r}."
+        msg = f"{node.get_name()}: sensor_qos must be 'reliable' or 'best_effort', not {choice!r}."
         raise ValueError(msg)
     if choice == 'reliable':
         return SENSOR_QOS
@@ -146,17 +154,20 @@ def declare_checked(node: Node, name: str, default: Any, descriptor: ParameterDe
     given at start-up (``-p name:=value``) turned into one sentence (a ValueError, exit 2)."""
     from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 
+    given = node._parameter_overrides.get(name)  # what -p or a parameter file said, before it is refused
+    value = f' = {given.value!r}' if given is not None else ''
     try:
         return node.declare_parameter(name, default, descriptor)
     except InvalidParameterTypeException:
         hint = ' (write 5.0, not 5, for a float)' if isinstance(default, float) else ''
-        msg = (f'{node.get_name()}: parameter {name} must be a {type(default).__name__} like the default '
+        msg = (f'{node.get_name()}: parameter {name}{value} must be a {type(default).__name__} like the default '
                f'{default!r}{hint}.')
         raise ValueError(msg) from None
     except InvalidParameterValueException as exc:
         ranges = list(descriptor.floating_point_range) + list(descriptor.integer_range)
         allowed = f'it must be within {ranges[0].from_value:g}..{ranges[0].to_value:g}' if ranges else str(exc)
-        msg = f'{node.get_name()}: parameter {name} as given is refused: {allowed}.'
+        about = f' ({descriptor.description})' if descriptor.description else ''
+        msg = f'{node.get_name()}: parameter {name}{value} is refused: {allowed}{about}.'
         raise ValueError(msg) from None
 
 
@@ -214,7 +225,7 @@ class Runtime:
                                  'realtime': self.report.as_dict() if self.report else None}
         if self.extra is not None:
             stats.update(self.extra())
-        Path(self.stats_file).write_text(json.dumps(stats, indent=2, allow_nan=False, default=str) + '\n')
+        Path(self.stats_file).write_text(strict_json.dumps(stats, indent=2, default=str) + '\n')
 
 
 def spin(nodes: Sequence[Node], stop: dict[str, bool], until: Callable[[], bool]) -> None:
@@ -257,13 +268,33 @@ def stop_on_signals() -> dict[str, bool]:
 
 def start_error(exc: Exception) -> int:
     """A user's mistake at start-up (a bad parameter, a scenario file): one sentence, exit 2."""
-    print(f'{Path(sys.argv[0]).name}: error: {exc}', file=sys.stderr)
+    prog = Path(sys.argv[0]).name
+    text = str(exc).removeprefix(f'{prog}: ')  # a message that names the node already names the program
+    print(f'{prog}: error: {text}', file=sys.stderr)
     return 2
+
+
+def init(args: list[str]) -> int:
+    """``rclpy.init``; ROS arguments rcl cannot parse (``-p name:=`` with no value) are a start error:
+    returns 2 after saying so, 0 when initialised."""
+    from rclpy._rclpy_pybind11 import RCLError
+
+    for flag, rule in itertools.pairwise(args):
+        if flag in ('-p', '--param') and rule.endswith(':='):
+            return start_error(ValueError(f'{flag} {rule} gives {rule[:-2]} no value; write {rule}VALUE '
+                                          f"(an empty string is {rule}'')"))
+    try:
+        rclpy.init(args=args)
+    except RCLError as exc:
+        said = str(exc).split(', at ')[0].removeprefix('failed to initialize rcl: ')
+        return start_error(ValueError(f'the ROS arguments are refused: {said}'))
+    return 0
 
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """rclpy.init, build the node, set the process up, spin until shutdown, clean exit."""
-    rclpy.init(args=sys.argv if args is None else args)
+    if init(sys.argv if args is None else args):
+        return 2
     stop = stop_on_signals()
     node = None
     status = 0

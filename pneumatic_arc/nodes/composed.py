@@ -17,7 +17,7 @@ from rclpy.node import Node
 
 from plant_sim.param_spec import ParameterError
 from pneumatic_arc.nodes.arc_node import ArcNode
-from pneumatic_arc.nodes.common import spin, start_error, stop_on_signals
+from pneumatic_arc.nodes.common import init, spin, start_error, stop_on_signals
 from pneumatic_arc.nodes.kalman_node import KalmanNode
 from pneumatic_arc.nodes.pid_node import PidNode
 from pneumatic_arc.nodes.plant_node import PlantNode
@@ -28,7 +28,8 @@ from pneumatic_arc.rig.backend import RigError
 
 def main(args: list[str] | None = None) -> int:
     argv = sys.argv if args is None else args
-    rclpy.init(args=argv)
+    if init(argv):
+        return 2
     controller = 'pid' if any(a == 'controller:=pid' for a in argv) else 'arc'
     stop = stop_on_signals()
     nodes: list[Node] = []

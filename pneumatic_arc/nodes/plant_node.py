@@ -21,7 +21,6 @@ both valves in the safe state (the rig's own watchdog, set to the same time, doe
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import sys
 import threading
@@ -35,13 +34,15 @@ from rclpy.lifecycle import LifecycleNode, State, TransitionCallbackReturn
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Bool, String
 
+from pneumatic_arc import strict_json
 from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.nodes.common import (
-    COMMAND_QOS,
+    COMMAND_IN_QOS,
     READY_QOS,
     SAMPLE,
     TRUTH,
     VALVE,
+    DataclassParameters,
     Diagnostics,
     Runtime,
     declare,
@@ -51,6 +52,7 @@ from pneumatic_arc.nodes.common import (
 )
 from pneumatic_arc.realtime import LatencyHistogram
 from pneumatic_arc.rig.backend import Backend, LinkSetup, Reading, RigError, TargetInfo
+from pneumatic_arc.rig.bridge_params import FIELDS, VALVE_CLOSED_CENTRE_V, BridgeParams
 
 SAFE, INTERLOCK, VENTING, OVERRUN = (RigSample.STATUS_SAFE_STATE, RigSample.STATUS_INTERLOCK,
                                      RigSample.STATUS_VENTING, RigSample.STATUS_OVERRUN)
@@ -71,46 +73,17 @@ class PlantNode(LifecycleNode):
         self.runtime.extra = self._stats
         qos = sensor_qos(self)
         path = declare(self, 'scenario_file', '', 'scenario YAML: the period, the length and (sim) the plant')
-        self.seed = declare(self, 'seed', -1, 'sim: noise seed; -1: the scenario\'s')
-        self.backend_name = declare(self, 'backend', 'sim', 'sim (simulator in this process) | udp (an I/O target)')
-        self.rig_address = declare(self, 'rig_address', '', 'udp: the target, udp://HOST:PORT')
-        self.silence_timeout_s = declare(self, 'rig_silence_timeout_s', 1.0,
-                                         'udp: a target silent this long ends the session (ERROR) [s]')
-        autostart = declare(self, 'autostart', True, 'configure and activate at start-up (false: ros2 lifecycle)')
-        self.mode = declare(self, 'mode', 'lockstep', 'lockstep | realtime')
-        self.expected_subscribers = declare(self, 'expected_subscribers', 1,
-                                            'subscribers of rig/sample to wait for before step 0')
-        self.resend_timeout_s = declare(self, 'resend_timeout_s', 0.5, 're-publish an unanswered sample after [s]')
-        self.wait_for_recorder = declare(self, 'wait_for_recorder', False,
-                                         'start only once the recorder reports every topic matched')
-        self.command_timeout_s = declare(self, 'command_timeout_s', 0.05,
-                                         'realtime: commands older than this put both valves in the safe state; '
-                                         'also the rig\'s watchdog [s]')
-        self.safe_voltage_v = declare(self, 'safe_voltage_v', 5.0, 'safe state of both valves (5 V: closed centre)')
-        self.max_pressure_b_pa = declare(self, 'max_pressure_b_pa', 8.0e5,
-                                         'over-pressure limit: above it valve B vents chamber B [Pa abs]')
-        self.overpressure_margin_pa = declare(self, 'overpressure_margin_pa', 20e3,
-                                              'no charging of chamber B closer than this to the limit [Pa]')
-        clock_rate_hz = declare(self, 'clock_rate_hz', 100.0, '/clock publications per simulated second; 0: none')
+        self.cfg: BridgeParams = DataclassParameters(self, BridgeParams(), read_only=FIELDS).value
+        cfg = self.cfg
         self.scenario = sc = scenario_file.load(path)
-        if self.backend_name not in ('sim', 'udp'):
-            raise ValueError(f"plant_node: backend must be 'sim' or 'udp', not {self.backend_name!r}.")
-        if not 0.0 <= self.safe_voltage_v <= 10.0:
-            raise ValueError(f'plant_node: safe_voltage_v = {self.safe_voltage_v} V is outside the valves\' 0..10 V.')
-        try:
-            self.setup = LinkSetup(self.mode, sc.period_s, self.command_timeout_s, self.safe_voltage_v)
-        except ValueError as exc:
-            msg = str(exc).replace('period_s', 'the period').replace('watchdog_s', 'command_timeout_s')
-            raise ValueError(f'plant_node: {msg}.') from None
-        if not 0.0 <= clock_rate_hz <= sc.control_rate_hz:
-            msg = (f'plant_node: clock_rate_hz = {clock_rate_hz} is impossible: it must be in 0..'
-                   f'{sc.control_rate_hz:g} (the control rate).')
-            raise ValueError(msg)
-        if self.backend_name == 'udp':
+        cfg.check_against(period_s=sc.period_s, control_rate_hz=sc.control_rate_hz,
+                          ambient_pa=sc.plant.ambient_pressure_pa, sensor_range_pa=sc.plant.pressure_sensor_range_pa)
+        self.setup = LinkSetup(cfg.mode, sc.period_s, cfg.command_timeout_s, cfg.safe_voltage_v)
+        if cfg.backend == 'udp':
             from pneumatic_arc.rig.udp import parse_address
-            self.address = parse_address(self.rig_address)  # a bad address is a start error
+            self.address = parse_address(cfg.rig_address)  # a bad address is a start error
         self.period_ns = round(1e9 / sc.control_rate_hz)
-        self.clock_every = round(sc.control_rate_hz / clock_rate_hz) if clock_rate_hz > 0 else 0
+        self.clock_every = round(sc.control_rate_hz / cfg.clock_rate_hz) if cfg.clock_rate_hz > 0 else 0
         self.steps = sc.steps
         self.backend: Backend | None = None
         self.info: TargetInfo | None = None
@@ -145,7 +118,7 @@ class PlantNode(LifecycleNode):
         self.create_subscription(Bool, 'recorder/ready', self._on_recorder_ready, READY_QOS)
         for valve in ('a', 'b'):
             self.create_subscription(ValveCommand, f'valve_{valve}/command', self._command_callback(valve),
-                                     COMMAND_QOS, raw=True)
+                                     COMMAND_IN_QOS, raw=True)
         # a backend with its own receiving thread hands samples over from there (the EventsExecutor
         # has no guard conditions); the lock keeps that thread and the executor's callbacks apart
         self.lock = threading.RLock()
@@ -154,7 +127,7 @@ class PlantNode(LifecycleNode):
         self._configure_error = ''
         self.link_stats: dict[str, Any] | None = None
         self._last_answered_at: float | None = None
-        if autostart:
+        if cfg.autostart:
             self.trigger_configure()
             if self.backend is None:  # a rig that cannot be reached is a start error (one sentence, exit 2)
                 raise RigError(self._configure_error)
@@ -163,15 +136,15 @@ class PlantNode(LifecycleNode):
     # --- lifecycle -------------------------------------------------------------------------------
     def _configure(self) -> None:
         """Open the backend and handshake with the rig (raises RigError)."""
-        if self.backend_name == 'udp':
+        if self.cfg.backend == 'udp':
             from pneumatic_arc.rig.udp import UdpBackend
-            backend: Backend = UdpBackend(self.address, silence_timeout_s=self.silence_timeout_s)
+            backend: Backend = UdpBackend(self.address, silence_timeout_s=self.cfg.rig_silence_timeout_s)
             # the receiving thread must get the interpreter within a fraction of a period, not after
             # CPython's default 5 ms switch interval while the executor's thread runs callbacks
             sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         else:
             from pneumatic_arc.rig.sim import SimBackend
-            backend = SimBackend(self.scenario, self.seed)
+            backend = SimBackend(self.scenario, self.cfg.seed)
         self.info = backend.open(self.setup)
         if self.info.periods and self.info.periods != self.steps:
             self.get_logger().warning(f'the rig runs {self.info.periods} periods, the scenario {self.steps}')
@@ -179,15 +152,15 @@ class PlantNode(LifecycleNode):
         backend.notify = self._on_notify
         self.backend = backend
         self._publish_info()
-        self.get_logger().info(f'rig configured: {self.info.identity} ({self.backend_name}, {self.mode})')
+        self.get_logger().info(f'rig configured: {self.info.identity} ({self.cfg.backend}, {self.cfg.mode})')
 
     def _publish_info(self, stats: dict[str, Any] | None = None) -> None:
         """rig/info (latched): the backend, the rig's identity and limits; at the end the session's statistics."""
-        info: dict[str, Any] = {'backend': self.backend_name, 'address': self.rig_address, 'mode': self.mode,
+        info: dict[str, Any] = {'backend': self.cfg.backend, 'address': self.cfg.rig_address, 'mode': self.cfg.mode,
                                 'target': self.info.as_dict() if self.info else None}
         if stats is not None:
             info['statistics'] = stats
-        self.outbox.append((self.pub_info, String(data=json.dumps(info, default=str))))
+        self.outbox.append((self.pub_info, String(data=strict_json.dumps(info, default=str))))
 
     def _set_active(self) -> None:
         self.active = True
@@ -198,7 +171,8 @@ class PlantNode(LifecycleNode):
             self._configure()
         except RigError as exc:
             self._configure_error = str(exc)
-            self.get_logger().error(str(exc))
+            if not self.cfg.autostart:  # else it is the start error, said once by the entry point
+                self.get_logger().error(str(exc))
             return TransitionCallbackReturn.FAILURE
         return TransitionCallbackReturn.SUCCESS
 
@@ -259,11 +233,11 @@ class PlantNode(LifecycleNode):
         if self.k >= 0 and skipped > 0:
             self.overruns += skipped
         self._last_measured_b = r.pressure_b_pa
-        if self.mode == 'realtime' and self.written >= 0:
+        if self.cfg.mode == 'realtime' and self.written >= 0:
             if not self.fresh:
                 self.missing += 1 + max(skipped, 0)  # no new command since the last sample: the rig holds the old
             self.fresh = False
-            if not self.active or now - self._last_command_at > self.command_timeout_s:
+            if not self.active or now - self._last_command_at > self.cfg.command_timeout_s:
                 # never hold a stale command: both valves to the safe state until commands return
                 self._write_safe(r.index)
                 self.safe_periods += 1 + max(skipped, 0)
@@ -345,13 +319,13 @@ class PlantNode(LifecycleNode):
         """Both voltages answering sample k, through the interlock; then publish what the rig has."""
         if self.backend is None:
             return
-        if self.written < 0 and self.mode == 'realtime':
+        if self.written < 0 and self.cfg.mode == 'realtime':
             self._started_at = time.monotonic()  # the rig's clock runs from the first answer
         self.written = max(self.written, k)
         self.backend.write(k, u_a, self._interlock(u_b), safe=safe)
         self._pump()
         if k >= self.steps - 1 and not safe and not self.finished:
-            if self.backend_name == 'sim':
+            if self.cfg.backend == 'sim':
                 self._finish()
             elif self._last_answered_at is None:
                 # a remote rig ends the session itself (its statistics, then BYE); wait a moment for it
@@ -362,7 +336,7 @@ class PlantNode(LifecycleNode):
         backend = backend if backend is not None else self.backend
         if backend is not None and self.written >= 0:
             self._status |= SAFE
-            backend.write(self.k if k is None else k, self.safe_voltage_v, self._interlock(self.safe_voltage_v),
+            backend.write(self.k if k is None else k, self.cfg.safe_voltage_v, self._interlock(self.cfg.safe_voltage_v),
                           safe=True)
 
     def _interlock(self, command_b_v: float) -> float:
@@ -373,17 +347,18 @@ class PlantNode(LifecycleNode):
         ``VENT_RELEASE_PA`` below it. The margin covers what the tube and the spool still deliver.
         """
         measured = self._last_measured_b
-        if measured > self.max_pressure_b_pa:
+        if measured > self.cfg.max_pressure_b_pa:
             if not self._venting:
                 self.get_logger().error(f'chamber B at {measured:.0f} Pa, above max_pressure_b_pa: venting')
             self._venting = True
-        elif measured < self.max_pressure_b_pa - VENT_RELEASE_PA:
+        elif measured < self.cfg.max_pressure_b_pa - VENT_RELEASE_PA:
             self._venting = False
         if self._venting:
             self.overpressure_periods += 1
             self._status |= VENTING
             return 0.0
-        if measured > self.max_pressure_b_pa - self.overpressure_margin_pa and command_b_v > 5.0:
+        cfg = self.cfg
+        if measured > cfg.max_pressure_b_pa - cfg.overpressure_margin_pa and command_b_v > VALVE_CLOSED_CENTRE_V:
             self.overpressure_periods += 1
             self._status |= INTERLOCK
             return 5.0
@@ -393,7 +368,7 @@ class PlantNode(LifecycleNode):
     def _report(self) -> tuple[int, str, dict[str, str]]:
         values = {'step': str(max(self.k, 0)), 'steps': str(self.steps), 'missing_commands': str(self.missing),
                   'safe_state_periods': str(self.safe_periods), 'overpressure_periods': str(self.overpressure_periods),
-                  'overruns': str(self.overruns), 'resends': str(self.resends), 'backend': self.backend_name,
+                  'overruns': str(self.overruns), 'resends': str(self.resends), 'backend': self.cfg.backend,
                   'rig': self.info.identity if self.info else 'not configured'}
         if self.backend is not None:
             values.update({k: str(v) for k, v in dataclasses.asdict(self.backend.link).items() if k != 'extra'})
@@ -402,15 +377,16 @@ class PlantNode(LifecycleNode):
         if self._venting:
             return 2, 'chamber B over-pressure: venting', values
         if self._started and not self.finished and time.monotonic() - self._last_command_at > max(
-                self.command_timeout_s, self.resend_timeout_s if self.mode == 'lockstep' else 0.0):
-            return 1, 'valve commands stale' + (', valves in the safe state' if self.mode == 'realtime' else ''), values
+                self.cfg.command_timeout_s, self.cfg.resend_timeout_s if self.cfg.mode == 'lockstep' else 0.0):
+            safe = ', valves in the safe state' if self.cfg.mode == 'realtime' else ''
+            return 1, 'valve commands stale' + safe, values
         return 0, 'ok', values
 
     def _stats(self) -> dict[str, Any]:
         wall = (time.monotonic() if not self.finished else self._finished_at) - self._started_at
         sim = max(self.k + 1, 0) * self.period_ns * 1e-9
         stats: dict[str, Any] = {
-            'mode': self.mode, 'backend': self.backend_name, 'steps': self.steps, 'wall_time_s': wall,
+            'mode': self.cfg.mode, 'backend': self.cfg.backend, 'steps': self.steps, 'wall_time_s': wall,
             'real_time_factor': sim / wall if wall > 0 else None,
             'missing_commands': self.missing, 'safe_state_periods': self.safe_periods, 'overruns': self.overruns,
             'overpressure_periods': self.overpressure_periods, 'resends': self.resends,
@@ -464,20 +440,20 @@ class PlantNode(LifecycleNode):
             self._finish()
             return
         if not self._started:
-            ready = (self.count_subscribers('rig/sample') >= self.expected_subscribers
+            ready = (self.count_subscribers('rig/sample') >= self.cfg.expected_subscribers
                      and self.count_publishers('valve_a/command') >= 1
                      and self.count_publishers('valve_b/command') >= 1
-                     and (self._recorder_ready or not self.wait_for_recorder))
+                     and (self._recorder_ready or not self.cfg.wait_for_recorder))
             if ready:
                 self._started = True
                 self._started_at = time.monotonic()
                 self._last_command_at = self._started_at
-                self.get_logger().info(f'graph connected, running {self.steps} steps in {self.mode} mode')
+                self.get_logger().info(f'graph connected, running {self.steps} steps in {self.cfg.mode} mode')
                 self.backend.start()
                 self._pump()
             return
-        if self.sample and now - self._sent_at > self.resend_timeout_s and (
-                self.mode == 'lockstep' or self.written < 0):
+        if self.sample and now - self._sent_at > self.cfg.resend_timeout_s and (
+                self.cfg.mode == 'lockstep' or self.written < 0):
             # lockstep, or real time before the rig's clock runs: a subscriber that matched late gets it again
             self.resends += 1
             self._publish()

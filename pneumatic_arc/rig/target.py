@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
-import json
 import select
 import socket
 import time
@@ -26,7 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from pneumatic_arc import __version__
+from pneumatic_arc import __version__, strict_json
 from pneumatic_arc.experiment.scenario import Scenario
 from pneumatic_arc.realtime import LatencyHistogram
 from pneumatic_arc.rig import protocol as p
@@ -358,4 +357,4 @@ def _timer_slack(ns: int) -> None:
 
 def write_stats(stats: dict[str, Any], path: Path) -> None:
     """The target's statistics file (JSON)."""
-    path.write_text(json.dumps(stats, indent=2, allow_nan=False) + '\n')
+    path.write_text(strict_json.dumps(stats, indent=2) + '\n')

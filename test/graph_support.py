@@ -1,0 +1,148 @@
+"""What the graph, fault and rig tests share: a short scenario, a node beside a test client, kill and respawn."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from pneumatic_arc.experiment import scenario, session
+
+ROOT = Path(__file__).resolve().parents[1]
+INSTALLED = (ROOT / 'install' / 'pneumatic_arc' / 'lib' / 'pneumatic_arc' / 'plant_node').exists()
+needs_install = pytest.mark.skipif(not INSTALLED, reason='no colcon install/ (run make setup)')
+SHORT = """name: short_step
+duration: 1.2
+control_rate: 1000.0
+seed: 3
+reference:
+  type: step
+  initial_pa: 250000.0
+  final_pa: 330000.0
+  time_s: 0.2
+  bandwidth_hz: 3.0
+motion:
+  type: back_and_forth
+  start_s: 0.5
+  end_s: 1.1
+  travel_m: 0.1
+metrics:
+  start_s: 0.1
+"""
+
+
+def short_file(tmp_path: Path, duration_s: float, motion_end_s: float | None = None) -> Path:
+    """SHORT run for ``duration_s`` (motion ending at ``motion_end_s``), written to a file: the
+    nodes read their scenario from one."""
+    text = SHORT.replace('duration: 1.2', f'duration: {duration_s}')
+    if motion_end_s is not None:
+        text = text.replace('end_s: 1.1', f'end_s: {motion_end_s}')
+    path = tmp_path / 'short_variant.yaml'
+    path.write_text(text)
+    return path
+
+
+@contextmanager
+def node_and_client(node: str, args: list[str], client_name: str) -> Iterator[tuple[subprocess.Popen[bytes], Any]]:
+    """One installed node as its own process on a fresh domain, and an rclpy node of this test beside
+    it; on the way out the client leaves the domain and the node is stopped."""
+    env = session.session_environment()
+    proc = subprocess.Popen([str(session.executable(node)), '--ros-args', *args], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    client, saved = enter_domain(env, client_name)
+    try:
+        yield proc, client
+    finally:
+        leave_domain(client, saved)
+        if proc.poll() is None:
+            proc.terminate()
+            proc.wait(timeout=10)
+
+
+def enter_domain(env: dict[str, str], name: str) -> tuple[Any, dict[str, str | None]]:
+    """An rclpy node of this test process on a session's domain (the environment is restored by leave_domain)."""
+    import rclpy
+
+    saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
+    os.environ.update({k: env[k] for k in saved})
+    rclpy.init()
+    return rclpy.create_node(name), saved
+
+
+def leave_domain(node: Any, saved: dict[str, str | None]) -> None:
+    import rclpy
+
+    node.destroy_node()
+    rclpy.shutdown()
+    for k, v in saved.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
+
+
+def call_service(node: Any, client: Any, request: Any, *, attempts: int = 3, timeout_s: float = 10.0) -> Any:
+    """A service call, sent again when no answer comes: a request sent just after discovery can be
+    lost before the server's response path has matched (every request here is idempotent)."""
+    import rclpy
+    for _ in range(attempts):
+        future = client.call_async(request)
+        rclpy.spin_until_future_complete(node, future, timeout_sec=timeout_s)
+        if future.done() and future.result() is not None:
+            return future.result()
+        client.remove_pending_request(future)
+    msg = f'no answer from {client.srv_name} after {attempts} tries of {timeout_s:g} s'
+    raise AssertionError(msg)
+
+
+def start_cli(args: list[str]) -> subprocess.Popen[str]:
+    """The CLI as a terminal's foreground job: SIGINT at its default even when these tests run in
+    the background (a shell starts background jobs with SIGINT ignored, and children inherit it)."""
+    import signal
+    import sys
+    return subprocess.Popen([sys.executable, '-m', 'pneumatic_arc.cli', *args], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+
+
+def kill_and_respawn(tmp_path: Path, path: Path, controller: str, node: str, after_s: float) -> session.SessionResult:
+    """A lockstep session of the scenario at ``path`` whose ``node`` is SIGKILLed ``after_s`` into its
+    run and started again (respawn); returns once the session has ended."""
+    import threading
+
+    sc = scenario.load(path)
+    outcome: dict[str, object] = {}
+
+    def run() -> None:
+        outcome['result'] = session.run_session(sc, controller, tmp_path / 'bag', quiet=True, respawn=(node,))
+
+    worker = threading.Thread(target=run)
+    worker.start()
+    wait_for_progress(tmp_path / 'bag')
+    time.sleep(after_s)
+    subprocess.run(['pkill', '-KILL', '-f', f'{node} --ros-args -p scenario_file:={path.resolve()}'], check=True)
+    worker.join(timeout=120)
+    result = outcome['result']
+    assert isinstance(result, session.SessionResult)
+    assert result.stats['restarts'] == {node: 1}
+    return result
+
+
+def wait_for_progress(bag: Path, timeout_s: float = 60.0) -> None:
+    """Until the recorder has written its first chunk of data (the session is really running)."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if any(f.stat().st_size > 0 for f in bag.glob('*.mcap')):
+            return
+        time.sleep(0.2)
+
+
+def recorded_gaps(data: dict[str, np.ndarray]) -> bool:
+    return bool(np.any(np.isnan(data['u_b_v'][:-1])))

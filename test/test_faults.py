@@ -1,0 +1,217 @@
+"""Faults and load: what a rig sees when a node dies, goes silent or falls behind, asserted as effects."""
+
+from __future__ import annotations
+
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from graph_support import (
+    enter_domain,
+    kill_and_respawn,
+    leave_domain,
+    needs_install,
+    node_and_client,
+    recorded_gaps,
+    short_file,
+)
+
+from pneumatic_arc.bag import reader as bag_reader
+from pneumatic_arc.experiment import config as config_file
+from pneumatic_arc.experiment import scenario, session
+
+
+@needs_install
+def test_real_time_plant_goes_to_the_safe_state_when_commands_stop(tmp_path: Path) -> None:
+    import json
+
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from pneumatic_arc_msgs.msg import RigSample, ValveCommand
+
+    from pneumatic_arc.nodes.common import BEST_EFFORT_SENSOR_QOS, COMMAND_QOS
+
+    path = short_file(tmp_path, 3.0)
+    stats = tmp_path / 'stats.json'
+    args = ['-p', f'scenario_file:={path}', '-p', 'mode:=realtime', '-p', 'sensor_qos:=best_effort',
+            '-p', f'stats_file:={stats}', '-p', 'expected_subscribers:=1']
+    with node_and_client('plant_node', args, 'test_controller') as (proc, node):
+        pub_a = node.create_publisher(ValveCommand, 'valve_a/command', COMMAND_QOS)
+        pub_b = node.create_publisher(ValveCommand, 'valve_b/command', COMMAND_QOS)
+        answered = {'count': 0, 'stop': False, 'last_k': -1}
+        safe_from: list[int] = []
+        warnings: list[str] = []
+
+        def on_sample(msg: RigSample) -> None:
+            k = msg.header.stamp.sec * 1000 + msg.header.stamp.nanosec // 1_000_000
+            if msg.status & RigSample.STATUS_SAFE_STATE and not safe_from and answered['stop']:
+                safe_from.append(k)
+            if answered['stop']:
+                return
+            for pub, volts in ((pub_a, 0.0), (pub_b, 5.0)):
+                pub.publish(ValveCommand(header=msg.header, voltage_v=volts))
+            answered['count'] += 1
+            answered['last_k'] = k
+
+        def on_diagnostics(msg: DiagnosticArray) -> None:
+            warnings.extend(s.message for s in msg.status if s.name == 'plant_node' and s.level == b'\x01')
+
+        node.create_subscription(RigSample, 'rig/sample', on_sample, BEST_EFFORT_SENSOR_QOS)
+        node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
+        end = time.monotonic() + 60.0
+        while answered['count'] < 300 and time.monotonic() < end:  # about 0.3 s of answers
+            rclpy.spin_once(node, timeout_sec=0.01)
+        answered['stop'] = True  # the controller goes silent
+        while proc.poll() is None and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        assert proc.poll() == 0
+        result = json.loads(stats.read_text())
+        assert result['safe_state_periods'] > 1000  # most of the remaining ~2.7 s at 1 kHz
+        # the samples say so from command_timeout_s (50 ms) after the last command on, give or take a few periods
+        assert safe_from and 45 <= safe_from[0] - answered['last_k'] <= 60, (safe_from, answered['last_k'])
+        assert any('safe state' in w for w in warnings), warnings
+
+
+@needs_install
+@pytest.mark.slow
+def test_recorder_killed_at_a_random_moment_loses_at_most_a_second(tmp_path: Path) -> None:
+    import random
+    import threading
+
+    import rclpy
+    from pneumatic_arc_msgs.msg import ValveCommand
+
+    from pneumatic_arc.bag.repair import repair
+    from pneumatic_arc.nodes.common import COMMAND_QOS
+
+    path = short_file(tmp_path, 40.0, 30.0)
+    sc = scenario.load(path)
+    bag = tmp_path / 'bag'
+    domain = random.SystemRandom().randint(1, 200)
+    failure: dict[str, Exception] = {}
+
+    def run() -> None:
+        try:
+            session.run_session(sc, 'arc', bag, domain_id=domain, quiet=True)
+        except session.SessionError as exc:
+            failure['error'] = exc
+
+    worker = threading.Thread(target=run)
+    worker.start()
+    env = session.session_environment(domain)
+    node, saved = enter_domain(env, 'test_observer')
+    last = {'k': -1}
+
+    def on_command(msg: ValveCommand) -> None:
+        last['k'] = max(last['k'], (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec) // 1_000_000)
+
+    node.create_subscription(ValveCommand, 'valve_b/command', on_command, COMMAND_QOS)
+    try:
+        end = time.monotonic() + 60.0
+        while last['k'] < 0 and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        kill_after = random.Random(7).uniform(2.0, 6.0)  # seeded: the same "random" moment every run
+        until = time.monotonic() + kill_after
+        while time.monotonic() < until:
+            rclpy.spin_once(node, timeout_sec=0.01)
+        subprocess.run(['pkill', '-KILL', '-f', f'recorder_node --ros-args -p scenario_file:={path.resolve()}'],
+                       check=True)
+        seen_at_kill = last['k']
+    finally:
+        leave_domain(node, saved)
+    worker.join(timeout=60)
+    assert 'recorder_node' in str(failure.get('error')), failure
+    result = repair(bag)
+    assert result.repaired
+    recovered = bag_reader.read(bag)
+    assert recovered.custom_data['recovered'] == 'true' and recovered.custom_data['controller'] == 'arc'
+    last_recovered = int(np.max(np.nonzero(np.isfinite(recovered.data['u_b_v']))[0]))
+    lost_steps = seen_at_kill - last_recovered
+    print(f'killed after {kill_after:.1f} s: {seen_at_kill} steps seen, {last_recovered} recovered, '
+          f'lost {lost_steps} steps ({lost_steps} ms of session time)')
+    # the observer stopped listening a few ms before the kill, so the recorder may hold a few steps more
+    assert lost_steps <= 1000
+    assert recovered.missing_periods == 0
+
+
+@needs_install
+def test_over_pressure_limit_vents_chamber_b(short_scenario: scenario.Scenario, tmp_path: Path) -> None:
+    """The reference asks 330 kPa; the rig's limit is 300 kPa: the plant side vents and holds the limit."""
+    result = session.run_session(short_scenario, 'arc', tmp_path / 'bag', compose=True, quiet=True,
+                                 plant_overrides={'max_pressure_b_pa': '300000.0'})
+    recorded = bag_reader.read(result.bag)
+    assert result.stats['overpressure_periods'] > 100
+    assert np.nanmax(recorded.data['p_b_true_pa']) < 300e3 + 5e3
+
+
+@needs_install
+@pytest.mark.slow
+def test_a_restarted_controller_resumes_without_a_pressure_spike(tmp_path: Path) -> None:
+    path = short_file(tmp_path, 8.0, 7.0)
+    sc = scenario.load(path)
+    result = kill_and_respawn(tmp_path, path, 'arc', 'arc_node', 4.0)  # well into the session, whatever the load
+    data = bag_reader.read(result.bag).data
+    d_hat = data['d_p0_hat_pa_per_s']
+    # the restart shows as the estimates starting again from their initial values: the C_q estimate
+    # jumps back (its own steps are 1e-4 at most) and d_p0_hat collapses toward zero
+    # (between recorded states: a SIGKILL after the valve command leaves that period's state unrecorded)
+    cq_in, cq_out = data['cq_in_a0'], data['cq_out_a0']
+    recorded = np.flatnonzero(np.isfinite(cq_in) & np.isfinite(cq_out))
+    cq_change = np.abs(np.diff(cq_in[recorded])) + np.abs(np.diff(cq_out[recorded]))
+    jump = int(np.argmax(cq_change))
+    restart = int(recorded[jump + 1])
+    assert cq_change[jump] > 10.0 * np.sort(cq_change)[-2]
+    # and d_p0_hat there is the new controller's first adaptation steps from zero, T Gamma_1 sum(e_p),
+    # Eq. (16): its first states may be unrecorded (the recorder matches the new process's publisher a
+    # little later), so the sum starts somewhere in that gap
+    gamma = config_file.load(config_file.session_file('arc')).arc.gamma_d_per_s
+    e_p = data['p_b_estimate_pa'] - data['p_b_desired_pa']
+    gap = restart - int(recorded[jump]) - 1
+    from_zero = [sc.period_s * gamma * float(np.sum(e_p[restart - m:restart + 1])) for m in range(gap + 1)]
+    assert any(d_hat[restart] == pytest.approx(v, rel=1e-9) for v in from_zero), (d_hat[restart], from_zero)
+    error = np.abs(data['p_b_true_pa'] - data['p_b_desired_pa'])
+    assert restart > 200
+    before = float(np.max(error[max(0, restart - 1000):restart]))
+    after = float(np.max(error[restart:restart + 1000]))
+    print(f'restart at step {restart}: true error max {before:.0f} Pa before, {after:.0f} Pa after')
+    unrecorded = {k: int(np.sum(np.isnan(v[restart:restart + 1000]))) for k, v in data.items()
+                  if k in ('p_b_true_pa', 'p_b_desired_pa', 'u_b_v') and np.any(np.isnan(v[restart:restart + 1000]))}
+    assert not unrecorded and not recorded_gaps(data), unrecorded
+    assert after < 5e3
+
+
+@needs_install
+@pytest.mark.slow
+def test_real_time_under_load_counts_misses_and_keeps_commands_in_range(tmp_path: Path) -> None:
+    import sys
+
+    path = short_file(tmp_path, 5.0, 4.5)
+    sc = scenario.load(path)
+    hog = subprocess.Popen([sys.executable, '-c', 'while True: pass'])  # keeps the second core busy
+    try:
+        result = session.run_session(sc, 'arc', tmp_path / 'bag', mode='realtime', compose=True, quiet=True)
+    finally:
+        hog.kill()
+        hog.wait()
+    stats = result.stats
+    assert stats['steps'] == sc.steps and 'missing_commands' in stats
+    data = bag_reader.read(result.bag).data
+    u = data['u_b_v'][np.isfinite(data['u_b_v'])]
+    assert len(u) > 0.5 * sc.steps and np.all((u >= 0.0) & (u <= 10.0))
+    print(f'real time with a busy second core: {stats["missing_commands"]} of {stats["steps"]} periods without a '
+          f'fresh command, latency p99 {stats.get("latency_p99_ms", float("nan")):.1f} ms')
+
+
+@needs_install
+@pytest.mark.slow
+def test_lockstep_survives_lost_messages_without_deadlock(tmp_path: Path) -> None:
+    """The Kalman node is killed and respawned: the plant's messages to it are lost meanwhile; the
+    plant re-sends the unanswered step (counted) and the session runs to its end."""
+    path = short_file(tmp_path, 6.0, 5.0)
+    result = kill_and_respawn(tmp_path, path, 'pid', 'kalman_node', 2.0)
+    assert result.stats['resends'] >= 1
+    recorded = bag_reader.read(result.bag)
+    assert not recorded.partial and recorded.missing_periods == 0
+    print(f"lost messages: {result.stats['resends']} re-sends, session complete")
