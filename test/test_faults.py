@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -21,19 +22,28 @@ from graph_support import (
 from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import scenario, session
+from pneumatic_arc.rig.bridge_params import BridgeParams
+
+CHARGE_V = 6.0
+"""The silent controller's last command: valve B charging chamber B (5 V is the closed centre)."""
 
 
 @needs_install
-def test_real_time_plant_goes_to_the_safe_state_when_commands_stop(tmp_path: Path) -> None:
+def test_a_silent_controller_that_was_charging_stops_the_charging_within_the_timeout(tmp_path: Path) -> None:
+    """The controller answers 0.1 s with valve B at 6 V, then goes silent. The rig holds 6 V for
+    command_timeout_s (50 ms), then both valves go to the closed centre: chamber B's true pressure
+    stops rising within the timeout plus the spool's response (100 Hz, damping 0.7: about 10 ms)."""
     import json
 
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
-    from pneumatic_arc_msgs.msg import RigSample, ValveCommand
+    from pneumatic_arc_msgs.msg import RigSample, RigTruth, ValveCommand
 
     from pneumatic_arc.nodes.common import BEST_EFFORT_SENSOR_QOS, COMMAND_QOS
 
     path = short_file(tmp_path, 3.0)
+    path.write_text(path.read_text().replace('travel_m: 0.1', 'travel_m: 0.0'))  # the piston held still
+    sc = scenario.load(path)
     stats = tmp_path / 'stats.json'
     args = ['-p', f'scenario_file:={path}', '-p', 'mode:=realtime', '-p', 'sensor_qos:=best_effort',
             '-p', f'stats_file:={stats}', '-p', 'expected_subscribers:=1']
@@ -43,6 +53,7 @@ def test_real_time_plant_goes_to_the_safe_state_when_commands_stop(tmp_path: Pat
         answered = {'count': 0, 'stop': False, 'last_k': -1}
         safe_from: list[int] = []
         warnings: list[str] = []
+        true_b: dict[int, float] = {}
 
         def on_sample(msg: RigSample) -> None:
             k = msg.header.stamp.sec * 1000 + msg.header.stamp.nanosec // 1_000_000
@@ -50,28 +61,58 @@ def test_real_time_plant_goes_to_the_safe_state_when_commands_stop(tmp_path: Pat
                 safe_from.append(k)
             if answered['stop']:
                 return
-            for pub, volts in ((pub_a, 0.0), (pub_b, 5.0)):
+            for pub, volts in ((pub_a, 0.0), (pub_b, CHARGE_V)):
                 pub.publish(ValveCommand(header=msg.header, voltage_v=volts))
             answered['count'] += 1
             answered['last_k'] = k
+
+        def on_truth(msg: RigTruth) -> None:
+            true_b[msg.header.stamp.sec * 1000 + msg.header.stamp.nanosec // 1_000_000] = msg.pressure_b_pa
 
         def on_diagnostics(msg: DiagnosticArray) -> None:
             warnings.extend(s.message for s in msg.status if s.name == 'plant_node' and s.level == b'\x01')
 
         node.create_subscription(RigSample, 'rig/sample', on_sample, BEST_EFFORT_SENSOR_QOS)
+        node.create_subscription(RigTruth, 'rig/truth', on_truth, BEST_EFFORT_SENSOR_QOS)
         node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
         end = time.monotonic() + 60.0
-        while answered['count'] < 300 and time.monotonic() < end:  # about 0.3 s of answers
+        while answered['count'] < 100 and time.monotonic() < end:  # about 0.1 s of answers, still charging
             rclpy.spin_once(node, timeout_sec=0.01)
         answered['stop'] = True  # the controller goes silent
         while proc.poll() is None and time.monotonic() < end:
             rclpy.spin_once(node, timeout_sec=0.05)
         assert proc.poll() == 0
-        result = json.loads(stats.read_text())
-        assert result['safe_state_periods'] > 1000  # most of the remaining ~2.7 s at 1 kHz
-        # the samples say so from command_timeout_s (50 ms) after the last command on, give or take a few periods
-        assert safe_from and 45 <= safe_from[0] - answered['last_k'] <= 60, (safe_from, answered['last_k'])
-        assert any('safe state' in w for w in warnings), warnings
+    result = json.loads(stats.read_text())
+    last = answered['last_k']
+    timeout = 50  # command_timeout_s in periods
+    # the samples carry the safe-state bit from command_timeout_s after the last command on (a few
+    # periods more: the command's own latency and the sample that notices)
+    assert safe_from and timeout - 2 <= safe_from[0] - last <= timeout + 8, (safe_from, last)
+    # and every period from then to the end is a safe one
+    remaining = sc.steps - safe_from[0]
+    assert remaining - 5 <= result['safe_state_periods'] <= remaining + 5, (result['safe_state_periods'], remaining)
+    assert any('safe state' in w for w in warnings), warnings
+    # the effect, on chamber B's true pressure: it rises while 6 V is held ...
+    k = np.array(sorted(true_b))
+    p = np.array([true_b[i] for i in k])
+
+    def at(i: int) -> float:
+        return float(np.interp(i, k, p))
+    held = last + timeout
+    charging_pa_per_s = (at(held) - at(held - 30)) / 0.030
+    assert charging_pa_per_s > 2e5, charging_pa_per_s  # a charging valve, not the closed centre
+    # ... and within the timeout plus the spool's response it stops: over the next 200 ms it rises less
+    # than 2 % of what the held command would have added in that time (the gas cooling may lower it)
+    stopped = safe_from[0] + 15
+    rise = at(stopped + 200) - at(stopped)
+    print(f'silent controller: safe state {safe_from[0] - last} periods after the last command; chamber B '
+          f'charged at {charging_pa_per_s / 1e3:.0f} kPa/s before, rose {rise:.0f} Pa in the 200 ms after '
+          f'(held, it would have risen {0.2 * charging_pa_per_s / 1e3:.0f} kPa); {result["safe_state_periods"]} '
+          f'safe periods, then a leakage creep of {(p[-1] - at(stopped)) / ((k[-1] - stopped) * sc.period_s):.0f} Pa/s')
+    assert rise < 0.02 * 0.2 * charging_pa_per_s
+    # to the end of the run it creeps up only by the closed centre's leakage: under 2 % of the charging rate
+    creep_pa_per_s = (np.max(p[k >= stopped]) - at(stopped)) / ((k[-1] - stopped) * sc.period_s)
+    assert creep_pa_per_s < 0.02 * charging_pa_per_s, creep_pa_per_s
 
 
 @needs_install
@@ -136,14 +177,89 @@ def test_recorder_killed_at_a_random_moment_loses_at_most_a_second(tmp_path: Pat
     assert recovered.missing_periods == 0
 
 
+def _diagnostics_during(run: Callable[[int], object], name: str) -> tuple[object, list[tuple[int, str]]]:
+    """``run(domain)`` in a thread while this process listens to /diagnostics on that domain; returns
+    what ``run`` returned and every (level, message) of node ``name`` heard."""
+    import random
+    import threading
+
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    domain = random.SystemRandom().randint(1, 200)
+    outcome: dict[str, object] = {}
+    heard: list[tuple[int, str]] = []
+    env = session.session_environment(domain)
+    node, saved = enter_domain(env, 'test_diagnostics')
+    node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: heard.extend(
+        (s.level[0], s.message) for s in m.status if s.name == name), 100)
+    worker = threading.Thread(target=lambda: outcome.setdefault('result', run(domain)))
+    worker.start()
+    try:
+        while worker.is_alive():
+            rclpy.spin_once(node, timeout_sec=0.05)
+    finally:
+        worker.join(timeout=120)
+        leave_domain(node, saved)
+    return outcome.get('result'), heard
+
+
 @needs_install
-def test_over_pressure_limit_vents_chamber_b(short_scenario: scenario.Scenario, tmp_path: Path) -> None:
-    """The reference asks 330 kPa; the rig's limit is 300 kPa: the plant side vents and holds the limit."""
+def test_over_pressure_margin_holds_chamber_b_below_the_limit(short_scenario: scenario.Scenario,
+                                                               tmp_path: Path) -> None:
+    """The same demand with the default 20 kPa margin: valve B may not charge within it, so the true
+    pressure stays at the limit's edge and venting is seldom needed."""
+    from pneumatic_arc_msgs.msg import RigSample
+
+    limit = 300e3
     result = session.run_session(short_scenario, 'arc', tmp_path / 'bag', compose=True, quiet=True,
-                                 plant_overrides={'max_pressure_b_pa': '300000.0'})
-    recorded = bag_reader.read(result.bag)
-    assert result.stats['overpressure_periods'] > 100
-    assert np.nanmax(recorded.data['p_b_true_pa']) < 300e3 + 5e3
+                                 plant_overrides={'max_pressure_b_pa': f'{limit}'})
+    data = bag_reader.read(result.bag).data
+    status = data['rig_status'].astype(int)
+    held = int(np.sum(status & RigSample.STATUS_INTERLOCK > 0))
+    peak = float(np.nanmax(data['p_b_true_pa']))
+    print(f'over-pressure margin: {held} periods held at the closed centre, {result.stats["vent_episodes"]} '
+          f'venting episodes, true pressure max {peak / 1e3:.1f} kPa (limit {limit / 1e3:.0f})')
+    assert held > 300  # the reference sits above the limit from 0.2 s on: the interlock works for most of it
+    assert peak < limit + 5e3
+
+
+@needs_install
+def test_over_pressure_vents_chamber_b_each_time_and_says_error_at_once(short_scenario: scenario.Scenario,
+                                                                         tmp_path: Path) -> None:
+    """The reference asks 330 kPa, the rig's limit is 300 kPa and no margin is kept below it: ARC charges
+    into the limit again and again, and each time the bridge vents chamber B until 20 kPa below."""
+    from pneumatic_arc_msgs.msg import RigSample
+
+    limit = 300e3
+    result, heard = _diagnostics_during(lambda domain: session.run_session(
+        short_scenario, 'arc', tmp_path / 'bag', compose=True, quiet=True, domain_id=domain,
+        plant_overrides={'max_pressure_b_pa': f'{limit}', 'overpressure_margin_pa': '0.0'}), 'plant_node')
+    assert isinstance(result, session.SessionResult)
+    data = bag_reader.read(result.bag).data
+    venting = (data['rig_status'].astype(int) & RigSample.STATUS_VENTING) > 0
+    episodes = int(np.sum(np.diff(venting.astype(int)) == 1))
+    p_true = data['p_b_true_pa']
+    # while it vents, chamber B empties: the true pressure falls over every venting period once the spool
+    # has moved (the first 5 periods of an episode: the command's period and the spool's response)
+    onset = np.flatnonzero(np.diff(venting.astype(int)) == 1) + 1
+    settled = venting.copy()
+    for i in onset:
+        settled[i:i + 5] = False
+    falling = np.diff(p_true)[settled[:-1]]
+    print(f'over-pressure: {episodes} venting episodes, {int(np.sum(venting))} venting periods; true pressure '
+          f'max {np.nanmax(p_true) / 1e3:.1f} kPa (limit {limit / 1e3:.0f}); falling in '
+          f'{np.mean(falling < 0):.0%} of venting periods; ERRORs heard {sum(lvl == 2 for lvl, _ in heard)}')
+    assert result.stats['vent_episodes'] == episodes >= 3
+    assert np.sum(venting) >= 50
+    assert np.mean(falling < 0) > 0.95
+    # what the tube and the spool still deliver after the limit is seen: less than the default margin
+    # (20 kPa), which is what that margin is for
+    assert np.nanmax(p_true) < limit + BridgeParams().overpressure_margin_pa
+    # every episode reached /diagnostics as an ERROR, without waiting for the 1 s report
+    errors = [m for lvl, m in heard if lvl == 2]
+    assert errors and all('over-pressure: venting' in m for m in errors)
+    assert len(errors) >= episodes
 
 
 @needs_install

@@ -94,6 +94,8 @@ class PlantNode(LifecycleNode):
         self.exit_status = 0
         self.overpressure_periods = 0
         self._venting = False
+        self.vent_episodes = self._reported_episodes = 0
+        self._diagnose_now = False
         self._recorder_ready = False
         self.commands: dict[str, dict[int, float]] = {'a': {}, 'b': {}}
         self.written = -1
@@ -272,6 +274,9 @@ class PlantNode(LifecycleNode):
     def _after(self) -> None:
         """What an entry point does once it has released the lock: publish, and release a finished rig."""
         self._flush()
+        if self._diagnose_now:
+            self._diagnose_now = False
+            self.diagnostics.publish_now()
         if self.finished and self.backend is not None:
             self.close()
 
@@ -350,6 +355,8 @@ class PlantNode(LifecycleNode):
         if measured > self.cfg.max_pressure_b_pa:
             if not self._venting:
                 self.get_logger().error(f'chamber B at {measured:.0f} Pa, above max_pressure_b_pa: venting')
+                self.vent_episodes += 1
+                self._diagnose_now = True  # ERROR on /diagnostics at once, however short the episode
             self._venting = True
         elif measured < self.cfg.max_pressure_b_pa - VENT_RELEASE_PA:
             self._venting = False
@@ -361,7 +368,7 @@ class PlantNode(LifecycleNode):
         if measured > cfg.max_pressure_b_pa - cfg.overpressure_margin_pa and command_b_v > VALVE_CLOSED_CENTRE_V:
             self.overpressure_periods += 1
             self._status |= INTERLOCK
-            return 5.0
+            return VALVE_CLOSED_CENTRE_V
         return command_b_v
 
     # --- statistics and health -------------------------------------------------------------------
@@ -374,8 +381,10 @@ class PlantNode(LifecycleNode):
             values.update({k: str(v) for k, v in dataclasses.asdict(self.backend.link).items() if k != 'extra'})
         if self.failure is not None:
             return 2, self.failure, values
-        if self._venting:
-            return 2, 'chamber B over-pressure: venting', values
+        reported, self._reported_episodes = self._reported_episodes, self.vent_episodes
+        if self._venting or self.vent_episodes > reported:
+            # latched until reported: a venting episode shorter than the report period is still an ERROR
+            return 2, f'chamber B over-pressure: venting ({self.vent_episodes} episodes so far)', values
         if self._started and not self.finished and time.monotonic() - self._last_command_at > max(
                 self.cfg.command_timeout_s, self.cfg.resend_timeout_s if self.cfg.mode == 'lockstep' else 0.0):
             safe = ', valves in the safe state' if self.cfg.mode == 'realtime' else ''
@@ -389,7 +398,8 @@ class PlantNode(LifecycleNode):
             'mode': self.cfg.mode, 'backend': self.cfg.backend, 'steps': self.steps, 'wall_time_s': wall,
             'real_time_factor': sim / wall if wall > 0 else None,
             'missing_commands': self.missing, 'safe_state_periods': self.safe_periods, 'overruns': self.overruns,
-            'overpressure_periods': self.overpressure_periods, 'resends': self.resends,
+            'overpressure_periods': self.overpressure_periods, 'vent_episodes': self.vent_episodes,
+            'resends': self.resends,
             'latency_p50_ms': self.latencies.percentile_ms(50.0), 'latency_p99_ms': self.latencies.percentile_ms(99.0),
             'rig': self.info.as_dict() if self.info else None, 'failure': self.failure}
         if self.link_stats is not None:
