@@ -155,8 +155,10 @@ def test_recorder_killed_at_a_random_moment_loses_at_most_a_second(tmp_path: Pat
             rclpy.spin_once(node, timeout_sec=0.05)
         kill_after = random.Random(7).uniform(2.0, 6.0)  # seeded: the same "random" moment every run
         until = time.monotonic() + kill_after
+        progress: list[tuple[float, int]] = []
         while time.monotonic() < until:
             rclpy.spin_once(node, timeout_sec=0.01)
+            progress.append((time.monotonic(), last['k']))
         subprocess.run(['pkill', '-KILL', '-f', f'recorder_node --ros-args -p scenario_file:={path.resolve()}'],
                        check=True)
         seen_at_kill = last['k']
@@ -170,11 +172,77 @@ def test_recorder_killed_at_a_random_moment_loses_at_most_a_second(tmp_path: Pat
     assert recovered.custom_data['recovered'] == 'true' and recovered.custom_data['controller'] == 'arc'
     last_recovered = int(np.max(np.nonzero(np.isfinite(recovered.data['u_b_v']))[0]))
     lost_steps = seen_at_kill - last_recovered
+    # the writer flushes at least every 0.5 s of wall time: at most that much of the session is lost,
+    # at the rate lockstep ran just before the kill (steps per wall second, over its last second)
+    t_kill, k_kill = progress[-1]
+    t_before, k_before = next((t, k) for t, k in progress if t >= t_kill - 1.0)
+    rate = (k_kill - k_before) / (t_kill - t_before)
+    bound = 0.5 * rate
     print(f'killed after {kill_after:.1f} s: {seen_at_kill} steps seen, {last_recovered} recovered, '
-          f'lost {lost_steps} steps ({lost_steps} ms of session time)')
-    # the observer stopped listening a few ms before the kill, so the recorder may hold a few steps more
-    assert lost_steps <= 1000
+          f'lost {lost_steps} steps ({lost_steps} ms of session time); lockstep ran {rate:.0f} steps/s, so '
+          f'0.5 s of flush interval is {bound:.0f} steps')
+    # (the observer stopped listening a few ms before the kill: the recorder may hold a few steps more)
+    assert -20 <= lost_steps <= 1.2 * bound + 20
     assert recovered.missing_periods == 0
+
+
+@needs_install
+def test_real_time_statistics_count_what_a_slow_controller_did(tmp_path: Path) -> None:
+    """A controller that answers three samples in four, each 0.5 ms late: the bridge's statistics
+    must count the fourth as missed, put the latency above the 0.5 ms it waited, and measure a loop
+    that kept the wall clock."""
+    import json
+
+    import rclpy
+    from pneumatic_arc_msgs.msg import RigSample, ValveCommand
+
+    from pneumatic_arc.nodes.common import BEST_EFFORT_SENSOR_QOS, COMMAND_QOS
+
+    delay_s = 0.0005
+    path = short_file(tmp_path, 3.0)
+    sc = scenario.load(path)
+    stats = tmp_path / 'stats.json'
+    args = ['-p', f'scenario_file:={path}', '-p', 'mode:=realtime', '-p', 'sensor_qos:=best_effort',
+            '-p', f'stats_file:={stats}', '-p', 'expected_subscribers:=1', '-p', 'command_timeout_s:=0.5']
+    with node_and_client('plant_node', args, 'test_slow_controller') as (proc, node):
+        pub_a = node.create_publisher(ValveCommand, 'valve_a/command', COMMAND_QOS)
+        pub_b = node.create_publisher(ValveCommand, 'valve_b/command', COMMAND_QOS)
+        seen: list[tuple[float, int]] = []
+        answered: list[int] = []
+
+        def on_sample(msg: RigSample) -> None:
+            k = msg.header.stamp.sec * 1000 + msg.header.stamp.nanosec // 1_000_000
+            seen.append((time.monotonic(), k))
+            if k % 4 == 3 and answered:
+                return  # the fourth goes unanswered (but the first sample is answered: the rig's clock starts)
+            time.sleep(delay_s)
+            for pub, volts in ((pub_a, 0.0), (pub_b, 5.0)):
+                pub.publish(ValveCommand(header=msg.header, voltage_v=volts))
+            answered.append(k)
+
+        node.create_subscription(RigSample, 'rig/sample', on_sample, BEST_EFFORT_SENSOR_QOS)
+        end = time.monotonic() + 60.0
+        while proc.poll() is None and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        assert proc.poll() == 0
+    result = json.loads(stats.read_text())
+    unanswered = sc.steps - len(set(answered))  # every fourth, and what this client itself missed
+    missed = result['missing_commands']
+    wall_s = seen[-1][0] - seen[0][0]
+    print(f"slow controller: {missed} periods counted without a fresh command, {unanswered} unanswered "
+          f"({unanswered / sc.steps:.1%}); latency p50 {result['latency_p50_ms']:.2f} ms, p99 "
+          f"{result['latency_p99_ms']:.2f} ms; loop {result['real_time_factor']:.3f}x, wall "
+          f"{result['wall_time_s']:.3f} s (this client saw {wall_s:.3f} s from first to last sample)")
+    assert unanswered >= sc.steps // 4 - 2
+    # a period is missed when no answer came before the next sample: at least the unanswered ones, and
+    # few more (an answer late by more than a period)
+    assert unanswered - 2 <= missed <= unanswered + 0.05 * sc.steps
+    # the latency is measured from the sample's publication to the command: never below the 0.5 ms waited
+    assert delay_s * 1e3 <= result['latency_p50_ms'] <= delay_s * 1e3 + 1.5
+    # the loop keeps the wall clock: sim time over wall time within 2 %, and the bridge's wall time is
+    # what this client measured between its first and last sample (one period between them)
+    assert 0.98 <= result['real_time_factor'] <= 1.02
+    assert abs(result['wall_time_s'] - wall_s) < 0.02
 
 
 def _diagnostics_during(run: Callable[[int], object], name: str) -> tuple[object, list[tuple[int, str]]]:
@@ -295,7 +363,9 @@ def test_a_restarted_controller_resumes_without_a_pressure_spike(tmp_path: Path)
     unrecorded = {k: int(np.sum(np.isnan(v[restart:restart + 1000]))) for k, v in data.items()
                   if k in ('p_b_true_pa', 'p_b_desired_pa', 'u_b_v') and np.any(np.isnan(v[restart:restart + 1000]))}
     assert not unrecorded and not recorded_gaps(data), unrecorded
-    assert after < 5e3
+    # no spike: the restarted controller tracks within a small factor of how it tracked before
+    # (the README's runs: 357-590 Pa after, 350-584 Pa before)
+    assert after < 1.5e3 and after < 3.0 * before
 
 
 @needs_install
@@ -327,7 +397,9 @@ def test_lockstep_survives_lost_messages_without_deadlock(tmp_path: Path) -> Non
     plant re-sends the unanswered step (counted) and the session runs to its end."""
     path = short_file(tmp_path, 6.0, 5.0)
     result = kill_and_respawn(tmp_path, path, 'pid', 'kalman_node', 2.0)
-    assert result.stats['resends'] >= 1
     recorded = bag_reader.read(result.bag)
     assert not recorded.partial and recorded.missing_periods == 0
+    # the plant re-sends the unanswered step every resend_timeout_s (0.5 s) while the Kalman node is
+    # gone: a start of the node takes 1-3 s here, so a handful of re-sends, not one and not hundreds
     print(f"lost messages: {result.stats['resends']} re-sends, session complete")
+    assert 2 <= result.stats['resends'] <= 20
