@@ -156,8 +156,14 @@ def test_pid_and_kalman_never_emit_nan_or_leave_0_10_v(inputs: list[tuple[float,
         out = pid.step(measured, desired)
         assert 0.0 <= out.voltage_v <= 10.0 and math.isfinite(out.voltage_v)
         assert math.isfinite(pid.integral_v)
-        p, rate = kalman.update(measured)  # whatever the sensor says, 1e308 included
+        p, rate = kalman.update(measured)  # whatever the sensor says, 1e308 and 5e-324 included
         assert math.isfinite(p) and math.isfinite(rate)
+        assert kalman.rejected == (not 1e3 <= measured <= 1e7)
+    # and it recovers: half a second of a steady, noise-free 400 kPa and the estimate is there
+    for _ in range(500):
+        p, rate = kalman.update(4e5)
+    assert p == pytest.approx(4e5, abs=50.0) and abs(rate) < 1e3
+    assert all(math.isfinite(v) for v in (kalman.p00, kalman.p01, kalman.p11))
 
 
 def test_one_wild_reading_does_not_poison_the_kalman_filter() -> None:
@@ -173,6 +179,22 @@ def test_one_wild_reading_does_not_poison_the_kalman_filter() -> None:
         assert wild.rejected == (k == 10)
     assert (wild.pressure_pa, wild.rate_pa_per_s, wild.covariance) == (clean.pressure_pa, clean.rate_pa_per_s,
                                                                        clean.covariance)
-    for bad in (-1.0, 0.0, 1.0e7 + 1.0, float('inf')):
+    for bad in (-1.0, 0.0, 5e-324, 999.0, 1.0e7 + 1.0, float('inf')):
         before = (wild.pressure_pa + 1e-3 * wild.rate_pa_per_s, wild.rate_pa_per_s)
         assert wild.update(bad) == pytest.approx(before) and wild.rejected
+
+
+def test_the_kalman_filter_recovers_after_ten_seconds_of_a_dead_sensor() -> None:
+    """A pressure ramp, then 10 s of NaN (a cut cable: predict only, the state drifts with its last rate
+    and the covariance grows), then the sensor back: the estimate locks on again within a few periods."""
+    from pneumatic_arc.estimation.kalman import KalmanParams, PressureKalman
+
+    kf = PressureKalman(1e-3, KalmanParams(), 3e5)
+    for k in range(500):
+        kf.update(3e5 + 1e2 * k)  # 100 kPa/s
+    for _ in range(10_000):
+        kf.update(float('nan'))
+        assert kf.rejected
+    assert math.isfinite(kf.pressure_pa) and math.isfinite(kf.p00) and kf.p00 > 1e6  # it knows it does not know
+    errors = [abs(kf.update(4.5e5)[0] - 4.5e5) for _ in range(20)]
+    assert errors[0] < 1e3 and errors[-1] < 50.0, errors

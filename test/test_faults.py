@@ -403,3 +403,42 @@ def test_lockstep_survives_lost_messages_without_deadlock(tmp_path: Path) -> Non
     # gone: a start of the node takes 1-3 s here, so a handful of re-sends, not one and not hundreds
     print(f"lost messages: {result.stats['resends']} re-sends, session complete")
     assert 2 <= result.stats['resends'] <= 20
+
+
+@needs_install
+def test_kalman_node_rejects_wild_readings_counts_them_and_warns(tmp_path: Path) -> None:
+    """Samples with NaN, 1e308 and -5 Pa among good ones: every estimate stays finite, exactly those
+    samples are flagged in ``rejected``, and /diagnostics says WARN with the count."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from pneumatic_arc_msgs.msg import PressureEstimates, RigSample
+    from std_msgs.msg import Header
+
+    from pneumatic_arc.nodes.common import SENSOR_QOS, stamp
+
+    path = short_file(tmp_path, 3.0)
+    wild = {50: float('nan'), 120: 1e308, 121: -5.0, 300: float('inf')}
+    with node_and_client('kalman_node', ['-p', f'scenario_file:={path}'], 'test_sensor') as (_, node):
+        pub = node.create_publisher(RigSample, 'rig/sample', SENSOR_QOS)
+        estimates: dict[int, PressureEstimates] = {}
+        warnings: list[str] = []
+        node.create_subscription(PressureEstimates, 'estimator/pressures',
+                                 lambda m: estimates.setdefault(m.header.stamp.nanosec // 1_000_000, m), SENSOR_QOS)
+        node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: warnings.extend(
+            s.message for s in m.status if s.name == 'kalman_node' and s.level == b'\x01'), 10)
+        end = time.monotonic() + 30.0
+        while pub.get_subscription_count() < 1 and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        for k in range(400):
+            pub.publish(RigSample(header=Header(stamp=stamp(k * 1_000_000)), pressure_b_pa=wild.get(k, 3e5 + 50.0 * k),
+                                  supply_pressure_pa=6e5))
+            rclpy.spin_once(node, timeout_sec=0.0)
+        while (len(estimates) < 400 or not any('implausible' in w for w in warnings)) and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+    assert len(estimates) == 400
+    flagged = {k for k, m in estimates.items() if m.rejected & 1}
+    assert flagged == set(wild)
+    b = np.array([estimates[k].chamber_b.pressure_pa for k in range(400)])
+    assert np.all(np.isfinite(b))
+    assert abs(b[-1] - (3e5 + 50.0 * 399)) < 1e3  # tracking the ramp again after the last wild one
+    assert any('4 implausible pressure readings rejected' in w for w in warnings), warnings

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from plant_sim.param_spec import param, validate
+from plant_sim.param_spec import ParameterError, param, validate
 
 
 @dataclass(frozen=True)
@@ -35,12 +35,17 @@ class KalmanParams:
                                            doc='std of the first estimate of p')
     initial_rate_std_pa_per_s: float = param(1e5, unit='Pa/s', lo=0.0, lo_open=True, hi=1e9,
                                              doc='std of the first estimate of dp/dt')
+    plausible_min_pa: float = param(1.0e3, unit='Pa', lo=0.0, hi=1e5,
+                                    doc='a reading below this (absolute: near vacuum) is a sensor fault: skipped')
     plausible_max_pa: float = param(1.0e7, unit='Pa', lo=1e5, hi=1e9,
-                                    doc='a reading above this, at or below 0 Pa abs, or not finite is a sensor '
+                                    doc='a reading above this, below plausible_min_pa, or not finite is a sensor '
                                         'fault: skipped (predict only)')
 
     def __post_init__(self) -> None:
         validate(self, 'KalmanParams')
+        if self.plausible_min_pa >= self.plausible_max_pa:
+            msg = 'KalmanParams: plausible_min_pa must be below plausible_max_pa.'
+            raise ParameterError(msg)
 
 
 def model_matrices(period_s: float, params: KalmanParams) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -96,7 +101,7 @@ class PressureKalman:
     def update(self, measured_pa: float) -> tuple[float, float]:
         """One step of Eq. (25); returns (p, dp/dt).
 
-        A reading no absolute pressure sensor can give (not finite, at or below 0 Pa, above
+        A reading no absolute pressure sensor can give (not finite, below ``plausible_min_pa``, above
         ``plausible_max_pa``) is a sensor fault: it is skipped (predict only) and ``rejected`` is set,
         so one wild value can neither overflow the state nor poison the filter for good.
         """
@@ -108,7 +113,8 @@ class PressureKalman:
         p00 = self.p00 + 2.0 * t * self.p01 + t * t * self.p11 + self._q00
         p01 = self.p01 + t * self.p11 + self._q01
         p11 = self.p11 + self._q11
-        self.rejected = not 0.0 < measured_pa <= self.params.plausible_max_pa  # NaN fails every comparison
+        # NaN fails every comparison: rejected too
+        self.rejected = not self.params.plausible_min_pa <= measured_pa <= self.params.plausible_max_pa
         if self.rejected:
             self.pressure_pa, self.rate_pa_per_s = p_pred, r_pred
             self.p00, self.p01, self.p11 = p00, p01, p11

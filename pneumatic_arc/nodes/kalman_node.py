@@ -40,6 +40,9 @@ class KalmanNode(Node):
         self.params = DataclassParameters(self, KalmanParams(), on_change=self._on_params)
         self.filters: tuple[PressureKalman, PressureKalman] | None = None
         self._innovation_sq = 0.0
+        self.rejected_readings = [0, 0]
+        """Readings skipped as implausible (chamber B, supply) since start."""
+        self._rejected_reported = 0
         self.rate = watch_inputs(self, self._refine)
         self.last_ns = -1
         self.out = b''
@@ -47,8 +50,15 @@ class KalmanNode(Node):
         self.create_subscription(RigSample, 'rig/sample', self._on_sample, qos, raw=True)
 
     def _refine(self, steps: int, status: Status) -> Status:
-        """The innovation's RMS over the report period beside the input rate."""
+        """The innovation's RMS over the report period beside the input rate; WARN for readings rejected."""
         level, message, values = status
+        values['rejected_readings_b'], values['rejected_readings_supply'] = map(str, self.rejected_readings)
+        total = sum(self.rejected_readings)
+        if total > self._rejected_reported:
+            said = (f'{total - self._rejected_reported} implausible pressure readings rejected (not finite or '
+                    'outside plausible_min_pa..plausible_max_pa): a sensor fault?')
+            level, message = max(level, 1), said if level == 0 else f'{message}; {said}'
+        self._rejected_reported = total
         if steps:
             rms = (self._innovation_sq / steps) ** 0.5
             values['innovation_rms_pa'] = f'{rms:.1f}'
@@ -78,6 +88,7 @@ class KalmanNode(Node):
             values += (*kf.update(reading), kf.p00, kf.p01, kf.p01, kf.p11, kf.innovation_pa)
             if kf.rejected:
                 rejected |= 1 << bit
+                self.rejected_readings[bit] += 1
         self.out = ESTIMATES.pack(ns, *values, rejected)
         self.last_ns = ns
         self.rate.tick()
