@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import strict
 from graph_support import (
     enter_domain,
     kill_and_respawn,
@@ -33,7 +34,6 @@ def test_a_silent_controller_that_was_charging_stops_the_charging_within_the_tim
     """The controller answers 0.1 s with valve B at 6 V, then goes silent. The rig holds 6 V for
     command_timeout_s (50 ms), then both valves go to the closed centre: chamber B's true pressure
     stops rising within the timeout plus the spool's response (100 Hz, damping 0.7: about 10 ms)."""
-    import json
 
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -82,7 +82,7 @@ def test_a_silent_controller_that_was_charging_stops_the_charging_within_the_tim
         while proc.poll() is None and time.monotonic() < end:
             rclpy.spin_once(node, timeout_sec=0.05)
         assert proc.poll() == 0
-    result = json.loads(stats.read_text())
+    result = strict.loads(stats.read_text())
     last = answered['last_k']
     timeout = 50  # command_timeout_s in periods
     # the samples carry the safe-state bit from command_timeout_s after the last command on (a few
@@ -191,7 +191,6 @@ def test_real_time_statistics_count_what_a_slow_controller_did(tmp_path: Path) -
     """A controller that answers three samples in four, each 0.5 ms late: the bridge's statistics
     must count the fourth as missed, put the latency above the 0.5 ms it waited, and measure a loop
     that kept the wall clock."""
-    import json
 
     import rclpy
     from pneumatic_arc_msgs.msg import RigSample, ValveCommand
@@ -225,7 +224,7 @@ def test_real_time_statistics_count_what_a_slow_controller_did(tmp_path: Path) -
         while proc.poll() is None and time.monotonic() < end:
             rclpy.spin_once(node, timeout_sec=0.05)
         assert proc.poll() == 0
-    result = json.loads(stats.read_text())
+    result = strict.loads(stats.read_text())
     unanswered = sc.steps - len(set(answered))  # every fourth, and what this client itself missed
     missed = result['missing_commands']
     wall_s = seen[-1][0] - seen[0][0]

@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import pytest
+import strict
 from graph_support import SHORT as SESSION  # the graph tests' short step scenario
 from graph_support import needs_install
 from test_rig_protocol import SHORT, _target
@@ -56,13 +57,13 @@ def test_lockstep_over_a_faulty_link_equals_the_in_process_run(tmp_path: Path) -
     np.testing.assert_allclose(recorded.data['u_b_v'], reference.data['u_b_v'], rtol=0, atol=1e-9)
     assert np.all(np.isnan(recorded.data['p_b_true_pa']))  # a rig records what it measures, nothing else
     import json
-    target = json.loads((tmp_path / 'target.json').read_text())
+    target = strict.loads((tmp_path / 'target.json').read_text())
     assert target['periods'] == sc.steps and target['commands_applied'] == sc.steps
     assert target['bad_datagrams'] > 0 and result.stats['link']['bad_datagrams'] > 0
     assert result.stats['rig']['identity'].startswith('pneumatic_arc rig-target')
     # the bag says which rig it came from and what the link did
     assert recorded.custom_data['composed'] == 'true'  # how the session ran: composed, lockstep, over udp
-    rig = json.loads(recorded.custom_data['rig'])
+    rig = strict.loads(recorded.custom_data['rig'])
     assert rig['mode'] == 'lockstep'
     assert rig['backend'] == 'udp' and rig['target']['identity'] == target['identity']
     assert rig['statistics']['link']['bad_datagrams'] == result.stats['link']['bad_datagrams']
@@ -83,7 +84,6 @@ def test_lockstep_over_a_faulty_link_equals_the_in_process_run(tmp_path: Path) -
 @needs_install
 @pytest.mark.slow
 def test_bridge_killed_in_real_time_leaves_the_rig_safe_within_the_watchdog(tmp_path: Path) -> None:
-    import json
     import signal
     import subprocess
 
@@ -107,7 +107,7 @@ def test_bridge_killed_in_real_time_leaves_the_rig_safe_within_the_watchdog(tmp_
             if bridge.poll() is None:
                 bridge.kill()
         assert proc.wait(timeout=20) == 0
-    stats = json.loads((tmp_path / 'target.json').read_text())
+    stats = strict.loads((tmp_path / 'target.json').read_text())
     print(f'bridge killed: the target went to the safe state {stats["watchdog_reaction_ms_max"]:.1f} ms after the '
           f'last valid command (watchdog 50 ms), {stats["safe_state_periods"]} safe periods to the end')
     assert stats['end'] == 'finished' and stats['periods'] == sc.steps
@@ -223,7 +223,6 @@ def test_lifecycle_drives_the_bridge_configure_activate_deactivate_cleanup(tmp_p
 @needs_install
 @pytest.mark.slow
 def test_real_time_over_a_faulty_link_drops_what_is_bad_and_never_trips_the_watchdog(tmp_path: Path) -> None:
-    import json
 
     from pneumatic_arc.bag import reader as bag_reader
     from pneumatic_arc.experiment import session
@@ -237,7 +236,7 @@ def test_real_time_over_a_faulty_link_drops_what_is_bad_and_never_trips_the_watc
         result = session.run_session(sc, 'arc', tmp_path / 'bag', mode='realtime', compose=True, quiet=True,
                                      plant_overrides={'backend': 'udp', 'rig_address': f'udp://{host}:{port}'})
         assert proc.wait(timeout=10) == 0
-    target = json.loads((tmp_path / 'target.json').read_text())
+    target = strict.loads((tmp_path / 'target.json').read_text())
     link = result.stats['link']
     to_target, to_bridge = relay.directions
     print(f'real time through the faulty relay (to target {to_target}, to bridge {to_bridge}): target missed '
@@ -260,7 +259,6 @@ def test_real_time_over_a_faulty_link_drops_what_is_bad_and_never_trips_the_watc
 
 @needs_install
 def test_a_silent_target_puts_an_error_on_diagnostics_and_the_bridge_stops_with_the_reason(tmp_path: Path) -> None:
-    import json
 
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -309,4 +307,4 @@ def test_a_silent_target_puts_an_error_on_diagnostics_and_the_bridge_stops_with_
         assert proc.poll() == 1
     fake.close()
     assert any('has been silent for' in e for e in errors), errors
-    assert 'has been silent for 0.5 s' in json.loads(stats.read_text())['failure']
+    assert 'has been silent for 0.5 s' in strict.loads(stats.read_text())['failure']

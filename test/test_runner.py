@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+import strict
 
 from pneumatic_arc.evaluation.metrics import summarize
 from pneumatic_arc.experiment import runner, scenario, sweep
@@ -101,7 +101,7 @@ def test_simulate_json_has_the_documented_keys(tmp_path: Path) -> None:
     out = subprocess.run([sys.executable, '-m', 'pneumatic_arc.cli', 'simulate', str(path), '--controller', 'pid',
                           '--json', '--out', str(tmp_path / 'o')], capture_output=True, text=True, cwd=ROOT,
                          check=True)
-    data = json.loads(out.stdout)
+    data = strict.loads(out.stdout)
     for key in ('scenario', 'controller', 'seed', 'measured', 'true', 'moving', 'control_tv_v_per_s',
                 'saturated_fraction', 'sim_time_s', 'wall_time_s'):
         assert key in data

@@ -136,7 +136,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             note += f' (the bag is damaged: {", ".join(lost)}; the metrics cover the rest)'
         notes.append(note)
         if args.json:
-            print(strict_json.dumps(summary, indent=2))
+            print(strict_json.dumps(summary))  # JSON Lines: one object per bag, one line each
         else:
             print(note)
     table = comparison_table(rows)

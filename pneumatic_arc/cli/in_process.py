@@ -84,11 +84,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         msg = f'--variants must be at least 1, not {args.variants}.'
         raise UserError(msg)
     sc = scenario.load(args.scenario)
+    table = sys.stderr if args.json else sys.stdout  # with --json, stdout is the JSON alone
     print(f'{sc.name}: ARC and PID on {args.variants} plants drawn from '
-          + ', '.join(f'{k} {lo:g}..{hi:g}' for k, (lo, hi) in sweep.RANGES.items()), flush=True)
+          + ', '.join(f'{k} {lo:g}..{hi:g}' for k, (lo, hi) in sweep.RANGES.items()), flush=True, file=table)
     outcomes = sweep.sweep(sc, args.variants, seed=args.seed, jobs=args.jobs)
     print(f"{'controller':<11}{'stable':>8}{'unstable':>10}{'max: median':>13}{'p90':>8}{'worst':>8}"
-          f"{'mean: median':>14}{'p90':>8}{'worst':>8}   [kPa, true pressure]")
+          f"{'mean: median':>14}{'p90':>8}{'worst':>8}   [kPa, true pressure]", file=table)
     summary = {}
     for kind in ('arc', 'pid'):
         s = sweep.statistics(outcomes, kind)
@@ -96,16 +97,17 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         cells = [f"{s.get(f'true_{m}_pa_{q}', float('nan')) / 1e3:8.2f}" for m in ('max', 'mean')
                  for q in ('median', 'p90', 'worst')]
         print(f"{kind.upper():<11}{s['runs'] - s['unstable']:>8}{s['unstable']:>10}{cells[0]:>13}{cells[1]}{cells[2]}"
-              f"{cells[3]:>14}{cells[4]}{cells[5]}")
+              f"{cells[3]:>14}{cells[4]}{cells[5]}", file=table)
     for o in outcomes:
         if not o.stable:
             print(f'unstable: variant {o.variant}, {o.controller.upper()}, true max {o.true_max_pa / 1e3:.1f} kPa, '
-                  + ', '.join(f'{k}={v:.4g}' for k, v in o.plant.items()))
-    print(f'ARC ahead of PID on the true peak error in {sweep.arc_ahead(outcomes)} of {args.variants} plants')
+                  + ', '.join(f'{k}={v:.4g}' for k, v in o.plant.items()), file=table)
+    ahead = sweep.arc_ahead(outcomes)
+    print(f'ARC ahead of PID on the true peak error in {ahead} of {args.variants} plants', file=table)
     if args.plot:
         from pneumatic_arc.evaluation.figures import sweep_histogram
         sweep_histogram(outcomes, Path(args.plot), sc.name)
-        print(f'histogram written to {args.plot}')
+        print(f'histogram written to {args.plot}', file=table)
     if args.json:
         print(strict_json.dumps({'scenario': sc.name, 'variants': args.variants, 'seed': args.seed,
                                  'statistics': summary, 'runs': [dataclasses.asdict(o) for o in outcomes]}, indent=2))

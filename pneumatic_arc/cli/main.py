@@ -106,7 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     ev = sub.add_parser('evaluate', help='metrics of recorded session bags (no ROS needed)')
     ev.add_argument('bag', nargs='+', help='bag directories')
-    ev.add_argument('--json', action='store_true', help='one JSON object per bag')
+    ev.add_argument('--json', action='store_true', help='one JSON object per bag, one per line (JSON Lines)')
     ev.add_argument('--plots', help='directory for the PNG figures (seed Fig. 4-9, ARC estimates, innovation)')
     ev.add_argument('--report', help='Markdown report with the table and the figures')
     ev.set_defaults(func=cmd_evaluate)
@@ -124,7 +124,8 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument('--jobs', type=int, default=2, help='parallel worker processes')
     sw.add_argument('--seed', type=int, default=0, help='seed of the draw')
     sw.add_argument('--plot', help='histogram PNG of the true peak errors')
-    sw.add_argument('--json', action='store_true', help='also print every run as JSON')
+    sw.add_argument('--json', action='store_true',
+                    help='print the statistics and every run as JSON (the table goes to stderr)')
     sw.set_defaults(func=cmd_sweep)
 
     bag = sub.add_parser('bag', help='bag maintenance')

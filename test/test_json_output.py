@@ -1,0 +1,61 @@
+"""Every --json output and every JSON file the package writes parses with a strict parser."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import strict
+from graph_support import SHORT, needs_install
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _cli(*args: str) -> str:
+    done = subprocess.run([sys.executable, '-m', 'pneumatic_arc.cli', *args], cwd=ROOT, capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    return done.stdout
+
+
+def _without_truth(bag: Path, out: Path) -> Path:
+    """``bag`` as a real rig would have recorded it: every topic but the simulator's truth."""
+    from mcap.reader import make_reader
+
+    from pneumatic_arc.bag.reader import read
+    from pneumatic_arc.bag.writer import BagWriter
+
+    custom = read(bag).custom_data
+    writer = BagWriter(out, {k: v for k, v in custom.items() if k != 'recovered'})
+    (mcap,) = bag.glob('*.mcap')
+    with mcap.open('rb') as f:
+        for _, channel, message in make_reader(f).iter_messages():
+            if channel.topic != '/rig/truth':
+                writer.write(channel.topic, message.log_time, message.data)
+    writer.close()
+    return out
+
+
+def test_simulate_and_sweep_json_are_strict(tmp_path: Path) -> None:
+    path = tmp_path / 'short.yaml'
+    path.write_text(SHORT)
+    sim = strict.loads(_cli('simulate', str(path), '--controller', 'arc', '--json', '--out', str(tmp_path / 'o')))
+    assert sim['measured']['steady_state_error_pa'] is not None  # a step: it has one
+    assert strict.loads((tmp_path / 'o' / 'short_step_arc.json').read_text())['scenario'] == 'short_step'
+    sweep = strict.loads(_cli('sweep', str(path), '--variants', '2', '--jobs', '1', '--json'))
+    assert len(sweep['runs']) == 4  # two plants, both controllers
+
+
+@needs_install
+def test_experiment_and_evaluate_json_are_strict_with_and_without_truth(tmp_path: Path) -> None:
+    path = tmp_path / 'short.yaml'
+    path.write_text(SHORT)
+    bag = tmp_path / 'bag'
+    run = strict.loads(_cli('experiment', str(path), '--controller', 'pid', '--compose', '--quiet', '--json',
+                            '--bag', str(bag)))
+    assert run['true'] is not None
+    rig = _without_truth(bag, tmp_path / 'rig_bag')
+    both = [strict.loads(line) for line in _cli('evaluate', str(bag), str(rig), '--json').splitlines() if line.strip()]
+    assert [b['true'] is None for b in both] == [False, True]
+    assert all(b['measured']['max_abs_error_pa'] > 0 for b in both)
