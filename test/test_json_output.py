@@ -59,3 +59,29 @@ def test_experiment_and_evaluate_json_are_strict_with_and_without_truth(tmp_path
     both = [strict.loads(line) for line in _cli('evaluate', str(bag), str(rig), '--json').splitlines() if line.strip()]
     assert [b['true'] is None for b in both] == [False, True]
     assert all(b['measured']['max_abs_error_pa'] > 0 for b in both)
+    # the bag says how it was made: lockstep, one process, what real-time set-up that process got,
+    # and the bridge's timing statistics
+    made = both[0]['made']
+    assert made['mode'] == 'lockstep' and made['composed'] is True
+    (process,) = made['realtime'].values()
+    assert process['process'] == 'composed_session' and process['scheduler'] == 'SCHED_OTHER'
+    assert made['timing']['missing_commands'] == 0 and made['timing']['real_time_factor'] > 0
+
+
+@needs_install
+def test_evaluate_names_the_mode_and_warns_when_real_time_and_lockstep_bags_are_compared(tmp_path: Path) -> None:
+    path = tmp_path / 'short.yaml'
+    path.write_text(SHORT)
+    bags = {mode: tmp_path / mode for mode in ('lockstep', 'realtime')}
+    for mode, bag in bags.items():
+        _cli('experiment', str(path), '--controller', 'arc', '--mode', mode, '--quiet', '--bag', str(bag))
+    done = subprocess.run([sys.executable, '-m', 'pneumatic_arc.cli', 'evaluate', *map(str, bags.values())],
+                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert '(lockstep, a process per node)' in done.stdout and '(realtime, a process per node)' in done.stdout
+    assert 'warning: this comparison mixes real-time and lockstep bags' in done.stderr
+    one = subprocess.run([sys.executable, '-m', 'pneumatic_arc.cli', 'evaluate', str(bags['realtime'])],
+                         cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert 'mixes' not in one.stderr
+    processes = strict.loads(_cli('evaluate', str(bags['realtime']), '--json'))['made']['realtime']
+    assert {p['node'] for p in processes.values()} >= {'plant_node', 'kalman_node', 'arc_node', 'recorder_node'}

@@ -10,6 +10,7 @@ from typing import Any
 from plant_sim.param_spec import ParameterError
 from pneumatic_arc import strict_json
 from pneumatic_arc.bag import reader as bag_reader
+from pneumatic_arc.bag.provenance import provenance
 from pneumatic_arc.bag.writer import BagError
 from pneumatic_arc.control.area_map import AreaMap, AreaMapError
 from pneumatic_arc.evaluation.metrics import summarize
@@ -107,5 +108,5 @@ def _bag_summary(path: Path, rec: bag_reader.Recording | None = None
     m = summarize(rec.data, start_s=sc.metrics_start_s, steady=sc.is_step(), motion=sc.motion_interval())
     summary = {'scenario': sc.name, 'controller': controller, 'seed': sc.seed, **m,
                'sim_time_s': float(len(rec.data['time_s']) * sc.period_s), 'bag': str(path), 'partial': rec.partial,
-               'missing_periods': rec.missing_periods}
+               'missing_periods': rec.missing_periods, 'made': provenance(rec.custom_data).as_dict()}
     return sc, controller, summary, rec.partial

@@ -13,6 +13,7 @@ import yaml
 from plant_sim.param_spec import ParameterError, check_value
 from pneumatic_arc import strict_json
 from pneumatic_arc.bag import reader as bag_reader
+from pneumatic_arc.bag.provenance import Provenance, mixed_modes, provenance
 from pneumatic_arc.cli.common import UserError, _bag_summary, _parse_sets, _print_summary
 from pneumatic_arc.evaluation.report import comparison_table
 from pneumatic_arc.experiment import scenario
@@ -100,7 +101,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
 
 def _rig_of(custom: dict[str, str]) -> str:
-    """'<identity> over udp, realtime' for a bag of a rig session ('' for the in-process simulator)."""
+    """'<identity> over udp at HOST:PORT' for a bag of a rig session ('' for the in-process simulator)."""
     try:
         info = json.loads(custom.get('rig', '{}'))
     except ValueError:
@@ -108,7 +109,7 @@ def _rig_of(custom: dict[str, str]) -> str:
     if info.get('backend') != 'udp':
         return ''
     target = info.get('target') or {}
-    return f"{target.get('identity', '?')} over udp at {info.get('address', '?')}, {info.get('mode', '?')}"
+    return f"{target.get('identity', '?')} over udp at {info.get('address', '?')}"
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
@@ -117,6 +118,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     rows = []
     series = []
     notes = []
+    made_all: list[Provenance] = []
     for name in args.bag:
         rec = bag_reader.read(Path(name))
         sc, controller, summary, partial = _bag_summary(Path(name), rec)
@@ -125,6 +127,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         damaged = bool(rec.missing_periods or rec.unreadable_messages)
         note = f"{name}: {sc.name} / {controller.upper()}" + (
             ' (partial bag: the session ended early)' if partial and not damaged else '')
+        made = provenance(rec.custom_data)
+        made_all.append(made)
+        if made.describe():
+            note += f' ({made.describe()})'
         rig = _rig_of(rec.custom_data)
         if rig:
             note += f' (rig: {rig})'
@@ -142,6 +148,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     table = comparison_table(rows)
     if not args.json:
         print(table)
+    if mixed_modes(made_all):
+        print('warning: this comparison mixes real-time and lockstep bags: in real time a period can go '
+              'without a fresh command, so their errors are not measured alike', file=sys.stderr)
     drawn: list[Path] = []
     if args.plots or args.report:
         out = Path(args.plots) if args.plots else Path(args.report).parent / 'figures'

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import os
 import signal
 import sys
 import time
@@ -46,6 +47,11 @@ backlog of stale ones (a command computed from a sample 100 ms old is worse than
 RECORDER_BEST_EFFORT_QOS = QoSProfile(depth=200, reliability=ReliabilityPolicy.BEST_EFFORT,
                                       history=HistoryPolicy.KEEP_LAST)
 """Real time, the recorder: it may fall behind for a moment and catch up; it keeps what it can."""
+REALTIME_TOPIC = 'session/realtime'
+"""Latched, one message per process: the real-time set-up it asked for and got (RealtimeReport)."""
+REALTIME_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+"""A subscriber of ``session/realtime``: the latched message of every process of a session."""
 SAMPLE, TRUTH = Codec('RigSample'), Codec('RigTruth')
 ESTIMATES, VALVE = Codec('PressureEstimates'), Codec('ValveCommand')
 """The per-period messages' CDR codecs (the controllers' states have theirs in their nodes)."""
@@ -201,10 +207,17 @@ class Runtime:
         self.extra: Callable[[], dict[str, Any]] | None = None
 
     def apply(self) -> RealtimeReport:
-        """Set the process up as asked (once, after start-up); a refusal is logged once, not fatal."""
+        """Set the process up as asked (once, after start-up); a refusal is logged once, not fatal.
+        What the process got goes out on the latched ``session/realtime`` (the recorder keeps it)."""
+        from std_msgs.msg import String
+
         self.report = set_up(self.request)
         for what in self.report.refused:
             self.node.get_logger().warning(f'real-time set-up refused, carrying on without it: {what}')
+        got = {'process': Path(sys.argv[0]).name, 'pid': os.getpid(), 'node': self.node.get_name(),
+               **self.report.as_dict()}
+        pub = self.node.create_publisher(String, REALTIME_TOPIC, READY_QOS)
+        pub.publish(String(data=strict_json.dumps(got, default=str)))
         return self.report
 
     def values(self) -> dict[str, str]:

@@ -11,6 +11,7 @@ number of steps the recorder finishes by itself once the last valve B command is
 from __future__ import annotations
 
 import importlib
+import json
 import struct
 import time
 from collections.abc import Callable
@@ -29,6 +30,8 @@ from pneumatic_arc.nodes.common import (
     COMMAND_QOS,
     PREVIEW_QOS,
     READY_QOS,
+    REALTIME_QOS,
+    REALTIME_TOPIC,
     SENSOR_TOPICS,
     Runtime,
     declare,
@@ -94,13 +97,27 @@ class RecorderNode(Node):
         self.expected = [t for t in TOPICS if t != other]
         # the bridge's rig: which backend, the target's identity and limits, and at the end its statistics
         self.create_subscription(String, 'rig/info', self._on_rig_info, READY_QOS)
+        # what real-time set-up each process of the session got (one latched message per process)
+        self.realtime: dict[str, Any] = {}
+        self.create_subscription(String, REALTIME_TOPIC, self._on_realtime, REALTIME_QOS)
         self.ready_pub = self.create_publisher(Bool, 'recorder/ready', READY_QOS)
         self._ready = False
         self.create_timer(0.1, self._on_timer)
 
     def _on_rig_info(self, msg: String) -> None:
-        if not self._closed:
-            self.writer.set_custom('rig', msg.data)
+        if self._closed:
+            return
+        self.writer.set_custom('rig', msg.data)
+        mode = json.loads(msg.data).get('mode')
+        if mode:
+            self.writer.set_custom('mode', str(mode))  # lockstep | realtime: how the periods were timed
+
+    def _on_realtime(self, msg: String) -> None:
+        if self._closed:
+            return
+        got = json.loads(msg.data)
+        self.realtime[f"{got.get('process')}[{got.get('pid')}]"] = got
+        self.writer.set_custom('realtime', json.dumps(self.realtime, sort_keys=True))
 
     def _callback(self, topic: str) -> Callable[[Any], None]:
         return lambda data: self._on_raw(topic, data)
