@@ -59,6 +59,42 @@ def test_fit_reproduces_the_plant_flow_within_five_percent_on_the_open_range() -
         assert m.areas(u)[1] * gain == pytest.approx(true, rel=0.05)
 
 
+def test_away_from_the_fit_the_flow_error_is_one_the_cq_adaptation_can_learn() -> None:
+    """The map is fitted at one condition (supply into ambient: choked). At other pressure ratios
+    the model's flow function (seed Eq. 2-3) and the valve's differ: the C_q that would make the
+    model exact, true / (A_e(u) C_m p_up / sqrt(T)), drifts with p_r. It must be a drift Eq. (4)
+    can follow: a quadratic a0 + a1 p_r + a2 p_r^2 within 1 %, with a0 a1 a2 inside ARC's
+    projection bounds. Measured: charging into 1.5-5.3 bar the model is 1-14 % high, discharging
+    from 1.5-5.5 bar 0-8 % high."""
+    from pneumatic_arc.control.arc import ArcParams
+
+    p, m, model = PlantParams(), fitted(), FlowModelParams()
+    c_ch = gas.choked_flow_constant(287.0, 1.4)
+    args = (p.valve_critical_ratio, p.valve_laminar_ratio, p.valve_cd_at_zero_ratio, p.valve_cd_slope, c_ch)
+    t, ps, pa = p.ambient_temperature_k, p.supply_pressure_pa, p.ambient_pressure_pa
+    arc = ArcParams()
+    lower, upper = arc.vector('cq_lower'), arc.vector('cq_upper')
+    chambers = np.linspace(1.5e5, 5.3e5, 20)
+    for path, voltages in (('charging', (6.0, 7.5, 10.0)), ('discharging', (4.0, 2.5, 0.0))):
+        for u in voltages:
+            a_in, a_out = valve.path_areas(u, p.valve_max_area_m2, p.valve_leak_area_m2, p.valve_dead_band_v)
+            ratios, cq = [], []
+            for pc in chambers:
+                up, down, area, fitted_area = ((ps, pc, a_in, m.areas(u)[0]) if path == 'charging'
+                                               else (pc, pa, a_out, m.areas(u)[1]))
+                true = gas.orifice_mass_flow(area, up, t, down, t, *args)
+                gain, pr = path_gain(up, down, t, model)
+                ratios.append(pr)
+                cq.append(true / (fitted_area * gain))
+            pr_a, cq_a = np.asarray(ratios), np.asarray(cq)
+            a2, a1, a0 = np.polyfit(pr_a, cq_a, 2)
+            residual = np.max(np.abs(np.polyval([a2, a1, a0], pr_a) / cq_a - 1.0))
+            assert residual < 0.01, (path, u, residual)
+            assert np.all(lower <= [a0, a1, a2]) and np.all([a0, a1, a2] <= upper), (path, u, a0, a1, a2)
+            # and the drift is real, not nothing: the model is up to 14 % (charging) / 8 % (discharging) high
+            assert 0.05 < 1.0 / np.min(cq_a) - 1.0 < 0.2, (path, u, cq_a)
+
+
 def test_isotonic_fit_is_the_pooled_mean() -> None:
     assert isotonic_increasing(np.array([1.0, 3.0, 2.0, 4.0])).tolist() == [1.0, 2.5, 2.5, 4.0]
 
