@@ -34,12 +34,25 @@ def pressure_rate(pressure_pa: float, mass_kg: float, volume_m3: float, volume_r
                   heat_transfer_coefficient: float, wall_area: float, gas_constant: float,
                   heat_capacity_ratio: float) -> float:
     """dp/dt [Pa/s] of the chamber (see module docstring)."""
-    k = heat_capacity_ratio
     temperature = pressure_pa * volume_m3 / (mass_kg * gas_constant)
     if net_inflow_kg_s >= 0.0:
         enthalpy_term = inflow_temperature_k * net_inflow_kg_s
     else:
         enthalpy_term = temperature * net_inflow_kg_s
+    return pressure_rate_of_enthalpy(pressure_pa, mass_kg, volume_m3, volume_rate_m3_s, enthalpy_term,
+                                     wall_temperature_k, heat_transfer_coefficient, wall_area, gas_constant,
+                                     heat_capacity_ratio)
+
+
+@njit(cache=True)
+def pressure_rate_of_enthalpy(pressure_pa: float, mass_kg: float, volume_m3: float, volume_rate_m3_s: float,
+                              enthalpy_flow_k_kg_s: float, wall_temperature_k: float,
+                              heat_transfer_coefficient: float, wall_area: float, gas_constant: float,
+                              heat_capacity_ratio: float) -> float:
+    """dp/dt [Pa/s] for a given enthalpy inflow over c_p, sum q T [K kg/s] (the module docstring's
+    T_in q+ - T q-, when the caller decides at which temperature the gas crosses)."""
+    k = heat_capacity_ratio
+    temperature = pressure_pa * volume_m3 / (mass_kg * gas_constant)
     heat_w = heat_transfer_coefficient * wall_area * (wall_temperature_k - temperature)
-    return (k * gas_constant * enthalpy_term + (k - 1.0) * heat_w
+    return (k * gas_constant * enthalpy_flow_k_kg_s + (k - 1.0) * heat_w
             - k * pressure_pa * volume_rate_m3_s) / volume_m3

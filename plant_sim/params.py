@@ -75,6 +75,10 @@ class PlantParams:
     valve_port_volume_m3: float = param(1e-6, unit='m^3', lo=1e-9, hi=1e-3, doc='volume of the valve port')
     air_viscosity_pa_s: float = param(1.81e-5, unit='Pa s', lo=1e-6, hi=1e-3, doc='dynamic viscosity of air')
     tube_enabled: bool = param(True, unit='', doc='tube delay and pressure loss on (off: valve at the chamber)')
+    tube_nusselt_number: float = param(3.66, unit='1', lo=0.0, hi=1e3,
+                                       doc='Nusselt number gas to tube wall (3.66: laminar, fully developed)')
+    gas_thermal_conductivity_w_per_m_k: float = param(0.0259, unit='W/(m K)', lo=1e-3, hi=1.0,
+                                                      doc='thermal conductivity of the gas (air at 293 K)')
     # thermal
     wall_heat_transfer_w_per_m2_k: float = param(20.0, unit='W/(m^2 K)', lo=0.0, hi=1e4,
                                                  doc='film coefficient gas to wall (wall at ambient)')

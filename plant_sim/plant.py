@@ -13,7 +13,7 @@ State vector (SI, absolute pressures), with n tube segments:
 11-13 lagged pressure sensor states A, B, supply [Pa]
 14    mass delivered by the regulator so far [kg]
 15    mass exhausted to ambient so far [kg]
-16..  tube A: n node pressures, then n flows (into the chamber) [Pa, kg/s]; then tube B alike
+16..  tube A: n node pressures, n flows (into the chamber), n node masses [Pa, kg/s, kg]; then tube B
 ====  ==============================================================
 
 The derivative is compiled with numba; the same function serves the fixed-step integrator and
@@ -37,8 +37,8 @@ from plant_sim.sensors import PressureSensor, standard_normals
 (K_R, K_GAMMA, K_T_AMB, K_P_AMB, K_P_SET, K_A_LINE, K_V_RES, K_DROOP, K_A_MAX, K_A_LEAK, K_DB,
  K_WN, K_ZETA, K_SPOOL_ON, K_B, K_LAM, K_CD0, K_CD1, K_C_CH, K_AREA, K_BORE, K_STROKE, K_V0,
  K_MASS, K_FC, K_FS, K_VS, K_BV, K_VSTICK, K_FRICTION_ON, K_KSTOP, K_CSTOP, K_TUBE_ON, K_SEG_LEN,
- K_SEG_VOL, K_PORT_VOL, K_TUBE_D, K_MU, K_H, K_HEAT_ON, K_SENSOR_TAU, K_LAG_ON) = range(42)
-N_PACKED = 42
+ K_SEG_VOL, K_PORT_VOL, K_TUBE_D, K_MU, K_H, K_HEAT_ON, K_SENSOR_TAU, K_LAG_ON, K_TUBE_H) = range(43)
+N_PACKED = 43
 
 # --- state slots ----------------------------------------------------------------------------
 X, V, PA, MA, PB, MB, PS, SA, WA, SB, WB, YA, YB, YS, M_SUPPLIED, M_EXHAUSTED = range(16)
@@ -47,7 +47,16 @@ N_FIXED_STATES = 16
 
 def state_size(tube_segments: int) -> int:
     """Length of the state vector for ``tube_segments`` segments per tube."""
-    return N_FIXED_STATES + 4 * tube_segments
+    return N_FIXED_STATES + 2 * TUBE_STATES * tube_segments
+
+
+TUBE_STATES = 3
+"""States of one tube segment: its node's pressure, the flow out of it, its node's gas mass."""
+
+
+def tube_base(tube_segments: int, side: str) -> int:
+    """Index of the first state of tube ``side`` ('a' or 'b'): n pressures, n flows, n masses follow."""
+    return N_FIXED_STATES + (0 if side == 'a' else TUBE_STATES * tube_segments)
 
 
 def pack(p: PlantParams) -> np.ndarray:
@@ -95,6 +104,8 @@ def pack(p: PlantParams) -> np.ndarray:
     k[K_HEAT_ON] = float(p.heat_transfer_enabled)
     k[K_SENSOR_TAU] = p.pressure_sensor_lag_s
     k[K_LAG_ON] = float(p.sensor_lag_enabled)
+    k[K_TUBE_H] = tube.film_coefficient_w_per_m2_k(p.tube_nusselt_number, p.gas_thermal_conductivity_w_per_m_k,
+                                                   p.tube_inner_diameter_m)
     return k
 
 
@@ -117,30 +128,50 @@ def _valve_port_flows(spool_v: float, command_v: float, p_port: float, t_port: f
 
 @njit(cache=True)
 def _valve_and_tube(y: np.ndarray, dy: np.ndarray, base: int, s_slot: int, command_v: float, p_chamber: float,
-                    t_chamber: float, p_supply: float, k: np.ndarray, n: int) -> tuple[float, float, float]:
-    """Spool, valve and tube of one side; writes their derivatives and returns
-    (flow into the chamber, flow drawn from supply, flow exhausted) [kg/s]."""
+                    t_chamber: float, p_supply: float, k: np.ndarray, n: int) -> tuple[float, float, float, float]:
+    """Spool, valve and tube of one side; writes their derivatives and returns (flow into the chamber
+    [kg/s], the enthalpy it carries over c_p [K kg/s], flow drawn from supply, flow exhausted [kg/s]).
+
+    Each tube node is an open volume with its own gas (mass and energy balance, as a chamber, see
+    :mod:`plant_sim.tube`); every flow carries the temperature of the volume it leaves (upwind), the
+    same enthalpy leaving one volume and entering the next."""
     if k[K_SPOOL_ON] > 0.5:
         dy[s_slot] = y[s_slot + 1]
         dy[s_slot + 1] = valve.spool_acceleration(y[s_slot], y[s_slot + 1], command_v, k[K_WN], k[K_ZETA])
+    t_amb = k[K_T_AMB]
     if k[K_TUBE_ON] < 0.5:
-        return _valve_port_flows(y[s_slot], command_v, p_chamber, t_chamber, p_supply, k)
-    r, t_amb = k[K_R], k[K_T_AMB]
+        net, q_in, q_out = _valve_port_flows(y[s_slot], command_v, p_chamber, t_chamber, p_supply, k)
+        return net, (t_amb if net >= 0.0 else t_chamber) * net, q_in, q_out
+    r, kap = k[K_R], k[K_GAMMA]
     seg_vol, seg_len, diameter = k[K_SEG_VOL], k[K_SEG_LEN], k[K_TUBE_D]
     tube_area = math.pi * diameter * diameter / 4.0
-    q_valve, q_in, q_out = _valve_port_flows(y[s_slot], command_v, y[base], t_amb, p_supply, k)
+    wall_area = math.pi * diameter * seg_len
+    h = k[K_TUBE_H] * k[K_HEAT_ON]
+    masses = base + 2 * n
+    node_vol = seg_vol + k[K_PORT_VOL]
+    t_up = y[base] * node_vol / (y[masses] * r)
+    q_valve, q_in, q_out = _valve_port_flows(y[s_slot], command_v, y[base], t_up, p_supply, k)
+    # enthalpy flow into node 0 over c_p: supply gas at ambient temperature in, the node's gas out
+    enthalpy_prev = t_amb * q_in - t_up * q_out
     q_prev = q_valve
     for i in range(n):
         p_up = y[base + i]
-        p_down = y[base + i + 1] if i < n - 1 else p_chamber
+        if i < n - 1:
+            p_down = y[base + i + 1]
+            t_down = p_down * seg_vol / (y[masses + i + 1] * r)
+        else:
+            p_down, t_down = p_chamber, t_chamber
         q = y[base + n + i]
-        rho = 0.5 * (p_up + p_down) / (r * t_amb)
+        rho = 0.5 * (p_up / t_up + p_down / t_down) / r
         loss = tube.friction_pressure_loss(q, rho, seg_len, diameter, k[K_MU])
         dy[base + n + i] = tube_area / seg_len * (p_up - p_down - loss)
-        node_vol = seg_vol + (k[K_PORT_VOL] if i == 0 else 0.0)
-        dy[base + i] = r * t_amb / node_vol * (q_prev - q)
-        q_prev = q
-    return y[base + 2 * n - 1], q_in, q_out
+        enthalpy = q * (t_up if q >= 0.0 else t_down)  # upwind: the gas of the node it leaves
+        dy[masses + i] = q_prev - q
+        dy[base + i] = tube.node_pressure_rate(enthalpy_prev - enthalpy, h * wall_area * (t_amb - t_up),
+                                               node_vol, r, kap)
+        enthalpy_prev, q_prev = enthalpy, q
+        t_up, node_vol = t_down, seg_vol
+    return q_prev, enthalpy_prev, q_in, q_out
 
 
 @njit(cache=True)
@@ -155,19 +186,20 @@ def derivative(y: np.ndarray, u_a: float, u_b: float, k: np.ndarray, n: int, dy:
     t_a = y[PA] * vol_a / (y[MA] * r)
     t_b = y[PB] * vol_b / (y[MB] * r)
     dy[:] = 0.0
-    into_a, draw_a, exhaust_a = _valve_and_tube(y, dy, N_FIXED_STATES, SA, u_a, y[PA], t_a, p_s, k, n)
-    into_b, draw_b, exhaust_b = _valve_and_tube(y, dy, N_FIXED_STATES + 2 * n, SB, u_b, y[PB], t_b, p_s, k, n)
+    into_a, enthalpy_a, draw_a, exhaust_a = _valve_and_tube(y, dy, N_FIXED_STATES, SA, u_a, y[PA], t_a, p_s, k, n)
+    into_b, enthalpy_b, draw_b, exhaust_b = _valve_and_tube(y, dy, N_FIXED_STATES + TUBE_STATES * n, SB, u_b, y[PB],
+                                                            t_b, p_s, k, n)
     draw = draw_a + draw_b
     exhaust = exhaust_a + exhaust_b
     into_chamber = (into_a, into_b)
     heat_on = k[K_H] * k[K_HEAT_ON]
     bore = k[K_BORE]
     dy[MA] = into_chamber[0]
-    dy[PA] = chamber.pressure_rate(y[PA], y[MA], vol_a, area * vel, into_chamber[0], t_amb, t_amb, heat_on,
-                                   chamber.wall_area_m2(vol_a, bore), r, kap)
+    dy[PA] = chamber.pressure_rate_of_enthalpy(y[PA], y[MA], vol_a, area * vel, enthalpy_a, t_amb, heat_on,
+                                               chamber.wall_area_m2(vol_a, bore), r, kap)
     dy[MB] = into_chamber[1]
-    dy[PB] = chamber.pressure_rate(y[PB], y[MB], vol_b, -area * vel, into_chamber[1], t_amb, t_amb, heat_on,
-                                   chamber.wall_area_m2(vol_b, bore), r, kap)
+    dy[PB] = chamber.pressure_rate_of_enthalpy(y[PB], y[MB], vol_b, -area * vel, enthalpy_b, t_amb, heat_on,
+                                               chamber.wall_area_m2(vol_b, bore), r, kap)
     if k[K_DROOP] > 0.5:
         q_reg = _orifice(k[K_A_LINE], k[K_P_SET], t_amb, p_s, t_amb, k)
         dy[PS] = supply.reservoir_pressure_rate(q_reg, draw, k[K_V_RES], r, t_amb)
@@ -242,9 +274,10 @@ def fastest_mode_per_s(p: PlantParams) -> float:
     area = (p.valve_max_area_m2 + p.valve_leak_area_m2) * p.valve_area_scale
     slope = cd * area * c_ch * psi_lam / (math.sqrt(t) * (1.0 - lam))  # dq/dp [kg/(s Pa)]
     node_m3 = (p.valve_port_volume_m3 + p.tube_volume_m3 / p.tube_segments) if p.tube_enabled else p.dead_volume_m3
-    modes = [r * t / node_m3 * slope]
+    kap = p.heat_capacity_ratio if p.tube_enabled else 1.0  # a tube node is compressed adiabatically
+    modes = [kap * r * t / node_m3 * slope]
     if p.tube_enabled:
-        modes.append(2.0 * math.sqrt(r * t) * p.tube_segments / p.tube_length_m)
+        modes.append(2.0 * tube.wave_speed_m_per_s(r, kap, t) * p.tube_segments / p.tube_length_m)
     if p.valve_dynamics_enabled:
         modes.append(2.0 * math.pi * p.valve_bandwidth_hz * max(1.0, 2.0 * p.valve_damping_ratio))
     modes.append(math.sqrt(p.end_stop_stiffness_n_per_m / p.moving_mass_kg)
@@ -287,10 +320,12 @@ def initial_state(p: PlantParams, pressure_b_pa: float) -> np.ndarray:
     y[PS] = p.supply_pressure_pa
     y[SA], y[SB] = 0.0, valve.CENTRE_V
     y[YA], y[YB], y[YS] = p_a, pressure_b_pa, p.supply_pressure_pa
-    base_a = N_FIXED_STATES
-    base_b = N_FIXED_STATES + 2 * n
-    y[base_a:base_a + n] = p_a
-    y[base_b:base_b + n] = pressure_b_pa
+    node_m3 = np.full(n, p.tube_volume_m3 / n)
+    node_m3[0] += p.valve_port_volume_m3
+    for side, pressure in (('a', p_a), ('b', pressure_b_pa)):
+        base = tube_base(n, side)
+        y[base:base + n] = pressure
+        y[base + 2 * n:base + 3 * n] = pressure * node_m3 / (r * t)
     return y
 
 
@@ -393,10 +428,9 @@ class Plant:
         r, t = p.gas_constant_j_per_kg_k, p.ambient_temperature_k
         mass = y[MA] + y[MB]
         if p.tube_enabled:
-            for base in (N_FIXED_STATES, N_FIXED_STATES + 2 * n):
-                vols = np.full(n, p.tube_volume_m3 / n)
-                vols[0] += p.valve_port_volume_m3
-                mass += float(np.sum(y[base:base + n] * vols)) / (r * t)
+            for side in ('a', 'b'):
+                base = tube_base(n, side)
+                mass += float(np.sum(y[base + 2 * n:base + 3 * n]))
         if p.supply_droop_enabled:
             mass += y[PS] * p.supply_reservoir_volume_m3 / (r * t)
         return float(mass)

@@ -140,23 +140,38 @@ def test_spool_step_response_is_the_second_order_closed_form() -> None:
         assert rig.truth().spool_b_v == pytest.approx(expected, abs=1e-6)  # 5e-7 of the step
 
 
-def test_tube_delays_the_pressure_wave_by_length_over_wave_speed() -> None:
-    """A step at the valve end reaches the chamber end after about L / sqrt(R T)."""
+def test_tube_carries_a_pressure_wave_at_the_adiabatic_speed_of_sound() -> None:
+    """The valve opens into a 2 m line of 20 nodes: the wave it sends passes node 5 and node 20,
+    1.5 m apart, L / sqrt(k R T) apart in time (plant_sim.tube: 343 m/s, not the isothermal 290 m/s,
+    18 % slower), timed where the wave has risen 5 kPa, within 5 %. A small wave (supply 20 kPa
+    above the line): a strong one travels at c + u, faster by the gas's own speed."""
     p = quiet(tube_segments=20, tube_length_m=2.0, valve_dynamics_enabled=False, sensor_lag_enabled=False,
-              initial_position_m=0.25)
+              initial_position_m=0.25, integration_step_s=2.5e-6, supply_pressure_pa=2.2e5,
+              supply_droop_enabled=False)
     rig = Plant(p, seed=0, initial_pressure_b_pa=2e5)
     rig._held_b = 10.0
-    base = plant.N_FIXED_STATES + 2 * p.tube_segments
-    first, last = [], []
-    for _ in range(400):
-        rig.step(0.0, 10.0, 2.5e-5)
-        first.append(rig.state[base] - 2e5)
-        last.append(rig.state[base + p.tube_segments - 1] - 2e5)
-    t = np.arange(1, 401) * 2.5e-5
-    arrival_first = t[np.argmax(np.asarray(first) > 2e3)]
-    arrival_last = t[np.argmax(np.asarray(last) > 2e3)]
-    expected = (p.tube_segments - 1) / p.tube_segments * p.tube_length_m / math.sqrt(287.0 * p.ambient_temperature_k)
-    assert arrival_last - arrival_first == pytest.approx(expected, rel=0.25)
+    base = plant.tube_base(p.tube_segments, 'b')
+    near, far = 4, p.tube_segments - 1
+    rise: dict[int, list[float]] = {near: [], far: []}
+    for _ in range(800):
+        rig.step(0.0, 10.0, 1e-5)
+        for node, values in rise.items():
+            values.append(rig.state[base + node] - 2e5)
+    t = np.arange(1, 801) * 1e-5
+
+    def passes(node: int, level_pa: float = 5e3) -> float:
+        x = np.asarray(rise[node])
+        i = int(np.argmax(x > level_pa))
+        assert i > 0, 'the wave never got there'
+        return float(np.interp(level_pa, [x[i - 1], x[i]], [t[i - 1], t[i]]))
+
+    delay = passes(far) - passes(near)
+    distance = (far - near) * p.tube_length_m / p.tube_segments
+    adiabatic = distance / math.sqrt(1.4 * 287.0 * p.ambient_temperature_k)
+    isothermal = distance / math.sqrt(287.0 * p.ambient_temperature_k)
+    print(f'wave over {distance:.2f} m: {delay * 1e3:.3f} ms; adiabatic {adiabatic * 1e3:.3f} ms, '
+          f'isothermal {isothermal * 1e3:.3f} ms')
+    assert delay == pytest.approx(adiabatic, rel=0.05)
 
 
 def test_fixed_step_integrator_matches_solve_ivp_at_tight_tolerance() -> None:
@@ -168,18 +183,32 @@ def test_fixed_step_integrator_matches_solve_ivp_at_tight_tolerance() -> None:
     y = rig.state.copy()
     scale = np.maximum(np.abs(y), 1.0)
     scale[plant.MA] = scale[plant.MB] = 1e-4
-    worst = worst_pa = 0.0
+    n = p.tube_segments
+    for side in ('a', 'b'):
+        masses = plant.tube_base(n, side) + 2 * n
+        scale[masses:masses + n] = 1e-6
+    worst = worst_pa = smooth_pa = 0.0
+    turned_at = None
     for k in range(40):
         u_a, u_b = 7.0, 5.0 + 2.0 * math.sin(k / 5.0)
         sol = solve_ivp(rig.rhs(u_a, u_b), (0.0, 1e-3), y, method='Radau', rtol=1e-10, atol=1e-10 * scale)
+        if turned_at is None and y[plant.V] * sol.y[plant.V, -1] < 0.0:
+            turned_at = k  # the carriage stops and turns: through the friction law's stick band
         y = sol.y[:, -1]
         rig.step(u_a, u_b, 1e-3)
         worst = max(worst, float(np.max(np.abs(rig.state - y) / scale)))
         worst_pa = max(worst_pa, abs(rig.state[plant.PA] - y[plant.PA]), abs(rig.state[plant.PB] - y[plant.PB]))
+        if turned_at is None:
+            smooth_pa = worst_pa
     print(f'RK4 at {plant.stable_step_s(p) * 1e6:.1f} us against Radau over 40 ms: worst scaled state error '
-          f'{worst:.2e}, chamber pressures {worst_pa:.3f} Pa')
+          f'{worst:.2e}, chamber pressures {smooth_pa:.3f} Pa until the carriage turned (period {turned_at}), '
+          f'{worst_pa:.3f} Pa with it')
     assert worst < 1e-3
-    assert worst_pa < 0.2  # sensor noise is 500 Pa, one 16-bit count 15 Pa
+    # sensor noise is 500 Pa, one 16-bit count 15 Pa; the friction law's stick band is not smooth,
+    # so across a reversal RK4 is first order there (measured: 1.85 Pa at the automatic step, 0.45 Pa
+    # at half of it)
+    assert turned_at is not None and smooth_pa < 0.2
+    assert worst_pa < 3.0
 
 
 def test_automatic_step_stays_inside_rk4_stability_for_the_stiffest_mode() -> None:
