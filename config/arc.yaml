@@ -1,12 +1,12 @@
-# ARC session parameters of pneumatic_arc 0.1.0 (ROS 2 parameter file).
+# ARC session parameters of pneumatic_arc 0.2.0 (ROS 2 parameter file).
 # Values not searched by the command below are the dataclass defaults.
-# tuned arc: pneumatic-arc tune config/scenarios/step_moving.yaml config/scenarios/sine_moving.yaml --controller arc --budget 200 --jobs 2 --plant-variant valve_area_scale=0.75 --plant-variant valve_area_scale=1.25  (cost 0.4996)
+# tuned arc: pneumatic-arc tune config/scenarios/step_moving.yaml config/scenarios/sine_moving.yaml --controller arc --budget 200 --jobs 2 --plant-variant valve_area_scale=0.75 --plant-variant valve_area_scale=1.25  (cost 0.4853)
 arc_node:
   ros__parameters:
-    k_p_per_s: 12.9327  # [1/s] linear robust feedback gain k_p, Eq. (11)
-    k_s1_pa_per_s: 627274.0  # [Pa/s] nonlinear robust feedback gain k_s1, Eq. (12)
-    eta_pa: 18579.2  # [Pa] boundary layer eta, Eq. (12)
-    gamma_d_per_s: 1137.41  # [1/s^2] adaptation rate Gamma_1 of d_p0_hat, Eq. (16)
+    k_p_per_s: 10.4943  # [1/s] linear robust feedback gain k_p, Eq. (11)
+    k_s1_pa_per_s: 716809.0  # [Pa/s] nonlinear robust feedback gain k_s1, Eq. (12)
+    eta_pa: 20000.0  # [Pa] boundary layer eta, Eq. (12)
+    gamma_d_per_s: 1088.01  # [1/s^2] adaptation rate Gamma_1 of d_p0_hat, Eq. (16)
     d_p0_max_pa_per_s: 300000.0  # [Pa/s] projection bound |d_p0_hat| <= this, Eq. (16)
     adapt_cq: true  # [] estimate C_q on line (Step 2)
     cq_initial: '1.0 0.0 0.0'  # [1] a0 a1 a2 of C_q at start, both paths, Eq. (4)
@@ -19,7 +19,9 @@ arc_node:
     rls_filter_time_constant_s: 0.02  # [s] tau of the regression filter 1/(tau s + 1)
 kalman_node:
   ros__parameters:
-    process_noise_pa_per_s2: 8798050.0  # [Pa/s^2] std of the white second derivative w (Q = std^2)
+    process_noise_pa_per_s2: 7531960.0  # [Pa/s^2] std of the white second derivative w (Q = std^2)
     measurement_noise_pa: 500.0  # [Pa] std of the sensor noise v (R = std^2)
     initial_pressure_std_pa: 5000.0  # [Pa] std of the first estimate of p
     initial_rate_std_pa_per_s: 100000.0  # [Pa/s] std of the first estimate of dp/dt
+    plausible_min_pa: 1000.0  # [Pa] a reading below this (absolute: near vacuum) is a sensor fault: skipped
+    plausible_max_pa: 10000000.0  # [Pa] a reading above this, below plausible_min_pa, or not finite is a sensor fault: skipped (predict only)

@@ -1,12 +1,12 @@
-# PID session parameters of pneumatic_arc 0.1.0 (ROS 2 parameter file).
+# PID session parameters of pneumatic_arc 0.2.0 (ROS 2 parameter file).
 # Values not searched by the command below are the dataclass defaults.
-# tuned pid: pneumatic-arc tune config/scenarios/step_moving.yaml config/scenarios/sine_moving.yaml --controller pid --budget 200 --jobs 2 --plant-variant valve_area_scale=0.75 --plant-variant valve_area_scale=1.25  (cost 0.6993)
+# tuned pid: pneumatic-arc tune config/scenarios/step_moving.yaml config/scenarios/sine_moving.yaml --controller pid --budget 200 --jobs 2 --plant-variant valve_area_scale=0.75 --plant-variant valve_area_scale=1.25  (cost 0.6810)
 pid_node:
   ros__parameters:
-    p: 0.0932251  # [V/kPa] proportional gain
-    i: 3.85913  # [V/(kPa s)] integral gain
-    d: 0.00149  # [V s/kPa] derivative gain
-    derivative_filter_time_constant_s: 0.00349256  # [s] low-pass on the error before differentiation
+    p: 0.082272  # [V/kPa] proportional gain
+    i: 4.42292  # [V/(kPa s)] integral gain
+    d: 0.00160721  # [V s/kPa] derivative gain
+    derivative_filter_time_constant_s: 0.00383928  # [s] low-pass on the error before differentiation
     i_clamp_max: 5.0  # [V] upper limit of the integral term
     i_clamp_min: -5.0  # [V] lower limit of the integral term
     u_clamp_max: 10.0  # [V] upper output limit
@@ -17,7 +17,9 @@ pid_node:
     use_estimate: true  # [] act on the Kalman estimate (true) or the raw pressure
 kalman_node:
   ros__parameters:
-    process_noise_pa_per_s2: 1309680.0  # [Pa/s^2] std of the white second derivative w (Q = std^2)
+    process_noise_pa_per_s2: 1361230.0  # [Pa/s^2] std of the white second derivative w (Q = std^2)
     measurement_noise_pa: 500.0  # [Pa] std of the sensor noise v (R = std^2)
     initial_pressure_std_pa: 5000.0  # [Pa] std of the first estimate of p
     initial_rate_std_pa_per_s: 100000.0  # [Pa/s] std of the first estimate of dp/dt
+    plausible_min_pa: 1000.0  # [Pa] a reading below this (absolute: near vacuum) is a sensor fault: skipped
+    plausible_max_pa: 10000000.0  # [Pa] a reading above this, below plausible_min_pa, or not finite is a sensor fault: skipped (predict only)
