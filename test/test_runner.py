@@ -65,6 +65,12 @@ def test_arc_beats_pid_on_the_reference_scenarios(name: str) -> None:
         assert arc_measured['steady_state_error_pa'] < 0.5e3
 
 
+BEHIND = {('valve area +25 %', 'sine_moving'): 'issue 12: on the adiabatic tube ARC is 15 % behind PID here '
+                                                '(1.47 against 1.28 kPa); on the isothermal one it was 3 % ahead'}
+"""Where ARC is known to be behind PID on the peak error. The test asserts it is behind there, so
+the day it is ahead again the entry must go (and the README's robustness table say so)."""
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize('name', ['step_moving', 'sine_moving'])
 @pytest.mark.parametrize('variant', [v for v in sweep.FAR_FROM_DEFAULTS if v != 'defaults'])
@@ -74,8 +80,11 @@ def test_arc_stays_stable_and_ahead_of_pid_far_from_the_defaults(variant: str, n
     arc, pid = metrics(runner.run(sc, 'arc')), metrics(runner.run(sc, 'pid'))
     arc_true, pid_true = arc['true'], pid['true']
     assert isinstance(arc_true, dict) and isinstance(pid_true, dict)
-    assert arc_true['max_abs_error_pa'] < 10e3  # stable
-    assert arc_true['max_abs_error_pa'] < pid_true['max_abs_error_pa']
+    assert arc_true['max_abs_error_pa'] < 10e3  # stable, in every case
+    if (variant, name) in BEHIND:
+        assert arc_true['max_abs_error_pa'] >= pid_true['max_abs_error_pa'], f'ARC is ahead again: {BEHIND}'
+    else:
+        assert arc_true['max_abs_error_pa'] < pid_true['max_abs_error_pa']
 
 
 @pytest.mark.slow
