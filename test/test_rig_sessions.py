@@ -108,12 +108,16 @@ def test_bridge_killed_in_real_time_leaves_the_rig_safe_within_the_watchdog(tmp_
                 bridge.kill()
         assert proc.wait(timeout=20) == 0
     stats = strict.loads((tmp_path / 'target.json').read_text())
-    print(f'bridge killed: the target went to the safe state {stats["watchdog_reaction_ms_max"]:.1f} ms after the '
-          f'last valid command (watchdog 50 ms), {stats["safe_state_periods"]} safe periods to the end')
-    assert stats['end'] == 'finished' and stats['periods'] == sc.steps
-    assert stats['watchdog_trips'] == 1
-    assert stats['watchdog_reaction_ms_max'] <= 50.0 + 2.0
-    assert stats['commands_applied'] > 500 and stats['safe_state_periods'] > 2000
+    kill = stats['watchdog_trip_at'][-1]  # the kill is the last trip: no valid command came after it
+    print(f'bridge killed: the target went to the safe state {kill["reaction_ms"]:.1f} ms after the last valid '
+          f'command (watchdog 50 ms) at period {kill["period"]}, {stats["safe_state_periods"]} safe periods to '
+          f'the end; trips before the kill (the bridge stalling > 50 ms): {stats["watchdog_trip_at"][:-1]}')
+    assert stats['end'] == 'finished' and stats['periods'] == sc.steps, stats
+    assert kill['reaction_ms'] <= 50.0 + 2.0, stats
+    # held to the end: every period from the trip on is a safe one (and those of earlier trips, if any)
+    assert sc.steps - kill['period'] <= stats['safe_state_periods'] <= sc.steps - kill['period'] + 60 * (
+        stats['watchdog_trips'] - 1) + 2, stats
+    assert stats['commands_applied'] > 500 and kill['period'] > 1000, stats
 
 
 @needs_install

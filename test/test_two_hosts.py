@@ -114,6 +114,8 @@ def test_lockstep_across_two_hosts_equals_one_host(two_hosts: tuple[str, str, st
 @pytest.mark.slow
 def test_cutting_the_link_puts_the_rig_in_its_safe_state_and_restoring_it_resumes(
         two_hosts: tuple[str, str, str], tmp_path: Path) -> None:
+    from pneumatic_arc_msgs.msg import RigSample
+
     rig, lab, veth_rig = two_hosts
     path = tmp_path / 's.yaml'
     path.write_text(SHORT.replace('duration: 1.5', 'duration: 12.0').replace('end_s: 1.4', 'end_s: 11.0'))
@@ -144,13 +146,19 @@ def test_cutting_the_link_puts_the_rig_in_its_safe_state_and_restoring_it_resume
     result = outcome['result']
     assert isinstance(result, session.SessionResult)
     stats = result.stats
-    print(f'link cut for 2 s: {stats["safe_state_periods"]} periods in the safe state, '
-          f'{stats["missing_commands"]} without a fresh command of {stats["steps"]}')
-    assert stats['safe_state_periods'] > 1000  # about the 2 s the link was down, at 1 kHz
     recorded = bag_reader.read(result.bag)
-    # commands came back after the link did: most periods of the last second have one again (in real time
-    # with best-effort sensor streams some periods always go without)
-    assert np.mean(np.isfinite(recorded.data['u_b_v'][-1000:-1])) > 0.5
+    last = recorded.data['rig_status'][-1000:]
+    last = last[np.isfinite(last)]  # (a period whose sample the recorder did not get has none)
+    safe_bit = (last.astype(int) & RigSample.STATUS_SAFE_STATE) > 0
+    print(f'link cut for 2 s: {stats["safe_state_periods"]} periods in the safe state, '
+          f'{stats["missing_commands"]} without a fresh command of {stats["steps"]}; in the last second the '
+          f'plant flagged {np.mean(safe_bit):.1%} of its {len(last)} recorded samples safe')
+    # bounded on both sides: the 2 s the link was down, less the 50 ms before the timeout, plus the
+    # time the middleware takes to find the other side again (a link that never came back: ~8000)
+    assert 1900 <= stats['safe_state_periods'] <= 4000
+    # and the commands arrive at the plant again: its own samples (recorded across the link) say the
+    # valves follow fresh commands, not the safe state, in the last second
+    assert len(last) > 500 and np.mean(safe_bit) < 0.05
 
 
 @pytest.mark.skipif(not INSTALLED, reason='no colcon install/ (run make setup)')

@@ -37,6 +37,10 @@ RESEND_S = 0.05
 """An unanswered sample (lockstep, or sample 0 before the clock starts) is re-sent this often."""
 
 
+MAX_TRIPS_LISTED = 100
+"""The statistics list the period and the reaction of the first this many watchdog trips."""
+
+
 @dataclass(frozen=True)
 class TargetConfig:
     """The reference target's own settings (the command line of ``pneumatic-arc rig-target``)."""
@@ -81,6 +85,7 @@ class ReferenceTarget:
         self.stats: dict[str, Any] = {
             'identity': config.identity, 'mode': config.mode, 'periods': 0, 'commands_applied': 0,
             'missed_periods': 0, 'safe_state_periods': 0, 'watchdog_trips': 0, 'watchdog_reaction_ms_max': None,
+            'watchdog_trip_at': [],
             'bad_datagrams': 0, 'stale_commands': 0, 'overruns': 0, 'venting_periods': 0, 'end': None}
         # the newest valid command: (sample it answers, valve A, valve B, safe flag), and when it came
         self.held: tuple[int, float, float, bool] = (-1, 5.0, 5.0, True)
@@ -311,6 +316,8 @@ class ReferenceTarget:
                 reaction = (now - self.last_valid_at) * 1e3
                 worst = self.stats['watchdog_reaction_ms_max']
                 self.stats['watchdog_reaction_ms_max'] = reaction if worst is None else max(worst, reaction)
+                if len(self.stats['watchdog_trip_at']) < MAX_TRIPS_LISTED:
+                    self.stats['watchdog_trip_at'].append({'period': k, 'reaction_ms': round(reaction, 3)})
             self.in_watchdog = stale
             self._apply(stale, periods)
             if periods > 1:
