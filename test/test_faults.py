@@ -223,7 +223,7 @@ def test_real_time_statistics_count_what_a_slow_controller_did(tmp_path: Path) -
         end = time.monotonic() + 60.0
         while proc.poll() is None and time.monotonic() < end:
             rclpy.spin_once(node, timeout_sec=0.05)
-        assert proc.poll() == 0
+        assert proc.poll() == 0, f'plant_node: exit {proc.poll()}, {len(seen)} samples seen, {len(answered)} answered'
     result = strict.loads(stats.read_text())
     unanswered = sc.steps - len(set(answered))  # every fourth, and what this client itself missed
     missed = result['missing_commands']

@@ -234,11 +234,15 @@ def test_real_time_over_a_faulty_link_drops_what_is_bad_and_never_trips_the_watc
 
     sc = _session_scenario(tmp_path, duration_s=5.0)
     faults = Faults(loss=0.02, corrupt=0.01, duplicate=0.02, reorder=0.02, delay=0.01, delay_s=0.003)
-    with target_process(sc.path, mode='realtime', stats=tmp_path / 'target.json') as (proc, address), \
+    # a 200 ms watchdog: these faults leave gaps of a few ms, so any trip would be theirs; at 50 ms a
+    # Python bridge stalled by this shared 2-core machine (a relay in Python beside it) trips it alone
+    with target_process(sc.path, mode='realtime', stats=tmp_path / 'target.json',
+                        extra=('--watchdog-ms', '200')) as (proc, address), \
             FaultyRelay(address, faults, seed=11) as relay:
         host, port = relay.address
         result = session.run_session(sc, 'arc', tmp_path / 'bag', mode='realtime', compose=True, quiet=True,
-                                     plant_overrides={'backend': 'udp', 'rig_address': f'udp://{host}:{port}'})
+                                     plant_overrides={'backend': 'udp', 'rig_address': f'udp://{host}:{port}',
+                                                      'command_timeout_s': '0.2'})
         assert proc.wait(timeout=10) == 0
     target = strict.loads((tmp_path / 'target.json').read_text())
     link = result.stats['link']
