@@ -7,6 +7,7 @@ import math
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -69,3 +70,66 @@ def test_tune_refuses_a_bad_variant_without_a_traceback(tmp_path: Path) -> None:
                            '--budget', '2', '--dry-run', '--plant-variant', 'bore_m=lots'],
                           cwd=ROOT, capture_output=True, text=True, check=False)
     assert done.returncode == 2 and 'bore_m' in done.stderr and 'Traceback' not in done.stderr
+
+
+@pytest.mark.parametrize('sampler', ['cmaes', 'tpe'])
+def test_optuna_search_is_seeded_starts_at_the_defaults_and_does_not_depend_on_jobs(sampler: str,
+                                                                                   tmp_path: Path) -> None:
+    from pneumatic_arc.experiment import optuna_search
+
+    sc = short(tmp_path)
+    cfg = config_file.load(config_file.session_file('pid'))
+    one = optuna_search.tune('pid', [sc], cfg, budget=6, sampler=sampler, seed=3, batch=3, jobs=1)
+    two = optuna_search.tune('pid', [sc], cfg, budget=6, sampler=sampler, seed=3, batch=3, jobs=2)
+    assert one == two  # ask and tell in fixed batches: where the trials ran does not matter
+    assert len(one) == 6
+    assert one[0].values == pytest.approx(optuna_search.defaults_in_box('pid'), rel=1e-5)  # trial 0
+    box = tuning.SEARCH_SPACE['pid']
+    assert all(box[n][0] * (1 - 1e-6) <= v <= box[n][1] * (1 + 1e-6) for t in one for n, v in t.values.items())
+    other = optuna_search.tune('pid', [sc], cfg, budget=6, sampler=sampler, seed=4, batch=3, jobs=1)
+    assert [t.values for t in other[1:]] != [t.values for t in one[1:]]  # the seed matters
+
+
+def test_optuna_study_resumes_from_its_journal_and_a_failed_candidate_is_a_failed_trial(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from pneumatic_arc.experiment import optuna_search
+
+    sc = short(tmp_path)
+    cfg = config_file.load(config_file.session_file('pid'))
+    journal = tmp_path / 'study.journal'
+    first = optuna_search.tune('pid', [sc], cfg, budget=3, sampler='tpe', seed=1, batch=3, storage=journal)
+    found: list[int] = []
+    calls: list[dict[str, float]] = []
+
+    def fails_every_other(args: tuple[Any, ...]) -> float:
+        calls.append(args[3])
+        return math.inf if len(calls) % 2 else 1.0
+
+    monkeypatch.setattr(optuna_search, 'evaluate', fails_every_other)
+    resumed = optuna_search.tune('pid', [sc], cfg, budget=7, sampler='tpe', seed=1, batch=2, storage=journal,
+                                 resumed=found.append)
+    # a different batch is a different command: a study of its own, nothing to resume
+    assert found == [] and len(resumed) == 7
+    calls.clear()
+    again = optuna_search.tune('pid', [sc], cfg, budget=5, sampler='tpe', seed=1, batch=3, storage=journal,
+                               resumed=found.append)
+    assert found == [3]  # the same command found its three trials and ran two more
+    assert again[:3] == first and len(calls) == 2
+    assert [math.isinf(t.cost) for t in again[3:]] == [True, False]  # the failed one is kept, as failed
+
+
+def test_tune_with_optuna_resumes_from_the_command_line_and_refuses_storage_without_it(tmp_path: Path) -> None:
+    sc = short(tmp_path)
+    base = [sys.executable, '-m', 'pneumatic_arc.cli', 'tune', str(sc.path), '--controller', 'pid', '--dry-run',
+            '--batch', '2', '--jobs', '1']
+    journal = str(tmp_path / 'study.journal')
+    refused = subprocess.run([*base, '--budget', '2', '--storage', journal], cwd=ROOT, capture_output=True, text=True)
+    assert refused.returncode == 2 and 'needs --sampler cmaes or tpe' in refused.stderr
+    first = subprocess.run([*base, '--budget', '2', '--sampler', 'tpe', '--storage', journal], cwd=ROOT,
+                           capture_output=True, text=True, check=True)
+    again = subprocess.run([*base, '--budget', '4', '--sampler', 'tpe', '--storage', journal], cwd=ROOT,
+                           capture_output=True, text=True, check=True)
+    # not a terminal: plain lines, one a trial
+    assert [line[:7] for line in first.stdout.splitlines()[:2]] == ['[  1/2]', '[  2/2]']
+    assert 'resuming the study in' in again.stdout and '2 trials found' in again.stdout
+    assert '[  3/4]' in again.stdout and '[  1/4]' not in again.stdout

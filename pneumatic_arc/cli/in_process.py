@@ -25,6 +25,7 @@ from pneumatic_arc.cli.common import (
 from pneumatic_arc.evaluation.report import comparison_table
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import runner, scenario, tuning
+from pneumatic_arc.progress import Progress
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -53,15 +54,35 @@ def cmd_tune(args: argparse.Namespace) -> int:
         scenarios = tuning.with_variants([scenario.load(p) for p in args.scenario], variants)
     except ParameterError as exc:
         raise UserError(str(exc)) from None
+    if args.batch < 1:
+        raise UserError(f'--batch must be at least 1, not {args.batch}.')
+    if args.storage and args.sampler == 'legacy':
+        raise UserError('--storage keeps an Optuna study: it needs --sampler cmaes or tpe.')
     cfg_path = Path(args.config) if args.config else config_file.session_file(args.controller)
     cfg = config_file.load(cfg_path)
+    bar = Progress(args.budget, f'tune {args.controller} ({args.sampler})')
 
     def report(n: int, trial: tuning.Trial, best: tuning.Trial) -> None:
-        print(f'[{n:>3}/{args.budget}] cost {trial.cost:8.4f}  best {best.cost:8.4f}  '
-              + ' '.join(f'{k}={v:.4g}' for k, v in best.values.items()), flush=True)
+        bar.step(n, f'[{n:>3}/{args.budget}] cost {trial.cost:8.4f}  best {best.cost:8.4f}  '
+                 + ' '.join(f'{k}={v:.4g}' for k, v in best.values.items()), {'best': f'{best.cost:.4f}'})
 
-    trials = tuning.tune(args.controller, scenarios, cfg, budget=args.budget, seed=args.seed, jobs=args.jobs,
-                         progress=report)
+    try:
+        if args.sampler == 'legacy':
+            trials = tuning.tune(args.controller, scenarios, cfg, budget=args.budget, seed=args.seed,
+                                 jobs=args.jobs, progress=report)
+        else:
+            from pneumatic_arc.experiment import optuna_search
+            storage = Path(args.storage) if args.storage else None
+            trials = optuna_search.tune(
+                args.controller, scenarios, cfg, budget=args.budget, sampler=args.sampler, seed=args.seed,
+                jobs=args.jobs, batch=args.batch, storage=storage, progress=report,
+                resumed=lambda n: print(f'resuming the study in {storage}: {n} trials found', flush=True))
+    except KeyboardInterrupt:
+        bar.close()
+        again = ' the same command resumes it' if args.storage else ' nothing was kept (--storage FILE keeps a study)'
+        print(f'tune: interrupted;{again}', file=sys.stderr)
+        return 130
+    bar.close()
     best = min(trials, key=lambda t: t.cost)
     print(f'best cost {best.cost:.4f}: ' + ', '.join(f'{k} = {v:.6g}' for k, v in best.values.items()))
     if args.dry_run:

@@ -42,6 +42,12 @@ def build_parser() -> argparse.ArgumentParser:
     tune.add_argument('--jobs', type=int, default=2, help='parallel worker processes')
     tune.add_argument('--config', help='parameter file to update (default: config/<controller>.yaml)')
     tune.add_argument('--dry-run', action='store_true', help='print the best gains, write nothing')
+    tune.add_argument('--sampler', choices=('legacy', 'cmaes', 'tpe'), default='legacy',
+                      help='legacy: the shrinking-Gaussian search the shipped gains came from; cmaes, tpe: Optuna')
+    tune.add_argument('--batch', type=int, default=8,
+                      help='Optuna: trials asked and told together (the answer depends on it, not on --jobs)')
+    tune.add_argument('--storage', metavar='FILE',
+                      help='Optuna: keep the study in this journal file; the same command resumes it')
     tune.add_argument('--plant-variant', action='append', metavar='KEY=VALUE[,KEY=VALUE]',
                       help='also score every scenario on its plant with these changes (repeatable), '
                            'e.g. valve_area_scale=0.75: the cost averages over all of them')
@@ -167,6 +173,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print('pneumatic-arc: interrupted', file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader went away (`... | head`): stop quietly, as a Unix tool does
+        import os
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == '__main__':

@@ -1,0 +1,102 @@
+"""The same tuning on Optuna (``tune --sampler cmaes|tpe``): a well-kept optimizer, resumable.
+
+Same box (log-uniform over :data:`tuning.SEARCH_SPACE`), same cost (:func:`tuning.evaluate`), same
+scenarios, plant variants and budget as the legacy search, for both controllers alike; trial 0 is
+the code's defaults. The study is driven by ask and tell in fixed-size batches: ask ``batch``
+trials, evaluate them through one executor (``jobs`` worker processes), tell the results in trial
+order. So a seed, a budget and a batch size give one answer whatever ``jobs`` is. A candidate that
+fails (non-finite cost, saturated more than half the time: cost infinity) is a failed trial, not
+a crash. With ``storage`` the study is kept in an Optuna journal file: run the same command again
+after an interruption and it resumes from the trials it finds (the answer then may differ from an
+uninterrupted run's: the sampler's random state starts again).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+from pneumatic_arc.control.arc import ArcParams
+from pneumatic_arc.control.pid import PidParams
+from pneumatic_arc.estimation.kalman import KalmanParams
+from pneumatic_arc.experiment import config as config_file
+from pneumatic_arc.experiment.scenario import Scenario
+from pneumatic_arc.experiment.tuning import SEARCH_SPACE, Trial, evaluate
+
+SAMPLERS = ('cmaes', 'tpe')
+DEFAULT_BATCH = 8
+
+
+def defaults_in_box(kind: str) -> dict[str, float]:
+    """The code's defaults of the searched parameters, clipped into the box."""
+    current: dict[str, Any] = dataclasses.asdict(ArcParams() if kind == 'arc' else PidParams())
+    current.update(dataclasses.asdict(KalmanParams()))
+    return {n: min(max(float(current[n]), lo), hi) for n, (lo, hi) in SEARCH_SPACE[kind].items()}
+
+
+def study_name(kind: str, sampler: str, seed: int, batch: int, scenarios: Sequence[Scenario]) -> str:
+    """A name that changes with anything that changes the search: a journal holds one study per command."""
+    what = '|'.join(f'{sc.name}:{sc.duration_s}:{sc.seed}:{sc.plant}' for sc in scenarios)
+    digest = hashlib.sha256(what.encode()).hexdigest()[:12]
+    return f'pneumatic_arc-{kind}-{sampler}-seed{seed}-batch{batch}-{digest}'
+
+
+def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerConfig, *, budget: int,
+         sampler: str = 'cmaes', seed: int = 0, jobs: int = 1, batch: int = DEFAULT_BATCH,
+         storage: Path | None = None, progress: Callable[[int, Trial, Trial], None] | None = None,
+         resumed: Callable[[int], None] | None = None) -> list[Trial]:
+    """Every finished trial in order (failed ones cost infinity); the best is ``min(trials, key=cost)``."""
+    import optuna
+    from optuna.distributions import BaseDistribution, FloatDistribution
+    from optuna.trial import TrialState
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    space: dict[str, BaseDistribution] = {n: FloatDistribution(lo, hi, log=True)
+                                          for n, (lo, hi) in SEARCH_SPACE[kind].items()}
+    start = defaults_in_box(kind)
+    chosen = (optuna.samplers.CmaEsSampler(seed=seed) if sampler == 'cmaes'
+              else optuna.samplers.TPESampler(seed=seed))
+    kept = None
+    if storage is not None:
+        from optuna.storages.journal import JournalFileBackend
+        kept = optuna.storages.JournalStorage(JournalFileBackend(str(storage)))
+    study = optuna.create_study(study_name=study_name(kind, sampler, seed, batch, scenarios), storage=kept,
+                                sampler=chosen, direction='minimize', load_if_exists=True)
+    for stale in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        study.tell(stale.number, state=TrialState.FAIL)  # asked, never told: the run that asked was stopped
+    finished = (TrialState.COMPLETE, TrialState.FAIL)
+    found = len(study.get_trials(deepcopy=False, states=finished))
+    if found and resumed is not None:
+        resumed(found)
+    if not study.trials:
+        study.enqueue_trial(start)  # trial 0: the code's defaults
+    trials = [_as_trial(done) for done in study.get_trials(deepcopy=False, states=finished)]
+    pool = ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
+    try:
+        while len(trials) < budget:
+            asked = [study.ask(space) for _ in range(min(batch, budget - len(trials)))]
+            values = [{n: float(f'{t.params[n]:.6g}') for n in space} for t in asked]
+            work = [(kind, list(scenarios), cfg, v) for v in values]
+            costs = list(pool.map(evaluate, work)) if pool else [evaluate(w) for w in work]
+            for t, v, c in zip(asked, values, costs, strict=True):
+                if math.isfinite(c):
+                    study.tell(t, c)
+                else:
+                    study.tell(t, state=TrialState.FAIL)
+                trials.append(Trial(v, c))
+                if progress is not None:
+                    progress(len(trials), trials[-1], min(trials, key=lambda tr: tr.cost))
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
+    return trials
+
+
+def _as_trial(t: Any) -> Trial:
+    values = {n: float(f'{v:.6g}') for n, v in t.params.items()}
+    return Trial(values, float(t.value) if t.value is not None else math.inf)
