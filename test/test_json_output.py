@@ -43,8 +43,12 @@ def test_simulate_and_sweep_json_are_strict(tmp_path: Path) -> None:
     sim = strict.loads(_cli('simulate', str(path), '--controller', 'arc', '--json', '--out', str(tmp_path / 'o')))
     assert sim['measured']['steady_state_error_pa'] is not None  # a step: it has one
     assert strict.loads((tmp_path / 'o' / 'short_step_arc.json').read_text())['scenario'] == 'short_step'
-    sweep = strict.loads(_cli('sweep', str(path), '--variants', '2', '--jobs', '1', '--json'))
+    done = subprocess.run([sys.executable, '-m', 'pneumatic_arc.cli', 'sweep', str(path), '--variants', '2',
+                           '--jobs', '1', '--json'], cwd=ROOT, capture_output=True, text=True, timeout=300, check=True)
+    sweep = strict.loads(done.stdout)
     assert len(sweep['runs']) == 4  # two plants, both controllers
+    # the table and the progress (plain lines off a terminal) went to stderr
+    assert 'ARC ahead of PID' in done.stderr and '4/4 runs' in done.stderr
 
 
 @needs_install

@@ -108,7 +108,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     table = sys.stderr if args.json else sys.stdout  # with --json, stdout is the JSON alone
     print(f'{sc.name}: ARC and PID on {args.variants} plants drawn from '
           + ', '.join(f'{k} {lo:g}..{hi:g}' for k, (lo, hi) in sweep.RANGES.items()), flush=True, file=table)
-    outcomes = sweep.sweep(sc, args.variants, seed=args.seed, jobs=args.jobs)
+    runs = 2 * args.variants
+    bar = Progress(runs, f'sweep {sc.name}', stream=sys.stderr, every=max(1, runs // 10))
+    outcomes = sweep.sweep(sc, args.variants, seed=args.seed, jobs=args.jobs,
+                           progress=lambda n: bar.step(n, f'{n}/{runs} runs', {}))
+    bar.close()
     print(f"{'controller':<11}{'stable':>8}{'unstable':>10}{'max: median':>13}{'p90':>8}{'worst':>8}"
           f"{'mean: median':>14}{'p90':>8}{'worst':>8}   [kPa, true pressure]", file=table)
     summary = {}

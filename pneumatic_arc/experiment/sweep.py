@@ -9,8 +9,10 @@ averaged in.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -79,14 +81,19 @@ def _run(args: tuple[Scenario, int, str, dict[str, float]]) -> Outcome:
     return Outcome(index, kind, overrides, peak, mean, stable)
 
 
-def sweep(sc: Scenario, count: int, *, seed: int = 0, jobs: int = 2) -> list[Outcome]:
-    """Both controllers on ``count`` drawn plants."""
+def sweep(sc: Scenario, count: int, *, seed: int = 0, jobs: int = 2,
+          progress: Callable[[int], None] | None = None) -> list[Outcome]:
+    """Both controllers on ``count`` drawn plants; ``progress(runs done)`` after each, in order."""
     plants = draw_plants(sc.plant, count, seed)
     work = [(sc, i, kind, plant) for i, plant in enumerate(plants) for kind in ('arc', 'pid')]
-    if jobs > 1:
-        with ProcessPoolExecutor(jobs) as pool:
-            return list(pool.map(_run, work))
-    return [_run(w) for w in work]
+    outcomes: list[Outcome] = []
+    with contextlib.ExitStack() as stack:
+        results = stack.enter_context(ProcessPoolExecutor(jobs)).map(_run, work) if jobs > 1 else map(_run, work)
+        for outcome in results:
+            outcomes.append(outcome)
+            if progress is not None:
+                progress(len(outcomes))
+    return outcomes
 
 
 def statistics(outcomes: list[Outcome], controller: str) -> dict[str, float | int]:
