@@ -29,16 +29,20 @@ def wall_area_m2(volume_m3: float, bore_m: float) -> float:
 
 
 @njit(cache=True)
+def carried_enthalpy(flow_kg_s: float, upstream_temperature_k: float, downstream_temperature_k: float) -> float:
+    """Enthalpy over c_p [K kg/s] a flow carries from upstream to downstream (negative: the other way):
+    the gas crosses at the temperature of the volume it leaves."""
+    return flow_kg_s * (upstream_temperature_k if flow_kg_s >= 0.0 else downstream_temperature_k)
+
+
+@njit(cache=True)
 def pressure_rate(pressure_pa: float, mass_kg: float, volume_m3: float, volume_rate_m3_s: float,
                   net_inflow_kg_s: float, inflow_temperature_k: float, wall_temperature_k: float,
                   heat_transfer_coefficient: float, wall_area: float, gas_constant: float,
                   heat_capacity_ratio: float) -> float:
     """dp/dt [Pa/s] of the chamber (see module docstring)."""
     temperature = pressure_pa * volume_m3 / (mass_kg * gas_constant)
-    if net_inflow_kg_s >= 0.0:
-        enthalpy_term = inflow_temperature_k * net_inflow_kg_s
-    else:
-        enthalpy_term = temperature * net_inflow_kg_s
+    enthalpy_term = carried_enthalpy(net_inflow_kg_s, inflow_temperature_k, temperature)
     return pressure_rate_of_enthalpy(pressure_pa, mass_kg, volume_m3, volume_rate_m3_s, enthalpy_term,
                                      wall_temperature_k, heat_transfer_coefficient, wall_area, gas_constant,
                                      heat_capacity_ratio)

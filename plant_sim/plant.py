@@ -141,7 +141,7 @@ def _valve_and_tube(y: np.ndarray, dy: np.ndarray, base: int, s_slot: int, comma
     t_amb = k[K_T_AMB]
     if k[K_TUBE_ON] < 0.5:
         net, q_in, q_out = _valve_port_flows(y[s_slot], command_v, p_chamber, t_chamber, p_supply, k)
-        return net, (t_amb if net >= 0.0 else t_chamber) * net, q_in, q_out
+        return net, chamber.carried_enthalpy(net, t_amb, t_chamber), q_in, q_out
     r, kap = k[K_R], k[K_GAMMA]
     seg_vol, seg_len, diameter = k[K_SEG_VOL], k[K_SEG_LEN], k[K_TUBE_D]
     tube_area = math.pi * diameter * diameter / 4.0
@@ -165,7 +165,7 @@ def _valve_and_tube(y: np.ndarray, dy: np.ndarray, base: int, s_slot: int, comma
         rho = 0.5 * (p_up / t_up + p_down / t_down) / r
         loss = tube.friction_pressure_loss(q, rho, seg_len, diameter, k[K_MU])
         dy[base + n + i] = tube_area / seg_len * (p_up - p_down - loss)
-        enthalpy = q * (t_up if q >= 0.0 else t_down)  # upwind: the gas of the node it leaves
+        enthalpy = chamber.carried_enthalpy(q, t_up, t_down)
         dy[masses + i] = q_prev - q
         dy[base + i] = tube.node_pressure_rate(enthalpy_prev - enthalpy, h * wall_area * (t_amb - t_up),
                                                node_vol, r, kap)
