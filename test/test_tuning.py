@@ -83,7 +83,7 @@ def test_optuna_search_is_seeded_starts_at_the_defaults_and_does_not_depend_on_j
     two = optuna_search.tune('pid', [sc], cfg, budget=6, sampler=sampler, seed=3, batch=3, jobs=2)
     assert one == two  # ask and tell in fixed batches: where the trials ran does not matter
     assert len(one) == 6
-    assert one[0].values == pytest.approx(optuna_search.defaults_in_box('pid'), rel=1e-5)  # trial 0
+    assert one[0].values == pytest.approx(tuning.defaults_in_box('pid'), rel=1e-5)  # trial 0
     box = tuning.SEARCH_SPACE['pid']
     assert all(box[n][0] * (1 - 1e-6) <= v <= box[n][1] * (1 + 1e-6) for t in one for n, v in t.values.items())
     other = optuna_search.tune('pid', [sc], cfg, budget=6, sampler=sampler, seed=4, batch=3, jobs=1)

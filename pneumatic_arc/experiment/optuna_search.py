@@ -13,7 +13,6 @@ uninterrupted run's: the sampler's random state starts again).
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import math
 from collections.abc import Callable, Sequence
@@ -21,22 +20,12 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-from pneumatic_arc.control.arc import ArcParams
-from pneumatic_arc.control.pid import PidParams
-from pneumatic_arc.estimation.kalman import KalmanParams
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment.scenario import Scenario
-from pneumatic_arc.experiment.tuning import SEARCH_SPACE, Trial, evaluate
+from pneumatic_arc.experiment.tuning import SEARCH_SPACE, Trial, defaults_in_box, evaluate
 
 SAMPLERS = ('cmaes', 'tpe')
 DEFAULT_BATCH = 8
-
-
-def defaults_in_box(kind: str) -> dict[str, float]:
-    """The code's defaults of the searched parameters, clipped into the box."""
-    current: dict[str, Any] = dataclasses.asdict(ArcParams() if kind == 'arc' else PidParams())
-    current.update(dataclasses.asdict(KalmanParams()))
-    return {n: min(max(float(current[n]), lo), hi) for n, (lo, hi) in SEARCH_SPACE[kind].items()}
 
 
 def study_name(kind: str, sampler: str, seed: int, batch: int, scenarios: Sequence[Scenario]) -> str:

@@ -109,6 +109,14 @@ def evaluate(args: tuple[str, list[Scenario], config_file.ControllerConfig, dict
     return float(np.mean(costs))
 
 
+def defaults_in_box(kind: str) -> dict[str, float]:
+    """The code's defaults of the searched parameters, clipped into the box: every search's first
+    candidate (it never depends on the file it will overwrite)."""
+    current: dict[str, Any] = dataclasses.asdict(ArcParams() if kind == 'arc' else PidParams())
+    current.update(dataclasses.asdict(KalmanParams()))
+    return {n: min(max(float(current[n]), lo), hi) for n, (lo, hi) in SEARCH_SPACE[kind].items()}
+
+
 def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerConfig, *, budget: int, seed: int = 0,
          jobs: int = 1, progress: Callable[[int, Trial, Trial], None] | None = None) -> list[Trial]:
     """Run the search; returns every trial in order (the best is ``min(trials, key=cost)``)."""
@@ -116,10 +124,7 @@ def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerCo
     names = list(space)
     lo = np.log10([space[n][0] for n in names])
     hi = np.log10([space[n][1] for n in names])
-    # the code defaults: the search never depends on the file it will overwrite
-    current: dict[str, float] = dataclasses.asdict(ArcParams() if kind == 'arc' else PidParams())
-    current.update(dataclasses.asdict(KalmanParams()))
-    start = np.clip(np.log10([max(float(current[n]), 1e-12) for n in names]), lo, hi)
+    start = np.log10(list(defaults_in_box(kind).values()))
     rng = np.random.default_rng(seed)
     trials: list[Trial] = []
     explore = max(1, budget // 3)
