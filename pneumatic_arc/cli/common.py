@@ -15,12 +15,12 @@ from pneumatic_arc.bag.writer import BagError
 from pneumatic_arc.control.area_map import AreaMap, AreaMapError
 from pneumatic_arc.evaluation.metrics import summarize
 from pneumatic_arc.experiment import config as config_file
-from pneumatic_arc.experiment import runner, scenario
+from pneumatic_arc.experiment import engine, runner, scenario
 from pneumatic_arc.experiment.trajectories import TrajectoryError
 from pneumatic_arc.tables import TableError, write_columns_csv
 
-USER_ERRORS = (BagError, TableError, scenario.ScenarioError, config_file.ConfigError, AreaMapError, ParameterError,
-               TrajectoryError)
+USER_ERRORS = (engine.ClusterError, BagError, TableError, scenario.ScenarioError, config_file.ConfigError,
+               AreaMapError, ParameterError, TrajectoryError)
 
 
 REFERENCE_SCENARIOS = ('step_moving', 'sine_moving')

@@ -24,7 +24,7 @@ from pneumatic_arc.cli.common import (
 )
 from pneumatic_arc.evaluation.report import comparison_table
 from pneumatic_arc.experiment import config as config_file
-from pneumatic_arc.experiment import runner, scenario, tuning
+from pneumatic_arc.experiment import engine, runner, scenario, tuning
 from pneumatic_arc.progress import Progress
 
 
@@ -49,6 +49,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     if args.budget < 1:
         msg = f'--budget must be at least 1, not {args.budget}.'
         raise UserError(msg)
+    _check_where(args)
     try:
         variants = [tuning.parse_variant(text) for text in args.plant_variant or []]
         scenarios = tuning.with_variants([scenario.load(p) for p in args.scenario], variants)
@@ -69,13 +70,13 @@ def cmd_tune(args: argparse.Namespace) -> int:
     try:
         if args.sampler == 'legacy':
             trials = tuning.tune(args.controller, scenarios, cfg, budget=args.budget, seed=args.seed,
-                                 jobs=args.jobs, progress=report)
+                                 jobs=args.jobs, cluster=args.cluster, progress=report)
         else:
             from pneumatic_arc.experiment import optuna_search
             storage = Path(args.storage) if args.storage else None
             trials = optuna_search.tune(
                 args.controller, scenarios, cfg, budget=args.budget, sampler=args.sampler, seed=args.seed,
-                jobs=args.jobs, batch=args.batch, storage=storage, progress=report,
+                jobs=args.jobs, cluster=args.cluster, batch=args.batch, storage=storage, progress=report,
                 resumed=lambda n: print(f'resuming the study in {storage}: {n} trials found', flush=True))
     except KeyboardInterrupt:
         bar.close()
@@ -104,13 +105,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.variants < 1:
         msg = f'--variants must be at least 1, not {args.variants}.'
         raise UserError(msg)
+    _check_where(args)
     sc = scenario.load(args.scenario)
     table = sys.stderr if args.json else sys.stdout  # with --json, stdout is the JSON alone
     print(f'{sc.name}: ARC and PID on {args.variants} plants drawn from '
           + ', '.join(f'{k} {lo:g}..{hi:g}' for k, (lo, hi) in sweep.RANGES.items()), flush=True, file=table)
     runs = 2 * args.variants
     bar = Progress(runs, f'sweep {sc.name}', stream=sys.stderr, every=max(1, runs // 10))
-    outcomes = sweep.sweep(sc, args.variants, seed=args.seed, jobs=args.jobs,
+    outcomes = sweep.sweep(sc, args.variants, seed=args.seed, jobs=args.jobs, cluster=args.cluster,
                            progress=lambda n: bar.step(n, f'{n}/{runs} runs', {}))
     bar.close()
     print(f"{'controller':<11}{'stable':>8}{'unstable':>10}{'max: median':>13}{'p90':>8}{'worst':>8}"
@@ -137,6 +139,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(strict_json.dumps({'scenario': sc.name, 'variants': args.variants, 'seed': args.seed,
                                  'statistics': summary, 'runs': [dataclasses.asdict(o) for o in outcomes]}, indent=2))
     return 0
+
+
+def _check_where(args: argparse.Namespace) -> None:
+    """``--jobs`` and ``--cluster`` make sense before any work starts."""
+    if args.jobs < 1:
+        raise UserError(f'--jobs must be at least 1, not {args.jobs}.')
+    if args.cluster is not None:
+        engine.parse_cluster(args.cluster)
 
 
 def cmd_demo(args: argparse.Namespace) -> int:

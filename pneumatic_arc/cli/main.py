@@ -13,6 +13,9 @@ from pneumatic_arc.cli.graph import cmd_bag_repair, cmd_evaluate, cmd_experiment
 from pneumatic_arc.cli.identify import cmd_identify, cmd_identify_thermal
 from pneumatic_arc.cli.in_process import cmd_demo, cmd_simulate, cmd_sweep, cmd_tune
 
+CLUSTER_HELP = ('run on Dask instead of --jobs: local:N starts N worker processes here; tcp://HOST:PORT '
+                'uses a running `dask scheduler` whose workers were started from this project (same results)')
+
 
 def build_parser() -> argparse.ArgumentParser:
     from plant_sim.params import PlantParams
@@ -40,6 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
     tune.add_argument('--budget', type=int, required=True, help='number of candidates evaluated')
     tune.add_argument('--seed', type=int, default=0, help='seed of the search')
     tune.add_argument('--jobs', type=int, default=2, help='parallel worker processes')
+    tune.add_argument('--cluster', metavar='local:N|tcp://HOST:PORT', help=CLUSTER_HELP)
     tune.add_argument('--config', help='parameter file to update (default: config/<controller>.yaml)')
     tune.add_argument('--dry-run', action='store_true', help='print the best gains, write nothing')
     tune.add_argument('--sampler', choices=('legacy', 'cmaes', 'tpe'), default='legacy',
@@ -128,6 +132,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument('scenario', help='scenario YAML file')
     sw.add_argument('--variants', type=int, required=True, help='number of plants to draw')
     sw.add_argument('--jobs', type=int, default=2, help='parallel worker processes')
+    sw.add_argument('--cluster', metavar='local:N|tcp://HOST:PORT', help=CLUSTER_HELP)
     sw.add_argument('--seed', type=int, default=0, help='seed of the draw')
     sw.add_argument('--plot', help='histogram PNG of the true peak errors')
     sw.add_argument('--json', action='store_true',

@@ -3,8 +3,9 @@
 Same box (log-uniform over :data:`tuning.SEARCH_SPACE`), same cost (:func:`tuning.evaluate`), same
 scenarios, plant variants and budget as the legacy search, for both controllers alike; trial 0 is
 the code's defaults. The study is driven by ask and tell in fixed-size batches: ask ``batch``
-trials, evaluate them through one executor (``jobs`` worker processes), tell the results in trial
-order. So a seed, a budget and a batch size give one answer whatever ``jobs`` is. A candidate that
+trials, evaluate them through one executor (``jobs`` worker processes or a Dask ``cluster``, see
+:mod:`engine`), tell the results in trial order. So a seed, a budget and a batch size give one
+answer whatever ``jobs`` is and wherever the trials ran. A candidate that
 fails (non-finite cost, saturated more than half the time: cost infinity) is a failed trial, not
 a crash. With ``storage`` the study is kept in an Optuna journal file: run the same command again
 after an interruption and it resumes from the trials it finds (the answer then may differ from an
@@ -16,11 +17,11 @@ from __future__ import annotations
 import hashlib
 import math
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
 from pneumatic_arc.experiment import config as config_file
+from pneumatic_arc.experiment import engine
 from pneumatic_arc.experiment.scenario import Scenario
 from pneumatic_arc.experiment.tuning import SEARCH_SPACE, Trial, defaults_in_box, evaluate
 
@@ -36,7 +37,8 @@ def study_name(kind: str, sampler: str, seed: int, batch: int, scenarios: Sequen
 
 
 def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerConfig, *, budget: int,
-         sampler: str = 'cmaes', seed: int = 0, jobs: int = 1, batch: int = DEFAULT_BATCH,
+         sampler: str = 'cmaes', seed: int = 0, jobs: int = 1, cluster: str | None = None,
+         batch: int = DEFAULT_BATCH,
          storage: Path | None = None, progress: Callable[[int, Trial, Trial], None] | None = None,
          resumed: Callable[[int], None] | None = None) -> list[Trial]:
     """Every finished trial in order (failed ones cost infinity); the best is ``min(trials, key=cost)``."""
@@ -65,14 +67,12 @@ def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerCo
     if not study.trials:
         study.enqueue_trial(start)  # trial 0: the code's defaults
     trials = [_as_trial(done) for done in study.get_trials(deepcopy=False, states=finished)]
-    pool = ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
-    try:
+    with engine.executor(jobs, cluster) as run:
         while len(trials) < budget:
             asked = [study.ask(space) for _ in range(min(batch, budget - len(trials)))]
             values = [{n: float(f'{t.params[n]:.6g}') for n in space} for t in asked]
             work = [(kind, list(scenarios), cfg, v) for v in values]
-            costs = list(pool.map(evaluate, work)) if pool else [evaluate(w) for w in work]
-            for t, v, c in zip(asked, values, costs, strict=True):
+            for t, v, c in zip(asked, values, run(evaluate, work), strict=True):
                 if math.isfinite(c):
                     study.tell(t, c)
                 else:
@@ -80,9 +80,6 @@ def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerCo
                 trials.append(Trial(v, c))
                 if progress is not None:
                     progress(len(trials), trials[-1], min(trials, key=lambda tr: tr.cost))
-    finally:
-        if pool is not None:
-            pool.shutdown(cancel_futures=True)
     return trials
 
 

@@ -9,11 +9,9 @@ averaged in.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import math
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,7 +19,7 @@ import numpy as np
 
 from plant_sim.params import PlantParams
 from pneumatic_arc.evaluation.metrics import summarize
-from pneumatic_arc.experiment import runner
+from pneumatic_arc.experiment import engine, runner
 from pneumatic_arc.experiment.scenario import Scenario, load
 
 UNSTABLE_PA = 50e3
@@ -81,15 +79,15 @@ def _run(args: tuple[Scenario, int, str, dict[str, float]]) -> Outcome:
     return Outcome(index, kind, overrides, peak, mean, stable)
 
 
-def sweep(sc: Scenario, count: int, *, seed: int = 0, jobs: int = 2,
+def sweep(sc: Scenario, count: int, *, seed: int = 0, jobs: int = 2, cluster: str | None = None,
           progress: Callable[[int], None] | None = None) -> list[Outcome]:
-    """Both controllers on ``count`` drawn plants; ``progress(runs done)`` after each, in order."""
+    """Both controllers on ``count`` drawn plants, on ``jobs`` processes or a Dask ``cluster``
+    (:mod:`engine`: the same outcomes either way); ``progress(runs done)`` after each, in order."""
     plants = draw_plants(sc.plant, count, seed)
     work = [(sc, i, kind, plant) for i, plant in enumerate(plants) for kind in ('arc', 'pid')]
     outcomes: list[Outcome] = []
-    with contextlib.ExitStack() as stack:
-        results = stack.enter_context(ProcessPoolExecutor(jobs)).map(_run, work) if jobs > 1 else map(_run, work)
-        for outcome in results:
+    with engine.executor(jobs, cluster) as run:
+        for outcome in run(_run, work):
             outcomes.append(outcome)
             if progress is not None:
                 progress(len(outcomes))

@@ -19,7 +19,6 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -31,7 +30,7 @@ from pneumatic_arc.control.pid import PidParams
 from pneumatic_arc.estimation.kalman import KalmanParams
 from pneumatic_arc.evaluation.metrics import summarize
 from pneumatic_arc.experiment import config as config_file
-from pneumatic_arc.experiment import runner
+from pneumatic_arc.experiment import engine, runner
 from pneumatic_arc.experiment.scenario import Scenario
 
 TUNING_SEED_OFFSET = 1000
@@ -118,8 +117,10 @@ def defaults_in_box(kind: str) -> dict[str, float]:
 
 
 def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerConfig, *, budget: int, seed: int = 0,
-         jobs: int = 1, progress: Callable[[int, Trial, Trial], None] | None = None) -> list[Trial]:
-    """Run the search; returns every trial in order (the best is ``min(trials, key=cost)``)."""
+         jobs: int = 1, cluster: str | None = None,
+         progress: Callable[[int, Trial, Trial], None] | None = None) -> list[Trial]:
+    """Run the search on ``jobs`` processes or a Dask ``cluster`` (:mod:`engine`: one answer either
+    way); returns every trial in order (the best is ``min(trials, key=cost)``)."""
     space = SEARCH_SPACE[kind]
     names = list(space)
     lo = np.log10([space[n][0] for n in names])
@@ -141,23 +142,18 @@ def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerCo
         width = 0.5 * (0.1 ** frac)
         return np.clip(centre + rng.normal(0.0, width, len(names)), lo, hi)
 
-    pool = ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
-    try:
+    with engine.executor(jobs, cluster) as run:
         index = 0
         while index < budget:
             points = [candidate(i) for i in range(index, min(budget, index + batch))]
             values = [{n: float(f'{10.0 ** v:.6g}') for n, v in zip(names, p, strict=True)} for p in points]
             work = [(kind, list(scenarios), cfg, v) for v in values]
-            costs = list(pool.map(evaluate, work)) if pool else [evaluate(w) for w in work]
-            for v, c in zip(values, costs, strict=True):
+            for v, c in zip(values, run(evaluate, work), strict=True):
                 trial = Trial(v, c)
                 trials.append(trial)
                 if progress is not None:
                     progress(len(trials), trial, min(trials, key=lambda tr: tr.cost))
             index += len(points)
-    finally:
-        if pool is not None:
-            pool.shutdown()
     return trials
 
 
