@@ -31,7 +31,7 @@ from numba import njit
 
 from plant_sim import chamber, gas, piston, supply, tube, valve
 from plant_sim.params import PlantParams
-from plant_sim.sensors import PressureSensor, standard_normals
+from plant_sim.sensors import NormalStream, PressureSensor
 
 # --- slots of the packed parameter vector -------------------------------------------------
 (K_R, K_GAMMA, K_T_AMB, K_P_AMB, K_P_SET, K_A_LINE, K_V_RES, K_DROOP, K_A_MAX, K_A_LEAK, K_DB,
@@ -369,7 +369,7 @@ class Plant:
             msg = 'chamber B start pressure unknown: set initial_pressure_b_pa or pass the reference start.'
             raise ValueError(msg)
         self.state = initial_state(params, p_b0)
-        self.rng = np.random.default_rng(seed)
+        self.noise = NormalStream(np.random.default_rng(seed), params.sensor_noise_enabled)
         self.time_s = 0.0
         self._held_a = 0.0
         self._held_b = valve.CENTRE_V
@@ -396,7 +396,7 @@ class Plant:
     def measure(self) -> PlantMeasurement:
         """Sample every sensor once (draws five normals from the plant's generator)."""
         p, y = self.params, self.state
-        noise = standard_normals(self.rng, 5, p.sensor_noise_enabled).tolist()
+        noise = self.noise.take(5)
         slots = (YA, YB, YS) if p.sensor_lag_enabled else (PA, PB, PS)
         read = self._sensor.read
         return PlantMeasurement(

@@ -35,8 +35,29 @@ def read_pressure_pa(lagged_pa: float, noise: float, *, ambient_pa: float, noise
                           quantise=quantise).read(lagged_pa, noise)
 
 
-def standard_normals(rng: np.random.Generator, count: int, enabled: bool) -> np.ndarray:
-    """``count`` standard normal draws, or zeros (no draw, so the stream stays put) when disabled."""
-    if not enabled:
-        return np.zeros(count)
-    return rng.standard_normal(count)
+class NormalStream:
+    """Standard normal draws from ``rng``, ``take(count)`` at a time, in exactly the order successive
+    ``rng.standard_normal(count)`` calls give them, but drawn :attr:`BLOCK` at a time: every call
+    into numpy's generator releases and retakes the GIL, which cost ~19 µs a call (a 15 % slower
+    run) whenever another thread lives in the process, as in a Dask worker. Disabled, it hands out
+    zeros and draws nothing, so the stream stays put."""
+
+    BLOCK = 4096
+
+    def __init__(self, rng: np.random.Generator, enabled: bool) -> None:
+        self.rng = rng
+        self.enabled = enabled
+        self._block: list[float] = []
+        self._next = 0
+
+    def take(self, count: int) -> list[float]:
+        """The next ``count`` draws (zeros when disabled)."""
+        if not self.enabled:
+            return [0.0] * count
+        end = self._next + count
+        if end > len(self._block):
+            self._block = self._block[self._next:] + self.rng.standard_normal(max(self.BLOCK, count)).tolist()
+            self._next, end = 0, count
+        drawn = self._block[self._next:end]
+        self._next = end
+        return drawn

@@ -255,3 +255,14 @@ def test_sensor_noise_is_reproducible_for_a_seed() -> None:
     assert a.measure() == b.measure()
     c = Plant(PlantParams(), seed=4, initial_pressure_b_pa=3e5)
     assert a.measure() != c.measure()
+
+
+def test_noise_drawn_in_blocks_is_the_stream_of_one_draw_a_sample() -> None:
+    from plant_sim.sensors import NormalStream
+
+    stream = NormalStream(np.random.default_rng(7), enabled=True)
+    rng = np.random.default_rng(7)
+    for count in [5] * (2 * NormalStream.BLOCK // 5 + 3) + [NormalStream.BLOCK + 9, 1]:  # across block edges
+        assert stream.take(count) == rng.standard_normal(count).tolist()  # bit for bit
+    idle = NormalStream(np.random.default_rng(7), enabled=False)
+    assert idle.take(5) == [0.0] * 5 and idle.rng.standard_normal() == np.random.default_rng(7).standard_normal()
