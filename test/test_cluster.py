@@ -15,10 +15,10 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
+from graph_support import SHORT
 
 from pneumatic_arc.experiment import config as config_file
-from pneumatic_arc.experiment import optuna_search, scenario, sweep
-from graph_support import SHORT
+from pneumatic_arc.experiment import engine, optuna_search, scenario, sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 DASK = Path(sys.executable).with_name('dask')
@@ -88,6 +88,19 @@ def test_a_sweep_on_two_workers_equals_one_process_and_a_killed_worker_changes_n
         again = sweep.sweep(sc, 6, seed=2, cluster=address, progress=kill_one_worker)
         assert killed_at == [2] and workers[0].returncode == -signal.SIGKILL
         assert again == alone  # the dead worker's tasks were rerun on the other: nothing lost, nothing changed
+
+
+def test_a_cluster_whose_every_worker_died_is_one_sentence_not_a_hang(tmp_path: Path,
+                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(engine, 'WORKER_WAIT_S', 3.0)
+    sc = scenario.load(short_scenario_file(tmp_path))
+    with dask_cluster(1) as (address, workers):
+
+        def kill_the_worker(done: int) -> None:
+            workers[0].send_signal(signal.SIGKILL)
+
+        with pytest.raises(engine.ClusterError, match=r'every worker of the Dask cluster at .* has gone'):
+            sweep.sweep(sc, 3, seed=2, cluster=address, progress=kill_the_worker)
 
 
 def test_sweep_json_is_identical_on_a_local_cluster_and_on_jobs(tmp_path: Path) -> None:

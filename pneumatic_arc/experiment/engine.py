@@ -22,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import re
+import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any, TypeVar
@@ -36,7 +37,10 @@ Map = Callable[[Callable[[T], R], Sequence[T]], Iterator[R]]
 CONNECT_TIMEOUT_S = 10.0
 """How long to try to reach a ``tcp://`` scheduler before giving up."""
 WORKER_WAIT_S = 30.0
-"""How long to wait for a ``tcp://`` scheduler to have at least one worker."""
+"""How long to wait for a ``tcp://`` scheduler to have at least one worker, at the start or after
+every worker has gone mid-run."""
+POLL_S = 1.0
+"""How often a waiting command asks the scheduler whether it still has workers."""
 _VERSION_PROBE = "__import__('pneumatic_arc').__version__"
 
 
@@ -103,11 +107,29 @@ def _dask(cluster: str) -> Iterator[Map[Any, Any]]:
             futures = client.map(fn, list(items), pure=False)
             try:
                 for future in futures:
-                    yield future.result()
+                    yield _result(client, future, cluster)
             finally:
                 client.cancel(futures)
 
         yield run
+
+
+def _result(client: Any, future: Any, where: str) -> Any:
+    """``future``'s result; a :class:`ClusterError` once the cluster has had no worker for
+    :data:`WORKER_WAIT_S` (Dask itself would wait for one for ever)."""
+    alone_since: float | None = None
+    while True:
+        try:
+            return future.result(timeout=POLL_S)
+        except TimeoutError:
+            if client.nthreads():
+                alone_since = None
+            elif alone_since is None:
+                alone_since = time.monotonic()
+            elif time.monotonic() - alone_since > WORKER_WAIT_S:
+                raise ClusterError(f'every worker of the Dask cluster at {where} has gone and none came back in '
+                                   f'{WORKER_WAIT_S:g} s: start workers with `dask worker` and run the command '
+                                   'again.') from None
 
 
 def _check_environment(client: Any, where: str) -> None:
