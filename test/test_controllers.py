@@ -41,6 +41,46 @@ def test_arc_flow_terms_match_eq_9_to_12() -> None:
     assert out.voltage_v < 5.0  # too much pressure: discharge
 
 
+def ramp_with_flow_error(delta: float, rate_pa_per_s: float, gains: dict[str, float],
+                         steps: int = 5000) -> tuple[np.ndarray, ArcParams]:
+    """ARC's Step 1 on a fixed chamber B that receives (1 + delta) times the flow ARC asks for
+    (a C_q off by the fraction delta, no adaptation), following p_bd = p0 + rate t: the errors."""
+    prm = ArcParams(adapt_cq=False, gamma_d_per_s=0.0, **gains)  # type: ignore[arg-type]
+    period = 1e-4
+    c = ArcController(prm, CHAMBER, AREA_MAP, FlowModelParams(), period)
+    rt_v = FlowModelParams().gas_constant_j_per_kg_k * CHAMBER.supply_temperature_k / CHAMBER.volume_b_m3(0.0)
+    p_b, errors = 2.0e5, []
+    for k in range(steps):
+        p_d = 2.0e5 + rate_pa_per_s * k * period
+        out = c.step(p_b, 6e5, 0.0, 0.0, p_d, rate_pa_per_s)
+        errors.append(p_b - p_d)
+        p_b += period * (1.0 + delta) * out.q_md_kg_per_s * rt_v  # dp_b/dt = R T_s / V_b q_m, q_m = (1+delta) q_md
+    return np.array(errors), prm
+
+
+@pytest.mark.parametrize('delta', [-0.25, 0.25])
+@pytest.mark.parametrize('rate', [2e5, 1.4e6, 3e6])
+def test_the_scaled_robust_gain_holds_a_flow_error_inside_the_bound_of_its_derivation(delta: float,
+                                                                                      rate: float) -> None:
+    """docs/equations.md: e' = delta r - (1 + delta)(k_p e + h sat(e/eta)), h = k_s1 + delta_b/(1-delta_b)|r|;
+    in the boundary layer e settles at delta r / ((1 + delta)(k_p + h/eta)), and for |delta| <= delta_b
+    it never leaves |e| <= delta_b |r| / ((1 - delta_b)(k_p + h/eta)) < eta, however fast the ramp."""
+    gains = {'k_p_per_s': 10.0, 'k_s1_pa_per_s': 7e5, 'eta_pa': 2e4, 'flow_error_bound': 0.25}
+    e, prm = ramp_with_flow_error(delta, rate, gains)
+    h = prm.k_s1_pa_per_s + prm.flow_error_bound / (1 - prm.flow_error_bound) * rate
+    settled = delta * rate / ((1 + delta) * (prm.k_p_per_s + h / prm.eta_pa))
+    bound = prm.flow_error_bound * rate / ((1 - prm.flow_error_bound) * (prm.k_p_per_s + h / prm.eta_pa))
+    assert e[-1] == pytest.approx(settled, rel=1e-6)
+    assert np.max(np.abs(e)) <= bound * (1 + 1e-9) < prm.eta_pa
+    # the seed's constant gain: the same flow error settles farther out; on the fastest ramp with too
+    # little flow, out of the layer, where e' = 0 gives e = (delta r + (1 + delta) k_s1) / ((1 + delta) k_p)
+    unscaled, _ = ramp_with_flow_error(delta, rate, {**gains, 'flow_error_bound': 0.0}, 20000)  # 15 time constants
+    assert abs(unscaled[-1]) > abs(e[-1])
+    if rate == 3e6 and delta < 0:
+        outside = (delta * rate + (1 + delta) * prm.k_s1_pa_per_s) / ((1 + delta) * prm.k_p_per_s)
+        assert unscaled[-1] == pytest.approx(outside, rel=1e-5) and abs(outside) > prm.eta_pa
+
+
 def test_step3_voltage_delivers_the_desired_flow_in_the_model() -> None:
     c = arc(adapt_cq=False)
     out = c.step(3e5, 5.5e5, 0.2, 0.0, 3e5, 5e4)

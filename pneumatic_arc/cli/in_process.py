@@ -106,38 +106,57 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         msg = f'--variants must be at least 1, not {args.variants}.'
         raise UserError(msg)
     _check_where(args)
-    sc = scenario.load(args.scenario)
+    scenarios = [scenario.load(path) for path in args.scenario]
+    names = [sc.name for sc in scenarios]
+    if len(set(names)) < len(names):
+        raise UserError('sweep: two of the scenarios have the same name; give each reference its own.')
     table = sys.stderr if args.json else sys.stdout  # with --json, stdout is the JSON alone
-    print(f'{sc.name}: ARC and PID on {args.variants} plants drawn from '
+    print(f"{', '.join(names)}: ARC and PID on {args.variants} plants drawn from "
           + ', '.join(f'{k} {lo:g}..{hi:g}' for k, (lo, hi) in sweep.RANGES.items()), flush=True, file=table)
-    runs = 2 * args.variants
-    bar = Progress(runs, f'sweep {sc.name}', stream=sys.stderr, every=max(1, runs // 10))
-    outcomes = sweep.sweep(sc, args.variants, seed=args.seed, jobs=args.jobs, cluster=args.cluster,
+    runs = 2 * args.variants * len(scenarios)
+    bar = Progress(runs, 'sweep', stream=sys.stderr, every=max(1, runs // 10))
+    outcomes = sweep.sweep(scenarios, args.variants, seed=args.seed, jobs=args.jobs, cluster=args.cluster,
                            progress=lambda n: bar.step(n, f'{n}/{runs} runs', {}))
     bar.close()
-    print(f"{'controller':<11}{'stable':>8}{'unstable':>10}{'max: median':>13}{'p90':>8}{'worst':>8}"
-          f"{'mean: median':>14}{'p90':>8}{'worst':>8}   [kPa, true pressure]", file=table)
-    summary = {}
-    for kind in ('arc', 'pid'):
-        s = sweep.statistics(outcomes, kind)
-        summary[kind] = s
-        cells = [f"{s.get(f'true_{m}_pa_{q}', float('nan')) / 1e3:8.2f}" for m in ('max', 'mean')
-                 for q in ('median', 'p90', 'worst')]
-        print(f"{kind.upper():<11}{s['runs'] - s['unstable']:>8}{s['unstable']:>10}{cells[0]:>13}{cells[1]}{cells[2]}"
-              f"{cells[3]:>14}{cells[4]}{cells[5]}", file=table)
+    statistics: dict[str, dict[str, dict[str, float | int]]] = {}
+    ratios: dict[str, dict[str, float]] = {}
+    for sc in scenarios:
+        if len(scenarios) > 1:
+            print(f'\n{sc.name}', file=table)
+        print(f"{'controller':<11}{'stable':>8}{'unstable':>10}{'max: median':>13}{'p90':>8}{'worst':>8}"
+              f"{'mean: median':>14}{'p90':>8}{'worst':>8}   [kPa, true pressure]", file=table)
+        statistics[sc.name] = {}
+        for kind in ('arc', 'pid'):
+            st = sweep.statistics(outcomes, kind, sc.name)
+            statistics[sc.name][kind] = st
+            cells = [f"{st.get(f'true_{m}_pa_{q}', float('nan')) / 1e3:8.2f}" for m in ('max', 'mean')
+                     for q in ('median', 'p90', 'worst')]
+            print(f"{kind.upper():<11}{st['runs'] - st['unstable']:>8}{st['unstable']:>10}{cells[0]:>13}{cells[1]}"
+                  f"{cells[2]}{cells[3]:>14}{cells[4]}{cells[5]}", file=table)
+        r = sweep.ratio_summary(sweep.peak_ratios(outcomes, sc.name))
+        ratios[sc.name] = r
+        print(f"ARC ahead of PID on the true peak error in {round(r['arc_ahead_fraction'] * args.variants)} of "
+              f"{args.variants} plants; ARC/PID peak ratio median {r['arc_over_pid_peak_median']:.2f}, "
+              f"p90 {r['arc_over_pid_peak_p90']:.2f}", file=table)
     for o in outcomes:
         if not o.stable:
-            print(f'unstable: variant {o.variant}, {o.controller.upper()}, true max {o.true_max_pa / 1e3:.1f} kPa, '
-                  + ', '.join(f'{k}={v:.4g}' for k, v in o.plant.items()), file=table)
-    ahead = sweep.arc_ahead(outcomes)
-    print(f'ARC ahead of PID on the true peak error in {ahead} of {args.variants} plants', file=table)
+            print(f'unstable: {o.scenario}, variant {o.variant}, {o.controller.upper()}, true max '
+                  f'{o.true_max_pa / 1e3:.1f} kPa, ' + ', '.join(f'{k}={v:.4g}' for k, v in o.plant.items()),
+                  file=table)
     if args.plot:
-        from pneumatic_arc.evaluation.figures import sweep_histogram
-        sweep_histogram(outcomes, Path(args.plot), sc.name)
-        print(f'histogram written to {args.plot}', file=table)
+        from pneumatic_arc.evaluation.figures import sweep_histogram, sweep_ratio_figure
+        if len(scenarios) == 1:
+            sweep_histogram(outcomes, Path(args.plot), names[0])
+        else:
+            sweep_ratio_figure({n: sweep.peak_ratios(outcomes, n) for n in names}, Path(args.plot), args.variants)
+        print(f'figure written to {args.plot}', file=table)
     if args.json:
-        print(strict_json.dumps({'scenario': sc.name, 'variants': args.variants, 'seed': args.seed,
-                                 'statistics': summary, 'runs': [dataclasses.asdict(o) for o in outcomes]}, indent=2))
+        head: dict[str, object] = ({'scenario': names[0], 'variants': args.variants, 'seed': args.seed,
+                                    'statistics': statistics[names[0]], 'ratio': ratios[names[0]]}
+                                   if len(scenarios) == 1 else
+                                   {'scenarios': names, 'variants': args.variants, 'seed': args.seed,
+                                    'statistics': statistics, 'ratio': ratios})
+        print(strict_json.dumps({**head, 'runs': [dataclasses.asdict(o) for o in outcomes]}, indent=2))
     return 0
 
 

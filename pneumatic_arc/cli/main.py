@@ -129,7 +129,8 @@ def build_parser() -> argparse.ArgumentParser:
     rep.set_defaults(func=cmd_replay)
 
     sw = sub.add_parser('sweep', help='ARC and PID over many plants drawn around the scenario\'s')
-    sw.add_argument('scenario', help='scenario YAML file')
+    sw.add_argument('scenario', nargs='+',
+                    help='scenario YAML file(s): several are a family of references run on the same drawn plants')
     sw.add_argument('--variants', type=int, required=True, help='number of plants to draw')
     sw.add_argument('--jobs', type=int, default=2, help='parallel worker processes')
     sw.add_argument('--cluster', metavar='local:N|tcp://HOST:PORT', help=CLUSTER_HELP)

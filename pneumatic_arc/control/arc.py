@@ -11,7 +11,12 @@ Step 1, Eq. (8)-(12), with V_b = V_b0 + A_b (L - x) and e_p = p_b - p_bd:
     q_{mds2} = -k_{s1}\\,\\mathrm{sat}(e_p/\\eta)\\frac{V_b}{R T_s}
 
 (the seed's Eq. 12 lost the function name; a boundary-layer saturation satisfies Eq. 14), and
-Eq. (16)-(18): d/dt d_p0_hat = Proj(Gamma_1 e_p).
+Eq. (16)-(18): d/dt d_p0_hat = Proj(Gamma_1 e_p). The robust gain of Eq. (12) grows with the size
+of the model compensation, as Yao's ARC needs it to dominate a flow error that grows with the
+flow: k_s1 becomes h = k_s1 + delta/(1-delta) |q_mda| R T_s / V_b for a relative flow error
+bounded by delta (``flow_error_bound``; 0 is the seed's constant k_s1). Derivation and the bound
+it gives in docs/equations.md. ``feedforward_lead_s`` lets the caller hand q_mda the reference's
+dp_bd/dt that far ahead (:meth:`ArcParams.lead_step`), to lead the valve's spool.
 
 Step 2, Eq. (19)-(22): C_q = a0 + a1 p_r + a2 p_r^2 of each flow path by projected least
 squares. Both sides of Eq. (5) pass the stable filter H(s) = 1/(tau s + 1), so dp_b/dt is never
@@ -54,6 +59,12 @@ class ArcParams:
     eta_pa: float = param(2000.0, unit='Pa', lo=0.0, lo_open=True, hi=1e6, doc='boundary layer eta, Eq. (12)')
     gamma_d_per_s: float = param(200.0, unit='1/s^2', lo=0.0, hi=1e7,
                                  doc='adaptation rate Gamma_1 of d_p0_hat, Eq. (16)')
+    flow_error_bound: float = param(0.0, unit='1', lo=0.0, hi=0.9,
+                                    doc='bound delta on the relative error of the delivered flow: the robust gain '
+                                        'grows by delta/(1-delta) |dp/dt of q_mda| (docs/equations.md)')
+    feedforward_lead_s: float = param(0.0, unit='s', lo=0.0, hi=0.05,
+                                      doc='q_mda takes dp_bd/dt this far ahead (rounded to periods): leads the '
+                                          'lag of spool, sensor and filter (docs/equations.md)')
     d_p0_max_pa_per_s: float = param(3.0e5, unit='Pa/s', lo=0.0, hi=1e8,
                                      doc='projection bound |d_p0_hat| <= this, Eq. (16)')
     adapt_cq: bool = param(True, unit='', doc='estimate C_q on line (Step 2)')
@@ -75,6 +86,12 @@ class ArcParams:
         if np.any(lo > init) or np.any(init > hi):
             msg = 'ArcParams: need cq_lower <= cq_initial <= cq_upper for each of a0 a1 a2.'
             raise ParameterError(msg)
+
+    def lead_step(self, step: int, period_s: float, last_step: int) -> int:
+        """The period whose dp_bd/dt the model compensation of period ``step`` takes: ``step`` plus
+        the lead in whole periods, the reference's last period at most (the graph's preview and the
+        in-process runner both ask this, so they stay equal bit for bit)."""
+        return min(step + round(self.feedforward_lead_s / period_s), last_step)
 
     def vector(self, name: str) -> np.ndarray:
         """One of the three-number string fields (cq_initial, cq_lower, cq_upper) as an array."""
@@ -160,7 +177,8 @@ class ArcController:
 
     def step(self, pressure_pa: float, supply_pressure_pa: float, position_m: float, velocity_m_per_s: float,
              desired_pa: float, desired_rate_pa_per_s: float) -> ArcOutput:
-        """One control period: Steps 1-3, then the adaptation laws for the next period."""
+        """One control period: Steps 1-3, then the adaptation laws for the next period.
+        ``desired_rate_pa_per_s`` is dp_bd/dt at the lead's period (:meth:`ArcParams.lead_step`)."""
         prm, m, c = self.params, self.model, self.chamber
         inputs = (pressure_pa, supply_pressure_pa, position_m, velocity_m_per_s, desired_pa, desired_rate_pa_per_s)
         # one sum is non-finite when any input is (or when they overflow, which _plausible refuses too)
@@ -175,8 +193,11 @@ class ArcController:
         q_mda = -m.alpha * p_b * c.piston_area_m2 * v / rt - vb_rt * self.d_p0_hat + vb_rt * desired_rate_pa_per_s
         # Eq. (11): q_mds1 = -k_p e_p V_b/(R T_s)
         q_mds1 = -prm.k_p_per_s * e_p * vb_rt
-        # Eq. (12): q_mds2 = -k_s1 sat(e_p/eta) V_b/(R T_s)
-        q_mds2 = -prm.k_s1_pa_per_s * saturation(e_p / prm.eta_pa) * vb_rt
+        # Eq. (12) with a gain that dominates a flow error of up to delta: q_mds2 = -h sat(e_p/eta) V_b/(R T_s),
+        # h = k_s1 + delta/(1 - delta) |q_mda| R T_s / V_b
+        delta = prm.flow_error_bound
+        h = prm.k_s1_pa_per_s + delta / (1.0 - delta) * abs(q_mda) / vb_rt
+        q_mds2 = -h * saturation(e_p / prm.eta_pa) * vb_rt
         q_md = q_mda + q_mds1 + q_mds2
         # Step 3: q_m(u) = a_in A_in(u) C_q,in C_m p_s/sqrt(T) - a_out A_out(u) C_q,out C_m p_b/sqrt(T) = q_md
         beta = self.rls.beta

@@ -162,6 +162,25 @@ def sweep_histogram(outcomes: Sequence[Any], path: Path, scenario: str) -> Path:
     return _save(fig, path)
 
 
+def sweep_ratio_figure(ratios: dict[str, np.ndarray], path: Path, plants: int) -> Path:
+    """One panel per reference of a family: ARC's true peak error over PID's, plant by plant
+    (log axis; left of 1 ARC is ahead)."""
+    fig, axes = plt.subplots(1, len(ratios), figsize=(4.2 * len(ratios), 3.6), squeeze=False)
+    for ax, (name, r) in zip(axes[0], ratios.items(), strict=True):
+        finite = r[np.isfinite(r) & (r > 0)]
+        bins = np.geomspace(min(0.1, finite.min()), max(2.0, finite.max()), 25) if len(finite) else 10
+        ax.hist(finite, bins=bins, color=COLOURS['arc'], alpha=0.8)
+        ax.axvline(1.0, color='k', lw=1)
+        ax.set_xscale('log')
+        ax.set_xlabel('ARC / PID true peak error')
+        ax.set_ylabel('plants')
+        ax.set_title(f'{name}: ahead on {np.mean(r < 1.0):.0%}, median {np.median(r):.2f}', fontsize=9)
+        ax.grid(True, alpha=0.3)
+    fig.suptitle(f'ARC against PID on {plants} drawn plants, per reference')
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return _save(fig, path)
+
+
 def area_map_figure(voltage_v: np.ndarray, charging_m2: np.ndarray, discharging_m2: np.ndarray, fitted: Any,
                     path: Path) -> Path:
     """Measured effective areas per flow path and the fitted strictly monotone map (seed Fig. 2)."""

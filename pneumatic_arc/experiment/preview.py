@@ -63,8 +63,9 @@ class PreviewBuffer:
         kept = [p for p in self._previews if p.start_ns < preview.start_ns]
         self._previews = [*kept, preview]
 
-    def sample(self, ns: int) -> tuple[float, float, float] | None:
-        """(p_bd [Pa], dp_bd/dt [Pa/s], x_d [m]) at stamp ``ns``, or None where no preview covers it."""
+    def sample(self, ns: int, *, ahead: bool = False) -> tuple[float, float, float] | None:
+        """(p_bd [Pa], dp_bd/dt [Pa/s], x_d [m]) at stamp ``ns``, or None where no preview covers it.
+        A look ``ahead`` of the period being answered keeps what lies before it."""
         previews = self._previews
         for j in range(len(previews) - 1, -1, -1):
             p = previews[j]
@@ -75,7 +76,7 @@ class PreviewBuffer:
             if ns >= end:
                 return None
             i = (ns - p.start_ns) // p.period_ns
-            if j > 0:
+            if j > 0 and not ahead:
                 del previews[:j]  # stamps only move forward: what lies before p is done with
             return float(p.pressure_pa[i]), float(p.rate_pa_per_s[i]), float(p.position_m[i])
         return None

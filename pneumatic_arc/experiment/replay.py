@@ -95,9 +95,11 @@ def replay(rec: Recording, overrides: dict[str, Any] | None = None, area_map: Ar
         p_b, dp_b = kal_b.update(float(d['p_b_measured_pa'][k]))
         p_s, _ = kal_s.update(float(d['p_s_measured_pa'][k]))
         out['p_b_estimate_pa'][k], out['dp_b_estimate_pa_per_s'][k], out['p_s_estimate_pa'][k] = p_b, dp_b, p_s
-        p_d, dp_d = float(d['p_b_desired_pa'][k]), float(d['dp_b_desired_pa_per_s'][k])
+        p_d = float(d['p_b_desired_pa'][k])
         if arc is not None:
-            o = arc.step(p_b, p_s, float(d['x_measured_m'][k]), float(d['v_measured_m_per_s'][k]), p_d, dp_d)
+            # the feed-forward lead reads the recorded reference ahead (the bag's end at most)
+            dp_ff = float(d['dp_b_desired_pa_per_s'][min(arc.params.lead_step(k, sc.period_s, sc.steps - 1), n - 1)])
+            o = arc.step(p_b, p_s, float(d['x_measured_m'][k]), float(d['v_measured_m_per_s'][k]), p_d, dp_ff)
             out['u_b_v'][k], out['d_p0_hat_pa_per_s'][k] = o.voltage_v, o.d_p0_hat_pa_per_s
             out['cq_in_a0'][k], out['cq_out_a0'][k] = o.cq_charging[0], o.cq_discharging[0]
         elif pid is not None:

@@ -126,7 +126,9 @@ def run(scenario: Scenario, controller: ControllerKind, *, seed: int | None = No
                truth.pressure_a_pa, meas.supply_pressure_pa, truth.supply_pressure_pa, p_s, truth.position_m,
                meas.position_m, truth.velocity_m_per_s, meas.velocity_m_per_s, np.nan if x_d is None else x_d, u_a]
         if arc is not None:
-            a = arc.step(p_b, p_s, meas.position_m, meas.velocity_m_per_s, p_d, dp_d)
+            lead = arc.params.lead_step(k, period, n - 1)
+            dp_ff = dp_d if lead == k else reference.sample(lead * period)[1]
+            a = arc.step(p_b, p_s, meas.position_m, meas.velocity_m_per_s, p_d, dp_ff)
             u_b = a.voltage_v
             row += [u_b, float(a.saturated), truth.temperature_b_k, kal_b.innovation_pa, a.q_md_kg_per_s,
                     a.q_mda_kg_per_s, a.q_mds1_kg_per_s, a.q_mds2_kg_per_s, a.d_p0_hat_pa_per_s,

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -54,6 +54,7 @@ class Outcome:
     true_max_pa: float
     true_mean_pa: float
     stable: bool
+    scenario: str = ''
 
 
 def draw_plants(base: PlantParams, count: int, seed: int) -> list[dict[str, float]]:
@@ -76,15 +77,17 @@ def _run(args: tuple[Scenario, int, str, dict[str, float]]) -> Outcome:
     assert isinstance(true, dict)
     peak, mean = float(true['max_abs_error_pa']), float(true['mean_abs_error_pa'])
     stable = math.isfinite(peak) and peak < UNSTABLE_PA
-    return Outcome(index, kind, overrides, peak, mean, stable)
+    return Outcome(index, kind, overrides, peak, mean, stable, sc.name)
 
 
-def sweep(sc: Scenario, count: int, *, seed: int = 0, jobs: int = 2, cluster: str | None = None,
+def sweep(sc: Scenario | Sequence[Scenario], count: int, *, seed: int = 0, jobs: int = 2, cluster: str | None = None,
           progress: Callable[[int], None] | None = None) -> list[Outcome]:
-    """Both controllers on ``count`` drawn plants, on ``jobs`` processes or a Dask ``cluster``
-    (:mod:`engine`: the same outcomes either way); ``progress(runs done)`` after each, in order."""
-    plants = draw_plants(sc.plant, count, seed)
-    work = [(sc, i, kind, plant) for i, plant in enumerate(plants) for kind in ('arc', 'pid')]
+    """Both controllers on ``count`` drawn plants, each plant under every scenario given (a family
+    of references on the same plants), on ``jobs`` processes or a Dask ``cluster`` (:mod:`engine`:
+    the same outcomes either way); ``progress(runs done)`` after each, in order."""
+    scenarios = [sc] if isinstance(sc, Scenario) else list(sc)
+    plants = draw_plants(scenarios[0].plant, count, seed)
+    work = [(s, i, kind, plant) for s in scenarios for i, plant in enumerate(plants) for kind in ('arc', 'pid')]
     outcomes: list[Outcome] = []
     with engine.executor(jobs, cluster) as run:
         for outcome in run(_run, work):
@@ -94,9 +97,10 @@ def sweep(sc: Scenario, count: int, *, seed: int = 0, jobs: int = 2, cluster: st
     return outcomes
 
 
-def statistics(outcomes: list[Outcome], controller: str) -> dict[str, float | int]:
-    """Median, 90th percentile and worst of the true errors of the stable runs, and the unstable count."""
-    runs = [o for o in outcomes if o.controller == controller]
+def statistics(outcomes: list[Outcome], controller: str, scenario: str | None = None) -> dict[str, float | int]:
+    """Median, 90th percentile and worst of the true errors of the stable runs, and the unstable count
+    (of one ``scenario`` of a family, or of all outcomes)."""
+    runs = [o for o in outcomes if o.controller == controller and scenario in (None, o.scenario)]
     stable = [o for o in runs if o.stable]
     result: dict[str, float | int] = {'runs': len(runs), 'unstable': len(runs) - len(stable)}
     for key in ('true_max_pa', 'true_mean_pa'):
@@ -109,10 +113,30 @@ def statistics(outcomes: list[Outcome], controller: str) -> dict[str, float | in
 
 
 def arc_ahead(outcomes: list[Outcome]) -> int:
-    """On how many plants a stable ARC run had a smaller true peak error than PID's."""
-    by_key = {(o.variant, o.controller): o for o in outcomes}
-    return sum(1 for (variant, kind), o in by_key.items()
-               if kind == 'arc' and o.stable and o.true_max_pa < by_key[(variant, 'pid')].true_max_pa)
+    """On how many plants (and scenarios) a stable ARC run had a smaller true peak error than PID's."""
+    by_key = {(o.scenario, o.variant, o.controller): o for o in outcomes}
+    return sum(1 for (name, variant, kind), o in by_key.items()
+               if kind == 'arc' and o.stable and o.true_max_pa < by_key[(name, variant, 'pid')].true_max_pa)
+
+
+def peak_ratios(outcomes: list[Outcome], scenario: str) -> np.ndarray:
+    """ARC's true peak error over PID's, plant by plant, for one scenario of a family; a plant where
+    ARC is unstable counts as infinity, one where only PID is as zero."""
+    by_key = {(o.variant, o.controller): o for o in outcomes if o.scenario == scenario}
+    ratios = []
+    for (variant, kind), arc in sorted(by_key.items()):
+        if kind != 'arc':
+            continue
+        pid = by_key[(variant, 'pid')]
+        ratios.append(math.inf if not arc.stable else 0.0 if not pid.stable else arc.true_max_pa / pid.true_max_pa)
+    return np.array(ratios)
+
+
+def ratio_summary(ratios: np.ndarray) -> dict[str, float]:
+    """Median and 90th percentile of the ARC/PID peak ratio and the share of plants where ARC is ahead."""
+    return {'arc_over_pid_peak_median': float(np.median(ratios)),
+            'arc_over_pid_peak_p90': float(np.percentile(ratios, 90)),
+            'arc_ahead_fraction': float(np.mean(ratios < 1.0))}
 
 
 def on_plant(sc: Scenario, changes: dict[str, float]) -> Scenario:

@@ -50,6 +50,7 @@ class ArcNode(Node):
                              'polytropic factors a_in, a_out of Eq. (1)')
         sc = scenario_file.load(path)
         self.period_ns = round(1e9 / sc.control_rate_hz)
+        self.period_s, self.last_step = sc.period_s, sc.steps - 1
         self.params = DataclassParameters(self, ArcParams(), read_only=('cq_initial',),
                                           on_change=lambda p: self.arc.set_params(p))
         self.arc = ArcController(self.params.value, ChamberModel.from_plant(sc.plant), AreaMap.load(Path(area_map)),
@@ -67,8 +68,11 @@ class ArcNode(Node):
     def _on_step(self, ns: int, inputs: dict[str, Any]) -> list[tuple[Any, bytes]]:
         s, est = inputs['sample'], inputs['est']
         p_d, dp_d, _ = self.preview.sample(ns)
+        step = ns // self.period_ns
+        lead = self.arc.params.lead_step(step, self.period_s, self.last_step)
+        dp_ff = dp_d if lead == step else self.preview.rate_ahead(lead * self.period_ns, dp_d)
         o = self.arc.step(est.chamber_b_pressure_pa, est.supply_pressure_pa, s.position_m, s.velocity_m_per_s,
-                          p_d, dp_d)
+                          p_d, dp_ff)
         self.rate.tick(o.saturated)
         self.runtime.cpu.tick(ns // self.period_ns)
         state = ARC_STATE.pack(ns, o.error_pa, o.q_md_kg_per_s, o.q_mda_kg_per_s, o.q_mds1_kg_per_s, o.q_mds2_kg_per_s,

@@ -526,3 +526,9 @@ class PreviewInput:
         value = self.buffer.sample(ns)
         assert value is not None
         return value
+
+    def rate_ahead(self, ns: int, fallback: float) -> float:
+        """dp_bd/dt at a later stamp ``ns`` (a controller's feed-forward lead), ``fallback`` where
+        no preview reaches that far yet (a late preview in real time; never in lockstep)."""
+        value = self.buffer.sample(ns, ahead=True)
+        return fallback if value is None else value[1]

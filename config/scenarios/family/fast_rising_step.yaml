@@ -1,0 +1,34 @@
+# A rising step early in the run, 200 -> 350 kPa through a 4 Hz second-order generator (peak
+# demanded rate 1.39 MPa/s, three times the step reference scenario's), then the carriage moves.
+# Issue 12's faster reference family, on the reference scenarios' plant; absolute pressures, SI units.
+name: fast_rising_step
+duration: 5.0
+control_rate: 1000.0
+seed: 1
+plant:
+  supply_pressure_pa: 551325.0
+  ambient_temperature_k: 293.15
+  bore_m: 0.025
+  stroke_m: 0.5
+  dead_volume_m3: 1.5e-5
+  moving_mass_kg: 1.5
+  coulomb_friction_n: 20.0
+  viscous_friction_ns_per_m: 60.0
+  valve_area_scale: 1.0
+  valve_bandwidth_hz: 100.0
+  pressure_noise_std_pa: 500.0
+  position_noise_std_m: 5.0e-6
+  initial_position_m: 0.0
+reference:
+  type: step
+  initial_pa: 200000.0
+  final_pa: 350000.0
+  time_s: 0.5
+  bandwidth_hz: 4.0
+motion:
+  type: back_and_forth
+  start_s: 2.0
+  end_s: 4.5
+  travel_m: 0.2
+metrics:
+  start_s: 0.2
