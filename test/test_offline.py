@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -101,6 +102,29 @@ def test_unstable_runs_are_counted_not_averaged() -> None:
     wild = sweep.Outcome(1, 'arc', {}, 9e9, 9e8, False)
     stats = sweep.statistics([stable, wild], 'arc')
     assert stats['unstable'] == 1 and stats['true_max_pa_worst'] == 1e3
+
+
+def test_a_family_of_references_runs_on_the_same_plants_and_ratios_pair_them_plant_by_plant() -> None:
+    family = [short('sine_moving', 0.8), dataclasses.replace(short('step_moving', 0.8), name='step_short')]
+    outcomes = sweep.sweep(family, 2, seed=3, jobs=1)
+    assert len(outcomes) == 8  # two references x two plants x two controllers
+    by_name = {n: [o for o in outcomes if o.scenario == n] for n in ('sine_moving', 'step_short')}
+    assert [o.plant for o in by_name['sine_moving']] == [o.plant for o in by_name['step_short']]
+    ratios = sweep.peak_ratios(outcomes, 'step_short')
+    arc = [o.true_max_pa for o in by_name['step_short'] if o.controller == 'arc']
+    pid = [o.true_max_pa for o in by_name['step_short'] if o.controller == 'pid']
+    assert ratios.tolist() == [a / p for a, p in zip(arc, pid, strict=True)]
+    assert sweep.statistics(outcomes, 'arc', 'step_short')['runs'] == 2
+
+
+def test_peak_ratios_count_an_unstable_arc_as_behind_and_an_unstable_pid_as_ahead() -> None:
+    runs = [sweep.Outcome(0, 'arc', {}, 1e3, 1e2, True, 's'), sweep.Outcome(0, 'pid', {}, 2e3, 1e2, True, 's'),
+            sweep.Outcome(1, 'arc', {}, 9e9, 1e2, False, 's'), sweep.Outcome(1, 'pid', {}, 2e3, 1e2, True, 's'),
+            sweep.Outcome(2, 'arc', {}, 3e3, 1e2, True, 's'), sweep.Outcome(2, 'pid', {}, 9e9, 1e2, False, 's')]
+    ratios = sweep.peak_ratios(runs, 's')
+    assert ratios.tolist() == [0.5, math.inf, 0.0]
+    summary = sweep.ratio_summary(ratios)
+    assert summary['arc_ahead_fraction'] == pytest.approx(2 / 3) and summary['arc_over_pid_peak_median'] == 0.5
 
 
 def test_sweep_csv_round_trip_and_bad_files(tmp_path: Path) -> None:

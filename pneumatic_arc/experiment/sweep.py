@@ -135,7 +135,7 @@ def peak_ratios(outcomes: list[Outcome], scenario: str) -> np.ndarray:
 def ratio_summary(ratios: np.ndarray) -> dict[str, float]:
     """Median and 90th percentile of the ARC/PID peak ratio and the share of plants where ARC is ahead."""
     return {'arc_over_pid_peak_median': float(np.median(ratios)),
-            'arc_over_pid_peak_p90': float(np.percentile(ratios, 90)),
+            'arc_over_pid_peak_p90': float(np.percentile(ratios, 90, method='higher')),  # a plant's own ratio
             'arc_ahead_fraction': float(np.mean(ratios < 1.0))}
 
 
