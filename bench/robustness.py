@@ -2,7 +2,8 @@
 
 Each variant changes the reference scenarios' plant (the controllers are not told) and prints
 the true-pressure max and mean error of both controllers. The last rows are a falling step that
-ends with the carriage striking chamber A's end stop, and a CSV trajectory.
+ends with the carriage striking chamber A's end stop, and a CSV trajectory. A second table runs
+the faster reference family (config/scenarios/family/, issue 12) on the same plants.
 """
 
 from __future__ import annotations
@@ -35,6 +36,15 @@ def variant_row(name: str) -> str:
     return f'| {name} | ' + ' | '.join(cells) + ' |'
 
 
+FAMILY = ('fast_sine', 'fast_rising_step', 'fast_falling_step')
+
+
+def family_row(name: str) -> str:
+    cells = [errors(sweep.on_plant(scenario.load(SCENARIOS / 'family' / f'{f}.yaml'), sweep.FAR_FROM_DEFAULTS[name]))
+             for f in FAMILY]
+    return f'| {name} | ' + ' | '.join(cells) + ' |'
+
+
 def special_rows() -> list[str]:
     tmp = Path(tempfile.mkdtemp(prefix='pneumatic_arc_robust_'))
     step = (SCENARIOS / 'step_moving.yaml').read_text()
@@ -57,6 +67,13 @@ def main() -> None:
             print(row, flush=True)
     for row in special_rows():
         print(row, flush=True)
+    print()
+    print('The faster reference family, same plants, true chamber B error, max / mean [kPa]:')
+    print('| plant | ' + ' | '.join(f'{f} ARC | {f} PID' for f in FAMILY) + ' |')
+    print('|---|' + '---|' * (2 * len(FAMILY)))
+    with ProcessPoolExecutor(2) as pool:
+        for row in pool.map(family_row, sweep.FAR_FROM_DEFAULTS):
+            print(row, flush=True)
 
 
 if __name__ == '__main__':

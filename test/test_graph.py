@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import time
 from collections.abc import Callable
@@ -27,13 +28,22 @@ from pneumatic_arc.experiment import runner, scenario, session
 
 
 @needs_install
-@pytest.mark.parametrize(('controller', 'compose'), [('arc', False), ('pid', True)])
+@pytest.mark.parametrize(('controller', 'compose', 'changes'), [
+    ('arc', False, {}), ('pid', True, {}),
+    ('arc', True, {'feedforward_lead_s': 0.003, 'flow_error_bound': 0.3})])  # the preview read 3 periods ahead
 def test_lockstep_session_equals_the_in_process_run(short_scenario: scenario.Scenario, tmp_path: Path,
-                                                    controller: str, compose: bool) -> None:
-    result = session.run_session(short_scenario, controller, tmp_path / 'bag', compose=compose, quiet=True)
+                                                    controller: str, compose: bool, changes: dict[str, float]) -> None:
+    cfg = config_file.load(config_file.session_file(controller))
+    params_file = None
+    if changes:
+        cfg = dataclasses.replace(cfg, arc=dataclasses.replace(cfg.arc, **changes))  # type: ignore[arg-type]
+        params_file = tmp_path / 'arc.yaml'
+        config_file.write(params_file, cfg, 'arc', 'test: shipped gains with a lead')
+    result = session.run_session(short_scenario, controller, tmp_path / 'bag', compose=compose, quiet=True,
+                                 params_file=params_file)
     recorded = bag_reader.read(result.bag)
     assert not recorded.partial
-    reference = runner.run(short_scenario, controller)  # type: ignore[arg-type]
+    reference = runner.run(short_scenario, controller, config=cfg)  # type: ignore[arg-type]
     assert len(recorded.data['u_b_v']) == short_scenario.steps
     np.testing.assert_allclose(recorded.data['u_b_v'], reference.data['u_b_v'], rtol=0, atol=1e-9)
     np.testing.assert_allclose(recorded.data['u_a_v'], reference.data['u_a_v'], rtol=0, atol=1e-9)
