@@ -123,7 +123,8 @@ def test_tune_with_optuna_resumes_from_the_command_line_and_refuses_storage_with
     base = [sys.executable, '-m', 'pneumatic_arc.cli', 'tune', str(sc.path), '--controller', 'pid', '--dry-run',
             '--batch', '2', '--jobs', '1']
     journal = str(tmp_path / 'study.journal')
-    refused = subprocess.run([*base, '--budget', '2', '--storage', journal], cwd=ROOT, capture_output=True, text=True)
+    refused = subprocess.run([*base, '--budget', '2', '--sampler', 'legacy', '--storage', journal], cwd=ROOT,
+                             capture_output=True, text=True)
     assert refused.returncode == 2 and 'needs --sampler cmaes or tpe' in refused.stderr
     first = subprocess.run([*base, '--budget', '2', '--sampler', 'tpe', '--storage', journal], cwd=ROOT,
                            capture_output=True, text=True, check=True)

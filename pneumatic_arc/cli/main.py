@@ -46,8 +46,9 @@ def build_parser() -> argparse.ArgumentParser:
     tune.add_argument('--cluster', metavar='local:N|tcp://HOST:PORT', help=CLUSTER_HELP)
     tune.add_argument('--config', help='parameter file to update (default: config/<controller>.yaml)')
     tune.add_argument('--dry-run', action='store_true', help='print the best gains, write nothing')
-    tune.add_argument('--sampler', choices=('legacy', 'cmaes', 'tpe'), default='legacy',
-                      help='legacy: the shrinking-Gaussian search the shipped gains came from; cmaes, tpe: Optuna')
+    tune.add_argument('--sampler', choices=('cmaes', 'tpe', 'legacy'), default='cmaes',
+                      help='cmaes (the shipped gains came from it), tpe: Optuna; legacy: the earlier '
+                           'shrinking-Gaussian search, whose batch is --jobs')
     tune.add_argument('--batch', type=int, default=8,
                       help='Optuna: trials asked and told together (the answer depends on it, not on --jobs)')
     tune.add_argument('--storage', metavar='FILE',
