@@ -88,6 +88,10 @@ def test_optuna_search_is_seeded_starts_at_the_defaults_and_does_not_depend_on_j
     assert all(box[n][0] * (1 - 1e-6) <= v <= box[n][1] * (1 + 1e-6) for t in one for n, v in t.values.items())
     other = optuna_search.tune('pid', [sc], cfg, budget=6, sampler=sampler, seed=4, batch=3, jobs=1)
     assert [t.values for t in other[1:]] != [t.values for t in one[1:]]  # the seed matters
+    start = tuning.config_in_box('pid', cfg)  # --from-config: the shipped gains are trial 0
+    assert start != tuning.defaults_in_box('pid')
+    going_on = optuna_search.tune('pid', [sc], cfg, budget=4, sampler=sampler, seed=3, batch=2, start=start)
+    assert going_on[0].values == pytest.approx(start, rel=1e-5)
 
 
 def test_optuna_study_resumes_from_its_journal_and_a_failed_candidate_is_a_failed_trial(
@@ -126,6 +130,9 @@ def test_tune_with_optuna_resumes_from_the_command_line_and_refuses_storage_with
     refused = subprocess.run([*base, '--budget', '2', '--sampler', 'legacy', '--storage', journal], cwd=ROOT,
                              capture_output=True, text=True)
     assert refused.returncode == 2 and 'needs --sampler cmaes or tpe' in refused.stderr
+    refused = subprocess.run([*base, '--budget', '2', '--sampler', 'legacy', '--from-config'], cwd=ROOT,
+                             capture_output=True, text=True)
+    assert refused.returncode == 2 and '--from-config starts an Optuna study' in refused.stderr
     first = subprocess.run([*base, '--budget', '2', '--sampler', 'tpe', '--storage', journal], cwd=ROOT,
                            capture_output=True, text=True, check=True)
     again = subprocess.run([*base, '--budget', '4', '--sampler', 'tpe', '--storage', journal], cwd=ROOT,

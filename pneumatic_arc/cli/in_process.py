@@ -59,6 +59,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
         raise UserError(f'--batch must be at least 1, not {args.batch}.')
     if args.storage and args.sampler == 'legacy':
         raise UserError('--storage keeps an Optuna study: it needs --sampler cmaes or tpe.')
+    if args.from_config and args.sampler == 'legacy':
+        raise UserError('--from-config starts an Optuna study: it needs --sampler cmaes or tpe.')
     cfg_path = Path(args.config) if args.config else config_file.session_file(args.controller)
     cfg = config_file.load(cfg_path)
     bar = Progress(args.budget, f'tune {args.controller} ({args.sampler})')
@@ -77,6 +79,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
             trials = optuna_search.tune(
                 args.controller, scenarios, cfg, budget=args.budget, sampler=args.sampler, seed=args.seed,
                 jobs=args.jobs, cluster=args.cluster, batch=args.batch, storage=storage, progress=report,
+                start=tuning.config_in_box(args.controller, cfg) if args.from_config else None,
                 resumed=lambda n: print(f'resuming the study in {storage}: {n} trials found', flush=True))
     except KeyboardInterrupt:
         bar.close()

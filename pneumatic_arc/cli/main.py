@@ -51,6 +51,9 @@ def build_parser() -> argparse.ArgumentParser:
                            'shrinking-Gaussian search, whose batch is --jobs')
     tune.add_argument('--batch', type=int, default=8,
                       help='Optuna: trials asked and told together (the answer depends on it, not on --jobs)')
+    tune.add_argument('--from-config', action='store_true',
+                      help='Optuna: start from the gains in --config (trial 0, and the CMA-ES mean) '
+                           'instead of the code defaults')
     tune.add_argument('--storage', metavar='FILE',
                       help='Optuna: keep the study in this journal file; the same command resumes it')
     tune.add_argument('--plant-variant', action='append', metavar='KEY=VALUE[,KEY=VALUE]',

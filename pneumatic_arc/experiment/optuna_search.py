@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -29,9 +30,10 @@ SAMPLERS = ('cmaes', 'tpe')
 DEFAULT_BATCH = 8
 
 
-def study_name(kind: str, sampler: str, seed: int, batch: int, scenarios: Sequence[Scenario]) -> str:
+def study_name(kind: str, sampler: str, seed: int, batch: int, scenarios: Sequence[Scenario],
+               start: dict[str, float] | None = None) -> str:
     """A name that changes with anything that changes the search: a journal holds one study per command."""
-    what = '|'.join(f'{sc.name}:{sc.duration_s}:{sc.seed}:{sc.plant}' for sc in scenarios)
+    what = '|'.join(f'{sc.name}:{sc.duration_s}:{sc.seed}:{sc.plant}' for sc in scenarios) + f'|{start}'
     digest = hashlib.sha256(what.encode()).hexdigest()[:12]
     return f'pneumatic_arc-{kind}-{sampler}-seed{seed}-batch{batch}-{digest}'
 
@@ -40,8 +42,9 @@ def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerCo
          sampler: str = 'cmaes', seed: int = 0, jobs: int = 1, cluster: str | None = None,
          batch: int = DEFAULT_BATCH,
          storage: Path | None = None, progress: Callable[[int, Trial, Trial], None] | None = None,
-         resumed: Callable[[int], None] | None = None) -> list[Trial]:
-    """Every finished trial in order (failed ones cost infinity); the best is ``min(trials, key=cost)``."""
+         resumed: Callable[[int], None] | None = None, start: dict[str, float] | None = None) -> list[Trial]:
+    """Every finished trial in order (failed ones cost infinity); the best is ``min(trials, key=cost)``.
+    ``start`` (default: the code's defaults) is trial 0 and, for CMA-ES, the search's initial mean."""
     import optuna
     from optuna.distributions import BaseDistribution, FloatDistribution
     from optuna.trial import TrialState
@@ -49,14 +52,18 @@ def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerCo
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     space: dict[str, BaseDistribution] = {n: FloatDistribution(lo, hi, log=True)
                                           for n, (lo, hi) in SEARCH_SPACE[kind].items()}
-    start = defaults_in_box(kind)
-    chosen = (optuna.samplers.CmaEsSampler(seed=seed) if sampler == 'cmaes'
-              else optuna.samplers.TPESampler(seed=seed))
+    first = defaults_in_box(kind) if start is None else start
+    if sampler == 'cmaes':
+        with warnings.catch_warnings():  # x0 is marked for removal in Optuna 6; pinned 5.1 has it
+            warnings.simplefilter('ignore')
+            chosen: Any = optuna.samplers.CmaEsSampler(seed=seed, x0=first if start is not None else None)
+    else:
+        chosen = optuna.samplers.TPESampler(seed=seed)
     kept = None
     if storage is not None:
         from optuna.storages.journal import JournalFileBackend
         kept = optuna.storages.JournalStorage(JournalFileBackend(str(storage)))
-    study = optuna.create_study(study_name=study_name(kind, sampler, seed, batch, scenarios), storage=kept,
+    study = optuna.create_study(study_name=study_name(kind, sampler, seed, batch, scenarios, start), storage=kept,
                                 sampler=chosen, direction='minimize', load_if_exists=True)
     for stale in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
         study.tell(stale.number, state=TrialState.FAIL)  # asked, never told: the run that asked was stopped
@@ -65,7 +72,7 @@ def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerCo
     if found and resumed is not None:
         resumed(found)
     if not study.trials:
-        study.enqueue_trial(start)  # trial 0: the code's defaults
+        study.enqueue_trial(first)  # trial 0: the code's defaults, or the start asked for
     trials = [_as_trial(done) for done in study.get_trials(deepcopy=False, states=finished)]
     with engine.executor(jobs, cluster) as run:
         while len(trials) < budget:
