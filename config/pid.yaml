@@ -1,6 +1,6 @@
 # PID session parameters of pneumatic_arc 0.2.0 (ROS 2 parameter file).
 # Values not searched by the command below are the dataclass defaults.
-# tuned pid: pneumatic-arc tune config/scenarios/step_moving.yaml config/scenarios/sine_moving.yaml --controller pid --budget 200 --jobs 2 --plant-variant valve_area_scale=0.75 --plant-variant valve_area_scale=1.25  (cost 0.6810)
+# tuned pid: pneumatic-arc tune config/scenarios/step_moving.yaml config/scenarios/sine_moving.yaml config/scenarios/family/fast_sine.yaml config/scenarios/family/fast_rising_step.yaml config/scenarios/family/fast_falling_step.yaml --controller pid --budget 200 --jobs 2 --from-config --plant-variant valve_area_scale=0.75,supply_pressure_pa=4.5e5,moving_mass_kg=3,ambient_temperature_k=283,coulomb_friction_n=40,static_friction_n=60,pressure_noise_std_pa=1000 --plant-variant valve_area_scale=1.25,supply_pressure_pa=7e5,moving_mass_kg=1,ambient_temperature_k=313,coulomb_friction_n=10,pressure_noise_std_pa=250  (cost 1.7070)
 pid_node:
   ros__parameters:
     p: 0.082272  # [V/kPa] proportional gain

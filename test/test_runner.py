@@ -54,7 +54,7 @@ def test_arc_beats_pid_on_the_reference_scenarios(name: str) -> None:
     # issue 2's margins over the equally tuned PID: 2x on the true peak (met: 2.2x step, 2.4x sine);
     # 1.5x on the true mean is not reached (1.3x, 1.4x; README "Results"), so this checks what holds
     assert pid_true['max_abs_error_pa'] >= 2.0 * arc_true['max_abs_error_pa']
-    assert pid_true['mean_abs_error_pa'] >= 1.2 * arc_true['mean_abs_error_pa']
+    assert pid_true['mean_abs_error_pa'] >= 1.3 * arc_true['mean_abs_error_pa']  # 1.33x step, 1.44x sine
     assert float(arc['control_tv_v_per_s']) < float(pid['control_tv_v_per_s'])  # type: ignore[arg-type]
     arc_measured = arc['measured']
     assert isinstance(arc_measured, dict)
@@ -65,14 +65,14 @@ def test_arc_beats_pid_on_the_reference_scenarios(name: str) -> None:
         assert arc_measured['steady_state_error_pa'] < 0.5e3
 
 
-BEHIND = {('valve area +25 %', 'sine_moving'): 'issue 12: on the adiabatic tube ARC is 15 % behind PID here '
-                                                '(1.47 against 1.28 kPa); on the isothermal one it was 3 % ahead'}
+BEHIND: dict[tuple[str, str], str] = {}
 """Where ARC is known to be behind PID on the peak error. The test asserts it is behind there, so
 the day it is ahead again the entry must go (and the README's robustness table say so)."""
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize('name', ['step_moving', 'sine_moving'])
+@pytest.mark.parametrize('name', ['step_moving', 'sine_moving', 'family/fast_sine', 'family/fast_rising_step',
+                                  'family/fast_falling_step'])
 @pytest.mark.parametrize('variant', [v for v in sweep.FAR_FROM_DEFAULTS if v != 'defaults'])
 def test_arc_stays_stable_and_ahead_of_pid_far_from_the_defaults(variant: str, name: str) -> None:
     base = scenario.load(ROOT / 'config' / 'scenarios' / f'{name}.yaml')
