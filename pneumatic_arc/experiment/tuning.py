@@ -112,16 +112,17 @@ def evaluate(args: tuple[str, list[Scenario], config_file.ControllerConfig, dict
 def config_in_box(kind: str, cfg: config_file.ControllerConfig) -> dict[str, float]:
     """The searched parameters as ``cfg`` has them, clipped into the box: the start of a search that
     goes on from a parameter file's gains (``tune --from-config``)."""
-    current: dict[str, Any] = dataclasses.asdict(cfg.arc if kind == 'arc' else cfg.pid)
-    current.update(dataclasses.asdict(cfg.kalman))
-    return {n: min(max(float(current[n]), lo), hi) for n, (lo, hi) in SEARCH_SPACE[kind].items()}
+    return _in_box(kind, cfg.arc if kind == 'arc' else cfg.pid, cfg.kalman)
 
 
 def defaults_in_box(kind: str) -> dict[str, float]:
     """The code's defaults of the searched parameters, clipped into the box: every search's first
     candidate (it never depends on the file it will overwrite)."""
-    current: dict[str, Any] = dataclasses.asdict(ArcParams() if kind == 'arc' else PidParams())
-    current.update(dataclasses.asdict(KalmanParams()))
+    return _in_box(kind, ArcParams() if kind == 'arc' else PidParams(), KalmanParams())
+
+
+def _in_box(kind: str, controller: Any, kalman: KalmanParams) -> dict[str, float]:
+    current: dict[str, Any] = {**dataclasses.asdict(controller), **dataclasses.asdict(kalman)}
     return {n: min(max(float(current[n]), lo), hi) for n, (lo, hi) in SEARCH_SPACE[kind].items()}
 
 
