@@ -112,13 +112,6 @@ def statistics(outcomes: list[Outcome], controller: str, scenario: str | None = 
     return result
 
 
-def arc_ahead(outcomes: list[Outcome]) -> int:
-    """On how many plants (and scenarios) a stable ARC run had a smaller true peak error than PID's."""
-    by_key = {(o.scenario, o.variant, o.controller): o for o in outcomes}
-    return sum(1 for (name, variant, kind), o in by_key.items()
-               if kind == 'arc' and o.stable and o.true_max_pa < by_key[(name, variant, 'pid')].true_max_pa)
-
-
 def peak_ratios(outcomes: list[Outcome], scenario: str) -> np.ndarray:
     """ARC's true peak error over PID's, plant by plant, for one scenario of a family; a plant where
     ARC is unstable counts as infinity, one where only PID is as zero."""
