@@ -422,19 +422,27 @@ def test_kalman_node_rejects_wild_readings_counts_them_and_warns(tmp_path: Path)
         pub = node.create_publisher(RigSample, 'rig/sample', SENSOR_QOS)
         estimates: dict[int, PressureEstimates] = {}
         warnings: list[str] = []
-        node.create_subscription(PressureEstimates, 'estimator/pressures',
-                                 lambda m: estimates.setdefault(m.header.stamp.nanosec // 1_000_000, m), SENSOR_QOS)
+        node.create_subscription(PressureEstimates, 'estimator/pressures', lambda m: estimates.setdefault(
+            m.header.stamp.sec * 1000 + m.header.stamp.nanosec // 1_000_000, m), SENSOR_QOS)
         node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: warnings.extend(
             s.message for s in m.status if s.name == 'kalman_node' and s.level == b'\x01'), 10)
         end = time.monotonic() + 30.0
-        while pub.get_subscription_count() < 1 and time.monotonic() < end:
-            rclpy.spin_once(node, timeout_sec=0.05)
-        for k in range(400):
-            pub.publish(RigSample(header=Header(stamp=stamp(k * 1_000_000)), pressure_b_pa=wild.get(k, 3e5 + 50.0 * k),
+        # Warm up until an estimate comes back: both directions matched, so none of the 400 is
+        # published to a reader that has not matched yet (volatile topics keep nothing for it).
+        first = 0
+        while not estimates and time.monotonic() < end:
+            pub.publish(RigSample(header=Header(stamp=stamp(first * 1_000_000)), pressure_b_pa=3e5,
                                   supply_pressure_pa=6e5))
+            first += 1
+            rclpy.spin_once(node, timeout_sec=0.1)
+        for k in range(400):
+            pub.publish(RigSample(header=Header(stamp=stamp((first + k) * 1_000_000)),
+                                  pressure_b_pa=wild.get(k, 3e5 + 50.0 * k), supply_pressure_pa=6e5))
             rclpy.spin_once(node, timeout_sec=0.0)
-        while (len(estimates) < 400 or not any('implausible' in w for w in warnings)) and time.monotonic() < end:
+        while (sum(k >= first for k in estimates) < 400 or not any('implausible' in w for w in warnings)) \
+                and time.monotonic() < end:
             rclpy.spin_once(node, timeout_sec=0.05)
+    estimates = {k - first: m for k, m in estimates.items() if k >= first}
     assert len(estimates) == 400
     flagged = {k for k, m in estimates.items() if m.rejected & 1}
     assert flagged == set(wild)
