@@ -215,3 +215,30 @@ def test_reader_counts_a_gap_inside_the_bag_but_not_a_cut_off_tail(tmp_path: Pat
     assert rec.missing_periods == gaps
     assert len(rec.data['time_s']) == 10  # ten periods of samples every time
     assert int(np.sum(np.isfinite(rec.data['u_b_v']))) == len(commanded)
+
+
+def test_writer_closes_a_chunk_every_chunk_messages_and_a_second_reader_reads_them_all(tmp_path: Path) -> None:
+    """A long recording is cut into chunks of at most ``chunk_messages`` (each chunk's index is
+    written in the recording thread: a bounded stall), and the mcap library, not rosbags, reads back
+    every message in order from an indexed, well-formed file."""
+    from mcap.reader import make_reader
+
+    from pneumatic_arc.bag.writer import BagWriter
+    from pneumatic_arc.cdr import Codec
+
+    sample = Codec('RigSample')
+    writer = BagWriter(tmp_path / 'bag', {'controller': 'arc'}, flush_interval_s=1e9, chunk_messages=100)
+    for k in range(1050):
+        writer.write('/rig/sample', k * 1_000_000, sample.pack(k * 1_000_000, 2e5, 3e5 + k, 5.5e5, 0.0, 0.0, 0.0, 0))
+    writer.close()
+    with (tmp_path / 'bag' / 'bag.mcap').open('rb') as f:
+        reader = make_reader(f)
+        stamps = [m.log_time for _, _, m in reader.iter_messages()]
+        summary = reader.get_summary()
+    assert stamps == [k * 1_000_000 for k in range(1050)]
+    assert summary is not None
+    sizes = sorted(c.message_end_time - c.message_start_time for c in summary.chunk_indexes)
+    assert len(summary.chunk_indexes) == 11  # ten full chunks of 100 and the last 50 at close
+    assert sizes[-1] == 99 * 1_000_000  # no chunk spans more than 100 messages
+    with pytest.raises(ValueError, match='chunk_messages'):
+        BagWriter(tmp_path / 'other', {}, chunk_messages=0)

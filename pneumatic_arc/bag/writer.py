@@ -5,6 +5,12 @@ only at close, so a killed writer used to leave nothing. Here the pending chunk 
 flushed to the file at least every ``flush_interval_s`` of wall time, and the session's custom
 data is written at once to ``session.yaml`` beside the MCAP file, so ``pneumatic-arc bag repair``
 can rebuild index and metadata from what reached the disk.
+
+Real time: closing a chunk writes its message index in Python, about 1 µs a message, in the
+thread that records. In a composed session that is the control loop's thread, so a chunk of half
+a second (some 3500 messages) stalled the loop for several periods at once. A chunk is therefore
+also closed after ``chunk_messages`` messages, which bounds each stall to a fraction of a period
+for the same total work (README, "Through the node graph").
 """
 
 from __future__ import annotations
@@ -44,13 +50,19 @@ def typestore() -> Typestore:
 
 
 SIDECAR = 'session.yaml'
+CHUNK_MESSAGES = 256
+"""A chunk is closed after this many messages at most (module docstring): some 40 periods of a session."""
 """Beside the MCAP file: the custom data, written when the bag is opened (for repair after a crash)."""
 
 
 class BagWriter:
     """One MCAP bag; ``write`` takes a topic, a stamp [ns] and serialized CDR bytes."""
 
-    def __init__(self, path: Path, custom_data: dict[str, str], *, flush_interval_s: float = 0.5) -> None:
+    def __init__(self, path: Path, custom_data: dict[str, str], *, flush_interval_s: float = 0.5,
+                 chunk_messages: int = CHUNK_MESSAGES) -> None:
+        if chunk_messages < 1:
+            msg = f'chunk_messages must be at least 1, not {chunk_messages}.'
+            raise ValueError(msg)
         if path.exists():
             msg = f'{path} exists already, not overwriting; choose another --bag directory.'
             raise BagError(msg)
@@ -70,6 +82,8 @@ class BagWriter:
         self._write_sidecar()
         self.count = 0
         self.flush_interval_s = flush_interval_s
+        self.chunk_messages = chunk_messages
+        self._pending = 0
         self._flushed_at = time.monotonic()
 
     def _write_sidecar(self) -> None:
@@ -87,7 +101,8 @@ class BagWriter:
         """Append one message (bag time = its header stamp)."""
         self._writer.write(self._connections[topic], stamp_ns, data)
         self.count += 1
-        if time.monotonic() - self._flushed_at > self.flush_interval_s:
+        self._pending += 1
+        if self._pending >= self.chunk_messages or time.monotonic() - self._flushed_at > self.flush_interval_s:
             self.flush()
 
     def flush(self) -> None:
@@ -99,6 +114,7 @@ class BagWriter:
         bio = getattr(storage, 'bio', None)
         if bio is not None:
             bio.flush()
+        self._pending = 0
         self._flushed_at = time.monotonic()
 
     def close(self) -> None:
