@@ -1,14 +1,14 @@
 # ARC session parameters of pneumatic_arc 0.2.0 (ROS 2 parameter file).
 # Values not searched by the command below are the dataclass defaults.
-# tuned arc: pneumatic-arc tune config/scenarios/step_moving.yaml config/scenarios/sine_moving.yaml config/scenarios/family/fast_sine.yaml config/scenarios/family/fast_rising_step.yaml config/scenarios/family/fast_falling_step.yaml --controller arc --budget 200 --jobs 2 --sampler cmaes --plant-variant valve_area_scale=0.75,supply_pressure_pa=4.5e5,moving_mass_kg=3,ambient_temperature_k=283,coulomb_friction_n=40,static_friction_n=60,pressure_noise_std_pa=1000 --plant-variant valve_area_scale=1.25,supply_pressure_pa=7e5,moving_mass_kg=1,ambient_temperature_k=313,coulomb_friction_n=10,pressure_noise_std_pa=250  (cost 0.9688)
+# tuned arc: pneumatic-arc tune config/scenarios/step_moving.yaml config/scenarios/sine_moving.yaml config/scenarios/family/fast_sine.yaml config/scenarios/family/fast_rising_step.yaml config/scenarios/family/fast_falling_step.yaml --controller arc --budget 200 --jobs 2 --sampler cmaes --from-config --config config/arc.yaml --storage /tmp/arc_cma_fromlegacy.journal --plant-variant valve_area_scale=0.75,supply_pressure_pa=4.5e5,moving_mass_kg=3,ambient_temperature_k=283,coulomb_friction_n=40,static_friction_n=60,pressure_noise_std_pa=1000 --plant-variant valve_area_scale=1.25,supply_pressure_pa=7e5,moving_mass_kg=1,ambient_temperature_k=313,coulomb_friction_n=10,pressure_noise_std_pa=250  (cost 0.8440)
 arc_node:
   ros__parameters:
-    k_p_per_s: 34.3605  # [1/s] linear robust feedback gain k_p, Eq. (11)
-    k_s1_pa_per_s: 932.6  # [Pa/s] nonlinear robust feedback gain k_s1, Eq. (12)
-    eta_pa: 4564.1  # [Pa] boundary layer eta, Eq. (12)
-    gamma_d_per_s: 1226.59  # [1/s^2] adaptation rate Gamma_1 of d_p0_hat, Eq. (16)
-    flow_error_bound: 0.14943  # [1] bound delta on the relative error of the delivered flow: the robust gain grows by delta/(1-delta) |dp/dt of q_mda| (docs/equations.md)
-    feedforward_lead_s: 0.000610225  # [s] q_mda takes dp_bd/dt this far ahead (rounded to periods): leads the lag of spool, sensor and filter (docs/equations.md)
+    k_p_per_s: 9.42999  # [1/s] linear robust feedback gain k_p, Eq. (11)
+    k_s1_pa_per_s: 105536.0  # [Pa/s] nonlinear robust feedback gain k_s1, Eq. (12)
+    eta_pa: 4903.06  # [Pa] boundary layer eta, Eq. (12)
+    gamma_d_per_s: 2093.53  # [1/s^2] adaptation rate Gamma_1 of d_p0_hat, Eq. (16)
+    flow_error_bound: 0.310008  # [1] bound delta on the relative error of the delivered flow: the robust gain grows by delta/(1-delta) |dp/dt of q_mda| (docs/equations.md)
+    feedforward_lead_s: 0.00357546  # [s] q_mda takes dp_bd/dt this far ahead (rounded to periods): leads the lag of spool, sensor and filter (docs/equations.md)
     d_p0_max_pa_per_s: 300000.0  # [Pa/s] projection bound |d_p0_hat| <= this, Eq. (16)
     adapt_cq: true  # [] estimate C_q on line (Step 2)
     cq_initial: '1.0 0.0 0.0'  # [1] a0 a1 a2 of C_q at start, both paths, Eq. (4)
@@ -21,7 +21,7 @@ arc_node:
     rls_filter_time_constant_s: 0.02  # [s] tau of the regression filter 1/(tau s + 1)
 kalman_node:
   ros__parameters:
-    process_noise_pa_per_s2: 27896000.0  # [Pa/s^2] std of the white second derivative w (Q = std^2)
+    process_noise_pa_per_s2: 27291700.0  # [Pa/s^2] std of the white second derivative w (Q = std^2)
     measurement_noise_pa: 500.0  # [Pa] std of the sensor noise v (R = std^2)
     initial_pressure_std_pa: 5000.0  # [Pa] std of the first estimate of p
     initial_rate_std_pa_per_s: 100000.0  # [Pa/s] std of the first estimate of dp/dt
