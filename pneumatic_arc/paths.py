@@ -33,6 +33,12 @@ def config_dir() -> Path:
     return share / 'config' if share is not None else local
 
 
+def from_checkout() -> bool:
+    """True when the package runs from a source checkout (its ``config/`` used in place), False
+    when it runs from an install, whose ``share/`` a rebuild replaces."""
+    return config_dir() == SOURCE_ROOT / 'config'
+
+
 @cache
 def msg_dir() -> Path:
     """The ``.msg`` files of pneumatic_arc_msgs (checkout or install)."""

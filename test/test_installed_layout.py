@@ -54,3 +54,21 @@ def test_latency_histogram_percentiles_match_numpy_within_a_bin() -> None:
         assert value is not None
         assert abs(value - 1e3 * float(np.percentile(samples, q))) <= 0.011  # one 10 µs bin
     assert LatencyHistogram().percentile_ms(50.0) is None
+
+
+@pytest.mark.skipif(not (INSTALL / 'setup.bash').exists(), reason='no colcon install/ (run make setup)')
+def test_installed_tune_refuses_to_write_its_gains_into_the_install(tmp_path: Path) -> None:
+    """From an install the default parameter file is the installed copy, which a rebuild replaces:
+    tune says so in one sentence and exits 2 before searching; with --config it writes that file."""
+    base = (f'source {ROOT}/env.sh >/dev/null && cd {tmp_path} && pneumatic-arc tune '
+            f'{ROOT}/config/scenarios/step_moving.yaml --controller pid --budget 1 --sampler legacy')
+    refused = subprocess.run(['bash', '-c', base], capture_output=True, text=True)
+    assert refused.returncode == 2, refused.stderr
+    assert 'installed copy' in refused.stderr and '--config FILE' in refused.stderr
+    assert 'Traceback' not in refused.stderr and refused.stderr.count('\n') == 1
+    own = tmp_path / 'pid.yaml'
+    own.write_text((ROOT / 'config' / 'pid.yaml').read_text())
+    wrote = subprocess.run(['bash', '-c', f'{base} --config {own}'], capture_output=True, text=True)
+    assert wrote.returncode == 0, wrote.stderr
+    assert f'wrote {own}' in wrote.stdout
+    assert '--config' in own.read_text().splitlines()[2]  # the header names the command that wrote it

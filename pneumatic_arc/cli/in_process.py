@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 from plant_sim.param_spec import ParameterError
-from pneumatic_arc import __version__, strict_json
+from pneumatic_arc import __version__, paths, strict_json
 from pneumatic_arc.cli.common import (
     REFERENCE_SCENARIOS,
     UserError,
@@ -62,6 +62,11 @@ def cmd_tune(args: argparse.Namespace) -> int:
     if args.from_config and args.sampler == 'legacy':
         raise UserError('--from-config starts an Optuna study: it needs --sampler cmaes or tpe.')
     cfg_path = Path(args.config) if args.config else config_file.session_file(args.controller)
+    if not args.config and not args.dry_run and not paths.from_checkout():
+        # checked before the search: an hour of tuning must not end in a file the next build replaces
+        raise UserError(f'the default parameter file {cfg_path} is the installed copy, which the next build '
+                        f'replaces; pass --config FILE (your checkout\'s config/{args.controller}.yaml, or a '
+                        'file of your own) to say where the tuned gains go, or --dry-run.')
     cfg = config_file.load(cfg_path)
     bar = Progress(args.budget, f'tune {args.controller} ({args.sampler})')
 
