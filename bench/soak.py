@@ -45,6 +45,10 @@ def main() -> None:
             (t0, m0), (t1, m1) = samples[1], samples[-1]  # the first sample is taken during start-up
             print(f'  {node:<18} {m0:7.1f} MiB at {t0:5.0f} s -> {m1:7.1f} MiB at {t1:5.0f} s '
                   f'({m1 - m0:+.1f} MiB, {60.0 * (m1 - m0) / max(t1 - t0, 1.0):+.2f} MiB/min)')
+            # growth that levels off (a pool filling) and growth that does not (a leak) differ here
+            marks = [next((m for t, m in samples if t >= 60.0 * k), samples[-1][1])
+                     for k in range(1, int(samples[-1][0] // 60.0) + 1)]
+            print(f'  {"":<18} each minute: ' + ' '.join(f'{m:.0f}' for m in marks) + ' MiB')
     rec = reader.read(r.bag)
     print(f'bag: {len(rec.data["time_s"])} periods recorded, partial: {rec.partial}')
     # a build-up of missed messages would show as a share of unanswered periods growing minute by minute
