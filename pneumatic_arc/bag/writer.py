@@ -50,9 +50,9 @@ def typestore() -> Typestore:
 
 
 SIDECAR = 'session.yaml'
+"""Beside the MCAP file: the custom data, written when the bag is opened (for repair after a crash)."""
 CHUNK_MESSAGES = 256
 """A chunk is closed after this many messages at most (module docstring): some 40 periods of a session."""
-"""Beside the MCAP file: the custom data, written when the bag is opened (for repair after a crash)."""
 
 
 class BagWriter:
