@@ -37,7 +37,7 @@ from pneumatic_arc.estimation.kalman import KalmanParams, PressureKalman
 from pneumatic_arc.evaluation.metrics import error_metrics, total_variation_per_s
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import scenario as scenario_file
-from pneumatic_arc.experiment.runner import controller_params, make_motion
+from pneumatic_arc.experiment.runner import ControllerKind, controller_params, make_motion
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -85,22 +85,21 @@ class ModelInputKalman(PressureKalman):
         return self.pressure_pa, self.rate_pa_per_s
 
 
-def run(sc: scenario_file.Scenario, kind: str, filter_noise: tuple[float, float] | None) -> dict[str, float]:
+def run(sc: scenario_file.Scenario, kind: ControllerKind, filter_noise: tuple[float, float] | None) -> dict[str, float]:
     """The runner's loop (pneumatic_arc/experiment/runner.py) with chamber B's filter swapped when
     ``filter_noise`` = (std of w_d [Pa/s^2], std of w_p [Pa]) is given; the true errors, TV and
     the model's rate error."""
     cfg = config_file.load(config_file.session_file(kind))
     amap, flow = AreaMap.load(config_file.DEFAULT_AREA_MAP), config_file.flow_model()
-    params = controller_params('arc' if kind == 'arc' else 'pid', sc, cfg)
+    params = controller_params(kind, sc, cfg)
     period, reference, n = sc.period_s, sc.reference(), sc.steps
     plant = Plant(sc.plant, seed=sc.seed, initial_pressure_b_pa=reference.sample(0.0)[0])
     chamber = ChamberModel.from_plant(sc.plant)
     motion = make_motion(sc, chamber, amap, flow)
     meas = plant.measure()
-    kal = PressureKalman(period, cfg.kalman, meas.pressure_b_pa)
-    if filter_noise is not None:
-        kal = ModelInputKalman(period, dataclasses.replace(cfg.kalman, process_noise_pa_per_s2=filter_noise[0]),
-                               meas.pressure_b_pa, filter_noise[1])
+    kal = PressureKalman(period, cfg.kalman, meas.pressure_b_pa) if filter_noise is None else ModelInputKalman(
+        period, dataclasses.replace(cfg.kalman, process_noise_pa_per_s2=filter_noise[0]), meas.pressure_b_pa,
+        filter_noise[1])
     kal_s = PressureKalman(period, cfg.kalman, meas.supply_pressure_pa)
     arc = ArcController(params, chamber, amap, flow, period) if isinstance(params, ArcParams) else None
     pid = PidController(params, period) if isinstance(params, PidParams) else None
@@ -148,7 +147,8 @@ def main() -> None:
     notes: list[str] = []
     for name in ('step_moving', 'sine_moving'):
         sc = scenario_file.load(ROOT / 'config' / 'scenarios' / f'{name}.yaml')
-        for kind in ('arc', 'pid'):
+        kinds: tuple[ControllerKind, ...] = ('arc', 'pid')
+        for kind in kinds:
             base = run(sc, kind, None)
             print(f"| {name} | {kind.upper()} | shipped (Eq. 23-25) | {base['max_kpa']:.3f} | {base['mean_kpa']:.3f} | "
                   f"{base['tv']:.2f} |", flush=True)

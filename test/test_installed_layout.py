@@ -72,3 +72,8 @@ def test_installed_tune_refuses_to_write_its_gains_into_the_install(tmp_path: Pa
     assert wrote.returncode == 0, wrote.stderr
     assert f'wrote {own}' in wrote.stdout
     assert '--config' in own.read_text().splitlines()[2]  # the header names the command that wrote it
+    # the same for the commands that write the valve map and the thermal model, before their tests run
+    for command in ('identify-valve --points 5', 'identify-thermal'):
+        script = f'source {ROOT}/env.sh >/dev/null && cd {tmp_path} && pneumatic-arc {command}'
+        out = subprocess.run(['bash', '-c', script], capture_output=True, text=True)
+        assert out.returncode == 2 and 'installed copy' in out.stderr and '--out FILE' in out.stderr, out.stderr

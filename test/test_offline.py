@@ -237,8 +237,8 @@ def test_writer_closes_a_chunk_every_chunk_messages_and_a_second_reader_reads_th
         summary = reader.get_summary()
     assert stamps == [k * 1_000_000 for k in range(1050)]
     assert summary is not None
-    sizes = sorted(c.message_end_time - c.message_start_time for c in summary.chunk_indexes)
     assert len(summary.chunk_indexes) == 11  # ten full chunks of 100 and the last 50 at close
-    assert sizes[-1] == 99 * 1_000_000  # no chunk spans more than 100 messages
+    # no chunk spans more than 100 messages
+    assert max(c.message_end_time - c.message_start_time for c in summary.chunk_indexes) == 99 * 1_000_000
     with pytest.raises(ValueError, match='chunk_messages'):
         BagWriter(tmp_path / 'other', {}, chunk_messages=0)

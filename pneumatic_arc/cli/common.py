@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from plant_sim.param_spec import ParameterError
-from pneumatic_arc import strict_json
+from pneumatic_arc import paths, strict_json
 from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.bag.provenance import provenance
 from pneumatic_arc.bag.writer import BagError
@@ -28,6 +28,20 @@ REFERENCE_SCENARIOS = ('step_moving', 'sine_moving')
 
 class UserError(Exception):
     """A mistake in the command line; printed without a traceback."""
+
+
+def output_file(given: str | None, shipped: Path, flag: str, *, hint: str = '') -> Path:
+    """Where a command writes its result: ``given``, else the shipped file, but only when running
+    from a checkout. From an install the shipped file is the installed copy, which the next build
+    replaces: refuse, before any work, so an hour of identification or tuning is never lost."""
+    if given:
+        return Path(given)
+    if not paths.from_checkout():
+        msg = (f'the default output {shipped} is the installed copy, which the next build replaces; pass '
+               f'{flag} FILE (your checkout\'s config/{shipped.name}, or a file of your own) to say where the '
+               f'result goes{hint}.')
+        raise UserError(msg)
+    return shipped
 
 
 def _progress(label: str) -> Callable[[float], None]:

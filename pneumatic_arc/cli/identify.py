@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pneumatic_arc.cli.common import UserError
+from pneumatic_arc.cli.common import UserError, output_file
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import scenario
 
@@ -21,6 +21,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from pneumatic_arc.control.flow_model import FlowModelParams
     from pneumatic_arc.control.identification import fit_from_sweep
 
+    out = output_file(args.out, config_file.DEFAULT_AREA_MAP, '--out')
     if args.from_csv:
         u, q_in, q_out = identification.read_sweep_csv(Path(args.from_csv))
         p_test, p_amb, temp = args.test_pressure_pa, args.ambient_pressure_pa, args.temperature_k
@@ -35,7 +36,6 @@ def cmd_identify(args: argparse.Namespace) -> int:
             identification.write_sweep_csv(Path(args.save_sweep), u, q_in, q_out)
     amap = fit_from_sweep(u, q_in, q_out, test_pressure_pa=p_test, ambient_pressure_pa=p_amb, temperature_k=temp,
                           model=FlowModelParams())
-    out = Path(args.out) if args.out else config_file.DEFAULT_AREA_MAP
     command = 'pneumatic-arc identify-valve ' + ' '.join(shlex.quote(a) for a in sys.argv[2:])
     amap.save(out, f'Effective throttling area A_e(u) per flow path (seed Fig. 2), fitted off line.\n'
                    f'Produced by: {command.strip()}\n'
@@ -57,6 +57,7 @@ def cmd_identify_thermal(args: argparse.Namespace) -> int:
     from plant_sim.params import PlantParams
     from pneumatic_arc.control import thermal_identification as thermal
 
+    out = output_file(args.out, config_file.DEFAULT_FLOW_MODEL, '--out')
     tests: list[tuple[str, ChamberTest]] = []
     if args.from_csv:
         if args.volume_m3 is None or not args.volume_m3 > 0.0:
@@ -103,7 +104,6 @@ def cmd_identify_thermal(args: argparse.Namespace) -> int:
                                    ['charging'] * len(charging) + ['discharging'] * len(discharging), strict=True):
         print(f'| {path} | {label} | {f.start_pa / 1e3:.0f} -> {f.end_pa / 1e3:.0f} | '
               f'{f.duration_s:.3f} | {f.alpha:.3f} |')
-    out = Path(args.out) if args.out else config_file.DEFAULT_FLOW_MODEL
     command = 'pneumatic-arc identify-thermal ' + ' '.join(shlex.quote(a) for a in sys.argv[2:])
     thermal.save(out, model, 'Polytropic factors a_in, a_out of Eq. (1), fitted to chamber tests at fixed volume.\n'
                              f'Produced by: {command.strip()}\n{origin}\n'

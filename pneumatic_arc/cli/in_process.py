@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 from plant_sim.param_spec import ParameterError
-from pneumatic_arc import __version__, paths, strict_json
+from pneumatic_arc import __version__, strict_json
 from pneumatic_arc.cli.common import (
     REFERENCE_SCENARIOS,
     UserError,
@@ -21,6 +21,7 @@ from pneumatic_arc.cli.common import (
     _progress,
     _save_series,
     _summary,
+    output_file,
 )
 from pneumatic_arc.evaluation.report import comparison_table
 from pneumatic_arc.experiment import config as config_file
@@ -61,12 +62,11 @@ def cmd_tune(args: argparse.Namespace) -> int:
         raise UserError('--storage keeps an Optuna study: it needs --sampler cmaes or tpe.')
     if args.from_config and args.sampler == 'legacy':
         raise UserError('--from-config starts an Optuna study: it needs --sampler cmaes or tpe.')
-    cfg_path = Path(args.config) if args.config else config_file.session_file(args.controller)
-    if not args.config and not args.dry_run and not paths.from_checkout():
-        # checked before the search: an hour of tuning must not end in a file the next build replaces
-        raise UserError(f'the default parameter file {cfg_path} is the installed copy, which the next build '
-                        f'replaces; pass --config FILE (your checkout\'s config/{args.controller}.yaml, or a '
-                        'file of your own) to say where the tuned gains go, or --dry-run.')
+    shipped = config_file.session_file(args.controller)
+    if args.dry_run:
+        cfg_path = Path(args.config) if args.config else shipped
+    else:
+        cfg_path = output_file(args.config, shipped, '--config', hint=', or --dry-run')
     cfg = config_file.load(cfg_path)
     bar = Progress(args.budget, f'tune {args.controller} ({args.sampler})')
 
