@@ -180,14 +180,16 @@ def declare_checked(node: Node, name: str, default: Any, descriptor: ParameterDe
 class Runtime:
     """Every node's process-level parameters: its real-time set-up and where its statistics go.
 
-    ``realtime_priority``, ``lock_memory``, ``freeze_gc``, ``cpu_affinity`` (read-only) choose the
-    set-up of :mod:`pneumatic_arc.realtime`; ``stats_file`` gets the node's statistics (CPU per
+    ``realtime_priority``, ``background``, ``lock_memory``, ``freeze_gc``, ``cpu_affinity``
+    (read-only) choose the set-up of :mod:`pneumatic_arc.realtime`; ``stats_file`` gets the node's statistics (CPU per
     period in steady state, what the set-up got, and what the node adds) as JSON at the end.
     """
 
     def __init__(self, node: Node) -> None:
         self.node = node
         priority = declare(node, 'realtime_priority', 0, 'SCHED_FIFO priority of the loop thread, 0: off')
+        background = declare(node, 'background', False,
+                             'SCHED_IDLE for every thread: only CPU time no other thread wants (a recorder)')
         lock = declare(node, 'lock_memory', False, 'mlockall the process (no page faults in the loop)')
         freeze = declare(node, 'freeze_gc', True, 'gc.freeze() after start-up and a high gen-0 threshold')
         cpus = declare(node, 'cpu_affinity', '', 'CPUs for the process, e.g. "1" or "0,1"; empty: all')
@@ -199,7 +201,7 @@ class Runtime:
             raise ValueError(msg) from None
         try:
             self.request = RealtimeRequest(priority=int(priority), lock_memory=bool(lock), freeze_gc=bool(freeze),
-                                           cpus=wanted)
+                                           cpus=wanted, background=bool(background))
         except ValueError as exc:
             raise ValueError(f'{node.get_name()}: {exc}') from None
         self.report: RealtimeReport | None = None
@@ -245,22 +247,38 @@ def spin(nodes: Sequence[Node], stop: dict[str, bool], until: Callable[[], bool]
     """Spin every node on one EventsExecutor until ``stop['now']`` or ``until()``.
 
     A node with a wall-clock loop (the bridge in real time) has ``next_deadline()`` (monotonic
-    seconds) and ``on_deadline()``: the executor sleeps in ``spin_once`` up to the earliest
-    deadline, handling callbacks as they come, and never busy-waits.
+    seconds) and ``on_deadline()``: the executor handles callbacks as they come up to the earliest
+    deadline, and never busy-waits. It does so in one call (``spin_until_future_complete`` on a
+    future that never completes, with the time to the deadline as timeout), not in a
+    ``spin_once`` per callback: that round trip through Python comes about a dozen times a period
+    in a composed session (README, "Through the node graph"). A callback that moves its node's
+    deadline earlier calls the node's ``wake_loop()`` (set here), which ends the call at once.
+    ``until()`` and ``stop`` are looked at between calls, at most 0.1 s apart.
     """
     from rclpy.experimental import EventsExecutor
+    from rclpy.task import Future
 
     executor = EventsExecutor()
     for node in nodes:
         executor.add_node(node)
+    woken = [Future()]
+
+    def wake_loop() -> None:
+        if not woken[0].done():
+            woken[0].set_result(None)
+
     clocked: list[Any] = [n for n in nodes if hasattr(n, 'next_deadline')]
+    for n in clocked:
+        n.wake_loop = wake_loop
     while not stop['now'] and not until():
         timeout = 0.1
         now = time.monotonic()
         for n in clocked:
             timeout = min(timeout, n.next_deadline() - now)
         if timeout > 0.0:
-            executor.spin_once(timeout_sec=timeout)
+            executor.spin_until_future_complete(woken[0], timeout_sec=timeout)
+            if woken[0].done():
+                woken[0] = Future()
         now = time.monotonic()
         for n in clocked:
             if now >= n.next_deadline():

@@ -101,6 +101,9 @@ class PlantNode(LifecycleNode):
         self.written = -1
         self.fresh = False
         self.missing = self.overruns = self.safe_periods = self.resends = 0
+        self.missing_by_second: dict[int, int] = {}
+        """Real time: periods without a fresh command, by second of the session (where they cluster)."""
+        self.cfg_rate = max(1, round(sc.control_rate_hz))
         self._sent_at = 0.0
         self._started = False
         self._started_at = self._finished_at = 0.0
@@ -129,6 +132,8 @@ class PlantNode(LifecycleNode):
         self._configure_error = ''
         self.link_stats: dict[str, Any] | None = None
         self._last_answered_at: float | None = None
+        self.wake_loop: Callable[[], None] = lambda: None
+        """Set by the spin loop (:func:`pneumatic_arc.nodes.common.spin`): the next deadline moved earlier."""
         if cfg.autostart:
             self.trigger_configure()
             if self.backend is None:  # a rig that cannot be reached is a start error (one sentence, exit 2)
@@ -238,6 +243,8 @@ class PlantNode(LifecycleNode):
         if self.cfg.mode == 'realtime' and self.written >= 0:
             if not self.fresh:
                 self.missing += 1 + max(skipped, 0)  # no new command since the last sample: the rig holds the old
+                second = r.index // self.cfg_rate
+                self.missing_by_second[second] = self.missing_by_second.get(second, 0) + 1 + max(skipped, 0)
             self.fresh = False
             if not self.active or now - self._last_command_at > self.cfg.command_timeout_s:
                 # never hold a stale command: both valves to the safe state until commands return
@@ -326,6 +333,7 @@ class PlantNode(LifecycleNode):
             return
         if self.written < 0 and self.cfg.mode == 'realtime':
             self._started_at = time.monotonic()  # the rig's clock runs from the first answer
+            self.wake_loop()  # the first deadline is now set: the spin loop must not sleep past it
         self.written = max(self.written, k)
         self.backend.write(k, u_a, self._interlock(u_b), safe=safe)
         self._pump()
@@ -397,7 +405,9 @@ class PlantNode(LifecycleNode):
         stats: dict[str, Any] = {
             'mode': self.cfg.mode, 'backend': self.cfg.backend, 'steps': self.steps, 'wall_time_s': wall,
             'real_time_factor': sim / wall if wall > 0 else None,
-            'missing_commands': self.missing, 'safe_state_periods': self.safe_periods, 'overruns': self.overruns,
+            'missing_commands': self.missing,
+            'missing_by_second': {str(k): v for k, v in sorted(self.missing_by_second.items())},
+            'safe_state_periods': self.safe_periods, 'overruns': self.overruns,
             'overpressure_periods': self.overpressure_periods, 'vent_episodes': self.vent_episodes,
             'resends': self.resends,
             'latency_p50_ms': self.latencies.percentile_ms(50.0), 'latency_p99_ms': self.latencies.percentile_ms(99.0),
