@@ -27,6 +27,7 @@
     <param name="bag_path" value="$(var bag)"/>
     <param name="controller" value="$(var controller)"/>
     <param name="params_files" value="[$(var params_file)]"/>
+    <param name="background" value="$(eval &quot;'$(var mode)' == 'realtime'&quot;)"/>
   </node>
   <node pkg="pneumatic_arc" exec="kalman_node" name="kalman_node" output="screen">
     <param from="$(var params_file)"/>

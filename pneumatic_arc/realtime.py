@@ -8,7 +8,11 @@ refuses it (an unprivileged user gets a one-line warning and the default schedul
 - ``mlockall(MCL_CURRENT | MCL_FUTURE)``, so no page fault lands in a period;
 - ``gc.freeze()`` after start-up and a high threshold for the youngest generation, so a
   collection pause is rare and short (the loop allocates few objects a period);
-- CPU affinity.
+- CPU affinity;
+- SCHED_IDLE for every thread of the process (``background``): it then runs only on CPU time
+  that no thread of the normal or a real-time policy wants, so its work never delays a period's.
+  A real-time session runs its recorder so (README, "Through the node graph"); Linux keeps the
+  policy per thread, so every thread that exists is set, and threads started later inherit it.
 """
 
 from __future__ import annotations
@@ -38,8 +42,13 @@ class RealtimeRequest:
     freeze_gc: bool = True
     cpus: tuple[int, ...] = ()
     """CPU affinity; empty keeps every CPU."""
+    background: bool = False
+    """SCHED_IDLE for every thread (module docstring); excludes ``priority``."""
 
     def __post_init__(self) -> None:
+        if self.background and self.priority:
+            msg = 'background (SCHED_IDLE) and realtime_priority (SCHED_FIFO) exclude each other; choose one.'
+            raise ValueError(msg)
         if not 0 <= self.priority <= 98:
             msg = f'realtime_priority = {self.priority} is impossible: it must be 0 (off) or 1..98.'
             raise ValueError(msg)
@@ -82,6 +91,13 @@ def set_up(request: RealtimeRequest) -> RealtimeReport:
             report.memory_locked = True
         else:
             report.refused.append(f'mlockall: {os.strerror(ctypes.get_errno())}')
+    if request.background:
+        try:
+            for tid in os.listdir('/proc/self/task'):
+                os.sched_setscheduler(int(tid), os.SCHED_IDLE, os.sched_param(0))
+            report.scheduler = 'SCHED_IDLE'
+        except OSError as exc:
+            report.refused.append(f'SCHED_IDLE: {exc.strerror}')
     if request.priority:
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(request.priority))

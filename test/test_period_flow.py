@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -95,3 +97,27 @@ def test_cpu_meter_counts_from_warm_up_and_real_time_request_is_validated() -> N
         RealtimeRequest(priority=99)
     with pytest.raises(ValueError, match='names CPUs this machine lacks'):
         RealtimeRequest(cpus=(4096,))
+    with pytest.raises(ValueError, match='exclude each other'):
+        RealtimeRequest(background=True, priority=10)
+
+
+def test_background_puts_every_thread_of_the_process_on_sched_idle() -> None:
+    """Linux keeps the policy per thread: a thread started before the set-up (as the DDS threads
+    are) must end up on SCHED_IDLE too, and one started after inherits it. In a child process,
+    since it changes the process."""
+    code = '''
+import os, threading, time
+from pneumatic_arc.realtime import RealtimeRequest, set_up
+before = threading.Thread(target=time.sleep, args=(2.0,), daemon=True)
+before.start()
+report = set_up(RealtimeRequest(background=True, freeze_gc=False))
+after = threading.Thread(target=time.sleep, args=(2.0,), daemon=True)
+after.start()
+tids = [int(t) for t in os.listdir('/proc/self/task')]
+print(report.scheduler, len(tids), sorted({os.sched_getscheduler(t) == os.SCHED_IDLE for t in tids}))
+'''
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, check=True, timeout=60)
+    scheduler, threads, idle = out.stdout.split(maxsplit=2)
+    assert scheduler == 'SCHED_IDLE'
+    assert int(threads) >= 3  # the main thread, the two above (and any a library started)
+    assert idle.strip() == '[True]'

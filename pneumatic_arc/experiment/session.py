@@ -110,8 +110,11 @@ def session_plan(scenario_path: str, controller: str, bag: Path, params: Path, m
     common = ['-p', f'scenario_file:={scenario_path}', '-p', f'sensor_qos:={qos}']
     controller_node = 'arc_node' if controller == 'arc' else 'pid_node'
     subscribers = 4  # kalman, trajectory, recorder, and the PID on raw pressure or not: at least these
+    # real time: the recorder on CPU time the chain does not want (SCHED_IDLE; README, "Through the node graph")
+    background = str(mode == 'realtime').lower()
     plan = [
         ('recorder_node', ['-p', f'bag_path:={bag.resolve()}', '-p', f'controller:={controller}',
+                           '-p', f'background:={background}',
                            '-p', f'params_files:=[{params.resolve()}]', '-p', f"git_revision:='{git_revision()}'"]),
         ('kalman_node', ['--params-file', str(params)]),
         ('trajectory_node', []),
@@ -162,8 +165,9 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
     if compose:
         # one process: the nodes' (flag, value) pairs as global arguments, one parameter file, one stats file
         pairs = [(extra[i], extra[i + 1]) for _, extra in plan for i in range(0, len(extra), 2)]
-        merged = [arg for flag, value in pairs if flag == '-p' and not value.startswith('stats_file:=')
-                  for arg in (flag, value)]
+        # one process, set up once as the plant asks: a node's own scheduling is not everybody's
+        own = ('stats_file:=', 'background:=')
+        merged = [arg for flag, value in pairs if flag == '-p' and not value.startswith(own) for arg in (flag, value)]
         merged += ['--params-file', str(params), '-p', f'stats_file:={stats_path}', '-p', 'composed:=true']
         plan = [('composed_session', merged)]
     env = session_environment(domain_id)
