@@ -10,7 +10,6 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pytest
 
 from pneumatic_arc.experiment import scenario, session
@@ -142,7 +141,3 @@ def wait_for_progress(bag: Path, timeout_s: float = 60.0) -> None:
         if any(f.stat().st_size > 0 for f in bag.glob('*.mcap')):
             return
         time.sleep(0.2)
-
-
-def recorded_gaps(data: dict[str, np.ndarray]) -> bool:
-    return bool(np.any(np.isnan(data['u_b_v'][:-1])))

@@ -16,7 +16,6 @@ from graph_support import (
     leave_domain,
     needs_install,
     node_and_client,
-    recorded_gaps,
     short_file,
 )
 
@@ -233,6 +232,8 @@ def test_real_time_statistics_count_what_a_slow_controller_did(tmp_path: Path) -
           f"{result['latency_p99_ms']:.2f} ms; loop {result['real_time_factor']:.3f}x, wall "
           f"{result['wall_time_s']:.3f} s (this client saw {wall_s:.3f} s from first to last sample)")
     assert unanswered >= sc.steps // 4 - 2
+    assert sum(result['missing_by_second'].values()) == missed  # where they fell, by second of the session
+    assert max(int(second) for second in result['missing_by_second']) < sc.duration_s
     # a period is missed when no answer came before the next sample: at least the unanswered ones, and
     # a few more (an answer late by more than a period: this Python client's 0.5 ms sleep overshoots;
     # 59-252 of 3000 periods measured here over 16 runs)
@@ -362,7 +363,11 @@ def test_a_restarted_controller_resumes_without_a_pressure_spike(tmp_path: Path)
     print(f'restart at step {restart}: true error max {before:.0f} Pa before, {after:.0f} Pa after')
     unrecorded = {k: int(np.sum(np.isnan(v[restart:restart + 1000]))) for k, v in data.items()
                   if k in ('p_b_true_pa', 'p_b_desired_pa', 'u_b_v') and np.any(np.isnan(v[restart:restart + 1000]))}
-    assert not unrecorded and not recorded_gaps(data), unrecorded
+    assert not unrecorded, unrecorded
+    # a command can go unrecorded only where the killed process published it and died before DDS had
+    # handed it to the recorder too (the bridge got it): inside the states' gap at the kill, nowhere else
+    lost = np.flatnonzero(np.isnan(data['u_b_v'][:-1]))
+    assert all(int(recorded[jump]) < k < restart for k in lost), (lost, int(recorded[jump]), restart)
     # no spike: the restarted controller tracks within a small factor of how it tracked before
     # (the README's runs: 357-590 Pa after, 350-584 Pa before)
     assert after < 1.5e3 and after < 3.0 * before
