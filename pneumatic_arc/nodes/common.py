@@ -248,38 +248,36 @@ def spin(nodes: Sequence[Node], stop: dict[str, bool], until: Callable[[], bool]
 
     A node with a wall-clock loop (the bridge in real time) has ``next_deadline()`` (monotonic
     seconds) and ``on_deadline()``: the executor handles callbacks as they come up to the earliest
-    deadline, and never busy-waits. It does so in one call (``spin_until_future_complete`` on a
-    future that never completes, with the time to the deadline as timeout), not in a
-    ``spin_once`` per callback: that round trip through Python comes about a dozen times a period
-    in a composed session (README, "Through the node graph"). A callback that moves its node's
-    deadline earlier calls the node's ``wake_loop()`` (set here), which ends the call at once.
-    ``until()`` and ``stop`` are looked at between calls, at most 0.1 s apart.
+    deadline (``spin_once`` with the time left as timeout), and never busy-waits. The deadline is
+    worked out once per round, not after every callback, and ``until()`` and ``stop`` are looked
+    at between rounds, at most 0.1 s apart: a callback costs one trip through this loop, about a
+    dozen a period composed (README, "Through the node graph"). A callback that moves its node's
+    deadline earlier calls the node's ``wake_loop()`` (set here), which ends the round.
+    ``spin_until_future_complete`` would handle a round in one call, but it leaks about 32 bytes a
+    call in this rclpy (2 MiB a minute at 1 kHz, measured), so it is not used.
     """
     from rclpy.experimental import EventsExecutor
-    from rclpy.task import Future
 
     executor = EventsExecutor()
     for node in nodes:
         executor.add_node(node)
-    woken = [Future()]
+    woken = [False]
 
     def wake_loop() -> None:
-        if not woken[0].done():
-            woken[0].set_result(None)
+        woken[0] = True
 
     clocked: list[Any] = [n for n in nodes if hasattr(n, 'next_deadline')]
     for n in clocked:
         n.wake_loop = wake_loop
+    monotonic = time.monotonic
     while not stop['now'] and not until():
-        timeout = 0.1
-        now = time.monotonic()
+        deadline = monotonic() + 0.1
         for n in clocked:
-            timeout = min(timeout, n.next_deadline() - now)
-        if timeout > 0.0:
-            executor.spin_until_future_complete(woken[0], timeout_sec=timeout)
-            if woken[0].done():
-                woken[0] = Future()
-        now = time.monotonic()
+            deadline = min(deadline, n.next_deadline())
+        while not woken[0] and (timeout := deadline - monotonic()) > 0.0:
+            executor.spin_once(timeout_sec=timeout)
+        woken[0] = False
+        now = monotonic()
         for n in clocked:
             if now >= n.next_deadline():
                 n.on_deadline()
