@@ -253,8 +253,8 @@ def spin(nodes: Sequence[Node], stop: dict[str, bool], until: Callable[[], bool]
     at between rounds, at most 0.1 s apart: a callback costs one trip through this loop, about a
     dozen a period composed (README, "Through the node graph"). A callback that moves its node's
     deadline earlier calls the node's ``wake_loop()`` (set here), which ends the round.
-    ``spin_until_future_complete`` would handle a round in one call, but it leaks about 32 bytes a
-    call in this rclpy (2 MiB a minute at 1 kHz, measured), so it is not used.
+    ``spin_until_future_complete`` would handle a round in one call, but it leaks 24-32 bytes a
+    call in this rclpy (1.9 MiB a minute at 1 kHz in a soak, measured), so it is not used.
     """
     from rclpy.experimental import EventsExecutor
 

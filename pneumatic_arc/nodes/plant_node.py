@@ -103,7 +103,6 @@ class PlantNode(LifecycleNode):
         self.missing = self.overruns = self.safe_periods = self.resends = 0
         self.missing_by_second: dict[int, int] = {}
         """Real time: periods without a fresh command, by second of the session (where they cluster)."""
-        self.cfg_rate = max(1, round(sc.control_rate_hz))
         self._sent_at = 0.0
         self._started = False
         self._started_at = self._finished_at = 0.0
@@ -242,9 +241,10 @@ class PlantNode(LifecycleNode):
         self._last_measured_b = r.pressure_b_pa
         if self.cfg.mode == 'realtime' and self.written >= 0:
             if not self.fresh:
-                self.missing += 1 + max(skipped, 0)  # no new command since the last sample: the rig holds the old
-                second = r.index // self.cfg_rate
-                self.missing_by_second[second] = self.missing_by_second.get(second, 0) + 1 + max(skipped, 0)
+                lost = 1 + max(skipped, 0)  # no new command since the last sample: the rig holds the old
+                self.missing += lost
+                second = r.index * self.period_ns // 1_000_000_000
+                self.missing_by_second[second] = self.missing_by_second.get(second, 0) + lost
             self.fresh = False
             if not self.active or now - self._last_command_at > self.cfg.command_timeout_s:
                 # never hold a stale command: both valves to the safe state until commands return
