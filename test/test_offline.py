@@ -242,3 +242,21 @@ def test_writer_closes_a_chunk_every_chunk_messages_and_a_second_reader_reads_th
     assert max(c.message_end_time - c.message_start_time for c in summary.chunk_indexes) == 99 * 1_000_000
     with pytest.raises(ValueError, match='chunk_messages'):
         BagWriter(tmp_path / 'other', {}, chunk_messages=0)
+
+
+def test_evaluate_calls_periods_without_a_command_damage_in_lockstep_and_unanswered_in_real_time() -> None:
+    """A lockstep bridge waits for every answer, so a lockstep bag without a command for a period
+    lost data; in real time a late chain answers only the newest sample, so the same gap is said
+    as what it most likely is. Unreadable messages are damage in both."""
+    from pneumatic_arc.cli.graph import gaps_note
+
+    def note(mode: str, missing: int, unreadable: int = 0) -> str:
+        return gaps_note(Recording(Path('b'), {}, {'mode': mode}, False, missing, unreadable))
+
+    assert note('lockstep', 0) == note('realtime', 0) == ''
+    assert note('lockstep', 7) == ' (the bag is damaged: 7 control periods without data; the metrics cover the rest)'
+    assert 'damaged' not in note('realtime', 7) and '7 control periods without a valve B command' in note('realtime', 7)
+    assert 'chain never answered' in note('realtime', 7)
+    both = note('realtime', 7, 2)
+    assert 'the bag is damaged: 2 unreadable message(s);' in both and 'control periods without data' not in both
+    assert '7 control periods without a valve B command' in both

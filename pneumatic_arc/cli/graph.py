@@ -100,6 +100,24 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     return 130 if result.interrupted else 0
 
 
+def gaps_note(rec: bag_reader.Recording) -> str:
+    """What evaluate says of the periods a bag lacks ('' for none).
+
+    Unreadable messages are damage. A period without a valve B command is damage in a lockstep
+    bag, where every sample is answered; in a real-time bag it is mostly a sample the chain never
+    answered (a late chain answers the newest sample, not the backlog), so it is said as that.
+    """
+    realtime = rec.custom_data.get('mode') == 'realtime'
+    lost = [f'{rec.unreadable_messages} unreadable message(s)'] if rec.unreadable_messages else []
+    if rec.missing_periods and not realtime:
+        lost.append(f'{rec.missing_periods} control periods without data')
+    note = f' (the bag is damaged: {", ".join(lost)}; the metrics cover the rest)' if lost else ''
+    if rec.missing_periods and realtime:
+        note += (f' ({rec.missing_periods} control periods without a valve B command: in real time, samples the'
+                 ' chain never answered or commands the recorder missed; the metrics cover the rest)')
+    return note
+
+
 def _rig_of(custom: dict[str, str]) -> str:
     """'<identity> over udp at HOST:PORT' for a bag of a rig session ('' for the in-process simulator)."""
     try:
@@ -124,9 +142,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         sc, controller, summary, partial = _bag_summary(Path(name), rec)
         rows.append((sc, controller, summary))
         series.append(figures.Series(f'{controller.upper()}', sc.name, controller, rec.data))
-        damaged = bool(rec.missing_periods or rec.unreadable_messages)
+        gaps = gaps_note(rec)
         note = f"{name}: {sc.name} / {controller.upper()}" + (
-            ' (partial bag: the session ended early)' if partial and not damaged else '')
+            ' (partial bag: the session ended early)' if partial and not gaps else '')
         made = provenance(rec.custom_data)
         made_all.append(made)
         if made.describe():
@@ -136,10 +154,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             note += f' (rig: {rig})'
         if rec.custom_data.get('recovered') == 'true':
             note += f" (recovered by `bag repair` after a crash: {rec.custom_data.get('recovered_messages')} messages)"
-        if damaged:
-            lost = [f'{rec.unreadable_messages} unreadable message(s)'] if rec.unreadable_messages else []
-            lost += [f'{rec.missing_periods} control periods without data'] if rec.missing_periods else []
-            note += f' (the bag is damaged: {", ".join(lost)}; the metrics cover the rest)'
+        note += gaps
         notes.append(note)
         if args.json:
             print(strict_json.dumps(summary))  # JSON Lines: one object per bag, one line each
