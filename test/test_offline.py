@@ -251,7 +251,7 @@ def test_evaluate_calls_periods_without_a_command_damage_in_lockstep_and_unanswe
     from pneumatic_arc.cli.graph import gaps_note
 
     def note(mode: str, missing: int, unreadable: int = 0) -> str:
-        return gaps_note(Recording(Path('b'), {}, {'mode': mode}, False, missing, unreadable))
+        return gaps_note(Recording(Path('b'), {}, {'mode': mode}, False, missing, unreadable), mode)
 
     assert note('lockstep', 0) == note('realtime', 0) == ''
     assert note('lockstep', 7) == ' (the bag is damaged: 7 control periods without data; the metrics cover the rest)'

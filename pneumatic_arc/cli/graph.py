@@ -100,14 +100,14 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     return 130 if result.interrupted else 0
 
 
-def gaps_note(rec: bag_reader.Recording) -> str:
-    """What evaluate says of the periods a bag lacks ('' for none).
+def gaps_note(rec: bag_reader.Recording, mode: str | None) -> str:
+    """What evaluate says of the periods a bag lacks ('' for none); ``mode`` as its provenance has it.
 
     Unreadable messages are damage. A period without a valve B command is damage in a lockstep
     bag, where every sample is answered; in a real-time bag it is mostly a sample the chain never
     answered (a late chain answers the newest sample, not the backlog), so it is said as that.
     """
-    realtime = rec.custom_data.get('mode') == 'realtime'
+    realtime = mode == 'realtime'
     lost = [f'{rec.unreadable_messages} unreadable message(s)'] if rec.unreadable_messages else []
     if rec.missing_periods and not realtime:
         lost.append(f'{rec.missing_periods} control periods without data')
@@ -142,11 +142,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         sc, controller, summary, partial = _bag_summary(Path(name), rec)
         rows.append((sc, controller, summary))
         series.append(figures.Series(f'{controller.upper()}', sc.name, controller, rec.data))
-        gaps = gaps_note(rec)
-        note = f"{name}: {sc.name} / {controller.upper()}" + (
-            ' (partial bag: the session ended early)' if partial and not gaps else '')
         made = provenance(rec.custom_data)
         made_all.append(made)
+        gaps = gaps_note(rec, made.mode)
+        note = f"{name}: {sc.name} / {controller.upper()}" + (
+            ' (partial bag: the session ended early)' if partial and not gaps else '')
         if made.describe():
             note += f' ({made.describe()})'
         rig = _rig_of(rec.custom_data)

@@ -181,8 +181,9 @@ class Runtime:
     """Every node's process-level parameters: its real-time set-up and where its statistics go.
 
     ``realtime_priority``, ``background``, ``lock_memory``, ``freeze_gc``, ``cpu_affinity``
-    (read-only) choose the set-up of :mod:`pneumatic_arc.realtime`; ``stats_file`` gets the node's statistics (CPU per
-    period in steady state, what the set-up got, and what the node adds) as JSON at the end.
+    (read-only) choose the set-up of :mod:`pneumatic_arc.realtime`; ``stats_file`` gets the
+    node's statistics (CPU per period in steady state, what the set-up got, and what the node
+    adds) as JSON at the end.
     """
 
     def __init__(self, node: Node) -> None:
