@@ -20,7 +20,7 @@ from filterpy.kalman import KalmanFilter
 from scipy.integrate import solve_ivp
 
 from plant_sim import Plant, PlantParams
-from plant_sim.plant import steps_per_period
+from plant_sim.integrators import steps_per_period
 from pneumatic_arc.control.arc import ArcController
 from pneumatic_arc.control.area_map import AreaMap
 from pneumatic_arc.control.chamber_model import ChamberModel

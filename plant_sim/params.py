@@ -94,12 +94,19 @@ class PlantParams:
     position_noise_std_m: float = param(5e-6, unit='m', lo=0.0, hi=0.01, doc='position sensor noise std')
     velocity_noise_std_m_per_s: float = param(1e-3, unit='m/s', lo=0.0, hi=1.0, doc='reported velocity noise std')
     # integration
+    integrator: str = param('exponential', unit='',
+                            doc='rk4 | exponential: classical RK4, or RK4 with the valve ports, sensor lags and '
+                                'spools solved exactly (plant_sim.integrators)')
     integration_step_s: float = param(0.0, unit='s', lo=0.0, hi=1e-3,
-                                      doc='fixed RK4 step of the plant; 0: the largest step RK4 keeps stable '
-                                          'for the stiffest mode, at most 0.1 ms (plant.stable_step_s)')
+                                      doc='fixed step of the plant; 0: the largest step the integrator keeps stable '
+                                          'and accurate, at most 0.1 ms (rk4) or 0.2 ms (exponential) '
+                                          '(integrators.stable_step_s)')
 
     def __post_init__(self) -> None:
         validate(self, 'PlantParams')
+        if self.integrator not in ('rk4', 'exponential'):
+            msg = f'PlantParams: integrator {self.integrator!r} is not one of rk4, exponential.'
+            raise ParameterError(msg)
         if self.static_friction_n < self.coulomb_friction_n:
             msg = (f'static_friction_n = {self.static_friction_n:g} N is below coulomb_friction_n = '
                    f'{self.coulomb_friction_n:g} N; static friction must be at least the Coulomb level.')

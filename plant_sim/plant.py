@@ -1,305 +1,20 @@
-"""The assembled rig: state layout, the ODE, its fixed-step RK4 integrator and the Plant class.
+"""The simulated rig (the Plant class): hold two valve voltages for a period, integrate, sample.
 
-State vector (SI, absolute pressures), with n tube segments:
-
-====  ==============================================================
-0     carriage position x [m] (0 at chamber A's end stop)
-1     carriage velocity [m/s]
-2, 3  chamber A pressure [Pa], mass [kg]
-4, 5  chamber B pressure [Pa], mass [kg]
-6     supply reservoir pressure [Pa]
-7, 8  valve A spool [V] and its rate [V/s]
-9, 10 valve B spool [V] and its rate [V/s]
-11-13 lagged pressure sensor states A, B, supply [Pa]
-14    mass delivered by the regulator so far [kg]
-15    mass exhausted to ambient so far [kg]
-16..  tube A: n node pressures, n flows (into the chamber), n node masses [Pa, kg/s, kg]; then tube B
-====  ==============================================================
-
-The derivative is compiled with numba; the same function serves the fixed-step integrator and
-``scipy.integrate.solve_ivp`` (see :func:`Plant.rhs`).
+The model (state layout, parameters, the ODE) is in :mod:`plant_sim.rig_model`, its integrators in
+:mod:`plant_sim.integrators`.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
-from plant_sim import chamber, gas, piston, supply, tube, valve
+from plant_sim import integrators, valve
 from plant_sim.params import PlantParams
+from plant_sim.rig_model import MA, MB, PA, PB, PS, SA, SB, YA, YB, YS, V, X, derivative, pack, state_size, tube_base
 from plant_sim.sensors import NormalStream, PressureSensor
-
-# --- slots of the packed parameter vector -------------------------------------------------
-(K_R, K_GAMMA, K_T_AMB, K_P_AMB, K_P_SET, K_A_LINE, K_V_RES, K_DROOP, K_A_MAX, K_A_LEAK, K_DB,
- K_WN, K_ZETA, K_SPOOL_ON, K_B, K_LAM, K_CD0, K_CD1, K_C_CH, K_AREA, K_BORE, K_STROKE, K_V0,
- K_MASS, K_FC, K_FS, K_VS, K_BV, K_VSTICK, K_FRICTION_ON, K_KSTOP, K_CSTOP, K_TUBE_ON, K_SEG_LEN,
- K_SEG_VOL, K_PORT_VOL, K_TUBE_D, K_MU, K_H, K_HEAT_ON, K_SENSOR_TAU, K_LAG_ON, K_TUBE_H) = range(43)
-N_PACKED = 43
-
-# --- state slots ----------------------------------------------------------------------------
-X, V, PA, MA, PB, MB, PS, SA, WA, SB, WB, YA, YB, YS, M_SUPPLIED, M_EXHAUSTED = range(16)
-N_FIXED_STATES = 16
-
-
-def state_size(tube_segments: int) -> int:
-    """Length of the state vector for ``tube_segments`` segments per tube."""
-    return N_FIXED_STATES + 2 * TUBE_STATES * tube_segments
-
-
-TUBE_STATES = 3
-"""States of one tube segment: its node's pressure, the flow out of it, its node's gas mass."""
-
-
-def tube_base(tube_segments: int, side: str) -> int:
-    """Index of the first state of tube ``side`` ('a' or 'b'): n pressures, n flows, n masses follow."""
-    return N_FIXED_STATES + (0 if side == 'a' else TUBE_STATES * tube_segments)
-
-
-def pack(p: PlantParams) -> np.ndarray:
-    """The parameter vector the compiled derivative reads."""
-    k = np.zeros(N_PACKED)
-    k[K_R] = p.gas_constant_j_per_kg_k
-    k[K_GAMMA] = p.heat_capacity_ratio
-    k[K_T_AMB] = p.ambient_temperature_k
-    k[K_P_AMB] = p.ambient_pressure_pa
-    k[K_P_SET] = p.supply_pressure_pa
-    k[K_A_LINE] = p.supply_line_area_m2
-    k[K_V_RES] = p.supply_reservoir_volume_m3
-    k[K_DROOP] = float(p.supply_droop_enabled)
-    k[K_A_MAX] = p.valve_max_area_m2 * p.valve_area_scale
-    k[K_A_LEAK] = p.valve_leak_area_m2 * p.valve_area_scale * float(p.valve_leakage_enabled)
-    k[K_DB] = p.valve_dead_band_v
-    k[K_WN] = 2.0 * math.pi * p.valve_bandwidth_hz
-    k[K_ZETA] = p.valve_damping_ratio
-    k[K_SPOOL_ON] = float(p.valve_dynamics_enabled)
-    k[K_B] = p.valve_critical_ratio
-    k[K_LAM] = p.valve_laminar_ratio
-    k[K_CD0] = p.valve_cd_at_zero_ratio
-    k[K_CD1] = p.valve_cd_slope
-    k[K_C_CH] = gas.choked_flow_constant(p.gas_constant_j_per_kg_k, p.heat_capacity_ratio)
-    k[K_AREA] = p.piston_area_m2
-    k[K_BORE] = p.bore_m
-    k[K_STROKE] = p.stroke_m
-    k[K_V0] = p.dead_volume_m3
-    k[K_MASS] = p.moving_mass_kg
-    k[K_FC] = p.coulomb_friction_n
-    k[K_FS] = p.static_friction_n
-    k[K_VS] = p.stribeck_velocity_m_per_s
-    k[K_BV] = p.viscous_friction_ns_per_m
-    k[K_VSTICK] = p.stick_velocity_m_per_s
-    k[K_FRICTION_ON] = float(p.friction_enabled)
-    k[K_KSTOP] = p.end_stop_stiffness_n_per_m
-    k[K_CSTOP] = p.end_stop_damping_ns_per_m
-    k[K_TUBE_ON] = float(p.tube_enabled)
-    k[K_SEG_LEN] = p.tube_length_m / p.tube_segments
-    k[K_SEG_VOL] = p.tube_volume_m3 / p.tube_segments
-    k[K_PORT_VOL] = p.valve_port_volume_m3
-    k[K_TUBE_D] = p.tube_inner_diameter_m
-    k[K_MU] = p.air_viscosity_pa_s
-    k[K_H] = p.wall_heat_transfer_w_per_m2_k
-    k[K_HEAT_ON] = float(p.heat_transfer_enabled)
-    k[K_SENSOR_TAU] = p.pressure_sensor_lag_s
-    k[K_LAG_ON] = float(p.sensor_lag_enabled)
-    k[K_TUBE_H] = tube.film_coefficient_w_per_m2_k(p.tube_nusselt_number, p.gas_thermal_conductivity_w_per_m_k,
-                                                   p.tube_inner_diameter_m)
-    return k
-
-
-@njit(cache=True)
-def _orifice(area: float, p1: float, t1: float, p2: float, t2: float, k: np.ndarray) -> float:
-    return gas.orifice_mass_flow(area, p1, t1, p2, t2, k[K_B], k[K_LAM], k[K_CD0], k[K_CD1], k[K_C_CH])
-
-
-@njit(cache=True)
-def _valve_port_flows(spool_v: float, command_v: float, p_port: float, t_port: float, p_supply: float,
-                      k: np.ndarray) -> tuple[float, float, float]:
-    """(net flow into the port, drawn from supply, exhausted) [kg/s] of one valve."""
-    s = spool_v if k[K_SPOOL_ON] > 0.5 else command_v
-    a_in, a_out = valve.path_areas(s, k[K_A_MAX], k[K_A_LEAK], k[K_DB])
-    t_amb = k[K_T_AMB]
-    q_in = _orifice(a_in, p_supply, t_amb, p_port, t_port, k)
-    q_out = _orifice(a_out, p_port, t_port, k[K_P_AMB], t_amb, k)
-    return q_in - q_out, q_in, q_out
-
-
-@njit(cache=True)
-def _valve_and_tube(y: np.ndarray, dy: np.ndarray, base: int, s_slot: int, command_v: float, p_chamber: float,
-                    t_chamber: float, p_supply: float, k: np.ndarray, n: int) -> tuple[float, float, float, float]:
-    """Spool, valve and tube of one side; writes their derivatives and returns (flow into the chamber
-    [kg/s], the enthalpy it carries over c_p [K kg/s], flow drawn from supply, flow exhausted [kg/s]).
-
-    Each tube node is an open volume with its own gas (mass and energy balance, as a chamber, see
-    :mod:`plant_sim.tube`); every flow carries the temperature of the volume it leaves (upwind), the
-    same enthalpy leaving one volume and entering the next."""
-    if k[K_SPOOL_ON] > 0.5:
-        dy[s_slot] = y[s_slot + 1]
-        dy[s_slot + 1] = valve.spool_acceleration(y[s_slot], y[s_slot + 1], command_v, k[K_WN], k[K_ZETA])
-    t_amb = k[K_T_AMB]
-    if k[K_TUBE_ON] < 0.5:
-        net, q_in, q_out = _valve_port_flows(y[s_slot], command_v, p_chamber, t_chamber, p_supply, k)
-        return net, chamber.carried_enthalpy(net, t_amb, t_chamber), q_in, q_out
-    r, kap = k[K_R], k[K_GAMMA]
-    seg_vol, seg_len, diameter = k[K_SEG_VOL], k[K_SEG_LEN], k[K_TUBE_D]
-    tube_area = math.pi * diameter * diameter / 4.0
-    wall_area = math.pi * diameter * seg_len
-    h = k[K_TUBE_H] * k[K_HEAT_ON]
-    masses = base + 2 * n
-    node_vol = seg_vol + k[K_PORT_VOL]
-    t_up = y[base] * node_vol / (y[masses] * r)
-    q_valve, q_in, q_out = _valve_port_flows(y[s_slot], command_v, y[base], t_up, p_supply, k)
-    # enthalpy flow into node 0 over c_p: supply gas at ambient temperature in, the node's gas out
-    enthalpy_prev = t_amb * q_in - t_up * q_out
-    q_prev = q_valve
-    for i in range(n):
-        p_up = y[base + i]
-        if i < n - 1:
-            p_down = y[base + i + 1]
-            t_down = p_down * seg_vol / (y[masses + i + 1] * r)
-        else:
-            p_down, t_down = p_chamber, t_chamber
-        q = y[base + n + i]
-        rho = 0.5 * (p_up / t_up + p_down / t_down) / r
-        loss = tube.friction_pressure_loss(q, rho, seg_len, diameter, k[K_MU])
-        dy[base + n + i] = tube_area / seg_len * (p_up - p_down - loss)
-        enthalpy = chamber.carried_enthalpy(q, t_up, t_down)
-        dy[masses + i] = q_prev - q
-        dy[base + i] = tube.node_pressure_rate(enthalpy_prev - enthalpy, h * wall_area * (t_amb - t_up),
-                                               node_vol, r, kap)
-        enthalpy_prev, q_prev = enthalpy, q
-        t_up, node_vol = t_down, seg_vol
-    return q_prev, enthalpy_prev, q_in, q_out
-
-
-@njit(cache=True)
-def derivative(y: np.ndarray, u_a: float, u_b: float, k: np.ndarray, n: int, dy: np.ndarray) -> None:
-    """dy/dt of the whole rig for held valve commands ``u_a``, ``u_b`` [V]; writes ``dy``."""
-    r, kap, t_amb = k[K_R], k[K_GAMMA], k[K_T_AMB]
-    area, stroke, v0 = k[K_AREA], k[K_STROKE], k[K_V0]
-    x, vel = y[X], y[V]
-    vol_a = v0 + area * x
-    vol_b = v0 + area * (stroke - x)
-    p_s = y[PS]
-    t_a = y[PA] * vol_a / (y[MA] * r)
-    t_b = y[PB] * vol_b / (y[MB] * r)
-    dy[:] = 0.0
-    into_a, enthalpy_a, draw_a, exhaust_a = _valve_and_tube(y, dy, N_FIXED_STATES, SA, u_a, y[PA], t_a, p_s, k, n)
-    into_b, enthalpy_b, draw_b, exhaust_b = _valve_and_tube(y, dy, N_FIXED_STATES + TUBE_STATES * n, SB, u_b, y[PB],
-                                                            t_b, p_s, k, n)
-    draw = draw_a + draw_b
-    exhaust = exhaust_a + exhaust_b
-    into_chamber = (into_a, into_b)
-    heat_on = k[K_H] * k[K_HEAT_ON]
-    bore = k[K_BORE]
-    dy[MA] = into_chamber[0]
-    dy[PA] = chamber.pressure_rate_of_enthalpy(y[PA], y[MA], vol_a, area * vel, enthalpy_a, t_amb, heat_on,
-                                               chamber.wall_area_m2(vol_a, bore), r, kap)
-    dy[MB] = into_chamber[1]
-    dy[PB] = chamber.pressure_rate_of_enthalpy(y[PB], y[MB], vol_b, -area * vel, enthalpy_b, t_amb, heat_on,
-                                               chamber.wall_area_m2(vol_b, bore), r, kap)
-    if k[K_DROOP] > 0.5:
-        q_reg = _orifice(k[K_A_LINE], k[K_P_SET], t_amb, p_s, t_amb, k)
-        dy[PS] = supply.reservoir_pressure_rate(q_reg, draw, k[K_V_RES], r, t_amb)
-        dy[M_SUPPLIED] = q_reg
-    else:
-        dy[M_SUPPLIED] = draw
-    dy[M_EXHAUSTED] = exhaust
-    force = (y[PA] - y[PB]) * area + piston.end_stop_force(x, vel, stroke, k[K_KSTOP], k[K_CSTOP])
-    dy[X] = vel
-    dy[V] = piston.acceleration(vel, force, k[K_MASS], k[K_FC], k[K_FS], k[K_VS], k[K_BV], k[K_VSTICK],
-                                k[K_FRICTION_ON] > 0.5)
-    if k[K_LAG_ON] > 0.5:
-        tau = k[K_SENSOR_TAU]
-        dy[YA] = (y[PA] - y[YA]) / tau
-        dy[YB] = (y[PB] - y[YB]) / tau
-        dy[YS] = (p_s - y[YS]) / tau
-
-
-@njit(cache=True)
-def integrate(y: np.ndarray, u_a: float, u_b: float, k: np.ndarray, n: int, step_s: float, steps: int) -> None:
-    """Advance ``y`` in place by ``steps`` classical RK4 steps of ``step_s`` with held commands."""
-    size = y.shape[0]
-    k1 = np.empty(size)
-    k2 = np.empty(size)
-    k3 = np.empty(size)
-    k4 = np.empty(size)
-    tmp = np.empty(size)
-    h = step_s
-    for _ in range(steps):
-        derivative(y, u_a, u_b, k, n, k1)
-        for i in range(size):
-            tmp[i] = y[i] + 0.5 * h * k1[i]
-        derivative(tmp, u_a, u_b, k, n, k2)
-        for i in range(size):
-            tmp[i] = y[i] + 0.5 * h * k2[i]
-        derivative(tmp, u_a, u_b, k, n, k3)
-        for i in range(size):
-            tmp[i] = y[i] + h * k3[i]
-        derivative(tmp, u_a, u_b, k, n, k4)
-        for i in range(size):
-            y[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-        if k[K_SPOOL_ON] > 0.5:
-            for s in (SA, SB):
-                if y[s] < 0.0 or y[s] > valve.FULL_SCALE_V:
-                    y[s] = min(max(y[s], 0.0), valve.FULL_SCALE_V)
-                    y[s + 1] = 0.0
-
-
-RK4_STABILITY_LIMIT = 2.78
-"""|h lambda| at the edge of classical RK4's stability region on the negative real axis (2.785)."""
-STEP_SAFETY = 0.8
-"""Share of the stability limit the automatic step uses."""
-MAX_AUTO_STEP_S = 1e-4
-"""Upper bound of the automatic step (accuracy: chamber pressure within 0.1 Pa of Radau over 40 ms)."""
-
-
-def fastest_mode_per_s(p: PlantParams) -> float:
-    """|lambda| [1/s] of the stiffest linearised mode of the rig, from the parameters alone.
-
-    Almost always the valve port in the laminar tail of the flow law: with the port pressure
-    within (1 - lambda) of the upstream one, q = c_d A C_ch psi(lambda) (p_up - p) / (sqrt(T)
-    (1 - lambda)), so the node of volume V_n relaxes at R T / V_n * dq/dp. The others: the tube's
-    highest acoustic mode 2 c / l, the spool (omega_n max(1, 2 zeta)), the end stop (sqrt(k/m) and
-    c/m), the sensor lag 1/tau and the stick law's time constant.
-    """
-    r, t = p.gas_constant_j_per_kg_k, p.ambient_temperature_k
-    lam, b = p.valve_laminar_ratio, p.valve_critical_ratio
-    z = (lam - b) / (1.0 - b)
-    psi_lam = math.sqrt(max(0.0, 1.0 - z * z))
-    cd = abs(p.valve_cd_at_zero_ratio + p.valve_cd_slope * lam)  # C_d in the tail, p_r >= lambda
-    c_ch = gas.choked_flow_constant(r, p.heat_capacity_ratio)
-    area = (p.valve_max_area_m2 + p.valve_leak_area_m2) * p.valve_area_scale
-    slope = cd * area * c_ch * psi_lam / (math.sqrt(t) * (1.0 - lam))  # dq/dp [kg/(s Pa)]
-    node_m3 = (p.valve_port_volume_m3 + p.tube_volume_m3 / p.tube_segments) if p.tube_enabled else p.dead_volume_m3
-    kap = p.heat_capacity_ratio if p.tube_enabled else 1.0  # a tube node is compressed adiabatically
-    modes = [kap * r * t / node_m3 * slope]
-    if p.tube_enabled:
-        modes.append(2.0 * tube.wave_speed_m_per_s(r, kap, t) * p.tube_segments / p.tube_length_m)
-    if p.valve_dynamics_enabled:
-        modes.append(2.0 * math.pi * p.valve_bandwidth_hz * max(1.0, 2.0 * p.valve_damping_ratio))
-    modes.append(math.sqrt(p.end_stop_stiffness_n_per_m / p.moving_mass_kg)
-                 + p.end_stop_damping_ns_per_m / p.moving_mass_kg)
-    if p.sensor_lag_enabled:
-        modes.append(1.0 / p.pressure_sensor_lag_s)
-    if p.friction_enabled:
-        modes.append(1.0 / piston.STICK_TIME_CONSTANT_S)
-    return max(modes)
-
-
-def stable_step_s(p: PlantParams) -> float:
-    """The RK4 step the plant uses: ``integration_step_s`` if set, else STEP_SAFETY of the stability
-    limit of :func:`fastest_mode_per_s`, at most MAX_AUTO_STEP_S."""
-    if p.integration_step_s > 0.0:
-        return p.integration_step_s
-    return min(MAX_AUTO_STEP_S, STEP_SAFETY * RK4_STABILITY_LIMIT / fastest_mode_per_s(p))
-
-
-def steps_per_period(p: PlantParams, period_s: float) -> int:
-    """RK4 steps in one control period: the fewest whose step does not exceed :func:`stable_step_s`."""
-    return max(1, math.ceil(period_s / stable_step_s(p) - 1e-9))
 
 
 def initial_state(p: PlantParams, pressure_b_pa: float) -> np.ndarray:
@@ -374,6 +89,7 @@ class Plant:
         self._held_a = 0.0
         self._held_b = valve.CENTRE_V
         self._steps: dict[float, int] = {}
+        self._integrate = integrators.rk4 if params.integrator == 'rk4' else integrators.exponential
         self._sensor = PressureSensor(ambient_pa=params.ambient_pressure_pa,
                                       noise_std_pa=params.pressure_noise_std_pa,
                                       range_pa=params.pressure_sensor_range_pa, bits=params.pressure_sensor_bits,
@@ -389,8 +105,8 @@ class Plant:
             ub = self._held_b = valve.backlash(self._held_b, ub, p.valve_hysteresis_v)
         steps = self._steps.get(period_s)
         if steps is None:
-            steps = self._steps[period_s] = steps_per_period(p, period_s)
-        integrate(self.state, ua, ub, self.packed, self.segments, period_s / steps, steps)
+            steps = self._steps[period_s] = integrators.steps_per_period(p, period_s)
+        self._integrate(self.state, ua, ub, self.packed, self.segments, period_s / steps, steps)
         self.time_s += period_s
 
     def measure(self) -> PlantMeasurement:

@@ -45,6 +45,35 @@ def spool_acceleration(spool_v: float, spool_rate_v_per_s: float, command_v: flo
     return wn * wn * (command_v - spool_v) - 2.0 * damping_ratio * wn * spool_rate_v_per_s
 
 
+@njit(cache=True)
+def spool_exact(spool_v: float, spool_rate_v_per_s: float, command_v: float, natural_frequency_rad_s: float,
+                damping_ratio: float, time_s: float) -> tuple[float, float]:
+    """(s, s') ``time_s`` later under :func:`spool_acceleration` with the command held: exact.
+
+    With e = s - u, d/dt [e, e'] = A [e, e'], A = [[0, 1], [-wn^2, -2 zeta wn]]. A's eigenvalues
+    are mu +- d, mu = -zeta wn, d^2 = mu^2 - wn^2, so (Cayley-Hamilton)
+    e^(A t) = e^(mu t) (C I + S (A - mu I)) with C = cosh(d t), S = sinh(d t)/d for d^2 > 0,
+    C = cos(|d| t), S = sin(|d| t)/|d| for d^2 < 0 and C = 1, S = t at critical damping.
+    """
+    wn, t = natural_frequency_rad_s, time_s
+    mu = -damping_ratio * wn
+    d2 = mu * mu - wn * wn
+    if d2 > 0.0:
+        d = math.sqrt(d2)
+        c, s = math.cosh(d * t), math.sinh(d * t) / d
+    elif d2 < 0.0:
+        d = math.sqrt(-d2)
+        c, s = math.cos(d * t), math.sin(d * t) / d
+    else:
+        c, s = 1.0, t
+    g = math.exp(mu * t)
+    e0, w0 = spool_v - command_v, spool_rate_v_per_s
+    # A - mu I = [[-mu, 1], [-wn^2, -2 zeta wn - mu]]
+    e = g * (c * e0 + s * (w0 - mu * e0))
+    w = g * (c * w0 + s * (-wn * wn * e0 - (2.0 * damping_ratio * wn + mu) * w0))
+    return command_v + e, w
+
+
 def backlash(previous_output_v: float, command_v: float, width_v: float) -> float:
     """Hysteresis of width ``width_v`` on the command: the output moves only once the play is taken up."""
     half = 0.5 * width_v
