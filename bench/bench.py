@@ -1,9 +1,12 @@
 """`make bench`: speed of the in-process loop and per-step costs, as ratios in one process.
 
-Prints: the sine reference scenario with ARC and PID as multiples of real time; the same closed
-loop with the plant integrated by scipy's solve_ivp between control steps (over the first 0.5 s,
-a baseline in this process); and per-step costs of ARC, the Kalman filter (written out, and
-filterpy's KalmanFilter for comparison), PID and one plant period.
+Prints: the sine reference scenario with ARC and PID as multiples of real time, the compiled
+closed loop against the same loop interpreted (its steps compiled) and against the same code with
+numba switched off (NUMBA_DISABLE_JIT, a child process, over 0.3 s), with RK4 as the plant's
+integrator, and the first-run compile time (a child with an empty cache); the same closed loop
+with the plant integrated by scipy's solve_ivp between control steps (over the first 0.5 s, a
+baseline in this process); and per-step costs of ARC, the Kalman filter (written out, and
+filterpy's KalmanFilter for comparison), PID and one plant period with either integrator.
 """
 
 from __future__ import annotations
@@ -42,8 +45,8 @@ class SolveIvpPlant(Plant):
         ub = min(max(command_b_v, 0.0), 10.0)
         if p.valve_hysteresis_enabled:
             from plant_sim.valve import backlash
-            ua = self._held_a = backlash(self._held_a, ua, p.valve_hysteresis_v)
-            ub = self._held_b = backlash(self._held_b, ub, p.valve_hysteresis_v)
+            self.held[0] = ua = backlash(self.held[0], ua, p.valve_hysteresis_v)
+            self.held[1] = ub = backlash(self.held[1], ub, p.valve_hysteresis_v)
         sol = solve_ivp(self.rhs(ua, ub), (0.0, period_s), self.state, method='LSODA', rtol=1e-6, atol=1e-9)
         self.state[:] = sol.y[:, -1]
         self.time_s += period_s
@@ -57,24 +60,69 @@ def per_call_us(fn: Callable[[], object], repeat: int) -> float:
     return (time.perf_counter() - start) / repeat * 1e6
 
 
+CHILD = """
+import json, sys, time
+from pathlib import Path
+from pneumatic_arc.experiment import runner, scenario
+import dataclasses
+sc = scenario.load(Path(sys.argv[1]))
+sc = dataclasses.replace(sc, duration_s=float(sys.argv[2]))
+started = time.perf_counter()
+r = runner.run(sc, 'arc')
+print(json.dumps({'speed': r.sim_time_s / r.wall_time_s, 'total_s': time.perf_counter() - started}))
+"""
+
+
+def child_run(sc: scenario.Scenario, duration_s: float, env: dict[str, str]) -> dict[str, float]:
+    """ARC on ``sc`` for ``duration_s`` in a fresh interpreter with ``env`` added."""
+    import json
+    import os
+    import subprocess
+
+    out = subprocess.run([sys.executable, '-c', CHILD, str(sc.path), str(duration_s)], check=True,
+                         capture_output=True, text=True, env={**os.environ, **env}, timeout=900)
+    result: dict[str, float] = json.loads(out.stdout.strip().splitlines()[-1])
+    return result
+
+
+def best_of_three(sc: scenario.Scenario, kind: str, **options: object) -> tuple[float, list[float]]:
+    """Speed (simulated over wall time) of the best of three runs, and the three wall times: this
+    machine's neighbours steal CPU time in bursts, so the best run is the code's speed."""
+    cfg = config_file.load(config_file.session_file(kind))
+    walls = [runner.run(sc, kind, config=cfg, **options).wall_time_s for _ in range(3)]  # type: ignore[arg-type]
+    return sc.duration_s / min(walls), walls
+
+
 def main() -> None:
     sine = scenario.load(ROOT / 'config' / 'scenarios' / 'sine_moving.yaml')
     cfg = config_file.load(config_file.session_file('arc'))
+    with tempfile.TemporaryDirectory() as cold:
+        compile_s = child_run(sine, 0.05, {'NUMBA_CACHE_DIR': cold})['total_s']
     runner.run(dataclasses.replace(sine, duration_s=0.05), 'arc', config=cfg)  # compile and warm up
-    print('in-process loop, sine_moving (10 s simulated at 1 kHz):')
+    runner.run(dataclasses.replace(sine, duration_s=0.05), 'pid')
+    print('in-process loop, sine_moving (10 s simulated at 1 kHz), best of 3:')
     speeds = {}
     for kind in ('arc', 'pid'):
-        # best of three, as timeit does: this machine's neighbours steal CPU time in bursts
-        walls = [runner.run(sine, kind, config=config_file.load(config_file.session_file(kind))).wall_time_s
-                 for _ in range(3)]
-        speeds[kind] = sine.duration_s / min(walls)
-        print(f'  {kind.upper():<4} {speeds[kind]:6.1f}x real time (best of 3: {min(walls):.2f} s wall; '
-              f'slowest {max(walls):.2f} s)')
+        speeds[kind], walls = best_of_three(sine, kind)
+        print(f'  {kind.upper():<4} {speeds[kind]:6.1f}x real time, compiled loop ({min(walls):.3f} s wall; '
+              f'slowest {max(walls):.3f} s)')
+    interpreted, _ = best_of_three(sine, 'arc', compiled=False)
+    rk4_sine = dataclasses.replace(sine, plant=dataclasses.replace(sine.plant, integrator='rk4'))
+    rk4, _ = best_of_three(rk4_sine, 'arc')
+    rk4_interpreted, _ = best_of_three(rk4_sine, 'arc', compiled=False)
+    uncompiled = child_run(sine, 0.3, {'NUMBA_DISABLE_JIT': '1'})['speed']
+    print(f'  ARC, the same loop interpreted (each step compiled): {interpreted:6.1f}x real time; compiled '
+          f'{speeds["arc"] / interpreted:.1f}x faster')
+    print(f'  ARC, the same code with numba off (NUMBA_DISABLE_JIT=1, over 0.3 s): {uncompiled:6.2f}x real time; '
+          f'compiled {speeds["arc"] / uncompiled:.0f}x faster')
+    print(f'  ARC with RK4 as the plant integrator: compiled {rk4:6.1f}x, interpreted {rk4_interpreted:6.1f}x '
+          f'real time; the exponential integrator {speeds["arc"] / rk4:.2f}x faster compiled')
+    print(f'  first run with an empty compile cache (a new clone): {compile_s:.1f} s for a 0.05 s run')
     short = dataclasses.replace(sine, duration_s=0.5)
     ivp = runner.run(short, 'arc', config=cfg, plant_factory=SolveIvpPlant)
     ivp_speed = ivp.sim_time_s / ivp.wall_time_s
     print(f'  ARC with solve_ivp (LSODA) between control steps: {ivp_speed:.2f}x real time over 0.5 s; '
-          f'fixed-step RK4 is {speeds["arc"] / ivp_speed:.0f}x faster')
+          f'the compiled loop is {speeds["arc"] / ivp_speed:.0f}x faster')
 
     amap = AreaMap.load(config_file.DEFAULT_AREA_MAP)
     chamber = ChamberModel.from_plant(PlantParams())
@@ -94,13 +142,16 @@ def main() -> None:
         kf.update(3e5 + noise[next(counter) % 100000])
 
     plant = Plant(PlantParams(), seed=0, initial_pressure_b_pa=3e5)
+    rk4_plant = Plant(PlantParams(integrator='rk4'), seed=0, initial_pressure_b_pa=3e5)
     steps = steps_per_period(PlantParams(), 1e-3)
+    rk4_steps = steps_per_period(PlantParams(integrator='rk4'), 1e-3)
     costs = {
         'ARC step (Eq. 8-22 and Step 3)': per_call_us(lambda: arc.step(3.01e5, 5.5e5, 0.1, 0.05, 3e5, 1e4), 20000),
         'Kalman update, written out': per_call_us(lambda: kal.update(3e5 + noise[next(counter) % 100000]), 50000),
         'Kalman predict+update, filterpy': per_call_us(filterpy_step, 20000),
         'PID step': per_call_us(lambda: pid.step(3.01e5, 3e5), 50000),
-        f'plant: one 1 ms period ({steps} RK4 steps)': per_call_us(lambda: plant.step(5.0, 5.2, 1e-3), 5000),
+        f'plant: one 1 ms period ({steps} exponential steps)': per_call_us(lambda: plant.step(5.0, 5.2, 1e-3), 5000),
+        f'plant: one 1 ms period ({rk4_steps} RK4 steps)': per_call_us(lambda: rk4_plant.step(5.0, 5.2, 1e-3), 5000),
         'plant: sensor sample': per_call_us(plant.measure, 50000),
     }
     base = costs['Kalman update, written out']

@@ -33,6 +33,7 @@ from pneumatic_arc.control.area_map import AreaMap
 from pneumatic_arc.control.chamber_model import ChamberModel
 from pneumatic_arc.control.flow_model import FlowModelParams, path_gain
 from pneumatic_arc.control.pid import PidController, PidParams
+from pneumatic_arc.estimation import kalman
 from pneumatic_arc.estimation.kalman import KalmanParams, PressureKalman
 from pneumatic_arc.evaluation.metrics import error_metrics, total_variation_per_s
 from pneumatic_arc.experiment import config as config_file
@@ -64,24 +65,24 @@ class ModelInputKalman(PressureKalman):
 
     def set_params(self, params: KalmanParams) -> None:
         super().set_params(params)
-        self._q00 += self.white_pa**2
+        self.constants[kalman.C_Q00] += self.white_pa**2
 
     def update_with_input(self, measured_pa: float, model_rate_pa_per_s: float) -> tuple[float, float]:
         """One step; ``model_rate_pa_per_s`` is f of the period that just ended. Returns (p, f + d)."""
-        t = self.period_s
+        t, c, x = self.period_s, self.constants, self.state
         # x(k|k-1) = A x(k-1) + [T f, 0]
         p_pred = self.pressure_pa + t * (model_rate_pa_per_s + self.model_error_pa_per_s)
         # P(k|k-1) = A P A^T + Q
-        p00 = self.p00 + 2.0 * t * self.p01 + t * t * self.p11 + self._q00
-        p01 = self.p01 + t * self.p11 + self._q01
-        p11 = self.p11 + self._q11
-        s = p00 + self._r
+        p00 = self.p00 + 2.0 * t * self.p01 + t * t * self.p11 + c[kalman.C_Q00]
+        p01 = self.p01 + t * self.p11 + c[kalman.C_Q01]
+        p11 = self.p11 + c[kalman.C_Q11]
+        s = p00 + c[kalman.C_R]
         k0, k1 = p00 / s, p01 / s
         innovation = measured_pa - p_pred
-        self.pressure_pa = p_pred + k0 * innovation
+        x[kalman.S_P] = p_pred + k0 * innovation
         self.model_error_pa_per_s += k1 * innovation
-        self.p00, self.p01, self.p11 = (1.0 - k0) * p00, (1.0 - k0) * p01, p11 - k1 * p01
-        self.rate_pa_per_s = model_rate_pa_per_s + self.model_error_pa_per_s
+        x[kalman.S_P00], x[kalman.S_P01], x[kalman.S_P11] = (1.0 - k0) * p00, (1.0 - k0) * p01, p11 - k1 * p01
+        x[kalman.S_RATE] = model_rate_pa_per_s + self.model_error_pa_per_s
         return self.pressure_pa, self.rate_pa_per_s
 
 

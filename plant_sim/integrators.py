@@ -18,15 +18,16 @@ the rig, the valve port in the laminar tail of the flow law (about 4e4 1/s), all
             + 2(\\varphi_2 - 2\\varphi_3)(N(a) + N(b)) + (4\\varphi_3 - \\varphi_2) N(c)\\big]
 
   with :math:`\\varphi_k(z) = \\sum_j z^j/(j+k)!`. L is non-zero only for the two valve ports'
-  pressures (their own derivative's slope, by one finite difference at the start of each step)
+  pressures (the slope of their derivative through their valve's flows, by one difference at the
+  start of each step, :func:`plant_sim.rig_model.port_slopes_per_s`)
   and the three sensor lags (-1/tau, exact); every other state takes RK4's arithmetic exactly,
   since ETDRK4 with L = 0 is RK4.
 - The spools (second-order, linear, command held) take their exact solution at every stage
   (:func:`plant_sim.valve.spool_exact`).
 
 So the step follows accuracy and the slower explicit modes (the stick band of friction, the end
-stop, the tube's acoustics): 5 steps a millisecond, 25 evaluations (the finite difference is the
-fifth of a step). Checked against Radau in the tests, with the errors quoted in the README.
+stop, the tube's acoustics): 5 steps a millisecond, 20 evaluations of the derivative and 10 of
+the two valves' flows. Checked against Radau in the tests, with the errors quoted in the README.
 """
 
 from __future__ import annotations
@@ -55,6 +56,7 @@ from plant_sim.rig_model import (
     YB,
     YS,
     derivative,
+    port_slopes_per_s,
 )
 
 INTEGRATORS = ('rk4', 'exponential')
@@ -65,7 +67,7 @@ PHI_SERIES_BELOW = 0.5
 """|z| below which phi_1..3 come from their Taylor series (the closed forms cancel there)."""
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def _clamp_spools(y: np.ndarray, k: np.ndarray) -> None:
     """A spool at its end stop stays there: position clipped to 0..10 V, rate zeroed."""
     if k[K_SPOOL_ON] > 0.5:
@@ -75,7 +77,7 @@ def _clamp_spools(y: np.ndarray, k: np.ndarray) -> None:
                 y[s + 1] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def rk4(y: np.ndarray, u_a: float, u_b: float, k: np.ndarray, n: int, step_s: float, steps: int) -> None:
     """Advance ``y`` in place by ``steps`` classical RK4 steps of ``step_s`` with held commands."""
     size = y.shape[0]
@@ -98,7 +100,7 @@ def rk4(y: np.ndarray, u_a: float, u_b: float, k: np.ndarray, n: int, step_s: fl
         _clamp_spools(y, k)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def phi_functions(z: float) -> tuple[float, float, float]:
     """(phi_1, phi_2, phi_3)(z): phi_1 = (e^z - 1)/z, phi_2 = (e^z - 1 - z)/z^2,
     phi_3 = (e^z - 1 - z - z^2/2)/z^3; 1, 1/2, 1/6 at z = 0."""
@@ -120,7 +122,7 @@ def phi_functions(z: float) -> tuple[float, float, float]:
     return e / z, (e - z) / (z * z), (e - z - 0.5 * z * z) / (z * z * z)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def _weights(z: float, h: float, out: np.ndarray, i: int) -> None:
     """ETDRK4's five coefficients of one state with z = h L_i, into column ``i`` of ``out``:
     e^z, e^(z/2), h/2 phi_1(z/2), phi_1 - 3 phi_2 + 4 phi_3, phi_2 - 2 phi_3, 4 phi_3 - phi_2."""
@@ -133,46 +135,51 @@ def _weights(z: float, h: float, out: np.ndarray, i: int) -> None:
     out[5, i] = 4.0 * p3 - p2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
+def _spool(m: tuple[float, float, float, float], spool_v: float, rate_v_per_s: float,
+           command_v: float) -> tuple[float, float]:
+    """(s, s') after the propagator ``m`` of :func:`plant_sim.valve.spool_propagator`."""
+    e0 = spool_v - command_v
+    return command_v + m[0] * e0 + m[1] * rate_v_per_s, m[2] * e0 + m[3] * rate_v_per_s
+
+
+@njit(cache=True, error_model='numpy')
 def exponential(y: np.ndarray, u_a: float, u_b: float, k: np.ndarray, n: int, step_s: float, steps: int) -> None:
     """Advance ``y`` in place by ``steps`` exponential RK4 steps of ``step_s`` (module docstring)."""
     size = y.shape[0]
-    work = np.empty((8, size))
+    work = np.empty((14, size))
     fy, fa, fb, fc, a, b, c, lin = work[0], work[1], work[2], work[3], work[4], work[5], work[6], work[7]
-    coef = np.empty((6, size))
+    coef = work[8:14]
     h = step_s
     lin[:] = 0.0
     port_a, port_b = (N_FIXED_STATES, N_FIXED_STATES + TUBE_STATES * n) if k[K_TUBE_ON] > 0.5 else (PA, PB)
-    stiff = np.array([port_a, port_b, YA, YB, YS]) if k[K_LAG_ON] > 0.5 else np.array([port_a, port_b])
-    explicit = np.ones(size, dtype=np.bool_)
-    explicit[stiff] = False
-    if k[K_LAG_ON] > 0.5:
+    lagged = k[K_LAG_ON] > 0.5
+    stiff = (port_a, port_b, YA, YB, YS)
+    n_stiff = 5 if lagged else 2
+    if lagged:
         for i in (YA, YB, YS):
             lin[i] = -1.0 / k[K_SENSOR_TAU]  # dy/dt = (p - y)/tau: exactly linear in y
             _weights(h * lin[i], h, coef, i)
     spool = k[K_SPOOL_ON] > 0.5
-    wn, zeta = k[K_WN], k[K_ZETA]
+    half = valve.spool_propagator(k[K_WN], k[K_ZETA], 0.5 * h)
+    full = valve.spool_propagator(k[K_WN], k[K_ZETA], h)
     for _ in range(steps):
         derivative(y, u_a, u_b, k, n, fy)
-        # L of each port: the slope of its pressure's own derivative (the other port does not enter it)
-        for i in range(size):
-            a[i] = y[i]
-        d_a, d_b = PORT_DIFFERENCE * y[port_a], PORT_DIFFERENCE * y[port_b]
-        a[port_a] += d_a
-        a[port_b] += d_b
-        derivative(a, u_a, u_b, k, n, fa)
-        for port, d in ((port_a, d_a), (port_b, d_b)):
-            lin[port] = min(0.0, (fa[port] - fy[port]) / d)  # only a relaxing mode is taken out
+        # L of each port: the slope of its pressure's derivative through its valve's flows
+        port_a, slope_a, port_b, slope_b = port_slopes_per_s(y, u_a, u_b, k, n, PORT_DIFFERENCE)
+        for port, slope in ((port_a, slope_a), (port_b, slope_b)):
+            lin[port] = min(0.0, slope)  # only a relaxing mode is taken out
             _weights(h * lin[port], h, coef, port)
         if spool:
-            sa_half, wa_half = valve.spool_exact(y[SA], y[SA + 1], u_a, wn, zeta, 0.5 * h)
-            sb_half, wb_half = valve.spool_exact(y[SB], y[SB + 1], u_b, wn, zeta, 0.5 * h)
-            sa_end, wa_end = valve.spool_exact(y[SA], y[SA + 1], u_a, wn, zeta, h)
-            sb_end, wb_end = valve.spool_exact(y[SB], y[SB + 1], u_b, wn, zeta, h)
+            sa_half, wa_half = _spool(half, y[SA], y[SA + 1], u_a)
+            sb_half, wb_half = _spool(half, y[SB], y[SB + 1], u_b)
+            sa_end, wa_end = _spool(full, y[SA], y[SA + 1], u_a)
+            sb_end, wb_end = _spool(full, y[SB], y[SB + 1], u_b)
         # stage a: y + h/2 f(y) where L = 0
         for i in range(size):
             a[i] = y[i] + 0.5 * h * fy[i]
-        for i in stiff:
+        for j in range(n_stiff):
+            i = stiff[j]
             fy[i] -= lin[i] * y[i]  # N(y)
             a[i] = coef[1, i] * y[i] + coef[2, i] * fy[i]
         if spool:
@@ -181,7 +188,8 @@ def exponential(y: np.ndarray, u_a: float, u_b: float, k: np.ndarray, n: int, st
         # stage b: y + h/2 f(a)
         for i in range(size):
             b[i] = y[i] + 0.5 * h * fa[i]
-        for i in stiff:
+        for j in range(n_stiff):
+            i = stiff[j]
             fa[i] -= lin[i] * a[i]
             b[i] = coef[1, i] * y[i] + coef[2, i] * fa[i]
         if spool:
@@ -190,20 +198,24 @@ def exponential(y: np.ndarray, u_a: float, u_b: float, k: np.ndarray, n: int, st
         # stage c: y + h f(b)
         for i in range(size):
             c[i] = y[i] + h * fb[i]
-        for i in stiff:
+        for j in range(n_stiff):
+            i = stiff[j]
             fb[i] -= lin[i] * b[i]
             c[i] = coef[1, i] * a[i] + coef[2, i] * (2.0 * fb[i] - fy[i])
         if spool:
             c[SA], c[SA + 1], c[SB], c[SB + 1] = sa_end, wa_end, sb_end, wb_end
         derivative(c, u_a, u_b, k, n, fc)
         # the step: RK4's weights where L = 0
-        for i in range(size):
-            if explicit[i]:
-                y[i] += h / 6.0 * (fy[i] + 2.0 * fa[i] + 2.0 * fb[i] + fc[i])
-        for i in stiff:
+        for j in range(n_stiff):  # into b (no longer needed) while y is the step's start
+            i = stiff[j]
             fc[i] -= lin[i] * c[i]
-            y[i] = coef[0, i] * y[i] + h * (coef[3, i] * fy[i] + 2.0 * coef[4, i] * (fa[i] + fb[i])
+            b[i] = coef[0, i] * y[i] + h * (coef[3, i] * fy[i] + 2.0 * coef[4, i] * (fa[i] + fb[i])
                                             + coef[5, i] * fc[i])
+        for i in range(size):
+            y[i] += h / 6.0 * (fy[i] + 2.0 * fa[i] + 2.0 * fb[i] + fc[i])
+        for j in range(n_stiff):
+            y[stiff[j]] = b[stiff[j]]
+
         if spool:
             y[SA], y[SA + 1], y[SB], y[SB + 1] = sa_end, wa_end, sb_end, wb_end
         _clamp_spools(y, k)

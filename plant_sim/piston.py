@@ -15,7 +15,7 @@ from numba import njit
 STICK_TIME_CONSTANT_S = 2e-4
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def end_stop_force(position_m: float, velocity_m_s: float, stroke_m: float, stiffness: float,
                    damping: float) -> float:
     """Force [N] of the end stops at x < 0 and x > stroke (push only)."""
@@ -26,7 +26,7 @@ def end_stop_force(position_m: float, velocity_m_s: float, stroke_m: float, stif
     return 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def acceleration(velocity_m_s: float, driving_force_n: float, mass_kg: float, coulomb_n: float,
                  static_n: float, stribeck_velocity: float, viscous: float, stick_velocity: float,
                  friction_enabled: bool) -> float:

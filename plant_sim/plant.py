@@ -10,11 +10,33 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from plant_sim import integrators, valve
 from plant_sim.params import PlantParams
-from plant_sim.rig_model import MA, MB, PA, PB, PS, SA, SB, YA, YB, YS, V, X, derivative, pack, state_size, tube_base
-from plant_sim.sensors import NormalStream, PressureSensor
+from plant_sim.rig_model import (
+    K_AREA,
+    K_R,
+    K_STROKE,
+    K_V0,
+    MA,
+    MB,
+    PA,
+    PB,
+    PS,
+    SA,
+    SB,
+    YA,
+    YB,
+    YS,
+    V,
+    X,
+    derivative,
+    pack,
+    state_size,
+    tube_base,
+)
+from plant_sim.sensors import NormalStream, PressureSensor, read_gauge
 
 
 def initial_state(p: PlantParams, pressure_b_pa: float) -> np.ndarray:
@@ -42,6 +64,57 @@ def initial_state(p: PlantParams, pressure_b_pa: float) -> np.ndarray:
         y[base:base + n] = pressure
         y[base + 2 * n:base + 3 * n] = pressure * node_m3 / (r * t)
     return y
+
+
+@njit(cache=True, error_model='numpy')
+def advance(y: np.ndarray, held: np.ndarray, command_a_v: float, command_b_v: float, k: np.ndarray, n: int,
+            hysteresis: bool, hysteresis_v: float, step_s: float, steps: int, exponential: bool) -> None:
+    """One control period: clamp both commands to 0..10 V, take up the spools' play (``held``:
+    the two commands after hysteresis, in place), integrate ``steps`` steps of ``step_s``."""
+    ua = min(max(command_a_v, 0.0), valve.FULL_SCALE_V)
+    ub = min(max(command_b_v, 0.0), valve.FULL_SCALE_V)
+    if hysteresis:
+        held[0] = ua = valve.backlash(held[0], ua, hysteresis_v)
+        held[1] = ub = valve.backlash(held[1], ub, hysteresis_v)
+    if exponential:
+        integrators.exponential(y, ua, ub, k, n, step_s, steps)
+    else:
+        integrators.rk4(y, ua, ub, k, n, step_s, steps)
+
+
+S_AMBIENT, S_NOISE, S_RANGE, S_LSB, S_POSITION_NOISE, S_VELOCITY_NOISE, S_LAG = range(7)
+
+
+def sensor_constants(p: PlantParams) -> np.ndarray:
+    """The sensors' constants packed for :func:`sample`."""
+    return np.array([p.ambient_pressure_pa, p.pressure_noise_std_pa, p.pressure_sensor_range_pa,
+                     PressureSensor(ambient_pa=p.ambient_pressure_pa, noise_std_pa=p.pressure_noise_std_pa,
+                                    range_pa=p.pressure_sensor_range_pa, bits=p.pressure_sensor_bits,
+                                    quantise=p.sensor_quantisation_enabled).lsb_pa,
+                     p.position_noise_std_m, p.velocity_noise_std_m_per_s, float(p.sensor_lag_enabled)])
+
+
+@njit(cache=True, error_model='numpy')
+def sample(y: np.ndarray, s: np.ndarray, n0: float, n1: float, n2: float, n3: float,
+           n4: float) -> tuple[float, float, float, float, float]:
+    """(p_a, p_b, p_s, x, v) the sensors report for five standard normal draws n0..n4."""
+    lagged = s[S_LAG] > 0.5
+    p_a = y[YA] if lagged else y[PA]
+    p_b = y[YB] if lagged else y[PB]
+    p_s = y[YS] if lagged else y[PS]
+    amb, std, top, lsb = s[S_AMBIENT], s[S_NOISE], s[S_RANGE], s[S_LSB]
+    return (read_gauge(p_a, n0, amb, std, top, lsb), read_gauge(p_b, n1, amb, std, top, lsb),
+            read_gauge(p_s, n2, amb, std, top, lsb), y[X] + s[S_POSITION_NOISE] * n3,
+            y[V] + s[S_VELOCITY_NOISE] * n4)
+
+
+@njit(cache=True, error_model='numpy')
+def chamber_temperatures_k(y: np.ndarray, k: np.ndarray) -> tuple[float, float]:
+    """(T_a, T_b) [K] of the gas in both chambers, T = p V / (m R)."""
+    area, x, r = k[K_AREA], y[X], k[K_R]
+    vol_a = k[K_V0] + area * x
+    vol_b = k[K_V0] + area * (k[K_STROKE] - x)
+    return y[PA] * vol_a / (y[MA] * r), y[PB] * vol_b / (y[MB] * r)
 
 
 @dataclass(frozen=True)
@@ -86,56 +159,38 @@ class Plant:
         self.state = initial_state(params, p_b0)
         self.noise = NormalStream(np.random.default_rng(seed), params.sensor_noise_enabled)
         self.time_s = 0.0
-        self._held_a = 0.0
-        self._held_b = valve.CENTRE_V
+        self.held = np.array([0.0, valve.CENTRE_V])
+        """Both commands after the spools' hysteresis [V]."""
         self._steps: dict[float, int] = {}
-        self._integrate = integrators.rk4 if params.integrator == 'rk4' else integrators.exponential
-        self._sensor = PressureSensor(ambient_pa=params.ambient_pressure_pa,
-                                      noise_std_pa=params.pressure_noise_std_pa,
-                                      range_pa=params.pressure_sensor_range_pa, bits=params.pressure_sensor_bits,
-                                      quantise=params.sensor_quantisation_enabled)
+        self.sensors = sensor_constants(params)
+
+    def steps_for(self, period_s: float) -> int:
+        """Integration steps in a control period of ``period_s`` (:func:`integrators.steps_per_period`)."""
+        steps = self._steps.get(period_s)
+        if steps is None:
+            steps = self._steps[period_s] = integrators.steps_per_period(self.params, period_s)
+        return steps
 
     def step(self, command_a_v: float, command_b_v: float, period_s: float) -> None:
         """Hold the two commands (after spool hysteresis) for ``period_s`` and integrate."""
         p = self.params
-        ua = min(max(command_a_v, 0.0), valve.FULL_SCALE_V)
-        ub = min(max(command_b_v, 0.0), valve.FULL_SCALE_V)
-        if p.valve_hysteresis_enabled:
-            ua = self._held_a = valve.backlash(self._held_a, ua, p.valve_hysteresis_v)
-            ub = self._held_b = valve.backlash(self._held_b, ub, p.valve_hysteresis_v)
-        steps = self._steps.get(period_s)
-        if steps is None:
-            steps = self._steps[period_s] = integrators.steps_per_period(p, period_s)
-        self._integrate(self.state, ua, ub, self.packed, self.segments, period_s / steps, steps)
+        steps = self.steps_for(period_s)
+        advance(self.state, self.held, float(command_a_v), float(command_b_v), self.packed, self.segments,
+                p.valve_hysteresis_enabled, p.valve_hysteresis_v, period_s / steps, steps,
+                p.integrator == 'exponential')
         self.time_s += period_s
 
     def measure(self) -> PlantMeasurement:
         """Sample every sensor once (draws five normals from the plant's generator)."""
-        p, y = self.params, self.state
-        noise = self.noise.take(5)
-        slots = (YA, YB, YS) if p.sensor_lag_enabled else (PA, PB, PS)
-        read = self._sensor.read
-        return PlantMeasurement(
-            time_s=self.time_s,
-            pressure_a_pa=read(y.item(slots[0]), noise[0]),
-            pressure_b_pa=read(y.item(slots[1]), noise[1]),
-            supply_pressure_pa=read(y.item(slots[2]), noise[2]),
-            position_m=y.item(X) + p.position_noise_std_m * noise[3],
-            velocity_m_per_s=y.item(V) + p.velocity_noise_std_m_per_s * noise[4],
-        )
+        return PlantMeasurement(self.time_s, *sample(self.state, self.sensors, *self.noise.take(5)))
 
     def truth(self) -> PlantTruth:
         """The true state now."""
-        p = self.params
-        x, v, pa, ma, pb, mb, ps, sa, _, sb = self.state[:10].tolist()
-        area, r = p.piston_area_m2, p.gas_constant_j_per_kg_k
-        vol_a = p.dead_volume_m3 + area * x
-        vol_b = p.dead_volume_m3 + area * (p.stroke_m - x)
+        x, v, pa, _, pb, _, ps, sa, _, sb = self.state[:10].tolist()
+        t_a, t_b = chamber_temperatures_k(self.state, self.packed)
         return PlantTruth(
             time_s=self.time_s, pressure_a_pa=pa, pressure_b_pa=pb, supply_pressure_pa=ps,
-            position_m=x, velocity_m_per_s=v,
-            temperature_a_k=pa * vol_a / (ma * r), temperature_b_k=pb * vol_b / (mb * r),
-            spool_a_v=sa, spool_b_v=sb,
+            position_m=x, velocity_m_per_s=v, temperature_a_k=t_a, temperature_b_k=t_b, spool_a_v=sa, spool_b_v=sb,
         )
 
     def total_gas_mass_kg(self) -> float:

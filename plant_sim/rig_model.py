@@ -106,12 +106,12 @@ def pack(p: PlantParams) -> np.ndarray:
     return k
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def _orifice(area: float, p1: float, t1: float, p2: float, t2: float, k: np.ndarray) -> float:
     return gas.orifice_mass_flow(area, p1, t1, p2, t2, k[K_B], k[K_LAM], k[K_CD0], k[K_CD1], k[K_C_CH])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def _valve_port_flows(spool_v: float, command_v: float, p_port: float, t_port: float, p_supply: float,
                       k: np.ndarray) -> tuple[float, float, float]:
     """(net flow into the port, drawn from supply, exhausted) [kg/s] of one valve."""
@@ -123,7 +123,7 @@ def _valve_port_flows(spool_v: float, command_v: float, p_port: float, t_port: f
     return q_in - q_out, q_in, q_out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def _valve_and_tube(y: np.ndarray, dy: np.ndarray, base: int, s_slot: int, command_v: float, p_chamber: float,
                     t_chamber: float, p_supply: float, k: np.ndarray, n: int) -> tuple[float, float, float, float]:
     """Spool, valve and tube of one side; writes their derivatives and returns (flow into the chamber
@@ -171,7 +171,7 @@ def _valve_and_tube(y: np.ndarray, dy: np.ndarray, base: int, s_slot: int, comma
     return q_prev, enthalpy_prev, q_in, q_out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def derivative(y: np.ndarray, u_a: float, u_b: float, k: np.ndarray, n: int, dy: np.ndarray) -> None:
     """dy/dt of the whole rig for held valve commands ``u_a``, ``u_b`` [V]; writes ``dy``."""
     r, kap, t_amb = k[K_R], k[K_GAMMA], k[K_T_AMB]
@@ -213,3 +213,37 @@ def derivative(y: np.ndarray, u_a: float, u_b: float, k: np.ndarray, n: int, dy:
         dy[YA] = (y[PA] - y[YA]) / tau
         dy[YB] = (y[PB] - y[YB]) / tau
         dy[YS] = (p_s - y[YS]) / tau
+
+
+@njit(cache=True, error_model='numpy')
+def port_slope_per_s(y: np.ndarray, command_v: float, s_slot: int, port: int, volume_m3: float,
+                     temperature_k: float, p_supply: float, k: np.ndarray, relative_step: float) -> float:
+    """d(dp/dt)/dp [1/s] of a valve port's pressure through its valve's two flows alone: the rig's
+    stiff mode (:mod:`plant_sim.integrators`). dp/dt holds k R / V (T_in q_in - T q_out), so
+    the slope is k R / V (T_in dq_in/dp - T dq_out/dp), by one forward difference."""
+    p = y[port]
+    d = relative_step * p
+    _, in_0, out_0 = _valve_port_flows(y[s_slot], command_v, p, temperature_k, p_supply, k)
+    _, in_1, out_1 = _valve_port_flows(y[s_slot], command_v, p + d, temperature_k, p_supply, k)
+    return k[K_GAMMA] * k[K_R] / volume_m3 * (k[K_T_AMB] * (in_1 - in_0) - temperature_k * (out_1 - out_0)) / d
+
+
+@njit(cache=True, error_model='numpy')
+def port_slopes_per_s(y: np.ndarray, u_a: float, u_b: float, k: np.ndarray, n: int,
+                      relative_step: float) -> tuple[int, float, int, float]:
+    """(state index, :func:`port_slope_per_s`) of valve A's port, then valve B's: the first tube
+    node, or the chamber itself without a tube."""
+    r = k[K_R]
+    if k[K_TUBE_ON] > 0.5:
+        volume = k[K_SEG_VOL] + k[K_PORT_VOL]
+        port_a, port_b = N_FIXED_STATES, N_FIXED_STATES + TUBE_STATES * n
+        t_a = y[port_a] * volume / (y[port_a + 2 * n] * r)
+        t_b = y[port_b] * volume / (y[port_b + 2 * n] * r)
+        vol_a = vol_b = volume
+    else:
+        port_a, port_b = PA, PB
+        vol_a = k[K_V0] + k[K_AREA] * y[X]
+        vol_b = k[K_V0] + k[K_AREA] * (k[K_STROKE] - y[X])
+        t_a, t_b = y[PA] * vol_a / (y[MA] * r), y[PB] * vol_b / (y[MB] * r)
+    return (port_a, port_slope_per_s(y, u_a, SA, port_a, vol_a, t_a, y[PS], k, relative_step),
+            port_b, port_slope_per_s(y, u_b, SB, port_b, vol_b, t_b, y[PS], k, relative_step))

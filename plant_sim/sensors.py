@@ -7,6 +7,7 @@ when the controller samples. All randomness comes from the ``numpy.random.Genera
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 
 class PressureSensor:
@@ -21,11 +22,19 @@ class PressureSensor:
 
     def read(self, lagged_pa: float, noise: float) -> float:
         """Absolute pressure reported for the (lagged) true pressure and one standard normal draw."""
-        gauge = lagged_pa - self.ambient_pa + self.noise_std_pa * noise
-        gauge = min(max(gauge, 0.0), self.range_pa)
-        if self.lsb_pa:
-            gauge = round(gauge / self.lsb_pa) * self.lsb_pa
-        return gauge + self.ambient_pa
+        return read_gauge(lagged_pa, noise, self.ambient_pa, self.noise_std_pa, self.range_pa, self.lsb_pa)
+
+
+@njit(cache=True, error_model='numpy')
+def read_gauge(lagged_pa: float, noise: float, ambient_pa: float, noise_std_pa: float, range_pa: float,
+               lsb_pa: float) -> float:
+    """Absolute pressure a gauge transducer reports: noise, clipped to its range, rounded to its
+    least significant bit ``lsb_pa`` (0: not quantised)."""
+    gauge = lagged_pa - ambient_pa + noise_std_pa * noise
+    gauge = min(max(gauge, 0.0), range_pa)
+    if lsb_pa:
+        gauge = round(gauge / lsb_pa) * lsb_pa
+    return gauge + ambient_pa
 
 
 def read_pressure_pa(lagged_pa: float, noise: float, *, ambient_pa: float, noise_std_pa: float,

@@ -39,8 +39,12 @@ import math
 
 from numba import njit
 
+LAMINAR_CERTAIN_BELOW = 1000.0
+"""Reynolds number below which the laminar loss is the larger for sure: |turbulent / laminar| =
+0.158 / 32 Re^0.75, 0.88 at Re = 1000 (equal at Re = 1190), so the power need not be taken."""
 
-@njit(cache=True)
+
+@njit(cache=True, error_model='numpy')
 def friction_pressure_loss(mass_flow_kg_s: float, density_kg_m3: float, segment_length_m: float,
                            diameter_m: float, viscosity_pa_s: float) -> float:
     """Signed pressure loss [Pa] of one segment carrying ``mass_flow_kg_s``."""
@@ -48,10 +52,10 @@ def friction_pressure_loss(mass_flow_kg_s: float, density_kg_m3: float, segment_
     v = mass_flow_kg_s / (density_kg_m3 * area)
     laminar = 32.0 * viscosity_pa_s * segment_length_m * v / (diameter_m * diameter_m)
     reynolds = density_kg_m3 * abs(v) * diameter_m / viscosity_pa_s
-    if reynolds < 1.0:
+    if reynolds < LAMINAR_CERTAIN_BELOW:
         return laminar
     # Blasius: f = 0.316 Re^-0.25, dp = f (l/D) rho v|v| / 2
-    turbulent = 0.158 * reynolds**-0.25 * segment_length_m / diameter_m * density_kg_m3 * v * abs(v)
+    turbulent = 0.158 / math.sqrt(math.sqrt(reynolds)) * segment_length_m / diameter_m * density_kg_m3 * v * abs(v)
     return laminar if abs(laminar) > abs(turbulent) else turbulent
 
 
@@ -65,7 +69,7 @@ def film_coefficient_w_per_m2_k(nusselt: float, conductivity_w_per_m_k: float, d
     return nusselt * conductivity_w_per_m_k / diameter_m
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def node_pressure_rate(enthalpy_flow_k_kg_s: float, heat_w: float, volume_m3: float, gas_constant: float,
                        heat_capacity_ratio: float) -> float:
     """dp/dt [Pa/s] of a fixed node: (k R (sum of q T over its ports) + (k - 1) Q) / V.

@@ -19,25 +19,26 @@ LEAK_FADE_V = 0.1
 """Voltage over which a path's leakage fades by e when the spool moves toward the other path."""
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def opening_shape(fraction: float) -> float:
     """Area fraction of a port opened by ``fraction`` of its travel (slightly progressive)."""
     return fraction * (0.6 + 0.4 * fraction)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def path_areas(spool_v: float, max_area_m2: float, leak_area_m2: float, dead_band_v: float) -> tuple[float, float]:
     """(charging area, discharging area) [m^2] at spool position ``spool_v`` [V]."""
     s = min(max(spool_v, 0.0), FULL_SCALE_V)
     travel = CENTRE_V - dead_band_v
     open_in = min(max((s - CENTRE_V - dead_band_v) / travel, 0.0), 1.0)
     open_out = min(max((CENTRE_V - dead_band_v - s) / travel, 0.0), 1.0)
-    leak_in = leak_area_m2 * math.exp(min(0.0, s - CENTRE_V) / LEAK_FADE_V)
-    leak_out = leak_area_m2 * math.exp(min(0.0, CENTRE_V - s) / LEAK_FADE_V)
+    # leak * exp(min(0, s - 5) / fade) and its mirror; exp(0) = 1 is not called for
+    leak_in = leak_area_m2 if s >= CENTRE_V else leak_area_m2 * math.exp((s - CENTRE_V) / LEAK_FADE_V)
+    leak_out = leak_area_m2 if s <= CENTRE_V else leak_area_m2 * math.exp((CENTRE_V - s) / LEAK_FADE_V)
     return leak_in + max_area_m2 * opening_shape(open_in), leak_out + max_area_m2 * opening_shape(open_out)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def spool_acceleration(spool_v: float, spool_rate_v_per_s: float, command_v: float,
                        natural_frequency_rad_s: float, damping_ratio: float) -> float:
     """Second-order spool: s'' = wn^2 (u - s) - 2 zeta wn s'  [V/s^2]."""
@@ -45,13 +46,13 @@ def spool_acceleration(spool_v: float, spool_rate_v_per_s: float, command_v: flo
     return wn * wn * (command_v - spool_v) - 2.0 * damping_ratio * wn * spool_rate_v_per_s
 
 
-@njit(cache=True)
-def spool_exact(spool_v: float, spool_rate_v_per_s: float, command_v: float, natural_frequency_rad_s: float,
-                damping_ratio: float, time_s: float) -> tuple[float, float]:
-    """(s, s') ``time_s`` later under :func:`spool_acceleration` with the command held: exact.
+@njit(cache=True, error_model='numpy')
+def spool_propagator(natural_frequency_rad_s: float, damping_ratio: float,
+                     time_s: float) -> tuple[float, float, float, float]:
+    """e^(A t) of the spool row-major, A = [[0, 1], [-wn^2, -2 zeta wn]]: the exact map of
+    (s - u, s') over ``time_s`` under :func:`spool_acceleration` with the command u held.
 
-    With e = s - u, d/dt [e, e'] = A [e, e'], A = [[0, 1], [-wn^2, -2 zeta wn]]. A's eigenvalues
-    are mu +- d, mu = -zeta wn, d^2 = mu^2 - wn^2, so (Cayley-Hamilton)
+    A's eigenvalues are mu +- d, mu = -zeta wn, d^2 = mu^2 - wn^2, so (Cayley-Hamilton)
     e^(A t) = e^(mu t) (C I + S (A - mu I)) with C = cosh(d t), S = sinh(d t)/d for d^2 > 0,
     C = cos(|d| t), S = sin(|d| t)/|d| for d^2 < 0 and C = 1, S = t at critical damping.
     """
@@ -67,13 +68,21 @@ def spool_exact(spool_v: float, spool_rate_v_per_s: float, command_v: float, nat
     else:
         c, s = 1.0, t
     g = math.exp(mu * t)
-    e0, w0 = spool_v - command_v, spool_rate_v_per_s
     # A - mu I = [[-mu, 1], [-wn^2, -2 zeta wn - mu]]
-    e = g * (c * e0 + s * (w0 - mu * e0))
-    w = g * (c * w0 + s * (-wn * wn * e0 - (2.0 * damping_ratio * wn + mu) * w0))
-    return command_v + e, w
+    return g * (c - s * mu), g * s, -g * s * wn * wn, g * (c - s * (2.0 * damping_ratio * wn + mu))
 
 
+@njit(cache=True, error_model='numpy')
+def spool_exact(spool_v: float, spool_rate_v_per_s: float, command_v: float, natural_frequency_rad_s: float,
+                damping_ratio: float, time_s: float) -> tuple[float, float]:
+    """(s, s') ``time_s`` later under :func:`spool_acceleration` with the command held: exact
+    (:func:`spool_propagator`)."""
+    m00, m01, m10, m11 = spool_propagator(natural_frequency_rad_s, damping_ratio, time_s)
+    e0 = spool_v - command_v
+    return command_v + m00 * e0 + m01 * spool_rate_v_per_s, m10 * e0 + m11 * spool_rate_v_per_s
+
+
+@njit(cache=True, error_model='numpy')
 def backlash(previous_output_v: float, command_v: float, width_v: float) -> float:
     """Hysteresis of width ``width_v`` on the command: the output moves only once the play is taken up."""
     half = 0.5 * width_v

@@ -120,7 +120,7 @@ def test_static_friction_holds_a_pressure_difference_below_breakaway() -> None:
     moved = Plant(dataclasses.replace(p, initial_pressure_a_pa=3e5 + 1.3 * p.static_friction_n / area),
                   seed=0, initial_pressure_b_pa=3e5)
     for rig in (held, moved):
-        rig._held_a = 5.0  # both valves closed
+        rig.held[0] = 5.0  # both valves closed
         for _ in range(200):
             rig.step(5.0, 5.0, 1e-3)
     assert abs(held.truth().position_m - 0.25) < 1e-6
@@ -176,7 +176,7 @@ def test_tube_carries_a_pressure_wave_at_the_adiabatic_speed_of_sound() -> None:
               initial_position_m=0.25, integration_step_s=2.5e-6, supply_pressure_pa=2.2e5,
               supply_droop_enabled=False)
     rig = Plant(p, seed=0, initial_pressure_b_pa=2e5)
-    rig._held_b = 10.0
+    rig.held[1] = 10.0
     base = rig_model.tube_base(p.tube_segments, 'b')
     near, far = 4, p.tube_segments - 1
     rise: dict[int, list[float]] = {near: [], far: []}

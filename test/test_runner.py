@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -34,6 +35,60 @@ def test_same_seed_same_run_bit_for_bit(step_scenario: scenario.Scenario) -> Non
         np.testing.assert_array_equal(a.data[name], b.data[name])
     c = runner.run(sc, 'arc', seed=7)
     assert not np.array_equal(a.data['p_b_measured_pa'], c.data['p_b_measured_pa'])
+
+
+def csv_scenario(tmp_path: Path, step: scenario.Scenario) -> scenario.Scenario:
+    """The step scenario's rig with a table reference and a table of valve A voltages, 2 s."""
+    (tmp_path / 'ref.csv').write_text('time_s,pressure_pa\n0,200000\n0.7,320000\n1.3,260000\n2,300000\n')
+    (tmp_path / 'valve_a.csv').write_text('time_s,voltage_v\n0,0\n0.5,7\n1.5,3\n')
+    text = step.path.read_text().split('reference:')[0] + (
+        'reference:\n  type: csv\n  path: ref.csv\nmotion:\n  type: csv\n  path: valve_a.csv\n')
+    (tmp_path / 'csv.yaml').write_text(text)
+    return short(scenario.load(tmp_path / 'csv.yaml'), 2.0)
+
+
+@pytest.mark.parametrize('kind', ['arc', 'pid'])
+def test_compiled_loop_equals_the_interpreted_loop_bit_for_bit(kind: str, tmp_path: Path,
+                                                                step_scenario: scenario.Scenario) -> None:
+    """Every column of every period, on the reference scenarios, the fast family (a feed-forward
+    lead), a table reference with a table motion, the raw-pressure PID, sensors without noise and
+    lag, and the RK4 plant: the compiled loop calls the same functions as the classes."""
+    family = sorted((ROOT / 'config' / 'scenarios' / 'family').glob('*.yaml'))
+    cases = [short(scenario.load(ROOT / 'config' / 'scenarios' / f'{n}.yaml'), 3.0)
+             for n in ('step_moving', 'sine_moving')]
+    cases += [short(scenario.load(path), 2.0) for path in family] + [csv_scenario(tmp_path, step_scenario)]
+    quiet = dataclasses.replace(step_scenario.plant, sensor_noise_enabled=False, sensor_lag_enabled=False,
+                                integrator='rk4', tube_enabled=False)
+    cases.append(dataclasses.replace(short(step_scenario, 1.0), plant=quiet))
+    overrides: list[dict[str, object]] = [{}] * (len(cases) - 1)
+    overrides.append({'use_estimate': False} if kind == 'pid' else {'adapt_cq': False})
+    for sc, extra in zip(cases, overrides, strict=True):
+        seen: list[float] = []
+        compiled = runner.run(sc, kind, overrides=extra, progress=seen.append)  # type: ignore[arg-type]
+        interpreted = runner.run(sc, kind, overrides=extra, compiled=False)  # type: ignore[arg-type]
+        assert seen[-1] == 1.0 and len(seen) >= 10  # progress in chunks of the compiled loop
+        for name in runner.COLUMNS:
+            np.testing.assert_array_equal(compiled.data[name], interpreted.data[name], err_msg=f'{sc.name} {name}')
+
+
+@pytest.mark.parametrize('name', ['sine_moving', 'step_moving'])
+def test_rk4_plant_gives_the_metrics_of_the_code_before_the_compiled_loop(name: str) -> None:
+    """With the plant's old integrator, the metrics equal those commit 7c29212 computed (stored in
+    test/data), within 1e-9 relative: the loop compiled, the least squares written out and the
+    tube's Blasius power as two roots change the rounding, not the run (measured: 5e-12 of each
+    column's scale)."""
+    recorded = json.loads((ROOT / 'test' / 'data' / 'rk4_reference_metrics.json').read_text())
+    sc = scenario.load(ROOT / 'config' / 'scenarios' / f'{name}.yaml')
+    sc = dataclasses.replace(sc, plant=dataclasses.replace(sc.plant, integrator='rk4'))
+    for kind in ('arc', 'pid'):
+        now = metrics(runner.run(sc, kind))
+        then = recorded[f'{name}/{kind}']
+        for group in ('measured', 'true', 'moving'):
+            for key, value in then[group].items():
+                assert (now[group][key] is None) == (value is None)  # type: ignore[index]
+                if value is not None:
+                    assert now[group][key] == pytest.approx(value, rel=1e-9, abs=0.0), f'{kind} {group} {key}'  # type: ignore[index]
+        assert now['control_tv_v_per_s'] == pytest.approx(then['control_tv_v_per_s'], rel=1e-9, abs=0.0)
 
 
 def test_commands_stay_within_0_10_v_and_estimates_within_bounds(sine_scenario: scenario.Scenario) -> None:

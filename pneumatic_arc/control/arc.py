@@ -36,12 +36,13 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from plant_sim.param_spec import ParameterError, param, validate
-from pneumatic_arc.control.area_map import AreaMap
+from pneumatic_arc.control.area_map import AreaMap, grid_areas, grid_invert
 from pneumatic_arc.control.chamber_model import ChamberModel
-from pneumatic_arc.control.flow_model import FlowModelParams, flow_coefficient, path_gain
-from pneumatic_arc.control.rls import ProjectedLeastSquares
+from pneumatic_arc.control.flow_model import FlowModelParams, path_gain_of
+from pneumatic_arc.control.rls import ProjectedLeastSquares, least_squares_step
 
 PLAUSIBLE_PRESSURE_PA = 1e8
 """Inputs above this (1000 bar) are treated as sensor faults: the valve goes to its safe state."""
@@ -123,22 +124,146 @@ class ArcOutput:
     effective_area_m2: float
 
 
-def saturation(value: float) -> float:
-    """sat(z) = z for |z| <= 1, sign(z) otherwise."""
-    return max(-1.0, min(1.0, value))
+# --- the compiled step: slots of the packed constants, the state vector and the output ---------
+(P_KP, P_KS1, P_ETA, P_GAMMA_D, P_DELTA, P_DP0_MAX, P_ADAPT, P_TAU, P_FORGETTING, P_NORMALISATION, P_GAIN_LIMIT,
+ P_PERIOD, P_R, P_TS, P_ALPHA, P_ALPHA_IN, P_ALPHA_OUT, P_B, P_LAM, P_CHOKED, P_EDGE, P_AREA, P_V0, P_STROKE,
+ P_P_AMB) = range(25)
+N_CONSTANTS = 25
+X_DP0, X_PF, X_KNOWNF, X_LAST_V, X_FALLBACK, X_FILTER_TAU, X_FILTER_W, X_EPS = range(8)
+X_PHI = 8
+"""phi_f, the filtered regressor, fills slots 8..14 of the state vector."""
+N_STATE = X_PHI + 7
+(O_VOLTAGE, O_SATURATED, O_ERROR, O_Q_MD, O_Q_MDA, O_Q_MDS1, O_Q_MDS2, O_DP0, O_CQ_IN, O_CQ_OUT,
+ O_AREA) = 0, 1, 2, 3, 4, 5, 6, 7, 8, 11, 14
+N_OUTPUT = 15
+"""ArcOutput as a vector: the two C_q triplets fill slots 8-10 and 11-13."""
+
+
+def constants(params: ArcParams, chamber: ChamberModel, model: FlowModelParams, period_s: float) -> np.ndarray:
+    """Gains, the flow model and the chamber's geometry packed for :func:`arc_step`."""
+    c = np.empty(N_CONSTANTS)
+    c[P_KP], c[P_KS1], c[P_ETA] = params.k_p_per_s, params.k_s1_pa_per_s, params.eta_pa
+    c[P_GAMMA_D], c[P_DELTA], c[P_DP0_MAX] = params.gamma_d_per_s, params.flow_error_bound, params.d_p0_max_pa_per_s
+    c[P_ADAPT], c[P_TAU] = float(params.adapt_cq), params.rls_filter_time_constant_s
+    c[P_FORGETTING], c[P_NORMALISATION] = params.rls_forgetting_per_s, params.rls_normalisation
+    c[P_GAIN_LIMIT], c[P_PERIOD] = params.rls_gain_limit, period_s
+    c[P_R], c[P_TS] = model.gas_constant_j_per_kg_k, chamber.supply_temperature_k
+    c[P_ALPHA], c[P_ALPHA_IN], c[P_ALPHA_OUT] = model.alpha, model.alpha_in, model.alpha_out
+    c[P_B], c[P_LAM] = model.critical_ratio, model.laminar_ratio
+    c[P_CHOKED], c[P_EDGE] = model.choked_flow_parameter, model.laminar_edge_root
+    c[P_AREA], c[P_V0], c[P_STROKE] = chamber.piston_area_m2, chamber.dead_volume_m3, chamber.stroke_m
+    c[P_P_AMB] = chamber.ambient_pressure_pa
+    return c
+
+
+@njit(cache=True, error_model='numpy')
+def _plausible(p_b: float, p_s: float, x: float, v: float, p_d: float, dp_d: float, stroke: float) -> bool:
+    """Inputs a working rig can produce: all finite, absolute pressures in (0, 100 MPa], the
+    carriage within a stroke of its travel, speeds and pressure rates below 100 m/s and 1e9 Pa/s."""
+    for value in (p_b, p_s, x, v, p_d, dp_d):
+        if not math.isfinite(value):
+            return False
+    return (0.0 < p_b <= PLAUSIBLE_PRESSURE_PA and 0.0 < p_s <= PLAUSIBLE_PRESSURE_PA
+            and 0.0 < p_d <= PLAUSIBLE_PRESSURE_PA and -stroke <= x <= 2.0 * stroke
+            and abs(v) <= 100.0 and abs(dp_d) <= 1e9)
+
+
+@njit(cache=True, error_model='numpy')
+def arc_step(c: np.ndarray, x: np.ndarray, beta: np.ndarray, gamma: np.ndarray, lower: np.ndarray,
+             upper: np.ndarray, grid: np.ndarray, pressure_pa: float, supply_pressure_pa: float, position_m: float,
+             velocity_m_per_s: float, desired_pa: float, desired_rate_pa_per_s: float, out: np.ndarray) -> None:
+    """One control period (module docstring): Steps 1-3 into ``out``, then the adaptation laws
+    update the state ``x`` and the least squares' ``beta``, ``gamma`` in place."""
+    p_b, p_s, pos, v = pressure_pa, supply_pressure_pa, position_m, velocity_m_per_s
+    if not _plausible(p_b, p_s, pos, v, desired_pa, desired_rate_pa_per_s, c[P_STROKE]):
+        # closed centre, saturated flag set: the answer to a non-finite or impossible input
+        out[O_VOLTAGE], out[O_SATURATED], out[O_ERROR] = x[X_FALLBACK], 1.0, math.nan
+        out[O_Q_MD] = out[O_Q_MDA] = out[O_Q_MDS1] = out[O_Q_MDS2] = out[O_AREA] = 0.0
+        out[O_DP0] = x[X_DP0]
+        out[O_CQ_IN:O_CQ_IN + 6] = beta[:6]
+        return
+    stroke = c[P_STROKE]
+    volume = c[P_V0] + c[P_AREA] * (stroke - max(0.0, min(stroke, pos)))  # V_b = V_b0 + A_b (L - x)
+    rt = c[P_R] * c[P_TS]
+    vb_rt = volume / rt
+    e_p = p_b - desired_pa
+    # Eq. (9): q_mda = -a p_b A_b xdot/(R T_s) - V_b/(R T_s) d_p0_hat + V_b/(R T_s) dp_bd/dt
+    q_mda = -c[P_ALPHA] * p_b * c[P_AREA] * v / rt - vb_rt * x[X_DP0] + vb_rt * desired_rate_pa_per_s
+    # Eq. (11): q_mds1 = -k_p e_p V_b/(R T_s)
+    q_mds1 = -c[P_KP] * e_p * vb_rt
+    # Eq. (12) with a gain that dominates a flow error of up to delta: q_mds2 = -h sat(e_p/eta) V_b/(R T_s),
+    # h = k_s1 + delta/(1 - delta) |q_mda| R T_s / V_b
+    delta = c[P_DELTA]
+    h = c[P_KS1] + delta / (1.0 - delta) * abs(q_mda) / vb_rt
+    q_mds2 = -h * max(-1.0, min(1.0, e_p / c[P_ETA])) * vb_rt
+    q_md = q_mda + q_mds1 + q_mds2
+    # Step 3: q_m(u) = a_in A_in(u) C_q,in C_m p_s/sqrt(T) - a_out A_out(u) C_q,out C_m p_b/sqrt(T) = q_md
+    g_in, pr_in = path_gain_of(p_s, p_b, c[P_TS], c[P_B], c[P_LAM], c[P_CHOKED], c[P_EDGE])
+    g_out, pr_out = path_gain_of(p_b, c[P_P_AMB], c[P_TS], c[P_B], c[P_LAM], c[P_CHOKED], c[P_EDGE])
+    # C_q = a0 + a1 p_r + a2 p_r^2, Eq. (4)
+    c_in = c[P_ALPHA_IN] * (beta[0] + beta[1] * pr_in + beta[2] * pr_in**2) * g_in
+    c_out = c[P_ALPHA_OUT] * (beta[3] + beta[4] * pr_out + beta[5] * pr_out**2) * g_out
+    voltage, saturated = grid_invert(grid, q_md, c_in, c_out)
+    a_in, a_out = grid_areas(grid, voltage)
+    out[O_VOLTAGE], out[O_SATURATED], out[O_ERROR] = voltage, 1.0 if saturated else 0.0, e_p
+    out[O_Q_MD], out[O_Q_MDA], out[O_Q_MDS1], out[O_Q_MDS2] = q_md, q_mda, q_mds1, q_mds2
+    out[O_AREA] = a_in if voltage >= 5.0 else a_out
+    _adapt(c, x, beta, gamma, lower, upper, grid, e_p, p_b, v, volume, g_in, pr_in, g_out, pr_out)
+    # the estimates after this period's adaptation (those the next period's command will use)
+    out[O_DP0] = x[X_DP0]
+    out[O_CQ_IN:O_CQ_IN + 6] = beta[:6]
+    x[X_LAST_V] = voltage
+
+
+@njit(cache=True, error_model='numpy')
+def _adapt(c: np.ndarray, x: np.ndarray, beta: np.ndarray, gamma: np.ndarray, lower: np.ndarray,
+           upper: np.ndarray, grid: np.ndarray, e_p: float, p_b: float, v: float, volume: float, g_in: float,
+           pr_in: float, g_out: float, pr_out: float) -> None:
+    t = c[P_PERIOD]
+    # Eq. (16)-(17): d_p0_hat <- Proj(d_p0_hat + T Gamma_1 e_p), phi_1 = 1
+    bound = c[P_DP0_MAX]
+    x[X_DP0] = min(bound, max(-bound, x[X_DP0] + t * c[P_GAMMA_D] * e_p))
+    if c[P_ADAPT] < 0.5:
+        return
+    # Step 2: filter both sides of Eq. (5) with H(s) = 1/(tau s + 1) (exact discretisation)
+    tau = c[P_TAU]
+    if x[X_FILTER_TAU] != tau:
+        x[X_FILTER_TAU], x[X_FILTER_W] = tau, 1.0 - math.exp(-t / tau)
+    w = x[X_FILTER_W]
+    # phi of Eq. (19): dp_b/dt's flow terms per coefficient [Pa/s] at the last period's voltage
+    a_in, a_out = grid_areas(grid, x[X_LAST_V])
+    rt_v = c[P_R] * c[P_TS] / volume
+    w_in = rt_v * c[P_ALPHA_IN] * a_in * g_in
+    w_out = -rt_v * c[P_ALPHA_OUT] * a_out * g_out
+    # the last entry is the regression's own constant offset (in Pa/s), see the module docstring
+    phi = (w_in, w_in * pr_in, w_in * pr_in**2, w_out, w_out * pr_out, w_out * pr_out**2, REGRESSION_SCALE_PA_PER_S)
+    known = c[P_ALPHA] * p_b * c[P_AREA] * v / volume
+    if math.isnan(x[X_PF]):
+        x[X_PF] = p_b
+    x[X_PF] += w * (p_b - x[X_PF])
+    x[X_KNOWNF] += w * (known - x[X_KNOWNF])
+    scaled = np.empty(7)
+    for i in range(7):
+        f = x[X_PHI + i]
+        x[X_PHI + i] = f + w * (phi[i] - f)
+        scaled[i] = x[X_PHI + i] / REGRESSION_SCALE_PA_PER_S
+    # y = H[dp_b/dt] - H[known] = (p_b - H[p_b]) / tau - H[known], Eq. (19)
+    y = (p_b - x[X_PF]) / tau - x[X_KNOWNF]
+    eps = least_squares_step(beta, gamma, scaled, y / REGRESSION_SCALE_PA_PER_S, t, lower, upper,
+                             c[P_FORGETTING], c[P_NORMALISATION], c[P_GAIN_LIMIT])
+    if math.isfinite(eps):
+        x[X_EPS] = eps
 
 
 class ArcController:
-    """ARC for chamber B, one call per control period (see module docstring)."""
+    """ARC for chamber B, one call per control period (module docstring; the step is :func:`arc_step`)."""
 
     def __init__(self, params: ArcParams, chamber: ChamberModel, area_map: AreaMap, model: FlowModelParams,
                  period_s: float) -> None:
-        self.params = params
         self.chamber = chamber
         self.area_map = area_map
         self.model = model
         self.period_s = period_s
-        self.d_p0_hat = 0.0
         init = params.vector('cq_initial')
         offset_bound = params.d_p0_max_pa_per_s / REGRESSION_SCALE_PA_PER_S
         self.rls = ProjectedLeastSquares(
@@ -147,13 +272,9 @@ class ArcController:
             np.concatenate([params.vector('cq_upper')] * 2 + [[offset_bound]]),
             initial_gain=params.rls_initial_gain, forgetting_per_s=params.rls_forgetting_per_s,
             normalisation=params.rls_normalisation, gain_limit=params.rls_gain_limit)
-        # states of the regression filter H(s) = 1/(tau s + 1)
-        self._p_f = math.nan  # set from the first pressure the controller sees
-        self._known_f = 0.0
-        self._phi_f = [0.0] * 7
-        self._filter_weight = (math.nan, 0.0)  # (tau it was computed for, 1 - exp(-T/tau))
-        self._last_voltage = 5.0
-        self._fallback = 5.0
+        self.state = initial_state()
+        self.set_params(params)
+        self._out = np.zeros(N_OUTPUT)
 
     def set_params(self, params: ArcParams) -> None:
         """Apply new gains from the next step on (estimates and filters are kept)."""
@@ -161,93 +282,36 @@ class ArcController:
         self.rls.forgetting_per_s = params.rls_forgetting_per_s
         self.rls.normalisation = params.rls_normalisation
         self.rls.gain_limit = params.rls_gain_limit
+        self.constants = constants(params, self.chamber, self.model, self.period_s)
 
-    def _regressor(self, voltage_v: float, gains: tuple[float, float, float, float], volume_m3: float) -> list[float]:
-        """phi of Eq. (19): dp_b/dt's flow terms per coefficient [Pa/s], unscaled; ``gains`` are
-        (g_in, p_r,in, g_out, p_r,out) of :func:`path_gain` at this period's pressures."""
-        m, c = self.model, self.chamber
-        g_in, pr_in, g_out, pr_out = gains
-        a_in, a_out = self.area_map.areas(voltage_v)
-        rt_v = m.gas_constant_j_per_kg_k * c.supply_temperature_k / volume_m3
-        w_in = rt_v * m.alpha_in * a_in * g_in
-        w_out = -rt_v * m.alpha_out * a_out * g_out
-        # the last entry is the regression's own constant offset (in Pa/s), see the module docstring
-        return [w_in, w_in * pr_in, w_in * pr_in**2, w_out, w_out * pr_out, w_out * pr_out**2,
-                REGRESSION_SCALE_PA_PER_S]
+    @property
+    def d_p0_hat(self) -> float:
+        """The lumped disturbance estimate d_p0_hat of Eq. (16) [Pa/s]."""
+        return float(self.state[X_DP0])
 
     def step(self, pressure_pa: float, supply_pressure_pa: float, position_m: float, velocity_m_per_s: float,
              desired_pa: float, desired_rate_pa_per_s: float) -> ArcOutput:
         """One control period: Steps 1-3, then the adaptation laws for the next period.
         ``desired_rate_pa_per_s`` is dp_bd/dt at the lead's period (:meth:`ArcParams.lead_step`)."""
-        prm, m, c = self.params, self.model, self.chamber
-        inputs = (pressure_pa, supply_pressure_pa, position_m, velocity_m_per_s, desired_pa, desired_rate_pa_per_s)
-        # one sum is non-finite when any input is (or when they overflow, which _plausible refuses too)
-        if not math.isfinite(math.fsum(inputs)) or not self._plausible(*inputs):
-            return self._safe_output()
-        p_b, p_s, x, v = pressure_pa, supply_pressure_pa, position_m, velocity_m_per_s
-        volume = c.volume_b_m3(x)
-        rt = m.gas_constant_j_per_kg_k * c.supply_temperature_k
-        vb_rt = volume / rt
-        e_p = p_b - desired_pa
-        # Eq. (9): q_mda = -a p_b A_b xdot/(R T_s) - V_b/(R T_s) d_p0_hat + V_b/(R T_s) dp_bd/dt
-        q_mda = -m.alpha * p_b * c.piston_area_m2 * v / rt - vb_rt * self.d_p0_hat + vb_rt * desired_rate_pa_per_s
-        # Eq. (11): q_mds1 = -k_p e_p V_b/(R T_s)
-        q_mds1 = -prm.k_p_per_s * e_p * vb_rt
-        # Eq. (12) with a gain that dominates a flow error of up to delta: q_mds2 = -h sat(e_p/eta) V_b/(R T_s),
-        # h = k_s1 + delta/(1 - delta) |q_mda| R T_s / V_b
-        delta = prm.flow_error_bound
-        h = prm.k_s1_pa_per_s + delta / (1.0 - delta) * abs(q_mda) / vb_rt
-        q_mds2 = -h * saturation(e_p / prm.eta_pa) * vb_rt
-        q_md = q_mda + q_mds1 + q_mds2
-        # Step 3: q_m(u) = a_in A_in(u) C_q,in C_m p_s/sqrt(T) - a_out A_out(u) C_q,out C_m p_b/sqrt(T) = q_md
-        beta = self.rls.beta
-        g_in, pr_in = path_gain(p_s, p_b, c.supply_temperature_k, m)
-        g_out, pr_out = path_gain(p_b, c.ambient_pressure_pa, c.supply_temperature_k, m)
-        c_in = m.alpha_in * flow_coefficient(pr_in, beta[:3]) * g_in
-        c_out = m.alpha_out * flow_coefficient(pr_out, beta[3:]) * g_out
-        voltage, saturated = self.area_map.invert(q_md, c_in, c_out)
-        a_in, a_out = self.area_map.areas(voltage)
-        effective_area = a_in if voltage >= 5.0 else a_out
-        self._adapt(e_p, p_b, v, volume, (g_in, pr_in, g_out, pr_out))
-        self._last_voltage = voltage
-        return ArcOutput(voltage, saturated, e_p, q_md, q_mda, q_mds1, q_mds2, self.d_p0_hat,
-                         (float(beta[0]), float(beta[1]), float(beta[2])),
-                         (float(beta[3]), float(beta[4]), float(beta[5])), effective_area)
+        rls, out = self.rls, self._out
+        arc_step(self.constants, self.state, rls.beta, rls.gamma, rls.lower, rls.upper, self.area_map.grid,
+                 float(pressure_pa), float(supply_pressure_pa), float(position_m), float(velocity_m_per_s),
+                 float(desired_pa), float(desired_rate_pa_per_s), out)
+        rls.prediction_error = float(self.state[X_EPS])
+        return output_of(out)
 
-    def _adapt(self, e_p: float, p_b: float, v: float, volume: float, gains: tuple[float, float, float, float]) -> None:
-        prm, t = self.params, self.period_s
-        # Eq. (16)-(17): d_p0_hat <- Proj(d_p0_hat + T Gamma_1 e_p), phi_1 = 1
-        bound = prm.d_p0_max_pa_per_s
-        self.d_p0_hat = min(bound, max(-bound, self.d_p0_hat + t * prm.gamma_d_per_s * e_p))
-        if not prm.adapt_cq:
-            return
-        # Step 2: filter both sides of Eq. (5) with H(s) = 1/(tau s + 1) (exact discretisation)
-        tau = prm.rls_filter_time_constant_s
-        if self._filter_weight[0] != tau:
-            self._filter_weight = (tau, 1.0 - math.exp(-t / tau))  # exact discretisation of H(s)
-        w = self._filter_weight[1]
-        phi = self._regressor(self._last_voltage, gains, volume)
-        known = self.model.alpha * p_b * self.chamber.piston_area_m2 * v / volume
-        if math.isnan(self._p_f):
-            self._p_f = p_b
-        self._p_f += w * (p_b - self._p_f)
-        self._known_f += w * (known - self._known_f)
-        self._phi_f = [f + w * (x - f) for f, x in zip(self._phi_f, phi, strict=True)]
-        # y = H[dp_b/dt] - H[known] = (p_b - H[p_b]) / tau - H[known], Eq. (19)
-        y = (p_b - self._p_f) / tau - self._known_f
-        self.rls.update(np.array(self._phi_f) / REGRESSION_SCALE_PA_PER_S, y / REGRESSION_SCALE_PA_PER_S, t)
 
-    def _plausible(self, p_b: float, p_s: float, x: float, v: float, p_d: float, dp_d: float) -> bool:
-        """Inputs a working rig can produce: absolute pressures in (0, 100 MPa], the carriage
-        within a stroke of its travel, speeds and pressure rates below 100 m/s and 1e9 Pa/s."""
-        stroke = self.chamber.stroke_m
-        return (0.0 < p_b <= PLAUSIBLE_PRESSURE_PA and 0.0 < p_s <= PLAUSIBLE_PRESSURE_PA
-                and 0.0 < p_d <= PLAUSIBLE_PRESSURE_PA and -stroke <= x <= 2.0 * stroke
-                and abs(v) <= 100.0 and abs(dp_d) <= 1e9)
+def initial_state() -> np.ndarray:
+    """The state vector before the first step: no disturbance estimate, filters unset, valve centred."""
+    x = np.zeros(N_STATE)
+    x[X_PF] = math.nan  # set from the first pressure the controller sees
+    x[X_FILTER_TAU] = math.nan  # the filter weight is computed at the first step
+    x[X_LAST_V] = x[X_FALLBACK] = 5.0
+    return x
 
-    def _safe_output(self) -> ArcOutput:
-        """Closed centre, saturated flag set: the answer to a non-finite or impossible input."""
-        beta = self.rls.beta
-        return ArcOutput(self._fallback, True, math.nan, 0.0, 0.0, 0.0, 0.0, self.d_p0_hat,
-                         (float(beta[0]), float(beta[1]), float(beta[2])),
-                         (float(beta[3]), float(beta[4]), float(beta[5])), 0.0)
+
+def output_of(out: np.ndarray) -> ArcOutput:
+    """An :class:`ArcOutput` from the output vector of :func:`arc_step`."""
+    v = out.tolist()
+    return ArcOutput(v[O_VOLTAGE], v[O_SATURATED] > 0.5, v[O_ERROR], v[O_Q_MD], v[O_Q_MDA], v[O_Q_MDS1], v[O_Q_MDS2],
+                     v[O_DP0], (v[8], v[9], v[10]), (v[11], v[12], v[13]), v[O_AREA])

@@ -8,13 +8,14 @@ inverse exists even across the closed centre, where the valve sits when pressure
 
 from __future__ import annotations
 
+import functools
 import math
-from bisect import bisect_right
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 from ruamel.yaml import YAML
 
 MIN_RELATIVE_STEP = 1e-4
@@ -72,48 +73,19 @@ class AreaMap:
             raise AreaMapError(msg)
 
     @cached_property
-    def _grid(self) -> tuple[list[float], list[float], list[float]]:
-        """The three columns as Python lists: scalar look-ups in the 1 kHz loop skip numpy."""
-        return ([float(v) for v in self.voltage_v], [float(a) for a in self.charging_area_m2],
-                [float(a) for a in self.discharging_area_m2])
+    def grid(self) -> np.ndarray:
+        """The three columns (voltage, charging, discharging) as one contiguous array, for the
+        compiled look-ups :func:`grid_areas` and :func:`grid_invert`."""
+        return np.ascontiguousarray(np.vstack([self.voltage_v, self.charging_area_m2, self.discharging_area_m2]),
+                                    dtype=np.float64)
 
     def areas(self, voltage_v: float) -> tuple[float, float]:
         """(A_in, A_out) [m^2] at ``voltage_v``, interpolated linearly (held constant beyond the grid)."""
-        u, a_in, a_out = self._grid
-        if not voltage_v > u[0]:  # also NaN, like np.interp's left end
-            return a_in[0], a_out[0]
-        if voltage_v >= u[-1]:
-            return a_in[-1], a_out[-1]
-        i = bisect_right(u, voltage_v) - 1
-        w = (voltage_v - u[i]) / (u[i + 1] - u[i])
-        return float(a_in[i] + w * (a_in[i + 1] - a_in[i])), float(a_out[i] + w * (a_out[i + 1] - a_out[i]))
+        return grid_areas(self.grid, float(voltage_v))
 
     def invert(self, desired_flow_kg_s: float, charging_gain: float, discharging_gain: float) -> tuple[float, bool]:
-        """Step 3: the voltage whose net flow is ``desired_flow_kg_s``; (u, saturated).
-
-        q_m(u) is piecewise linear on the grid and strictly increasing when either gain is
-        positive, so the inverse is exact; outside [q_m(0), q_m(10)] the end voltage is returned
-        and ``saturated`` is true.
-        """
-        u, a_in, a_out = self._grid
-        c_in, c_out, q_d = float(charging_gain), float(discharging_gain), float(desired_flow_kg_s)
-        q_lo, q_hi = c_in * a_in[0] - c_out * a_out[0], c_in * a_in[-1] - c_out * a_out[-1]
-        if not q_hi > q_lo or not math.isfinite(q_d):
-            return u[len(u) // 2], True
-        if q_d <= q_lo:
-            return u[0], bool(q_d < q_lo)
-        if q_d >= q_hi:
-            return u[-1], bool(q_d > q_hi)
-        # bisection on the grid: q_m(u_lo) < q_d <= q_m(u_hi), q_m evaluated only where needed
-        lo, hi = 0, len(u) - 1
-        while hi - lo > 1:
-            mid = (lo + hi) // 2
-            q_mid = c_in * a_in[mid] - c_out * a_out[mid]
-            if q_mid < q_d:
-                lo, q_lo = mid, q_mid
-            else:
-                hi, q_hi = mid, q_mid
-        return u[lo] + (q_d - q_lo) / (q_hi - q_lo) * (u[hi] - u[lo]), False
+        """Step 3: the voltage whose net flow is ``desired_flow_kg_s``; (u, saturated) (:func:`grid_invert`)."""
+        return grid_invert(self.grid, float(desired_flow_kg_s), float(charging_gain), float(discharging_gain))
 
     # --- files ---------------------------------------------------------------------------
     def save(self, path: Path, header: str) -> None:
@@ -126,13 +98,14 @@ class AreaMap:
 
     @classmethod
     def load(cls, path: Path) -> AreaMap:
-        """Read a map written by :meth:`save`."""
+        """Read a map written by :meth:`save` (parsed once a process while the file stays the same:
+        a sweep's runs would otherwise spend 47 ms each in the YAML parser)."""
         try:
-            text = path.read_text()
+            stat = path.stat()
         except FileNotFoundError:
             msg = f'area map {path} does not exist; create it with `pneumatic-arc identify-valve`.'
             raise AreaMapError(msg) from None
-        return cls.parse(text, str(path))
+        return _load(str(path), stat.st_mtime_ns, stat.st_size)
 
     @classmethod
     def parse(cls, text: str, source: str) -> AreaMap:
@@ -148,6 +121,71 @@ class AreaMap:
             raise AreaMapError(msg)
         arrays = [np.asarray(data[k], dtype=float) for k in keys]
         return cls(arrays[0], arrays[1], arrays[2], source=source)
+
+
+@njit(cache=True, error_model='numpy')
+def grid_areas(grid: np.ndarray, voltage_v: float) -> tuple[float, float]:
+    """(A_in, A_out) [m^2] at ``voltage_v`` on a map's :attr:`AreaMap.grid`, linear between its
+    points and held constant beyond them."""
+    u, a_in, a_out = grid[0], grid[1], grid[2]
+    last = u.shape[0] - 1
+    if not voltage_v > u[0]:  # also NaN, like np.interp's left end
+        return a_in[0], a_out[0]
+    if voltage_v >= u[last]:
+        return a_in[last], a_out[last]
+    # u[i] <= voltage_v < u[i + 1]
+    lo, hi = 0, last
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if u[mid] <= voltage_v:
+            lo = mid
+        else:
+            hi = mid
+    i = lo
+    w = (voltage_v - u[i]) / (u[i + 1] - u[i])
+    return a_in[i] + w * (a_in[i + 1] - a_in[i]), a_out[i] + w * (a_out[i + 1] - a_out[i])
+
+
+@njit(cache=True, error_model='numpy')
+def grid_invert(grid: np.ndarray, desired_flow_kg_s: float, charging_gain: float,
+                discharging_gain: float) -> tuple[float, bool]:
+    """Step 3: the voltage whose net flow c_in A_in(u) - c_out A_out(u) is ``desired_flow_kg_s``.
+
+    q_m(u) is piecewise linear on the grid and strictly increasing when either gain is positive,
+    so the inverse is exact; outside [q_m(0), q_m(10)] the end voltage is returned and
+    ``saturated`` is true.
+    """
+    u, a_in, a_out = grid[0], grid[1], grid[2]
+    last = u.shape[0] - 1
+    c_in, c_out, q_d = charging_gain, discharging_gain, desired_flow_kg_s
+    q_lo, q_hi = c_in * a_in[0] - c_out * a_out[0], c_in * a_in[last] - c_out * a_out[last]
+    if not q_hi > q_lo or not math.isfinite(q_d):
+        return u[(last + 1) // 2], True
+    if q_d <= q_lo:
+        return u[0], q_d < q_lo
+    if q_d >= q_hi:
+        return u[last], q_d > q_hi
+    # bisection on the grid: q_m(u_lo) < q_d <= q_m(u_hi), q_m evaluated only where needed
+    lo, hi = 0, last
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        q_mid = c_in * a_in[mid] - c_out * a_out[mid]
+        if q_mid < q_d:
+            lo, q_lo = mid, q_mid
+        else:
+            hi, q_hi = mid, q_mid
+    return u[lo] + (q_d - q_lo) / (q_hi - q_lo) * (u[hi] - u[lo]), False
+
+
+@functools.lru_cache(maxsize=16)
+def _load(path: str, _mtime_ns: int, _size: int) -> AreaMap:
+    """The map of ``path`` as it was at that modification time and size (the cache's key)."""
+    try:
+        text = Path(path).read_text()
+    except FileNotFoundError:
+        msg = f'area map {path} does not exist; create it with `pneumatic-arc identify-valve`.'
+        raise AreaMapError(msg) from None
+    return AreaMap.parse(text, path)
 
 
 def fit_area_map(voltage_v: np.ndarray, charging_area_m2: np.ndarray, discharging_area_m2: np.ndarray,

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+from numba import njit
 
 from plant_sim.param_spec import param, validate
 
@@ -72,10 +73,12 @@ class FlowModelParams:
         return math.sqrt(1.0 - z * z)
 
 
-def flow_parameter(pressure_ratio: float, m: FlowModelParams) -> float:
-    """C_m(p_r) of Eq. (3), corrected [s K^0.5/m]."""
-    pr, b, lam = pressure_ratio, m.critical_ratio, m.laminar_ratio
-    sub = m.choked_flow_parameter
+@njit(cache=True, error_model='numpy')
+def flow_parameter_of(pressure_ratio: float, critical_ratio: float, laminar_ratio: float, choked_value: float,
+                      laminar_edge_root: float) -> float:
+    """C_m(p_r) of Eq. (3), corrected [s K^0.5/m], from the constants of :class:`FlowModelParams`."""
+    pr, b, lam = pressure_ratio, critical_ratio, laminar_ratio
+    sub = choked_value
     if pr <= b:
         return sub
     if pr <= lam:
@@ -83,7 +86,24 @@ def flow_parameter(pressure_ratio: float, m: FlowModelParams) -> float:
         return sub * math.sqrt(1.0 - z * z)
     if pr >= 1.0:
         return 0.0
-    return (pr - 1.0) / (lam - 1.0) * sub * m.laminar_edge_root
+    return (pr - 1.0) / (lam - 1.0) * sub * laminar_edge_root
+
+
+@njit(cache=True, error_model='numpy')
+def path_gain_of(p_up_pa: float, p_down_pa: float, temperature_k: float, critical_ratio: float,
+                 laminar_ratio: float, choked_value: float, laminar_edge_root: float) -> tuple[float, float]:
+    """(C_m p_up / sqrt(T_s), p_r): Eq. (2) per unit of A_e C_q; zero when p_up <= p_down."""
+    if p_up_pa <= p_down_pa or p_up_pa <= 0.0:
+        return 0.0, 1.0
+    pr = p_down_pa / p_up_pa
+    return flow_parameter_of(pr, critical_ratio, laminar_ratio, choked_value, laminar_edge_root) * p_up_pa / math.sqrt(
+        temperature_k), pr
+
+
+def flow_parameter(pressure_ratio: float, m: FlowModelParams) -> float:
+    """C_m(p_r) of Eq. (3), corrected [s K^0.5/m]."""
+    return flow_parameter_of(pressure_ratio, m.critical_ratio, m.laminar_ratio, m.choked_flow_parameter,
+                             m.laminar_edge_root)
 
 
 def flow_coefficient(pressure_ratio: float, beta: Sequence[float] | np.ndarray) -> float:
@@ -93,7 +113,5 @@ def flow_coefficient(pressure_ratio: float, beta: Sequence[float] | np.ndarray) 
 
 def path_gain(p_up_pa: float, p_down_pa: float, temperature_k: float, m: FlowModelParams) -> tuple[float, float]:
     """(C_m p_up / sqrt(T_s), p_r): Eq. (2) per unit of A_e C_q; zero when p_up <= p_down."""
-    if p_up_pa <= p_down_pa or p_up_pa <= 0.0:
-        return 0.0, 1.0
-    pr = p_down_pa / p_up_pa
-    return flow_parameter(pr, m) * p_up_pa / math.sqrt(temperature_k), pr
+    return path_gain_of(p_up_pa, p_down_pa, temperature_k, m.critical_ratio, m.laminar_ratio,
+                        m.choked_flow_parameter, m.laminar_edge_root)

@@ -17,6 +17,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+from numba import njit
+
 from plant_sim.param_spec import ParameterError, param, validate
 
 ANTIWINDUP_STRATEGIES = ('none', 'back_calculation', 'conditional_integration')
@@ -68,46 +71,84 @@ class PidOutput:
     d_term_v: float
 
 
+# --- the compiled step: packed constants and state -----------------------------------------
+(P_P, P_I, P_D, P_FILTER_W, P_I_MAX, P_I_MIN, P_U_MAX, P_U_MIN, P_BIAS, P_STRATEGY, P_TRACKING,
+ P_PERIOD) = range(12)
+N_CONSTANTS = 12
+X_INTEGRAL, X_FILTERED = range(2)
+N_STATE = 2
+O_VOLTAGE, O_SATURATED, O_ERROR, O_P, O_I, O_D = range(6)
+N_OUTPUT = 6
+
+
+def constants(params: PidParams, period_s: float) -> np.ndarray:
+    """Gains and limits packed for :func:`pid_step`; the derivative filter's weight w = 1 - exp(-T/tau)."""
+    c = np.empty(N_CONSTANTS)
+    c[P_P], c[P_I], c[P_D] = params.p, params.i, params.d
+    c[P_FILTER_W] = 1.0 - math.exp(-period_s / params.derivative_filter_time_constant_s)
+    c[P_I_MAX], c[P_I_MIN] = params.i_clamp_max, params.i_clamp_min
+    c[P_U_MAX], c[P_U_MIN], c[P_BIAS] = params.u_clamp_max, params.u_clamp_min, params.u_bias_v
+    c[P_STRATEGY] = float(ANTIWINDUP_STRATEGIES.index(params.antiwindup_strategy))
+    c[P_TRACKING], c[P_PERIOD] = params.tracking_time_constant, period_s
+    return c
+
+
+@njit(cache=True, error_model='numpy')
+def pid_step(c: np.ndarray, x: np.ndarray, pressure_pa: float, desired_pa: float, out: np.ndarray) -> None:
+    """One control period (module docstring) into ``out``; integral and filter in ``x`` in place."""
+    t = c[P_PERIOD]
+    if not (math.isfinite(pressure_pa) and math.isfinite(desired_pa)):
+        out[O_VOLTAGE], out[O_SATURATED], out[O_ERROR] = c[P_BIAS], 1.0, math.nan
+        out[O_P], out[O_I], out[O_D] = 0.0, x[X_INTEGRAL], 0.0
+        return
+    e = (desired_pa - pressure_pa) / 1000.0  # kPa
+    # D: derivative of the low-passed error, e_f += w (e - e_f), w = 1 - exp(-T/tau)
+    if math.isnan(x[X_FILTERED]):
+        x[X_FILTERED] = e
+    previous = x[X_FILTERED]
+    x[X_FILTERED] += c[P_FILTER_W] * (e - x[X_FILTERED])
+    d_term = c[P_D] * (x[X_FILTERED] - previous) / t
+    p_term = c[P_P] * e
+    unsat = c[P_BIAS] + p_term + x[X_INTEGRAL] + d_term
+    u = min(max(unsat, c[P_U_MIN]), c[P_U_MAX])
+    saturated = u != unsat
+    # I with anti-windup, then clamped
+    strategy = c[P_STRATEGY]
+    if strategy == 1.0:  # back_calculation
+        x[X_INTEGRAL] += t * (c[P_I] * e + (u - unsat) / c[P_TRACKING])
+    elif strategy == 2.0:  # conditional_integration
+        if not saturated or (unsat > u and e < 0) or (unsat < u and e > 0):
+            x[X_INTEGRAL] += t * c[P_I] * e
+    else:
+        x[X_INTEGRAL] += t * c[P_I] * e
+    x[X_INTEGRAL] = min(max(x[X_INTEGRAL], c[P_I_MIN]), c[P_I_MAX])
+    out[O_VOLTAGE], out[O_SATURATED], out[O_ERROR] = u, 1.0 if saturated else 0.0, e * 1000.0
+    out[O_P], out[O_I], out[O_D] = p_term, x[X_INTEGRAL], d_term
+
+
 class PidController:
-    """Discrete PID at a fixed period (see module docstring)."""
+    """Discrete PID at a fixed period (module docstring; the step is :func:`pid_step`)."""
 
     def __init__(self, params: PidParams, period_s: float) -> None:
-        self.params = params
         self.period_s = period_s
-        self.integral_v = 0.0
-        self._filtered_error = math.nan
-        self._last_voltage = params.u_bias_v
+        self.state = np.array([0.0, math.nan])  # integral [V], low-passed error [kPa] (set at the first step)
+        self._out = np.zeros(N_OUTPUT)
+        self.set_params(params)
 
     def set_params(self, params: PidParams) -> None:
         """New gains from the next step on; the integral is kept within the new clamps."""
         self.params = params
-        self.integral_v = min(max(self.integral_v, params.i_clamp_min), params.i_clamp_max)
+        self.constants = constants(params, self.period_s)
+        self.state[X_INTEGRAL] = min(max(self.state[X_INTEGRAL], params.i_clamp_min), params.i_clamp_max)
+
+    @property
+    def integral_v(self) -> float:
+        """The integral term [V]."""
+        return float(self.state[X_INTEGRAL])
 
     def step(self, pressure_pa: float, desired_pa: float) -> PidOutput:
         """One control period."""
-        prm, t = self.params, self.period_s
-        if not (math.isfinite(pressure_pa) and math.isfinite(desired_pa)):
-            return PidOutput(prm.u_bias_v, True, math.nan, 0.0, self.integral_v, 0.0)
-        e = (desired_pa - pressure_pa) / 1000.0  # kPa
-        # D: derivative of the low-passed error, e_f += w (e - e_f), w = 1 - exp(-T/tau)
-        if math.isnan(self._filtered_error):
-            self._filtered_error = e
-        w = 1.0 - math.exp(-t / prm.derivative_filter_time_constant_s)
-        previous = self._filtered_error
-        self._filtered_error += w * (e - self._filtered_error)
-        d_term = prm.d * (self._filtered_error - previous) / t
-        p_term = prm.p * e
-        unsat = prm.u_bias_v + p_term + self.integral_v + d_term
-        u = min(max(unsat, prm.u_clamp_min), prm.u_clamp_max)
-        saturated = u != unsat
-        # I with anti-windup, then clamped
-        if prm.antiwindup_strategy == 'back_calculation':
-            self.integral_v += t * (prm.i * e + (u - unsat) / prm.tracking_time_constant)
-        elif prm.antiwindup_strategy == 'conditional_integration':
-            if not saturated or (unsat > u and e < 0) or (unsat < u and e > 0):
-                self.integral_v += t * prm.i * e
-        else:
-            self.integral_v += t * prm.i * e
-        self.integral_v = min(max(self.integral_v, prm.i_clamp_min), prm.i_clamp_max)
-        self._last_voltage = u
-        return PidOutput(u, saturated, e * 1000.0, p_term, self.integral_v, d_term)
+        out = self._out
+        pid_step(self.constants, self.state, float(pressure_pa), float(desired_pa), out)
+        v = out.tolist()
+        return PidOutput(v[O_VOLTAGE], v[O_SATURATED] > 0.5, v[O_ERROR], v[O_P], v[O_I], v[O_D])

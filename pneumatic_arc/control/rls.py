@@ -46,16 +46,17 @@ class ProjectedLeastSquares:
 
     def update(self, phi: np.ndarray, y: float, period_s: float) -> np.ndarray:
         """One step with regressor ``phi`` and output ``y``; non-finite data are skipped."""
-        eps = _step(self.beta, self.gamma, np.ascontiguousarray(phi, dtype=np.float64), float(y), period_s,
+        eps = least_squares_step(self.beta, self.gamma, np.ascontiguousarray(phi, dtype=np.float64), float(y), period_s,
                     self.lower, self.upper, self.forgetting_per_s, self.normalisation, self.gain_limit)
         if math.isfinite(eps):
             self.prediction_error = eps
         return self.beta
 
 
-@njit(cache=True)
-def _step(beta: np.ndarray, gamma: np.ndarray, phi: np.ndarray, y: float, period_s: float, lower: np.ndarray,
-          upper: np.ndarray, forgetting_per_s: float, normalisation: float, gain_limit: float) -> float:
+@njit(cache=True, error_model='numpy')
+def least_squares_step(beta: np.ndarray, gamma: np.ndarray, phi: np.ndarray, y: float, period_s: float,
+                       lower: np.ndarray, upper: np.ndarray, forgetting_per_s: float, normalisation: float,
+                       gain_limit: float) -> float:
     """Eq. (20)-(22) in place on beta and gamma; returns eps, or NaN when the step was skipped."""
     n_par = beta.shape[0]
     for i in range(n_par):
@@ -63,17 +64,25 @@ def _step(beta: np.ndarray, gamma: np.ndarray, phi: np.ndarray, y: float, period
             return math.nan
     if not math.isfinite(y):
         return math.nan
-    g_phi = gamma @ phi
-    n = 1.0 + normalisation * float(phi @ g_phi)
+    # written out, not BLAS: for seven parameters the library call costs more than the sums
+    g_phi = np.zeros(n_par)
+    phi_g_phi = phi_beta = trace = 0.0
+    for i in range(n_par):
+        for j in range(n_par):
+            g_phi[i] += gamma[i, j] * phi[j]
+        phi_g_phi += phi[i] * g_phi[i]
+        phi_beta += phi[i] * beta[i]
+        trace += gamma[i, i]
+    n = 1.0 + normalisation * phi_g_phi
     # eps = phi^T beta_hat - y
-    eps = float(phi @ beta) - y
+    eps = phi_beta - y
     if not (math.isfinite(n) and math.isfinite(eps)):
         return math.nan
     # beta_hat <- Proj(beta_hat - T Gamma phi eps / n), Eq. (20)-(21)
     for i in range(n_par):
         beta[i] = min(max(beta[i] - period_s * g_phi[i] * eps / n, lower[i]), upper[i])
     # Gamma <- Gamma + T (alpha Gamma - Gamma phi phi^T Gamma / n), Eq. (22)
-    forgetting = forgetting_per_s if np.trace(gamma) < gain_limit else 0.0
+    forgetting = forgetting_per_s if trace < gain_limit else 0.0
     for i in range(n_par):
         for j in range(n_par):
             gamma[i, j] += period_s * (forgetting * gamma[i, j] - g_phi[i] * g_phi[j] / n)

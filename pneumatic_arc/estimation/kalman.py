@@ -9,7 +9,8 @@ Model, with sampling period T and white process noise w on the second derivative
     B = \\begin{bmatrix}T^2/2\\\\ T\\end{bmatrix},\\; C = [1\\;\\, 0].
 
 The covariance update is P(k) = (I - K C) P(k|k-1); the seed's inverse there is a slip.
-Written out for two states (about 1 µs a step in CPython); the tests check it against filterpy's
+Written out for two states and compiled (:func:`update_state`, shared by the class the nodes use
+and the compiled closed loop); the tests check it against filterpy's
 ``KalmanFilter`` to 1e-9 and its limit gain against the discrete Riccati equation.
 """
 
@@ -19,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
+from numba import njit
 
 from plant_sim.param_spec import ParameterError, param, validate
 
@@ -65,72 +67,136 @@ def steady_state_gain(period_s: float, params: KalmanParams) -> np.ndarray:
     return (p_pred @ c.T / (c @ p_pred @ c.T + r)).ravel()
 
 
+# slots of a filter's state vector and of its packed constants (for the compiled closed loop)
+S_P, S_RATE, S_P00, S_P01, S_P11, S_INNOVATION, S_K0, S_K1, S_REJECTED = range(9)
+N_STATE = 9
+C_T, C_Q00, C_Q01, C_Q11, C_R, C_MIN, C_MAX = range(7)
+N_CONSTANTS = 7
+
+
+def initial_state(params: KalmanParams, initial_pressure_pa: float) -> np.ndarray:
+    """A filter's state vector at its first reading: p, dp/dt = 0, P0 diagonal."""
+    x = np.zeros(N_STATE)
+    x[S_P] = float(initial_pressure_pa)
+    x[S_P00] = params.initial_pressure_std_pa**2
+    x[S_P11] = params.initial_rate_std_pa_per_s**2
+    return x
+
+
+def constants(period_s: float, params: KalmanParams) -> np.ndarray:
+    """T, B Q B^T written out, R and the plausible range, packed for :func:`update_state`."""
+    q = params.process_noise_pa_per_s2**2
+    t = period_s
+    c = np.empty(N_CONSTANTS)
+    c[C_T] = t
+    # B Q B^T, written out
+    c[C_Q00], c[C_Q01], c[C_Q11] = 0.25 * t**4 * q, 0.5 * t**3 * q, t * t * q
+    c[C_R] = params.measurement_noise_pa**2
+    c[C_MIN], c[C_MAX] = params.plausible_min_pa, params.plausible_max_pa
+    return c
+
+
+@njit(cache=True, error_model='numpy')
+def update_state(x: np.ndarray, c: np.ndarray, measured_pa: float) -> tuple[float, float]:
+    """One step of Eq. (25) on the state vector ``x`` in place; returns (p, dp/dt).
+
+    A reading no absolute pressure sensor can give (not finite, below the plausible minimum or
+    above the maximum) is a sensor fault: it is skipped (predict only) and the rejected flag set,
+    so one wild value can neither overflow the state nor poison the filter for good.
+    """
+    t = c[C_T]
+    # x(k|k-1) = A x(k-1)
+    p_pred = x[S_P] + t * x[S_RATE]
+    r_pred = x[S_RATE]
+    # P(k|k-1) = A P A^T + B Q B^T
+    p00 = x[S_P00] + 2.0 * t * x[S_P01] + t * t * x[S_P11] + c[C_Q00]
+    p01 = x[S_P01] + t * x[S_P11] + c[C_Q01]
+    p11 = x[S_P11] + c[C_Q11]
+    # NaN fails every comparison: rejected too
+    if not c[C_MIN] <= measured_pa <= c[C_MAX]:
+        x[S_REJECTED] = 1.0
+        x[S_P], x[S_RATE] = p_pred, r_pred
+        x[S_P00], x[S_P01], x[S_P11] = p00, p01, p11
+        x[S_INNOVATION] = 0.0
+        return p_pred, r_pred
+    x[S_REJECTED] = 0.0
+    # K = P C^T (C P C^T + R)^-1
+    s = p00 + c[C_R]
+    k0, k1 = p00 / s, p01 / s
+    # x(k) = x(k|k-1) + K (y - C x(k|k-1))
+    innovation = measured_pa - p_pred
+    x[S_P] = p_pred + k0 * innovation
+    x[S_RATE] = r_pred + k1 * innovation
+    # P(k) = (I - K C) P(k|k-1)
+    x[S_P00] = (1.0 - k0) * p00
+    x[S_P01] = (1.0 - k0) * p01
+    x[S_P11] = p11 - k1 * p01
+    x[S_INNOVATION] = innovation
+    x[S_K0], x[S_K1] = k0, k1
+    return x[S_P], x[S_RATE]
+
+
 class PressureKalman:
-    """Eq. (25) for one pressure: predict with A, correct with the measurement."""
+    """Eq. (25) for one pressure: predict with A, correct with the measurement (:func:`update_state`)."""
 
     def __init__(self, period_s: float, params: KalmanParams, initial_pressure_pa: float) -> None:
         if not period_s > 0.0:
             msg = f'period_s must be positive, not {period_s!r}.'
             raise ValueError(msg)
         self.period_s = period_s
+        self.state = initial_state(params, initial_pressure_pa)
         self.set_params(params)
-        self.pressure_pa = float(initial_pressure_pa)
-        self.rate_pa_per_s = 0.0
-        self.p00 = params.initial_pressure_std_pa**2
-        self.p01 = 0.0
-        self.p11 = params.initial_rate_std_pa_per_s**2
-        self.innovation_pa = 0.0
-        self.gain = (0.0, 0.0)
-        self.rejected = False
-        """The last reading was not plausible and was skipped."""
 
     def set_params(self, params: KalmanParams) -> None:
         """New noise model from the next update on (state and covariance are kept)."""
         self.params = params
-        q = params.process_noise_pa_per_s2**2
-        t = self.period_s
-        # B Q B^T, written out
-        self._q00, self._q01, self._q11 = 0.25 * t**4 * q, 0.5 * t**3 * q, t * t * q
-        self._r = params.measurement_noise_pa**2
+        self.constants = constants(self.period_s, params)
+
+    def update(self, measured_pa: float) -> tuple[float, float]:
+        """One step of Eq. (25); returns (p, dp/dt); an implausible reading sets :attr:`rejected`."""
+        return update_state(self.state, self.constants, float(measured_pa))
+
+    @property
+    def pressure_pa(self) -> float:
+        """Estimate of p [Pa]."""
+        return float(self.state[S_P])
+
+    @property
+    def rate_pa_per_s(self) -> float:
+        """Estimate of dp/dt [Pa/s]."""
+        return float(self.state[S_RATE])
+
+    @property
+    def p00(self) -> float:
+        """Posterior variance of p [Pa^2]."""
+        return float(self.state[S_P00])
+
+    @property
+    def p01(self) -> float:
+        """Posterior covariance of p and dp/dt [Pa^2/s]."""
+        return float(self.state[S_P01])
+
+    @property
+    def p11(self) -> float:
+        """Posterior variance of dp/dt [Pa^2/s^2]."""
+        return float(self.state[S_P11])
 
     @property
     def covariance(self) -> tuple[float, float, float, float]:
         """Row-major posterior covariance of [p, dp/dt]."""
         return self.p00, self.p01, self.p01, self.p11
 
-    def update(self, measured_pa: float) -> tuple[float, float]:
-        """One step of Eq. (25); returns (p, dp/dt).
+    @property
+    def innovation_pa(self) -> float:
+        """The last accepted reading minus its prediction [Pa] (0 after a rejected one)."""
+        return float(self.state[S_INNOVATION])
 
-        A reading no absolute pressure sensor can give (not finite, below ``plausible_min_pa``, above
-        ``plausible_max_pa``) is a sensor fault: it is skipped (predict only) and ``rejected`` is set,
-        so one wild value can neither overflow the state nor poison the filter for good.
-        """
-        t = self.period_s
-        # x(k|k-1) = A x(k-1)
-        p_pred = self.pressure_pa + t * self.rate_pa_per_s
-        r_pred = self.rate_pa_per_s
-        # P(k|k-1) = A P A^T + B Q B^T
-        p00 = self.p00 + 2.0 * t * self.p01 + t * t * self.p11 + self._q00
-        p01 = self.p01 + t * self.p11 + self._q01
-        p11 = self.p11 + self._q11
-        # NaN fails every comparison: rejected too
-        self.rejected = not self.params.plausible_min_pa <= measured_pa <= self.params.plausible_max_pa
-        if self.rejected:
-            self.pressure_pa, self.rate_pa_per_s = p_pred, r_pred
-            self.p00, self.p01, self.p11 = p00, p01, p11
-            self.innovation_pa = 0.0
-            return p_pred, r_pred
-        # K = P C^T (C P C^T + R)^-1
-        s = p00 + self._r
-        k0, k1 = p00 / s, p01 / s
-        # x(k) = x(k|k-1) + K (y - C x(k|k-1))
-        innovation = measured_pa - p_pred
-        self.pressure_pa = p_pred + k0 * innovation
-        self.rate_pa_per_s = r_pred + k1 * innovation
-        # P(k) = (I - K C) P(k|k-1)
-        self.p00 = (1.0 - k0) * p00
-        self.p01 = (1.0 - k0) * p01
-        self.p11 = p11 - k1 * p01
-        self.innovation_pa = innovation
-        self.gain = (k0, k1)
-        return self.pressure_pa, self.rate_pa_per_s
+    @property
+    def gain(self) -> tuple[float, float]:
+        """The last Kalman gain K (0, 0 before the first accepted reading)."""
+        return float(self.state[S_K0]), float(self.state[S_K1])
+
+    @property
+    def rejected(self) -> bool:
+        """The last reading was not plausible and was skipped."""
+        return bool(self.state[S_REJECTED])

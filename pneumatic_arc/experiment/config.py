@@ -9,6 +9,7 @@ defaults in the code; a missing section or key keeps them.
 
 from __future__ import annotations
 
+import functools
 import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -84,7 +85,18 @@ def parse_sections(text: str, path: Path | str) -> dict[str, dict[str, Any]]:
 
 
 def load(path: Path) -> ControllerConfig:
-    """The controller parameters of a file; sections for other nodes are left to those nodes."""
+    """The controller parameters of a file; sections for other nodes are left to those nodes
+    (parsed once a process while the file stays the same)."""
+    try:
+        stat = path.stat()
+    except OSError:
+        return from_sections(read_sections(path), path)  # read_sections says what is wrong
+    return _load(path, stat.st_mtime_ns, stat.st_size)
+
+
+@functools.lru_cache(maxsize=32)
+def _load(path: Path, _mtime_ns: int, _size: int) -> ControllerConfig:
+    """:func:`load` of ``path`` as it was at that modification time and size (the cache's key)."""
     return from_sections(read_sections(path), path)
 
 

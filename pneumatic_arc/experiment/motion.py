@@ -17,12 +17,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
+from numba import njit
 
-from pneumatic_arc.control.area_map import AreaMap
+from pneumatic_arc.control.area_map import AreaMap, grid_invert
 from pneumatic_arc.control.chamber_model import ChamberModel
-from pneumatic_arc.control.flow_model import FlowModelParams, path_gain
+from pneumatic_arc.control.flow_model import FlowModelParams, path_gain_of
 
 VENT_V = 0.0
 PRESSURE_PULL_PER_S = 10.0
@@ -43,6 +45,54 @@ class NoMotion:
         return None
 
 
+(C_AREA, C_RT, C_FC, C_BV, C_MASS, C_ALPHA, C_V0, C_STROKE, C_ALPHA_IN, C_ALPHA_OUT, C_P_AMB, C_TS, C_B, C_LAM,
+ C_CHOKED, C_EDGE) = range(16)
+
+
+def flow_command_constants(chamber: ChamberModel, model: FlowModelParams) -> np.ndarray:
+    """Geometry, friction and flow model packed for :func:`flow_command_v`."""
+    c, m = chamber, model
+    return np.array([c.piston_area_m2, m.gas_constant_j_per_kg_k * c.supply_temperature_k, c.coulomb_friction_n,
+                     c.viscous_friction_ns_per_m, c.moving_mass_kg, m.alpha, c.dead_volume_m3, c.stroke_m,
+                     m.alpha_in, m.alpha_out, c.ambient_pressure_pa, c.supply_temperature_k, m.critical_ratio,
+                     m.laminar_ratio, m.choked_flow_parameter, m.laminar_edge_root])
+
+
+@njit(cache=True, error_model='numpy')
+def flow_command_v(c: np.ndarray, grid: np.ndarray, pressure_a_pa: float, pressure_b_pa: float, supply_pa: float,
+                   position_m: float, v_d: float, a_d: float) -> float:
+    """Valve A voltage [V] for the desired velocity and acceleration (module docstring)."""
+    area, rt = c[C_AREA], c[C_RT]
+    friction = c[C_FC] * math.tanh(v_d / 0.005) + c[C_BV] * v_d
+    p_ad = pressure_b_pa + (c[C_MASS] * a_d + friction) / area
+    stroke = c[C_STROKE]
+    vol_a = c[C_V0] + area * max(0.0, min(stroke, position_m))  # V_a = V_a0 + A x
+    q_a = c[C_ALPHA] * pressure_a_pa * area * v_d / rt + vol_a / rt * PRESSURE_PULL_PER_S * (p_ad - pressure_a_pa)
+    g_in, _ = path_gain_of(supply_pa, pressure_a_pa, c[C_TS], c[C_B], c[C_LAM], c[C_CHOKED], c[C_EDGE])
+    g_out, _ = path_gain_of(pressure_a_pa, c[C_P_AMB], c[C_TS], c[C_B], c[C_LAM], c[C_CHOKED], c[C_EDGE])
+    voltage, _ = grid_invert(grid, q_a, c[C_ALPHA_IN] * g_in, c[C_ALPHA_OUT] * g_out)
+    return voltage
+
+
+@njit(cache=True, error_model='numpy')
+def kinematics(start_s: float, end_s: float, travel_m: float, initial_position_m: float,
+               t: float) -> tuple[float, float, float]:
+    """(x_d [m], v_d [m/s], a_d [m/s^2]) of the out-and-back motion (module docstring)."""
+    if t <= start_s or t >= end_s:
+        return initial_position_m, 0.0, 0.0
+    w = 2.0 * math.pi / (end_s - start_s)
+    phase = w * (t - start_s)
+    half = 0.5 * travel_m
+    return (initial_position_m + half * (1.0 - math.cos(phase)), half * w * math.sin(phase),
+            half * w * w * math.cos(phase))
+
+
+@njit(cache=True, error_model='numpy')
+def active(start_s: float, end_s: float, t: float) -> bool:
+    """The flow model drives valve A at ``t``: start_s <= t < end_s."""
+    return not (t < start_s or t >= end_s)
+
+
 @dataclass(frozen=True)
 class BackAndForthMotion:
     """Out and back once by ``travel_m`` between ``start_s`` and ``end_s`` (see module docstring)."""
@@ -57,35 +107,29 @@ class BackAndForthMotion:
 
     def kinematics(self, t: float) -> tuple[float, float, float]:
         """(x_d [m], v_d [m/s], a_d [m/s^2])."""
-        if t <= self.start_s or t >= self.end_s:
-            return self.initial_position_m, 0.0, 0.0
-        w = 2.0 * math.pi / (self.end_s - self.start_s)
-        phase = w * (t - self.start_s)
-        half = 0.5 * self.travel_m
-        return (self.initial_position_m + half * (1.0 - math.cos(phase)), half * w * math.sin(phase),
-                half * w * w * math.cos(phase))
+        return kinematics(self.start_s, self.end_s, self.travel_m, self.initial_position_m, float(t))
 
     def desired_position(self, t: float) -> float | None:
         """x_d(t) [m]."""
         return self.kinematics(t)[0]
 
+    def active(self, t: float) -> bool:
+        """Valve A follows the flow model at ``t``; outside [start_s, end_s) it vents."""
+        return active(self.start_s, self.end_s, t)
+
+    @cached_property
+    def constants(self) -> np.ndarray:
+        """The chamber and flow model packed for :func:`flow_command_v`."""
+        return flow_command_constants(self.chamber, self.model)
+
     def command(self, t: float, pressure_a_pa: float, pressure_b_pa: float, supply_pa: float,
                 position_m: float) -> float:
         """Valve A voltage [V] from the flow model (see module docstring)."""
-        if t < self.start_s or t >= self.end_s:
+        if not self.active(t):
             return VENT_V
-        c, m = self.chamber, self.model
         _, v_d, a_d = self.kinematics(t)
-        area = c.piston_area_m2
-        rt = m.gas_constant_j_per_kg_k * c.supply_temperature_k
-        friction = c.coulomb_friction_n * math.tanh(v_d / 0.005) + c.viscous_friction_ns_per_m * v_d
-        p_ad = pressure_b_pa + (c.moving_mass_kg * a_d + friction) / area
-        vol_a = c.volume_a_m3(position_m)
-        q_a = m.alpha * pressure_a_pa * area * v_d / rt + vol_a / rt * PRESSURE_PULL_PER_S * (p_ad - pressure_a_pa)
-        g_in, _ = path_gain(supply_pa, pressure_a_pa, c.supply_temperature_k, m)
-        g_out, _ = path_gain(pressure_a_pa, c.ambient_pressure_pa, c.supply_temperature_k, m)
-        voltage, _ = self.area_map.invert(q_a, m.alpha_in * g_in, m.alpha_out * g_out)
-        return voltage
+        return flow_command_v(self.constants, self.area_map.grid, pressure_a_pa, pressure_b_pa, supply_pa,
+                              position_m, v_d, a_d)
 
 
 @dataclass(frozen=True)
@@ -106,3 +150,26 @@ class CsvMotion:
 
 
 Motion = NoMotion | BackAndForthMotion | CsvMotion
+
+
+@dataclass(frozen=True)
+class MotionPlan:
+    """A motion for the compiled closed loop: out and back (``back_and_forth``, with ``interval``
+    = start_s, end_s, travel_m, x0 and the flow model's ``constants`` and ``grid``), or valve A
+    voltages period by period (``voltage_v``, worked out by the motion's own ``command``)."""
+
+    back_and_forth: bool
+    interval: np.ndarray
+    constants: np.ndarray
+    grid: np.ndarray
+    voltage_v: np.ndarray
+
+
+def plan(motion: Motion, times_s: np.ndarray) -> MotionPlan:
+    """``motion`` over a run whose periods start at ``times_s``."""
+    if isinstance(motion, BackAndForthMotion):
+        m = motion
+        return MotionPlan(True, np.array([m.start_s, m.end_s, m.travel_m, m.initial_position_m]), m.constants,
+                          m.area_map.grid, np.zeros(0))
+    volts = np.array([motion.command(t, math.nan, math.nan, math.nan, math.nan) for t in times_s.tolist()])
+    return MotionPlan(False, np.zeros(4), np.zeros(16), np.zeros((3, 2)), volts)

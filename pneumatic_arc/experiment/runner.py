@@ -15,29 +15,22 @@ from typing import Literal
 import numpy as np
 
 from plant_sim.param_spec import ParameterError, with_overrides
-from plant_sim.plant import Plant
+from plant_sim.plant import Plant, PlantMeasurement
 from pneumatic_arc.control.arc import ArcController, ArcParams
 from pneumatic_arc.control.area_map import AreaMap
 from pneumatic_arc.control.chamber_model import ChamberModel
 from pneumatic_arc.control.flow_model import FlowModelParams
 from pneumatic_arc.control.pid import PidController, PidParams
 from pneumatic_arc.estimation.kalman import PressureKalman
+from pneumatic_arc.experiment import closed_loop
 from pneumatic_arc.experiment import config as config_file
+from pneumatic_arc.experiment.closed_loop import COLUMNS
 from pneumatic_arc.experiment.motion import BackAndForthMotion, CsvMotion, Motion, NoMotion
+from pneumatic_arc.experiment.motion import plan as motion_plan
 from pneumatic_arc.experiment.scenario import Scenario, ScenarioError
-from pneumatic_arc.experiment.trajectories import TrajectoryError, read_table
+from pneumatic_arc.experiment.trajectories import CsvReference, Reference, TrajectoryError, kind_of, read_table
 
 ControllerKind = Literal['arc', 'pid']
-COLUMNS = (
-    'time_s', 'p_b_measured_pa', 'p_b_true_pa', 'p_b_estimate_pa', 'dp_b_estimate_pa_per_s', 'p_b_desired_pa',
-    'dp_b_desired_pa_per_s', 'p_a_measured_pa', 'p_a_true_pa', 'p_s_measured_pa', 'p_s_true_pa',
-    'p_s_estimate_pa', 'x_true_m', 'x_measured_m', 'v_true_m_per_s', 'v_measured_m_per_s', 'x_desired_m', 'u_a_v',
-    'u_b_v',
-    'saturated', 'temperature_b_k', 'innovation_b_pa',
-    'q_md_kg_per_s', 'q_mda_kg_per_s', 'q_mds1_kg_per_s', 'q_mds2_kg_per_s', 'd_p0_hat_pa_per_s',
-    'cq_in_a0', 'cq_in_a1', 'cq_in_a2', 'cq_out_a0', 'cq_out_a1', 'cq_out_a2',
-    'pid_p_v', 'pid_i_v', 'pid_d_v',
-)
 
 
 @dataclass
@@ -88,8 +81,10 @@ def run(scenario: Scenario, controller: ControllerKind, *, seed: int | None = No
         config: config_file.ControllerConfig | None = None, area_map: AreaMap | None = None,
         overrides: dict[str, object] | None = None, model: FlowModelParams | None = None,
         progress: Callable[[float], None] | None = None,
-        plant_factory: Callable[..., Plant] = Plant) -> RunResult:
-    """Run ``scenario`` with ``controller`` in process; deterministic for a seed."""
+        plant_factory: Callable[..., Plant] = Plant, compiled: bool = True) -> RunResult:
+    """Run ``scenario`` with ``controller`` in process; deterministic for a seed. The loop is
+    compiled (:mod:`~pneumatic_arc.experiment.closed_loop`) unless ``compiled`` is false or the plant
+    is not :class:`Plant`; both loops give the same table bit for bit."""
     cfg = config if config is not None else config_file.load(config_file.session_file(controller))
     amap = area_map if area_map is not None else AreaMap.load(config_file.DEFAULT_AREA_MAP)
     flow = model if model is not None else config_file.flow_model()
@@ -108,8 +103,58 @@ def run(scenario: Scenario, controller: ControllerKind, *, seed: int | None = No
         params, ArcParams) else None
     pid = PidController(params, period) if isinstance(params, PidParams) else None
     n = scenario.steps
-    table = np.full((n, len(COLUMNS)), np.nan)
+    table = closed_loop.empty_table(n)
     started = time.perf_counter()
+    if compiled and plant_factory is Plant:
+        loop = _loop_state(scenario, plant, first, kal_b, kal_s, arc, pid, reference, motion)
+        chunk = max(1, n // 20) if progress is not None else n
+        for start in range(0, n, chunk):
+            closed_loop.run_periods(loop, table, start, min(n, start + chunk), period)
+            if progress is not None:
+                progress(min(n, start + chunk) / n)
+    else:
+        _interpreted_loop(table, scenario, plant, first, kal_b, kal_s, arc, pid, reference, motion, progress)
+    wall = time.perf_counter() - started
+    out = {name: np.ascontiguousarray(table[:, i]) for i, name in enumerate(COLUMNS)}
+    return RunResult(scenario, controller, seed, out, wall, params={'controller': params, 'kalman': cfg.kalman})
+
+
+def _loop_state(scenario: Scenario, plant: Plant, first: PlantMeasurement, kal_b: PressureKalman,
+                kal_s: PressureKalman, arc: ArcController | None, pid: PidController | None, reference: Reference,
+                motion: Motion) -> closed_loop.LoopState:
+    """The compiled loop's arrays: the objects' own state, and what depends on time alone worked
+    out by the same objects the interpreted loop asks period by period."""
+    n, period, p = scenario.steps, scenario.period_s, plant.params
+    # the plant's generator after the first sample, in the order its samples would draw them
+    noise = np.array(plant.noise.take(5 * (n - 1)), dtype=np.float64)
+    first_sample = np.array([first.pressure_a_pa, first.pressure_b_pa, first.supply_pressure_pa, first.position_m,
+                             first.velocity_m_per_s])
+    steps = plant.steps_for(period)
+    if arc is not None:
+        rls = arc.rls
+        ctrl = (True, arc.constants, arc.state, rls.beta, rls.gamma, rls.lower, rls.upper, arc.area_map.grid, True)
+    else:
+        assert pid is not None
+        empty = np.zeros(1)
+        ctrl = (False, pid.constants, pid.state, empty, np.zeros((1, 1)), empty, empty, np.zeros((3, 2)),
+                pid.params.use_estimate)
+    return closed_loop.LoopState(
+        plant.state, plant.held, plant.packed, plant.segments, p.valve_hysteresis_enabled, p.valve_hysteresis_v,
+        period / steps, steps, p.integrator == 'exponential', plant.sensors, first_sample, noise, kal_b.state,
+        kal_s.state, kal_b.constants, kal_s.constants, kind_of(reference), reference.constants(),
+        reference.time_s if isinstance(reference, CsvReference) else np.zeros(0),
+        reference.pressure_pa if isinstance(reference, CsvReference) else np.zeros(0),
+        arc.params.lead_step(0, period, 10**9) if arc is not None else 0,
+        motion_plan(motion, np.arange(n) * period), *ctrl, n)
+
+
+def _interpreted_loop(table: np.ndarray, scenario: Scenario, plant: Plant, first: PlantMeasurement,
+                      kal_b: PressureKalman, kal_s: PressureKalman, arc: ArcController | None,
+                      pid: PidController | None, reference: Reference, motion: Motion,
+                      progress: Callable[[float], None] | None) -> None:
+    """The loop in Python, period by period: for a plant other than :class:`Plant` (the bench's
+    solve_ivp plant) and as the compiled loop's reference (``compiled=False``)."""
+    n, period = scenario.steps, scenario.period_s
     meas = first
     report_every = max(1, n // 20)
     for k in range(n):
@@ -144,6 +189,3 @@ def run(scenario: Scenario, controller: ControllerKind, *, seed: int | None = No
         plant.step(u_a, u_b, period)
         if progress is not None and (k + 1) % report_every == 0:
             progress((k + 1) / n)
-    wall = time.perf_counter() - started
-    out = {name: np.ascontiguousarray(table[:, i]) for i, name in enumerate(COLUMNS)}
-    return RunResult(scenario, controller, seed, out, wall, params={'controller': params, 'kalman': cfg.kalman})

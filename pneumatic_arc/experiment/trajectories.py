@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from pneumatic_arc.tables import TableError, read_columns_csv
 
@@ -33,13 +34,11 @@ class StepReference:
 
     def sample(self, t: float) -> tuple[float, float]:
         """(p_bd [Pa], dp_bd/dt [Pa/s]) at time t."""
-        tau = t - self.time_s
-        if tau <= 0.0:
-            return self.initial_pa, 0.0
-        w = 2.0 * math.pi * self.bandwidth_hz
-        decay = math.exp(-w * tau)
-        delta = self.final_pa - self.initial_pa
-        return self.initial_pa + delta * (1.0 - (1.0 + w * tau) * decay), delta * w * w * tau * decay
+        return sample(KIND_STEP, self.constants(), _NO_TABLE, _NO_TABLE, float(t))
+
+    def constants(self) -> np.ndarray:
+        """The four numbers of :func:`sample`."""
+        return np.array([self.initial_pa, self.final_pa, self.time_s, self.bandwidth_hz])
 
 
 @dataclass(frozen=True)
@@ -53,11 +52,11 @@ class SineReference:
 
     def sample(self, t: float) -> tuple[float, float]:
         """(p_bd [Pa], dp_bd/dt [Pa/s]) at time t."""
-        if t < self.start_s:
-            return self.offset_pa, 0.0
-        w = 2.0 * math.pi * self.frequency_hz
-        phase = w * (t - self.start_s)
-        return self.offset_pa + self.amplitude_pa * math.sin(phase), self.amplitude_pa * w * math.cos(phase)
+        return sample(KIND_SINE, self.constants(), _NO_TABLE, _NO_TABLE, float(t))
+
+    def constants(self) -> np.ndarray:
+        """The four numbers of :func:`sample`."""
+        return np.array([self.offset_pa, self.amplitude_pa, self.frequency_hz, self.start_s])
 
 
 @dataclass(frozen=True)
@@ -69,15 +68,60 @@ class CsvReference:
 
     def sample(self, t: float) -> tuple[float, float]:
         """(p_bd [Pa], dp_bd/dt [Pa/s]) at time t."""
-        ts, ps = self.time_s, self.pressure_pa
-        p = float(np.interp(t, ts, ps))
-        if t <= ts[0] or t >= ts[-1]:
-            return p, 0.0
-        i = int(np.searchsorted(ts, t, side='right')) - 1
-        return p, float((ps[i + 1] - ps[i]) / (ts[i + 1] - ts[i]))
+        return sample(KIND_CSV, _NO_TABLE, self.time_s, self.pressure_pa, float(t))
+
+    def constants(self) -> np.ndarray:
+        """None: the table is the trajectory."""
+        return _NO_TABLE
 
 
 Reference = StepReference | SineReference | CsvReference
+KIND_STEP, KIND_SINE, KIND_CSV = 0, 1, 2
+_NO_TABLE = np.zeros(0)
+
+
+def kind_of(reference: Reference) -> int:
+    """The code :func:`sample` takes for ``reference``'s type."""
+    return KIND_STEP if isinstance(reference, StepReference) else KIND_SINE if isinstance(
+        reference, SineReference) else KIND_CSV
+
+
+@njit(cache=True, error_model='numpy')
+def sample(kind: int, c: np.ndarray, times_s: np.ndarray, pressures_pa: np.ndarray, t: float) -> tuple[float, float]:
+    """(p_bd [Pa], dp_bd/dt [Pa/s]) at time t of a step (c: initial, final, time, bandwidth), a
+    sine (c: offset, amplitude, frequency, start) or a table (module docstring)."""
+    if kind == KIND_STEP:
+        initial, final, time_s, bandwidth = c[0], c[1], c[2], c[3]
+        tau = t - time_s
+        if tau <= 0.0:
+            return initial, 0.0
+        w = 2.0 * math.pi * bandwidth
+        decay = math.exp(-w * tau)
+        delta = final - initial
+        return initial + delta * (1.0 - (1.0 + w * tau) * decay), delta * w * w * tau * decay
+    if kind == KIND_SINE:
+        offset, amplitude, frequency, start = c[0], c[1], c[2], c[3]
+        if t < start:
+            return offset, 0.0
+        w = 2.0 * math.pi * frequency
+        phase = w * (t - start)
+        return offset + amplitude * math.sin(phase), amplitude * w * math.cos(phase)
+    ts, ps = times_s, pressures_pa
+    last = ts.shape[0] - 1
+    if t <= ts[0]:
+        return ps[0], 0.0
+    if t >= ts[last]:
+        return ps[last], 0.0
+    # ts[i] <= t < ts[i + 1]
+    lo, hi = 0, last
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if ts[mid] <= t:
+            lo = mid
+        else:
+            hi = mid
+    slope = (ps[lo + 1] - ps[lo]) / (ts[lo + 1] - ts[lo])
+    return ps[lo] + slope * (t - ts[lo]), slope
 
 
 def read_table(path: Path, columns: tuple[str, str], *, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
