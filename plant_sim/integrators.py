@@ -124,12 +124,22 @@ def phi_functions(z: float) -> tuple[float, float, float]:
 
 @njit(cache=True, error_model='numpy')
 def _weights(z: float, h: float, out: np.ndarray, i: int) -> None:
-    """ETDRK4's five coefficients of one state with z = h L_i, into column ``i`` of ``out``:
-    e^z, e^(z/2), h/2 phi_1(z/2), phi_1 - 3 phi_2 + 4 phi_3, phi_2 - 2 phi_3, 4 phi_3 - phi_2."""
-    p1, p2, p3 = phi_functions(z)
-    out[0, i] = math.exp(z)
-    out[1, i] = math.exp(0.5 * z)
-    out[2, i] = 0.5 * h * phi_functions(0.5 * z)[0]
+    """ETDRK4's six coefficients of one state with z = h L_i, into column ``i`` of ``out``:
+    e^z, e^(z/2), h/2 phi_1(z/2), phi_1 - 3 phi_2 + 4 phi_3, phi_2 - 2 phi_3, 4 phi_3 - phi_2.
+    One exponential: e^(z/2) - 1 = expm1(z/2), e^z - 1 = (e^(z/2) - 1)(e^(z/2) + 1)."""
+    half = 0.5 * z
+    if abs(z) < 2.0 * PHI_SERIES_BELOW:
+        p1, p2, p3 = phi_functions(z)
+        out[0, i] = math.exp(z)
+        out[1, i] = math.exp(half)
+        out[2, i] = 0.5 * h * phi_functions(half)[0]
+    else:
+        em_half = math.expm1(half)
+        em = em_half * (em_half + 2.0)
+        p1, p2, p3 = em / z, (em - z) / (z * z), (em - z - 0.5 * z * z) / (z * z * z)
+        out[0, i] = em + 1.0
+        out[1, i] = em_half + 1.0
+        out[2, i] = 0.5 * h * (em_half / half)
     out[3, i] = p1 - 3.0 * p2 + 4.0 * p3
     out[4, i] = p2 - 2.0 * p3
     out[5, i] = 4.0 * p3 - p2

@@ -146,6 +146,7 @@ def _valve_and_tube(y: np.ndarray, dy: np.ndarray, base: int, s_slot: int, comma
     h = k[K_TUBE_H] * k[K_HEAT_ON]
     masses = base + 2 * n
     node_vol = seg_vol + k[K_PORT_VOL]
+    inv_node, inv_seg = 1.0 / node_vol, 1.0 / seg_vol  # density m / V = p / (R T) of a node
     t_up = y[base] * node_vol / (y[masses] * r)
     q_valve, q_in, q_out = _valve_port_flows(y[s_slot], command_v, y[base], t_up, p_supply, k)
     # enthalpy flow into node 0 over c_p: supply gas at ambient temperature in, the node's gas out
@@ -153,13 +154,16 @@ def _valve_and_tube(y: np.ndarray, dy: np.ndarray, base: int, s_slot: int, comma
     q_prev = q_valve
     for i in range(n):
         p_up = y[base + i]
+        rho_up = y[masses + i] * (inv_node if i == 0 else inv_seg)
         if i < n - 1:
             p_down = y[base + i + 1]
             t_down = p_down * seg_vol / (y[masses + i + 1] * r)
+            rho_down = y[masses + i + 1] * inv_seg
         else:
             p_down, t_down = p_chamber, t_chamber
+            rho_down = p_chamber / (t_chamber * r)
         q = y[base + n + i]
-        rho = 0.5 * (p_up / t_up + p_down / t_down) / r
+        rho = 0.5 * (rho_up + rho_down)
         loss = tube.friction_pressure_loss(q, rho, seg_len, diameter, k[K_MU])
         dy[base + n + i] = tube_area / seg_len * (p_up - p_down - loss)
         enthalpy = chamber.carried_enthalpy(q, t_up, t_down)
@@ -223,9 +227,11 @@ def port_slope_per_s(y: np.ndarray, command_v: float, s_slot: int, port: int, vo
     the slope is k R / V (T_in dq_in/dp - T dq_out/dp), by one forward difference."""
     p = y[port]
     d = relative_step * p
-    _, in_0, out_0 = _valve_port_flows(y[s_slot], command_v, p, temperature_k, p_supply, k)
-    _, in_1, out_1 = _valve_port_flows(y[s_slot], command_v, p + d, temperature_k, p_supply, k)
-    return k[K_GAMMA] * k[K_R] / volume_m3 * (k[K_T_AMB] * (in_1 - in_0) - temperature_k * (out_1 - out_0)) / d
+    a_in, a_out = valve.path_areas(y[s_slot] if k[K_SPOOL_ON] > 0.5 else command_v, k[K_A_MAX], k[K_A_LEAK], k[K_DB])
+    t_amb, t = k[K_T_AMB], temperature_k
+    d_in = _orifice(a_in, p_supply, t_amb, p + d, t, k) - _orifice(a_in, p_supply, t_amb, p, t, k)
+    d_out = _orifice(a_out, p + d, t, k[K_P_AMB], t_amb, k) - _orifice(a_out, p, t, k[K_P_AMB], t_amb, k)
+    return k[K_GAMMA] * k[K_R] / volume_m3 * (t_amb * d_in - t * d_out) / d
 
 
 @njit(cache=True, error_model='numpy')

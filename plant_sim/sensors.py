@@ -70,3 +70,17 @@ class NormalStream:
         drawn = self._block[self._next:end]
         self._next = end
         return drawn
+
+    def take_array(self, count: int) -> np.ndarray:
+        """The next ``count`` draws as an array, the same values :meth:`take` would give (a long
+        stretch at once: the compiled loop's noise for a whole run)."""
+        if not self.enabled:
+            return np.zeros(count)
+        rest = self._block[self._next:]
+        if count <= len(rest):
+            self._next += count
+            return np.array(rest[:count])
+        need = count - len(rest)
+        fresh = self.rng.standard_normal(max(self.BLOCK, need))
+        self._block, self._next = fresh[need:].tolist(), 0
+        return np.concatenate([np.array(rest, dtype=np.float64), fresh[:need]])

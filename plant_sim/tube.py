@@ -47,15 +47,19 @@ LAMINAR_CERTAIN_BELOW = 1000.0
 @njit(cache=True, error_model='numpy')
 def friction_pressure_loss(mass_flow_kg_s: float, density_kg_m3: float, segment_length_m: float,
                            diameter_m: float, viscosity_pa_s: float) -> float:
-    """Signed pressure loss [Pa] of one segment carrying ``mass_flow_kg_s``."""
-    area = math.pi * diameter_m * diameter_m / 4.0
-    v = mass_flow_kg_s / (density_kg_m3 * area)
-    laminar = 32.0 * viscosity_pa_s * segment_length_m * v / (diameter_m * diameter_m)
-    reynolds = density_kg_m3 * abs(v) * diameter_m / viscosity_pa_s
+    """Signed pressure loss [Pa] of one segment carrying ``mass_flow_kg_s``.
+
+    With v = q / (rho A): laminar 32 mu l v / D^2, Re = rho |v| D / mu = |q| D / (A mu), and
+    Blasius f = 0.316 Re^-0.25, dp = f (l/D) rho v|v| / 2 = 0.158 Re^-0.25 l q|q| / (D A^2 rho),
+    the larger of the two. Written so each call divides twice; the factors of the segment alone
+    are worked out once per loop by the compiler (the same in every call)."""
+    q, rho, seg, d, mu = mass_flow_kg_s, density_kg_m3, segment_length_m, diameter_m, viscosity_pa_s
+    area = math.pi * d * d / 4.0
+    laminar = 32.0 * mu * seg / (d * d * area) * (q / rho)
+    reynolds = abs(q) * (d / (area * mu))
     if reynolds < LAMINAR_CERTAIN_BELOW:
         return laminar
-    # Blasius: f = 0.316 Re^-0.25, dp = f (l/D) rho v|v| / 2
-    turbulent = 0.158 / math.sqrt(math.sqrt(reynolds)) * segment_length_m / diameter_m * density_kg_m3 * v * abs(v)
+    turbulent = 0.158 * seg / (d * area * area) * (q * abs(q)) / (rho * math.sqrt(math.sqrt(reynolds)))
     return laminar if abs(laminar) > abs(turbulent) else turbulent
 
 

@@ -323,5 +323,10 @@ def test_noise_drawn_in_blocks_is_the_stream_of_one_draw_a_sample() -> None:
     rng = np.random.default_rng(7)
     for count in [5] * (2 * NormalStream.BLOCK // 5 + 3) + [NormalStream.BLOCK + 9, 1]:  # across block edges
         assert stream.take(count) == rng.standard_normal(count).tolist()  # bit for bit
+    mixed = NormalStream(np.random.default_rng(3), enabled=True)
+    rng = np.random.default_rng(3)
+    for count in (5, 7, 3 * NormalStream.BLOCK, 2, 4090, 11):  # take and take_array interleaved, across blocks
+        assert mixed.take(count) == rng.standard_normal(count).tolist()
+        assert mixed.take_array(count).tolist() == rng.standard_normal(count).tolist()
     idle = NormalStream(np.random.default_rng(7), enabled=False)
     assert idle.take(5) == [0.0] * 5 and idle.rng.standard_normal() == np.random.default_rng(7).standard_normal()

@@ -9,8 +9,8 @@ defaults in the code; a missing section or key keeps them.
 
 from __future__ import annotations
 
-import functools
 import dataclasses
+import functools
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path

@@ -7,6 +7,7 @@ valve A's open-loop command; compute valve B's command; integrate the plant over
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -42,6 +43,7 @@ class RunResult:
     seed: int
     data: dict[str, np.ndarray]
     wall_time_s: float
+    """The loop's wall time: set-up (files, plant, filters, loading the compiled loop) is not in it."""
     params: dict[str, object] = field(default_factory=dict)
 
     @property
@@ -104,8 +106,13 @@ def run(scenario: Scenario, controller: ControllerKind, *, seed: int | None = No
     pid = PidController(params, period) if isinstance(params, PidParams) else None
     n = scenario.steps
     table = closed_loop.empty_table(n)
+    compiled = compiled and plant_factory is Plant
+    if compiled:  # no period: loads the compiled loop from numba's cache (start-up, like the files)
+        closed_loop.run_periods(_loop_state(dataclasses.replace(scenario, duration_s=scenario.period_s),
+                                            plant, first, kal_b, kal_s, arc, pid, reference, motion), table, 0, 0,
+                                period)
     started = time.perf_counter()
-    if compiled and plant_factory is Plant:
+    if compiled:
         loop = _loop_state(scenario, plant, first, kal_b, kal_s, arc, pid, reference, motion)
         chunk = max(1, n // 20) if progress is not None else n
         for start in range(0, n, chunk):
@@ -126,7 +133,7 @@ def _loop_state(scenario: Scenario, plant: Plant, first: PlantMeasurement, kal_b
     out by the same objects the interpreted loop asks period by period."""
     n, period, p = scenario.steps, scenario.period_s, plant.params
     # the plant's generator after the first sample, in the order its samples would draw them
-    noise = np.array(plant.noise.take(5 * (n - 1)), dtype=np.float64)
+    noise = plant.noise.take_array(5 * (n - 1))
     first_sample = np.array([first.pressure_a_pa, first.pressure_b_pa, first.supply_pressure_pa, first.position_m,
                              first.velocity_m_per_s])
     steps = plant.steps_for(period)
