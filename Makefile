@@ -25,6 +25,8 @@ $(DEPS_STAMP): requirements.txt tools/fix_wheel_cmake.py
 $(BUILD_STAMP): $(DEPS_STAMP) $(SOURCES)
 	$(ROS_ENV) colcon --log-base build/log build --base-paths . msg_defs \
 	    --cmake-args -DPython3_EXECUTABLE=$(PY) -DBUILD_TESTING=OFF
+	$(RUN) python tools/warm_compile_cache.py
+	$(RUN) PYTHONPATH=$(CURDIR):$$PYTHONPATH python tools/warm_compile_cache.py
 	@touch $@
 
 demo: setup

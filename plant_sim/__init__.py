@@ -5,7 +5,7 @@ One module per physical component; :mod:`plant_sim.rig_model` assembles them int
 imports rclpy.
 """
 
-from pneumatic_arc.compile_cache import configure as _configure_compile_cache
+from plant_sim.compile_cache import configure as _configure_compile_cache
 
 _configure_compile_cache()
 

@@ -20,7 +20,7 @@ import math
 from numba import njit
 
 
-@njit(cache=True, error_model='numpy')
+@njit(cache=True, error_model='numpy', inline='always')
 def wall_area_m2(volume_m3: float, bore_m: float) -> float:
     """Inner wall area of a cylindrical chamber of the given volume (barrel plus both ends)."""
     piston_area = math.pi * bore_m * bore_m / 4.0
@@ -28,14 +28,14 @@ def wall_area_m2(volume_m3: float, bore_m: float) -> float:
     return math.pi * bore_m * length + 2.0 * piston_area
 
 
-@njit(cache=True, error_model='numpy')
+@njit(cache=True, error_model='numpy', inline='always')
 def carried_enthalpy(flow_kg_s: float, upstream_temperature_k: float, downstream_temperature_k: float) -> float:
     """Enthalpy over c_p [K kg/s] a flow carries from upstream to downstream (negative: the other way):
     the gas crosses at the temperature of the volume it leaves."""
     return flow_kg_s * (upstream_temperature_k if flow_kg_s >= 0.0 else downstream_temperature_k)
 
 
-@njit(cache=True, error_model='numpy')
+@njit(cache=True, error_model='numpy', inline='always')
 def pressure_rate(pressure_pa: float, mass_kg: float, volume_m3: float, volume_rate_m3_s: float,
                   net_inflow_kg_s: float, inflow_temperature_k: float, wall_temperature_k: float,
                   heat_transfer_coefficient: float, wall_area: float, gas_constant: float,
@@ -48,7 +48,7 @@ def pressure_rate(pressure_pa: float, mass_kg: float, volume_m3: float, volume_r
                                      heat_capacity_ratio)
 
 
-@njit(cache=True, error_model='numpy')
+@njit(cache=True, error_model='numpy', inline='always')
 def pressure_rate_of_enthalpy(pressure_pa: float, mass_kg: float, volume_m3: float, volume_rate_m3_s: float,
                               enthalpy_flow_k_kg_s: float, wall_temperature_k: float,
                               heat_transfer_coefficient: float, wall_area: float, gas_constant: float,

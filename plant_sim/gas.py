@@ -24,14 +24,14 @@ AIR_GAS_CONSTANT_J_PER_KG_K = 287.0
 AIR_HEAT_CAPACITY_RATIO = 1.4
 
 
-@njit(cache=True, error_model='numpy')
+@njit(cache=True, error_model='numpy', inline='always')
 def choked_flow_constant(gas_constant: float, heat_capacity_ratio: float) -> float:
     """C_ch = sqrt(k/R (2/(k+1))^((k+1)/(k-1))) [s K^0.5 / m]; 0.040418 for air."""
     k = heat_capacity_ratio
     return math.sqrt(k / gas_constant * (2.0 / (k + 1.0)) ** ((k + 1.0) / (k - 1.0)))
 
 
-@njit(cache=True, error_model='numpy')
+@njit(cache=True, error_model='numpy', inline='always')
 def flow_function(pressure_ratio: float, critical_ratio: float, laminar_ratio: float) -> float:
     """psi(p_r) of ISO 6358 with a linear laminar tail; 1 when choked, 0 at p_r = 1."""
     pr = pressure_ratio
@@ -47,7 +47,7 @@ def flow_function(pressure_ratio: float, critical_ratio: float, laminar_ratio: f
     return math.sqrt(1.0 - z * z) * (1.0 - pr) / (1.0 - laminar_ratio)
 
 
-@njit(cache=True, error_model='numpy')
+@njit(cache=True, error_model='numpy', inline='always')
 def orifice_mass_flow(area_m2: float, p1_pa: float, t1_k: float, p2_pa: float, t2_k: float,
                       critical_ratio: float, laminar_ratio: float, cd0: float, cd1: float,
                       choked_constant: float) -> float:

@@ -13,9 +13,11 @@ import math
 from numba import njit
 
 STICK_TIME_CONSTANT_S = 2e-4
+STRIBECK_GONE = 50.0
+"""(v / v_s)^2 beyond which exp(-(v/v_s)^2) is not computed (module docstring)."""
 
 
-@njit(cache=True, error_model='numpy')
+@njit(cache=True, error_model='numpy', inline='always')
 def end_stop_force(position_m: float, velocity_m_s: float, stroke_m: float, stiffness: float,
                    damping: float) -> float:
     """Force [N] of the end stops at x < 0 and x > stroke (push only)."""
@@ -26,7 +28,7 @@ def end_stop_force(position_m: float, velocity_m_s: float, stroke_m: float, stif
     return 0.0
 
 
-@njit(cache=True, error_model='numpy')
+@njit(cache=True, error_model='numpy', inline='always')
 def acceleration(velocity_m_s: float, driving_force_n: float, mass_kg: float, coulomb_n: float,
                  static_n: float, stribeck_velocity: float, viscous: float, stick_velocity: float,
                  friction_enabled: bool) -> float:
@@ -38,6 +40,8 @@ def acceleration(velocity_m_s: float, driving_force_n: float, mass_kg: float, co
         if abs(driving_force_n) <= static_n:
             return -v / STICK_TIME_CONSTANT_S
         return (driving_force_n - math.copysign(static_n, driving_force_n)) / mass_kg
-    stribeck = coulomb_n + (static_n - coulomb_n) * math.exp(-(v / stribeck_velocity) ** 2)
+    ratio_sq = (v / stribeck_velocity) ** 2
+    # beyond ratio^2 = 50 the Stribeck hump (e^-50 = 2e-22 of it) is below the rounding of F_c
+    stribeck = coulomb_n if ratio_sq > STRIBECK_GONE else coulomb_n + (static_n - coulomb_n) * math.exp(-ratio_sq)
     friction = math.copysign(stribeck, v) + viscous * v
     return (driving_force_n - friction) / mass_kg

@@ -106,12 +106,12 @@ def pack(p: PlantParams) -> np.ndarray:
     return k
 
 
-@njit(cache=True, error_model='numpy')
+@njit(cache=True, error_model='numpy', inline='always')
 def _orifice(area: float, p1: float, t1: float, p2: float, t2: float, k: np.ndarray) -> float:
     return gas.orifice_mass_flow(area, p1, t1, p2, t2, k[K_B], k[K_LAM], k[K_CD0], k[K_CD1], k[K_C_CH])
 
 
-@njit(cache=True, error_model='numpy')
+@njit(cache=True, error_model='numpy', inline='always')
 def _valve_port_flows(spool_v: float, command_v: float, p_port: float, t_port: float, p_supply: float,
                       k: np.ndarray) -> tuple[float, float, float]:
     """(net flow into the port, drawn from supply, exhausted) [kg/s] of one valve."""
@@ -123,7 +123,7 @@ def _valve_port_flows(spool_v: float, command_v: float, p_port: float, t_port: f
     return q_in - q_out, q_in, q_out
 
 
-@njit(cache=True, error_model='numpy')
+@njit(cache=True, error_model='numpy', inline='always')
 def _valve_and_tube(y: np.ndarray, dy: np.ndarray, base: int, s_slot: int, command_v: float, p_chamber: float,
                     t_chamber: float, p_supply: float, k: np.ndarray, n: int) -> tuple[float, float, float, float]:
     """Spool, valve and tube of one side; writes their derivatives and returns (flow into the chamber

@@ -10,7 +10,7 @@ from __future__ import annotations
 from numba import njit
 
 
-@njit(cache=True, error_model='numpy')
+@njit(cache=True, error_model='numpy', inline='always')
 def reservoir_pressure_rate(regulator_flow_kg_s: float, valve_draw_kg_s: float, volume_m3: float,
                             gas_constant: float, temperature_k: float) -> float:
     """dp_s/dt [Pa/s] of the isothermal supply reservoir."""

@@ -44,7 +44,7 @@ LAMINAR_CERTAIN_BELOW = 1000.0
 0.158 / 32 Re^0.75, 0.88 at Re = 1000 (equal at Re = 1190), so the power need not be taken."""
 
 
-@njit(cache=True, error_model='numpy')
+@njit(cache=True, error_model='numpy', inline='always')
 def friction_pressure_loss(mass_flow_kg_s: float, density_kg_m3: float, segment_length_m: float,
                            diameter_m: float, viscosity_pa_s: float) -> float:
     """Signed pressure loss [Pa] of one segment carrying ``mass_flow_kg_s``.
@@ -73,7 +73,7 @@ def film_coefficient_w_per_m2_k(nusselt: float, conductivity_w_per_m_k: float, d
     return nusselt * conductivity_w_per_m_k / diameter_m
 
 
-@njit(cache=True, error_model='numpy')
+@njit(cache=True, error_model='numpy', inline='always')
 def node_pressure_rate(enthalpy_flow_k_kg_s: float, heat_w: float, volume_m3: float, gas_constant: float,
                        heat_capacity_ratio: float) -> float:
     """dp/dt [Pa/s] of a fixed node: (k R (sum of q T over its ports) + (k - 1) Q) / V.

@@ -17,15 +17,28 @@ CENTRE_V = 5.0
 FULL_SCALE_V = 10.0
 LEAK_FADE_V = 0.1
 """Voltage over which a path's leakage fades by e when the spool moves toward the other path."""
+LEAK_GONE_V = 3.7
+"""Beyond this from the centre a faded leakage is below 1e-16 of the leak area, less than the
+rounding of any flow beside it: taken as zero (and its exponential not computed)."""
 
 
-@njit(cache=True, error_model='numpy')
+@njit(cache=True, error_model='numpy', inline='always')
 def opening_shape(fraction: float) -> float:
     """Area fraction of a port opened by ``fraction`` of its travel (slightly progressive)."""
     return fraction * (0.6 + 0.4 * fraction)
 
 
-@njit(cache=True, error_model='numpy')
+@njit(cache=True, error_model='numpy', inline='always')
+def _faded(leak_area_m2: float, toward_v: float) -> float:
+    """A path's leakage with the spool ``toward_v`` volts toward it from the centre (negative: away)."""
+    if toward_v >= 0.0:
+        return leak_area_m2
+    if toward_v < -LEAK_GONE_V:
+        return 0.0
+    return leak_area_m2 * math.exp(toward_v / LEAK_FADE_V)
+
+
+@njit(cache=True, error_model='numpy', inline='always')
 def path_areas(spool_v: float, max_area_m2: float, leak_area_m2: float, dead_band_v: float) -> tuple[float, float]:
     """(charging area, discharging area) [m^2] at spool position ``spool_v`` [V]."""
     s = min(max(spool_v, 0.0), FULL_SCALE_V)
@@ -33,12 +46,11 @@ def path_areas(spool_v: float, max_area_m2: float, leak_area_m2: float, dead_ban
     open_in = min(max((s - CENTRE_V - dead_band_v) / travel, 0.0), 1.0)
     open_out = min(max((CENTRE_V - dead_band_v - s) / travel, 0.0), 1.0)
     # leak * exp(min(0, s - 5) / fade) and its mirror; exp(0) = 1 is not called for
-    leak_in = leak_area_m2 if s >= CENTRE_V else leak_area_m2 * math.exp((s - CENTRE_V) / LEAK_FADE_V)
-    leak_out = leak_area_m2 if s <= CENTRE_V else leak_area_m2 * math.exp((CENTRE_V - s) / LEAK_FADE_V)
+    leak_in, leak_out = _faded(leak_area_m2, s - CENTRE_V), _faded(leak_area_m2, CENTRE_V - s)
     return leak_in + max_area_m2 * opening_shape(open_in), leak_out + max_area_m2 * opening_shape(open_out)
 
 
-@njit(cache=True, error_model='numpy')
+@njit(cache=True, error_model='numpy', inline='always')
 def spool_acceleration(spool_v: float, spool_rate_v_per_s: float, command_v: float,
                        natural_frequency_rad_s: float, damping_ratio: float) -> float:
     """Second-order spool: s'' = wn^2 (u - s) - 2 zeta wn s'  [V/s^2]."""
@@ -46,7 +58,7 @@ def spool_acceleration(spool_v: float, spool_rate_v_per_s: float, command_v: flo
     return wn * wn * (command_v - spool_v) - 2.0 * damping_ratio * wn * spool_rate_v_per_s
 
 
-@njit(cache=True, error_model='numpy')
+@njit(cache=True, error_model='numpy', inline='always')
 def spool_propagator(natural_frequency_rad_s: float, damping_ratio: float,
                      time_s: float) -> tuple[float, float, float, float]:
     """e^(A t) of the spool row-major, A = [[0, 1], [-wn^2, -2 zeta wn]]: the exact map of
@@ -72,7 +84,7 @@ def spool_propagator(natural_frequency_rad_s: float, damping_ratio: float,
     return g * (c - s * mu), g * s, -g * s * wn * wn, g * (c - s * (2.0 * damping_ratio * wn + mu))
 
 
-@njit(cache=True, error_model='numpy')
+@njit(cache=True, error_model='numpy', inline='always')
 def spool_exact(spool_v: float, spool_rate_v_per_s: float, command_v: float, natural_frequency_rad_s: float,
                 damping_ratio: float, time_s: float) -> tuple[float, float]:
     """(s, s') ``time_s`` later under :func:`spool_acceleration` with the command held: exact
@@ -82,7 +94,7 @@ def spool_exact(spool_v: float, spool_rate_v_per_s: float, command_v: float, nat
     return command_v + m00 * e0 + m01 * spool_rate_v_per_s, m10 * e0 + m11 * spool_rate_v_per_s
 
 
-@njit(cache=True, error_model='numpy')
+@njit(cache=True, error_model='numpy', inline='always')
 def backlash(previous_output_v: float, command_v: float, width_v: float) -> float:
     """Hysteresis of width ``width_v`` on the command: the output moves only once the play is taken up."""
     half = 0.5 * width_v

@@ -6,6 +6,6 @@ The ROS-free core lives here (``control``, ``estimation``, ``experiment``, ``eva
 
 __version__ = '0.2.0'
 
-from pneumatic_arc.compile_cache import configure as _configure_compile_cache
+from plant_sim.compile_cache import configure as _configure_compile_cache
 
 _configure_compile_cache()
