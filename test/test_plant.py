@@ -239,8 +239,8 @@ def test_fixed_step_integrator_matches_solve_ivp_at_tight_tolerance(integrator: 
     assert worst < 1e-2
     # sensor noise is 500 Pa, one 16-bit count 15 Pa; the friction law's stick band is not smooth,
     # so across a reversal RK4 is first order there (measured: 1.85 Pa at the automatic step, 0.45 Pa
-    # at half of it); the exponential integrator at 200 us: 2.6 Pa, most of it where valve A's spool
-    # crosses its dead band (the area law has kinks there)
+    # at half of it); the exponential integrator at 200 us: 2.6 Pa, most of it in one period 5-6 ms
+    # after valve A's step (not traced further)
     smooth_bound, bound = ACCURACY_BOUNDS_PA[integrator]
     assert turned_at is not None and smooth_pa < smooth_bound
     assert worst_pa < bound
