@@ -96,9 +96,10 @@ def test_rig_addresses() -> None:
 # --- the reference target against a peer written from the document ------------------------------
 
 @contextmanager
-def _target(tmp_path: Path, mode: str, watchdog_ms: int = 50) -> Iterator[tuple[tuple[str, int], dict[str, Any]]]:
+def _target(tmp_path: Path, mode: str, watchdog_ms: int = 50,
+            duration_s: float = 0.6) -> Iterator[tuple[tuple[str, int], dict[str, Any]]]:
     path = tmp_path / 'short.yaml'
-    path.write_text(SHORT)
+    path.write_text(SHORT.replace('duration: 0.6', f'duration: {duration_s}'))
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(('127.0.0.1', 0))
     target = ReferenceTarget(scenario.load(path), sock, TargetConfig(mode=mode, watchdog_ms=watchdog_ms,

@@ -99,7 +99,7 @@ def test_bridge_killed_in_real_time_leaves_the_rig_safe_within_the_watchdog(tmp_
              '-p', 'controller:=arc', '--params-file', str(ROOT / 'config' / 'arc.yaml')],
             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:
-            time.sleep(3.0)
+            time.sleep(4.5)  # start-up (about 2 s here, loading the compiled steps) and over 1 s of control
             assert bridge.poll() is None
             bridge.send_signal(signal.SIGKILL)
             bridge.wait(timeout=10)
@@ -172,11 +172,12 @@ def test_lifecycle_drives_the_bridge_configure_activate_deactivate_cleanup(tmp_p
     from pneumatic_arc.nodes.common import BEST_EFFORT_SENSOR_QOS, COMMAND_QOS
 
     # a watchdog of 200 ms: this test's Python client answers the samples and may stall for tens of ms
-    with _target(tmp_path, 'realtime', watchdog_ms=200) as (address, stats):
+    # the target runs 3 s (it outlives the transitions, which cleanup ends: 'stopped'), the bridge 20 s
+    with _target(tmp_path, 'realtime', watchdog_ms=200, duration_s=3.0) as (address, stats):
         sc_path = tmp_path / 'short.yaml'
-        short = sc_path.read_text().replace('duration: 0.6', 'duration: 20.0').replace('end_s: 0.5', 'end_s: 19.0')
+        short = sc_path.read_text().replace('duration: 3.0', 'duration: 20.0').replace('end_s: 0.5', 'end_s: 19.0')
         sc_path.write_text(short)
-        # the target read the 0.6 s scenario already: it runs 600 periods; the bridge follows the target
+        # the target read the 3 s scenario already: it runs 3000 periods; the bridge follows the target
         args = ['-p', f'scenario_file:={sc_path}', '-p', 'mode:=realtime', '-p', 'sensor_qos:=best_effort',
                 '-p', 'backend:=udp', '-p', f'rig_address:=udp://{address[0]}:{address[1]}', '-p', 'autostart:=false',
                 '-p', 'command_timeout_s:=0.2']

@@ -23,8 +23,11 @@ class SimRig:
     def __init__(self, scenario: Scenario, seed: int = -1) -> None:
         p_d0, _ = scenario.reference().sample(0.0)
         self.plant = Plant(scenario.plant, seed=scenario.seed if seed < 0 else seed, initial_pressure_b_pa=p_d0)
-        # compile (or load) the integrator now, not in the first real-time period: a throwaway plant, one period
-        Plant(scenario.plant, seed=0, initial_pressure_b_pa=p_d0).step(0.0, 5.0, scenario.period_s)
+        # load the compiled period, sensors and truth now, not in the first real-time period: a throwaway plant
+        spare = Plant(scenario.plant, seed=0, initial_pressure_b_pa=p_d0)
+        spare.step(0.0, 5.0, scenario.period_s)
+        spare.measure()
+        spare.truth()
         self.period_s = scenario.period_s
         self.period_ns = round(NANOSECONDS * scenario.period_s)
         self.periods = scenario.steps
