@@ -146,14 +146,6 @@ def _weights(z: float, h: float, out: np.ndarray, i: int) -> None:
 
 
 @njit(cache=True, error_model='numpy')
-def _spool(m: tuple[float, float, float, float], spool_v: float, rate_v_per_s: float,
-           command_v: float) -> tuple[float, float]:
-    """(s, s') after the propagator ``m`` of :func:`plant_sim.valve.spool_propagator`."""
-    e0 = spool_v - command_v
-    return command_v + m[0] * e0 + m[1] * rate_v_per_s, m[2] * e0 + m[3] * rate_v_per_s
-
-
-@njit(cache=True, error_model='numpy')
 def exponential(y: np.ndarray, u_a: float, u_b: float, k: np.ndarray, n: int, step_s: float, steps: int) -> None:
     """Advance ``y`` in place by ``steps`` exponential RK4 steps of ``step_s`` (module docstring)."""
     size = y.shape[0]
@@ -181,10 +173,10 @@ def exponential(y: np.ndarray, u_a: float, u_b: float, k: np.ndarray, n: int, st
             lin[port] = min(0.0, slope)  # only a relaxing mode is taken out
             _weights(h * lin[port], h, coef, port)
         if spool:
-            sa_half, wa_half = _spool(half, y[SA], y[SA + 1], u_a)
-            sb_half, wb_half = _spool(half, y[SB], y[SB + 1], u_b)
-            sa_end, wa_end = _spool(full, y[SA], y[SA + 1], u_a)
-            sb_end, wb_end = _spool(full, y[SB], y[SB + 1], u_b)
+            sa_half, wa_half = valve.spool_after(half, y[SA], y[SA + 1], u_a)
+            sb_half, wb_half = valve.spool_after(half, y[SB], y[SB + 1], u_b)
+            sa_end, wa_end = valve.spool_after(full, y[SA], y[SA + 1], u_a)
+            sb_end, wb_end = valve.spool_after(full, y[SB], y[SB + 1], u_b)
         # stage a: y + h/2 f(y) where L = 0
         for i in range(size):
             a[i] = y[i] + 0.5 * h * fy[i]

@@ -89,9 +89,16 @@ def spool_exact(spool_v: float, spool_rate_v_per_s: float, command_v: float, nat
                 damping_ratio: float, time_s: float) -> tuple[float, float]:
     """(s, s') ``time_s`` later under :func:`spool_acceleration` with the command held: exact
     (:func:`spool_propagator`)."""
-    m00, m01, m10, m11 = spool_propagator(natural_frequency_rad_s, damping_ratio, time_s)
+    return spool_after(spool_propagator(natural_frequency_rad_s, damping_ratio, time_s), spool_v,
+                       spool_rate_v_per_s, command_v)
+
+
+@njit(cache=True, error_model='numpy', inline='always')
+def spool_after(m: tuple[float, float, float, float], spool_v: float, spool_rate_v_per_s: float,
+                command_v: float) -> tuple[float, float]:
+    """(s, s') after the propagator ``m`` of :func:`spool_propagator` with the command held."""
     e0 = spool_v - command_v
-    return command_v + m00 * e0 + m01 * spool_rate_v_per_s, m10 * e0 + m11 * spool_rate_v_per_s
+    return command_v + m[0] * e0 + m[1] * spool_rate_v_per_s, m[2] * e0 + m[3] * spool_rate_v_per_s
 
 
 @njit(cache=True, error_model='numpy', inline='always')

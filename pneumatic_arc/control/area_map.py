@@ -18,6 +18,8 @@ import numpy as np
 from numba import njit
 from ruamel.yaml import YAML
 
+from pneumatic_arc.interpolation import segment
+
 MIN_RELATIVE_STEP = 1e-4
 """Smallest rise between grid points, relative to the path's leakage area, that keeps it strict."""
 
@@ -133,15 +135,7 @@ def grid_areas(grid: np.ndarray, voltage_v: float) -> tuple[float, float]:
         return a_in[0], a_out[0]
     if voltage_v >= u[last]:
         return a_in[last], a_out[last]
-    # u[i] <= voltage_v < u[i + 1]
-    lo, hi = 0, last
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if u[mid] <= voltage_v:
-            lo = mid
-        else:
-            hi = mid
-    i = lo
+    i = segment(u, voltage_v)
     w = (voltage_v - u[i]) / (u[i + 1] - u[i])
     return a_in[i] + w * (a_in[i + 1] - a_in[i]), a_out[i] + w * (a_out[i + 1] - a_out[i])
 

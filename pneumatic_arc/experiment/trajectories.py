@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
+from pneumatic_arc.interpolation import segment
 from pneumatic_arc.tables import TableError, read_columns_csv
 
 
@@ -112,14 +113,7 @@ def sample(kind: int, c: np.ndarray, times_s: np.ndarray, pressures_pa: np.ndarr
         return ps[0], 0.0
     if t >= ts[last]:
         return ps[last], 0.0
-    # ts[i] <= t < ts[i + 1]
-    lo, hi = 0, last
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if ts[mid] <= t:
-            lo = mid
-        else:
-            hi = mid
+    lo = segment(ts, t)
     slope = (ps[lo + 1] - ps[lo]) / (ts[lo + 1] - ts[lo])
     return ps[lo] + slope * (t - ts[lo]), slope
 
