@@ -134,10 +134,38 @@ def kill_and_respawn(tmp_path: Path, path: Path, controller: str, node: str, aft
     return result
 
 
-def wait_for_progress(bag: Path, timeout_s: float = 60.0) -> None:
-    """Until the recorder has written its first chunk of data (the session is really running)."""
+def recorded_commands(bag: Path) -> int:
+    """Valve B commands in the bag's MCAP file as it is being written: its records read in sequence
+    up to the last complete one (the writer flushes a chunk at least every 0.5 s; the index and the
+    summary come only at the end, so the bag reader sees nothing before)."""
+    from mcap.records import Channel, Message
+    from mcap.stream_reader import StreamReader
+
+    count = 0
+    for file in bag.glob('*.mcap'):
+        channel = -1
+        with file.open('rb') as f:
+            try:
+                for record in StreamReader(f).records:
+                    if isinstance(record, Channel) and record.topic == '/valve_b/command':
+                        channel = record.id
+                    elif isinstance(record, Message) and record.channel_id == channel:
+                        count += 1
+            except Exception:  # a chunk cut in the middle of being written: count up to it
+                pass
+    return count
+
+
+def wait_for_progress(bag: Path, rows: int = 200, timeout_s: float = 90.0) -> None:
+    """Until the session's bag holds ``rows`` valve commands: the session is really running (the
+    bag's header comes first, seconds before the first period on a slow start-up). Fails the test
+    after ``timeout_s``."""
     end = time.monotonic() + timeout_s
+    seen = 0
     while time.monotonic() < end:
-        if any(f.stat().st_size > 0 for f in bag.glob('*.mcap')):
+        seen = recorded_commands(bag)
+        if seen >= rows:
             return
         time.sleep(0.2)
+    msg = f'{bag}: {seen} recorded valve commands after {timeout_s:g} s, waiting for {rows}'
+    raise AssertionError(msg)

@@ -166,8 +166,7 @@ def test_ctrl_c_stops_every_node_and_keeps_a_readable_bag(tmp_path: Path) -> Non
     path = short_file(tmp_path, 30.0, 20.0)
     bag = tmp_path / 'bag'
     cli = start_cli(['experiment', str(path), '--controller', 'arc', '--bag', str(bag), '--quiet'])
-    wait_for_progress(bag)
-    time.sleep(2.0)
+    wait_for_progress(bag, rows=500)
     cli.send_signal(signal.SIGINT)
     out, err = cli.communicate(timeout=60)
     assert cli.returncode == 130, err

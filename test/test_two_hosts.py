@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from graph_support import wait_for_progress
 
 from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.experiment import runner, scenario, session
@@ -133,11 +134,7 @@ def test_cutting_the_link_puts_the_rig_in_its_safe_state_and_restoring_it_resume
     worker = threading.Thread(target=run)
     worker.start()
     bag = tmp_path / 'bag'
-    end = time.monotonic() + 60.0
-    # the session is running once its bag grows past the header (chunks are flushed every 0.5 s):
-    # a fixed wait after the first byte cut the link during a slow start-up, before any period
-    while not any(f.stat().st_size > 100_000 for f in bag.glob('*.mcap')) and time.monotonic() < end:
-        time.sleep(0.2)
+    wait_for_progress(bag, rows=500)  # the session is running (its start-up can take seconds)
     time.sleep(1.0)
     _run('ip', '-n', rig, 'link', 'set', veth_rig, 'down')  # the cable comes loose
     time.sleep(2.0)
