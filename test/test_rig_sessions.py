@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 import strict
 from graph_support import SHORT as SESSION  # the graph tests' short step scenario
-from graph_support import needs_install
+from graph_support import needs_install, wait_for_progress
 from test_rig_protocol import SHORT, _target
 
 from pneumatic_arc.experiment import scenario
@@ -99,7 +99,7 @@ def test_bridge_killed_in_real_time_leaves_the_rig_safe_within_the_watchdog(tmp_
              '-p', 'controller:=arc', '--params-file', str(ROOT / 'config' / 'arc.yaml')],
             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:
-            time.sleep(4.5)  # start-up (about 2 s here, loading the compiled steps) and over 1 s of control
+            wait_for_progress(tmp_path / 'bag', rows=1200)  # over 1 s of control, however long the start-up
             assert bridge.poll() is None
             bridge.send_signal(signal.SIGKILL)
             bridge.wait(timeout=10)
@@ -143,7 +143,7 @@ def test_a_target_that_dies_or_restarts_ends_the_session_with_a_reason_and_the_b
 
         thread = threading.Thread(target=run)
         thread.start()
-        time.sleep(6.0)
+        wait_for_progress(tmp_path / 'bag', rows=1500)
         proc.kill()
         proc.wait()
         again = None
