@@ -168,6 +168,15 @@ def _cpu(stats: dict[str, object]) -> str:
     return ', '.join(f'{n.replace("_node", "")} {v:.3f}' for n, v in cpu.items() if v is not None)
 
 
+def _recorded(bag: Path, steps: int) -> str:
+    """How much of the session the bag holds: samples and valve B commands of ``steps`` periods."""
+    from pneumatic_arc.bag import reader
+
+    data = reader.read(bag).data
+    samples, commands = (int(np.isfinite(data[c]).sum()) for c in ('p_b_measured_pa', 'u_b_v'))
+    return f'the bag holds {samples} samples and {commands} valve B commands of {steps} periods'
+
+
 def bench_sessions(sine: scenario.Scenario, in_process: float) -> None:
     """Sessions through the graph (ARC, recorder on): lockstep 10 s and real time 60 s, per process and composed.
 
@@ -202,7 +211,7 @@ def bench_sessions(sine: scenario.Scenario, in_process: float) -> None:
         print(f'  real time, {label}, 60 s at 1 kHz: {100.0 * s.get("missing_commands", 0) / steps:5.2f} % of periods '
               f'without a fresh command, latency p50 {s.get("latency_p50_ms", 0):.2f} / p99 '
               f'{s.get("latency_p99_ms", 0):.2f} ms, loop {s.get("real_time_factor", 0):.3f}x the wall clock, '
-              f'{s.get("overruns", 0)} overruns; CPU {_cpu(s)}')
+              f'{s.get("overruns", 0)} overruns; CPU {_cpu(s)}; {_recorded(out / f"realtime_{compose}", steps)}')
     bench_rig_link(long, out)
     from pneumatic_arc.bag import reader
     from pneumatic_arc.evaluation.metrics import summarize

@@ -6,6 +6,14 @@ the scenario, the parameter files, the package version, the git revision and, un
 the bridge says of its rig (``rig/info``: backend, mode, the target's identity and limits, and at
 the end the bridge's and the link's statistics). With a known
 number of steps the recorder finishes by itself once the last valve B command is in.
+
+The recorder wakes once a period, not once a message: only valve B's command (the period's last
+message) and the low-rate topics have callbacks; the other per-period streams are subscribed from
+a second node, ``recorder_streams``, that no executor spins, and the recorder takes what they hold
+at each valve B command, every 0.1 s and at close. A message then costs a take (a few µs), not a
+wake-up of the process (tens of µs; README, "Through the node graph"), and a recorder starved of
+CPU (on idle time, in real time) catches up a period's streams in one go instead of losing the
+best-effort ones from its queues.
 """
 
 from __future__ import annotations
@@ -55,6 +63,10 @@ def header_stamp_ns(cdr: bytes) -> int:
     return sec * 1_000_000_000 + nanosec
 
 
+PACER = '/valve_b/command'
+"""The period's last message: its arrival wakes the recorder, which then takes the other streams."""
+
+
 class RecorderNode(Node):
     """Raw subscriptions to TOPICS into a BagWriter."""
 
@@ -87,11 +99,19 @@ class RecorderNode(Node):
         self._last_at: float | None = None
         sensors = sensor_qos(self, recorder=True)
         self.subscriptions_by_topic = {}
+        # the per-period streams but the pacer are taken, not called back: their subscriptions belong to
+        # a node no executor spins, so a message there wakes nobody (module docstring)
+        self.taps = Node('recorder_streams', namespace=self.get_namespace(), context=self.context,
+                         start_parameter_services=False, enable_rosout=False)
+        self.polled: list[tuple[str, Any]] = []
         for topic, msgtype in TOPICS.items():
             name = topic.lstrip('/')
             qos = sensors if name in SENSOR_TOPICS else PREVIEW_QOS if name == 'reference/preview' else COMMAND_QOS
-            self.subscriptions_by_topic[topic] = self.create_subscription(
-                message_class(msgtype), topic, self._callback(topic), qos, raw=True)
+            owner = self if topic in (PACER, '/reference/preview') else self.taps
+            sub = owner.create_subscription(message_class(msgtype), topic, self._callback(topic), qos, raw=True)
+            self.subscriptions_by_topic[topic] = sub
+            if owner is not self:
+                self.polled.append((topic, sub))
         # the session's topics: every one but the state of the controller that is not running
         other = '/pid/state' if controller == 'arc' else '/arc/state' if controller == 'pid' else ''
         self.expected = [t for t in TOPICS if t != other]
@@ -122,7 +142,22 @@ class RecorderNode(Node):
     def _callback(self, topic: str) -> Callable[[Any], None]:
         return lambda data: self._on_raw(topic, data)
 
+    def _drain(self) -> None:
+        """Write what the taken streams hold (the pacer's callback, the 0.1 s timer, and at close)."""
+        if self._closed:
+            return
+        for topic, sub in self.polled:
+            handle = sub.handle
+            with handle:
+                while (got := handle.take_message(sub.msg_type, True)) is not None:
+                    self._write(topic, got[0])
+
     def _on_raw(self, topic: str, data: bytes) -> None:
+        if topic == PACER:
+            self._drain()
+        self._write(topic, data)
+
+    def _write(self, topic: str, data: bytes) -> None:
         ns = header_stamp_ns(data)
         if ns <= self.seen.get(topic, -1):
             return
@@ -135,6 +170,7 @@ class RecorderNode(Node):
                 self._last_at = time.monotonic()
 
     def _on_timer(self) -> None:
+        self._drain()
         if not self._ready and all(self.subscriptions_by_topic[t].get_publisher_count() >= 1 for t in self.expected):
             # every publisher of the session is matched: nothing from step 0 on can be missed
             self._ready = True
@@ -147,9 +183,14 @@ class RecorderNode(Node):
         """Index and metadata: called on every clean exit, finished or interrupted."""
         if self._closed:
             return
+        self._drain()
         self._closed = True
         self.writer.close()
         self.get_logger().info(f'bag closed: {self.writer.count} messages')
+
+    def destroy_node(self) -> None:
+        self.taps.destroy_node()
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

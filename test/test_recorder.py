@@ -1,0 +1,46 @@
+"""The recorder node alone: what reaches its subscriptions reaches the bag, whichever way it is read."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from graph_support import needs_install, node_and_client, short_file
+
+from pneumatic_arc.bag import reader as bag_reader
+
+
+@needs_install
+@pytest.mark.slow
+def test_streams_without_a_valve_b_command_still_reach_the_bag(tmp_path: Path) -> None:
+    """The recorder takes the per-period streams when valve B's command comes (module docstring of
+    recorder_node); samples with no command at all (a controller that never answered) are taken by
+    its timer and at close: every one of them is in the bag, and no command is."""
+    import rclpy
+    from pneumatic_arc_msgs.msg import RigSample
+
+    from pneumatic_arc.nodes.common import SENSOR_QOS, stamp
+
+    path = short_file(tmp_path, 1.2)
+    bag = tmp_path / 'bag'
+    args = ['-p', f'scenario_file:={path}', '-p', f'bag_path:={bag}', '-p', 'controller:=arc']
+    with node_and_client('recorder_node', args, 'test_recorder') as (proc, node):
+        pub = node.create_publisher(RigSample, 'rig/sample', SENSOR_QOS)
+        end = time.monotonic() + 20.0
+        while pub.get_subscription_count() == 0 and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        assert pub.get_subscription_count() == 1
+        for k in range(300):
+            msg = RigSample(pressure_b_pa=3e5 + k, pressure_a_pa=2e5, supply_pressure_pa=6e5)
+            msg.header.stamp = stamp(k * 1_000_000)
+            pub.publish(msg)
+            time.sleep(0.001)
+        time.sleep(0.5)
+        proc.terminate()
+        assert proc.wait(timeout=20) == 0
+    recorded = bag_reader.read(bag)
+    p_b = recorded.data['p_b_measured_pa']
+    assert np.array_equal(p_b[:300], 3e5 + np.arange(300.0))
+    assert np.all(np.isnan(recorded.data['u_b_v']))
