@@ -236,8 +236,10 @@ def test_real_time_statistics_count_what_a_slow_controller_did(tmp_path: Path) -
     assert max(int(second) for second in result['missing_by_second']) < sc.duration_s
     # a period is missed when no answer came before the next sample: at least the unanswered ones, and
     # a few more (an answer late by more than a period: this Python client's 0.5 ms sleep overshoots;
-    # 59-252 of 3000 periods measured here over 16 runs)
-    assert unanswered - 2 <= missed <= unanswered + 0.10 * sc.steps
+    # 59-252 of 3000 periods measured here over 16 runs); but a period the bridge's late tick skipped
+    # had no sample to answer: an overrun, not a missed command (a run on a loaded machine: 1461
+    # unanswered, 1456 missed)
+    assert unanswered - result['overruns'] - 2 <= missed <= unanswered + 0.10 * sc.steps
     # the latency is measured from the sample's publication to the command: never below the 0.5 ms waited
     assert delay_s * 1e3 <= result['latency_p50_ms'] <= delay_s * 1e3 + 1.5
     # the loop keeps the wall clock: sim time over wall time within 2 %, and the bridge's wall time is

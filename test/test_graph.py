@@ -159,6 +159,72 @@ def test_arc_node_takes_a_valid_gain_and_refuses_an_invalid_one(short_scenario: 
 
 
 @needs_install
+def test_a_sample_that_comes_after_its_estimates_is_still_answered_and_counted(short_scenario: scenario.Scenario,
+                                                                               tmp_path: Path) -> None:
+    """The trajectory node takes the sample when the estimates of its stamp come (nodes/inputs.py,
+    PacedInputs). Estimates for step 1 first and the sample 0.2 s later: the step is answered all
+    the same, and counted as late; steps 0 and 2 in the usual order are answered and not counted."""
+    import rclpy
+    import strict
+    from pneumatic_arc_msgs.msg import PressureEstimates, RigSample, ValveCommand
+
+    from pneumatic_arc.nodes.common import COMMAND_QOS, SENSOR_QOS, stamp
+
+    stats = tmp_path / 'trajectory.json'
+    args = ['-p', f'scenario_file:={short_scenario.path}', '-p', f'stats_file:={stats}']
+    with node_and_client('trajectory_node', args, 'test_late_sample') as (proc, node):
+        answered: dict[int, float] = {}
+
+        def on_command(m: ValveCommand) -> None:
+            answered[m.header.stamp.nanosec // 1_000_000] = time.monotonic()
+
+        node.create_subscription(ValveCommand, 'valve_a/command', on_command, COMMAND_QOS)
+        pub_sample = node.create_publisher(RigSample, 'rig/sample', SENSOR_QOS)
+        pub_est = node.create_publisher(PressureEstimates, 'estimator/pressures', SENSOR_QOS)
+        deadline = time.monotonic() + 20.0
+        while (pub_sample.get_subscription_count() == 0 or pub_est.get_subscription_count() == 0) \
+                and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.05)
+
+        def message(kind: type, k: int) -> object:
+            msg = kind()
+            msg.header.stamp = stamp(k * 1_000_000)
+            if kind is RigSample:
+                msg.pressure_a_pa, msg.pressure_b_pa, msg.position_m = 3e5, 3e5, 0.1
+            else:
+                msg.chamber_b.pressure_pa, msg.supply.pressure_pa = 3e5, 6e5
+            return msg
+
+        def wait_for(k: int) -> None:
+            end = time.monotonic() + 10.0
+            while k not in answered and time.monotonic() < end:
+                rclpy.spin_once(node, timeout_sec=0.01)
+
+        # step 0 in the usual order: both links are matched both ways (a reliable writer's first
+        # message can otherwise wait for a heartbeat)
+        pub_sample.publish(message(RigSample, 0))
+        pub_est.publish(message(PressureEstimates, 0))
+        wait_for(0)
+        assert 0 in answered
+        pub_est.publish(message(PressureEstimates, 1))
+        end = time.monotonic() + 0.2
+        while time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.01)
+        assert 1 not in answered  # no sample yet: nothing to answer
+        sample_sent = time.monotonic()
+        pub_sample.publish(message(RigSample, 1))
+        wait_for(1)
+        assert 1 in answered and answered[1] - sample_sent < 0.5  # the 0.5 ms timer, not a re-send
+        pub_sample.publish(message(RigSample, 2))
+        pub_est.publish(message(PressureEstimates, 2))
+        wait_for(2)
+        assert 2 in answered
+        proc.terminate()
+        assert proc.wait(timeout=20) == 0
+    assert strict.loads(stats.read_text())['late_inputs'] == 1
+
+
+@needs_install
 @pytest.mark.slow
 def test_ctrl_c_stops_every_node_and_keeps_a_readable_bag(tmp_path: Path) -> None:
     import signal

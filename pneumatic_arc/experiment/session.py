@@ -229,16 +229,21 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
     stats = json.loads(stats_path.read_text()) if stats_path.exists() else {}
     cpu: dict[str, float | None] = {}
     realtime_got: dict[str, Any] = {}
+    late: dict[str, int] = {}
     for node in processes:
         path = stats_path if node == 'composed_session' else stats_dir / f'{node}.json'
         if path.exists():
             node_stats = json.loads(path.read_text())
             cpu[node] = node_stats.get('cpu_ms_per_period')
             realtime_got[node] = node_stats.get('realtime')
+            if 'late_inputs' in node_stats:  # a taken input that came after its pacer (nodes.common.PacedInputs)
+                late[node] = node_stats['late_inputs']
     if cpu and all(v is not None for v in cpu.values()):
         cpu['total'] = sum(v for v in cpu.values() if v is not None)
     stats['cpu_ms_per_period'] = cpu
     stats['realtime_setup'] = realtime_got
+    if late:
+        stats['late_inputs'] = late
     stats['composed'] = compose
     stats['restarts'] = restarts
     stats['memory_mb'] = memory

@@ -25,14 +25,13 @@ from pneumatic_arc.nodes.common import (
     SAMPLE,
     VALVE,
     DataclassParameters,
-    PreviewInput,
     Runtime,
-    StampedAnswers,
     declare,
     run_node,
     sensor_qos,
     watch_inputs,
 )
+from pneumatic_arc.nodes.inputs import PacedInputs, PreviewInput, StampedAnswers
 
 ARC_STATE = Codec('ArcState')
 
@@ -60,9 +59,12 @@ class ArcNode(Node):
         self.preview = PreviewInput()
         self.io = StampedAnswers(('sample', 'est'), self._on_step, self.preview.covers)
         self.rate = watch_inputs(self)
-        self.create_subscription(RigSample, 'rig/sample', self.io.callback('sample', SAMPLE), qos, raw=True)
-        self.create_subscription(PressureEstimates, 'estimator/pressures', self.io.callback('est', ESTIMATES), qos,
+        # the sample of a period is in before its estimates, which pace the node (PacedInputs)
+        self.inputs = PacedInputs(self, self.io)
+        self.inputs.taken(RigSample, 'rig/sample', 'sample', SAMPLE, qos)
+        self.create_subscription(PressureEstimates, 'estimator/pressures', self.inputs.pacer('est', ESTIMATES), qos,
                                  raw=True)
+        self.runtime.extra = lambda: {'late_inputs': self.inputs.late}
         self.create_subscription(ReferencePreview, 'reference/preview', self.preview.callback(self.io), PREVIEW_QOS)
 
     def _on_step(self, ns: int, inputs: dict[str, Any]) -> list[tuple[Any, bytes]]:
@@ -79,6 +81,10 @@ class ArcNode(Node):
                                o.d_p0_hat_pa_per_s, *o.cq_charging, *o.cq_discharging, o.effective_area_m2,
                                o.voltage_v, o.saturated)
         return [(self.pub_valve, VALVE.pack(ns, o.voltage_v, o.saturated)), (self.pub_state, state)]
+
+    def destroy_node(self) -> None:
+        self.inputs.destroy()
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

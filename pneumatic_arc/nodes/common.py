@@ -29,7 +29,6 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from plant_sim.param_spec import ParameterError, with_overrides
 from pneumatic_arc import strict_json
 from pneumatic_arc.cdr import Codec
-from pneumatic_arc.experiment.preview import Preview, PreviewBuffer
 from pneumatic_arc.realtime import CpuMeter, RealtimeReport, RealtimeRequest, set_up
 from pneumatic_arc.rig.backend import RigError
 
@@ -352,45 +351,6 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     return status
 
 
-class StampSync:
-    """Gathers one control period's inputs by header stamp and calls back once per stamp.
-
-    A message for a stamp already handled is a duplicate (the plant re-sends a step that got no
-    answer): ``put`` returns False for it, and the node re-publishes what it answered before
-    instead of computing again, so a re-send never changes a controller's state.
-    """
-
-    def __init__(self, names: Sequence[str], callback: Callable[[int, dict[str, Any]], None],
-                 ready: Callable[[int], bool] | None = None) -> None:
-        self.names = frozenset(names)
-        self.callback = callback
-        self.ready = ready
-        self.pending: dict[int, dict[str, Any]] = {}
-        self.last_done = -1
-
-    def put(self, name: str, ns: int, msg: Any) -> bool:
-        """File one input; False when its stamp was handled already."""
-        if ns <= self.last_done:
-            return False
-        slot = self.pending.setdefault(ns, {})
-        slot[name] = msg
-        self._fire(ns, slot)
-        return True
-
-    def retry(self) -> None:
-        """Answer complete stamps that waited for ``ready`` (a reference preview that came later)."""
-        for ns in sorted(self.pending):
-            if ns in self.pending:
-                self._fire(ns, self.pending[ns])
-
-    def _fire(self, ns: int, slot: dict[str, Any]) -> None:
-        if slot.keys() >= self.names and (self.ready is None or self.ready(ns)):
-            for old in [s for s in self.pending if s <= ns]:
-                del self.pending[old]
-            self.last_done = ns
-            self.callback(ns, slot)
-
-
 class Diagnostics:
     """Publishes the node's health on /diagnostics once a second (diagnostic_msgs/DiagnosticArray).
 
@@ -454,42 +414,6 @@ class RateCounter:
         return 0, 'ok', values
 
 
-class StampedAnswers:
-    """One control period's inputs in (by stamp), the node's answer out, and the same answer again
-    for a re-sent step: what every node between the plant and the valves does.
-
-    Inputs arrive as raw CDR (``raw=True`` subscriptions) and are unpacked by their
-    :class:`~pneumatic_arc.cdr.Codec`; ``on_step(ns, inputs)`` returns the answer as (publisher,
-    CDR bytes) pairs. It is published once, and re-published whenever an input for the stamp just
-    handled arrives again.
-    """
-
-    def __init__(self, names: Sequence[str], on_step: Callable[[int, dict[str, Any]], list[tuple[Any, bytes]]],
-                 ready: Callable[[int], bool] | None = None) -> None:
-        self.sync = StampSync(names, self._step, ready)
-        self._on_step = on_step
-        self.answer: list[tuple[Any, bytes]] = []
-
-    def callback(self, key: str, codec: Codec) -> Callable[[bytes], None]:
-        """The raw subscription callback for input ``key``."""
-        unpack = codec.unpack
-        return lambda data: self.put(key, *unpack(data))
-
-    def put(self, key: str, ns: int, values: Any) -> None:
-        """File one stamped input; answer a duplicate of the last step with the last answer."""
-        if not self.sync.put(key, ns, values) and ns == self.sync.last_done:
-            self.publish()
-
-    def _step(self, ns: int, inputs: dict[str, Any]) -> None:
-        self.answer = self._on_step(ns, inputs)
-        self.publish()
-
-    def publish(self) -> None:
-        """(Re-)publish the last answer."""
-        for publisher, data in self.answer:
-            publisher.publish(data)
-
-
 Status = tuple[int, str, dict[str, str]]
 
 
@@ -517,35 +441,3 @@ def watch_inputs(node: Node, refine: Callable[[int, Status], Status] | None = No
     Diagnostics(node, report)
     return rate
 
-
-class PreviewInput:
-    """A controller's reference/preview subscription: previews in, the reference at a stamp out."""
-
-    def __init__(self) -> None:
-        self.buffer = PreviewBuffer()
-
-    def callback(self, io: StampedAnswers) -> Callable[[Any], None]:
-        """The subscription callback: take the preview, then answer steps that waited for it."""
-        def on_preview(msg: Any) -> None:
-            period_ns = int(msg.sample_period.sec) * NANOSECONDS + int(msg.sample_period.nanosec)
-            self.buffer.add(Preview(stamp_ns(msg.header.stamp), period_ns, msg.pressure_pa, msg.rate_pa_per_s,
-                                    msg.position_m))
-            io.sync.retry()
-
-        return on_preview
-
-    def covers(self, ns: int) -> bool:
-        """True when a preview holds the reference at stamp ``ns``."""
-        return self.buffer.sample(ns) is not None
-
-    def sample(self, ns: int) -> tuple[float, float, float]:
-        """(p_bd, dp_bd/dt, x_d) at ``ns``; only for a stamp ``covers`` accepted."""
-        value = self.buffer.sample(ns)
-        assert value is not None
-        return value
-
-    def rate_ahead(self, ns: int, fallback: float) -> float:
-        """dp_bd/dt at a later stamp ``ns`` (a controller's feed-forward lead), ``fallback`` where
-        no preview reaches that far yet (a late preview in real time; never in lockstep)."""
-        value = self.buffer.sample(ns, ahead=True)
-        return fallback if value is None else value[1]

@@ -21,14 +21,13 @@ from pneumatic_arc.nodes.common import (
     SAMPLE,
     VALVE,
     DataclassParameters,
-    PreviewInput,
     Runtime,
-    StampedAnswers,
     declare,
     run_node,
     sensor_qos,
     watch_inputs,
 )
+from pneumatic_arc.nodes.inputs import PreviewInput, StampedAnswers
 
 PID_STATE = Codec('PidState')
 

@@ -9,7 +9,7 @@ number of steps the recorder finishes by itself once the last valve B command is
 
 The recorder wakes once a period, not once a message: only valve B's command (the period's last
 message) and the low-rate topics have callbacks; the other per-period streams are subscribed from
-a second node, ``recorder_streams``, that no executor spins, and the recorder takes what they hold
+a second node, ``recorder_node_streams``, that no executor spins, and the recorder takes what they hold
 at each valve B command, every 0.1 s and at close. A message then costs a take (a few µs), not a
 wake-up of the process (tens of µs; README, "Through the node graph"), and a recorder starved of
 CPU (on idle time, in real time) catches up a period's streams in one go instead of losing the
@@ -46,6 +46,7 @@ from pneumatic_arc.nodes.common import (
     run_node,
     sensor_qos,
 )
+from pneumatic_arc.nodes.inputs import take_raw, unspun_node
 
 
 def message_class(msgtype: str) -> Any:
@@ -101,8 +102,7 @@ class RecorderNode(Node):
         self.subscriptions_by_topic = {}
         # the per-period streams but the pacer are taken, not called back: their subscriptions belong to
         # a node no executor spins, so a message there wakes nobody (module docstring)
-        self.taps = Node('recorder_streams', namespace=self.get_namespace(), context=self.context,
-                         start_parameter_services=False, enable_rosout=False)
+        self.taps = unspun_node(self, 'streams')
         self.polled: list[tuple[str, Any]] = []
         for topic, msgtype in TOPICS.items():
             name = topic.lstrip('/')
@@ -147,10 +147,8 @@ class RecorderNode(Node):
         if self._closed:
             return
         for topic, sub in self.polled:
-            handle = sub.handle
-            with handle:
-                while (got := handle.take_message(sub.msg_type, True)) is not None:
-                    self._write(topic, got[0])
+            for data in take_raw(sub):
+                self._write(topic, data)
 
     def _on_raw(self, topic: str, data: bytes) -> None:
         if topic == PACER:

@@ -29,13 +29,13 @@ from pneumatic_arc.nodes.common import (
     SAMPLE,
     VALVE,
     Runtime,
-    StampedAnswers,
     declare,
     run_node,
     sensor_qos,
     stamp,
     watch_inputs,
 )
+from pneumatic_arc.nodes.inputs import PacedInputs, StampedAnswers
 
 
 class TrajectoryNode(Node):
@@ -65,9 +65,12 @@ class TrajectoryNode(Node):
         self.pub_valve = self.create_publisher(ValveCommand, 'valve_a/command', COMMAND_QOS)
         self.io = StampedAnswers(('sample', 'est'), self._on_step)
         self.rate = watch_inputs(self)
-        self.create_subscription(RigSample, 'rig/sample', self.io.callback('sample', SAMPLE), qos, raw=True)
-        self.create_subscription(PressureEstimates, 'estimator/pressures', self.io.callback('est', ESTIMATES), qos,
+        # the sample of a period is in before its estimates, which pace the node (PacedInputs)
+        self.inputs = PacedInputs(self, self.io)
+        self.inputs.taken(RigSample, 'rig/sample', 'sample', SAMPLE, qos)
+        self.create_subscription(PressureEstimates, 'estimator/pressures', self.inputs.pacer('est', ESTIMATES), qos,
                                  raw=True)
+        self.runtime.extra = lambda: {'late_inputs': self.inputs.late}
         self.next_preview_step = 0
         self._publish_preview(0)
 
@@ -94,6 +97,10 @@ class TrajectoryNode(Node):
         self.rate.tick(False)
         self.runtime.cpu.tick(k)
         return [(self.pub_valve, VALVE.pack(ns, u_a, False))]
+
+    def destroy_node(self) -> None:
+        self.inputs.destroy()
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:
