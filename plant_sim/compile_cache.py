@@ -12,9 +12,12 @@ from __future__ import annotations
 
 import hashlib
 import os
+import shutil
 from pathlib import Path
 
 PACKAGES = ('plant_sim', 'pneumatic_arc')
+KEEP = 6
+"""Caches of other sources that :func:`prune` keeps (the newest): another checkout, a branch."""
 
 
 def source_digest(root: Path) -> str:
@@ -33,6 +36,27 @@ def cache_directory(root: Path) -> Path:
     return base / 'pneumatic_arc' / f'numba-{source_digest(root)}'
 
 
+def default_directory() -> Path:
+    """The cache directory of the sources this module was imported from (the checkout's or the
+    installed copy's)."""
+    return cache_directory(Path(__file__).resolve().parents[1])
+
+
+def prune(current: Path, keep: int = KEEP) -> tuple[int, int]:
+    """Remove the caches beside ``current`` but the ``keep`` most recently written: every edit of
+    the sources starts a new one (3-4 MB), which nothing uses once the edit is made again.
+    ``current`` is never removed. Returns (caches removed, bytes freed)."""
+    others = sorted((d for d in current.parent.glob('numba-*') if d.is_dir() and d != current),
+                    key=lambda d: d.stat().st_mtime, reverse=True)
+    removed = freed = 0
+    for old in others[keep:]:
+        size = sum(f.stat().st_size for f in old.rglob('*') if f.is_file())
+        shutil.rmtree(old, ignore_errors=True)
+        if not old.exists():
+            removed, freed = removed + 1, freed + size
+    return removed, freed
+
+
 def configure() -> None:
     """Point numba's cache at :func:`cache_directory` before any kernel is defined (both packages'
     ``__init__`` call this first)."""
@@ -42,5 +66,5 @@ def configure() -> None:
 
     if getattr(numba.config, '_pneumatic_arc_cache', False):
         return
-    numba.config.CACHE_DIR = str(cache_directory(Path(__file__).resolve().parents[1]))  # type: ignore[attr-defined]
+    numba.config.CACHE_DIR = str(default_directory())  # type: ignore[attr-defined]
     numba.config._pneumatic_arc_cache = True  # type: ignore[attr-defined]

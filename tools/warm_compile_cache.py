@@ -3,7 +3,8 @@
 Run once for the installed copy (what the nodes and `pneumatic-arc` import) and once for the
 checkout (what the tests import): numba keeps a cache per source file path. Both loops run (the
 compiled one, and the interpreted one, which calls each class's compiled step as the nodes do),
-for both controllers, over 10 ms. With the cache warm it takes a second or two.
+for both controllers, over 10 ms. With the cache warm it takes a second or two. Caches of older
+sources beyond the newest few are removed (``plant_sim.compile_cache.prune``).
 """
 
 from __future__ import annotations
@@ -14,7 +15,10 @@ from pathlib import Path
 
 
 def main() -> None:
+    import os
+
     import pneumatic_arc
+    from plant_sim import compile_cache
     from pneumatic_arc.experiment import runner, scenario
 
     root = Path(__file__).resolve().parents[1]
@@ -25,6 +29,11 @@ def main() -> None:
             runner.run(short, kind, compiled=compiled)
     print(f'setup: compiled kernels of {Path(pneumatic_arc.__file__).parent} cached '
           f'({time.perf_counter() - started:.1f} s)')
+    if not os.environ.get('NUMBA_CACHE_DIR'):
+        current = compile_cache.default_directory()
+        removed, freed = compile_cache.prune(current)
+        if removed:
+            print(f'setup: removed {removed} caches of older sources from {current.parent} ({freed / 2**20:.0f} MiB)')
 
 
 if __name__ == '__main__':
