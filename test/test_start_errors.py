@@ -64,3 +64,22 @@ def test_bad_start_parameter_is_one_sentence_and_exit_2(node: str, params: list[
     said = done.stderr.strip().splitlines()
     assert len(said) == 1 and f'{node}: error: ' in said[0] and says in said[0], done.stderr
     assert said[0].count(f'{node}: ') == 1, said  # the node named once, not 'arc_node: error: arc_node: ...'
+
+
+@pytest.mark.skipif(not INSTALLED, reason='no colcon install/ (run make setup)')
+def test_a_session_that_ends_in_an_error_leaves_no_temporary_files(tmp_path: Path,
+                                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    """The nodes' statistics files live in a temporary directory that goes with the session, also
+    when a node refuses to start (every session used to leave one behind in /tmp)."""
+    import tempfile
+
+    from pneumatic_arc.experiment import scenario
+
+    temporary = tmp_path / 'tmp'
+    temporary.mkdir()
+    monkeypatch.setattr(tempfile, 'tempdir', str(temporary))
+    params = tmp_path / 'bad.yaml'
+    params.write_text((ROOT / 'config' / 'arc.yaml').read_text().replace('k_p_per_s:', 'k_p_per_s: -5.0 #', 1))
+    with pytest.raises(session.SessionError, match='refused to start'):
+        session.run_session(scenario.load(SINE), 'arc', tmp_path / 'bag', params_file=params, quiet=True)
+    assert list(temporary.iterdir()) == []

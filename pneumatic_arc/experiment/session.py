@@ -156,98 +156,102 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
     bag.parent.mkdir(parents=True, exist_ok=True)
     params = params_file if params_file is not None else config_file.session_file(controller)
     scenario_path = str(scenario.path.resolve())
-    stats_dir = Path(tempfile.mkdtemp(prefix='pneumatic_arc_'))
-    stats_path = stats_dir / 'plant_node.json'
-    common, plan = session_plan(scenario_path, controller, bag, params, mode, plant_overrides or {})
-    for node, extra in plan:
-        extra += ['-p', f'stats_file:={stats_dir / node}.json']
-        extra += [arg for k, v in (realtime or {}).get(node, {}).items() for arg in ('-p', f'{k}:={v}')]
-    if compose:
-        # one process: the nodes' (flag, value) pairs as global arguments, one parameter file, one stats file
-        pairs = [(extra[i], extra[i + 1]) for _, extra in plan for i in range(0, len(extra), 2)]
-        # one process, set up once as the plant asks: a node's own scheduling is not everybody's
-        own = ('stats_file:=', 'background:=')
-        merged = [arg for flag, value in pairs if flag == '-p' and not value.startswith(own) for arg in (flag, value)]
-        merged += ['--params-file', str(params), '-p', f'stats_file:={stats_path}', '-p', 'composed:=true']
-        plan = [('composed_session', merged)]
-    env = session_environment(domain_id)
-    env.update(env_overrides or {})
-    output = subprocess.DEVNULL if quiet else None
-    processes: dict[str, subprocess.Popen[bytes]] = {}
-    commands: dict[str, list[str]] = {}
-    restarts: dict[str, int] = {}
-    memory: dict[str, list[tuple[float, float]]] = {}
-    sampled_at = 0.0
-    started = time.monotonic()
-    deadline = started + (timeout_s if timeout_s is not None else 60.0 + 20.0 * scenario.duration_s)
-    interrupted = False
-    try:
+    # the nodes' statistics files: read at the end, removed with the directory whatever happens
+    with tempfile.TemporaryDirectory(prefix='pneumatic_arc_') as stats_tmp:
+        stats_dir = Path(stats_tmp)
+        stats_path = stats_dir / 'plant_node.json'
+        common, plan = session_plan(scenario_path, controller, bag, params, mode, plant_overrides or {})
         for node, extra in plan:
-            cmd = [*(wrappers or {}).get(node, []), str(executable(node)), '--ros-args', *common, *extra]
-            commands[node] = cmd
-            # the plant's log carries the session's progress (step k/N), so it always reaches the terminal
-            shown = None if node in ('plant_node', 'composed_session') else output
-            processes[node] = subprocess.Popen(cmd, env=env, stdout=shown, stderr=shown)
-        while True:
-            time.sleep(0.05)
-            plant = processes['composed_session' if compose else 'plant_node'].poll()
-            if time.monotonic() - sampled_at > 5.0:
-                sampled_at = time.monotonic()
-                for node, proc in processes.items():
-                    rss = resident_memory_mb(proc.pid)
-                    if rss is not None:
-                        memory.setdefault(node, []).append((sampled_at - started, rss))
-            for node, proc in list(processes.items()):
-                code = proc.poll()
-                if code not in (None, 0) and node in respawn:
-                    restarts[node] = restarts.get(node, 0) + 1
-                    print(f'{node} exited with status {code}; starting it again', file=sys.stderr, flush=True)
-                    processes[node] = subprocess.Popen(commands[node], env=env, stdout=output, stderr=output)
-                    continue
-                if code == 2:
-                    # a start error (the only exit 2 of a node), said by the node in one sentence above
-                    msg = f'{node} refused to start (exit 2, the reason above); no session ran, {bag} holds no data.'
+            extra += ['-p', f'stats_file:={stats_dir / node}.json']
+            extra += [arg for k, v in (realtime or {}).get(node, {}).items() for arg in ('-p', f'{k}:={v}')]
+        if compose:
+            # one process: the nodes' (flag, value) pairs as global arguments, one parameter file, one stats file
+            pairs = [(extra[i], extra[i + 1]) for _, extra in plan for i in range(0, len(extra), 2)]
+            # one process, set up once as the plant asks: a node's own scheduling is not everybody's
+            own = ('stats_file:=', 'background:=')
+            merged = [arg for flag, value in pairs if flag == '-p' and not value.startswith(own)
+                      for arg in (flag, value)]
+            merged += ['--params-file', str(params), '-p', f'stats_file:={stats_path}', '-p', 'composed:=true']
+            plan = [('composed_session', merged)]
+        env = session_environment(domain_id)
+        env.update(env_overrides or {})
+        output = subprocess.DEVNULL if quiet else None
+        processes: dict[str, subprocess.Popen[bytes]] = {}
+        commands: dict[str, list[str]] = {}
+        restarts: dict[str, int] = {}
+        memory: dict[str, list[tuple[float, float]]] = {}
+        sampled_at = 0.0
+        started = time.monotonic()
+        deadline = started + (timeout_s if timeout_s is not None else 60.0 + 20.0 * scenario.duration_s)
+        interrupted = False
+        try:
+            for node, extra in plan:
+                cmd = [*(wrappers or {}).get(node, []), str(executable(node)), '--ros-args', *common, *extra]
+                commands[node] = cmd
+                # the plant's log carries the session's progress (step k/N), so it always reaches the terminal
+                shown = None if node in ('plant_node', 'composed_session') else output
+                processes[node] = subprocess.Popen(cmd, env=env, stdout=shown, stderr=shown)
+            while True:
+                time.sleep(0.05)
+                plant = processes['composed_session' if compose else 'plant_node'].poll()
+                if time.monotonic() - sampled_at > 5.0:
+                    sampled_at = time.monotonic()
+                    for node, proc in processes.items():
+                        rss = resident_memory_mb(proc.pid)
+                        if rss is not None:
+                            memory.setdefault(node, []).append((sampled_at - started, rss))
+                for node, proc in list(processes.items()):
+                    code = proc.poll()
+                    if code not in (None, 0) and node in respawn:
+                        restarts[node] = restarts.get(node, 0) + 1
+                        print(f'{node} exited with status {code}; starting it again', file=sys.stderr, flush=True)
+                        processes[node] = subprocess.Popen(commands[node], env=env, stdout=output, stderr=output)
+                        continue
+                    if code == 2:
+                        # a start error (the only exit 2 of a node), said by the node in one sentence above
+                        msg = (f'{node} refused to start (exit 2, the reason above); no session ran, '
+                               f'{bag} holds no data.')
+                        raise SessionError(msg)
+                    if code not in (None, 0):
+                        hint = f'; rebuild it with `pneumatic-arc bag repair {bag}`' if node in (
+                            'recorder_node', 'composed_session') else ''
+                        reason = _failure(stats_dir / f'{node}.json' if not compose else stats_path)
+                        msg = f'{node} exited with status {code}{reason}; the bag so far is kept at {bag}{hint}.'
+                        raise SessionError(msg)
+                if plant == 0:
+                    break
+                if time.monotonic() > deadline:
+                    msg = f'the session did not finish within {deadline - started:.0f} s; the bag is kept at {bag}.'
                     raise SessionError(msg)
-                if code not in (None, 0):
-                    hint = f'; rebuild it with `pneumatic-arc bag repair {bag}`' if node in (
-                        'recorder_node', 'composed_session') else ''
-                    reason = _failure(stats_dir / f'{node}.json' if not compose else stats_path)
-                    msg = f'{node} exited with status {code}{reason}; the bag so far is kept at {bag}{hint}.'
-                    raise SessionError(msg)
-            if plant == 0:
-                break
-            if time.monotonic() > deadline:
-                msg = f'the session did not finish within {deadline - started:.0f} s; the bag is kept at {bag}.'
-                raise SessionError(msg)
-        if not compose:
-            with contextlib.suppress(subprocess.TimeoutExpired):
-                processes['recorder_node'].wait(timeout=15.0)
-    except KeyboardInterrupt:
-        interrupted = True
-    finally:
-        stop_all(processes)
-    stats = json.loads(stats_path.read_text()) if stats_path.exists() else {}
-    cpu: dict[str, float | None] = {}
-    realtime_got: dict[str, Any] = {}
-    late: dict[str, int] = {}
-    for node in processes:
-        path = stats_path if node == 'composed_session' else stats_dir / f'{node}.json'
-        if path.exists():
-            node_stats = json.loads(path.read_text())
-            cpu[node] = node_stats.get('cpu_ms_per_period')
-            realtime_got[node] = node_stats.get('realtime')
-            if 'late_inputs' in node_stats:  # a taken input that came after its pacer (nodes.common.PacedInputs)
-                late[node] = node_stats['late_inputs']
-    if cpu and all(v is not None for v in cpu.values()):
-        cpu['total'] = sum(v for v in cpu.values() if v is not None)
-    stats['cpu_ms_per_period'] = cpu
-    stats['realtime_setup'] = realtime_got
-    if late:
-        stats['late_inputs'] = late
-    stats['composed'] = compose
-    stats['restarts'] = restarts
-    stats['memory_mb'] = memory
-    return SessionResult(bag, time.monotonic() - started, interrupted, stats)
+            if not compose:
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    processes['recorder_node'].wait(timeout=15.0)
+        except KeyboardInterrupt:
+            interrupted = True
+        finally:
+            stop_all(processes)
+        stats = json.loads(stats_path.read_text()) if stats_path.exists() else {}
+        cpu: dict[str, float | None] = {}
+        realtime_got: dict[str, Any] = {}
+        late: dict[str, int] = {}
+        for node in processes:
+            path = stats_path if node == 'composed_session' else stats_dir / f'{node}.json'
+            if path.exists():
+                node_stats = json.loads(path.read_text())
+                cpu[node] = node_stats.get('cpu_ms_per_period')
+                realtime_got[node] = node_stats.get('realtime')
+                if 'late_inputs' in node_stats:  # a taken input that came after its pacer (nodes.common.PacedInputs)
+                    late[node] = node_stats['late_inputs']
+        if cpu and all(v is not None for v in cpu.values()):
+            cpu['total'] = sum(v for v in cpu.values() if v is not None)
+        stats['cpu_ms_per_period'] = cpu
+        stats['realtime_setup'] = realtime_got
+        if late:
+            stats['late_inputs'] = late
+        stats['composed'] = compose
+        stats['restarts'] = restarts
+        stats['memory_mb'] = memory
+        return SessionResult(bag, time.monotonic() - started, interrupted, stats)
 
 
 def _failure(stats_file: Path) -> str:
