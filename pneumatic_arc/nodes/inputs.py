@@ -97,9 +97,10 @@ class StampedAnswers:
 def unspun_node(node: Node, suffix: str) -> Node:
     """A node beside ``node`` in its process that no executor spins: what its subscriptions receive
     waits in their queues until taken (:class:`PacedInputs`, the recorder's streams), and wakes
-    nobody. Named ``<node>_<suffix>`` in the node's namespace; no parameter services, no rosout."""
+    nobody. Named ``<node>_<suffix>`` in the node's namespace, without rosout; it keeps its
+    parameter services (only use_sim_time), which ``ros2 param list`` waits for on every node."""
     return Node(f'{node.get_name()}_{suffix}', namespace=node.get_namespace(), context=node.context,
-                start_parameter_services=False, enable_rosout=False)
+                enable_rosout=False)
 
 
 def take_raw(subscription: Any) -> Iterator[bytes]:
