@@ -264,6 +264,13 @@ def _diagnostics_during(run: Callable[[int], object], name: str) -> tuple[object
     node, saved = enter_domain(env, 'test_diagnostics')
     node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: heard.extend(
         (s.level[0], s.message) for s in m.status if s.name == name), 100)
+    # a subscriber of rig/sample too: a session that expects one more (expected_subscribers) starts its
+    # periods only once this process is matched, so no early /diagnostics message goes past it (on a
+    # loaded machine discovery took long enough to miss the first 7 of 19 ERRORs)
+    from pneumatic_arc_msgs.msg import RigSample
+
+    from pneumatic_arc.nodes.common import BEST_EFFORT_SENSOR_QOS
+    node.create_subscription(RigSample, 'rig/sample', lambda _m: None, BEST_EFFORT_SENSOR_QOS)
     worker = threading.Thread(target=lambda: outcome.setdefault('result', run(domain)))
     worker.start()
     try:
@@ -305,7 +312,8 @@ def test_over_pressure_vents_chamber_b_each_time_and_says_error_at_once(short_sc
     limit = 300e3
     result, heard = _diagnostics_during(lambda domain: session.run_session(
         short_scenario, 'arc', tmp_path / 'bag', compose=True, quiet=True, domain_id=domain,
-        plant_overrides={'max_pressure_b_pa': f'{limit}', 'overpressure_margin_pa': '0.0'}), 'plant_node')
+        plant_overrides={'max_pressure_b_pa': f'{limit}', 'overpressure_margin_pa': '0.0',
+                         'expected_subscribers': '5'}), 'plant_node')  # kalman, trajectory, arc, recorder, us
     assert isinstance(result, session.SessionResult)
     data = bag_reader.read(result.bag).data
     venting = (data['rig_status'].astype(int) & RigSample.STATUS_VENTING) > 0

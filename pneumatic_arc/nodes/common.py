@@ -363,7 +363,8 @@ class Diagnostics:
 
         self.node = node
         self.report = report
-        self.pub = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        # deep enough that a slow monitor keeps every ERROR of a burst (a reliable writer keeps its last 100)
+        self.pub = node.create_publisher(DiagnosticArray, '/diagnostics', 100)
         node.create_timer(period_s, self._publish)
 
     def publish_now(self) -> None:

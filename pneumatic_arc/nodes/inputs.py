@@ -94,13 +94,33 @@ class StampedAnswers:
             publisher.publish(data)
 
 
-def unspun_node(node: Node, suffix: str) -> Node:
-    """A node beside ``node`` in its process that no executor spins: what its subscriptions receive
-    waits in their queues until taken (:class:`PacedInputs`, the recorder's streams), and wakes
-    nobody. Named ``<node>_<suffix>`` in the node's namespace, without rosout; it keeps its
-    parameter services (only use_sim_time), which ``ros2 param list`` waits for on every node."""
-    return Node(f'{node.get_name()}_{suffix}', namespace=node.get_namespace(), context=node.context,
-                enable_rosout=False)
+def taken_subscription(node: Node, msg_type: Any, topic: str, qos: QoSProfile) -> Any:
+    """A raw subscription of ``node`` that no executor calls back: what it receives waits in its
+    queue until taken (:func:`take_raw`), and wakes nobody.
+
+    rclpy's executors, the EventsExecutor too, find a node's subscriptions in its
+    ``_subscriptions`` list (rclpy 7, Jazzy); this one is created as usual and then taken out of
+    that list, so it is still the node's subscription in the ROS graph (``ros2 node info``) and its
+    QoS events are still handled. :func:`give_back` returns it before the node is destroyed.
+    ``test_inputs.py`` checks this against the EventsExecutor.
+    """
+    sub = node.create_subscription(msg_type, topic, _never_called, qos, raw=True)
+    listed = getattr(node, '_subscriptions', None)
+    if not isinstance(listed, list) or sub not in listed:
+        msg = 'this rclpy keeps a node\'s subscriptions elsewhere; pneumatic_arc.nodes.inputs needs rclpy 7 (Jazzy)'
+        raise RuntimeError(msg)
+    listed.remove(sub)
+    return sub
+
+
+def give_back(node: Node, subscriptions: Sequence[Any]) -> None:
+    """Return subscriptions made by :func:`taken_subscription` to their node (``destroy_node``
+    then destroys them with the others)."""
+    node._subscriptions.extend(s for s in subscriptions if s not in node._subscriptions)
+
+
+def _never_called(_data: bytes) -> None:
+    """The callback of a taken subscription: no executor sees it."""
 
 
 def take_raw(subscription: Any) -> Iterator[bytes]:
@@ -118,7 +138,7 @@ class PacedInputs:
     The controller and the trajectory node answer sample k once the Kalman node's estimates for k
     are in; those are sent after sample k reached every subscriber (the Kalman node answers it), so a
     callback for the sample would only wake the process once more for nothing. The sample's
-    subscription belongs to an :func:`unspun_node`; the pacer's callback (the estimates') takes
+    subscription is a :func:`taken_subscription`; the pacer's callback (the estimates') takes
     what it holds first. Should a taken input come after its pacer all the same (a datagram lost and
     sent again by a reliable writer), a 0.5 ms timer takes it while that step waits, and the node
     counts it (``late``).
@@ -130,7 +150,7 @@ class PacedInputs:
 
     def __init__(self, node: Node, io: StampedAnswers) -> None:
         self.io = io
-        self.taps = unspun_node(node, 'inputs')
+        self.node = node
         self.inputs: list[tuple[Any, str, Callable[[bytes], tuple[int, Any]]]] = []
         self.late = 0
         self._waiting: int | None = None
@@ -142,7 +162,7 @@ class PacedInputs:
         if qos.depth < self.DEPTH:  # the pacer's keep-last 1 keeps the node off a backlog; this only waits for it
             qos = QoSProfile(depth=self.DEPTH, reliability=qos.reliability, history=qos.history,
                              durability=qos.durability)
-        sub = self.taps.create_subscription(msg_type, topic, lambda _data: None, qos, raw=True)
+        sub = taken_subscription(self.node, msg_type, topic, qos)
         self.inputs.append((sub, key, codec.unpack))
 
     def pacer(self, key: str, codec: Codec) -> Callable[[bytes], None]:
@@ -176,8 +196,8 @@ class PacedInputs:
             self._retry.cancel()
 
     def destroy(self) -> None:
-        """Leave the graph (with the node)."""
-        self.taps.destroy_node()
+        """Before the node is destroyed: its taken subscriptions go with it."""
+        give_back(self.node, [sub for sub, _, _ in self.inputs])
 
 
 class PreviewInput:

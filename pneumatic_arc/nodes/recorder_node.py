@@ -8,11 +8,11 @@ the end the bridge's and the link's statistics). With a known
 number of steps the recorder finishes by itself once the last valve B command is in.
 
 The recorder wakes once a period, not once a message: only valve B's command (the period's last
-message) and the low-rate topics have callbacks; the other per-period streams are subscribed from
-a second node, ``recorder_node_streams``, that no executor spins, and the recorder takes what they hold
-at each valve B command, every 0.1 s and at close. A message then costs a take (a few µs), not a
-wake-up of the process (tens of µs; README, "Through the node graph"), and a recorder starved of
-CPU (on idle time, in real time) catches up a period's streams in one go instead of losing the
+message) and the low-rate topics have callbacks; the other per-period streams are taken
+subscriptions (:func:`~pneumatic_arc.nodes.inputs.taken_subscription`: no executor sees them), and
+the recorder takes what they hold at each valve B command, every 0.1 s and at close. A message
+then costs a take, not a wake-up of the process (README, "Through the node graph"), and a
+recorder starved of CPU (on idle time, in real time) catches up a period's streams in one go instead of losing the
 best-effort ones from its queues.
 """
 
@@ -46,7 +46,7 @@ from pneumatic_arc.nodes.common import (
     run_node,
     sensor_qos,
 )
-from pneumatic_arc.nodes.inputs import take_raw, unspun_node
+from pneumatic_arc.nodes.inputs import give_back, take_raw, taken_subscription
 
 
 def message_class(msgtype: str) -> Any:
@@ -100,18 +100,18 @@ class RecorderNode(Node):
         self._last_at: float | None = None
         sensors = sensor_qos(self, recorder=True)
         self.subscriptions_by_topic = {}
-        # the per-period streams but the pacer are taken, not called back: their subscriptions belong to
-        # a node no executor spins, so a message there wakes nobody (module docstring)
-        self.taps = unspun_node(self, 'streams')
+        # the per-period streams but the pacer are taken, not called back: no executor sees their
+        # subscriptions, so a message there wakes nobody (module docstring)
         self.polled: list[tuple[str, Any]] = []
         for topic, msgtype in TOPICS.items():
             name = topic.lstrip('/')
             qos = sensors if name in SENSOR_TOPICS else PREVIEW_QOS if name == 'reference/preview' else COMMAND_QOS
-            owner = self if topic in (PACER, '/reference/preview') else self.taps
-            sub = owner.create_subscription(message_class(msgtype), topic, self._callback(topic), qos, raw=True)
-            self.subscriptions_by_topic[topic] = sub
-            if owner is not self:
+            if topic in (PACER, '/reference/preview'):
+                sub = self.create_subscription(message_class(msgtype), topic, self._callback(topic), qos, raw=True)
+            else:
+                sub = taken_subscription(self, message_class(msgtype), topic, qos)
                 self.polled.append((topic, sub))
+            self.subscriptions_by_topic[topic] = sub
         # the session's topics: every one but the state of the controller that is not running
         other = '/pid/state' if controller == 'arc' else '/arc/state' if controller == 'pid' else ''
         self.expected = [t for t in TOPICS if t != other]
@@ -187,7 +187,7 @@ class RecorderNode(Node):
         self.get_logger().info(f'bag closed: {self.writer.count} messages')
 
     def destroy_node(self) -> None:
-        self.taps.destroy_node()
+        give_back(self, [sub for _, sub in self.polled])
         super().destroy_node()
 
 

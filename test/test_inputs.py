@@ -1,0 +1,50 @@
+"""A taken subscription against rclpy's EventsExecutor: it never calls it back, and what it
+received is there to take (nodes/inputs.py relies on both)."""
+
+from __future__ import annotations
+
+import os
+import random
+import time
+
+import pytest
+
+
+def test_the_events_executor_never_calls_a_taken_subscription_back(monkeypatch: pytest.MonkeyPatch) -> None:
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rclpy.qos import QoSProfile
+    from std_msgs.msg import Int32
+
+    from pneumatic_arc.nodes.inputs import give_back, take_raw, taken_subscription
+
+    monkeypatch.setitem(os.environ, 'ROS_DOMAIN_ID', str(random.SystemRandom().randint(100, 200)))
+    monkeypatch.setitem(os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    rclpy.init()
+    try:
+        node = rclpy.create_node('test_taken')
+        called: list[bytes] = []
+        taken = taken_subscription(node, Int32, 'numbers', QoSProfile(depth=10))
+        node.create_subscription(Int32, 'numbers', called.append, 10, raw=True)  # the same topic, called back
+        executor = EventsExecutor()
+        executor.add_node(node)
+        pub = node.create_publisher(Int32, 'numbers', 10)
+        end = time.monotonic() + 10.0
+        while pub.get_subscription_count() < 2 and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        for i in range(5):
+            pub.publish(Int32(data=i))
+        node.create_timer(0.01, lambda: None)  # a new entity: the executor looks at the node again
+        end = time.monotonic() + 10.0
+        while len(called) < 5 and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        assert len(called) == 5  # the executor ran: the plain subscription got every message
+        received = [int.from_bytes(data[4:8], 'little') for data in take_raw(taken)]
+        assert received == [0, 1, 2, 3, 4]  # and the taken one holds them all, never called back
+        assert taken not in list(node.subscriptions)
+        give_back(node, [taken])
+        assert taken in list(node.subscriptions)
+        executor.shutdown()
+        node.destroy_node()
+    finally:
+        rclpy.shutdown()
