@@ -131,6 +131,15 @@ def take_raw(subscription: Any) -> Iterator[bytes]:
             yield got[0]
 
 
+def take_raw_received(subscription: Any) -> Iterator[tuple[bytes, int]]:
+    """Like :func:`take_raw`, with the time the middleware received each message
+    (``received_timestamp``: wall clock, ns since the epoch)."""
+    handle = subscription.handle
+    with handle:
+        while (got := handle.take_message(subscription.msg_type, True)) is not None:
+            yield got[0], got[1]['received_timestamp']
+
+
 class PacedInputs:
     """A node's inputs that reach its process before the one that paces its period, taken rather
     than called back: one wake-up a period instead of one a message.

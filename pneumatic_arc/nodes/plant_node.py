@@ -15,7 +15,10 @@ Per sample it publishes one rig/sample (and, simulated, one rig/truth) and takes
 valve_a/command and one valve_b/command; /clock goes out at ``clock_rate_hz``.
 lockstep: the rig integrates a period once both commands answering the sample are in.
 realtime: the rig keeps the clock; a command older than ``command_timeout_s`` at a sample puts
-both valves in the safe state (the rig's own watchdog, set to the same time, does it too).
+both valves in the safe state (the rig's own watchdog, set to the same time, does it too). The
+simulator applies the newest command at each period's deadline, so there its commands are taken
+subscriptions (:func:`pneumatic_arc.nodes.inputs.taken_subscription`), taken at the deadline: a
+command wakes nobody, and its latency is counted to the time the middleware received it.
 """
 
 from __future__ import annotations
@@ -50,9 +53,11 @@ from pneumatic_arc.nodes.common import (
     sensor_qos,
     stamp,
 )
+from pneumatic_arc.nodes.inputs import give_back, take_raw_received, taken_subscription
 from pneumatic_arc.realtime import LatencyHistogram
 from pneumatic_arc.rig.backend import Backend, LinkSetup, Reading, RigError, TargetInfo
-from pneumatic_arc.rig.bridge_params import FIELDS, VALVE_CLOSED_CENTRE_V, BridgeParams
+from pneumatic_arc.rig.bridge_params import FIELDS, BridgeParams
+from pneumatic_arc.rig.interlock import Interlock
 
 SAFE, INTERLOCK, VENTING, OVERRUN = (RigSample.STATUS_SAFE_STATE, RigSample.STATUS_INTERLOCK,
                                      RigSample.STATUS_VENTING, RigSample.STATUS_OVERRUN)
@@ -60,8 +65,6 @@ GIL_SWITCH_INTERVAL_S = 2e-4
 """udp: how long the receiving thread may wait for the interpreter (CPython's default is 5 ms)."""
 FINAL_GRACE_S = 0.5
 """udp: after the last period's command the rig has this long to send its statistics and BYE."""
-VENT_RELEASE_PA = 20e3
-"""The venting interlock releases this far below ``max_pressure_b_pa``."""
 
 
 class PlantNode(LifecycleNode):
@@ -92,9 +95,9 @@ class PlantNode(LifecycleNode):
         self.finished = False
         self.failure: str | None = None
         self.exit_status = 0
-        self.overpressure_periods = 0
-        self._venting = False
-        self.vent_episodes = self._reported_episodes = 0
+        self.interlock = Interlock(cfg.max_pressure_b_pa, cfg.overpressure_margin_pa, interlock_bit=INTERLOCK,
+                                   venting_bit=VENTING)
+        self._reported_episodes = 0
         self._diagnose_now = False
         self._recorder_ready = False
         self.commands: dict[str, dict[int, float]] = {'a': {}, 'b': {}}
@@ -108,6 +111,8 @@ class PlantNode(LifecycleNode):
         self._started_at = self._finished_at = 0.0
         self._last_command_at = time.monotonic()
         self._next_check = time.monotonic()
+        self._look_at = 0.0
+        """realtime, simulated, before the first answer: when to look for it next."""
         self.published_at: dict[int, float] = {}
         self.latencies = LatencyHistogram()
         self._status = 0
@@ -120,9 +125,14 @@ class PlantNode(LifecycleNode):
         self.pub_clock = self.create_publisher(Clock, '/clock', qos)
         self.pub_info = self.create_publisher(String, 'rig/info', READY_QOS)
         self.create_subscription(Bool, 'recorder/ready', self._on_recorder_ready, READY_QOS)
+        self.taken: list[tuple[str, Any]] = []
+        """realtime, simulated: the command subscriptions, taken at each deadline (no callback)."""
         for valve in ('a', 'b'):
-            self.create_subscription(ValveCommand, f'valve_{valve}/command', self._command_callback(valve),
-                                     COMMAND_IN_QOS, raw=True)
+            topic = f'valve_{valve}/command'
+            if cfg.mode == 'realtime' and cfg.backend == 'sim':
+                self.taken.append((valve, taken_subscription(self, ValveCommand, topic, COMMAND_IN_QOS)))
+            else:
+                self.create_subscription(ValveCommand, topic, self._command_callback(valve), COMMAND_IN_QOS, raw=True)
         # a backend with its own receiving thread hands samples over from there (the EventsExecutor
         # has no guard conditions); the lock keeps that thread and the executor's callbacks apart
         self.lock = threading.RLock()
@@ -259,7 +269,7 @@ class PlantNode(LifecycleNode):
         t = r.truth
         self.truth = b'' if t is None else TRUTH.pack(ns, t.pressure_a_pa, t.pressure_b_pa, t.supply_pressure_pa,
                                                        t.position_m, t.velocity_m_per_s, t.temperature_b_k)
-        self.published_at[r.index] = now
+        self.published_at[r.index] = time.time_ns()  # wall clock, as the middleware stamps what it receives
         if len(self.published_at) > 200:
             for old in [s for s in self.published_at if s < r.index - 100]:
                 del self.published_at[old]
@@ -306,18 +316,24 @@ class PlantNode(LifecycleNode):
 
     def _on_command(self, valve: str, ns: int, command: Any) -> None:
         with self.lock:
-            self._take_command(valve, ns, command)
+            self._take_command(valve, ns, command, time.time_ns())
         self._after()
 
-    def _take_command(self, valve: str, ns: int, command: Any) -> None:
+    def _take_commands(self) -> None:
+        """realtime, simulated: take the commands that came since the last deadline."""
+        for valve, sub in self.taken:
+            for data, received_ns in take_raw_received(sub):
+                self._take_command(valve, *VALVE.unpack(data), received_ns)
+
+    def _take_command(self, valve: str, ns: int, command: Any, received_ns: int) -> None:
         k = ns // self.period_ns
-        now = time.monotonic()
         if k <= self.written:
             return  # a repeated answer to a sample already answered
         self.commands[valve][k] = command.voltage_v
         sent = self.published_at.pop(k, None) if valve == 'b' else None
         if sent is not None:
-            self.latencies.add(now - sent)
+            self.latencies.add((received_ns - sent) * 1e-9)
+        now = time.monotonic()
         if k in self.commands['a'] and k in self.commands['b'] and self.active and not self.finished:
             u_a, u_b = self.commands['a'].pop(k), self.commands['b'].pop(k)
             for v in ('a', 'b'):
@@ -353,46 +369,29 @@ class PlantNode(LifecycleNode):
                           safe=True)
 
     def _interlock(self, command_b_v: float) -> float:
-        """Over-pressure interlock on chamber B, on the measured pressure.
-
-        Within ``overpressure_margin_pa`` below the limit, valve B may no longer charge (the command
-        is held at the closed centre at most); above the limit it vents (0 V) until the pressure is
-        ``VENT_RELEASE_PA`` below it. The margin covers what the tube and the spool still deliver.
-        """
+        """Valve B's command through the over-pressure interlock (:mod:`pneumatic_arc.rig.interlock`)."""
         measured = self._last_measured_b
-        if measured > self.cfg.max_pressure_b_pa:
-            if not self._venting:
-                self.get_logger().error(f'chamber B at {measured:.0f} Pa, above max_pressure_b_pa: venting')
-                self.vent_episodes += 1
-                self._diagnose_now = True  # ERROR on /diagnostics at once, however short the episode
-            self._venting = True
-        elif measured < self.cfg.max_pressure_b_pa - VENT_RELEASE_PA:
-            self._venting = False
-        if self._venting:
-            self.overpressure_periods += 1
-            self._status |= VENTING
-            return 0.0
-        cfg = self.cfg
-        if measured > cfg.max_pressure_b_pa - cfg.overpressure_margin_pa and command_b_v > VALVE_CLOSED_CENTRE_V:
-            self.overpressure_periods += 1
-            self._status |= INTERLOCK
-            return VALVE_CLOSED_CENTRE_V
-        return command_b_v
+        command, bits, began = self.interlock.apply(measured, command_b_v)
+        self._status |= bits
+        if began:
+            self.get_logger().error(f'chamber B at {measured:.0f} Pa, above max_pressure_b_pa: venting')
+            self._diagnose_now = True  # ERROR on /diagnostics at once, however short the episode
+        return command
 
     # --- statistics and health -------------------------------------------------------------------
     def _report(self) -> tuple[int, str, dict[str, str]]:
         values = {'step': str(max(self.k, 0)), 'steps': str(self.steps), 'missing_commands': str(self.missing),
-                  'safe_state_periods': str(self.safe_periods), 'overpressure_periods': str(self.overpressure_periods),
+                  'safe_state_periods': str(self.safe_periods), 'overpressure_periods': str(self.interlock.periods),
                   'overruns': str(self.overruns), 'resends': str(self.resends), 'backend': self.cfg.backend,
                   'rig': self.info.identity if self.info else 'not configured'}
         if self.backend is not None:
             values.update({k: str(v) for k, v in dataclasses.asdict(self.backend.link).items() if k != 'extra'})
         if self.failure is not None:
             return 2, self.failure, values
-        reported, self._reported_episodes = self._reported_episodes, self.vent_episodes
-        if self._venting or self.vent_episodes > reported:
+        reported, self._reported_episodes = self._reported_episodes, self.interlock.episodes
+        if self.interlock.venting or self.interlock.episodes > reported:
             # latched until reported: a venting episode shorter than the report period is still an ERROR
-            return 2, f'chamber B over-pressure: venting ({self.vent_episodes} episodes so far)', values
+            return 2, f'chamber B over-pressure: venting ({self.interlock.episodes} episodes so far)', values
         if self._started and not self.finished and time.monotonic() - self._last_command_at > max(
                 self.cfg.command_timeout_s, self.cfg.resend_timeout_s if self.cfg.mode == 'lockstep' else 0.0):
             safe = ', valves in the safe state' if self.cfg.mode == 'realtime' else ''
@@ -408,7 +407,7 @@ class PlantNode(LifecycleNode):
             'missing_commands': self.missing,
             'missing_by_second': {str(k): v for k, v in sorted(self.missing_by_second.items())},
             'safe_state_periods': self.safe_periods, 'overruns': self.overruns,
-            'overpressure_periods': self.overpressure_periods, 'vent_episodes': self.vent_episodes,
+            'overpressure_periods': self.interlock.periods, 'vent_episodes': self.interlock.episodes,
             'resends': self.resends,
             'latency_p50_ms': self.latencies.percentile_ms(50.0), 'latency_p99_ms': self.latencies.percentile_ms(99.0),
             'rig': self.info.as_dict() if self.info else None, 'failure': self.failure}
@@ -436,6 +435,9 @@ class PlantNode(LifecycleNode):
     def next_deadline(self) -> float:
         """Monotonic time of the next thing the loop must do (the spin loop sleeps until then)."""
         due = self.backend.next_due() if self.backend is not None else math.inf
+        if self.taken and self._started and self.written < 0:
+            # the rig's clock runs from the first answer, which no callback announces: look each period
+            due = self._look_at
         return min(due, self._next_check)
 
     def on_deadline(self) -> None:
@@ -448,8 +450,10 @@ class PlantNode(LifecycleNode):
         if self.finished:
             self._next_check = math.inf
             return
+        self._take_commands()
         self._pump()
         now = time.monotonic()
+        self._look_at = now + self.period_ns * 1e-9
         if now < self._next_check:
             return
         self._next_check = now + 0.05
@@ -477,6 +481,11 @@ class PlantNode(LifecycleNode):
             # lockstep, or real time before the rig's clock runs: a subscriber that matched late gets it again
             self.resends += 1
             self._publish()
+
+
+    def destroy_node(self) -> None:
+        give_back(self, [sub for _, sub in self.taken])
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:
