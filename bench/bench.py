@@ -6,7 +6,9 @@ numba switched off (NUMBA_DISABLE_JIT, a child process, over 0.3 s), with RK4 as
 integrator, and the first-run compile time (a child with an empty cache); the same closed loop
 with the plant integrated by scipy's solve_ivp between control steps (over the first 0.5 s, a
 baseline in this process); and per-step costs of ARC, the Kalman filter (written out, and
-filterpy's KalmanFilter for comparison), PID and one plant period with either integrator.
+filterpy's KalmanFilter for comparison), PID and one plant period with either integrator. Then
+what a message costs between two processes (bench/message_costs.py) and the floor it puts under a
+period of the graph, and the sessions through the graph (lockstep, real time, over UDP).
 """
 
 from __future__ import annotations
@@ -177,6 +179,31 @@ def _recorded(bag: Path, steps: int) -> str:
     return f'the bag holds {samples} samples and {commands} valve B commands of {steps} periods'
 
 
+PER_PERIOD = {'publications': 6, 'callbacks': 4, 'taken': 9, 'clock_loops': 1}
+"""A real-time period of the graph, one process a node, ARC, simulated rig (docs/graph.md, "What one
+period costs"): rig/sample, rig/truth, the estimates, both commands and arc/state published; the Kalman
+node (sample), the trajectory and ARC nodes (estimates) and the recorder (valve B) called back; the
+trajectory and ARC nodes (sample), the bridge (both commands) and the recorder (five streams) taking;
+and the bridge's own clock."""
+
+
+def bench_message_costs() -> None:
+    """What a message costs between two processes here, and the floor it puts under a period of the graph."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import message_costs
+
+    print('what a message costs between two rclpy processes here (1 kHz, best effort; bench/message_costs.py):')
+    c = message_costs.measure()
+    print(f'  a 1 kHz loop sleeping to its deadlines {c["idle_loop_us"]:.1f} µs a period; a publication '
+          f'{c["publish_us"]:.1f} µs; a message received with a callback {c["callback_us"]:.1f} µs, by a taken '
+          f'subscription {c["taken_us"]:.1f} µs')
+    n = PER_PERIOD
+    floor = (n['publications'] * c['publish_us'] + n['callbacks'] * c['callback_us'] + n['taken'] * c['taken_us']
+             + n['clock_loops'] * c['idle_loop_us'])
+    print(f'  a real-time period of the graph, a process a node ({n["publications"]} publications, {n["callbacks"]} '
+          f'callbacks, {n["taken"]} taken, 1 clock): {floor / 1e3:.3f} ms of CPU in messages alone')
+
+
 def bench_sessions(sine: scenario.Scenario, in_process: float) -> None:
     """Sessions through the graph (ARC, recorder on): lockstep 10 s and real time 60 s, per process and composed.
 
@@ -191,6 +218,7 @@ def bench_sessions(sine: scenario.Scenario, in_process: float) -> None:
         print(f'sessions skipped: {exc}')
         return
     out = Path(tempfile.mkdtemp(prefix='pneumatic_arc_bench_'))
+    bench_message_costs()
     print('sessions through the node graph (sine_moving, ARC, recorder on); CPU per period [ms] in steady state:')
     for compose in (False, True):
         label = 'composed        ' if compose else 'a process a node'
