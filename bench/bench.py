@@ -179,12 +179,13 @@ def _recorded(bag: Path, steps: int) -> str:
     return f'the bag holds {samples} samples and {commands} valve B commands of {steps} periods'
 
 
-PER_PERIOD = {'publications': 6, 'callbacks': 4, 'taken': 9, 'clock_loops': 1}
+PER_PERIOD = {'publications': 4.2, 'callbacks': 4.0, 'taken': 7.2, 'clock_loops': 1.0}
 """A real-time period of the graph, one process a node, ARC, simulated rig (docs/graph.md, "What one
-period costs"): rig/sample, rig/truth, the estimates, both commands and arc/state published; the Kalman
-node (sample), the trajectory and ARC nodes (estimates) and the recorder (valve B) called back; the
-trajectory and ARC nodes (sample), the bridge (both commands) and the recorder (five streams) taking;
-and the bridge's own clock."""
+period costs"): rig/sample, the estimates and both commands published, rig/truth and arc/state every
+ten periods; the Kalman node (sample), the trajectory and ARC nodes (estimates) and the recorder
+(valve B) called back; the trajectory and ARC nodes (sample), the bridge (both commands) and the
+recorder (sample, estimates, valve A; truth and state every ten periods) taking; and the bridge's
+own clock."""
 
 
 def bench_message_costs() -> None:
@@ -200,8 +201,9 @@ def bench_message_costs() -> None:
     n = PER_PERIOD
     floor = (n['publications'] * c['publish_us'] + n['callbacks'] * c['callback_us'] + n['taken'] * c['taken_us']
              + n['clock_loops'] * c['idle_loop_us'])
-    print(f'  a real-time period of the graph, a process a node ({n["publications"]} publications, {n["callbacks"]} '
-          f'callbacks, {n["taken"]} taken, 1 clock): {floor / 1e3:.3f} ms of CPU in messages alone')
+    print(f'  a real-time period of the graph, a process a node ({n["publications"]:g} publications, '
+          f'{n["callbacks"]:g} callbacks, {n["taken"]:g} taken, 1 clock): {floor / 1e3:.3f} ms of CPU in '
+          'messages alone')
 
 
 def bench_sessions(sine: scenario.Scenario, in_process: float) -> None:

@@ -55,6 +55,22 @@ def msg_fields(msgtype: str) -> tuple[tuple[str, str], ...] | None:
     return tuple(fields)
 
 
+@cache
+def batch_points(msgtype: str) -> int | None:
+    """POINTS of a batched pneumatic_arc_msgs type (one message carries that many periods: RigTruth,
+    ArcState, PidState; point i at ``header.stamp + i * period_ns``, the first ``count`` valid); None
+    for a type of one message a period."""
+    package, _, name = msgtype.split('/')
+    path = paths.msg_dir() / f'{name}.msg'
+    if package != 'pneumatic_arc_msgs' or not path.exists():
+        return None
+    for line in path.read_text().splitlines():
+        words = line.split('#')[0].split()
+        if len(words) == 2 and words[1].startswith('POINTS='):
+            return int(words[1].removeprefix('POINTS='))
+    return None
+
+
 def cdr_offsets(fields: tuple[tuple[str, str], ...], frame_id_length: int) -> dict[str, tuple[int, str, int]]:
     """Byte offset in the buffer (encapsulation header included), numpy dtype and count of each field.
 

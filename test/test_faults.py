@@ -65,8 +65,10 @@ def test_a_silent_controller_that_was_charging_stops_the_charging_within_the_tim
             answered['count'] += 1
             answered['last_k'] = k
 
-        def on_truth(msg: RigTruth) -> None:
-            true_b[msg.header.stamp.sec * 1000 + msg.header.stamp.nanosec // 1_000_000] = msg.pressure_b_pa
+        def on_truth(msg: RigTruth) -> None:  # ten samples a message, point i one period after point i - 1
+            first = msg.header.stamp.sec * 1000 + msg.header.stamp.nanosec // 1_000_000
+            for i in range(msg.count):
+                true_b[first + i * msg.period_ns // 1_000_000] = msg.pressure_b_pa[i]
 
         def on_diagnostics(msg: DiagnosticArray) -> None:
             warnings.extend(s.message for s in msg.status if s.name == 'plant_node' and s.level == b'\x01')

@@ -48,6 +48,11 @@ def test_lockstep_session_equals_the_in_process_run(short_scenario: scenario.Sce
     np.testing.assert_allclose(recorded.data['u_b_v'], reference.data['u_b_v'], rtol=0, atol=1e-9)
     np.testing.assert_allclose(recorded.data['u_a_v'], reference.data['u_a_v'], rtol=0, atol=1e-9)
     np.testing.assert_array_equal(recorded.data['p_b_measured_pa'], reference.data['p_b_measured_pa'])
+    # the streams that travel ten periods to a message (nodes/batches.py) land on their own periods, every one
+    state = ('q_md_kg_per_s', 'd_p0_hat_pa_per_s', 'cq_in_a1', 'cq_out_a2') if controller == 'arc' else ('pid_i_v',)
+    for column in ('p_b_true_pa', 'temperature_b_k', *state):
+        assert np.isfinite(recorded.data[column]).all(), column
+        np.testing.assert_allclose(recorded.data[column], reference.data[column], rtol=1e-12, atol=0, err_msg=column)
     assert recorded.custom_data['controller'] == controller
     assert 'k_p_per_s' in recorded.custom_data['parameters_0'] or 'pid_node' in recorded.custom_data['parameters_0']
 

@@ -34,10 +34,10 @@ def test_ros2_run_layout() -> None:
 @pytest.mark.skipif(not (INSTALL / 'setup.bash').exists(), reason='no colcon install/ (run make setup)')
 def test_installed_executable_and_messages_run_from_a_sourced_shell() -> None:
     script = (f'source {ROOT}/env.sh >/dev/null && cd /tmp && pneumatic-arc --version && '
-              'python -c "from pneumatic_arc_msgs.msg import ArcState; print(ArcState().voltage_v)"')
+              'python -c "from pneumatic_arc_msgs.msg import ArcState; print(ArcState.POINTS, ArcState().count)"')
     out = subprocess.run(['bash', '-c', script], capture_output=True, text=True, check=True)
     assert f'pneumatic_arc {pneumatic_arc.__version__}' in out.stdout  # the installed copy is this checkout's
-    assert out.stdout.strip().endswith('0.0')
+    assert out.stdout.strip().endswith('10 0')
 
 
 def test_latency_histogram_percentiles_match_numpy_within_a_bin() -> None:

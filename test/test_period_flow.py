@@ -13,6 +13,7 @@ from pneumatic_arc.cdr import Codec
 from pneumatic_arc.experiment import scenario
 from pneumatic_arc.experiment.preview import Preview, PreviewBuffer, make_preview
 from pneumatic_arc.experiment.runner import make_motion
+from pneumatic_arc.nodes.batches import PointBatch
 from pneumatic_arc.realtime import CpuMeter, RealtimeRequest
 
 MESSAGES = ('RigSample', 'RigTruth', 'PressureEstimates', 'ValveCommand', 'ArcState', 'PidState')
@@ -27,7 +28,7 @@ def test_codec_bytes_are_what_rclpy_reads_and_writes(name: str) -> None:
     rng = np.random.default_rng(3)
     values: list[float | bool | int] = []
     for n in codec.names:
-        kind = next(t for t, f in codec.fields if n == f or n.startswith(f + '.'))
+        kind = next(t for t, f in codec.fields if n == f or n.startswith(f + '.')).partition('[')[0]
         values.append(bool(rng.integers(2)) if kind == 'bool' else int(rng.integers(2**32)) if kind == 'uint32'
                       else float(rng.normal() * 1e5))
     stamp_ns = 12_345_678_901_234
@@ -121,3 +122,41 @@ print(report.scheduler, len(tids), sorted({os.sched_getscheduler(t) == os.SCHED_
     assert scheduler == 'SCHED_IDLE'
     assert int(threads) >= 3  # the main thread, the two above (and any a library started)
     assert idle.strip() == '[True]'
+
+
+def test_a_point_batch_sends_every_point_once_at_its_period_through_gaps() -> None:
+    """rclpy's own type support reads the batches back: every point added, at its stamp, in order,
+    with a three-value C_q point split across its array as the message says (point i at 3i..3i+2)."""
+    msg_module = pytest.importorskip('pneumatic_arc_msgs.msg')
+    serialization = pytest.importorskip('rclpy.serialization')
+    period_ns = 1_000_000
+    sent: list[bytes] = []
+    batch = PointBatch('ArcState', period_ns, sent.append)
+    steps = [*range(0, 13), *range(15, 27), 40]  # a gap of two periods, then one of thirteen
+    added = {}
+    for k in steps:
+        point = (k * 1.0, k + 0.1, k + 0.2, k + 0.3, k + 0.4, k + 0.5, k + 0.6, k + 0.7, k + 0.8,
+                 -k - 0.6, -k - 0.7, -k - 0.8, k * 1e-6, k % 10 * 1.0, k % 3 == 0)
+        batch.add(k * period_ns, point)
+        added[k] = point
+    batch.flush()
+    batch.flush()  # nothing held: nothing sent
+    got = {}
+    for data in sent:
+        msg = serialization.deserialize_message(data, msg_module.ArcState)
+        first = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        assert msg.period_ns == period_ns and 1 <= msg.count <= msg_module.ArcState.POINTS
+        for i in range(msg.count):
+            k = (first + i * msg.period_ns) // period_ns
+            assert k not in got
+            got[k] = (msg.error_pa[i], msg.q_md_kg_per_s[i], msg.q_mda_kg_per_s[i], msg.q_mds1_kg_per_s[i],
+                      msg.q_mds2_kg_per_s[i], msg.d_p0_hat_pa_per_s[i], *msg.cq_charging[3 * i:3 * i + 3],
+                      *msg.cq_discharging[3 * i:3 * i + 3], msg.effective_area_m2[i], msg.voltage_v[i],
+                      msg.saturated[i])
+    assert got == added
+    # 0-9 | 10-12 (the gap) | 15-24 | 25-26 (the gap) | 40 (flushed)
+    assert len(sent) == 5
+    with pytest.raises(ValueError, match='holds 15 values, not 2'):
+        batch.add(50 * period_ns, (1.0, 2.0))
+    with pytest.raises(ValueError, match='not a batched'):
+        PointBatch('ValveCommand', period_ns, sent.append)

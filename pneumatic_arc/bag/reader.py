@@ -17,7 +17,7 @@ from rosbags.rosbag2.errors import ReaderError
 from rosbags.typesys import Stores, get_typestore
 
 from pneumatic_arc.bag.writer import BagError
-from pneumatic_arc.cdr import cdr_offsets, msg_fields
+from pneumatic_arc.cdr import batch_points, cdr_offsets, msg_fields
 
 # (topic, field path, column): the layout of rig/sample, one message per period for each stream
 FIELDS: tuple[tuple[str, str, str], ...] = (
@@ -89,6 +89,9 @@ def _columnar(raws: list[bytes], msgtype: str) -> tuple[np.ndarray, dict[str, np
     block = np.frombuffer(b''.join(raws), dtype=np.uint8).reshape(len(raws), len(raws[0]))
     frame_id_length = int(np.frombuffer(raws[0][12:16], dtype='<u4')[0])
     offsets = cdr_offsets(fields, frame_id_length)
+    end = max(offset + np.dtype(dtype).itemsize * count for offset, dtype, count in offsets.values())
+    if len(raws[0]) != end:
+        return None  # another layout of the type (a bag of an older version): read with the bag's own definition
     sec = block[:, 4:8].copy().view('<i4')[:, 0].astype(np.int64)
     nanosec = block[:, 8:12].copy().view('<u4')[:, 0].astype(np.int64)
     columns = {}
@@ -98,6 +101,40 @@ def _columnar(raws: list[bytes], msgtype: str) -> tuple[np.ndarray, dict[str, np
         for i in range(count):
             columns[name if count == 1 else f'{name}.{i}'] = values[:, i]
     return sec * 1_000_000_000 + nanosec, columns
+
+
+def _unbatched(stamps: np.ndarray, values: dict[str, np.ndarray], field: str,
+               points: int) -> tuple[np.ndarray, np.ndarray]:
+    """A batched topic's field, point by point: (stamps [ns], values) of every valid point.
+
+    Point i of a message lies at its stamp + i * period_ns; a field ``name.j`` is component j of an
+    array field holding several values a point (ArcState's C_q: point i's a_j at index 3i + j).
+    """
+    count, period = values['count'].astype(int), values['period_ns'].astype(np.int64)
+    base, _, component = field.partition('.')
+    j = int(component) if component else 0
+    width = max(1, sum(1 for name in values if name.partition('.')[0] == base) // points)
+    ok = [count > i for i in range(points)]
+    return (np.concatenate([stamps[ok[i]] + i * period[ok[i]] for i in range(points)]),
+            np.concatenate([values[f'{base}.{i * width + j}'][ok[i]] for i in range(points)]))
+
+
+def _object_points(objects: list[Any], stamps: np.ndarray, field: str,
+                   points: int) -> tuple[np.ndarray, np.ndarray]:
+    """The same from deserialized messages: batched ones (with ``count``) or one a period (older bags)."""
+    if not objects or not hasattr(objects[0], 'count'):
+        return stamps, np.array([_value(o, field) for o in objects], dtype=float)
+    base, _, component = field.partition('.')
+    j = int(component) if component else 0
+    out_stamps: list[int] = []
+    out_values: list[float] = []
+    for o, ns in zip(objects, stamps, strict=True):
+        array = np.asarray(getattr(o, base), dtype=float)
+        width = max(1, len(array) // points)
+        for i in range(int(o.count)):
+            out_stamps.append(int(ns) + i * int(o.period_ns))
+            out_values.append(float(array[i * width + j]))
+    return np.array(out_stamps, dtype=np.int64), np.array(out_values, dtype=float)
 
 
 def read(path: Path, *, period_s: float | None = None, fast: bool = True) -> Recording:
@@ -144,21 +181,28 @@ def read(path: Path, *, period_s: float | None = None, fast: bool = True) -> Rec
             preview_times = log_times.pop(PREVIEW_TOPIC, [])
             for topic, messages in raws.items():
                 decoded = _columnar(messages, types[topic]) if fast else None
+                points = batch_points(types[topic])
                 if decoded is not None:
                     stamps, values = decoded
-                    fields = {field: values[field] for field, _ in by_topic[topic]}
                 else:
                     objects: list[Any] = [reader.deserialize(r, types[topic]) for r in messages]
                     stamps = np.array([o.header.stamp.sec * 1_000_000_000 + o.header.stamp.nanosec
                                        for o in objects], dtype=np.int64)
-                    fields = {field: np.array([_value(o, field) for o in objects], dtype=float)
-                              for field, _ in by_topic[topic]}
                 # bag time is the header stamp: a message whose stamp disagrees was damaged in the file
                 # (a chunk without a checksum reads back whatever overwrote it); it is left out, not placed
                 intact = stamps == np.asarray(log_times[topic], dtype=np.int64)
                 inconsistent += int(np.sum(~intact))
+                if decoded is None:
+                    objects = [o for o, ok in zip(objects, intact, strict=True) if ok]
+                elif points is not None:
+                    values = {k: v[intact] for k, v in values.items()}
                 for field, col in by_topic[topic]:
-                    columns[col] = (stamps[intact], fields[field][intact])
+                    if decoded is None:
+                        columns[col] = _object_points(objects, stamps[intact], field, points or 1)
+                    elif points is not None:
+                        columns[col] = _unbatched(stamps[intact], values, field, points)
+                    else:
+                        columns[col] = (stamps[intact], values[field][intact])
     except BagError:
         raise
     except (ReaderError, AnyReaderError, FileNotFoundError, OSError) as exc:
@@ -185,9 +229,9 @@ def read(path: Path, *, period_s: float | None = None, fast: bool = True) -> Rec
         first = round(start_ns / period_ns)
         for name, col in PREVIEW_COLUMNS:
             # a newer preview replaces what older ones said from its first point on
-            points = np.asarray(getattr(preview, name), dtype=float)[:max(0, steps - first)]
+            values_ahead = np.asarray(getattr(preview, name), dtype=float)[:max(0, steps - first)]
             data[col][first:] = np.nan
-            data[col][first:first + len(points)] = points
+            data[col][first:first + len(values_ahead)] = values_ahead
     expected = int(custom.get('steps', steps) or steps)
     # periods without a valve B command before the last one recorded (a cut-off tail is 'partial', not a gap)
     commanded = np.nonzero(np.isfinite(data['u_b_v']))[0] if steps else np.zeros(0, dtype=int)

@@ -1,8 +1,9 @@
 """Every topic of the graph and its message type (DESIGN.md, "Node graph"; docs/graph.md).
 
-Per control period the graph carries one rig/sample (and, simulated, one rig/truth), one
-estimator/pressures, one command per valve and the controller's state; the reference goes
-ahead as reference/preview a few times a second.
+Per control period the graph carries one rig/sample, one estimator/pressures and one command per
+valve; the simulator's truth (rig/truth) and the controller's state go ten periods to a message
+(pneumatic_arc/nodes/batches.py), and the reference goes ahead as reference/preview a few times a
+second.
 """
 
 from __future__ import annotations

@@ -1,7 +1,8 @@
 """arc_node: the adaptive robust pressure controller of chamber B (seed Eq. 8-22, Fig. 3).
 
 Per period: rig/sample (position, velocity) and estimator/pressures stamped k in, the reference
-at k from the newest reference/preview, valve_b/command and arc/state stamped k out.
+at k from the newest reference/preview, valve_b/command stamped k out, and the step's state into
+arc/state (ten steps a message, :mod:`pneumatic_arc.nodes.batches`).
 """
 
 from __future__ import annotations
@@ -12,12 +13,12 @@ from typing import Any
 from pneumatic_arc_msgs.msg import ArcState, PressureEstimates, ReferencePreview, RigSample, ValveCommand
 from rclpy.node import Node
 
-from pneumatic_arc.cdr import Codec
 from pneumatic_arc.control.arc import ArcController, ArcParams
 from pneumatic_arc.control.area_map import AreaMap
 from pneumatic_arc.control.chamber_model import ChamberModel
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import scenario as scenario_file
+from pneumatic_arc.nodes.batches import PointBatch
 from pneumatic_arc.nodes.common import (
     COMMAND_QOS,
     ESTIMATES,
@@ -32,8 +33,6 @@ from pneumatic_arc.nodes.common import (
     watch_inputs,
 )
 from pneumatic_arc.nodes.inputs import PacedInputs, PreviewInput, StampedAnswers
-
-ARC_STATE = Codec('ArcState')
 
 
 class ArcNode(Node):
@@ -56,6 +55,7 @@ class ArcNode(Node):
                                  config_file.flow_model(Path(flow_model)), sc.period_s)
         self.pub_valve = self.create_publisher(ValveCommand, 'valve_b/command', COMMAND_QOS)
         self.pub_state = self.create_publisher(ArcState, 'arc/state', COMMAND_QOS)
+        self.state = PointBatch('ArcState', self.period_ns, self.pub_state.publish)
         self.preview = PreviewInput()
         self.io = StampedAnswers(('sample', 'est'), self._on_step, self.preview.covers)
         self.rate = watch_inputs(self)
@@ -77,12 +77,15 @@ class ArcNode(Node):
                           p_d, dp_ff)
         self.rate.tick(o.saturated)
         self.runtime.cpu.tick(ns // self.period_ns)
-        state = ARC_STATE.pack(ns, o.error_pa, o.q_md_kg_per_s, o.q_mda_kg_per_s, o.q_mds1_kg_per_s, o.q_mds2_kg_per_s,
-                               o.d_p0_hat_pa_per_s, *o.cq_charging, *o.cq_discharging, o.effective_area_m2,
-                               o.voltage_v, o.saturated)
-        return [(self.pub_valve, VALVE.pack(ns, o.voltage_v, o.saturated)), (self.pub_state, state)]
+        self.state.add(ns, (o.error_pa, o.q_md_kg_per_s, o.q_mda_kg_per_s, o.q_mds1_kg_per_s, o.q_mds2_kg_per_s,
+                            o.d_p0_hat_pa_per_s, *o.cq_charging, *o.cq_discharging, o.effective_area_m2,
+                            o.voltage_v, o.saturated))
+        if step >= self.last_step:
+            self.state.flush()
+        return [(self.pub_valve, VALVE.pack(ns, o.voltage_v, o.saturated))]
 
     def destroy_node(self) -> None:
+        self.state.flush()
         self.inputs.destroy()
         super().destroy_node()
 

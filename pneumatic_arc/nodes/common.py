@@ -51,7 +51,7 @@ REALTIME_TOPIC = 'session/realtime'
 REALTIME_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
 """A subscriber of ``session/realtime``: the latched message of every process of a session."""
-SAMPLE, TRUTH = Codec('RigSample'), Codec('RigTruth')
+SAMPLE = Codec('RigSample')
 ESTIMATES, VALVE = Codec('PressureEstimates'), Codec('ValveCommand')
 """The per-period messages' CDR codecs (the controllers' states have theirs in their nodes)."""
 SENSOR_TOPICS = ('rig/sample', 'rig/truth', 'estimator/pressures', '/clock')

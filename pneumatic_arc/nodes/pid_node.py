@@ -1,7 +1,8 @@
 """pid_node: the PID comparator for chamber B, on the Kalman estimate or the raw pressure.
 
 Per period: estimator/pressures (or rig/sample with ``use_estimate: false``) stamped k in, the
-reference at k from the newest reference/preview, valve_b/command and pid/state stamped k out.
+reference at k from the newest reference/preview, valve_b/command stamped k out, and the step's
+terms into pid/state (ten steps a message, :mod:`pneumatic_arc.nodes.batches`).
 """
 
 from __future__ import annotations
@@ -11,9 +12,9 @@ from typing import Any
 from pneumatic_arc_msgs.msg import PidState, PressureEstimates, ReferencePreview, RigSample, ValveCommand
 from rclpy.node import Node
 
-from pneumatic_arc.cdr import Codec
 from pneumatic_arc.control.pid import PidController, PidParams
 from pneumatic_arc.experiment import scenario as scenario_file
+from pneumatic_arc.nodes.batches import PointBatch
 from pneumatic_arc.nodes.common import (
     COMMAND_QOS,
     ESTIMATES,
@@ -29,8 +30,6 @@ from pneumatic_arc.nodes.common import (
 )
 from pneumatic_arc.nodes.inputs import PreviewInput, StampedAnswers
 
-PID_STATE = Codec('PidState')
-
 
 class PidNode(Node):
     """Pressure stamped k and the previewed reference in; valve B command and PID terms out."""
@@ -42,11 +41,13 @@ class PidNode(Node):
         path = declare(self, 'scenario_file', '', 'scenario YAML (control period)')
         sc = scenario_file.load(path)
         self.period_ns = round(1e9 / sc.control_rate_hz)
+        self.last_step = sc.steps - 1
         self.params = DataclassParameters(self, PidParams(), read_only=('use_estimate',),
                                           on_change=lambda p: self.pid.set_params(p))
         self.pid = PidController(self.params.value, sc.period_s)
         self.pub_valve = self.create_publisher(ValveCommand, 'valve_b/command', COMMAND_QOS)
         self.pub_state = self.create_publisher(PidState, 'pid/state', COMMAND_QOS)
+        self.state = PointBatch('PidState', self.period_ns, self.pub_state.publish)
         self.preview = PreviewInput()
         self.io = StampedAnswers(('p',), self._on_step, self.preview.covers)
         self.rate = watch_inputs(self)
@@ -64,8 +65,14 @@ class PidNode(Node):
         o = self.pid.step(pressure, p_d)
         self.rate.tick(o.saturated)
         self.runtime.cpu.tick(ns // self.period_ns)
-        state = PID_STATE.pack(ns, o.error_pa, o.p_term_v, o.i_term_v, o.d_term_v, o.voltage_v, o.saturated)
-        return [(self.pub_valve, VALVE.pack(ns, o.voltage_v, o.saturated)), (self.pub_state, state)]
+        self.state.add(ns, (o.error_pa, o.p_term_v, o.i_term_v, o.d_term_v, o.voltage_v, o.saturated))
+        if ns // self.period_ns >= self.last_step:
+            self.state.flush()
+        return [(self.pub_valve, VALVE.pack(ns, o.voltage_v, o.saturated))]
+
+    def destroy_node(self) -> None:
+        self.state.flush()
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -11,7 +11,8 @@ through (the rig starts sampling once the graph is connected); deactivate puts b
 the safe state; cleanup closes the backend. With ``autostart`` (default) the node configures and
 activates itself at start-up; with ``autostart:=false`` drive it with ``ros2 lifecycle set``.
 
-Per sample it publishes one rig/sample (and, simulated, one rig/truth) and takes one
+Per sample it publishes one rig/sample (and, simulated, its truth: one rig/truth every ten samples,
+:mod:`pneumatic_arc.nodes.batches`) and takes one
 valve_a/command and one valve_b/command; /clock goes out at ``clock_rate_hz``.
 lockstep: the rig integrates a period once both commands answering the sample are in.
 realtime: the rig keeps the clock; a command older than ``command_timeout_s`` at a sample puts
@@ -39,11 +40,11 @@ from std_msgs.msg import Bool, String
 
 from pneumatic_arc import strict_json
 from pneumatic_arc.experiment import scenario as scenario_file
+from pneumatic_arc.nodes.batches import PointBatch
 from pneumatic_arc.nodes.common import (
     COMMAND_IN_QOS,
     READY_QOS,
     SAMPLE,
-    TRUTH,
     VALVE,
     DataclassParameters,
     Diagnostics,
@@ -119,9 +120,10 @@ class PlantNode(LifecycleNode):
         self._last_measured_b = 0.0
         self.diagnostics = Diagnostics(self, self._report)
         self.variance_pa2 = sc.plant.pressure_noise_std_pa ** 2
-        self.sample = self.truth = b''
+        self.sample = b''
         self.pub_sample = self.create_publisher(RigSample, 'rig/sample', qos)
         self.pub_truth = self.create_publisher(RigTruth, 'rig/truth', qos)
+        self.truth = PointBatch('RigTruth', self.period_ns, lambda data: self.outbox.append((self.pub_truth, data)))
         self.pub_clock = self.create_publisher(Clock, '/clock', qos)
         self.pub_info = self.create_publisher(String, 'rig/info', READY_QOS)
         self.create_subscription(Bool, 'recorder/ready', self._on_recorder_ready, READY_QOS)
@@ -216,6 +218,7 @@ class PlantNode(LifecycleNode):
         with self.lock:
             backend, self.backend = self.backend, None
             self._write_safe(backend=backend)
+            self.truth.flush()
         if backend is not None:
             backend.close()  # joins the backend's thread: not under the lock that thread may be waiting for
         self._flush()
@@ -266,9 +269,6 @@ class PlantNode(LifecycleNode):
         ns = r.index * self.period_ns
         self.sample = SAMPLE.pack(ns, r.pressure_a_pa, r.pressure_b_pa, r.supply_pressure_pa, self.variance_pa2,
                                   r.position_m, r.velocity_m_per_s, status)
-        t = r.truth
-        self.truth = b'' if t is None else TRUTH.pack(ns, t.pressure_a_pa, t.pressure_b_pa, t.supply_pressure_pa,
-                                                       t.position_m, t.velocity_m_per_s, t.temperature_b_k)
         self.published_at[r.index] = time.time_ns()  # wall clock, as the middleware stamps what it receives
         if len(self.published_at) > 200:
             for old in [s for s in self.published_at if s < r.index - 100]:
@@ -278,12 +278,14 @@ class PlantNode(LifecycleNode):
         if r.index and r.index % tenth < 1 + max(skipped, 0):
             self.get_logger().info(f'step {r.index}/{self.steps} ({r.index / self.steps:.0%})')
         self._publish()
+        t = r.truth
+        if t is not None:  # after the sample: the control chain's message goes first
+            self.truth.add(ns, (t.pressure_a_pa, t.pressure_b_pa, t.supply_pressure_pa, t.position_m,
+                                t.velocity_m_per_s, t.temperature_b_k))
 
     def _publish(self) -> None:
         """Queue the sample's messages; they go out by :meth:`_flush`, after the lock is released."""
         self.outbox.append((self.pub_sample, self.sample))
-        if self.truth:
-            self.outbox.append((self.pub_truth, self.truth))
         if self.clock_every and self.k % self.clock_every == 0:
             self.outbox.append((self.pub_clock, Clock(clock=stamp(self.k * self.period_ns))))
         self._sent_at = time.monotonic()
@@ -427,6 +429,7 @@ class PlantNode(LifecycleNode):
         self._finished_at = time.monotonic()
         if self.backend is not None:
             self.link_stats = dataclasses.asdict(self.backend.link)
+        self.truth.flush()
         stats = self._stats()
         self.get_logger().info(f'finished: {stats}')
         self._publish_info(stats)  # the rig is released by the entry point, once it has let go of the lock

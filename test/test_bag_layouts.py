@@ -1,0 +1,80 @@
+"""Bags of the previous layout (0.2: one rig/truth and one controller state a period) read the same.
+
+Since the truth and the controllers' state travel ten periods to a message (nodes/batches.py), the
+reader must still read the bags recorded before. A session's bag is rewritten here in that layout
+with rosbags (the 0.2 message definitions below, one message a point, the other topics copied as
+they are), and both bags must give the same columns, decoded either way.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from graph_support import needs_install
+from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+from pneumatic_arc.bag import reader as bag_reader
+from pneumatic_arc.bag.writer import typestore
+from pneumatic_arc.experiment import scenario, session
+
+OLD = {  # pneumatic_arc_msgs 0.2.0, as recorded into the bags of that version
+    'RigTruth': 'std_msgs/Header header\nfloat64 pressure_a_pa\nfloat64 pressure_b_pa\nfloat64 supply_pressure_pa\n'
+                'float64 position_m\nfloat64 velocity_m_per_s\nfloat64 temperature_b_k\n',
+    'PidState': 'std_msgs/Header header\nfloat64 error_pa\nfloat64 p_term_v\nfloat64 i_term_v\nfloat64 d_term_v\n'
+                'float64 voltage_v\nbool saturated\n',
+}
+BATCHED = {'/rig/truth': 'RigTruth', '/pid/state': 'PidState'}
+
+
+def _rewrite_in_the_old_layout(new: Path, old: Path) -> None:
+    store_new = typestore()
+    store_old = get_typestore(Stores.ROS2_JAZZY)
+    types = {}
+    for name, text in OLD.items():
+        types.update(get_types_from_msg(text, f'pneumatic_arc_msgs/msg/{name}'))
+    store_old.register(types)
+    with AnyReader([new], default_typestore=store_new) as r:
+        bag: Any = r.readers[0]
+        custom = dict(bag.storage.metadata.custom or {})
+        writer = Writer(old, version=9, storage_plugin=StoragePlugin.MCAP)
+        writer.open()
+        connections = {}
+        for c in r.connections:
+            store = store_old if c.topic in BATCHED else store_new
+            connections[c.topic] = writer.add_connection(c.topic, c.msgtype, typestore=store)
+        for key, value in custom.items():
+            writer.set_custom_data(key, value)
+        for c, t, raw in r.messages():
+            if c.topic not in BATCHED:
+                writer.write(connections[c.topic], t, raw)
+                continue
+            msg: Any = r.deserialize(raw, c.msgtype)
+            cls: Any = store_old.types[c.msgtype]
+            header_cls = store_old.types['std_msgs/msg/Header']
+            time_cls = store_old.types['builtin_interfaces/msg/Time']
+            for i in range(msg.count):
+                ns = t + i * msg.period_ns
+                header = header_cls(stamp=time_cls(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000), frame_id='')
+                names = [f.name for f in dataclasses.fields(cls) if f.name != 'header' and not f.name.startswith('__')]
+                fields = {f: (bool if f == 'saturated' else float)(getattr(msg, f)[i]) for f in names}
+                point = cls(header=header, **fields)
+                writer.write(connections[c.topic], ns, store_old.serialize_cdr(point, c.msgtype))
+        writer.close()
+
+
+@needs_install
+def test_a_bag_of_the_previous_layout_reads_the_same(short_scenario: scenario.Scenario, tmp_path: Path) -> None:
+    result = session.run_session(short_scenario, 'pid', tmp_path / 'new', compose=True, quiet=True)
+    _rewrite_in_the_old_layout(result.bag, tmp_path / 'old')
+    new = bag_reader.read(result.bag)
+    assert np.isfinite(new.data['p_b_true_pa']).all() and np.isfinite(new.data['pid_i_v']).all()
+    for fast in (True, False):
+        old = bag_reader.read(tmp_path / 'old', fast=fast)
+        assert old.data.keys() == new.data.keys()
+        for name in new.data:
+            np.testing.assert_array_equal(old.data[name], new.data[name], err_msg=name)
