@@ -7,14 +7,13 @@ the bridge says of its rig (``rig/info``: backend, mode, the target's identity a
 the end the bridge's and the link's statistics). With a known
 number of steps the recorder finishes by itself once the last valve B command is in.
 
-The recorder does not wake once a message: only the low-rate topics have callbacks, and the
-per-period streams are taken subscriptions (:func:`~pneumatic_arc.nodes.inputs.taken_subscription`:
-no executor sees them). In its own process the recorder takes what they hold every ``DRAIN_S``
-(10 ms) and at close; composed, where it shares the control chain's one thread, it takes them at
-each valve B command (``PACER``, the period's last message), so that no take of ten periods at once
-holds up a period. A message then costs a take, not a wake-up of the process (README, "Through the
-node graph"), and a recorder starved of CPU (on idle time, in real time) catches up in one go,
-within the depth of its queues (200 samples best effort, 1000 reliable).
+The recorder wakes once a period, not once a message: only valve B's command (the period's last
+message) and the low-rate topics have callbacks; the other per-period streams are taken
+subscriptions (:func:`~pneumatic_arc.nodes.inputs.taken_subscription`: no executor sees them), and
+the recorder takes what they hold at each valve B command, every 0.1 s and at close. A message
+then costs a take, not a wake-up of the process (README, "Through the node graph"), and a
+recorder starved of CPU (on idle time, in real time) catches up a period's streams in one go instead of losing the
+best-effort ones from its queues.
 """
 
 from __future__ import annotations
@@ -65,11 +64,8 @@ def header_stamp_ns(cdr: bytes) -> int:
     return sec * 1_000_000_000 + nanosec
 
 
-DRAIN_S = 0.01
-"""How often a recorder in its own process takes what its per-period streams hold [s]: ten periods
-at 1 kHz, well inside the depth of their queues."""
 PACER = '/valve_b/command'
-"""Composed: the period's last message; its arrival has the recorder take the other streams."""
+"""The period's last message: its arrival wakes the recorder, which then takes the other streams."""
 
 
 class RecorderNode(Node):
@@ -104,13 +100,13 @@ class RecorderNode(Node):
         self._last_at: float | None = None
         sensors = sensor_qos(self, recorder=True)
         self.subscriptions_by_topic = {}
-        # the per-period streams are taken, not called back: no executor sees their subscriptions, so a
-        # message there wakes nobody (module docstring)
+        # the per-period streams but the pacer are taken, not called back: no executor sees their
+        # subscriptions, so a message there wakes nobody (module docstring)
         self.polled: list[tuple[str, Any]] = []
         for topic, msgtype in TOPICS.items():
             name = topic.lstrip('/')
             qos = sensors if name in SENSOR_TOPICS else PREVIEW_QOS if name == 'reference/preview' else COMMAND_QOS
-            if topic == '/reference/preview' or (composed and topic == PACER):
+            if topic in (PACER, '/reference/preview'):
                 sub = self.create_subscription(message_class(msgtype), topic, self._callback(topic), qos, raw=True)
             else:
                 sub = taken_subscription(self, message_class(msgtype), topic, qos)
@@ -126,7 +122,7 @@ class RecorderNode(Node):
         self.create_subscription(String, REALTIME_TOPIC, self._on_realtime, REALTIME_QOS)
         self.ready_pub = self.create_publisher(Bool, 'recorder/ready', READY_QOS)
         self._ready = False
-        self.create_timer(0.1 if composed else DRAIN_S, self._on_timer)
+        self.create_timer(0.1, self._on_timer)
 
     def _on_rig_info(self, msg: String) -> None:
         if self._closed:
@@ -147,7 +143,7 @@ class RecorderNode(Node):
         return lambda data: self._on_raw(topic, data)
 
     def _drain(self) -> None:
-        """Write what the taken streams hold (the timer, composed each valve B command, and at close)."""
+        """Write what the taken streams hold (the pacer's callback, the 0.1 s timer, and at close)."""
         if self._closed:
             return
         for topic, sub in self.polled:
