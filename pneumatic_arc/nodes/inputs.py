@@ -123,21 +123,19 @@ def _never_called(_data: bytes) -> None:
     """The callback of a taken subscription: no executor sees it."""
 
 
-def take_raw(subscription: Any) -> Iterator[bytes]:
-    """Every message waiting in a raw subscription's queue, oldest first, as CDR bytes."""
-    handle = subscription.handle
-    with handle:
-        while (got := handle.take_message(subscription.msg_type, True)) is not None:
-            yield got[0]
-
-
 def take_raw_received(subscription: Any) -> Iterator[tuple[bytes, int]]:
-    """Like :func:`take_raw`, with the time the middleware received each message
-    (``received_timestamp``: wall clock, ns since the epoch)."""
+    """Every message waiting in a raw subscription's queue, oldest first, as CDR bytes with the time
+    the middleware received it (``received_timestamp``: wall clock, ns since the epoch)."""
     handle = subscription.handle
     with handle:
         while (got := handle.take_message(subscription.msg_type, True)) is not None:
             yield got[0], got[1]['received_timestamp']
+
+
+def take_raw(subscription: Any) -> Iterator[bytes]:
+    """Every message waiting in a raw subscription's queue, oldest first, as CDR bytes."""
+    for data, _ in take_raw_received(subscription):
+        yield data
 
 
 class PacedInputs:

@@ -114,7 +114,8 @@ class PlantNode(LifecycleNode):
         self._next_check = time.monotonic()
         self._look_at = 0.0
         """realtime, simulated, before the first answer: when to look for it next."""
-        self.published_at: dict[int, float] = {}
+        self.published_at: dict[int, int] = {}
+        """Sample index: when it was published, wall clock [ns since the epoch]."""
         self.latencies = LatencyHistogram()
         self._status = 0
         self._last_measured_b = 0.0
