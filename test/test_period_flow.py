@@ -160,3 +160,10 @@ def test_a_point_batch_sends_every_point_once_at_its_period_through_gaps() -> No
         batch.add(50 * period_ns, (1.0, 2.0))
     with pytest.raises(ValueError, match='not a batched'):
         PointBatch('ValveCommand', period_ns, sent.append)
+    # the session's last step sends what is held, without a flush: 0-9 | 10-12
+    ends: list[bytes] = []
+    last = PointBatch('RigTruth', period_ns, ends.append, last_ns=12 * period_ns)
+    for k in range(13):
+        last.add(k * period_ns, (1.0, 2.0, 3.0, 4.0, 5.0, 6.0))
+    counts = [serialization.deserialize_message(d, msg_module.RigTruth).count for d in ends]
+    assert counts == [10, 3]

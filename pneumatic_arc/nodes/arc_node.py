@@ -55,7 +55,8 @@ class ArcNode(Node):
                                  config_file.flow_model(Path(flow_model)), sc.period_s)
         self.pub_valve = self.create_publisher(ValveCommand, 'valve_b/command', COMMAND_QOS)
         self.pub_state = self.create_publisher(ArcState, 'arc/state', COMMAND_QOS)
-        self.state = PointBatch('ArcState', self.period_ns, self.pub_state.publish)
+        self.state = PointBatch('ArcState', self.period_ns, self.pub_state.publish,
+                                last_ns=self.last_step * self.period_ns)
         self.preview = PreviewInput()
         self.io = StampedAnswers(('sample', 'est'), self._on_step, self.preview.covers)
         self.rate = watch_inputs(self)
@@ -80,8 +81,6 @@ class ArcNode(Node):
         self.state.add(ns, (o.error_pa, o.q_md_kg_per_s, o.q_mda_kg_per_s, o.q_mds1_kg_per_s, o.q_mds2_kg_per_s,
                             o.d_p0_hat_pa_per_s, *o.cq_charging, *o.cq_discharging, o.effective_area_m2,
                             o.voltage_v, o.saturated))
-        if step >= self.last_step:
-            self.state.flush()
         return [(self.pub_valve, VALVE.pack(ns, o.voltage_v, o.saturated))]
 
     def destroy_node(self) -> None:

@@ -19,10 +19,12 @@ class PointBatch:
     ``add(stamp_ns, values)`` takes a point's values in the order of the message's array fields
     (an array field of ``w`` values a point takes ``w`` of them: ArcState's C_q takes three). A
     batch goes out when POINTS are in, before a point that does not follow the last by one period
-    (the bridge skipped periods, a restart), and on :meth:`flush` (the session's last step, close).
+    (the bridge skipped periods, a restart), with the point stamped ``last_ns`` (the session's last
+    step, when known) and on :meth:`flush` (close).
     """
 
-    def __init__(self, name: str, period_ns: int, send: Callable[[bytes], None]) -> None:
+    def __init__(self, name: str, period_ns: int, send: Callable[[bytes], None], *,
+                 last_ns: int | None = None) -> None:
         msgtype = f'pneumatic_arc_msgs/msg/{name}'
         points, fields = batch_points(msgtype), msg_fields(msgtype)
         if points is None or fields is None or [n for _, n in fields[:2]] != ['period_ns', 'count']:
@@ -31,6 +33,7 @@ class PointBatch:
         self.codec = Codec(name)
         self.points = points
         self.period_ns = period_ns
+        self.last_ns = last_ns
         self.send = send
         self.widths = [int(t.partition('[')[2].rstrip(']')) // points for t, _ in fields[2:]]
         """Values a point holds in each array field."""
@@ -48,7 +51,7 @@ class PointBatch:
         if not self.rows:
             self.first_ns = stamp_ns
         self.rows.append(values)
-        if len(self.rows) == self.points:
+        if len(self.rows) == self.points or (self.last_ns is not None and stamp_ns >= self.last_ns):
             self.flush()
 
     def flush(self) -> None:

@@ -41,13 +41,13 @@ class PidNode(Node):
         path = declare(self, 'scenario_file', '', 'scenario YAML (control period)')
         sc = scenario_file.load(path)
         self.period_ns = round(1e9 / sc.control_rate_hz)
-        self.last_step = sc.steps - 1
         self.params = DataclassParameters(self, PidParams(), read_only=('use_estimate',),
                                           on_change=lambda p: self.pid.set_params(p))
         self.pid = PidController(self.params.value, sc.period_s)
         self.pub_valve = self.create_publisher(ValveCommand, 'valve_b/command', COMMAND_QOS)
         self.pub_state = self.create_publisher(PidState, 'pid/state', COMMAND_QOS)
-        self.state = PointBatch('PidState', self.period_ns, self.pub_state.publish)
+        self.state = PointBatch('PidState', self.period_ns, self.pub_state.publish,
+                                last_ns=(sc.steps - 1) * self.period_ns)
         self.preview = PreviewInput()
         self.io = StampedAnswers(('p',), self._on_step, self.preview.covers)
         self.rate = watch_inputs(self)
@@ -66,8 +66,6 @@ class PidNode(Node):
         self.rate.tick(o.saturated)
         self.runtime.cpu.tick(ns // self.period_ns)
         self.state.add(ns, (o.error_pa, o.p_term_v, o.i_term_v, o.d_term_v, o.voltage_v, o.saturated))
-        if ns // self.period_ns >= self.last_step:
-            self.state.flush()
         return [(self.pub_valve, VALVE.pack(ns, o.voltage_v, o.saturated))]
 
     def destroy_node(self) -> None:
