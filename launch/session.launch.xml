@@ -49,7 +49,7 @@
     <param name="mode" value="$(var mode)"/>
     <param name="backend" value="$(var backend)"/>
     <param name="rig_address" value="$(var rig_address)"/>
-    <param name="expected_subscribers" value="3"/>
+    <param name="expected_subscribers" value="2"/>
     <param name="wait_for_recorder" value="true"/>
   </node>
 </launch>

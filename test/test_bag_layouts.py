@@ -1,9 +1,10 @@
-"""Bags of the previous layout (0.2: one rig/truth and one controller state a period) read the same.
+"""Bags of the previous layouts read the same.
 
-Since the truth and the controllers' state travel ten periods to a message (nodes/batches.py), the
-reader must still read the bags recorded before. A session's bag is rewritten here in that layout
-with rosbags (the 0.2 message definitions below, one message a point, the other topics copied as
-they are), and both bags must give the same columns, decoded either way.
+0.2 had one rig/truth and one controller state a period (they now travel ten periods to a
+message, nodes/batches.py); 0.2 and 0.3 had estimates without the sample's readings passed on. A
+session's bag is rewritten here in that layout with rosbags (the old message definitions below:
+one message a point, the estimates without the passed-on fields, the other topics copied as they
+are), and both bags must give the same columns, decoded either way.
 """
 
 from __future__ import annotations
@@ -22,13 +23,18 @@ from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.bag.writer import typestore
 from pneumatic_arc.experiment import scenario, session
 
-OLD = {  # pneumatic_arc_msgs 0.2.0, as recorded into the bags of that version
+OLD = {  # pneumatic_arc_msgs 0.2.0, as recorded into the bags of that version (the estimates also 0.3.0's)
     'RigTruth': 'std_msgs/Header header\nfloat64 pressure_a_pa\nfloat64 pressure_b_pa\nfloat64 supply_pressure_pa\n'
                 'float64 position_m\nfloat64 velocity_m_per_s\nfloat64 temperature_b_k\n',
     'PidState': 'std_msgs/Header header\nfloat64 error_pa\nfloat64 p_term_v\nfloat64 i_term_v\nfloat64 d_term_v\n'
                 'float64 voltage_v\nbool saturated\n',
+    'ChannelEstimate': 'float64 pressure_pa\nfloat64 rate_pa_per_s\nfloat64[4] covariance\nfloat64 innovation_pa\n',
+    'PressureEstimates': 'std_msgs/Header header\npneumatic_arc_msgs/ChannelEstimate chamber_b\n'
+                         'pneumatic_arc_msgs/ChannelEstimate supply\nuint32 rejected\n',
 }
 BATCHED = {'/rig/truth': 'RigTruth', '/pid/state': 'PidState'}
+RESHAPED = {'/estimator/pressures': 'PressureEstimates'}
+"""Topics whose old type has fewer fields: the old message takes the fields it has."""
 
 
 def _rewrite_in_the_old_layout(new: Path, old: Path) -> None:
@@ -45,16 +51,22 @@ def _rewrite_in_the_old_layout(new: Path, old: Path) -> None:
         writer.open()
         connections = {}
         for c in r.connections:
-            store = store_old if c.topic in BATCHED else store_new
+            store = store_old if c.topic in BATCHED or c.topic in RESHAPED else store_new
             connections[c.topic] = writer.add_connection(c.topic, c.msgtype, typestore=store)
         for key, value in custom.items():
             writer.set_custom_data(key, value)
         for c, t, raw in r.messages():
+            if c.topic in RESHAPED:
+                msg: Any = r.deserialize(raw, c.msgtype)
+                cls: Any = store_old.types[c.msgtype]
+                kept = {f.name: getattr(msg, f.name) for f in dataclasses.fields(cls) if not f.name.startswith('__')}
+                writer.write(connections[c.topic], t, store_old.serialize_cdr(cls(**kept), c.msgtype))
+                continue
             if c.topic not in BATCHED:
                 writer.write(connections[c.topic], t, raw)
                 continue
-            msg: Any = r.deserialize(raw, c.msgtype)
-            cls: Any = store_old.types[c.msgtype]
+            msg = r.deserialize(raw, c.msgtype)
+            cls = store_old.types[c.msgtype]
             header_cls = store_old.types['std_msgs/msg/Header']
             time_cls = store_old.types['builtin_interfaces/msg/Time']
             for i in range(msg.count):

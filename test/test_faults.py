@@ -315,7 +315,7 @@ def test_over_pressure_vents_chamber_b_each_time_and_says_error_at_once(short_sc
     result, heard = _diagnostics_during(lambda domain: session.run_session(
         short_scenario, 'arc', tmp_path / 'bag', compose=True, quiet=True, domain_id=domain,
         plant_overrides={'max_pressure_b_pa': f'{limit}', 'overpressure_margin_pa': '0.0',
-                         'expected_subscribers': '5'}), 'plant_node')  # kalman, trajectory, arc, recorder, us
+                         'expected_subscribers': '3'}), 'plant_node')  # kalman, recorder, us
     assert isinstance(result, session.SessionResult)
     data = bag_reader.read(result.bag).data
     venting = (data['rig_status'].astype(int) & RigSample.STATUS_VENTING) > 0

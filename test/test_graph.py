@@ -95,7 +95,7 @@ def test_bag_reads_the_same_with_mcap_and_rosbags(short_scenario: scenario.Scena
 def test_arc_node_takes_a_valid_gain_and_refuses_an_invalid_one(short_scenario: scenario.Scenario) -> None:
     import rclpy
     from builtin_interfaces.msg import Duration
-    from pneumatic_arc_msgs.msg import PressureEstimates, ReferencePreview, RigSample, ValveCommand
+    from pneumatic_arc_msgs.msg import PressureEstimates, ReferencePreview, ValveCommand
     from rcl_interfaces.msg import Parameter as ParameterMsg
     from rcl_interfaces.msg import ParameterType, ParameterValue, SetParametersResult
     from rcl_interfaces.srv import SetParameters
@@ -112,8 +112,7 @@ def test_arc_node_takes_a_valid_gain_and_refuses_an_invalid_one(short_scenario: 
 
         node.create_subscription(ValveCommand, 'valve_b/command', on_command, COMMAND_QOS)
         pubs = {t: node.create_publisher(m, t, PREVIEW_QOS if t == 'reference/preview' else SENSOR_QOS)
-                for t, m in (('rig/sample', RigSample), ('estimator/pressures', PressureEstimates),
-                             ('reference/preview', ReferencePreview))}
+                for t, m in (('estimator/pressures', PressureEstimates), ('reference/preview', ReferencePreview))}
         client = node.create_client(SetParameters, '/arc_node/set_parameters')
         assert client.wait_for_service(timeout_sec=20.0)
         deadline = time.monotonic() + 20.0
@@ -128,12 +127,10 @@ def test_arc_node_takes_a_valid_gain_and_refuses_an_invalid_one(short_scenario: 
 
         def send(k: int) -> float:
             header_stamp = stamp(k * 1_000_000)
-            estimates = PressureEstimates()
+            estimates = PressureEstimates(position_m=0.1, velocity_m_per_s=0.0)  # the sample's, passed on
             estimates.chamber_b.pressure_pa, estimates.supply.pressure_pa = 3.02e5, 5.5e5
-            for topic, msg in (('rig/sample', RigSample(position_m=0.1, velocity_m_per_s=0.0)),
-                               ('estimator/pressures', estimates)):
-                msg.header.stamp = header_stamp
-                pubs[topic].publish(msg)
+            estimates.header.stamp = header_stamp
+            pubs['estimator/pressures'].publish(estimates)
             end = time.monotonic() + 10.0
             while k not in commands and time.monotonic() < end:
                 rclpy.spin_once(node, timeout_sec=0.05)
@@ -161,72 +158,6 @@ def test_arc_node_takes_a_valid_gain_and_refuses_an_invalid_one(short_scenario: 
         assert first == pytest.approx(expected_first, abs=1e-12)
         assert second == pytest.approx(expected_second, abs=1e-12)
         assert second != pytest.approx(first, abs=1e-6)
-
-
-@needs_install
-def test_a_sample_that_comes_after_its_estimates_is_still_answered_and_counted(short_scenario: scenario.Scenario,
-                                                                               tmp_path: Path) -> None:
-    """The trajectory node takes the sample when the estimates of its stamp come (nodes/inputs.py,
-    PacedInputs). Estimates for step 1 first and the sample 0.2 s later: the step is answered all
-    the same, and counted as late; steps 0 and 2 in the usual order are answered and not counted."""
-    import rclpy
-    import strict
-    from pneumatic_arc_msgs.msg import PressureEstimates, RigSample, ValveCommand
-
-    from pneumatic_arc.nodes.common import COMMAND_QOS, SENSOR_QOS, stamp
-
-    stats = tmp_path / 'trajectory.json'
-    args = ['-p', f'scenario_file:={short_scenario.path}', '-p', f'stats_file:={stats}']
-    with node_and_client('trajectory_node', args, 'test_late_sample') as (proc, node):
-        answered: dict[int, float] = {}
-
-        def on_command(m: ValveCommand) -> None:
-            answered[m.header.stamp.nanosec // 1_000_000] = time.monotonic()
-
-        node.create_subscription(ValveCommand, 'valve_a/command', on_command, COMMAND_QOS)
-        pub_sample = node.create_publisher(RigSample, 'rig/sample', SENSOR_QOS)
-        pub_est = node.create_publisher(PressureEstimates, 'estimator/pressures', SENSOR_QOS)
-        deadline = time.monotonic() + 20.0
-        while (pub_sample.get_subscription_count() == 0 or pub_est.get_subscription_count() == 0) \
-                and time.monotonic() < deadline:
-            rclpy.spin_once(node, timeout_sec=0.05)
-
-        def message(kind: type, k: int) -> object:
-            msg = kind()
-            msg.header.stamp = stamp(k * 1_000_000)
-            if kind is RigSample:
-                msg.pressure_a_pa, msg.pressure_b_pa, msg.position_m = 3e5, 3e5, 0.1
-            else:
-                msg.chamber_b.pressure_pa, msg.supply.pressure_pa = 3e5, 6e5
-            return msg
-
-        def wait_for(k: int) -> None:
-            end = time.monotonic() + 10.0
-            while k not in answered and time.monotonic() < end:
-                rclpy.spin_once(node, timeout_sec=0.01)
-
-        # step 0 in the usual order: both links are matched both ways (a reliable writer's first
-        # message can otherwise wait for a heartbeat)
-        pub_sample.publish(message(RigSample, 0))
-        pub_est.publish(message(PressureEstimates, 0))
-        wait_for(0)
-        assert 0 in answered
-        pub_est.publish(message(PressureEstimates, 1))
-        end = time.monotonic() + 0.2
-        while time.monotonic() < end:
-            rclpy.spin_once(node, timeout_sec=0.01)
-        assert 1 not in answered  # no sample yet: nothing to answer
-        sample_sent = time.monotonic()
-        pub_sample.publish(message(RigSample, 1))
-        wait_for(1)
-        assert 1 in answered and answered[1] - sample_sent < 0.5  # the 0.5 ms timer, not a re-send
-        pub_sample.publish(message(RigSample, 2))
-        pub_est.publish(message(PressureEstimates, 2))
-        wait_for(2)
-        assert 2 in answered
-        proc.terminate()
-        assert proc.wait(timeout=20) == 0
-    assert strict.loads(stats.read_text())['late_inputs'] == 1
 
 
 @needs_install
@@ -387,8 +318,8 @@ def test_lockstep_shrugs_off_duplicated_and_out_of_order_messages(short_scenario
     chaos = _Chaos(node)
     worker = threading.Thread(target=run)
     try:
-        # the chaos node must be in the graph before step 0: the plant waits for 3 subscribers of
-        # rig/sample, and this node is a fourth
+        # the chaos node must be in the graph before step 0: the plant waits for 2 subscribers of
+        # rig/sample, and this node is a third
         worker.start()
         while worker.is_alive():
             rclpy.spin_once(node, timeout_sec=0.01)

@@ -95,7 +95,7 @@ def test_bridge_killed_in_real_time_leaves_the_rig_safe_within_the_watchdog(tmp_
         bridge = subprocess.Popen(
             [str(session.executable('composed_session')), '--ros-args', '-p', f'scenario_file:={sc.path}',
              '-p', 'mode:=realtime', '-p', 'backend:=udp', '-p', f'rig_address:=udp://{address[0]}:{address[1]}',
-             '-p', 'sensor_qos:=best_effort', '-p', 'expected_subscribers:=3', '-p', f'bag_path:={tmp_path / "bag"}',
+             '-p', 'sensor_qos:=best_effort', '-p', 'expected_subscribers:=2', '-p', f'bag_path:={tmp_path / "bag"}',
              '-p', 'controller:=arc', '--params-file', str(ROOT / 'config' / 'arc.yaml')],
             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:

@@ -109,7 +109,7 @@ def session_plan(scenario_path: str, controller: str, bag: Path, params: Path, m
     qos = 'best_effort' if mode == 'realtime' else 'reliable'
     common = ['-p', f'scenario_file:={scenario_path}', '-p', f'sensor_qos:={qos}']
     controller_node = 'arc_node' if controller == 'arc' else 'pid_node'
-    subscribers = 4  # kalman, trajectory, recorder, and the PID on raw pressure or not: at least these
+    subscribers = 2  # of rig/sample: kalman and recorder (a PID on raw pressure is a third): at least these
     # real time: the recorder on CPU time the chain does not want (SCHED_IDLE; README, "Through the node graph")
     background = str(mode == 'realtime').lower()
     plan = [
@@ -119,7 +119,7 @@ def session_plan(scenario_path: str, controller: str, bag: Path, params: Path, m
         ('kalman_node', ['--params-file', str(params)]),
         ('trajectory_node', []),
         (controller_node, ['--params-file', str(params)]),
-        ('plant_node', ['-p', f'mode:={mode}', '-p', f'expected_subscribers:={subscribers - 1}',
+        ('plant_node', ['-p', f'mode:={mode}', '-p', f'expected_subscribers:={subscribers}',
                         '-p', 'wait_for_recorder:=true',
                         *[arg for k, v in plant_overrides.items() for arg in ('-p', f'{k}:={v}')]]),
     ]
@@ -233,21 +233,16 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
         stats = json.loads(stats_path.read_text()) if stats_path.exists() else {}
         cpu: dict[str, float | None] = {}
         realtime_got: dict[str, Any] = {}
-        late: dict[str, int] = {}
         for node in processes:
             path = stats_path if node == 'composed_session' else stats_dir / f'{node}.json'
             if path.exists():
                 node_stats = json.loads(path.read_text())
                 cpu[node] = node_stats.get('cpu_ms_per_period')
                 realtime_got[node] = node_stats.get('realtime')
-                if 'late_inputs' in node_stats:  # a taken input that came after its pacer (nodes.common.PacedInputs)
-                    late[node] = node_stats['late_inputs']
         if cpu and all(v is not None for v in cpu.values()):
             cpu['total'] = sum(v for v in cpu.values() if v is not None)
         stats['cpu_ms_per_period'] = cpu
         stats['realtime_setup'] = realtime_got
-        if late:
-            stats['late_inputs'] = late
         stats['composed'] = compose
         stats['restarts'] = restarts
         stats['memory_mb'] = memory

@@ -1,6 +1,6 @@
 """arc_node: the adaptive robust pressure controller of chamber B (seed Eq. 8-22, Fig. 3).
 
-Per period: rig/sample (position, velocity) and estimator/pressures stamped k in, the reference
+Per period: estimator/pressures stamped k in (with the sample's position and velocity), the reference
 at k from the newest reference/preview, valve_b/command stamped k out, and the step's state into
 arc/state (ten steps a message, :mod:`pneumatic_arc.nodes.batches`).
 """
@@ -10,7 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from pneumatic_arc_msgs.msg import ArcState, PressureEstimates, ReferencePreview, RigSample, ValveCommand
+from pneumatic_arc_msgs.msg import ArcState, PressureEstimates, ReferencePreview, ValveCommand
 from rclpy.node import Node
 
 from pneumatic_arc.control.arc import ArcController, ArcParams
@@ -23,7 +23,6 @@ from pneumatic_arc.nodes.common import (
     COMMAND_QOS,
     ESTIMATES,
     PREVIEW_QOS,
-    SAMPLE,
     VALVE,
     DataclassParameters,
     Runtime,
@@ -32,11 +31,11 @@ from pneumatic_arc.nodes.common import (
     sensor_qos,
     watch_inputs,
 )
-from pneumatic_arc.nodes.inputs import PacedInputs, PreviewInput, StampedAnswers
+from pneumatic_arc.nodes.inputs import PreviewInput, StampedAnswers
 
 
 class ArcNode(Node):
-    """Estimates and sample stamped k, the previewed reference; valve B command and ARC state out."""
+    """Estimates stamped k and the previewed reference in; valve B command and ARC state out."""
 
     def __init__(self) -> None:
         super().__init__('arc_node')
@@ -58,23 +57,19 @@ class ArcNode(Node):
         self.state = PointBatch('ArcState', self.period_ns, self.pub_state.publish,
                                 last_ns=self.last_step * self.period_ns)
         self.preview = PreviewInput()
-        self.io = StampedAnswers(('sample', 'est'), self._on_step, self.preview.covers)
+        self.io = StampedAnswers(('est',), self._on_step, self.preview.covers)
         self.rate = watch_inputs(self)
-        # the sample of a period is in before its estimates, which pace the node (PacedInputs)
-        self.inputs = PacedInputs(self, self.io)
-        self.inputs.taken(RigSample, 'rig/sample', 'sample', SAMPLE, qos)
-        self.create_subscription(PressureEstimates, 'estimator/pressures', self.inputs.pacer('est', ESTIMATES), qos,
+        self.create_subscription(PressureEstimates, 'estimator/pressures', self.io.callback('est', ESTIMATES), qos,
                                  raw=True)
-        self.runtime.extra = lambda: {'late_inputs': self.inputs.late}
         self.create_subscription(ReferencePreview, 'reference/preview', self.preview.callback(self.io), PREVIEW_QOS)
 
     def _on_step(self, ns: int, inputs: dict[str, Any]) -> list[tuple[Any, bytes]]:
-        s, est = inputs['sample'], inputs['est']
+        est = inputs['est']
         p_d, dp_d, _ = self.preview.sample(ns)
         step = ns // self.period_ns
         lead = self.arc.params.lead_step(step, self.period_s, self.last_step)
         dp_ff = dp_d if lead == step else self.preview.rate_ahead(lead * self.period_ns, dp_d)
-        o = self.arc.step(est.chamber_b_pressure_pa, est.supply_pressure_pa, s.position_m, s.velocity_m_per_s,
+        o = self.arc.step(est.chamber_b_pressure_pa, est.supply_pressure_pa, est.position_m, est.velocity_m_per_s,
                           p_d, dp_ff)
         self.rate.tick(o.saturated)
         self.runtime.cpu.tick(ns // self.period_ns)
@@ -85,7 +80,6 @@ class ArcNode(Node):
 
     def destroy_node(self) -> None:
         self.state.flush()
-        self.inputs.destroy()
         super().destroy_node()
 
 

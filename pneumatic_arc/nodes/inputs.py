@@ -1,9 +1,10 @@
 """A node's per-period inputs: gathered by stamp, taken rather than called back, previewed.
 
 :class:`StampedAnswers` answers a control period once all its inputs for one stamp are in (and
-the same answer again for a re-sent step). :class:`PacedInputs` takes the inputs that reach the
-process before the one that paces it, so the process wakes once a period. :class:`PreviewInput`
-holds the reference the trajectory node hands ahead.
+the same answer again for a re-sent step). :func:`taken_subscription` makes a subscription no
+executor calls back, read when its node chooses (the recorder at each valve B command, the
+simulated rig at each deadline). :class:`PreviewInput` holds the reference the trajectory node
+hands ahead.
 """
 
 from __future__ import annotations
@@ -136,75 +137,6 @@ def take_raw(subscription: Any) -> Iterator[bytes]:
     """Every message waiting in a raw subscription's queue, oldest first, as CDR bytes."""
     for data, _ in take_raw_received(subscription):
         yield data
-
-
-class PacedInputs:
-    """A node's inputs that reach its process before the one that paces its period, taken rather
-    than called back: one wake-up a period instead of one a message.
-
-    The controller and the trajectory node answer sample k once the Kalman node's estimates for k
-    are in; those are sent after sample k reached every subscriber (the Kalman node answers it), so a
-    callback for the sample would only wake the process once more for nothing. The sample's
-    subscription is a :func:`taken_subscription`; the pacer's callback (the estimates') takes
-    what it holds first. Should a taken input come after its pacer all the same (a datagram lost and
-    sent again by a reliable writer), a 0.5 ms timer takes it while that step waits, and the node
-    counts it (``late``).
-    """
-
-    RETRY_S = 0.0005
-    DEPTH = 10
-    """At least this deep, a taken input's queue: its pacer may come when the next sample is in too."""
-
-    def __init__(self, node: Node, io: StampedAnswers) -> None:
-        self.io = io
-        self.node = node
-        self.inputs: list[tuple[Any, str, Callable[[bytes], tuple[int, Any]]]] = []
-        self.late = 0
-        self._waiting: int | None = None
-        self._retry = node.create_timer(self.RETRY_S, self._on_retry)
-        self._retry.cancel()
-
-    def taken(self, msg_type: Any, topic: str, key: str, codec: Codec, qos: QoSProfile) -> None:
-        """Subscribe input ``key``; it is taken when the pacer comes."""
-        if qos.depth < self.DEPTH:  # the pacer's keep-last 1 keeps the node off a backlog; this only waits for it
-            qos = QoSProfile(depth=self.DEPTH, reliability=qos.reliability, history=qos.history,
-                             durability=qos.durability)
-        sub = taken_subscription(self.node, msg_type, topic, qos)
-        self.inputs.append((sub, key, codec.unpack))
-
-    def pacer(self, key: str, codec: Codec) -> Callable[[bytes], None]:
-        """The raw callback of the input that paces the node: take the others, then file it."""
-        unpack = codec.unpack
-
-        def on_pacer(data: bytes) -> None:
-            self.take()
-            ns, values = unpack(data)
-            self.io.put(key, ns, values)
-            if self._incomplete(ns):
-                self.late += 1
-                self._waiting = ns
-                self._retry.reset()
-        return on_pacer
-
-    def take(self) -> None:
-        """File every taken input that has come."""
-        for sub, key, unpack in self.inputs:
-            for data in take_raw(sub):
-                self.io.put(key, *unpack(data))
-
-    def _incomplete(self, ns: int) -> bool:
-        slot = self.io.sync.pending.get(ns)
-        return slot is not None and not slot.keys() >= self.io.sync.names
-
-    def _on_retry(self) -> None:
-        self.take()
-        if self._waiting is None or not self._incomplete(self._waiting):
-            self._waiting = None
-            self._retry.cancel()
-
-    def destroy(self) -> None:
-        """Before the node is destroyed: its taken subscriptions go with it."""
-        give_back(self.node, [sub for sub, _, _ in self.inputs])
 
 
 class PreviewInput:

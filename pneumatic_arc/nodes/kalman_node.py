@@ -1,7 +1,8 @@
 """kalman_node: the seed's Kalman filter (Eq. 23-25) on chamber B and supply pressure.
 
-Per period: one rig/sample in, one estimator/pressures out (both channels, the sample's stamp),
-both as raw CDR through their codecs (the cheap per-period path, see pneumatic_arc.cdr).
+Per period: one rig/sample in, one estimator/pressures out (both channels, and the sample's other
+readings as measured, with the sample's stamp), both as raw CDR through their codecs (the cheap
+per-period path, see pneumatic_arc.cdr).
 """
 
 from __future__ import annotations
@@ -89,7 +90,10 @@ class KalmanNode(Node):
             if kf.rejected:
                 rejected |= 1 << bit
                 self.rejected_readings[bit] += 1
-        self.out = ESTIMATES.pack(ns, *values, rejected)
+        # the sample's other readings go on with the estimates: the trajectory node and the controller
+        # then answer one message a period (docs/graph.md, "What one period costs")
+        self.out = ESTIMATES.pack(ns, *values, rejected, sample.pressure_a_pa, sample.pressure_b_pa, sample.position_m,
+                                  sample.velocity_m_per_s)
         self.last_ns = ns
         self.rate.tick()
         self._innovation_sq += self.filters[0].innovation_pa ** 2

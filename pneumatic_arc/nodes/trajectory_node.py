@@ -1,7 +1,7 @@
 """trajectory_node: chamber B's desired pressure (as a preview) and chamber A's open-loop motion.
 
-Per period: rig/sample and estimator/pressures stamped k in (the motion's flow-model feedforward
-reads the chamber pressures, the supply estimate and the position), valve_a/command stamped k
+Per period: estimator/pressures stamped k in (the motion's flow-model feedforward reads the
+measured chamber pressures and position it carries, and the supply estimate), valve_a/command stamped k
 out. The reference is not sent per period: every half ``preview_horizon_s`` the next horizon of
 p_bd, dp_bd/dt and the desired position goes out as one reference/preview (transient local, so
 a controller that joins late gets the newest), the first at start-up.
@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from builtin_interfaces.msg import Duration
-from pneumatic_arc_msgs.msg import PressureEstimates, ReferencePreview, RigSample, ValveCommand
+from pneumatic_arc_msgs.msg import PressureEstimates, ReferencePreview, ValveCommand
 from rclpy.node import Node
 
 from pneumatic_arc.control.area_map import AreaMap
@@ -26,7 +26,6 @@ from pneumatic_arc.nodes.common import (
     COMMAND_QOS,
     ESTIMATES,
     PREVIEW_QOS,
-    SAMPLE,
     VALVE,
     Runtime,
     declare,
@@ -35,7 +34,7 @@ from pneumatic_arc.nodes.common import (
     stamp,
     watch_inputs,
 )
-from pneumatic_arc.nodes.inputs import PacedInputs, StampedAnswers
+from pneumatic_arc.nodes.inputs import StampedAnswers
 
 
 class TrajectoryNode(Node):
@@ -63,14 +62,10 @@ class TrajectoryNode(Node):
                                   config_file.flow_model(Path(flow_model)))
         self.pub_preview = self.create_publisher(ReferencePreview, 'reference/preview', PREVIEW_QOS)
         self.pub_valve = self.create_publisher(ValveCommand, 'valve_a/command', COMMAND_QOS)
-        self.io = StampedAnswers(('sample', 'est'), self._on_step)
+        self.io = StampedAnswers(('est',), self._on_step)
         self.rate = watch_inputs(self)
-        # the sample of a period is in before its estimates, which pace the node (PacedInputs)
-        self.inputs = PacedInputs(self, self.io)
-        self.inputs.taken(RigSample, 'rig/sample', 'sample', SAMPLE, qos)
-        self.create_subscription(PressureEstimates, 'estimator/pressures', self.inputs.pacer('est', ESTIMATES), qos,
+        self.create_subscription(PressureEstimates, 'estimator/pressures', self.io.callback('est', ESTIMATES), qos,
                                  raw=True)
-        self.runtime.extra = lambda: {'late_inputs': self.inputs.late}
         self.next_preview_step = 0
         self._publish_preview(0)
 
@@ -91,16 +86,12 @@ class TrajectoryNode(Node):
         if k >= self.next_preview_step:
             # half a horizon is still ahead of the controller: hand it the next one
             self._publish_preview(k + self.points // 2)
-        s, est = inputs['sample'], inputs['est']
-        u_a = self.motion.command(k * self.period_s, s.pressure_a_pa, s.pressure_b_pa, est.supply_pressure_pa,
-                                  s.position_m)
+        est = inputs['est']
+        u_a = self.motion.command(k * self.period_s, est.measured_pressure_a_pa, est.measured_pressure_b_pa,
+                                  est.supply_pressure_pa, est.position_m)
         self.rate.tick(False)
         self.runtime.cpu.tick(k)
         return [(self.pub_valve, VALVE.pack(ns, u_a, False))]
-
-    def destroy_node(self) -> None:
-        self.inputs.destroy()
-        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:
