@@ -179,13 +179,12 @@ def _recorded(bag: Path, steps: int) -> str:
     return f'the bag holds {samples} samples and {commands} valve B commands of {steps} periods'
 
 
-PER_PERIOD = {'publications': 4.2, 'callbacks': 4.0, 'taken': 7.2, 'clock_loops': 1.0}
+PER_PERIOD = {'publications': 4.2, 'callbacks': 4.0, 'taken': 5.2, 'clock_loops': 1.0}
 """A real-time period of the graph, one process a node, ARC, simulated rig (docs/graph.md, "What one
 period costs"): rig/sample, the estimates and both commands published, rig/truth and arc/state every
 ten periods; the Kalman node (sample), the trajectory and ARC nodes (estimates) and the recorder
-(valve B) called back; the trajectory and ARC nodes (sample), the bridge (both commands) and the
-recorder (sample, estimates, valve A; truth and state every ten periods) taking; and the bridge's
-own clock."""
+(valve B) called back; the bridge (both commands) and the recorder (sample, estimates, valve A;
+truth and state every ten periods) taking; and the bridge's own clock."""
 
 
 def bench_message_costs() -> None:

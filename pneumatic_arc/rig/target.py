@@ -31,8 +31,15 @@ from pneumatic_arc.realtime import LatencyHistogram
 from pneumatic_arc.rig import protocol as p
 from pneumatic_arc.rig.sim import SimRig
 
-SPIN_S = 150e-6
-"""Real time: the last part of a period is polled, not slept (a sleep overshoots by 50-100 µs here)."""
+SPIN_S = 50e-6
+"""Real time: the last part of a period is polled, not slept (a sleep overshoots by 20-50 µs here).
+
+Measured here, a 1 kHz loop of this kind alone: polling the last 150 µs puts the ticks 1.5 µs late
+at p50 and 2.9 µs at p99 for 145 µs of CPU a period; the last 50 µs 2.8 / 32 µs for 47 µs of CPU.
+On a machine the target shares with the graph (the reference target on this 2-core one), the
+100 µs a period are worth more to the graph: 10 s over UDP, a process a node, three alternating
+pairs, 857 / 591 / 644 against 828 / 1104 / 785 periods without a fresh command, p99 1.90-1.99
+against 2.02-2.73 ms, the target's CPU 0.21-0.22 against 0.28-0.30 ms a period."""
 RESEND_S = 0.05
 """An unanswered sample (lockstep, or sample 0 before the clock starts) is re-sent this often."""
 
@@ -86,7 +93,8 @@ class ReferenceTarget:
             'identity': config.identity, 'mode': config.mode, 'periods': 0, 'commands_applied': 0,
             'missed_periods': 0, 'safe_state_periods': 0, 'watchdog_trips': 0, 'watchdog_reaction_ms_max': None,
             'watchdog_trip_at': [],
-            'bad_datagrams': 0, 'stale_commands': 0, 'overruns': 0, 'venting_periods': 0, 'end': None}
+            'bad_datagrams': 0, 'stale_commands': 0, 'overruns': 0, 'venting_periods': 0, 'end': None,
+            'cpu_ms_per_period': None}
         # the newest valid command: (sample it answers, valve A, valve B, safe flag), and when it came
         self.held: tuple[int, float, float, bool] = (-1, 5.0, 5.0, True)
         self.applied: tuple[int, float, float] = (-1, 5.0, 5.0)
@@ -294,6 +302,7 @@ class ReferenceTarget:
                 self._send_again()
                 sent = time.monotonic()
         self.t0 = self.last_valid_at
+        cpu_started, first = time.process_time(), self.rig.index
         period = self.rig.period_s
         while self.rig.index < self.rig.periods:
             k = self.rig.index
@@ -324,6 +333,7 @@ class ReferenceTarget:
                 self.status |= p.STATUS_OVERRUN
             if self.rig.index < self.rig.periods:
                 self._sample()
+        self.stats['cpu_ms_per_period'] = (time.process_time() - cpu_started) * 1e3 / max(1, self.rig.index - first)
         return 'finished'
 
     def finish(self) -> dict[str, Any]:
