@@ -272,7 +272,11 @@ def bench_rig_link(long: scenario.Scenario, out: Path) -> None:
         missed = 100.0 * t['missed_periods'] / periods
         print(f'  real time over UDP, {label}, 60 s at 1 kHz, at the target: {missed:5.2f} % of periods without a '
               f'fresh command, latency p50 {t["latency_p50_ms"]:.2f} / p99 {t["latency_p99_ms"]:.2f} ms, '
-              f'{t["overruns"]} target overruns, {t["safe_state_periods"]} safe-state periods; CPU {_cpu(r.stats)}')
+              f'{t["overruns"]} target overruns, {t["safe_state_periods"]} safe-state periods; CPU {_cpu(r.stats)}, '
+              f'the target {t["cpu_ms_per_period"]:.3f} ms a period')
+        stages = r.stats.get('bridge_timing') or {}
+        print('    in the bridge, p50 / p99 [ms]: ' + '; '.join(
+            f'{name.replace("_", " ")} {s["p50_ms"]:.2f} / {s["p99_ms"]:.2f}' for name, s in stages.items()))
 
 
 if __name__ == '__main__':

@@ -58,6 +58,7 @@ from pneumatic_arc.nodes.inputs import give_back, take_raw_received, taken_subsc
 from pneumatic_arc.realtime import LatencyHistogram
 from pneumatic_arc.rig.backend import Backend, LinkSetup, Reading, RigError, TargetInfo
 from pneumatic_arc.rig.bridge_params import FIELDS, BridgeParams
+from pneumatic_arc.rig.bridge_timing import BridgeTiming
 from pneumatic_arc.rig.interlock import Interlock
 
 SAFE, INTERLOCK, VENTING, OVERRUN = (RigSample.STATUS_SAFE_STATE, RigSample.STATUS_INTERLOCK,
@@ -114,6 +115,8 @@ class PlantNode(LifecycleNode):
         self._next_check = time.monotonic()
         self._look_at = 0.0
         """realtime, simulated, before the first answer: when to look for it next."""
+        self.timing = BridgeTiming()
+        """A remote rig: where the bridge's part of each period goes (rig/bridge_timing.py)."""
         self.published_at: dict[int, int] = {}
         """Sample index: when it was published, wall clock [ns since the epoch]."""
         self.latencies = LatencyHistogram()
@@ -229,6 +232,7 @@ class PlantNode(LifecycleNode):
         with self.lock:
             self._pump()
         self._after()
+        self.timing.published(time.monotonic())
 
     def _pump(self) -> None:
         """Publish every sample the backend has; notice the end or a lost link."""
@@ -265,6 +269,8 @@ class PlantNode(LifecycleNode):
                 self._write_safe(r.index)
                 self.safe_periods += 1 + max(skipped, 0)
         self.k = r.index
+        if r.received_s is not None:
+            self.timing.received(r.index, r.received_s)
         status = self._status | r.status | (OVERRUN if skipped > 0 and self.written >= 0 else 0)
         self._status = 0
         ns = r.index * self.period_ns
@@ -344,6 +350,7 @@ class PlantNode(LifecycleNode):
                     del self.commands[v][old]
             self._last_command_at = now
             self.fresh = True
+            self.timing.commanded(k, now)
             self._write(k, u_a, u_b)
 
     def _write(self, k: int, u_a: float, u_b: float, *, safe: bool = False) -> None:
@@ -355,6 +362,7 @@ class PlantNode(LifecycleNode):
             self.wake_loop()  # the first deadline is now set: the spin loop must not sleep past it
         self.written = max(self.written, k)
         self.backend.write(k, u_a, self._interlock(u_b), safe=safe)
+        self.timing.sent(k, time.monotonic())
         self._pump()
         if k >= self.steps - 1 and not safe and not self.finished:
             if self.cfg.backend == 'sim':
@@ -416,6 +424,8 @@ class PlantNode(LifecycleNode):
             'rig': self.info.as_dict() if self.info else None, 'failure': self.failure}
         if self.link_stats is not None:
             stats['link'] = self.link_stats
+        if (timing := self.timing.as_dict()) is not None:
+            stats['bridge_timing'] = timing
         return stats
 
     @property

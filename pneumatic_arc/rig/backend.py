@@ -87,6 +87,8 @@ class Reading:
     """STATUS_* bits of :mod:`pneumatic_arc.rig.protocol` the rig set (safe state, watchdog, overrun ...)."""
     truth: Any = None
     """A simulator's true state (``plant_sim.PlantTruth``); None for a real rig."""
+    received_s: float | None = None
+    """When the backend had it (monotonic clock [s]) where it came over a link; None in the process."""
 
 
 @dataclass

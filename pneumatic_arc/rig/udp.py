@@ -146,6 +146,7 @@ class UdpBackend(Backend):
                 self._wake()
             try:
                 n = self.sock.recv_into(buffer)
+                received_s = time.monotonic()
             except (TimeoutError, ConnectionRefusedError):
                 continue
             except OSError:
@@ -155,9 +156,9 @@ class UdpBackend(Backend):
             except p.ProtocolError:
                 self.link.bad_datagrams += 1
                 continue
-            self._on_datagram(datagram)
+            self._on_datagram(datagram, received_s)
 
-    def _on_datagram(self, d: p.Datagram) -> None:
+    def _on_datagram(self, d: p.Datagram, received_s: float) -> None:
         if isinstance(d, p.Refuse) and d.reason == p.Refusal.NO_SESSION and self._started:
             self.failure = (f'the rig target at {self.name} no longer knows this session (it was restarted); '
                             'stopping')
@@ -196,7 +197,8 @@ class UdpBackend(Backend):
             self.link.samples += 1
             self.link.superseded_samples += len(self._samples)
             self._samples.append(Reading(d.index, d.target_time_ns, d.pressure_a_pa, d.pressure_b_pa,
-                                         d.supply_pressure_pa, d.position_m, d.velocity_m_per_s, d.status))
+                                         d.supply_pressure_pa, d.position_m, d.velocity_m_per_s, d.status,
+                                         received_s=received_s))
             self._wake()
 
     def _wake(self) -> None:
