@@ -7,8 +7,9 @@
     ros2 launch pneumatic_arc session.launch.xml scenario:=... bag:=... controller:=pid mode:=realtime \
         backend:=udp rig_address:=udp://192.168.1.50:5800
 
-  The session ends when the bridge has run the scenario's periods (the recorder closes its bag by itself);
-  stop the launch with Ctrl-C then. `pneumatic-arc evaluate BAG` reads the bag.
+  The session ends when the bridge has run the scenario's periods: the recorder closes its bag and
+  exits, and the launch shuts the other nodes down (Ctrl-C ends it earlier; the bag stays readable).
+  `pneumatic-arc evaluate BAG` reads the bag.
 -->
 <launch>
   <arg name="scenario" description="scenario YAML file (absolute path)"/>
@@ -21,7 +22,7 @@
        description="parameter file of the Kalman filter and the controller"/>
   <let name="sensor_qos" value="$(eval &quot;'best_effort' if '$(var mode)' == 'realtime' else 'reliable'&quot;)"/>
 
-  <node pkg="pneumatic_arc" exec="recorder_node" name="recorder_node" output="screen">
+  <node pkg="pneumatic_arc" exec="recorder_node" name="recorder_node" output="screen" on_exit="shutdown">
     <param name="scenario_file" value="$(var scenario)"/>
     <param name="sensor_qos" value="$(var sensor_qos)"/>
     <param name="bag_path" value="$(var bag)"/>
