@@ -44,6 +44,8 @@ BAD = [
     ('plant_node', ['backend:=can'], "backend must be 'sim' or 'udp', not 'can'"),
     ('plant_node', ['sensor_qos:=fast'], "sensor_qos must be 'reliable' or 'best_effort'"),
     ('plant_node', ['cpu_affinity:=x'], "cpu_affinity = 'x' is not a comma-separated list of CPU numbers"),
+    ('plant_node', ['cpu_affinity:=1'], 'cpu_affinity = 1 must be a str like the default \'\' (a number or a boolean '
+                                        'is read as one: quote it, cpu_affinity:="\'1\'")'),
     ('plant_node', ['backend:=udp', 'rig_address:=udp://nowhere'], 'is not a rig address of the form udp://HOST:PORT'),
     ('plant_node', ['backend:=udp', 'rig_address:=udp://127.0.0.1:9'], 'no answer from a rig target at udp://127.0.0.1:9'),
     *[(node, ['scenario_file:=/nonexistent.yaml'], '/nonexistent.yaml: no such scenario file')

@@ -165,6 +165,8 @@ def declare_checked(node: Node, name: str, default: Any, descriptor: ParameterDe
         return node.declare_parameter(name, default, descriptor)
     except InvalidParameterTypeException:
         hint = ' (write 5.0, not 5, for a float)' if isinstance(default, float) else ''
+        if isinstance(default, str) and given is not None:
+            hint = f' (a number or a boolean is read as one: quote it, {name}:="\'{given.value}\'")'
         msg = (f'{node.get_name()}: parameter {name}{value} must be a {type(default).__name__} like the default '
                f'{default!r}{hint}.')
         raise ValueError(msg) from None
