@@ -266,7 +266,8 @@ def test_real_time_over_a_faulty_link_drops_what_is_bad_and_never_trips_the_watc
     assert len(recorded.data['time_s']) == sc.steps
     # the bridge's own stages lie inside the rig's loop (its sample sent -> the answer back)
     stages = result.stats['bridge_timing']
-    assert set(stages) == {'receipt_to_publication', 'publication_to_commands', 'commands_to_sent'}
+    assert set(stages) == {'arrival_to_receipt', 'receipt_to_publication', 'publication_to_commands',
+                           'commands_to_sent'}  # the first from the kernel's receive timestamps (Linux)
     assert 0.0 < sum(s['p50_ms'] for s in stages.values()) <= target['latency_p99_ms']
 
 

@@ -270,7 +270,7 @@ class PlantNode(LifecycleNode):
                 self.safe_periods += 1 + max(skipped, 0)
         self.k = r.index
         if r.received_s is not None:
-            self.timing.received(r.index, r.received_s)
+            self.timing.received(r.index, r.received_s, r.arrived_s)
         status = self._status | r.status | (OVERRUN if skipped > 0 and self.written >= 0 else 0)
         self._status = 0
         ns = r.index * self.period_ns

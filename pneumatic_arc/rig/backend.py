@@ -89,6 +89,8 @@ class Reading:
     """A simulator's true state (``plant_sim.PlantTruth``); None for a real rig."""
     received_s: float | None = None
     """When the backend had it (monotonic clock [s]) where it came over a link; None in the process."""
+    arrived_s: float | None = None
+    """When it reached the host (monotonic clock [s]: a socket's kernel timestamp), where known."""
 
 
 @dataclass

@@ -4,6 +4,8 @@ The rig's own statistics give the whole loop (its sample sent, the command answe
 these split the bridge's part of it, each stage a :class:`~pneumatic_arc.realtime.LatencyHistogram`
 (monotonic clock of the bridge's process):
 
+- ``arrival_to_receipt``: the sample's datagram at the host (the kernel's timestamp) -> the
+  receiving thread has it (its wake-up, and the interpreter lock where another thread holds it);
 - ``receipt_to_publication``: the sample's datagram received -> ``rig/sample`` published;
 - ``publication_to_commands``: ``rig/sample`` published -> the second valve command answering that
   sample received (the graph: estimator, trajectory, controller and two middleware hops);
@@ -16,7 +18,7 @@ from __future__ import annotations
 
 from pneumatic_arc.realtime import LatencyHistogram
 
-STAGES = ('receipt_to_publication', 'publication_to_commands', 'commands_to_sent')
+STAGES = ('arrival_to_receipt', 'receipt_to_publication', 'publication_to_commands', 'commands_to_sent')
 
 
 class BridgeTiming:
@@ -27,9 +29,11 @@ class BridgeTiming:
         self._index = -1
         self._received_s = self._published_s = self._commanded_s = 0.0
 
-    def received(self, index: int, received_s: float) -> None:
-        """Sample ``index`` came from the rig at ``received_s``."""
+    def received(self, index: int, received_s: float, arrived_s: float | None = None) -> None:
+        """Sample ``index`` came from the rig at ``received_s`` (at the host at ``arrived_s``, where known)."""
         self._index, self._received_s = index, received_s
+        if arrived_s is not None:
+            self.stages['arrival_to_receipt'].add(max(0.0, received_s - arrived_s))
         self._published_s = self._commanded_s = 0.0
 
     def published(self, now_s: float) -> None:
@@ -55,4 +59,4 @@ class BridgeTiming:
         if not self.stages['receipt_to_publication'].total:
             return None
         return {name: {'p50_ms': h.percentile_ms(50.0), 'p99_ms': h.percentile_ms(99.0)}
-                for name, h in self.stages.items()}
+                for name, h in self.stages.items() if h.total}

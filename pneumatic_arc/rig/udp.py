@@ -20,6 +20,9 @@ from collections import deque
 from pneumatic_arc.rig import protocol as p
 from pneumatic_arc.rig.backend import Backend, LinkSetup, Reading, RigError, TargetInfo
 
+SO_TIMESTAMPNS = 35
+"""Linux: the kernel stamps each datagram it receives (``SCM_TIMESTAMPNS``, a wall-clock timespec)."""
+ANCILLARY = socket.CMSG_SPACE(16)
 RETRY_S = 0.2
 """HELLO and START are re-sent this often until answered."""
 END_LINGER_S = 0.05
@@ -49,6 +52,8 @@ class UdpBackend(Backend):
         self.session = random.SystemRandom().randrange(1, 2**32)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        with contextlib.suppress(OSError):  # not Linux: no arrival time, the rest is the same
+            self.sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
         self.sock.connect(address)
         self._sequence = 0
         self._mode = p.Mode.REALTIME
@@ -145,8 +150,8 @@ class UdpBackend(Backend):
                 self.finished = True
                 self._wake()
             try:
-                n = self.sock.recv_into(buffer)
-                received_s = time.monotonic()
+                n, ancillary, _, _ = self.sock.recvmsg_into([buffer], ANCILLARY)
+                received_s, now_ns = time.monotonic(), time.time_ns()
             except (TimeoutError, ConnectionRefusedError):
                 continue
             except OSError:
@@ -156,9 +161,14 @@ class UdpBackend(Backend):
             except p.ProtocolError:
                 self.link.bad_datagrams += 1
                 continue
-            self._on_datagram(datagram, received_s)
+            arrived_s = None
+            for level, kind, data in ancillary:
+                if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(data) >= 16:
+                    sec, nsec = int.from_bytes(data[:8], 'little'), int.from_bytes(data[8:16], 'little')
+                    arrived_s = received_s - (now_ns - sec * 1_000_000_000 - nsec) * 1e-9
+            self._on_datagram(datagram, received_s, arrived_s)
 
-    def _on_datagram(self, d: p.Datagram, received_s: float) -> None:
+    def _on_datagram(self, d: p.Datagram, received_s: float, arrived_s: float | None = None) -> None:
         if isinstance(d, p.Refuse) and d.reason == p.Refusal.NO_SESSION and self._started:
             self.failure = (f'the rig target at {self.name} no longer knows this session (it was restarted); '
                             'stopping')
@@ -198,7 +208,7 @@ class UdpBackend(Backend):
             self.link.superseded_samples += len(self._samples)
             self._samples.append(Reading(d.index, d.target_time_ns, d.pressure_a_pa, d.pressure_b_pa,
                                          d.supply_pressure_pa, d.position_m, d.velocity_m_per_s, d.status,
-                                         received_s=received_s))
+                                         received_s=received_s, arrived_s=arrived_s))
             self._wake()
 
     def _wake(self) -> None:
