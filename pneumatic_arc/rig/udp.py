@@ -13,6 +13,7 @@ import contextlib
 import dataclasses
 import random
 import socket
+import struct
 import threading
 import time
 from collections import deque
@@ -22,7 +23,9 @@ from pneumatic_arc.rig.backend import Backend, LinkSetup, Reading, RigError, Tar
 
 SO_TIMESTAMPNS = 35
 """Linux: the kernel stamps each datagram it receives (``SCM_TIMESTAMPNS``, a wall-clock timespec)."""
-ANCILLARY = socket.CMSG_SPACE(16)
+TIMESPEC = struct.Struct('@qq')
+"""struct timespec (tv_sec, tv_nsec) as the host lays it out."""
+ANCILLARY = socket.CMSG_SPACE(TIMESPEC.size)
 RETRY_S = 0.2
 """HELLO and START are re-sent this often until answered."""
 END_LINGER_S = 0.05
@@ -163,12 +166,12 @@ class UdpBackend(Backend):
                 continue
             arrived_s = None
             for level, kind, data in ancillary:
-                if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(data) >= 16:
-                    sec, nsec = int.from_bytes(data[:8], 'little'), int.from_bytes(data[8:16], 'little')
+                if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(data) >= TIMESPEC.size:
+                    sec, nsec = TIMESPEC.unpack_from(data)
                     arrived_s = received_s - (now_ns - sec * 1_000_000_000 - nsec) * 1e-9
             self._on_datagram(datagram, received_s, arrived_s)
 
-    def _on_datagram(self, d: p.Datagram, received_s: float, arrived_s: float | None = None) -> None:
+    def _on_datagram(self, d: p.Datagram, received_s: float, arrived_s: float | None) -> None:
         if isinstance(d, p.Refuse) and d.reason == p.Refusal.NO_SESSION and self._started:
             self.failure = (f'the rig target at {self.name} no longer knows this session (it was restarted); '
                             'stopping')
