@@ -22,7 +22,7 @@ STAGES = ('arrival_to_receipt', 'receipt_to_publication', 'publication_to_comman
 
 
 class BridgeTiming:
-    """The three stages of one sample at a time (a newer sample replaces an unanswered one)."""
+    """The four stages of one sample at a time (a newer sample replaces an unanswered one)."""
 
     def __init__(self) -> None:
         self.stages = {name: LatencyHistogram() for name in STAGES}
