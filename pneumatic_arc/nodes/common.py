@@ -254,7 +254,11 @@ def spin(nodes: Sequence[Node], stop: dict[str, bool], until: Callable[[], bool]
     worked out once per round, not after every callback, and ``until()`` and ``stop`` are looked
     at between rounds, at most 0.1 s apart: a callback costs one trip through this loop, about a
     dozen a period composed (README, "Through the node graph"). A callback that moves its node's
-    deadline earlier calls the node's ``wake_loop()`` (set here), which ends the round.
+    deadline earlier calls the node's ``wake_loop()`` (set here), which ends the round. A bridge
+    whose backend blocks on a socket has ``should_wait()`` and ``wait_backend()``: while it has
+    nothing of the period left to do, the loop runs what is ready in the executor and then blocks
+    in the socket, so the next sample is published by this thread the moment it is there (a
+    receiving thread of its own would first have to win the interpreter from this one).
     ``spin_until_future_complete`` would handle a round in one call, but it leaks 24-32 bytes a
     call in this rclpy (1.9 MiB a minute at 1 kHz in a soak, measured), so it is not used.
     """
@@ -271,13 +275,21 @@ def spin(nodes: Sequence[Node], stop: dict[str, bool], until: Callable[[], bool]
     clocked: list[Any] = [n for n in nodes if hasattr(n, 'next_deadline')]
     for n in clocked:
         n.wake_loop = wake_loop
+    waiter: Any = next((n for n in nodes if hasattr(n, 'should_wait')), None)
     monotonic = time.monotonic
     while not stop['now'] and not until():
         deadline = monotonic() + 0.1
         for n in clocked:
             deadline = min(deadline, n.next_deadline())
         while not woken[0] and (timeout := deadline - monotonic()) > 0.0:
-            executor.spin_once(timeout_sec=timeout)
+            if waiter is None or not waiter.should_wait():
+                executor.spin_once(timeout_sec=timeout)
+            else:
+                # what is ready runs first, every time: composed, the recorder's turn at the period's commands;
+                # services, timers, and messages that wake nobody else (commands to a deactivated bridge come
+                # at the rate of its samples; spun only every 10 ms their queue outgrew the executor)
+                executor.spin_once(timeout_sec=0.0)
+                waiter.wait_backend(deadline)
         woken[0] = False
         now = monotonic()
         for n in clocked:

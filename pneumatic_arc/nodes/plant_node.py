@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 import threading
 import time
 from collections import deque
@@ -63,8 +62,8 @@ from pneumatic_arc.rig.interlock import Interlock
 
 SAFE, INTERLOCK, VENTING, OVERRUN = (RigSample.STATUS_SAFE_STATE, RigSample.STATUS_INTERLOCK,
                                      RigSample.STATUS_VENTING, RigSample.STATUS_OVERRUN)
-GIL_SWITCH_INTERVAL_S = 2e-4
-"""udp: how long the receiving thread may wait for the interpreter (CPython's default is 5 ms)."""
+LATE_POLL_S = 2e-4
+"""A backend that waits, real time, commands late: the socket is looked at this often for the next sample."""
 FINAL_GRACE_S = 0.5
 """udp: after the last period's command the rig has this long to send its statistics and BYE."""
 
@@ -115,6 +114,10 @@ class PlantNode(LifecycleNode):
         self._next_check = time.monotonic()
         self._look_at = 0.0
         """realtime, simulated, before the first answer: when to look for it next."""
+        self._expect_at = math.inf
+        """realtime, a backend that waits: when the next sample should be there (monotonic [s])."""
+        self._looked_at = 0.0
+        """When the loop last looked for a sample (:meth:`on_deadline`, monotonic [s])."""
         self.timing = BridgeTiming()
         """A remote rig: where the bridge's part of each period goes (rig/bridge_timing.py)."""
         self.published_at: dict[int, int] = {}
@@ -161,9 +164,6 @@ class PlantNode(LifecycleNode):
         if self.cfg.backend == 'udp':
             from pneumatic_arc.rig.udp import UdpBackend
             backend: Backend = UdpBackend(self.address, silence_timeout_s=self.cfg.rig_silence_timeout_s)
-            # the receiving thread must get the interpreter within a fraction of a period, not after
-            # CPython's default 5 ms switch interval while the executor's thread runs callbacks
-            sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         else:
             from pneumatic_arc.rig.sim import SimBackend
             backend = SimBackend(self.scenario, self.cfg.seed)
@@ -232,7 +232,6 @@ class PlantNode(LifecycleNode):
         with self.lock:
             self._pump()
         self._after()
-        self.timing.published(time.monotonic())
 
     def _pump(self) -> None:
         """Publish every sample the backend has; notice the end or a lost link."""
@@ -271,6 +270,7 @@ class PlantNode(LifecycleNode):
         self.k = r.index
         if r.received_s is not None:
             self.timing.received(r.index, r.received_s, r.arrived_s)
+            self._expect_at = r.received_s + self.period_ns * 1e-9
         status = self._status | r.status | (OVERRUN if skipped > 0 and self.written >= 0 else 0)
         self._status = 0
         ns = r.index * self.period_ns
@@ -313,6 +313,7 @@ class PlantNode(LifecycleNode):
             try:
                 publisher, message = self.outbox.popleft()
             except IndexError:
+                self.timing.published(time.monotonic())  # a remote rig's newest sample, if it was not yet
                 return
             publisher.publish(message)
 
@@ -376,6 +377,8 @@ class PlantNode(LifecycleNode):
         backend = backend if backend is not None else self.backend
         if backend is not None and self.written >= 0:
             self._status |= SAFE
+            if k is not None:
+                self.written = max(self.written, k)  # sample k is answered: with the safe state
             backend.write(self.k if k is None else k, self.cfg.safe_voltage_v, self._interlock(self.cfg.safe_voltage_v),
                           safe=True)
 
@@ -452,7 +455,31 @@ class PlantNode(LifecycleNode):
         if self.taken and self._started and self.written < 0:
             # the rig's clock runs from the first answer, which no callback announces: look each period
             due = self._look_at
+        if self.backend is not None and self.backend.waits and 0 <= self.written < self.k:
+            # real time, the commands not in yet: block in the executor until the next sample is due,
+            # then look at the socket every LATE_POLL_S (the executor may still hold the graph's work)
+            due = max(self._expect_at, self._looked_at + LATE_POLL_S)
         return min(due, self._next_check)
+
+    def should_wait(self) -> bool:
+        """True when the loop should block in the backend (:meth:`wait_backend`) rather than in its executor:
+        the newest sample is answered, so the graph has nothing of this period left to do, and the
+        sample that comes next is published the moment it is there, by the loop's own thread."""
+        backend = self.backend
+        return (backend is not None and backend.waits and self._started and not self.finished
+                and self.written >= self.k)
+
+    def wait_backend(self, until_s: float) -> None:
+        """Block in the backend until a sample or the monotonic time ``until_s``; publish what came."""
+        if self.backend is None:
+            return
+        k = self.k
+        self.backend.wait(until_s)
+        with self.lock:
+            self._pump()
+        self._after()
+        if self.k != k:
+            self.wake_loop()  # the round's deadline is now the next sample's
 
     def on_deadline(self) -> None:
         """Start-up and re-sends (every 50 ms), and whatever sample the backend has due."""
@@ -466,7 +493,7 @@ class PlantNode(LifecycleNode):
             return
         self._take_commands()
         self._pump()
-        now = time.monotonic()
+        now = self._looked_at = time.monotonic()
         self._look_at = now + self.period_ns * 1e-9
         if now < self._next_check:
             return

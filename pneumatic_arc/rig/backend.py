@@ -9,9 +9,15 @@ the safe state on stale commands, the over-pressure interlock, /diagnostics. A b
 - ``write``: sends both valve voltages answering a sample, or the safe state;
 - ``close``: ends the session and releases the rig (cleanup).
 
-A backend whose samples arrive on their own (a socket, a DAQ card's interrupt) calls ``notify``
-from its receiving thread; the node then reads. One whose next sample is due at a known time (a
-simulator in real time) says so with ``next_due``. docs/rig_backends.md shows a DAQ-card skeleton.
+How the node learns that a sample is there, one of three ways:
+
+- a backend with a file descriptor to block on (a socket) sets ``waits`` and blocks in ``wait``,
+  which the node's loop calls when it has nothing else to do: one thread, no hand-over;
+- one whose samples arrive on a driver's own thread (a DAQ card's callback) calls ``notify`` from
+  that thread; the node then reads under its lock;
+- one whose next sample is due at a known time (a simulator in real time) says so with ``next_due``.
+
+docs/rig_backends.md shows a DAQ-card skeleton.
 """
 
 from __future__ import annotations
@@ -115,6 +121,8 @@ class Backend(ABC):
 
     notify: Callable[[], None] | None = None
     """Set by the node: called from the backend's own thread when a sample has arrived."""
+    waits = False
+    """True: the node's loop blocks in :meth:`wait` for the next sample when it has nothing else to do."""
     finished = False
     """The rig ended the session (its periods are done)."""
     failure: str | None = None
@@ -134,6 +142,10 @@ class Backend(ABC):
     @abstractmethod
     def read(self) -> Reading | None:
         """The next sample, if one is there; never blocks."""
+
+    def wait(self, until_s: float) -> None:
+        """Block until a sample may be there, or until the monotonic time ``until_s`` (backends that ``waits``)."""
+        del until_s
 
     def next_due(self) -> float:
         """Monotonic time at which :meth:`read` will have a sample without a notify (inf: none)."""

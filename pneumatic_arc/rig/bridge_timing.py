@@ -5,7 +5,7 @@ these split the bridge's part of it, each stage a :class:`~pneumatic_arc.realtim
 (monotonic clock of the bridge's process):
 
 - ``arrival_to_receipt``: the sample's datagram at the host (the kernel's timestamp) -> the
-  receiving thread has it (its wake-up, and the interpreter lock where another thread holds it);
+  bridge's loop has it (its wake-up, or the work it was still doing: the executor's callbacks);
 - ``receipt_to_publication``: the sample's datagram received -> ``rig/sample`` published;
 - ``publication_to_commands``: ``rig/sample`` published -> the second valve command answering that
   sample received (the graph: estimator, trajectory, controller and two middleware hops);

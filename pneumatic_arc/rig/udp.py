@@ -1,10 +1,13 @@
 """The bridge's side of the UDP link to a real-time I/O target (``backend:=udp``).
 
-A receiving thread decodes the target's datagrams as they come (blocking in ``recv_into``, so
-it costs nothing between samples), keeps the newest sample, and calls ``notify``. Samples whose
-index is not newer than the last (duplicated, reordered, late) are dropped and counted; a bad
-datagram is counted and dropped. In lockstep the target re-sends a sample it has no answer to;
-the backend then re-sends its answer, if it has one.
+No thread of its own: the bridge's loop blocks in :meth:`UdpBackend.wait` (a ``select`` on the
+socket, the interpreter released) when it has nothing else to do, and :meth:`UdpBackend.read`
+takes what the socket holds without blocking. A receiving thread would have to win the
+interpreter from the executor's thread before it could publish a sample; composed, that wait was
+0.47 / 3.31 ms (p50 / p99, README "Real time over UDP"). Samples whose index is not newer than
+the last (duplicated, reordered, late) are dropped and counted; a bad datagram is counted and
+dropped. In lockstep the target re-sends a sample it has no answer to; the backend then re-sends
+its answer, if it has one.
 """
 
 from __future__ import annotations
@@ -12,9 +15,9 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import random
+import select
 import socket
 import struct
-import threading
 import time
 from collections import deque
 
@@ -64,8 +67,8 @@ class UdpBackend(Backend):
         self._last_index = -1
         self._answered: tuple[int, bytes] | None = None
         self._started = False
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._last_start = 0.0
+        self._buffer = bytearray(2048)
         self.last_heard = time.monotonic()
         self.info: TargetInfo | None = None
         self._bye_at: float | None = None
@@ -116,8 +119,7 @@ class UdpBackend(Backend):
             if isinstance(reply, p.Welcome) and reply.session == self.session:
                 self.info = TargetInfo(reply.identity, reply.period_ns * 1e-9, reply.watchdog_ms * 1e-3, reply.periods,
                                        reply.min_voltage_v, reply.max_voltage_v, reply.max_pressure_pa)
-                self._thread = threading.Thread(target=self._receive, name='rig-udp-receive', daemon=True)
-                self._thread.start()
+                self.sock.setblocking(False)
                 return self.info
         msg = (f'no answer from a rig target at {self.name} within {self.open_timeout_s:g} s; is '
                '`pneumatic-arc rig-target` (or your target) listening there?')
@@ -125,37 +127,31 @@ class UdpBackend(Backend):
 
     def start(self) -> None:
         self._started = True
-        self.last_heard = time.monotonic()
+        self.last_heard = self._last_start = time.monotonic()
         self._send(p.Start(self.session))
 
-    def _receive(self) -> None:
-        buffer = bytearray(2048)
-        self.sock.settimeout(0.05)
-        last_start = time.monotonic()
-        while not self._stop.is_set():
-            now = time.monotonic()
-            if self._started and now - max(self.last_heard, last_start) > RETRY_S:
-                # nothing heard: START again before the first sample, else the last command again, so that a
-                # target that restarted in between answers that it knows no such session
-                last_start = now
-                answered = self._answered
-                if self._last_index < 0 or answered is None:
-                    self._send(p.Start(self.session))
-                else:
-                    with contextlib.suppress(OSError):
-                        self.sock.send(answered[1])
-            if self._started and not self.finished and self.failure is None \
-                    and now - self.last_heard > self.silence_timeout_s:
-                self.failure = (f'the rig target at {self.name} has been silent for {now - self.last_heard:.1f} s '
-                                '(gone, or the link is cut)')
-                self._wake()
-            if self._bye_at is not None and not self.finished and now - self._bye_at >= END_LINGER_S:
-                self.finished = True
-                self._wake()
+    waits = True
+
+    def wait(self, until_s: float) -> None:
+        """Block until a datagram is there or the monotonic time ``until_s``; then take what came."""
+        timeout = until_s - time.monotonic()
+        if self._bye_at is not None:
+            timeout = min(timeout, self._bye_at + END_LINGER_S - time.monotonic())
+        if timeout > 0.0:
+            with contextlib.suppress(OSError, ValueError):  # closed meanwhile
+                select.select((self.sock,), (), (), timeout)
+        self._take()
+
+    def _take(self) -> None:
+        """Decode every datagram the socket holds (never blocks), then see to re-sends and silence."""
+        buffer = self._buffer
+        while True:
             try:
                 n, ancillary, _, _ = self.sock.recvmsg_into([buffer], ANCILLARY)
                 received_s, now_ns = time.monotonic(), time.time_ns()
-            except (TimeoutError, ConnectionRefusedError):
+            except (BlockingIOError, InterruptedError):
+                break
+            except ConnectionRefusedError:  # an earlier datagram found nobody listening (ICMP)
                 continue
             except OSError:
                 return  # closed
@@ -170,12 +166,31 @@ class UdpBackend(Backend):
                     sec, nsec = TIMESPEC.unpack_from(data)
                     arrived_s = received_s - (now_ns - sec * 1_000_000_000 - nsec) * 1e-9
             self._on_datagram(datagram, received_s, arrived_s)
+        self._housekeeping(time.monotonic())
+
+    def _housekeeping(self, now: float) -> None:
+        """START or the last command again when nothing is heard; a silent target; the end of a session."""
+        if self._started and now - max(self.last_heard, self._last_start) > RETRY_S:
+            # nothing heard: START again before the first sample, else the last command again, so that a
+            # target that restarted in between answers that it knows no such session
+            self._last_start = now
+            answered = self._answered
+            if self._last_index < 0 or answered is None:
+                self._send(p.Start(self.session))
+            else:
+                with contextlib.suppress(OSError):
+                    self.sock.send(answered[1])
+        if self._started and not self.finished and self.failure is None \
+                and now - self.last_heard > self.silence_timeout_s:
+            self.failure = (f'the rig target at {self.name} has been silent for {now - self.last_heard:.1f} s '
+                            '(gone, or the link is cut)')
+        if self._bye_at is not None and not self.finished and now - self._bye_at >= END_LINGER_S:
+            self.finished = True
 
     def _on_datagram(self, d: p.Datagram, received_s: float, arrived_s: float | None) -> None:
         if isinstance(d, p.Refuse) and d.reason == p.Refusal.NO_SESSION and self._started:
             self.failure = (f'the rig target at {self.name} no longer knows this session (it was restarted); '
                             'stopping')
-            self._wake()
             return
         if getattr(d, 'session', None) != self.session:
             self.link.stale_samples += isinstance(d, p.Sample)
@@ -190,10 +205,8 @@ class UdpBackend(Backend):
                 # a copy of its STATS may still come, and bad copies the link made: listen a moment longer
                 if self._bye_at is None:
                     self._bye_at = time.monotonic()
-                    self.sock.settimeout(END_LINGER_S / 5)
                 return
             self.finished = True
-            self._wake()
         elif isinstance(d, p.Sample):
             if d.index <= self._last_index:
                 self.link.stale_samples += 1
@@ -212,13 +225,10 @@ class UdpBackend(Backend):
             self._samples.append(Reading(d.index, d.target_time_ns, d.pressure_a_pa, d.pressure_b_pa,
                                          d.supply_pressure_pa, d.position_m, d.velocity_m_per_s, d.status,
                                          received_s=received_s, arrived_s=arrived_s))
-            self._wake()
-
-    def _wake(self) -> None:
-        if self.notify is not None:
-            self.notify()
 
     def read(self) -> Reading | None:
+        if not self._samples:
+            self._take()
         try:
             return self._samples.popleft()
         except IndexError:
@@ -233,7 +243,4 @@ class UdpBackend(Backend):
         if self.info is not None and not self.finished:
             for _ in range(3):
                 self._send(p.Bye(self.session, p.ByeReason.STOPPED))
-        self._stop.set()
-        if self._thread is not None and self._thread is not threading.current_thread():
-            self._thread.join(timeout=1.0)
         self.sock.close()
