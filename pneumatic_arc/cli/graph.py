@@ -244,9 +244,11 @@ def cmd_rig_target(args: argparse.Namespace) -> int:
         for what in report.refused:
             print(f'rig-target: real-time set-up refused, carrying on without it: {what}', file=sys.stderr)
     bound_host, bound_port = sock.getsockname()[:2]
+    # the simulator first (its compiled kernels load, or compile in a clone whose cache is cold: 30 s here),
+    # then "listening": a bridge that reads that line must get its WELCOME within its 5 s
+    target = ReferenceTarget(sc, sock, config)
     print(f'rig-target: listening on udp://{bound_host}:{bound_port} ({sc.name}, {sc.steps} periods of '
           f'{sc.period_s * 1e3:g} ms, {args.mode}, watchdog up to {args.watchdog_ms} ms)', flush=True)
-    target = ReferenceTarget(sc, sock, config)
     try:
         stats = target.serve()
     except KeyboardInterrupt:

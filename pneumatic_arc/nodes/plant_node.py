@@ -54,11 +54,12 @@ from pneumatic_arc.nodes.common import (
     stamp,
 )
 from pneumatic_arc.nodes.inputs import give_back, take_raw_received, taken_subscription
-from pneumatic_arc.realtime import LatencyHistogram
 from pneumatic_arc.rig.backend import Backend, LinkSetup, Reading, RigError, TargetInfo
 from pneumatic_arc.rig.bridge_params import FIELDS, BridgeParams
 from pneumatic_arc.rig.bridge_timing import BridgeTiming
+from pneumatic_arc.rig.command_pairs import CommandPairs
 from pneumatic_arc.rig.interlock import Interlock
+from pneumatic_arc.rig.period_counts import PeriodCounts
 
 SAFE, INTERLOCK, VENTING, OVERRUN = (RigSample.STATUS_SAFE_STATE, RigSample.STATUS_INTERLOCK,
                                      RigSample.STATUS_VENTING, RigSample.STATUS_OVERRUN)
@@ -101,12 +102,10 @@ class PlantNode(LifecycleNode):
         self._reported_episodes = 0
         self._diagnose_now = False
         self._recorder_ready = False
-        self.commands: dict[str, dict[int, float]] = {'a': {}, 'b': {}}
-        self.written = -1
+        self.pairs = CommandPairs()
+        """Both valves' commands by sample; ``pairs.answered`` is the newest sample answered."""
         self.fresh = False
-        self.missing = self.overruns = self.safe_periods = self.resends = 0
-        self.missing_by_second: dict[int, int] = {}
-        """Real time: periods without a fresh command, by second of the session (where they cluster)."""
+        self.counts = PeriodCounts(self.period_ns)
         self._sent_at = 0.0
         self._started = False
         self._started_at = self._finished_at = 0.0
@@ -120,9 +119,6 @@ class PlantNode(LifecycleNode):
         """When the loop last looked for a sample (:meth:`on_deadline`, monotonic [s])."""
         self.timing = BridgeTiming()
         """A remote rig: where the bridge's part of each period goes (rig/bridge_timing.py)."""
-        self.published_at: dict[int, int] = {}
-        """Sample index: when it was published, wall clock [ns since the epoch]."""
-        self.latencies = LatencyHistogram()
         self._status = 0
         self._last_measured_b = 0.0
         self.diagnostics = Diagnostics(self, self._report)
@@ -253,33 +249,27 @@ class PlantNode(LifecycleNode):
     def _on_reading(self, r: Reading) -> None:
         now = time.monotonic()
         skipped = r.index - self.k - 1
-        if self.k >= 0 and skipped > 0:
-            self.overruns += skipped
+        if self.k >= 0:
+            self.counts.sample(r.index, skipped)
         self._last_measured_b = r.pressure_b_pa
-        if self.cfg.mode == 'realtime' and self.written >= 0:
-            if not self.fresh:
-                lost = 1 + max(skipped, 0)  # no new command since the last sample: the rig holds the old
-                self.missing += lost
-                second = r.index * self.period_ns // 1_000_000_000
-                self.missing_by_second[second] = self.missing_by_second.get(second, 0) + lost
+        if self.cfg.mode == 'realtime' and self.pairs.answered >= 0:
+            if not self.fresh:  # no new command since the last sample: the rig holds the old
+                self.counts.missed(r.index, 1 + max(skipped, 0))
             self.fresh = False
             if not self.active or now - self._last_command_at > self.cfg.command_timeout_s:
                 # never hold a stale command: both valves to the safe state until commands return
                 self._write_safe(r.index)
-                self.safe_periods += 1 + max(skipped, 0)
+                self.counts.safe_periods += 1 + max(skipped, 0)
         self.k = r.index
         if r.received_s is not None:
             self.timing.received(r.index, r.received_s, r.arrived_s)
             self._expect_at = r.received_s + self.period_ns * 1e-9
-        status = self._status | r.status | (OVERRUN if skipped > 0 and self.written >= 0 else 0)
+        status = self._status | r.status | (OVERRUN if skipped > 0 and self.pairs.answered >= 0 else 0)
         self._status = 0
         ns = r.index * self.period_ns
         self.sample = SAMPLE.pack(ns, r.pressure_a_pa, r.pressure_b_pa, r.supply_pressure_pa, self.variance_pa2,
                                   r.position_m, r.velocity_m_per_s, status)
-        self.published_at[r.index] = time.time_ns()  # wall clock, as the middleware stamps what it receives
-        if len(self.published_at) > 200:
-            for old in [s for s in self.published_at if s < r.index - 100]:
-                del self.published_at[old]
+        self.pairs.published(r.index, time.time_ns())  # wall clock, as the middleware stamps what it receives
         self.runtime.cpu.tick(r.index)
         tenth = max(1, self.steps // 10)
         if r.index and r.index % tenth < 1 + max(skipped, 0):
@@ -337,31 +327,21 @@ class PlantNode(LifecycleNode):
 
     def _take_command(self, valve: str, ns: int, command: Any, received_ns: int) -> None:
         k = ns // self.period_ns
-        if k <= self.written:
-            return  # a repeated answer to a sample already answered
-        self.commands[valve][k] = command.voltage_v
-        sent = self.published_at.pop(k, None) if valve == 'b' else None
-        if sent is not None:
-            self.latencies.add((received_ns - sent) * 1e-9)
-        now = time.monotonic()
-        if k in self.commands['a'] and k in self.commands['b'] and self.active and not self.finished:
-            u_a, u_b = self.commands['a'].pop(k), self.commands['b'].pop(k)
-            for v in ('a', 'b'):
-                for old in [s for s in self.commands[v] if s < k]:
-                    del self.commands[v][old]
-            self._last_command_at = now
+        pair = self.pairs.put(valve, k, command.voltage_v, received_ns)
+        if pair is not None and self.active and not self.finished:
+            self._last_command_at = now = time.monotonic()
             self.fresh = True
             self.timing.commanded(k, now)
-            self._write(k, u_a, u_b)
+            self._write(k, *pair)
 
     def _write(self, k: int, u_a: float, u_b: float, *, safe: bool = False) -> None:
         """Both voltages answering sample k, through the interlock; then publish what the rig has."""
         if self.backend is None:
             return
-        if self.written < 0 and self.cfg.mode == 'realtime':
+        if self.pairs.answered < 0 and self.cfg.mode == 'realtime':
             self._started_at = time.monotonic()  # the rig's clock runs from the first answer
             self.wake_loop()  # the first deadline is now set: the spin loop must not sleep past it
-        self.written = max(self.written, k)
+        self.pairs.answer(k)
         self.backend.write(k, u_a, self._interlock(u_b), safe=safe)
         self.timing.sent(k, time.monotonic())
         self._pump()
@@ -375,10 +355,10 @@ class PlantNode(LifecycleNode):
     def _write_safe(self, k: int | None = None, backend: Backend | None = None) -> None:
         """Both valves to the safe state (through the interlock), answering sample k (default: the last)."""
         backend = backend if backend is not None else self.backend
-        if backend is not None and self.written >= 0:
+        if backend is not None and self.pairs.answered >= 0:
             self._status |= SAFE
             if k is not None:
-                self.written = max(self.written, k)  # sample k is answered: with the safe state
+                self.pairs.answer(k)  # sample k is answered: with the safe state
             backend.write(self.k if k is None else k, self.cfg.safe_voltage_v, self._interlock(self.cfg.safe_voltage_v),
                           safe=True)
 
@@ -394,9 +374,9 @@ class PlantNode(LifecycleNode):
 
     # --- statistics and health -------------------------------------------------------------------
     def _report(self) -> tuple[int, str, dict[str, str]]:
-        values = {'step': str(max(self.k, 0)), 'steps': str(self.steps), 'missing_commands': str(self.missing),
-                  'safe_state_periods': str(self.safe_periods), 'overpressure_periods': str(self.interlock.periods),
-                  'overruns': str(self.overruns), 'resends': str(self.resends), 'backend': self.cfg.backend,
+        values = {'step': str(max(self.k, 0)), 'steps': str(self.steps),
+                  **{k: str(v) for k, v in self.counts.as_dict().items() if k != 'missing_by_second'},
+                  'overpressure_periods': str(self.interlock.periods), 'backend': self.cfg.backend,
                   'rig': self.info.identity if self.info else 'not configured'}
         if self.backend is not None:
             values.update({k: str(v) for k, v in dataclasses.asdict(self.backend.link).items() if k != 'extra'})
@@ -418,12 +398,10 @@ class PlantNode(LifecycleNode):
         stats: dict[str, Any] = {
             'mode': self.cfg.mode, 'backend': self.cfg.backend, 'steps': self.steps, 'wall_time_s': wall,
             'real_time_factor': sim / wall if wall > 0 else None,
-            'missing_commands': self.missing,
-            'missing_by_second': {str(k): v for k, v in sorted(self.missing_by_second.items())},
-            'safe_state_periods': self.safe_periods, 'overruns': self.overruns,
+            **self.counts.as_dict(),
             'overpressure_periods': self.interlock.periods, 'vent_episodes': self.interlock.episodes,
-            'resends': self.resends,
-            'latency_p50_ms': self.latencies.percentile_ms(50.0), 'latency_p99_ms': self.latencies.percentile_ms(99.0),
+            'latency_p50_ms': self.pairs.latencies.percentile_ms(50.0),
+            'latency_p99_ms': self.pairs.latencies.percentile_ms(99.0),
             'rig': self.info.as_dict() if self.info else None, 'failure': self.failure}
         if self.link_stats is not None:
             stats['link'] = self.link_stats
@@ -452,10 +430,10 @@ class PlantNode(LifecycleNode):
     def next_deadline(self) -> float:
         """Monotonic time of the next thing the loop must do (the spin loop sleeps until then)."""
         due = self.backend.next_due() if self.backend is not None else math.inf
-        if self.taken and self._started and self.written < 0:
+        if self.taken and self._started and self.pairs.answered < 0:
             # the rig's clock runs from the first answer, which no callback announces: look each period
             due = self._look_at
-        if self.backend is not None and self.backend.waits and 0 <= self.written < self.k:
+        if self.backend is not None and self.backend.waits and 0 <= self.pairs.answered < self.k:
             # real time, the commands not in yet: block in the executor until the next sample is due,
             # then look at the socket every LATE_POLL_S (the executor may still hold the graph's work)
             due = max(self._expect_at, self._looked_at + LATE_POLL_S)
@@ -467,7 +445,7 @@ class PlantNode(LifecycleNode):
         sample that comes next is published the moment it is there, by the loop's own thread."""
         backend = self.backend
         return (backend is not None and backend.waits and self._started and not self.finished
-                and self.written >= self.k)
+                and self.pairs.answered >= self.k)
 
     def wait_backend(self, until_s: float) -> None:
         """Block in the backend until a sample or the monotonic time ``until_s``; publish what came."""
@@ -518,9 +496,9 @@ class PlantNode(LifecycleNode):
                 self._pump()
             return
         if self.sample and now - self._sent_at > self.cfg.resend_timeout_s and (
-                self.cfg.mode == 'lockstep' or self.written < 0):
+                self.cfg.mode == 'lockstep' or self.pairs.answered < 0):
             # lockstep, or real time before the rig's clock runs: a subscriber that matched late gets it again
-            self.resends += 1
+            self.counts.resends += 1
             self._publish()
 
 
