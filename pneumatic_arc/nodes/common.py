@@ -276,6 +276,9 @@ def spin(nodes: Sequence[Node], stop: dict[str, bool], until: Callable[[], bool]
     for n in clocked:
         n.wake_loop = wake_loop
     waiter: Any = next((n for n in nodes if hasattr(n, 'should_wait')), None)
+    composed = len(nodes) > 1
+    spun = False
+    """The executor ran since the waiter last blocked (alone in its process, that is enough)."""
     monotonic = time.monotonic
     while not stop['now'] and not until():
         deadline = monotonic() + 0.1
@@ -284,11 +287,15 @@ def spin(nodes: Sequence[Node], stop: dict[str, bool], until: Callable[[], bool]
         while not woken[0] and (timeout := deadline - monotonic()) > 0.0:
             if waiter is None or not waiter.should_wait():
                 executor.spin_once(timeout_sec=timeout)
+                spun = True
             else:
-                # what is ready runs first, every time: composed, the recorder's turn at the period's commands;
-                # services, timers, and messages that wake nobody else (commands to a deactivated bridge come
-                # at the rate of its samples; spun only every 10 ms their queue outgrew the executor)
-                executor.spin_once(timeout_sec=0.0)
+                if composed or not spun:
+                    # what is ready runs first: composed, the recorder's turn at the period's commands; alone,
+                    # where no command came through the executor since the last sample (a deactivated bridge,
+                    # a graph that does not answer), its services, timers and the commands it drops (spun only
+                    # every 10 ms, their queue outgrew the executor)
+                    executor.spin_once(timeout_sec=0.0)
+                spun = False
                 waiter.wait_backend(deadline)
         woken[0] = False
         now = monotonic()
