@@ -357,8 +357,6 @@ class PlantNode(LifecycleNode):
         backend = backend if backend is not None else self.backend
         if backend is not None and self.pairs.answered >= 0:
             self._status |= SAFE
-            if k is not None:
-                self.pairs.answer(k)  # sample k is answered: with the safe state
             backend.write(self.k if k is None else k, self.cfg.safe_voltage_v, self._interlock(self.cfg.safe_voltage_v),
                           safe=True)
 
@@ -433,7 +431,7 @@ class PlantNode(LifecycleNode):
         if self.taken and self._started and self.pairs.answered < 0:
             # the rig's clock runs from the first answer, which no callback announces: look each period
             due = self._look_at
-        if self.backend is not None and self.backend.waits and 0 <= self.pairs.answered < self.k:
+        if self.backend is not None and self.backend.waits and self.active and 0 <= self.pairs.answered < self.k:
             # real time, the commands not in yet: block in the executor until the next sample is due,
             # then look at the socket every LATE_POLL_S (the executor may still hold the graph's work)
             due = max(self._expect_at, self._looked_at + LATE_POLL_S)
@@ -441,11 +439,14 @@ class PlantNode(LifecycleNode):
 
     def should_wait(self) -> bool:
         """True when the loop should block in the backend (:meth:`wait_backend`) rather than in its executor:
-        the newest sample is answered, so the graph has nothing of this period left to do, and the
-        sample that comes next is published the moment it is there, by the loop's own thread."""
+        the newest sample is answered (or the bridge is deactivated: it answers each sample with the
+        safe state itself), so the graph has nothing of this period left to do, and the sample that
+        comes next is published the moment it is there, by the loop's own thread. A safe-state
+        answer to stale commands does not count: the late commands must still be taken, or the
+        bridge would never leave the safe state (the two-host test's cut link found that)."""
         backend = self.backend
         return (backend is not None and backend.waits and self._started and not self.finished
-                and self.pairs.answered >= self.k)
+                and (self.pairs.answered >= self.k or not self.active))
 
     def wait_backend(self, until_s: float) -> None:
         """Block in the backend until a sample or the monotonic time ``until_s``; publish what came."""
