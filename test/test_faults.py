@@ -467,3 +467,42 @@ def test_kalman_node_rejects_wild_readings_counts_them_and_warns(tmp_path: Path)
     assert np.all(np.isfinite(b))
     assert abs(b[-1] - (3e5 + 50.0 * 399)) < 1e3  # tracking the ramp again after the last wild one
     assert any('4 implausible pressure readings rejected' in w for w in warnings), warnings
+
+
+@needs_install
+@pytest.mark.slow
+def test_real_time_leaves_the_safe_state_once_a_stalled_controller_answers_again(tmp_path: Path) -> None:
+    """The controller stops answering for 0.5 s (SIGSTOP, then SIGCONT): the bridge holds both
+    valves in the safe state from its command timeout on, and takes the commands again once they
+    come, late ones included (a safe-state answer must not close the sample to them)."""
+    import threading
+
+    from graph_support import wait_for_progress
+    from pneumatic_arc_msgs.msg import RigSample
+
+    path = short_file(tmp_path, 6.0, 5.5)
+    sc = scenario.load(path)
+    outcome: dict[str, object] = {}
+
+    def run() -> None:
+        outcome['result'] = session.run_session(sc, 'arc', tmp_path / 'bag', mode='realtime', quiet=True)
+
+    worker = threading.Thread(target=run)
+    worker.start()
+    wait_for_progress(tmp_path / 'bag', rows=500)
+    pattern = f'arc_node --ros-args -p scenario_file:={path.resolve()}'
+    subprocess.run(['pkill', '-STOP', '-f', pattern], check=True)
+    time.sleep(0.5)
+    subprocess.run(['pkill', '-CONT', '-f', pattern], check=True)
+    worker.join(timeout=120)
+    result = outcome['result']
+    assert isinstance(result, session.SessionResult)
+    timeout_s = BridgeParams().command_timeout_s
+    safe = result.stats['safe_state_periods']
+    print(f'controller stalled 0.5 s: {safe} periods in the safe state (timeout {timeout_s * 1e3:.0f} ms)')
+    # the stall less the timeout, give or take the signals' and the middleware's own delays; a bridge
+    # that never took the commands again would sit in the safe state to the end (about 4000 periods)
+    assert 0.5 - timeout_s - 0.15 <= safe * sc.period_s <= 0.5 + 0.5
+    status = bag_reader.read(result.bag).data['rig_status'][-1000:]
+    status = status[np.isfinite(status)]
+    assert len(status) > 500 and np.mean((status.astype(int) & RigSample.STATUS_SAFE_STATE) > 0) < 0.05
