@@ -70,9 +70,9 @@ def test_period_counts_sum_missed_periods_by_second() -> None:
     counts.missed(999, 2)  # a sample that came two periods late: both periods had no fresh command
     counts.missed(1000, 1)
     counts.missed(2500, 4)
-    counts.sample(2500, 3)
-    counts.sample(2501, 0)
-    counts.sample(2502, -1)  # a re-sent sample (index not newer): no overrun
+    counts.sample(3)
+    counts.sample(0)
+    counts.sample(-1)  # a re-sent sample (index not newer): no overrun
     d = counts.as_dict()
     assert d['missing_commands'] == 8 == sum(d['missing_by_second'].values())
     assert d['missing_by_second'] == {'0': 3, '1': 1, '2': 4}

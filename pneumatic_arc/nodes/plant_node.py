@@ -250,7 +250,7 @@ class PlantNode(LifecycleNode):
         now = time.monotonic()
         skipped = r.index - self.k - 1
         if self.k >= 0:
-            self.counts.sample(r.index, skipped)
+            self.counts.sample(skipped)
         self._last_measured_b = r.pressure_b_pa
         if self.cfg.mode == 'realtime' and self.pairs.answered >= 0:
             if not self.fresh:  # no new command since the last sample: the rig holds the old

@@ -22,8 +22,8 @@ class PeriodCounts:
     missing_by_second: dict[int, int] = field(default_factory=dict)
     """Where the missing periods cluster: count by second of the session."""
 
-    def sample(self, index: int, skipped: int) -> None:
-        """Sample ``index`` came, ``skipped`` indices after the one before it."""
+    def sample(self, skipped: int) -> None:
+        """A sample came, ``skipped`` indices after the one before it (0: on time; below 0: a repeat)."""
         self.overruns += max(skipped, 0)
 
     def missed(self, index: int, periods: int) -> None:
