@@ -205,6 +205,12 @@ def bench_message_costs() -> None:
           'messages alone')
 
 
+VARIANTS = (('a process a node   ', False, True), ('composed, middleware', True, False),
+            ('composed            ', True, True))
+"""(label, compose, intra_process): the middleware-only composed run is the baseline of the
+intra-process delivery in the same bench run (nodes/intra_process.py)."""
+
+
 def bench_sessions(sine: scenario.Scenario, in_process: float) -> None:
     """Sessions through the graph (ARC, recorder on): lockstep 10 s and real time 60 s, per process and composed.
 
@@ -221,9 +227,8 @@ def bench_sessions(sine: scenario.Scenario, in_process: float) -> None:
     out = Path(tempfile.mkdtemp(prefix='pneumatic_arc_bench_'))
     bench_message_costs()
     print('sessions through the node graph (sine_moving, ARC, recorder on); CPU per period [ms] in steady state:')
-    for compose in (False, True):
-        label = 'composed        ' if compose else 'a process a node'
-        r = session.run_session(sine, 'arc', out / f'lockstep_{compose}', compose=compose, quiet=True)
+    for i, (label, compose, intra) in enumerate(VARIANTS):
+        r = session.run_session(sine, 'arc', out / f'lockstep_{i}', compose=compose, intra_process=intra, quiet=True)
         s = r.stats
         print(f'  lockstep,  {label}, {sine.duration_s:.0f} s: {r.wall_time_s:5.1f} s wall incl. start-up '
               f'(loop {s.get("real_time_factor", float("nan")):.2f}x real time, step p50 '
@@ -232,21 +237,21 @@ def bench_sessions(sine: scenario.Scenario, in_process: float) -> None:
     sixty = out / 'sine_moving_60s.yaml'
     sixty.write_text(sine.path.read_text().replace('duration: 10.0', 'duration: 60.0'))
     long = scenario.load(sixty)
-    for compose in (False, True):
-        label = 'composed        ' if compose else 'a process a node'
-        r = session.run_session(long, 'arc', out / f'realtime_{compose}', mode='realtime', compose=compose, quiet=True)
+    for i, (label, compose, intra) in enumerate(VARIANTS):
+        r = session.run_session(long, 'arc', out / f'realtime_{i}', mode='realtime', compose=compose,
+                                intra_process=intra, quiet=True)
         s = r.stats
         steps = max(1, int(s.get('steps', 1)))
         print(f'  real time, {label}, 60 s at 1 kHz: {100.0 * s.get("missing_commands", 0) / steps:5.2f} % of periods '
               f'without a fresh command, latency p50 {s.get("latency_p50_ms", 0):.2f} / p99 '
               f'{s.get("latency_p99_ms", 0):.2f} ms, loop {s.get("real_time_factor", 0):.3f}x the wall clock, '
-              f'{s.get("overruns", 0)} overruns; CPU {_cpu(s)}; {_recorded(out / f"realtime_{compose}", steps)}')
+              f'{s.get("overruns", 0)} overruns; CPU {_cpu(s)}; {_recorded(out / f"realtime_{i}", steps)}')
     bench_rig_link(long, out)
     from pneumatic_arc.bag import reader
     from pneumatic_arc.evaluation.metrics import summarize
 
     started = time.perf_counter()
-    rec = reader.read(out / 'realtime_True')
+    rec = reader.read(out / f'realtime_{len(VARIANTS) - 1}')
     summarize(rec.data, start_s=0.5, steady=False, motion=(4.0, 7.0))
     print(f'  evaluate a 60 s bag ({len(rec.data["time_s"])} periods): '
           f'{time.perf_counter() - started:.1f} s (read with rosbags, metrics)')
@@ -260,11 +265,11 @@ def bench_rig_link(long: scenario.Scenario, out: Path) -> None:
     from pneumatic_arc.experiment import session
     from pneumatic_arc.rig.target import target_process
 
-    for compose in (False, True):
-        label = 'composed        ' if compose else 'a process a node'
-        stats_file = out / f'target_{compose}.json'
+    for i, (label, compose, intra) in enumerate(VARIANTS):
+        stats_file = out / f'target_{i}.json'
         with target_process(long.path, mode='realtime', stats=stats_file) as (target, (host, port)):
-            r = session.run_session(long, 'arc', out / f'udp_{compose}', mode='realtime', compose=compose, quiet=True,
+            r = session.run_session(long, 'arc', out / f'udp_{i}', mode='realtime', compose=compose,
+                                    intra_process=intra, quiet=True,
                                     plant_overrides={'backend': 'udp', 'rig_address': f'udp://{host}:{port}'})
             target.wait(timeout=30)
         t = json.loads(stats_file.read_text())

@@ -61,6 +61,8 @@ def cmd_experiment(args: argparse.Namespace) -> int:
             known = ', '.join(BRIDGE_PARAMETERS)
             raise UserError(f'--bridge-param: {name!r} is not a bridge parameter; one of {known}.')
         rig[name] = _bridge_value(name, value)  # typed as the node declares it: 5 for a float means 5.0
+    if args.no_intra_process and not args.compose:
+        raise UserError('--no-intra-process is for --compose: a process a node has nothing to hand over in a process.')
     sc = scenario.load(args.scenario)
     stamp = time.strftime('%Y%m%d-%H%M%S')
     bag = Path(args.bag) if args.bag else Path('bags') / f'{sc.name}_{args.controller}_{stamp}'
@@ -70,7 +72,8 @@ def cmd_experiment(args: argparse.Namespace) -> int:
           f'rig {rig.get("rig_address", "simulated in the bridge")}, bag {bag}', file=sys.stderr, flush=True)
     try:
         result = session.run_session(sc, args.controller, bag, params_file=params, mode=args.mode,
-                                     compose=args.compose, quiet=args.quiet, plant_overrides=rig,
+                                     compose=args.compose, intra_process=not args.no_intra_process,
+                                     quiet=args.quiet, plant_overrides=rig,
                                      respawn=(f'{args.controller}_node',) if args.respawn_controller else (),
                                      realtime=session.realtime_setup(args.realtime_priority, args.lock_memory))
     except session.SessionError as exc:

@@ -102,6 +102,9 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument('--controller', choices=('arc', 'pid'), required=True)
     exp.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
     exp.add_argument('--compose', action='store_true', help='all nodes in one process (faster, same result)')
+    exp.add_argument('--no-intra-process', action='store_true',
+                     help='with --compose: the per-period topics through the middleware, not handed over '
+                          'in the process')
     exp.add_argument('--bag', help='bag directory to create (default: bags/<scenario>_<controller>_<time>)')
     exp.add_argument('--config', help='parameter file (default: config/<controller>.yaml)')
     exp.add_argument('--json', action='store_true', help='print the metrics as one JSON object')

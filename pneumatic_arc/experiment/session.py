@@ -127,7 +127,8 @@ def session_plan(scenario_path: str, controller: str, bag: Path, params: Path, m
 
 
 def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: Path | None = None,
-                mode: str = 'lockstep', compose: bool = False, domain_id: int | None = None,
+                mode: str = 'lockstep', compose: bool = False, intra_process: bool = True,
+                domain_id: int | None = None,
                 timeout_s: float | None = None, quiet: bool = False,
                 plant_overrides: dict[str, str] | None = None, respawn: tuple[str, ...] = (),
                 wrappers: dict[str, list[str]] | None = None, env_overrides: dict[str, str] | None = None,
@@ -140,6 +141,8 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
     ``wrappers`` puts a command in front of a node's (``ip netns exec HOST`` runs it on another
     host of a network namespace pair); ``env_overrides`` changes the nodes' environment;
     ``realtime`` gives nodes their real-time set-up parameters (``{node: {'realtime_priority': '20'}}``).
+    Composed, the per-period topics are handed over in the process unless ``intra_process`` is False
+    (:mod:`pneumatic_arc.nodes.intra_process`).
     """
     from pneumatic_arc.experiment import scenario as scenario_file
 
@@ -172,6 +175,7 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
             merged = [arg for flag, value in pairs if flag == '-p' and not value.startswith(own)
                       for arg in (flag, value)]
             merged += ['--params-file', str(params), '-p', f'stats_file:={stats_path}', '-p', 'composed:=true']
+            merged += [] if intra_process else ['-p', 'use_intra_process_comms:=false']
             plan = [('composed_session', merged)]
         env = session_environment(domain_id)
         env.update(env_overrides or {})

@@ -54,7 +54,8 @@ class ArcNode(Node):
                                  config_file.flow_model(Path(flow_model)), sc.period_s)
         self.pub_valve = self.create_publisher(ValveCommand, 'valve_b/command', COMMAND_QOS)
         self.pub_state = self.create_publisher(ArcState, 'arc/state', COMMAND_QOS)
-        self.state = PointBatch('ArcState', self.period_ns, self.pub_state.publish,
+        # publish looked up at each batch: composed, IntraProcess.wire replaces it after start-up
+        self.state = PointBatch('ArcState', self.period_ns, lambda data: self.pub_state.publish(data),
                                 last_ns=self.last_step * self.period_ns)
         self.preview = PreviewInput()
         self.io = StampedAnswers(('est',), self._on_step, self.preview.covers)

@@ -245,7 +245,7 @@ class Runtime:
         Path(self.stats_file).write_text(strict_json.dumps(stats, indent=2, default=str) + '\n')
 
 
-def spin(nodes: Sequence[Node], stop: dict[str, bool], until: Callable[[], bool]) -> None:
+def spin(nodes: Sequence[Node], stop: dict[str, bool], until: Callable[[], bool], intra: Any = None) -> None:
     """Spin every node on one EventsExecutor until ``stop['now']`` or ``until()``.
 
     A node with a wall-clock loop (the bridge in real time) has ``next_deadline()`` (monotonic
@@ -261,6 +261,9 @@ def spin(nodes: Sequence[Node], stop: dict[str, bool], until: Callable[[], bool]
     receiving thread of its own would first have to win the interpreter from this one).
     ``spin_until_future_complete`` would handle a round in one call, but it leaks 24-32 bytes a
     call in this rclpy (1.9 MiB a minute at 1 kHz in a soak, measured), so it is not used.
+    ``intra`` (an :class:`~pneumatic_arc.nodes.intra_process.IntraProcess`, composed) has the
+    callbacks it queued run before anything waits, a budget of them between two turns of the
+    executor (a lockstep session would otherwise run to its end without one).
     """
     from rclpy.experimental import EventsExecutor
 
@@ -285,7 +288,11 @@ def spin(nodes: Sequence[Node], stop: dict[str, bool], until: Callable[[], bool]
         for n in clocked:
             deadline = min(deadline, n.next_deadline())
         while not woken[0] and (timeout := deadline - monotonic()) > 0.0:
-            if waiter is None or not waiter.should_wait():
+            if intra is not None and intra.pending:
+                intra.drain()
+                executor.spin_once(timeout_sec=0.0)
+                spun = True
+            elif waiter is None or not waiter.should_wait():
                 executor.spin_once(timeout_sec=timeout)
                 spun = True
             else:

@@ -3,7 +3,10 @@
 Same nodes, same topics, same parameters (``--params-file`` sections per node, ``-p`` for all);
 only the process boundary is gone, which makes sessions cheaper. The process is set up for real
 time once, as the plant node's parameters ask, and its statistics go to the plant's
-``stats_file`` (CPU per period is the whole process's).
+``stats_file`` (CPU per period is the whole process's). The per-period topics between its nodes
+are handed over in the process (:mod:`pneumatic_arc.nodes.intra_process`), as rclcpp's components
+do with ``use_intra_process_comms``; ``-p use_intra_process_comms:=false`` sends them through the
+middleware like a process a node.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from rclpy.node import Node
 from plant_sim.param_spec import ParameterError
 from pneumatic_arc.nodes.arc_node import ArcNode
 from pneumatic_arc.nodes.common import init, spin, start_error, stop_on_signals
+from pneumatic_arc.nodes.intra_process import IntraProcess
 from pneumatic_arc.nodes.kalman_node import KalmanNode
 from pneumatic_arc.nodes.pid_node import PidNode
 from pneumatic_arc.nodes.plant_node import PlantNode
@@ -31,6 +35,7 @@ def main(args: list[str] | None = None) -> int:
     if init(argv):
         return 2
     controller = 'pid' if any(a == 'controller:=pid' for a in argv) else 'arc'
+    intra_process = not any(a == 'use_intra_process_comms:=false' for a in argv)
     stop = stop_on_signals()
     nodes: list[Node] = []
     status = 0
@@ -42,13 +47,20 @@ def main(args: list[str] | None = None) -> int:
         nodes.append(recorder)
         plant = PlantNode()
         nodes.append(plant)
+        # the bridge's deliveries before the recorder's: a period's commands reach the rig first
+        intra = IntraProcess.wire([*nodes[:3], plant, recorder]) if intra_process else None
         plant.runtime.apply()
         # the recorder ends itself at the last period's command; if that period never came (a real-time
         # rig whose last sample was lost) the session ends a second after the bridge did
         spin(nodes, stop, lambda: recorder.finished or plant.failure is not None
-             or (plant.finished and time.monotonic() - plant.finished_at_s > 1.0))
+             or (plant.finished and time.monotonic() - plant.finished_at_s > 1.0), intra)
+        if intra is not None:
+            intra.drain(0)  # what is still queued reaches the recorder before it closes the bag
         recorder.close()
         plant.close()
+        if intra is not None:
+            own = plant.runtime.extra
+            plant.runtime.extra = lambda: {**(own() if own is not None else {}), 'intra_process': intra.report()}
         plant.runtime.write_stats()
         status = plant.exit_status
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -111,6 +111,11 @@ def taken_subscription(node: Node, msg_type: Any, topic: str, qos: QoSProfile) -
         msg = 'this rclpy keeps a node\'s subscriptions elsewhere; pneumatic_arc.nodes.inputs needs rclpy 7 (Jazzy)'
         raise RuntimeError(msg)
     listed.remove(sub)
+    taken = getattr(node, 'taken_subscriptions', None)
+    if taken is None:
+        taken = []
+        setattr(node, 'taken_subscriptions', taken)  # noqa: B010 (what IntraProcess.wire looks for)
+    taken.append(sub)
     return sub
 
 
@@ -126,7 +131,11 @@ def _never_called(_data: bytes) -> None:
 
 def take_raw_received(subscription: Any) -> Iterator[tuple[bytes, int]]:
     """Every message waiting in a raw subscription's queue, oldest first, as CDR bytes with the time
-    the middleware received it (``received_timestamp``: wall clock, ns since the epoch)."""
+    the middleware received it (``received_timestamp``: wall clock, ns since the epoch). What the
+    process's own publishers handed over (:mod:`pneumatic_arc.nodes.intra_process`) comes first."""
+    local = getattr(subscription, 'intra_process_queue', None)
+    while local:
+        yield local.popleft()
     handle = subscription.handle
     with handle:
         while (got := handle.take_message(subscription.msg_type, True)) is not None:

@@ -46,7 +46,8 @@ class PidNode(Node):
         self.pid = PidController(self.params.value, sc.period_s)
         self.pub_valve = self.create_publisher(ValveCommand, 'valve_b/command', COMMAND_QOS)
         self.pub_state = self.create_publisher(PidState, 'pid/state', COMMAND_QOS)
-        self.state = PointBatch('PidState', self.period_ns, self.pub_state.publish,
+        # publish looked up at each batch: composed, IntraProcess.wire replaces it after start-up
+        self.state = PointBatch('PidState', self.period_ns, lambda data: self.pub_state.publish(data),
                                 last_ns=(sc.steps - 1) * self.period_ns)
         self.preview = PreviewInput()
         self.io = StampedAnswers(('p',), self._on_step, self.preview.covers)

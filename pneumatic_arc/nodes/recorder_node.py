@@ -80,6 +80,8 @@ class RecorderNode(Node):
         controller = declare(self, 'controller', '', 'arc | pid, stored in the bag')
         revision = declare(self, 'git_revision', 'unknown', 'git revision of the code, stored in the bag')
         composed = declare(self, 'composed', False, 'every node in one process (composed_session), stored in the bag')
+        intra = declare(self, 'use_intra_process_comms', True,
+                        'composed: the per-period topics handed over in the process, stored in the bag')
         models = {'area_map': declare(self, 'area_map_file', str(config_file.DEFAULT_AREA_MAP),
                                       'valve A_e(u) map of the session, stored in the bag'),
                   'flow_model': declare(self, 'flow_model_file', str(config_file.DEFAULT_FLOW_MODEL),
@@ -89,7 +91,8 @@ class RecorderNode(Node):
         self.period_ns = round(1e9 / sc.control_rate_hz)
         custom = {'scenario': Path(path).read_text(), 'scenario_file': path, 'controller': controller,
                   'control_rate_hz': repr(sc.control_rate_hz), 'steps': str(sc.steps),
-                  'package_version': __version__, 'git_revision': revision, 'composed': str(composed).lower()}
+                  'package_version': __version__, 'git_revision': revision, 'composed': str(composed).lower(),
+                  'intra_process': str(bool(composed and intra)).lower()}
         for i, f in enumerate(p for p in params_files if p):
             custom[f'parameters_{i}'] = Path(f).read_text()
         custom.update({key: Path(f).read_text() for key, f in models.items()})
