@@ -10,6 +10,10 @@
   The session ends when the bridge has run the scenario's periods: the recorder closes its bag and
   exits, and the launch shuts the other nodes down (Ctrl-C ends it earlier; the bag stays readable).
   `pneumatic-arc evaluate BAG` reads the bag.
+
+  composed:=true runs the same nodes in one process (composed_session, as the compose option of `experiment`),
+  where the per-period topics are handed over within the process: the layout that holds 1 kHz
+  against a rig on a small machine (README, "Running on your rig").
 -->
 <launch>
   <arg name="scenario" description="scenario YAML file (absolute path)"/>
@@ -20,37 +24,54 @@
   <arg name="rig_address" default="" description="backend udp: the target, udp://HOST:PORT"/>
   <arg name="params_file" default="$(find-pkg-share pneumatic_arc)/config/$(var controller).yaml"
        description="parameter file of the Kalman filter and the controller"/>
+  <arg name="composed" default="false" description="true: every node in one process (composed_session)"/>
   <let name="sensor_qos" value="$(eval &quot;'best_effort' if '$(var mode)' == 'realtime' else 'reliable'&quot;)"/>
 
-  <node pkg="pneumatic_arc" exec="recorder_node" name="recorder_node" output="screen" on_exit="shutdown">
+  <node pkg="pneumatic_arc" exec="composed_session" output="screen" on_exit="shutdown" if="$(var composed)">
+    <param from="$(var params_file)"/>
     <param name="scenario_file" value="$(var scenario)"/>
     <param name="sensor_qos" value="$(var sensor_qos)"/>
     <param name="bag_path" value="$(var bag)"/>
     <param name="controller" value="$(var controller)"/>
     <param name="params_files" value="[$(var params_file)]"/>
-    <param name="background" value="$(eval &quot;'$(var mode)' == 'realtime'&quot;)"/>
-  </node>
-  <node pkg="pneumatic_arc" exec="kalman_node" name="kalman_node" output="screen">
-    <param from="$(var params_file)"/>
-    <param name="scenario_file" value="$(var scenario)"/>
-    <param name="sensor_qos" value="$(var sensor_qos)"/>
-  </node>
-  <node pkg="pneumatic_arc" exec="trajectory_node" name="trajectory_node" output="screen">
-    <param name="scenario_file" value="$(var scenario)"/>
-    <param name="sensor_qos" value="$(var sensor_qos)"/>
-  </node>
-  <node pkg="pneumatic_arc" exec="$(var controller)_node" name="$(var controller)_node" output="screen">
-    <param from="$(var params_file)"/>
-    <param name="scenario_file" value="$(var scenario)"/>
-    <param name="sensor_qos" value="$(var sensor_qos)"/>
-  </node>
-  <node pkg="pneumatic_arc" exec="plant_node" name="plant_node" output="screen">
-    <param name="scenario_file" value="$(var scenario)"/>
-    <param name="sensor_qos" value="$(var sensor_qos)"/>
     <param name="mode" value="$(var mode)"/>
     <param name="backend" value="$(var backend)"/>
     <param name="rig_address" value="$(var rig_address)"/>
     <param name="expected_subscribers" value="2"/>
     <param name="wait_for_recorder" value="true"/>
+    <param name="composed" value="true"/>
   </node>
+  <group unless="$(var composed)">
+    <node pkg="pneumatic_arc" exec="recorder_node" name="recorder_node" output="screen" on_exit="shutdown">
+      <param name="scenario_file" value="$(var scenario)"/>
+      <param name="sensor_qos" value="$(var sensor_qos)"/>
+      <param name="bag_path" value="$(var bag)"/>
+      <param name="controller" value="$(var controller)"/>
+      <param name="params_files" value="[$(var params_file)]"/>
+      <param name="background" value="$(eval &quot;'$(var mode)' == 'realtime'&quot;)"/>
+    </node>
+    <node pkg="pneumatic_arc" exec="kalman_node" name="kalman_node" output="screen">
+      <param from="$(var params_file)"/>
+      <param name="scenario_file" value="$(var scenario)"/>
+      <param name="sensor_qos" value="$(var sensor_qos)"/>
+    </node>
+    <node pkg="pneumatic_arc" exec="trajectory_node" name="trajectory_node" output="screen">
+      <param name="scenario_file" value="$(var scenario)"/>
+      <param name="sensor_qos" value="$(var sensor_qos)"/>
+    </node>
+    <node pkg="pneumatic_arc" exec="$(var controller)_node" name="$(var controller)_node" output="screen">
+      <param from="$(var params_file)"/>
+      <param name="scenario_file" value="$(var scenario)"/>
+      <param name="sensor_qos" value="$(var sensor_qos)"/>
+    </node>
+    <node pkg="pneumatic_arc" exec="plant_node" name="plant_node" output="screen">
+      <param name="scenario_file" value="$(var scenario)"/>
+      <param name="sensor_qos" value="$(var sensor_qos)"/>
+      <param name="mode" value="$(var mode)"/>
+      <param name="backend" value="$(var backend)"/>
+      <param name="rig_address" value="$(var rig_address)"/>
+      <param name="expected_subscribers" value="2"/>
+      <param name="wait_for_recorder" value="true"/>
+    </node>
+  </group>
 </launch>

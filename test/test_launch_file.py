@@ -26,18 +26,39 @@ def _resolve(text: str, args: dict[str, str]) -> str:
     return re.sub(r'\$\(var (\w+)\)', lambda m: args[m.group(1)], text)
 
 
+def _active(element: ET.Element, values: dict[str, str]) -> bool:
+    """launch's ``if`` / ``unless`` on an element (a substitution that resolves to true or false)."""
+    for attr, wanted in (('if', 'true'), ('unless', 'false')):
+        condition = element.get(attr)
+        if condition is not None:
+            value = _resolve(condition, values).lower()
+            assert value in ('true', 'false'), condition
+            if value != wanted:
+                return False
+    return True
+
+
 def _launch_nodes(args: dict[str, str]) -> dict[str, tuple[set[str], list[str]]]:
-    """Per node of the launch file: its parameter names and its parameter files, for these arguments."""
+    """Per node the launch file starts for these arguments: its parameter names and parameter files."""
     root = ET.parse(LAUNCH).getroot()
     values = {a.get('name', ''): a.get('default', '') for a in root.iter('arg')}
     values.update(args)
     values = {k: _resolve(v, values) for k, v in values.items()}  # defaults that name other arguments
     nodes: dict[str, tuple[set[str], list[str]]] = {}
-    for node in root.iter('node'):
-        assert node.get('pkg') == 'pneumatic_arc'
-        names = {p.get('name', '') for p in node.iter('param') if p.get('name')}
-        files = [_resolve(p.get('from', ''), values) for p in node.iter('param') if p.get('from')]
-        nodes[_resolve(node.get('exec', ''), values)] = (names, files)
+
+    def visit(element: ET.Element) -> None:
+        for child in element:
+            if not _active(child, values):
+                continue
+            if child.tag == 'group':
+                visit(child)
+            elif child.tag == 'node':
+                assert child.get('pkg') == 'pneumatic_arc'
+                names = {p.get('name', '') for p in child.iter('param') if p.get('name')}
+                files = [_resolve(p.get('from', ''), values) for p in child.iter('param') if p.get('from')]
+                nodes[_resolve(child.get('exec', ''), values)] = (names, files)
+
+    visit(root)
     return nodes
 
 
@@ -64,3 +85,21 @@ def test_launch_file_starts_the_session_nodes_with_the_session_parameters(contro
 def test_launch_file_chooses_best_effort_sensors_in_real_time_only() -> None:
     text = LAUNCH.read_text()
     assert '''$(eval &quot;'best_effort' if '$(var mode)' == 'realtime' else 'reliable'&quot;)''' in text
+
+
+@needs_install
+def test_launch_file_composed_starts_one_process_with_what_experiment_compose_gives_it(tmp_path: Path) -> None:
+    launched = _launch_nodes({'scenario': '/s.yaml', 'bag': '/b', 'controller': 'pid', 'composed': 'true'})
+    params = INSTALL / 'share' / 'pneumatic_arc' / 'config' / 'pid.yaml'
+    common, plan = session.session_plan('/s.yaml', 'pid', tmp_path / 'bag', params, 'realtime',
+                                        {'backend': 'udp', 'rig_address': 'udp://h:1'})
+    [(node, extra)] = session.composed_plan(plan, params, tmp_path / 'stats.json')
+    assert list(launched) == [node] and (INSTALL / 'lib' / 'pneumatic_arc' / node).exists()
+    args = common + extra
+    names = {args[i + 1].split(':=')[0] for i in range(0, len(args), 2) if args[i] == '-p'}
+    files = [args[i + 1] for i in range(0, len(args), 2) if args[i] == '--params-file']
+    launch_names, launch_files = launched[node]
+    # the session's own statistics file and git revision; a launch has neither to give
+    assert launch_names == names - {'git_revision', 'stats_file'}
+    assert launch_files == files
+    assert 'background' not in launch_names  # one process is set up once, as the bridge asks

@@ -126,6 +126,19 @@ def session_plan(scenario_path: str, controller: str, bag: Path, params: Path, m
     return common, plan
 
 
+def composed_plan(plan: list[tuple[str, list[str]]], params: Path, stats_path: Path, *,
+                  intra_process: bool = True) -> list[tuple[str, list[str]]]:
+    """``plan`` as one process (``composed_session``): the nodes' parameters as global arguments,
+    one parameter file, one statistics file; what the launch file's ``composed:=true`` gives it."""
+    pairs = [(extra[i], extra[i + 1]) for _, extra in plan for i in range(0, len(extra), 2)]
+    # one process, set up once as the plant asks: a node's own scheduling is not everybody's
+    own = ('stats_file:=', 'background:=')
+    merged = [arg for flag, value in pairs if flag == '-p' and not value.startswith(own) for arg in (flag, value)]
+    merged += ['--params-file', str(params), '-p', f'stats_file:={stats_path}', '-p', 'composed:=true']
+    merged += [] if intra_process else ['-p', 'use_intra_process_comms:=false']
+    return [('composed_session', merged)]
+
+
 def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: Path | None = None,
                 mode: str = 'lockstep', compose: bool = False, intra_process: bool = True,
                 domain_id: int | None = None,
@@ -168,15 +181,7 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
             extra += ['-p', f'stats_file:={stats_dir / node}.json']
             extra += [arg for k, v in (realtime or {}).get(node, {}).items() for arg in ('-p', f'{k}:={v}')]
         if compose:
-            # one process: the nodes' (flag, value) pairs as global arguments, one parameter file, one stats file
-            pairs = [(extra[i], extra[i + 1]) for _, extra in plan for i in range(0, len(extra), 2)]
-            # one process, set up once as the plant asks: a node's own scheduling is not everybody's
-            own = ('stats_file:=', 'background:=')
-            merged = [arg for flag, value in pairs if flag == '-p' and not value.startswith(own)
-                      for arg in (flag, value)]
-            merged += ['--params-file', str(params), '-p', f'stats_file:={stats_path}', '-p', 'composed:=true']
-            merged += [] if intra_process else ['-p', 'use_intra_process_comms:=false']
-            plan = [('composed_session', merged)]
+            plan = composed_plan(plan, params, stats_path, intra_process=intra_process)
         env = session_environment(domain_id)
         env.update(env_overrides or {})
         output = subprocess.DEVNULL if quiet else None

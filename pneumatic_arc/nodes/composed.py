@@ -6,7 +6,7 @@ time once, as the plant node's parameters ask, and its statistics go to the plan
 ``stats_file`` (CPU per period is the whole process's). The per-period topics between its nodes
 are handed over in the process (:mod:`pneumatic_arc.nodes.intra_process`), as rclcpp's components
 do with ``use_intra_process_comms``; ``-p use_intra_process_comms:=false`` sends them through the
-middleware like a process a node.
+middleware like a process a node. ``controller`` (arc | pid) chooses the controller node.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from rclpy.node import Node
 
 from plant_sim.param_spec import ParameterError
 from pneumatic_arc.nodes.arc_node import ArcNode
-from pneumatic_arc.nodes.common import init, spin, start_error, stop_on_signals
+from pneumatic_arc.nodes.common import declare, init, spin, start_error, stop_on_signals
 from pneumatic_arc.nodes.intra_process import IntraProcess
 from pneumatic_arc.nodes.kalman_node import KalmanNode
 from pneumatic_arc.nodes.pid_node import PidNode
@@ -30,16 +30,30 @@ from pneumatic_arc.nodes.trajectory_node import TrajectoryNode
 from pneumatic_arc.rig.backend import RigError
 
 
+def _choices() -> tuple[str, bool]:
+    """``controller`` (arc | pid) and ``use_intra_process_comms``, read as the nodes read their
+    parameters (``-p``, a parameter file's ``/**`` section: what ``ros2 launch`` writes)."""
+    probe = rclpy.create_node('composed_session')
+    try:
+        controller = declare(probe, 'controller', 'arc', 'arc | pid: the controller node of the session')
+        intra = declare(probe, 'use_intra_process_comms', True, 'the per-period topics handed over in the process')
+    finally:
+        probe.destroy_node()
+    if controller not in ('arc', 'pid'):
+        msg = f"composed_session: controller must be 'arc' or 'pid', not {controller!r}."
+        raise ValueError(msg)
+    return str(controller), bool(intra)
+
+
 def main(args: list[str] | None = None) -> int:
     argv = sys.argv if args is None else args
     if init(argv):
         return 2
-    controller = 'pid' if any(a == 'controller:=pid' for a in argv) else 'arc'
-    intra_process = not any(a == 'use_intra_process_comms:=false' for a in argv)
     stop = stop_on_signals()
     nodes: list[Node] = []
     status = 0
     try:
+        controller, intra_process = _choices()
         # the control chain's subscriptions first: a sample's deliveries are handled in that order, the
         # recorder's after the controller's
         nodes = [KalmanNode(), TrajectoryNode(), ArcNode() if controller == 'arc' else PidNode()]
