@@ -16,7 +16,7 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import rclpy
 from builtin_interfaces.msg import Time
@@ -31,6 +31,9 @@ from pneumatic_arc import strict_json
 from pneumatic_arc.cdr import Codec
 from pneumatic_arc.realtime import CpuMeter, RealtimeReport, RealtimeRequest, set_up
 from pneumatic_arc.rig.backend import RigError
+
+if TYPE_CHECKING:
+    from pneumatic_arc.nodes.intra_process import IntraProcess
 
 # Lockstep needs every sample: by default the sensor streams are reliable with a deep queue, which a
 # best-effort subscriber (a plotting tool, a rig-side monitor) still accepts. In real time a late
@@ -245,7 +248,8 @@ class Runtime:
         Path(self.stats_file).write_text(strict_json.dumps(stats, indent=2, default=str) + '\n')
 
 
-def spin(nodes: Sequence[Node], stop: dict[str, bool], until: Callable[[], bool], intra: Any = None) -> None:
+def spin(nodes: Sequence[Node], stop: dict[str, bool], until: Callable[[], bool],
+         intra: IntraProcess | None = None) -> None:
     """Spin every node on one EventsExecutor until ``stop['now']`` or ``until()``.
 
     A node with a wall-clock loop (the bridge in real time) has ``next_deadline()`` (monotonic
