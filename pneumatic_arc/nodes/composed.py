@@ -63,6 +63,9 @@ def main(args: list[str] | None = None) -> int:
         nodes.append(plant)
         # the bridge's deliveries before the recorder's: a period's commands reach the rig first
         intra = IntraProcess.wire([*nodes[:3], plant, recorder]) if intra_process else None
+        if intra is not None:  # the session's statistics say how each wired topic went
+            own = plant.runtime.extra
+            plant.runtime.extra = lambda: {**(own() if own is not None else {}), 'intra_process': intra.report()}
         plant.runtime.apply()
         # the recorder ends itself at the last period's command; if that period never came (a real-time
         # rig whose last sample was lost) the session ends a second after the bridge did
@@ -72,9 +75,6 @@ def main(args: list[str] | None = None) -> int:
             intra.drain(0)  # what is still queued reaches the recorder before it closes the bag
         recorder.close()
         plant.close()
-        if intra is not None:
-            own = plant.runtime.extra
-            plant.runtime.extra = lambda: {**(own() if own is not None else {}), 'intra_process': intra.report()}
         plant.runtime.write_stats()
         status = plant.exit_status
     except (KeyboardInterrupt, ExternalShutdownException):
