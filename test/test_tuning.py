@@ -38,7 +38,7 @@ def test_search_is_seeded_starts_at_the_defaults_and_stays_in_its_box(kind: str,
     assert first == again  # one answer for a budget and a seed
     defaults = {**dataclasses.asdict(ArcParams() if kind == 'arc' else PidParams()),
                 **dataclasses.asdict(KalmanParams())}
-    box = tuning.SEARCH_SPACE[kind]
+    box = tuning.search_space(kind, cfg)
     for name, value in first[0].values.items():  # evaluation 1: the code's defaults (clipped to the box)
         lo, hi = box[name]
         assert value == pytest.approx(min(max(float(defaults[name]), lo), hi), rel=1e-5)
@@ -46,8 +46,16 @@ def test_search_is_seeded_starts_at_the_defaults_and_stays_in_its_box(kind: str,
         assert set(trial.values) == set(box)
         assert all(box[n][0] * (1 - 1e-6) <= v <= box[n][1] * (1 + 1e-6) for n, v in trial.values.items())
         assert trial.cost > 0.0 and not math.isnan(trial.cost)
-    # both controllers search the Kalman noise the same way
+    # both controllers search the Kalman noise the same way, and where their file inverts the
+    # spool's play, how far a reversal must go before the inverse turns (absent without a play)
     assert all(n in tuning.SEARCH_SPACE['arc'] and n in tuning.SEARCH_SPACE['pid'] for n in tuning.KALMAN_KEYS)
+    if kind == 'arc':
+        with_play = dataclasses.replace(cfg, arc=dataclasses.replace(cfg.arc, valve_hysteresis_v=0.04))
+    else:
+        with_play = dataclasses.replace(cfg, pid=dataclasses.replace(cfg.pid, valve_hysteresis_v=0.04))
+    own = cfg.arc if kind == 'arc' else cfg.pid
+    assert ('valve_play_reversal_v' in box) == (own.valve_hysteresis_v > 0)
+    assert set(tuning.search_space(kind, with_play)) == set(tuning.SEARCH_SPACE[kind])
 
 
 def test_plant_variants_add_every_scenario_on_each_changed_plant(tmp_path: Path) -> None:
@@ -83,13 +91,13 @@ def test_optuna_search_is_seeded_starts_at_the_defaults_and_does_not_depend_on_j
     two = optuna_search.tune('pid', [sc], cfg, budget=6, sampler=sampler, seed=3, batch=3, jobs=2)
     assert one == two  # ask and tell in fixed batches: where the trials ran does not matter
     assert len(one) == 6
-    assert one[0].values == pytest.approx(tuning.defaults_in_box('pid'), rel=1e-5)  # trial 0
-    box = tuning.SEARCH_SPACE['pid']
+    assert one[0].values == pytest.approx(tuning.defaults_in_box('pid', cfg), rel=1e-5)  # trial 0
+    box = tuning.search_space('pid', cfg)
     assert all(box[n][0] * (1 - 1e-6) <= v <= box[n][1] * (1 + 1e-6) for t in one for n, v in t.values.items())
     other = optuna_search.tune('pid', [sc], cfg, budget=6, sampler=sampler, seed=4, batch=3, jobs=1)
     assert [t.values for t in other[1:]] != [t.values for t in one[1:]]  # the seed matters
     start = tuning.config_in_box('pid', cfg)  # --from-config: the shipped gains are trial 0
-    assert start != tuning.defaults_in_box('pid')
+    assert start != tuning.defaults_in_box('pid', cfg)
     going_on = optuna_search.tune('pid', [sc], cfg, budget=4, sampler=sampler, seed=3, batch=2, start=start)
     assert going_on[0].values == pytest.approx(start, rel=1e-5)
 

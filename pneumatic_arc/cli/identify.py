@@ -15,13 +15,16 @@ from pneumatic_arc.experiment import scenario
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
-    from plant_sim.flow_bench import sweep
+    from plant_sim.flow_bench import play_test, sweep
     from plant_sim.params import PlantParams
     from pneumatic_arc.control import identification
     from pneumatic_arc.control.flow_model import FlowModelParams
     from pneumatic_arc.control.identification import fit_from_sweep
 
     out = output_file(args.out, config_file.DEFAULT_AREA_MAP, '--out')
+    play: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    if args.play_csv:
+        play = identification.read_play_csv(Path(args.play_csv))
     if args.from_csv:
         u, q_in, q_out = identification.read_sweep_csv(Path(args.from_csv))
         p_test, p_amb, temp = args.test_pressure_pa, args.ambient_pressure_pa, args.temperature_k
@@ -34,12 +37,27 @@ def cmd_identify(args: argparse.Namespace) -> int:
         origin = f'Flow sweep of the simulated valve at {p_test:.0f} Pa upstream, seed {args.seed}'
         if args.save_sweep:
             identification.write_sweep_csv(Path(args.save_sweep), u, q_in, q_out)
+        if play is None:  # its own generator (seed + 1): the sweep's draws and so the map stay as they were
+            test = play_test(plant, np.round(np.arange(5.0, 10.0 + 1e-9, 0.02), 6),
+                             rng=np.random.default_rng(args.seed + 1))
+            play = test.voltage_v, test.flow_up_kg_s, test.flow_down_kg_s
+            if args.save_play:
+                identification.write_play_csv(Path(args.save_play), *play)
+    spool_play_v = None
+    if play is not None:
+        try:
+            spool_play_v = max(0.0, identification.play_width(*play))
+        except ValueError as exc:
+            raise UserError(f"{args.play_csv or 'the play test'}: {exc}") from None
     amap = fit_from_sweep(u, q_in, q_out, test_pressure_pa=p_test, ambient_pressure_pa=p_amb, temperature_k=temp,
                           model=FlowModelParams())
     command = 'pneumatic-arc identify-valve ' + ' '.join(shlex.quote(a) for a in sys.argv[2:])
     amap.save(out, f'Effective throttling area A_e(u) per flow path (seed Fig. 2), fitted off line.\n'
                    f'Produced by: {command.strip()}\n'
-                   f'{origin}, {len(u)} voltages.')
+                   f'{origin}, {len(u)} voltages.'
+                   + ('' if spool_play_v is None else f'\nSpool play from a sweep up and down of the charging path '
+                                                     f'({args.play_csv or "simulated"}).'),
+              spool_play_v=spool_play_v)
     if args.plot:
         from pneumatic_arc.control.flow_model import path_gain
         from pneumatic_arc.evaluation.figures import area_map_figure
@@ -49,6 +67,11 @@ def cmd_identify(args: argparse.Namespace) -> int:
         print(f'fit plotted to {args.plot}')
     print(f'wrote {out}: {len(u)} points, A_in(10 V) = {amap.charging_area_m2[-1]:.3e} m^2, '
           f'A_out(0 V) = {amap.discharging_area_m2[0]:.3e} m^2')
+    if spool_play_v is None:
+        print('spool play not measured (no --play-csv): valve_hysteresis_v of the controllers stays as set')
+    else:
+        print(f'spool play {spool_play_v:.4f} V: set valve_hysteresis_v of arc_node and pid_node to it '
+              f'(config/arc.yaml, config/pid.yaml)')
     return 0
 
 

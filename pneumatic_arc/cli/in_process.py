@@ -100,7 +100,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     command = 'pneumatic-arc tune ' + ' '.join(shlex.quote(a) for a in sys.argv[2:])
     header_lines = [f'{args.controller.upper()} session parameters of pneumatic_arc {__version__} '
                     '(ROS 2 parameter file).',
-                    'Values not searched by the command below are the dataclass defaults.']
+                    'Values not searched by the command below are kept from the file it read.']
     kept = [f'tuned {args.controller}: {command}  (cost {best.cost:.4f})']
     config_file.write(cfg_path, new, args.controller, '\n'.join(header_lines + kept))
     print(f'wrote {cfg_path}')

@@ -75,6 +75,9 @@ def build_parser() -> argparse.ArgumentParser:
     ident.add_argument('--temperature-k', type=float, default=rig.ambient_temperature_k,
                        help='with --from-csv: upstream temperature [K]')
     ident.add_argument('--save-sweep', help='write the simulated sweep as CSV (the --from-csv format)')
+    ident.add_argument('--play-csv', help="measured play test of a real valve (the spool's hysteresis): "
+                                          'voltage_v,charging_flow_up_kg_s,charging_flow_down_kg_s')
+    ident.add_argument('--save-play', help='write the simulated play test as CSV (the --play-csv format)')
     ident.add_argument('--plot', help='PNG of the measured areas and the fitted map')
     ident.set_defaults(func=cmd_identify)
 

@@ -27,7 +27,10 @@ least squares explain the same residual and C_q drifts away from the truth (seen
 the valve was 25 % larger). The control law uses d_p0_hat of Eq. (16) only.
 
 Step 3: solve q_m(u) = alpha_in q_in(u) - alpha_out q_out(u) = q_md for u with the estimated C_q
-and the fitted A_e(u) map; clamp to 0..10 V and report saturation.
+and the fitted A_e(u) map; clamp to 0..10 V and report saturation. The seed's valve is static; a
+real spool has play, so the voltage solved for is where the spool must be, and the command sent
+is the inverse of that play (``valve_hysteresis_v``, measured on the flow bench;
+:mod:`pneumatic_arc.control.backlash`, 0 sends the voltage unchanged).
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ import numpy as np
 from numba import njit
 
 from plant_sim.param_spec import ParameterError, param, validate
+from pneumatic_arc.control import backlash
 from pneumatic_arc.control.area_map import AreaMap, grid_areas, grid_invert
 from pneumatic_arc.control.chamber_model import ChamberModel
 from pneumatic_arc.control.flow_model import FlowModelParams, path_gain_of
@@ -66,6 +70,12 @@ class ArcParams:
     feedforward_lead_s: float = param(0.0, unit='s', lo=0.0, hi=0.05,
                                       doc='q_mda takes dp_bd/dt this far ahead (rounded to periods): leads the '
                                           'lag of spool, sensor and filter (docs/equations.md)')
+    valve_hysteresis_v: float = param(0.0, unit='V', lo=0.0, hi=1.0,
+                                      doc="width of the spool's play, measured by identify-valve: the command "
+                                          'is its inverse (0: the static valve of the seed)')
+    valve_play_reversal_v: float = param(0.0, unit='V', lo=0.0, hi=1.0,
+                                         doc='the inverse of the play changes side once the voltage wanted has '
+                                             'reversed by more than this (0: at every reversal)')
     d_p0_max_pa_per_s: float = param(3.0e5, unit='Pa/s', lo=0.0, hi=1e8,
                                      doc='projection bound |d_p0_hat| <= this, Eq. (16)')
     adapt_cq: bool = param(True, unit='', doc='estimate C_q on line (Step 2)')
@@ -127,11 +137,13 @@ class ArcOutput:
 # --- the compiled step: slots of the packed constants, the state vector and the output ---------
 (P_KP, P_KS1, P_ETA, P_GAMMA_D, P_DELTA, P_DP0_MAX, P_ADAPT, P_TAU, P_FORGETTING, P_NORMALISATION, P_GAIN_LIMIT,
  P_PERIOD, P_R, P_TS, P_ALPHA, P_ALPHA_IN, P_ALPHA_OUT, P_B, P_LAM, P_CHOKED, P_EDGE, P_AREA, P_V0, P_STROKE,
- P_P_AMB) = range(25)
-N_CONSTANTS = 25
-X_DP0, X_PF, X_KNOWNF, X_LAST_V, X_FALLBACK, X_FILTER_TAU, X_FILTER_W, X_EPS = range(8)
-X_PHI = 8
-"""phi_f, the filtered regressor, fills slots 8..14 of the state vector."""
+ P_P_AMB, P_PLAY, P_REVERSAL) = range(27)
+N_CONSTANTS = 27
+X_DP0, X_PF, X_KNOWNF, X_LAST_V, X_FALLBACK, X_FILTER_TAU, X_FILTER_W, X_EPS, X_SIDE = range(9)
+"""X_LAST_V is where the spool is (the last command behind the model of its play), X_SIDE the
+side of the play the command sits on."""
+X_PHI = 9
+"""phi_f, the filtered regressor, fills slots 9..15 of the state vector."""
 N_STATE = X_PHI + 7
 (O_VOLTAGE, O_SATURATED, O_ERROR, O_Q_MD, O_Q_MDA, O_Q_MDS1, O_Q_MDS2, O_DP0, O_CQ_IN, O_CQ_OUT,
  O_AREA) = 0, 1, 2, 3, 4, 5, 6, 7, 8, 11, 14
@@ -152,7 +164,8 @@ def constants(params: ArcParams, chamber: ChamberModel, model: FlowModelParams, 
     c[P_B], c[P_LAM] = model.critical_ratio, model.laminar_ratio
     c[P_CHOKED], c[P_EDGE] = model.choked_flow_parameter, model.laminar_edge_root
     c[P_AREA], c[P_V0], c[P_STROKE] = chamber.piston_area_m2, chamber.dead_volume_m3, chamber.stroke_m
-    c[P_P_AMB] = chamber.ambient_pressure_pa
+    c[P_P_AMB], c[P_PLAY] = chamber.ambient_pressure_pa, params.valve_hysteresis_v
+    c[P_REVERSAL] = params.valve_play_reversal_v
     return c
 
 
@@ -181,6 +194,7 @@ def arc_step(c: np.ndarray, x: np.ndarray, beta: np.ndarray, gamma: np.ndarray, 
         out[O_Q_MD] = out[O_Q_MDA] = out[O_Q_MDS1] = out[O_Q_MDS2] = out[O_AREA] = 0.0
         out[O_DP0] = x[X_DP0]
         out[O_CQ_IN:O_CQ_IN + 6] = beta[:6]
+        x[X_LAST_V] = backlash.spool_after(x[X_LAST_V], x[X_FALLBACK], c[P_PLAY])
         return
     stroke = c[P_STROKE]
     volume = c[P_V0] + c[P_AREA] * (stroke - max(0.0, min(stroke, pos)))  # V_b = V_b0 + A_b (L - x)
@@ -205,14 +219,16 @@ def arc_step(c: np.ndarray, x: np.ndarray, beta: np.ndarray, gamma: np.ndarray, 
     c_out = c[P_ALPHA_OUT] * (beta[3] + beta[4] * pr_out + beta[5] * pr_out**2) * g_out
     voltage, saturated = grid_invert(grid, q_md, c_in, c_out)
     a_in, a_out = grid_areas(grid, voltage)
-    out[O_VOLTAGE], out[O_SATURATED], out[O_ERROR] = voltage, 1.0 if saturated else 0.0, e_p
+    # the command that puts the spool, behind its play, at that voltage
+    command, x[X_SIDE] = backlash.inverse(x[X_LAST_V], x[X_SIDE], voltage, c[P_PLAY], c[P_REVERSAL])
+    out[O_VOLTAGE], out[O_SATURATED], out[O_ERROR] = command, 1.0 if saturated else 0.0, e_p
     out[O_Q_MD], out[O_Q_MDA], out[O_Q_MDS1], out[O_Q_MDS2] = q_md, q_mda, q_mds1, q_mds2
     out[O_AREA] = a_in if voltage >= 5.0 else a_out
     _adapt(c, x, beta, gamma, lower, upper, grid, e_p, p_b, v, volume, g_in, pr_in, g_out, pr_out)
     # the estimates after this period's adaptation (those the next period's command will use)
     out[O_DP0] = x[X_DP0]
     out[O_CQ_IN:O_CQ_IN + 6] = beta[:6]
-    x[X_LAST_V] = voltage
+    x[X_LAST_V] = backlash.spool_after(x[X_LAST_V], command, c[P_PLAY])
 
 
 @njit(cache=True, error_model='numpy')
@@ -307,6 +323,7 @@ def initial_state() -> np.ndarray:
     x[X_PF] = math.nan  # set from the first pressure the controller sees
     x[X_FILTER_TAU] = math.nan  # the filter weight is computed at the first step
     x[X_LAST_V] = x[X_FALLBACK] = 5.0
+    x[X_SIDE] = 1.0
     return x
 
 

@@ -90,9 +90,12 @@ class AreaMap:
         return grid_invert(self.grid, float(desired_flow_kg_s), float(charging_gain), float(discharging_gain))
 
     # --- files ---------------------------------------------------------------------------
-    def save(self, path: Path, header: str) -> None:
-        """Write the map as YAML with a comment header saying where it came from."""
+    def save(self, path: Path, header: str, *, spool_play_v: float | None = None) -> None:
+        """Write the map as YAML with a comment header saying where it came from, and the spool's
+        measured play if there is one (the controllers take it as ``valve_hysteresis_v``)."""
         lines = [f'# {line}' for line in header.splitlines()]
+        if spool_play_v is not None:
+            lines.append(f'spool_play_v: {spool_play_v:.4f}  # [V] measured: valve_hysteresis_v of both controllers')
         lines.append('voltage_v: [' + ', '.join(f'{v:.4f}' for v in self.voltage_v) + ']')
         lines.append('charging_area_m2: [' + ', '.join(f'{a:.6e}' for a in self.charging_area_m2) + ']')
         lines.append('discharging_area_m2: [' + ', '.join(f'{a:.6e}' for a in self.discharging_area_m2) + ']')

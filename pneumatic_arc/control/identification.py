@@ -3,6 +3,10 @@
 Each measured steady flow is divided by the model's flow per unit area at the test condition,
 Eq. (2) with the nominal C_q = 1: A_e = q / (C_m(p_r) p_up / sqrt(T)). The points are then made
 strictly monotone per path (:func:`pneumatic_arc.control.area_map.fit_area_map`).
+
+The spool's play w comes from a sweep up and a sweep down of one path (:func:`play_width`): the
+spool rests w/2 behind the command either way, so at equal flow q the two sweeps' voltages differ
+by w, v_up(q) - v_down(q) = w.
 """
 
 from __future__ import annotations
@@ -28,7 +32,23 @@ def fit_from_sweep(voltage_v: np.ndarray, charging_flow_kg_s: np.ndarray, discha
     return fit_area_map(voltage_v, a_in, a_out, leak_floor_m2=leak_floor, source=source)
 
 
+def play_width(voltage_v: np.ndarray, flow_up_kg_s: np.ndarray, flow_down_kg_s: np.ndarray) -> float:
+    """The spool's play [V] (module docstring): the median over the down sweep's points of
+    v_up(q) - v, with v_up(q) interpolated on the up sweep, over flows between 10 % and 90 % of
+    the largest (where the path is open, away from leakage and from full opening)."""
+    u = np.asarray(voltage_v, dtype=float)
+    up, down = np.asarray(flow_up_kg_s, dtype=float), np.asarray(flow_down_kg_s, dtype=float)
+    top = float(max(up.max(), down.max()))
+    order = np.argsort(up)
+    inside = (down > 0.1 * top) & (down < 0.9 * top)
+    if top <= 0.0 or np.count_nonzero(inside) < 5:
+        msg = 'play test: needs at least 5 points with the path between 10 % and 90 % of its largest flow.'
+        raise ValueError(msg)
+    return float(np.median(np.interp(down[inside], up[order], u[order]) - u[inside]))
+
+
 SWEEP_COLUMNS = ('voltage_v', 'charging_flow_kg_s', 'discharging_flow_kg_s')
+PLAY_COLUMNS = ('voltage_v', 'charging_flow_up_kg_s', 'charging_flow_down_kg_s')
 
 
 class SweepFileError(TableError):
@@ -51,3 +71,21 @@ def read_sweep_csv(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def write_sweep_csv(path: Path, voltage_v: np.ndarray, charging: np.ndarray, discharging: np.ndarray) -> None:
     """The sweep in the format :func:`read_sweep_csv` reads."""
     write_columns_csv(path, dict(zip(SWEEP_COLUMNS, (voltage_v, charging, discharging), strict=True)))
+
+
+def read_play_csv(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A measured play test: header ``voltage_v,charging_flow_up_kg_s,charging_flow_down_kg_s``."""
+    try:
+        data = read_columns_csv(path, PLAY_COLUMNS, row_hint='a voltage and two non-negative mass flows',
+                                row_ok=lambda row: row[1] >= 0 and row[2] >= 0)
+    except TableError as exc:
+        raise SweepFileError(str(exc)) from None
+    if len(data) < 5 or np.any(np.diff(data[:, 0]) <= 0):
+        msg = f'{path}: needs at least 5 rows with voltages rising strictly.'
+        raise SweepFileError(msg)
+    return data[:, 0].copy(), data[:, 1].copy(), data[:, 2].copy()
+
+
+def write_play_csv(path: Path, voltage_v: np.ndarray, flow_up: np.ndarray, flow_down: np.ndarray) -> None:
+    """The play test in the format :func:`read_play_csv` reads."""
+    write_columns_csv(path, dict(zip(PLAY_COLUMNS, (voltage_v, flow_up, flow_down), strict=True)))

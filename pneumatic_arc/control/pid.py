@@ -7,7 +7,9 @@ u = u_bias + P + I + D, clamped to [u_clamp_min, u_clamp_max] (within 0..10 V), 
   ``derivative_filter_time_constant_s`` (exact discretisation), so noise is not amplified;
 - I = integral of i e, clamped to [i_clamp_min, i_clamp_max], with anti-windup:
   ``back_calculation`` (dI/dt = i e + (u_sat - u)/T_t) or ``conditional_integration``
-  (integrate only while unsaturated or while the error drives out of saturation), or ``none``.
+  (integrate only while unsaturated or while the error drives out of saturation), or ``none``;
+- the command sent is the inverse of the spool's play (``valve_hysteresis_v``, measured on the
+  flow bench; :mod:`pneumatic_arc.control.backlash`, 0 sends u unchanged), as for ARC.
 
 Parameter names follow ros2_control's control_toolbox PID where it has one.
 """
@@ -21,6 +23,7 @@ import numpy as np
 from numba import njit
 
 from plant_sim.param_spec import ParameterError, param, validate
+from pneumatic_arc.control import backlash
 
 ANTIWINDUP_STRATEGIES = ('none', 'back_calculation', 'conditional_integration')
 
@@ -44,6 +47,12 @@ class PidParams:
     tracking_time_constant: float = param(0.05, unit='s', lo=1e-5, hi=100.0, lo_open=True,
                                           doc='T_t of back-calculation')
     use_estimate: bool = param(True, unit='', doc='act on the Kalman estimate (true) or the raw pressure')
+    valve_hysteresis_v: float = param(0.0, unit='V', lo=0.0, hi=1.0,
+                                      doc="width of the spool's play, measured by identify-valve: the command "
+                                          'is its inverse (0: sent unchanged)')
+    valve_play_reversal_v: float = param(0.0, unit='V', lo=0.0, hi=1.0,
+                                         doc='the inverse of the play changes side once the voltage wanted has '
+                                             'reversed by more than this (0: at every reversal)')
 
     def __post_init__(self) -> None:
         validate(self, 'PidParams')
@@ -73,10 +82,12 @@ class PidOutput:
 
 # --- the compiled step: packed constants and state -----------------------------------------
 (P_P, P_I, P_D, P_FILTER_W, P_I_MAX, P_I_MIN, P_U_MAX, P_U_MIN, P_BIAS, P_STRATEGY, P_TRACKING,
- P_PERIOD) = range(12)
-N_CONSTANTS = 12
-X_INTEGRAL, X_FILTERED = range(2)
-N_STATE = 2
+ P_PERIOD, P_PLAY, P_REVERSAL) = range(14)
+N_CONSTANTS = 14
+X_INTEGRAL, X_FILTERED, X_SPOOL, X_SIDE = range(4)
+"""X_SPOOL: where the spool is (the last command behind the model of its play), X_SIDE the side
+of the play the command sits on."""
+N_STATE = 4
 O_VOLTAGE, O_SATURATED, O_ERROR, O_P, O_I, O_D = range(6)
 N_OUTPUT = 6
 
@@ -90,6 +101,7 @@ def constants(params: PidParams, period_s: float) -> np.ndarray:
     c[P_U_MAX], c[P_U_MIN], c[P_BIAS] = params.u_clamp_max, params.u_clamp_min, params.u_bias_v
     c[P_STRATEGY] = float(ANTIWINDUP_STRATEGIES.index(params.antiwindup_strategy))
     c[P_TRACKING], c[P_PERIOD] = params.tracking_time_constant, period_s
+    c[P_PLAY], c[P_REVERSAL] = params.valve_hysteresis_v, params.valve_play_reversal_v
     return c
 
 
@@ -100,6 +112,7 @@ def pid_step(c: np.ndarray, x: np.ndarray, pressure_pa: float, desired_pa: float
     if not (math.isfinite(pressure_pa) and math.isfinite(desired_pa)):
         out[O_VOLTAGE], out[O_SATURATED], out[O_ERROR] = c[P_BIAS], 1.0, math.nan
         out[O_P], out[O_I], out[O_D] = 0.0, x[X_INTEGRAL], 0.0
+        x[X_SPOOL] = backlash.spool_after(x[X_SPOOL], c[P_BIAS], c[P_PLAY])
         return
     e = (desired_pa - pressure_pa) / 1000.0  # kPa
     # D: derivative of the low-passed error, e_f += w (e - e_f), w = 1 - exp(-T/tau)
@@ -122,7 +135,9 @@ def pid_step(c: np.ndarray, x: np.ndarray, pressure_pa: float, desired_pa: float
     else:
         x[X_INTEGRAL] += t * c[P_I] * e
     x[X_INTEGRAL] = min(max(x[X_INTEGRAL], c[P_I_MIN]), c[P_I_MAX])
-    out[O_VOLTAGE], out[O_SATURATED], out[O_ERROR] = u, 1.0 if saturated else 0.0, e * 1000.0
+    command, x[X_SIDE] = backlash.inverse(x[X_SPOOL], x[X_SIDE], u, c[P_PLAY], c[P_REVERSAL])
+    x[X_SPOOL] = backlash.spool_after(x[X_SPOOL], command, c[P_PLAY])
+    out[O_VOLTAGE], out[O_SATURATED], out[O_ERROR] = command, 1.0 if saturated else 0.0, e * 1000.0
     out[O_P], out[O_I], out[O_D] = p_term, x[X_INTEGRAL], d_term
 
 
@@ -131,7 +146,9 @@ class PidController:
 
     def __init__(self, params: PidParams, period_s: float) -> None:
         self.period_s = period_s
-        self.state = np.array([0.0, math.nan])  # integral [V], low-passed error [kPa] (set at the first step)
+        # integral [V], low-passed error [kPa] (set at the first step), the spool at the closed centre [V],
+        # the command on the play's upper side
+        self.state = np.array([0.0, math.nan, 5.0, 1.0])
         self._out = np.zeros(N_OUTPUT)
         self.set_params(params)
 

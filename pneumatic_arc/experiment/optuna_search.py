@@ -1,6 +1,6 @@
 """The same tuning on Optuna (``tune --sampler cmaes|tpe``): a well-kept optimizer, resumable.
 
-Same box (log-uniform over :data:`tuning.SEARCH_SPACE`), same cost (:func:`tuning.evaluate`), same
+Same box (log-uniform over :func:`tuning.search_space`), same cost (:func:`tuning.evaluate`), same
 scenarios, plant variants and budget as the legacy search, for both controllers alike; trial 0 is
 the code's defaults. The study is driven by ask and tell in fixed-size batches: ask ``batch``
 trials, evaluate them through one executor (``jobs`` worker processes or a Dask ``cluster``, see
@@ -24,7 +24,7 @@ from typing import Any
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import engine
 from pneumatic_arc.experiment.scenario import Scenario
-from pneumatic_arc.experiment.tuning import SEARCH_SPACE, Trial, defaults_in_box, evaluate
+from pneumatic_arc.experiment.tuning import Trial, defaults_in_box, evaluate, search_space
 
 SAMPLERS = ('cmaes', 'tpe')
 DEFAULT_BATCH = 8
@@ -51,8 +51,8 @@ def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerCo
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     space: dict[str, BaseDistribution] = {n: FloatDistribution(lo, hi, log=True)
-                                          for n, (lo, hi) in SEARCH_SPACE[kind].items()}
-    first = defaults_in_box(kind) if start is None else start
+                                          for n, (lo, hi) in search_space(kind, cfg).items()}
+    first = defaults_in_box(kind, cfg) if start is None else start
     if sampler == 'cmaes':
         with warnings.catch_warnings():  # x0 is marked for removal in Optuna 6; pinned 5.1 has it
             warnings.simplefilter('ignore')

@@ -37,12 +37,15 @@ TUNING_SEED_OFFSET = 1000
 SEARCH_SPACE: dict[str, dict[str, tuple[float, float]]] = {
     'arc': {'k_p_per_s': (1.0, 500.0), 'k_s1_pa_per_s': (1e2, 1e6), 'eta_pa': (200.0, 1e5),
             'gamma_d_per_s': (1.0, 1e4), 'flow_error_bound': (0.01, 0.6), 'feedforward_lead_s': (1e-4, 1e-2),
-            'process_noise_pa_per_s2': (1e5, 1e8)},
+            'valve_play_reversal_v': (1e-3, 0.2), 'process_noise_pa_per_s2': (1e5, 1e8)},
     'pid': {'p': (0.005, 2.0), 'i': (0.01, 50.0), 'd': (1e-6, 0.05),
-            'derivative_filter_time_constant_s': (5e-4, 0.05), 'process_noise_pa_per_s2': (1e5, 1e8)},
+            'derivative_filter_time_constant_s': (5e-4, 0.05), 'valve_play_reversal_v': (1e-3, 0.2),
+            'process_noise_pa_per_s2': (1e5, 1e8)},
 }
 KALMAN_KEYS = ('process_noise_pa_per_s2',)
-"""Searched for both controllers alike: each gets the Kalman filter that suits it."""
+"""Searched for both controllers alike: each gets the Kalman filter that suits it. So is
+``valve_play_reversal_v``, where the inverse of the spool's play trades the command's chatter
+(TV) against the error (the play itself, ``valve_hysteresis_v``, is measured, not searched)."""
 
 
 def parse_variant(text: str) -> dict[str, Any]:
@@ -109,21 +112,31 @@ def evaluate(args: tuple[str, list[Scenario], config_file.ControllerConfig, dict
     return float(np.mean(costs))
 
 
+def search_space(kind: str, cfg: config_file.ControllerConfig) -> dict[str, tuple[float, float]]:
+    """The box searched for ``kind`` starting from ``cfg``: :data:`SEARCH_SPACE`, without
+    ``valve_play_reversal_v`` where the file inverts no play (``valve_hysteresis_v`` = 0), so a
+    file without it is searched exactly as before the inverse existed."""
+    space = dict(SEARCH_SPACE[kind])
+    if (cfg.arc if kind == 'arc' else cfg.pid).valve_hysteresis_v <= 0.0:
+        del space['valve_play_reversal_v']
+    return space
+
+
 def config_in_box(kind: str, cfg: config_file.ControllerConfig) -> dict[str, float]:
     """The searched parameters as ``cfg`` has them, clipped into the box: the start of a search that
     goes on from a parameter file's gains (``tune --from-config``)."""
-    return _in_box(kind, cfg.arc if kind == 'arc' else cfg.pid, cfg.kalman)
+    return _in_box(search_space(kind, cfg), cfg.arc if kind == 'arc' else cfg.pid, cfg.kalman)
 
 
-def defaults_in_box(kind: str) -> dict[str, float]:
-    """The code's defaults of the searched parameters, clipped into the box: every search's first
-    candidate (it never depends on the file it will overwrite)."""
-    return _in_box(kind, ArcParams() if kind == 'arc' else PidParams(), KalmanParams())
+def defaults_in_box(kind: str, cfg: config_file.ControllerConfig) -> dict[str, float]:
+    """The code's defaults of the parameters searched from ``cfg``, clipped into the box: every
+    search's first candidate (it never depends on the gains of the file it will overwrite)."""
+    return _in_box(search_space(kind, cfg), ArcParams() if kind == 'arc' else PidParams(), KalmanParams())
 
 
-def _in_box(kind: str, controller: Any, kalman: KalmanParams) -> dict[str, float]:
+def _in_box(space: dict[str, tuple[float, float]], controller: Any, kalman: KalmanParams) -> dict[str, float]:
     current: dict[str, Any] = {**dataclasses.asdict(controller), **dataclasses.asdict(kalman)}
-    return {n: min(max(float(current[n]), lo), hi) for n, (lo, hi) in SEARCH_SPACE[kind].items()}
+    return {n: min(max(float(current[n]), lo), hi) for n, (lo, hi) in space.items()}
 
 
 def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerConfig, *, budget: int, seed: int = 0,
@@ -131,11 +144,11 @@ def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerCo
          progress: Callable[[int, Trial, Trial], None] | None = None) -> list[Trial]:
     """Run the search on ``jobs`` processes or a Dask ``cluster`` (:mod:`engine`: one answer either
     way); returns every trial in order (the best is ``min(trials, key=cost)``)."""
-    space = SEARCH_SPACE[kind]
+    space = search_space(kind, cfg)
     names = list(space)
     lo = np.log10([space[n][0] for n in names])
     hi = np.log10([space[n][1] for n in names])
-    start = np.log10(list(defaults_in_box(kind).values()))
+    start = np.log10(list(defaults_in_box(kind, cfg).values()))
     rng = np.random.default_rng(seed)
     trials: list[Trial] = []
     explore = max(1, budget // 3)

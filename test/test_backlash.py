@@ -1,0 +1,116 @@
+"""The inverse of the spool's play, against the simulator's play operator, and its measurement."""
+
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+import sys
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from ruamel.yaml import YAML
+
+from plant_sim import valve
+from plant_sim.flow_bench import play_test
+from plant_sim.params import PlantParams
+from pneumatic_arc.control import backlash
+from pneumatic_arc.control.identification import play_width
+from pneumatic_arc.experiment import config as config_file
+from pneumatic_arc.experiment import runner, scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(0.0, 0.5), st.sampled_from([0.0, 0.0, 0.01, 0.1]),
+       st.lists(st.floats(0.0, 10.0), min_size=1, max_size=60))
+def test_the_inverse_puts_the_simulated_spool_where_it_is_wanted(width: float, reversal: float,
+                                                                   wanted: list[float]) -> None:
+    """Through the simulator's play operator the spool lands on the wanted voltage (a controller's
+    0..10 V, away from the ends by half the play) exactly, or within ``reversal`` when small
+    reversals are let through the play; the inverse's model of the spool is the simulator's spool."""
+    model = spool = valve.CENTRE_V
+    side = 1.0
+    for u_d in wanted:
+        command, side = backlash.inverse(model, side, u_d, width, reversal)
+        assert 0.0 <= command <= 10.0
+        spool = valve.backlash(spool, command, width)
+        model = backlash.spool_after(model, command, width)
+        assert model == spool
+        if width / 2 <= u_d <= 10.0 - width / 2:
+            assert abs(spool - u_d) <= reversal + 1e-12
+
+
+def test_no_play_sends_the_voltage_unchanged() -> None:
+    for u_d in (0.0, 4.99, 5.0, 7.3, 10.0):
+        assert backlash.inverse(5.0, 1.0, u_d, 0.0, 0.0) == (u_d, 1.0)
+        assert backlash.spool_after(5.0, u_d, 0.0) == u_d
+
+
+@pytest.mark.parametrize('controller', ['arc', 'pid'])
+def test_with_the_inverse_a_valve_with_play_runs_as_one_without(controller: Literal['arc', 'pid']) -> None:
+    """The closed loop on a plant with a 0.04 V play, the controller inverting exactly that play,
+    follows the loop on the same plant without play and without the inverse (to rounding) until
+    the carriage moves (valve A, open loop, has the play too and no inverse); the loop that
+    ignores the play hunts about the closed centre and tracks worse."""
+    sc = scenario.load(ROOT / 'config/scenarios/step_moving.yaml')
+    quiet = dataclasses.replace(sc.plant, pressure_noise_std_pa=0.0, valve_hysteresis_v=0.04)
+    with_play = dataclasses.replace(sc, plant=quiet)
+    without = dataclasses.replace(sc, plant=dataclasses.replace(quiet, valve_hysteresis_enabled=False))
+    cfg = config_file.load(config_file.session_file(controller))
+
+    def true_error(s: scenario.Scenario, play_v: float) -> np.ndarray:
+        overrides: dict[str, object] = {'valve_hysteresis_v': play_v, 'valve_play_reversal_v': 0.0}
+        data = runner.run(s, controller, config=cfg, overrides=overrides).data
+        still = data['time_s'] < float(sc.motion_spec['start_s'])
+        return (data['p_b_true_pa'] - data['p_b_desired_pa'])[still]
+
+    inverted, ideal, ignored = true_error(with_play, 0.04), true_error(without, 0.0), true_error(with_play, 0.0)
+    assert np.max(np.abs(inverted - ideal)) < 1e-3  # Pa (0 here), against errors of up to ~1 kPa
+    assert np.mean(np.abs(ignored)) > 2.0 * np.mean(np.abs(inverted))
+
+
+@pytest.mark.parametrize('width', [0.0, 0.04, 0.2])
+def test_the_play_test_measures_the_simulated_play(width: float) -> None:
+    plant = PlantParams(valve_hysteresis_v=width, valve_hysteresis_enabled=width > 0)
+    for seed in range(3):
+        t = play_test(plant, np.round(np.arange(5.0, 10.0001, 0.02), 6), rng=np.random.default_rng(seed))
+        assert play_width(t.voltage_v, t.flow_up_kg_s, t.flow_down_kg_s) == pytest.approx(width, abs=0.004)
+
+
+def test_the_shipped_controllers_invert_the_play_the_valve_map_measured_or_none() -> None:
+    """Each shipped file inverts the play identify-valve measured, or none (README, "The spool's
+    play": the tuning rule kept it off this round); never another width."""
+    measured = YAML(typ='safe', pure=True).load((ROOT / 'config/valve_area_map.yaml').read_text())['spool_play_v']
+    assert measured == pytest.approx(0.04, abs=0.004)  # the simulated valve's play
+    for kind in ('arc', 'pid'):
+        cfg = config_file.load(config_file.session_file(kind))
+        width = (cfg.arc if kind == 'arc' else cfg.pid).valve_hysteresis_v
+        assert width == 0.0 or width == pytest.approx(measured, abs=5e-5), kind
+
+
+def test_identify_valve_reads_a_measured_play_test_and_refuses_a_bad_one(tmp_path: Path) -> None:
+    cli = [sys.executable, '-m', 'pneumatic_arc.cli', 'identify-valve', '--points', '41']
+    sim = subprocess.run([*cli, '--out', str(tmp_path / 'sim.yaml'), '--save-sweep', str(tmp_path / 's.csv'),
+                          '--save-play', str(tmp_path / 'p.csv')], cwd=ROOT, capture_output=True, text=True, check=True)
+    rig = subprocess.run([*cli, '--out', str(tmp_path / 'rig.yaml'), '--from-csv', str(tmp_path / 's.csv'),
+                          '--play-csv', str(tmp_path / 'p.csv')], cwd=ROOT, capture_output=True, text=True, check=True)
+    plays = [YAML(typ='safe', pure=True).load((tmp_path / f).read_text())['spool_play_v']
+             for f in ('sim.yaml', 'rig.yaml')]
+    assert plays[0] == plays[1] == pytest.approx(0.04, abs=0.004)
+    assert f'spool play {plays[0]:.4f} V' in sim.stdout and f'spool play {plays[1]:.4f} V' in rig.stdout
+    no_play = subprocess.run([*cli, '--out', str(tmp_path / 'n.yaml'), '--from-csv', str(tmp_path / 's.csv')],
+                             cwd=ROOT, capture_output=True, text=True, check=True)
+    assert 'not measured' in no_play.stdout
+    assert 'spool_play_v' not in (tmp_path / 'n.yaml').read_text()
+    (tmp_path / 'bad.csv').write_text('voltage_v,charging_flow_up_kg_s,charging_flow_down_kg_s\n5,0,0\n6,0,0\n7,0,0\n'
+                                      '8,0,0\n9,0,0\n')
+    for bad in ('bad.csv', 'missing.csv'):
+        out = subprocess.run([*cli, '--out', str(tmp_path / 'x.yaml'), '--play-csv', str(tmp_path / bad)], cwd=ROOT,
+                             capture_output=True, text=True)
+        assert out.returncode == 2 and 'Traceback' not in out.stderr and bad in out.stderr, out.stderr
+        assert not (tmp_path / 'x.yaml').exists()
