@@ -9,6 +9,8 @@ arc_node:
     gamma_d_per_s: 2093.53  # [1/s^2] adaptation rate Gamma_1 of d_p0_hat, Eq. (16)
     flow_error_bound: 0.310008  # [1] bound delta on the relative error of the delivered flow: the robust gain grows by delta/(1-delta) |dp/dt of q_mda| (docs/equations.md)
     feedforward_lead_s: 0.00357546  # [s] q_mda takes dp_bd/dt this far ahead (rounded to periods): leads the lag of spool, sensor and filter (docs/equations.md)
+    valve_hysteresis_v: 0.0  # [V] width of the spool's play, measured by identify-valve: the command is its inverse (0: sent unchanged, a static valve)
+    valve_play_reversal_v: 0.0  # [V] the inverse of the play changes side once the voltage wanted has reversed by more than this (0: at every reversal)
     d_p0_max_pa_per_s: 300000.0  # [Pa/s] projection bound |d_p0_hat| <= this, Eq. (16)
     adapt_cq: true  # [] estimate C_q on line (Step 2)
     cq_initial: '1.0 0.0 0.0'  # [1] a0 a1 a2 of C_q at start, both paths, Eq. (4)

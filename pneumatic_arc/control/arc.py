@@ -70,12 +70,8 @@ class ArcParams:
     feedforward_lead_s: float = param(0.0, unit='s', lo=0.0, hi=0.05,
                                       doc='q_mda takes dp_bd/dt this far ahead (rounded to periods): leads the '
                                           'lag of spool, sensor and filter (docs/equations.md)')
-    valve_hysteresis_v: float = param(0.0, unit='V', lo=0.0, hi=1.0,
-                                      doc="width of the spool's play, measured by identify-valve: the command "
-                                          'is its inverse (0: the static valve of the seed)')
-    valve_play_reversal_v: float = param(0.0, unit='V', lo=0.0, hi=1.0,
-                                         doc='the inverse of the play changes side once the voltage wanted has '
-                                             'reversed by more than this (0: at every reversal)')
+    valve_hysteresis_v: float = backlash.width_param()
+    valve_play_reversal_v: float = backlash.reversal_param()
     d_p0_max_pa_per_s: float = param(3.0e5, unit='Pa/s', lo=0.0, hi=1e8,
                                      doc='projection bound |d_p0_hat| <= this, Eq. (16)')
     adapt_cq: bool = param(True, unit='', doc='estimate C_q on line (Step 2)')

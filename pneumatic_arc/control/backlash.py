@@ -25,9 +25,25 @@ identify-valve`: the voltage shift between the sweep up and the sweep down at eq
 
 from __future__ import annotations
 
+from typing import Any
+
 from numba import njit
 
+from plant_sim.param_spec import param
+
 FULL_SCALE_V = 10.0
+
+
+def width_param() -> Any:
+    """The dataclass field of a controller's ``valve_hysteresis_v`` (ArcParams and PidParams alike)."""
+    return param(0.0, unit='V', lo=0.0, hi=1.0, doc="width of the spool's play, measured by identify-valve: the "
+                                                    'command is its inverse (0: sent unchanged, a static valve)')
+
+
+def reversal_param() -> Any:
+    """The dataclass field of a controller's ``valve_play_reversal_v``."""
+    return param(0.0, unit='V', lo=0.0, hi=1.0, doc='the inverse of the play changes side once the voltage '
+                                                    'wanted has reversed by more than this (0: at every reversal)')
 
 
 @njit(cache=True, error_model='numpy', inline='always')

@@ -57,15 +57,7 @@ class SweepFileError(TableError):
 
 def read_sweep_csv(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A measured flow sweep: header ``voltage_v,charging_flow_kg_s,discharging_flow_kg_s``, one row per voltage."""
-    try:
-        data = read_columns_csv(path, SWEEP_COLUMNS, row_hint='a voltage and two non-negative mass flows',
-                                row_ok=lambda row: row[1] >= 0 and row[2] >= 0)
-    except TableError as exc:
-        raise SweepFileError(str(exc)) from None
-    if len(data) < 3 or np.any(np.diff(data[:, 0]) <= 0) or data[0, 0] < 0 or data[-1, 0] > 10:
-        msg = f'{path}: needs at least 3 rows with voltages rising strictly within 0..10 V.'
-        raise SweepFileError(msg)
-    return data[:, 0].copy(), data[:, 1].copy(), data[:, 2].copy()
+    return _read_flows(path, SWEEP_COLUMNS, 3)
 
 
 def write_sweep_csv(path: Path, voltage_v: np.ndarray, charging: np.ndarray, discharging: np.ndarray) -> None:
@@ -75,13 +67,18 @@ def write_sweep_csv(path: Path, voltage_v: np.ndarray, charging: np.ndarray, dis
 
 def read_play_csv(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A measured play test: header ``voltage_v,charging_flow_up_kg_s,charging_flow_down_kg_s``."""
+    return _read_flows(path, PLAY_COLUMNS, 5)
+
+
+def _read_flows(path: Path, columns: tuple[str, ...], rows: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Voltages and two non-negative mass flows, at least ``rows`` rows, voltages rising strictly in 0..10 V."""
     try:
-        data = read_columns_csv(path, PLAY_COLUMNS, row_hint='a voltage and two non-negative mass flows',
+        data = read_columns_csv(path, columns, row_hint='a voltage and two non-negative mass flows',
                                 row_ok=lambda row: row[1] >= 0 and row[2] >= 0)
     except TableError as exc:
         raise SweepFileError(str(exc)) from None
-    if len(data) < 5 or np.any(np.diff(data[:, 0]) <= 0):
-        msg = f'{path}: needs at least 5 rows with voltages rising strictly.'
+    if len(data) < rows or np.any(np.diff(data[:, 0]) <= 0) or data[0, 0] < 0 or data[-1, 0] > 10:
+        msg = f'{path}: needs at least {rows} rows with voltages rising strictly within 0..10 V.'
         raise SweepFileError(msg)
     return data[:, 0].copy(), data[:, 1].copy(), data[:, 2].copy()
 

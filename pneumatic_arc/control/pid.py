@@ -47,12 +47,8 @@ class PidParams:
     tracking_time_constant: float = param(0.05, unit='s', lo=1e-5, hi=100.0, lo_open=True,
                                           doc='T_t of back-calculation')
     use_estimate: bool = param(True, unit='', doc='act on the Kalman estimate (true) or the raw pressure')
-    valve_hysteresis_v: float = param(0.0, unit='V', lo=0.0, hi=1.0,
-                                      doc="width of the spool's play, measured by identify-valve: the command "
-                                          'is its inverse (0: sent unchanged)')
-    valve_play_reversal_v: float = param(0.0, unit='V', lo=0.0, hi=1.0,
-                                         doc='the inverse of the play changes side once the voltage wanted has '
-                                             'reversed by more than this (0: at every reversal)')
+    valve_hysteresis_v: float = backlash.width_param()
+    valve_play_reversal_v: float = backlash.reversal_param()
 
     def __post_init__(self) -> None:
         validate(self, 'PidParams')
