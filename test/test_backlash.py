@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from ruamel.yaml import YAML
 
 from plant_sim import valve
 from plant_sim.flow_bench import play_test
 from plant_sim.params import PlantParams
 from pneumatic_arc.control import backlash
+from pneumatic_arc.control.area_map import measured_play_v
 from pneumatic_arc.control.identification import play_width
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import runner, scenario
@@ -85,7 +85,7 @@ def test_the_play_test_measures_the_simulated_play(width: float) -> None:
 def test_the_shipped_controllers_invert_the_play_the_valve_map_measured_or_none() -> None:
     """Each shipped file inverts the play identify-valve measured, or none (README, "The spool's
     play": the tuning rule kept it off this round); never another width."""
-    measured = YAML(typ='safe', pure=True).load((ROOT / 'config/valve_area_map.yaml').read_text())['spool_play_v']
+    measured = measured_play_v(ROOT / 'config/valve_area_map.yaml')
     assert measured == pytest.approx(0.04, abs=0.004)  # the simulated valve's play
     for kind in ('arc', 'pid'):
         cfg = config_file.load(config_file.session_file(kind))
@@ -99,14 +99,14 @@ def test_identify_valve_reads_a_measured_play_test_and_refuses_a_bad_one(tmp_pat
                           '--save-play', str(tmp_path / 'p.csv')], cwd=ROOT, capture_output=True, text=True, check=True)
     rig = subprocess.run([*cli, '--out', str(tmp_path / 'rig.yaml'), '--from-csv', str(tmp_path / 's.csv'),
                           '--play-csv', str(tmp_path / 'p.csv')], cwd=ROOT, capture_output=True, text=True, check=True)
-    plays = [YAML(typ='safe', pure=True).load((tmp_path / f).read_text())['spool_play_v']
-             for f in ('sim.yaml', 'rig.yaml')]
+    plays = [measured_play_v(tmp_path / f) for f in ('sim.yaml', 'rig.yaml')]
+    assert plays[0] is not None and plays[1] is not None
     assert plays[0] == plays[1] == pytest.approx(0.04, abs=0.004)
     assert f'spool play {plays[0]:.4f} V' in sim.stdout and f'spool play {plays[1]:.4f} V' in rig.stdout
     no_play = subprocess.run([*cli, '--out', str(tmp_path / 'n.yaml'), '--from-csv', str(tmp_path / 's.csv')],
                              cwd=ROOT, capture_output=True, text=True, check=True)
     assert 'not measured' in no_play.stdout
-    assert 'spool_play_v' not in (tmp_path / 'n.yaml').read_text()
+    assert measured_play_v(tmp_path / 'n.yaml') is None
     (tmp_path / 'bad.csv').write_text('voltage_v,charging_flow_up_kg_s,charging_flow_down_kg_s\n5,0,0\n6,0,0\n7,0,0\n'
                                       '8,0,0\n9,0,0\n')
     for bad in ('bad.csv', 'missing.csv'):

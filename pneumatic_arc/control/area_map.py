@@ -128,6 +128,13 @@ class AreaMap:
         return cls(arrays[0], arrays[1], arrays[2], source=source)
 
 
+def measured_play_v(path: Path) -> float | None:
+    """The spool's play [V] identify-valve measured and wrote into the map file, None if it has none."""
+    data = YAML(typ='safe', pure=True).load(path.read_text())
+    value = data.get('spool_play_v') if isinstance(data, dict) else None
+    return None if value is None else float(value)
+
+
 @njit(cache=True, error_model='numpy')
 def grid_areas(grid: np.ndarray, voltage_v: float) -> tuple[float, float]:
     """(A_in, A_out) [m^2] at ``voltage_v`` on a map's :attr:`AreaMap.grid`, linear between its

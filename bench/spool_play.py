@@ -1,0 +1,135 @@
+"""`make spool-play`: what inverting the valve spool's play buys, measured (README, "The spool's play").
+
+Every row runs in process on the reference scenarios with their own seed and prints the true
+max / mean error [kPa] and TV(u) [V/s], and the family cost the tuner minimises (its 15 runs on
+the tuner's seeds, :func:`pneumatic_arc.experiment.tuning.evaluate`). Rows: the shipped files as
+they are; the shipped gains with the play inverted at every reversal and with reversals under
+half the play let through; the shipped gains on a plant without play; the gains the tuning
+procedure found with the inverse on, on the family and on the reference scenarios alone
+(``config/experiments/spool_play/``, each file's header names its command). Then the holds with
+the sensor noise off, and ``--plot FILE``: the held step's true error with and without the
+inverse.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from pneumatic_arc.control.area_map import measured_play_v
+from pneumatic_arc.evaluation.metrics import summarize
+from pneumatic_arc.experiment import config as config_file
+from pneumatic_arc.experiment import runner, tuning
+from pneumatic_arc.experiment import scenario as scenario_file
+from pneumatic_arc.experiment.scenario import Scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+EXPERIMENTS = ROOT / 'config/experiments/spool_play'
+FAMILY = ['step_moving', 'sine_moving', 'family/fast_sine', 'family/fast_rising_step', 'family/fast_falling_step']
+VARIANTS = ['valve_area_scale=0.75,supply_pressure_pa=4.5e5,moving_mass_kg=3,ambient_temperature_k=283,'
+            'coulomb_friction_n=40,static_friction_n=60,pressure_noise_std_pa=1000',
+            'valve_area_scale=1.25,supply_pressure_pa=7e5,moving_mass_kg=1,ambient_temperature_k=313,'
+            'coulomb_friction_n=10,pressure_noise_std_pa=250']
+"""The tuner's family and plant variants (the shipped files' headers)."""
+
+
+def with_play(cfg: config_file.ControllerConfig, kind: str, width_v: float,
+              reversal_v: float) -> config_file.ControllerConfig:
+    """``cfg`` with the controller's play inverse set."""
+    if kind == 'arc':
+        return dataclasses.replace(cfg, arc=dataclasses.replace(cfg.arc, valve_hysteresis_v=width_v,
+                                                                valve_play_reversal_v=reversal_v))
+    return dataclasses.replace(cfg, pid=dataclasses.replace(cfg.pid, valve_hysteresis_v=width_v,
+                                                            valve_play_reversal_v=reversal_v))
+
+
+def reference_cells(kind: str, cfg: config_file.ControllerConfig, references: list[Scenario]) -> list[str]:
+    """True max / mean [kPa] and TV(u) [V/s] on each reference scenario, its own seed."""
+    cells = []
+    for sc in references:
+        data = runner.run(sc, kind, config=cfg).data  # type: ignore[arg-type]
+        m = summarize(data, start_s=sc.metrics_start_s, steady=sc.is_step(), motion=sc.motion_interval())
+        true = m['true']
+        assert isinstance(true, dict)
+        cells.append(f"{true['max_abs_error_pa'] / 1e3:.3f} / {true['mean_abs_error_pa'] / 1e3:.3f}, "
+                     f"{m['control_tv_v_per_s']:.1f}")
+    return cells
+
+
+def held_error_pa(kind: str, cfg: config_file.ControllerConfig, sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """(time [s], true error [Pa]) while the step is held, 2-4 s."""
+    data = runner.run(sc, kind, config=cfg).data  # type: ignore[arg-type]
+    held = (data['time_s'] >= 2.0) & (data['time_s'] < 4.0)
+    return data['time_s'][held], (data['p_b_true_pa'] - data['p_b_desired_pa'])[held]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--plot', help='PNG of the held step with and without the inverse, noise off')
+    args = ap.parse_args()
+    measured = measured_play_v(config_file.DEFAULT_AREA_MAP)
+    if measured is None:
+        raise SystemExit(f'{config_file.DEFAULT_AREA_MAP} has no spool_play_v: run pneumatic-arc identify-valve.')
+    play = measured
+    references = [scenario_file.load(ROOT / f'config/scenarios/{n}.yaml') for n in FAMILY[:2]]
+    family = tuning.with_variants([scenario_file.load(ROOT / f'config/scenarios/{n}.yaml') for n in FAMILY],
+                                  [tuning.parse_variant(v) for v in VARIANTS])
+    no_play = [dataclasses.replace(sc, plant=dataclasses.replace(sc.plant, valve_hysteresis_enabled=False))
+               for sc in references]
+    print(f"The spool's play measured by identify-valve: {play:.4f} V. In process, seed 1: true max / mean [kPa], "
+          'TV(u) [V/s]; family cost on the tuner\'s 15 runs.')
+    print('| | step_moving | sine_moving | family cost |\n|---|---|---|---|')
+    for kind in ('arc', 'pid'):
+        shipped = config_file.load(config_file.session_file(kind))
+        rows = [('shipped gains, no inverse (as shipped)', shipped, references),
+                ('shipped gains, inverse at every reversal', with_play(shipped, kind, play, 0.0), references),
+                ('shipped gains, inverse, reversal 0.02 V', with_play(shipped, kind, play, 0.02), references),
+                ('shipped gains, no inverse, plant without play', shipped, no_play),
+                ('re-tuned with the inverse (family)', config_file.load(EXPERIMENTS / f'{kind}_family.yaml'),
+                 references),
+                ('inverse, tuned on the two reference scenarios only',
+                 config_file.load(EXPERIMENTS / f'{kind}_reference_only.yaml'), references)]
+        for label, cfg, scs in rows:
+            cost = '-' if scs is no_play else f'{tuning.evaluate((kind, family, cfg, {})):.4f}'
+            print(f'| {kind.upper()}, {label} | ' + ' | '.join(reference_cells(kind, cfg, scs)) + f' | {cost} |')
+    quiet = dataclasses.replace(references[0], plant=dataclasses.replace(references[0].plant,
+                                                                         pressure_noise_std_pa=0.0))
+    quiet_no_play = dataclasses.replace(quiet, plant=dataclasses.replace(quiet.plant, valve_hysteresis_enabled=False))
+    print('\nstep_moving held (2-4 s), sensor noise off: mean |true error| [kPa]')
+    traces = {}
+    for kind in ('arc', 'pid'):
+        shipped = config_file.load(config_file.session_file(kind))
+        cases = {'no inverse': (shipped, quiet),
+                 'inverse at every reversal': (with_play(shipped, kind, play, 0.0), quiet),
+                 'plant without play': (shipped, quiet_no_play)}
+        means = []
+        for label, (cfg, sc) in cases.items():
+            t, e = held_error_pa(kind, cfg, sc)
+            traces[(kind, label)] = (t, e)
+            means.append(f'{label} {np.mean(np.abs(e)) / 1e3:.3f}')
+        print(f'  {kind.upper()}: ' + ', '.join(means))
+    if args.plot:
+        import matplotlib
+        matplotlib.use('Agg')
+        import matplotlib.pyplot as plt
+
+        fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+        for ax, kind in zip(axes, ('arc', 'pid'), strict=True):
+            for label in ('no inverse', 'inverse at every reversal'):
+                t, e = traces[(kind, label)]
+                ax.plot(t, e / 1e3, lw=0.9, label=label)
+            ax.set_ylabel(f'{kind.upper()} true e [kPa]')
+            ax.grid(alpha=0.3)
+            ax.legend(loc='upper right', fontsize=8)
+        axes[0].set_title(f"step_moving held, sensor noise off: the spool's {play:.3f} V play hunted, and inverted")
+        axes[1].set_xlabel('time [s]')
+        fig.tight_layout()
+        fig.savefig(args.plot, dpi=110)
+        print(f'plotted to {args.plot}')
+
+
+if __name__ == '__main__':
+    main()
