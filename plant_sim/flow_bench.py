@@ -41,22 +41,28 @@ class FlowSweep:
     temperature_k: float
 
 
+def _valve(params: PlantParams) -> tuple[float, float, tuple[float, float, float, float, float]]:
+    """The valve's full and leakage areas [m^2] and the constants of ``gas.orifice_mass_flow``
+    after its areas, pressures and temperatures."""
+    a_max = params.valve_max_area_m2 * params.valve_area_scale
+    a_leak = params.valve_leak_area_m2 * params.valve_area_scale * float(params.valve_leakage_enabled)
+    c_ch = gas.choked_flow_constant(params.gas_constant_j_per_kg_k, params.heat_capacity_ratio)
+    return a_max, a_leak, (params.valve_critical_ratio, params.valve_laminar_ratio, params.valve_cd_at_zero_ratio,
+                           params.valve_cd_slope, c_ch)
+
+
 def sweep(params: PlantParams, voltage_v: np.ndarray, *, rng: np.random.Generator,
           meter_noise_relative: float = 0.005, test_pressure_pa: float | None = None) -> FlowSweep:
     """Measure both paths' steady flow at each voltage (see module docstring)."""
     p_test = params.supply_pressure_pa if test_pressure_pa is None else test_pressure_pa
     p_amb, t = params.ambient_pressure_pa, params.ambient_temperature_k
-    a_max = params.valve_max_area_m2 * params.valve_area_scale
-    a_leak = params.valve_leak_area_m2 * params.valve_area_scale * float(params.valve_leakage_enabled)
-    c_ch = gas.choked_flow_constant(params.gas_constant_j_per_kg_k, params.heat_capacity_ratio)
+    a_max, a_leak, args = _valve(params)
     half = 0.5 * params.valve_hysteresis_v if params.valve_hysteresis_enabled else 0.0
     q_in = np.zeros(len(voltage_v))
     q_out = np.zeros(len(voltage_v))
     for offset in (-half, +half):  # up-sweep spool lags below the command, down-sweep above
         for i, u in enumerate(voltage_v):
             a_in, a_out = valve.path_areas(float(u) + offset, a_max, a_leak, params.valve_dead_band_v)
-            args = (params.valve_critical_ratio, params.valve_laminar_ratio, params.valve_cd_at_zero_ratio,
-                    params.valve_cd_slope, c_ch)
             q_in[i] += 0.5 * gas.orifice_mass_flow(a_in, p_test, t, p_amb, t, *args)
             q_out[i] += 0.5 * gas.orifice_mass_flow(a_out, p_test, t, p_amb, t, *args)
     q_in *= 1.0 + meter_noise_relative * rng.standard_normal(len(voltage_v))
@@ -69,11 +75,7 @@ def play_test(params: PlantParams, voltage_v: np.ndarray, *, rng: np.random.Gene
     """The charging path's steady flow at each voltage, swept up and then down (module docstring),
     port vented to ambient at the supply pressure."""
     p_s, p_amb, t = params.supply_pressure_pa, params.ambient_pressure_pa, params.ambient_temperature_k
-    a_max = params.valve_max_area_m2 * params.valve_area_scale
-    a_leak = params.valve_leak_area_m2 * params.valve_area_scale * float(params.valve_leakage_enabled)
-    c_ch = gas.choked_flow_constant(params.gas_constant_j_per_kg_k, params.heat_capacity_ratio)
-    args = (params.valve_critical_ratio, params.valve_laminar_ratio, params.valve_cd_at_zero_ratio,
-            params.valve_cd_slope, c_ch)
+    a_max, a_leak, args = _valve(params)
     width = params.valve_hysteresis_v if params.valve_hysteresis_enabled else 0.0
     flows = []
     for sweep_v in (np.asarray(voltage_v, dtype=float), np.asarray(voltage_v, dtype=float)[::-1]):
