@@ -39,11 +39,7 @@ VARIANTS = ['valve_area_scale=0.75,supply_pressure_pa=4.5e5,moving_mass_kg=3,amb
 def with_play(cfg: config_file.ControllerConfig, kind: str, width_v: float,
               reversal_v: float) -> config_file.ControllerConfig:
     """``cfg`` with the controller's play inverse set."""
-    if kind == 'arc':
-        return dataclasses.replace(cfg, arc=dataclasses.replace(cfg.arc, valve_hysteresis_v=width_v,
-                                                                valve_play_reversal_v=reversal_v))
-    return dataclasses.replace(cfg, pid=dataclasses.replace(cfg.pid, valve_hysteresis_v=width_v,
-                                                            valve_play_reversal_v=reversal_v))
+    return tuning.apply(cfg, kind, {'valve_hysteresis_v': width_v, 'valve_play_reversal_v': reversal_v})
 
 
 def reference_cells(kind: str, cfg: config_file.ControllerConfig, references: list[Scenario]) -> list[str]:

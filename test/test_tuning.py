@@ -49,10 +49,7 @@ def test_search_is_seeded_starts_at_the_defaults_and_stays_in_its_box(kind: str,
     # both controllers search the Kalman noise the same way, and where their file inverts the
     # spool's play, how far a reversal must go before the inverse turns (absent without a play)
     assert all(n in tuning.SEARCH_SPACE['arc'] and n in tuning.SEARCH_SPACE['pid'] for n in tuning.KALMAN_KEYS)
-    if kind == 'arc':
-        with_play = dataclasses.replace(cfg, arc=dataclasses.replace(cfg.arc, valve_hysteresis_v=0.04))
-    else:
-        with_play = dataclasses.replace(cfg, pid=dataclasses.replace(cfg.pid, valve_hysteresis_v=0.04))
+    with_play = tuning.apply(cfg, kind, {'valve_hysteresis_v': 0.04})
     own = cfg.arc if kind == 'arc' else cfg.pid
     assert ('valve_play_reversal_v' in box) == (own.valve_hysteresis_v > 0)
     assert set(tuning.search_space(kind, with_play)) == set(tuning.SEARCH_SPACE[kind])

@@ -64,6 +64,7 @@ def inverse(spool_model_v: float, side: float, desired_v: float, width_v: float,
 @njit(cache=True, error_model='numpy', inline='always')
 def spool_after(spool_model_v: float, command_v: float, width_v: float) -> float:
     """The model's spool position [V] after ``command_v``: the play operator
-    y = min(max(y_prev, u - w/2), u + w/2) (it is ``desired_v`` after :func:`inverse` unless clamped)."""
+    y = min(max(y_prev, u - w/2), u + w/2) (after :func:`inverse` it is ``desired_v``, unless clamped,
+    at a reversal of 0; within the reversal of it otherwise)."""
     half = 0.5 * width_v
     return min(max(spool_model_v, command_v - half), command_v + half)
