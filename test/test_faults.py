@@ -416,10 +416,13 @@ def test_lockstep_survives_lost_messages_without_deadlock(tmp_path: Path) -> Non
     result = kill_and_respawn(tmp_path, path, 'pid', 'kalman_node', 2.0)
     recorded = bag_reader.read(result.bag)
     assert not recorded.partial and recorded.missing_periods == 0
-    # the plant re-sends the unanswered step every resend_timeout_s (0.5 s) while the Kalman node is
-    # gone: a start of the node takes 1-3 s here, so a handful of re-sends, not one and not hundreds
-    print(f"lost messages: {result.stats['resends']} re-sends, session complete")
-    assert 2 <= result.stats['resends'] <= 20
+    # the plant re-sends the unanswered step once every resend_timeout_s while the Kalman node is gone,
+    # not every period: more than one re-send (a start of the node takes 1-3 s here, 12 s on a loaded CI
+    # machine), and no more than the session's wall time allows at that spacing
+    timeout_s = BridgeParams().resend_timeout_s
+    resends, wall_s = result.stats['resends'], result.stats['wall_time_s']
+    print(f'lost messages: {resends} re-sends in {wall_s:.1f} s, session complete')
+    assert 2 <= resends <= wall_s / timeout_s
 
 
 @needs_install
