@@ -89,7 +89,7 @@ def main() -> None:
                 ('inverse, tuned on the two reference scenarios only',
                  config_file.load(EXPERIMENTS / f'{kind}_reference_only.yaml'), references)]
         for label, cfg, scs in rows:
-            cost = '-' if scs is no_play else f'{tuning.evaluate((kind, family, cfg, {})):.4f}'
+            cost = '-' if scs is no_play else f'{tuning.evaluate((kind, family, cfg, {}, [1.0] * len(family))):.4f}'
             print(f'| {kind.upper()}, {label} | ' + ' | '.join(reference_cells(kind, cfg, scs)) + f' | {cost} |')
     quiet = dataclasses.replace(references[0], plant=dataclasses.replace(references[0].plant,
                                                                          pressure_noise_std_pa=0.0))

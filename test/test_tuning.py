@@ -77,6 +77,31 @@ def test_tune_refuses_a_bad_variant_without_a_traceback(tmp_path: Path) -> None:
     assert done.returncode == 2 and 'bore_m' in done.stderr and 'Traceback' not in done.stderr
 
 
+def test_a_weighed_scenario_counts_its_weight_in_the_cost_and_bad_weights_are_refused(tmp_path: Path) -> None:
+    """``tune --weight FILE=W``: the cost is the weighted mean of the runs' own costs, each run scored
+    on its own by the runner; the weight goes to the file's run on its own plant, not to its variants."""
+    from pneumatic_arc.experiment import runner
+
+    sc = short(tmp_path)
+    runs = tuning.with_variants([sc], [tuning.parse_variant('valve_area_scale=0.75')])
+    cfg = config_file.load(config_file.session_file('pid'))
+    own = [tuning.cost_of(runner.run(r, 'pid', seed=r.seed + tuning.TUNING_SEED_OFFSET, config=cfg)) for r in runs]
+    assert own[0] != own[1]
+    weights = tuning.weights_of(runs, {0: 3.0})
+    assert weights == [3.0, 1.0]
+    assert tuning.evaluate(('pid', runs, cfg, {}, weights)) == pytest.approx((3.0 * own[0] + own[1]) / 4.0, rel=1e-12)
+    assert tuning.evaluate(('pid', runs, cfg, {}, [1.0, 1.0])) == pytest.approx((own[0] + own[1]) / 2.0, rel=1e-12)
+    with pytest.raises(ParameterError, match='positive'):
+        tuning.weights_of(runs, {0: -1.0})
+    for bad, needle in ((f'{sc.path}=lots', 'not a number'), ('elsewhere.yaml=2', 'one of the scenario files'),
+                        (f'{sc.path}=0', 'positive'), ('2', 'FILE=W')):
+        done = subprocess.run([sys.executable, '-m', 'pneumatic_arc.cli', 'tune', str(sc.path), '--controller', 'pid',
+                               '--budget', '1', '--dry-run', '--weight', bad],
+                              cwd=ROOT, capture_output=True, text=True, check=False)
+        assert done.returncode == 2 and needle in done.stderr and 'Traceback' not in done.stderr, (bad, done.stderr)
+        assert len(done.stderr.strip().splitlines()) == 1
+
+
 @pytest.mark.parametrize('sampler', ['cmaes', 'tpe'])
 def test_optuna_search_is_seeded_starts_at_the_defaults_and_does_not_depend_on_jobs(sampler: str,
                                                                                    tmp_path: Path) -> None:

@@ -54,6 +54,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     try:
         variants = [tuning.parse_variant(text) for text in args.plant_variant or []]
         scenarios = tuning.with_variants([scenario.load(p) for p in args.scenario], variants)
+        weights = tuning.weights_of(scenarios, _weighed(args.weight or [], args.scenario))
     except ParameterError as exc:
         raise UserError(str(exc)) from None
     if args.batch < 1:
@@ -77,13 +78,14 @@ def cmd_tune(args: argparse.Namespace) -> int:
     try:
         if args.sampler == 'legacy':
             trials = tuning.tune(args.controller, scenarios, cfg, budget=args.budget, seed=args.seed,
-                                 jobs=args.jobs, cluster=args.cluster, progress=report)
+                                 jobs=args.jobs, cluster=args.cluster, weights=weights, progress=report)
         else:
             from pneumatic_arc.experiment import optuna_search
             storage = Path(args.storage) if args.storage else None
             trials = optuna_search.tune(
                 args.controller, scenarios, cfg, budget=args.budget, sampler=args.sampler, seed=args.seed,
                 jobs=args.jobs, cluster=args.cluster, batch=args.batch, storage=storage, progress=report,
+                weights=weights,
                 start=tuning.config_in_box(args.controller, cfg) if args.from_config else None,
                 resumed=lambda n: print(f'resuming the study in {storage}: {n} trials found', flush=True))
     except KeyboardInterrupt:
@@ -105,6 +107,24 @@ def cmd_tune(args: argparse.Namespace) -> int:
     config_file.write(cfg_path, new, args.controller, '\n'.join(header_lines + kept))
     print(f'wrote {cfg_path}')
     return 0
+
+
+def _weighed(items: list[str], files: list[str]) -> dict[int, float]:
+    """``tune --weight FILE=W`` items as {index of FILE among the scenario files: W}; ParameterError."""
+    where = {Path(f).resolve(): i for i, f in enumerate(files)}
+    weighed: dict[int, float] = {}
+    for item in items:
+        name, sep, value = item.rpartition('=')
+        index = where.get(Path(name).resolve()) if sep else None
+        if index is None:
+            msg = f'--weight {item!r}: write FILE=W with FILE one of the scenario files tuned on.'
+            raise ParameterError(msg)
+        try:
+            weighed[index] = float(value)
+        except ValueError:
+            msg = f'--weight {item!r}: {value!r} is not a number.'
+            raise ParameterError(msg) from None
+    return weighed
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:

@@ -59,6 +59,9 @@ def build_parser() -> argparse.ArgumentParser:
     tune.add_argument('--plant-variant', action='append', metavar='KEY=VALUE[,KEY=VALUE]',
                       help='also score every scenario on its plant with these changes (repeatable), '
                            'e.g. valve_area_scale=0.75: the cost averages over all of them')
+    tune.add_argument('--weight', action='append', metavar='FILE=W',
+                      help='count the run of this scenario file on its own plant W times in the cost '
+                           '(repeatable; every other run counts once), e.g. config/scenarios/step_moving.yaml=6.5')
     tune.set_defaults(func=cmd_tune)
 
     ident = sub.add_parser('identify-valve', help='fit the valve area map A_e(u) from a simulated flow sweep')

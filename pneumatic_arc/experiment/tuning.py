@@ -8,6 +8,8 @@ Cost of a candidate, averaged over the scenarios, on the *true* chamber B pressu
 controller can improve; the measured error has the sensor-noise floor on top):
 ``J = mean|e| + 0.2 max|e| [kPa] + 0.01 TV(u) [V/s]``, the last term a mild price on chattering.
 A run that saturates more than half the time, or yields a non-finite error, costs infinity.
+The candidate's cost is the weighted mean of its runs' J, each run's weight 1 unless the command
+weighs a scenario's run on its own plant otherwise (``tune --weight FILE=W``).
 Tuning runs use seed ``scenario.seed + 1000`` so the reported runs (the scenario's own seed) see
 a noise realisation the tuner never saw. Plant variants (``tune --plant-variant``) add copies of
 every scenario on a changed plant, so gains are scored on the nominal rig and on rigs the
@@ -98,9 +100,13 @@ def cost_of(result: runner.RunResult) -> float:
     return mean / 1000.0 + 0.2 * peak / 1000.0 + 0.01 * tv
 
 
-def evaluate(args: tuple[str, list[Scenario], config_file.ControllerConfig, dict[str, float]]) -> float:
-    """Mean cost of one candidate over the scenarios (a process-pool worker)."""
-    kind, scenarios, base, values = args
+Work = tuple[str, list[Scenario], config_file.ControllerConfig, dict[str, float], list[float]]
+"""One candidate for a worker: controller, scenarios, base file, searched values, the runs' weights."""
+
+
+def evaluate(args: Work) -> float:
+    """Weighted mean cost of one candidate over the scenarios (a process-pool worker)."""
+    kind, scenarios, base, values, weights = args
     cfg = apply(base, kind, values)
     costs = []
     for sc in scenarios:
@@ -109,7 +115,17 @@ def evaluate(args: tuple[str, list[Scenario], config_file.ControllerConfig, dict
         except (ValueError, FloatingPointError):
             return math.inf
         costs.append(cost_of(result))
-    return float(np.mean(costs))
+    return float(np.average(costs, weights=weights))
+
+
+def weights_of(scenarios: Sequence[Scenario], weighed: dict[int, float] | None) -> list[float]:
+    """Each run's weight in the cost: ``weighed[i]`` for the ``i``-th scenario as given (on its own
+    plant; :func:`with_variants` puts those first), 1 for every other run."""
+    weighed = weighed or {}
+    if any(not (math.isfinite(w) and w > 0.0) for w in weighed.values()):
+        msg = f'a weight must be a positive number, not {min(weighed.values())}.'
+        raise ParameterError(msg)
+    return [weighed.get(i, 1.0) for i in range(len(scenarios))]
 
 
 def search_space(kind: str, cfg: config_file.ControllerConfig) -> dict[str, tuple[float, float]]:
@@ -140,10 +156,12 @@ def _in_box(space: dict[str, tuple[float, float]], controller: Any, kalman: Kalm
 
 
 def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerConfig, *, budget: int, seed: int = 0,
-         jobs: int = 1, cluster: str | None = None,
+         jobs: int = 1, cluster: str | None = None, weights: Sequence[float] | None = None,
          progress: Callable[[int, Trial, Trial], None] | None = None) -> list[Trial]:
     """Run the search on ``jobs`` processes or a Dask ``cluster`` (:mod:`engine`: one answer either
-    way); returns every trial in order (the best is ``min(trials, key=cost)``)."""
+    way); returns every trial in order (the best is ``min(trials, key=cost)``). ``weights``: one per
+    scenario (default all 1, :func:`weights_of`)."""
+    runs_weights = list(weights) if weights is not None else [1.0] * len(scenarios)
     space = search_space(kind, cfg)
     names = list(space)
     lo = np.log10([space[n][0] for n in names])
@@ -170,7 +188,7 @@ def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerCo
         while index < budget:
             points = [candidate(i) for i in range(index, min(budget, index + batch))]
             values = [{n: float(f'{10.0 ** v:.6g}') for n, v in zip(names, p, strict=True)} for p in points]
-            work = [(kind, list(scenarios), cfg, v) for v in values]
+            work: list[Work] = [(kind, list(scenarios), cfg, v, runs_weights) for v in values]
             for v, c in zip(values, run(evaluate, work), strict=True):
                 trial = Trial(v, c)
                 trials.append(trial)
