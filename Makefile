@@ -10,7 +10,7 @@ SOURCES := $(shell find msg_defs pneumatic_arc plant_sim config launch resource 
              -not -path '*/__pycache__/*' -not -name '*.pyc' 2>/dev/null) package.xml setup.py setup.cfg
 RUN := source ./env.sh >/dev/null &&
 
-.PHONY: setup demo test lint unit bench robustness kalman-input spool-play soak clean
+.PHONY: setup demo test lint unit bench robustness kalman-input tuning-procedure spool-play soak clean
 setup: $(BUILD_STAMP)
 	@echo "setup: up to date (.venv and install/ match requirements.txt and the sources)"
 
@@ -49,6 +49,9 @@ robustness: setup
 
 kalman-input: setup
 	$(RUN) python bench/kalman_input.py
+
+tuning-procedure: setup
+	$(RUN) python bench/tuning_procedure.py
 
 spool-play: setup
 	$(RUN) python bench/spool_play.py --plot docs/figures/spool_play.png

@@ -12,7 +12,8 @@ just sent, so it need not lag to follow a transient:
 (Eq. 1-2 with the shipped valve map and C_q = 1), and the filter runs on x = [p, d], the model's
 rate error d a random walk: p(k) = p(k-1) + T (f(k-1) + d(k-1)) + w_p, d(k) = d(k-1) + T w_d.
 Its rate estimate is f + d. ``process_noise_pa_per_s2`` is the std of w_d; ``--white`` adds a
-white w_p per period [Pa]. Both controllers keep their shipped gains, the reference scenarios
+white w_p per period [Pa]. Both controllers keep the gains this was measured with (the files shipped
+then, ``config/experiments/family_cost/``; the 'shipped' rows are those files), the reference scenarios
 their seed: the table prints the true max / mean error [kPa] and TV(u) [V/s] for the shipped
 filter and for the model-driven one on a grid. It also prints how well f predicts the true rate.
 
@@ -90,7 +91,7 @@ def run(sc: scenario_file.Scenario, kind: ControllerKind, filter_noise: tuple[fl
     """The runner's loop (pneumatic_arc/experiment/runner.py) with chamber B's filter swapped when
     ``filter_noise`` = (std of w_d [Pa/s^2], std of w_p [Pa]) is given; the true errors, TV and
     the model's rate error."""
-    cfg = config_file.load(config_file.session_file(kind))
+    cfg = config_file.load(ROOT / 'config' / 'experiments' / 'family_cost' / f'{kind}.yaml')
     amap, flow = AreaMap.load(config_file.DEFAULT_AREA_MAP), config_file.flow_model()
     params = controller_params(kind, sc, cfg)
     period, reference, n = sc.period_s, sc.reference(), sc.steps

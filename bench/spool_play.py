@@ -2,9 +2,11 @@
 
 Every row runs in process on the reference scenarios with their own seed and prints the true
 max / mean error [kPa] and TV(u) [V/s], and the family cost the tuner minimises (its 15 runs on
-the tuner's seeds, :func:`pneumatic_arc.experiment.tuning.evaluate`). Rows: the shipped files as
-they are; the shipped gains with the play inverted at every reversal and with reversals under
-half the play let through; the shipped gains on a plant without play; the gains the tuning
+the tuner's seeds, unweighted, :func:`pneumatic_arc.experiment.tuning.evaluate`). The round that
+measured it started from the files shipped then (``config/experiments/family_cost/``, tuned on the
+unweighted family cost, no inverse). Rows: those files as they are; their gains with the play
+inverted at every reversal and with reversals under half the play let through; their gains on a
+plant without play; the gains the tuning
 procedure found with the inverse on, on the family and on the reference scenarios alone
 (``config/experiments/spool_play/``, each file's header names its command). Then the holds with
 the sensor noise off, and ``--plot FILE``: the held step's true error with and without the
@@ -28,12 +30,8 @@ from pneumatic_arc.experiment.scenario import Scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 EXPERIMENTS = ROOT / 'config/experiments/spool_play'
-FAMILY = ['step_moving', 'sine_moving', 'family/fast_sine', 'family/fast_rising_step', 'family/fast_falling_step']
-VARIANTS = ['valve_area_scale=0.75,supply_pressure_pa=4.5e5,moving_mass_kg=3,ambient_temperature_k=283,'
-            'coulomb_friction_n=40,static_friction_n=60,pressure_noise_std_pa=1000',
-            'valve_area_scale=1.25,supply_pressure_pa=7e5,moving_mass_kg=1,ambient_temperature_k=313,'
-            'coulomb_friction_n=10,pressure_noise_std_pa=250']
-"""The tuner's family and plant variants (the shipped files' headers)."""
+BEFORE = ROOT / 'config/experiments/family_cost'
+"""The files shipped before the tuning cost weighed the reference scenarios: this bench's start."""
 
 
 def with_play(cfg: config_file.ControllerConfig, kind: str, width_v: float,
@@ -70,26 +68,25 @@ def main() -> None:
     if measured is None:
         raise SystemExit(f'{config_file.DEFAULT_AREA_MAP} has no spool_play_v: run pneumatic-arc identify-valve.')
     play = measured
-    references = [scenario_file.load(ROOT / f'config/scenarios/{n}.yaml') for n in FAMILY[:2]]
-    family = tuning.with_variants([scenario_file.load(ROOT / f'config/scenarios/{n}.yaml') for n in FAMILY],
-                                  [tuning.parse_variant(v) for v in VARIANTS])
+    references = [scenario_file.load(ROOT / f'config/scenarios/{n}.yaml') for n in ('step_moving', 'sine_moving')]
+    family, ones = tuning.shipped_family(ROOT / 'config' / 'scenarios', weighted=False)
     no_play = [dataclasses.replace(sc, plant=dataclasses.replace(sc.plant, valve_hysteresis_enabled=False))
                for sc in references]
     print(f"The spool's play measured by identify-valve: {play:.4f} V. In process, seed 1: true max / mean [kPa], "
           'TV(u) [V/s]; family cost on the tuner\'s 15 runs.')
     print('| | step_moving | sine_moving | family cost |\n|---|---|---|---|')
     for kind in ('arc', 'pid'):
-        shipped = config_file.load(config_file.session_file(kind))
-        rows = [('shipped gains, no inverse (as shipped)', shipped, references),
-                ('shipped gains, inverse at every reversal', with_play(shipped, kind, play, 0.0), references),
-                ('shipped gains, inverse, reversal 0.02 V', with_play(shipped, kind, play, 0.02), references),
-                ('shipped gains, no inverse, plant without play', shipped, no_play),
+        before = config_file.load(BEFORE / f'{kind}.yaml')
+        rows = [('family-cost gains, no inverse (shipped before the weighted cost)', before, references),
+                ('family-cost gains, inverse at every reversal', with_play(before, kind, play, 0.0), references),
+                ('family-cost gains, inverse, reversal 0.02 V', with_play(before, kind, play, 0.02), references),
+                ('family-cost gains, no inverse, plant without play', before, no_play),
                 ('re-tuned with the inverse (family)', config_file.load(EXPERIMENTS / f'{kind}_family.yaml'),
                  references),
                 ('inverse, tuned on the two reference scenarios only',
                  config_file.load(EXPERIMENTS / f'{kind}_reference_only.yaml'), references)]
         for label, cfg, scs in rows:
-            cost = '-' if scs is no_play else f'{tuning.evaluate((kind, family, cfg, {}, [1.0] * len(family))):.4f}'
+            cost = '-' if scs is no_play else f'{tuning.evaluate((kind, family, cfg, {}, ones)):.4f}'
             print(f'| {kind.upper()}, {label} | ' + ' | '.join(reference_cells(kind, cfg, scs)) + f' | {cost} |')
     quiet = dataclasses.replace(references[0], plant=dataclasses.replace(references[0].plant,
                                                                          pressure_noise_std_pa=0.0))
@@ -97,10 +94,10 @@ def main() -> None:
     print('\nstep_moving held (2-4 s), sensor noise off: mean |true error| [kPa]')
     traces = {}
     for kind in ('arc', 'pid'):
-        shipped = config_file.load(config_file.session_file(kind))
-        cases = {'no inverse': (shipped, quiet),
-                 'inverse at every reversal': (with_play(shipped, kind, play, 0.0), quiet),
-                 'plant without play': (shipped, quiet_no_play)}
+        before = config_file.load(BEFORE / f'{kind}.yaml')
+        cases = {'no inverse': (before, quiet),
+                 'inverse at every reversal': (with_play(before, kind, play, 0.0), quiet),
+                 'plant without play': (before, quiet_no_play)}
         means = []
         for label, (cfg, sc) in cases.items():
             t, e = held_error_pa(kind, cfg, sc)

@@ -171,3 +171,4 @@ def test_tune_with_optuna_resumes_from_the_command_line_and_refuses_storage_with
     assert [line[:7] for line in first.stdout.splitlines()[:2]] == ['[  1/2]', '[  2/2]']
     assert 'resuming the study in' in again.stdout and '2 trials found' in again.stdout
     assert '[  3/4]' in again.stdout and '[  1/4]' not in again.stdout
+

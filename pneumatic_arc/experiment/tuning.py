@@ -22,6 +22,7 @@ import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -44,6 +45,18 @@ SEARCH_SPACE: dict[str, dict[str, tuple[float, float]]] = {
             'derivative_filter_time_constant_s': (5e-4, 0.05), 'valve_play_reversal_v': (1e-3, 0.2),
             'process_noise_pa_per_s2': (1e5, 1e8)},
 }
+SHIPPED_FAMILY = ('step_moving', 'sine_moving', 'family/fast_sine', 'family/fast_rising_step',
+                  'family/fast_falling_step')
+"""The scenario files (under config/scenarios/) the shipped gains were tuned on: the two reference
+scenarios and three references three times as fast (issue 12)."""
+SHIPPED_VARIANTS = ('valve_area_scale=0.75,supply_pressure_pa=4.5e5,moving_mass_kg=3,ambient_temperature_k=283,'
+                    'coulomb_friction_n=40,static_friction_n=60,pressure_noise_std_pa=1000',
+                    'valve_area_scale=1.25,supply_pressure_pa=7e5,moving_mass_kg=1,ambient_temperature_k=313,'
+                    'coulomb_friction_n=10,pressure_noise_std_pa=250')
+"""Two corners of the sweep's ranges every scenario also runs on (``tune --plant-variant``)."""
+SHIPPED_WEIGHTS = {'step_moving': 6.5, 'sine_moving': 6.5}
+"""``tune --weight``: the reference scenarios on their own plant, the runs every result is quoted on,
+weigh together as much as the other 13 runs (2 x 6.5 = 13)."""
 KALMAN_KEYS = ('process_noise_pa_per_s2',)
 """Searched for both controllers alike: each gets the Kalman filter that suits it. So is
 ``valve_play_reversal_v``, where the inverse of the spool's play trades the command's chatter
@@ -76,6 +89,17 @@ def with_variants(scenarios: Sequence[Scenario], variants: Sequence[dict[str, An
             plant = with_overrides(sc.plant, changes, f'plant variant {label}')
             out.append(dataclasses.replace(sc, name=f'{sc.name} [{label}]', plant=plant))
     return out
+
+
+def shipped_family(scenario_dir: Path, *, weighted: bool = True) -> tuple[list[Scenario], list[float]]:
+    """The runs and weights of the shipped files' tuning (their headers' commands), from the scenario
+    files under ``scenario_dir``; ``weighted=False``: every run weight 1 (the cost before weights)."""
+    from pneumatic_arc.experiment import scenario as scenario_file
+
+    scenarios = with_variants([scenario_file.load(scenario_dir / f'{name}.yaml') for name in SHIPPED_FAMILY],
+                              [parse_variant(text) for text in SHIPPED_VARIANTS])
+    weighed = {i: SHIPPED_WEIGHTS[n] for i, n in enumerate(SHIPPED_FAMILY) if weighted and n in SHIPPED_WEIGHTS}
+    return scenarios, weights_of(scenarios, weighed)
 
 
 @dataclass(frozen=True)
