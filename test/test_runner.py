@@ -13,6 +13,7 @@ import pytest
 import strict
 
 from pneumatic_arc.evaluation.metrics import summarize
+from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import runner, scenario, sweep
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -76,12 +77,14 @@ def test_rk4_plant_gives_the_metrics_of_the_code_before_the_compiled_loop(name: 
     """With the plant's old integrator, the metrics equal those commit 7c29212 computed (stored in
     test/data), within 1e-9 relative: the loop compiled, the least squares written out and the
     tube's Blasius power as two roots change the rounding, not the run (measured: 5e-12 of each
-    column's scale)."""
+    column's scale). The gains are those of that commit (config/experiments/family_cost/, the files
+    shipped until the tuning cost weighed the reference scenarios)."""
     recorded = json.loads((ROOT / 'test' / 'data' / 'rk4_reference_metrics.json').read_text())
     sc = scenario.load(ROOT / 'config' / 'scenarios' / f'{name}.yaml')
     sc = dataclasses.replace(sc, plant=dataclasses.replace(sc.plant, integrator='rk4'))
     for kind in ('arc', 'pid'):
-        now = metrics(runner.run(sc, kind))
+        cfg = config_file.load(ROOT / 'config' / 'experiments' / 'family_cost' / f'{kind}.yaml')
+        now = metrics(runner.run(sc, kind, config=cfg))
         then = recorded[f'{name}/{kind}']
         for group in ('measured', 'true', 'moving'):
             for key, value in then[group].items():
@@ -106,11 +109,11 @@ def test_arc_beats_pid_on_the_reference_scenarios(name: str) -> None:
     arc, pid = metrics(runner.run(sc, 'arc')), metrics(runner.run(sc, 'pid'))
     arc_true, pid_true = arc['true'], pid['true']
     assert isinstance(arc_true, dict) and isinstance(pid_true, dict)
-    # issue 2's margins over the equally tuned PID: 2x on the true peak (met: 2.6x step, 2.6x sine);
-    # 1.5x on the true mean is not reached (1.08x, 1.17x with the gains tuned on the fast family;
-    # README "Results"), so this checks what holds: ARC's mean below PID's
+    # issue 2's margins over the equally tuned PID: 2x on the true peak (met: 2.6x step, 3.2x sine);
+    # 1.5x on the true mean is not reached (1.22x, 1.46x with the gains tuned on the weighted family
+    # cost; README "Results"), so this checks what holds
     assert pid_true['max_abs_error_pa'] >= 2.0 * arc_true['max_abs_error_pa']
-    assert pid_true['mean_abs_error_pa'] >= 1.05 * arc_true['mean_abs_error_pa']  # 1.08x step, 1.17x sine
+    assert pid_true['mean_abs_error_pa'] >= 1.15 * arc_true['mean_abs_error_pa']  # 1.22x step, 1.46x sine
     assert float(arc['control_tv_v_per_s']) < float(pid['control_tv_v_per_s'])  # type: ignore[arg-type]
     arc_measured = arc['measured']
     assert isinstance(arc_measured, dict)

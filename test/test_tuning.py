@@ -172,3 +172,24 @@ def test_tune_with_optuna_resumes_from_the_command_line_and_refuses_storage_with
     assert 'resuming the study in' in again.stdout and '2 trials found' in again.stdout
     assert '[  3/4]' in again.stdout and '[  1/4]' not in again.stdout
 
+
+@pytest.mark.parametrize('kind', ['arc', 'pid'])
+def test_the_shipped_family_is_what_the_shipped_headers_ran(kind: str) -> None:
+    """``make tuning-procedure`` runs :func:`tuning.shipped_family`: the scenario files, plant variants
+    and weights of the command in each shipped file's header, read back from the header."""
+    import shlex
+
+    header = next(line for line in (ROOT / 'config' / f'{kind}.yaml').read_text().splitlines()
+                  if line.startswith(f'# tuned {kind}: pneumatic-arc tune '))
+    words = shlex.split(header.split(': ', 1)[1].rsplit('  (cost', 1)[0])[2:]
+    files = words[:words.index('--controller')]
+    assert files == [f'config/scenarios/{name}.yaml' for name in tuning.SHIPPED_FAMILY]
+    variants = [words[i + 1] for i, w in enumerate(words) if w == '--plant-variant']
+    assert variants == list(tuning.SHIPPED_VARIANTS)
+    weights = dict(words[i + 1].rsplit('=', 1) for i, w in enumerate(words) if w == '--weight')
+    assert {Path(f).stem: float(w) for f, w in weights.items()} == tuning.SHIPPED_WEIGHTS
+    scenarios, runs_weights = tuning.shipped_family(ROOT / 'config' / 'scenarios')
+    assert len(scenarios) == len(runs_weights) == 15
+    assert runs_weights[:2] == [6.5, 6.5] and set(runs_weights[2:]) == {1.0}
+    assert sum(runs_weights[:2]) == sum(runs_weights[2:])  # the two weigh as much as the other 13 together
+    assert tuning.shipped_family(ROOT / 'config' / 'scenarios', weighted=False)[1] == [1.0] * 15
