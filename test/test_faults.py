@@ -374,12 +374,19 @@ def test_a_restarted_controller_resumes_without_a_pressure_spike(tmp_path: Path)
     after = float(np.max(error[restart:restart + 1000]))
     print(f'restart at step {restart}: true error max {before:.0f} Pa before, {after:.0f} Pa after')
     unrecorded = {k: int(np.sum(np.isnan(v[restart:restart + 1000]))) for k, v in data.items()
-                  if k in ('p_b_true_pa', 'p_b_desired_pa', 'u_b_v') and np.any(np.isnan(v[restart:restart + 1000]))}
+                  if k in ('p_b_true_pa', 'p_b_desired_pa') and np.any(np.isnan(v[restart:restart + 1000]))}
     assert not unrecorded, unrecorded
-    # a command can go unrecorded only where the killed process published it and died before DDS had
-    # handed it to the recorder too (the bridge got it): inside the states' gap at the kill, nowhere else
+    # the rig got a command every period; the bag lacks two kinds of them. The killed process's last
+    # ones (published, then it died before DDS had handed them to the recorder too): inside the states'
+    # gap at the kill. And the new process's first ones, until the recorder has matched its command
+    # publisher: discovery matches a process's endpoints one by one, so its state topic can be matched
+    # first (none on a quiet machine; 104 periods once on a loaded one): one run from the restart, short
+    assert result.stats['missing_commands'] == 0
     lost = np.flatnonzero(np.isnan(data['u_b_v'][:-1]))
-    assert all(int(recorded[jump]) < k < restart for k in lost), (lost, int(recorded[jump]), restart)
+    late = lost[lost >= restart]
+    assert len(late) < 500 and np.array_equal(late, np.arange(restart, restart + len(late))), (late, restart)
+    assert all(int(recorded[jump]) < k < restart for k in lost[lost < restart]), (lost, int(recorded[jump]), restart)
+    print(f'commands the bag lacks: {len(lost) - len(late)} at the kill, {len(late)} after the restart')
     # no spike: the restarted controller tracks within a small factor of how it tracked before
     # (the README's runs: 357-590 Pa after, 350-584 Pa before)
     assert after < 1.5e3 and after < 3.0 * before
