@@ -466,7 +466,9 @@ def test_kalman_node_rejects_wild_readings_counts_them_and_warns(tmp_path: Path)
             pub.publish(RigSample(header=Header(stamp=stamp((first + k) * 1_000_000)),
                                   pressure_b_pa=wild.get(k, 3e5 + 50.0 * k), supply_pressure_pa=6e5))
             rclpy.spin_once(node, timeout_sec=0.0)
-        while (sum(k >= first for k in estimates) < 400 or not any('implausible' in w for w in warnings)) \
+        # /diagnostics comes once a second: one may carry a count from before the last wild sample
+        counted = '4 implausible pressure readings rejected'
+        while (sum(k >= first for k in estimates) < 400 or not any(counted in w for w in warnings)) \
                 and time.monotonic() < end:
             rclpy.spin_once(node, timeout_sec=0.05)
     estimates = {k - first: m for k, m in estimates.items() if k >= first}
@@ -476,7 +478,7 @@ def test_kalman_node_rejects_wild_readings_counts_them_and_warns(tmp_path: Path)
     b = np.array([estimates[k].chamber_b.pressure_pa for k in range(400)])
     assert np.all(np.isfinite(b))
     assert abs(b[-1] - (3e5 + 50.0 * 399)) < 1e3  # tracking the ramp again after the last wild one
-    assert any('4 implausible pressure readings rejected' in w for w in warnings), warnings
+    assert any(counted in w for w in warnings), warnings
 
 
 @needs_install
