@@ -15,7 +15,7 @@ file inverting the spool's play measured by ``identify-valve`` (``valve_hysteres
 It prints each search's best cost and the trial that first reached it, and the previous gains'
 cost; the lowest cost is what the procedure ships (the commands in the shipped files' headers
 are the winning search 3, run by ``pneumatic-arc tune``: the same functions, the same answer).
-About 17 minutes here. ``--budget`` shortens it (a smoke run, not the shipped answer).
+About 19 minutes here. ``--budget`` shortens it (a smoke run, not the shipped answer).
 """
 
 from __future__ import annotations

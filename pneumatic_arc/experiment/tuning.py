@@ -34,6 +34,7 @@ from pneumatic_arc.estimation.kalman import KalmanParams
 from pneumatic_arc.evaluation.metrics import summarize
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import engine, runner
+from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.experiment.scenario import Scenario
 
 TUNING_SEED_OFFSET = 1000
@@ -94,8 +95,6 @@ def with_variants(scenarios: Sequence[Scenario], variants: Sequence[dict[str, An
 def shipped_family(scenario_dir: Path, *, weighted: bool = True) -> tuple[list[Scenario], list[float]]:
     """The runs and weights of the shipped files' tuning (their headers' commands), from the scenario
     files under ``scenario_dir``; ``weighted=False``: every run weight 1 (the cost before weights)."""
-    from pneumatic_arc.experiment import scenario as scenario_file
-
     scenarios = with_variants([scenario_file.load(scenario_dir / f'{name}.yaml') for name in SHIPPED_FAMILY],
                               [parse_variant(text) for text in SHIPPED_VARIANTS])
     weighed = {i: SHIPPED_WEIGHTS[n] for i, n in enumerate(SHIPPED_FAMILY) if weighted and n in SHIPPED_WEIGHTS}
