@@ -75,8 +75,8 @@ def main() -> None:
     print(f"The spool's play measured by identify-valve: {play:.4f} V. In process, seed 1: true max / mean [kPa], "
           'TV(u) [V/s]; family cost on the tuner\'s 15 runs.')
     print('| | step_moving | sine_moving | family cost |\n|---|---|---|---|')
-    for kind in ('arc', 'pid'):
-        before = config_file.load(BEFORE / f'{kind}.yaml')
+    files = {kind: config_file.load(BEFORE / f'{kind}.yaml') for kind in ('arc', 'pid')}
+    for kind, before in files.items():
         rows = [('family-cost gains, no inverse (shipped before the weighted cost)', before, references),
                 ('family-cost gains, inverse at every reversal', with_play(before, kind, play, 0.0), references),
                 ('family-cost gains, inverse, reversal 0.02 V', with_play(before, kind, play, 0.02), references),
@@ -93,8 +93,7 @@ def main() -> None:
     quiet_no_play = dataclasses.replace(quiet, plant=dataclasses.replace(quiet.plant, valve_hysteresis_enabled=False))
     print('\nstep_moving held (2-4 s), sensor noise off: mean |true error| [kPa]')
     traces = {}
-    for kind in ('arc', 'pid'):
-        before = config_file.load(BEFORE / f'{kind}.yaml')
+    for kind, before in files.items():
         cases = {'no inverse': (before, quiet),
                  'inverse at every reversal': (with_play(before, kind, play, 0.0), quiet),
                  'plant without play': (before, quiet_no_play)}
