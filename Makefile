@@ -10,7 +10,7 @@ SOURCES := $(shell find msg_defs pneumatic_arc plant_sim config launch resource 
              -not -path '*/__pycache__/*' -not -name '*.pyc' 2>/dev/null) package.xml setup.py setup.cfg
 RUN := source ./env.sh >/dev/null &&
 
-.PHONY: setup demo test lint unit bench robustness kalman-input tuning-procedure spool-play soak clean
+.PHONY: setup demo test lint unit bench robustness kalman-input tuning-procedure spool-play noise-floor soak clean
 setup: $(BUILD_STAMP)
 	@echo "setup: up to date (.venv and install/ match requirements.txt and the sources)"
 
@@ -55,6 +55,9 @@ tuning-procedure: setup
 
 spool-play: setup
 	$(RUN) python bench/spool_play.py --plot docs/figures/spool_play.png
+
+noise-floor: setup
+	$(RUN) python bench/noise_floor.py --plot docs/figures/noise_floor.png
 
 soak: setup
 	$(RUN) python bench/soak.py

@@ -81,6 +81,34 @@ def test_the_scaled_robust_gain_holds_a_flow_error_inside_the_bound_of_its_deriv
         assert unscaled[-1] == pytest.approx(outside, rel=1e-5) and abs(outside) > prm.eta_pa
 
 
+@pytest.mark.parametrize(('k_p', 'gamma'), [(14.9, 1662.0), (40.0, 600.0), (10.0, 200.0)])
+def test_the_noise_bandwidth_is_what_the_linearised_loop_passes_of_white_sensor_noise(k_p: float,
+                                                                                     gamma: float) -> None:
+    """B = (k^2 + Gamma_1)/(4k) (docs/equations.md) against the integral of |T|^2 done numerically, and
+    against the loop itself: e' = -k (e + n) - d_hat, d_hat' = Gamma_1 (e + n) stepped at 0.1 ms on
+    seeded white noise n, whose true error's variance is then 2 sigma^2 T_s B."""
+    from scipy.integrate import quad
+    from scipy.signal import lfilter, ss2tf
+
+    params = ArcParams(k_p_per_s=k_p, k_s1_pa_per_s=0.0, gamma_d_per_s=gamma)
+    band = params.noise_bandwidth_hz()
+
+    def gain2(f_hz: float) -> float:
+        s = 2j * math.pi * f_hz
+        return abs((k_p * s + gamma) / (s * s + k_p * s + gamma)) ** 2
+
+    assert quad(gain2, 0.0, np.inf, limit=500)[0] == pytest.approx(band, rel=1e-6)
+    step, sigma, steps = 1e-4, 500.0, 4_000_000
+    noise = np.random.default_rng(7).normal(0.0, sigma, steps)
+    # [error, d_hat] <- A [error, d_hat] + B n, the two laws above with measured = error + n, as a filter
+    a = np.array([[1.0 - step * k_p, -step], [step * gamma, 1.0]])
+    b = np.array([[-step * k_p], [step * gamma]])
+    num, den = ss2tf(a, b, np.array([[1.0, 0.0]]), np.array([[0.0]]))
+    e = lfilter(num[0], den, noise)
+    settle = int(10.0 / min(k_p, gamma / k_p) / step)
+    assert np.var(e[settle:]) == pytest.approx(2.0 * sigma**2 * step * band, rel=0.08)
+
+
 def test_step3_voltage_delivers_the_desired_flow_in_the_model() -> None:
     c = arc(adapt_cq=False)
     out = c.step(3e5, 5.5e5, 0.2, 0.0, 3e5, 5e4)

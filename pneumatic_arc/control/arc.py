@@ -100,6 +100,19 @@ class ArcParams:
         in-process runner both ask this, so they stay equal bit for bit)."""
         return min(step + round(self.feedforward_lead_s / period_s), last_step)
 
+    def noise_bandwidth_hz(self) -> float:
+        """The bandwidth B [Hz] through which the loop, linearised at rest, passes the sensor's noise
+        into the true pressure (docs/equations.md, "What the sensor noise costs"): with
+        k = k_p + k_s1/eta and Gamma_1 of Eq. (16), T(s) = (k s + Gamma_1)/(s^2 + k s + Gamma_1) and
+
+            B = integral_0^inf |T(j 2 pi f)|^2 df = (k^2 + Gamma_1) / (4 k),
+
+        so white noise of std sigma sampled every T_s gives a true error of variance 2 sigma^2 T_s B."""
+        k = self.k_p_per_s + self.k_s1_pa_per_s / self.eta_pa
+        if k <= 0.0:
+            return math.inf
+        return (k * k + self.gamma_d_per_s) / (4.0 * k)
+
     def vector(self, name: str) -> np.ndarray:
         """One of the three-number string fields (cq_initial, cq_lower, cq_upper) as an array."""
         text = getattr(self, name)
