@@ -10,12 +10,18 @@ file inverting the spool's play measured by ``identify-valve`` (``valve_hysteres
    the best), from the code defaults;
 3. Optuna CMA-ES started at the best gains known before it (trial 0 and the CMA-ES mean): once
    with the inverse (the best of 1, 2 and the previous gains with it), once without (the
-   previous gains, ``config/experiments/family_cost/``).
+   previous gains without it);
+4. the compass search (:mod:`pneumatic_arc.experiment.compass_search`) from the lowest cost of
+   all the above, the previous gains included: one parameter at a time, where CMA-ES's joint
+   steps miss what one parameter alone finds.
 
-It prints each search's best cost and the trial that first reached it, and the previous gains'
-cost; the lowest cost is what the procedure ships (the commands in the shipped files' headers
-are the winning search 3, run by ``pneumatic-arc tune``: the same functions, the same answer).
-About 19 minutes here. ``--budget`` shortens it (a smoke run, not the shipped answer).
+The previous gains are the files shipped before this round (``config/experiments/weighted_cost/``,
+tuned on the same weighted cost before the integrators' error schedule existed; the round before
+started from ``config/experiments/family_cost/``). It prints each search's best cost and the
+trial that first reached it, and the previous gains' costs; the lowest cost is what the procedure
+ships (the commands in the shipped files' headers are the winning search, run by ``pneumatic-arc
+tune``: the same functions, the same answer). About 25 minutes here. ``--budget`` shortens it (a
+smoke run, not the shipped answer).
 """
 
 from __future__ import annotations
@@ -26,13 +32,13 @@ import time
 from pathlib import Path
 
 from pneumatic_arc.control.area_map import measured_play_v
+from pneumatic_arc.experiment import compass_search, optuna_search, tuning
 from pneumatic_arc.experiment import config as config_file
-from pneumatic_arc.experiment import optuna_search, tuning
 from pneumatic_arc.experiment.scenario import Scenario
 
 ROOT = Path(__file__).resolve().parents[1]
-BEFORE = ROOT / 'config/experiments/family_cost'
-"""The gains shipped before the tuning cost weighed the reference scenarios: the previous gains."""
+BEFORE = ROOT / 'config/experiments/weighted_cost'
+"""The gains shipped before this round (weighted cost, no error schedule): the previous gains."""
 
 
 def best(trials: list[tuning.Trial]) -> tuple[tuning.Trial, int]:
@@ -58,6 +64,9 @@ def search(kind: str, family: Family, label: str, cfg: config_file.ControllerCon
     if sampler == 'legacy':
         trials = tuning.tune(kind, family.scenarios, cfg, budget=family.budget, jobs=family.jobs,
                              weights=family.weights)
+    elif sampler == 'compass':
+        trials = compass_search.tune(kind, family.scenarios, cfg, budget=family.budget, jobs=family.jobs,
+                                     weights=family.weights)
     else:
         trials = optuna_search.tune(kind, family.scenarios, cfg, budget=family.budget, sampler=sampler,
                                     jobs=family.jobs, weights=family.weights, start=start)
@@ -69,9 +78,10 @@ def search(kind: str, family: Family, label: str, cfg: config_file.ControllerCon
 
 
 def procedure(kind: str, family: Family, play_v: float) -> list[str]:
-    """Searches (1), (2), the previous gains' costs and both searches (3) for one controller: rows."""
-    before = config_file.load(BEFORE / f'{kind}.yaml')
-    with_inverse = tuning.apply(before, kind, {'valve_hysteresis_v': play_v})
+    """Searches (1), (2), the previous gains' costs, both searches (3) and (4) for one controller: rows."""
+    shipped = config_file.load(BEFORE / f'{kind}.yaml')
+    before = tuning.apply(shipped, kind, {'valve_hysteresis_v': 0.0})
+    with_inverse = tuning.apply(shipped, kind, {'valve_hysteresis_v': play_v})
     row1, first = search(kind, family, '(1) CMA-ES, box centre, code defaults first', with_inverse, 'cmaes')
     row2, second = search(kind, family, '(2) legacy, from the code defaults', with_inverse, 'legacy')
     rows = [row1, row2]
@@ -86,10 +96,18 @@ def procedure(kind: str, family: Family, play_v: float) -> list[str]:
               'the previous gains': (tuning.config_in_box(kind, with_inverse), previous['with the inverse'])}
     label, (values, _) = min(starts.items(), key=lambda item: item[1][1])
     start = tuning.apply(with_inverse, kind, values)
-    rows.append(search(kind, family, f'(3) CMA-ES from {label}, with the inverse', start, 'cmaes',
-                       tuning.config_in_box(kind, start))[0])
-    rows.append(search(kind, family, '(3) CMA-ES from the previous gains, no inverse', before, 'cmaes',
-                       tuning.config_in_box(kind, before))[0])
+    row3, third = search(kind, family, f'(3) CMA-ES from {label}, with the inverse', start, 'cmaes',
+                         tuning.config_in_box(kind, start))
+    row3b, third_b = search(kind, family, '(3) CMA-ES from the previous gains, no inverse', before, 'cmaes',
+                            tuning.config_in_box(kind, before))
+    rows += [row3, row3b]
+    # (4) the compass search from the lowest cost of all (a file's gains: the best trial put into it)
+    found = {'(3) with the inverse': (tuning.apply(start, kind, third.values), third.cost),
+             '(3) without it': (tuning.apply(before, kind, third_b.values), third_b.cost),
+             'the previous gains, no inverse': (before, previous['no inverse']),
+             'the previous gains, with the inverse': (with_inverse, previous['with the inverse'])}
+    label, (cfg, _) = min(found.items(), key=lambda item: item[1][1])
+    rows.append(search(kind, family, f'(4) compass from {label}', cfg, 'compass')[0])
     return rows
 
 

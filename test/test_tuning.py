@@ -193,3 +193,46 @@ def test_the_shipped_family_is_what_the_shipped_headers_ran(kind: str) -> None:
     assert runs_weights[:2] == [6.5, 6.5] and set(runs_weights[2:]) == {1.0}
     assert sum(runs_weights[:2]) == sum(runs_weights[2:])  # the two weigh as much as the other 13 together
     assert tuning.shipped_family(ROOT / 'config' / 'scenarios', weighted=False)[1] == [1.0] * 15
+
+
+def test_compass_search_finds_a_known_minimum_from_the_file_and_stays_in_its_box(monkeypatch: pytest.MonkeyPatch,
+                                                                               tmp_path: Path) -> None:
+    """On a cost with a known minimum in log space (in place of the runs), the compass search starts at the
+    file's gains, moves one parameter at a time, ends within its smallest step of the minimum along every
+    parameter it can reach, stops at the budget, and gives one answer; the real cost runs from the CLI."""
+    import numpy as np
+
+    from pneumatic_arc.experiment import compass_search
+
+    cfg = config_file.load(config_file.session_file('pid'))
+    box = tuning.search_space('pid', cfg)
+    target = {n: 10.0 ** (0.6 * np.log10(lo) + 0.4 * np.log10(hi)) for n, (lo, hi) in box.items()}
+    scale = {n: 1.0 + i for i, n in enumerate(box)}  # a different curvature along each parameter
+
+    def cost(work: tuning.Work) -> float:
+        values = work[3]
+        return float(sum(scale[n] * (np.log10(values[n] / target[n])) ** 2 for n in values))
+
+    monkeypatch.setattr(compass_search, 'evaluate', cost)
+    trials = compass_search.tune('pid', [], cfg, budget=400)
+    assert trials == compass_search.tune('pid', [], cfg, budget=400)
+    assert trials[0].values == pytest.approx(tuning.config_in_box('pid', cfg), rel=1e-5)
+    for i, trial in enumerate(trials[1:], start=1):  # one parameter at a time, about the best so far
+        before = min(trials[:i], key=lambda t: t.cost)
+        assert sum(not math.isclose(before.values[n], trial.values[n], rel_tol=1e-9) for n in box) == 1
+    for trial in trials:
+        assert all(box[n][0] * (1 - 1e-6) <= v <= box[n][1] * (1 + 1e-6) for n, v in trial.values.items())
+    best = min(trials, key=lambda t: t.cost)
+    for n in box:
+        assert abs(math.log10(best.values[n] / target[n])) <= compass_search.STEPS_DECADES[-1] / 2 + 1e-6, n
+    assert len(trials) < 400  # it ended by itself, after a sweep without a move at the smallest step
+    assert len(compass_search.tune('pid', [], cfg, budget=9)) <= 9
+
+    sc = short(tmp_path)
+    base = [sys.executable, '-m', 'pneumatic_arc.cli', 'tune', str(sc.path), '--controller', 'pid', '--dry-run',
+            '--jobs', '1', '--sampler', 'compass']
+    refused = subprocess.run([*base, '--budget', '3'], cwd=ROOT, capture_output=True, text=True)
+    assert refused.returncode == 2 and 'add --from-config' in refused.stderr and 'Traceback' not in refused.stderr
+    ran = subprocess.run([*base, '--budget', '3', '--from-config'], cwd=ROOT, capture_output=True, text=True,
+                         check=True)
+    assert '[  3/3]' in ran.stdout and 'best cost' in ran.stdout

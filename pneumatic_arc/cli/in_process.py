@@ -59,10 +59,12 @@ def cmd_tune(args: argparse.Namespace) -> int:
         raise UserError(str(exc)) from None
     if args.batch < 1:
         raise UserError(f'--batch must be at least 1, not {args.batch}.')
-    if args.storage and args.sampler == 'legacy':
+    if args.storage and args.sampler in ('legacy', 'compass'):
         raise UserError('--storage keeps an Optuna study: it needs --sampler cmaes or tpe.')
     if args.from_config and args.sampler == 'legacy':
         raise UserError('--from-config starts an Optuna study: it needs --sampler cmaes or tpe.')
+    if args.sampler == 'compass' and not args.from_config:
+        raise UserError('--sampler compass searches about the gains in --config: add --from-config.')
     shipped = config_file.session_file(args.controller)
     if args.dry_run:
         cfg_path = Path(args.config) if args.config else shipped
@@ -79,6 +81,10 @@ def cmd_tune(args: argparse.Namespace) -> int:
         if args.sampler == 'legacy':
             trials = tuning.tune(args.controller, scenarios, cfg, budget=args.budget, seed=args.seed,
                                  jobs=args.jobs, cluster=args.cluster, weights=weights, progress=report)
+        elif args.sampler == 'compass':
+            from pneumatic_arc.experiment import compass_search
+            trials = compass_search.tune(args.controller, scenarios, cfg, budget=args.budget, jobs=args.jobs,
+                                         cluster=args.cluster, weights=weights, progress=report)
         else:
             from pneumatic_arc.experiment import optuna_search
             storage = Path(args.storage) if args.storage else None

@@ -46,14 +46,15 @@ def build_parser() -> argparse.ArgumentParser:
     tune.add_argument('--cluster', metavar='local:N|tcp://HOST:PORT', help=CLUSTER_HELP)
     tune.add_argument('--config', help='parameter file to update (default: config/<controller>.yaml)')
     tune.add_argument('--dry-run', action='store_true', help='print the best gains, write nothing')
-    tune.add_argument('--sampler', choices=('cmaes', 'tpe', 'legacy'), default='cmaes',
-                      help='cmaes (the shipped gains came from it), tpe: Optuna; legacy: the earlier '
-                           'shrinking-Gaussian search, whose batch is --jobs')
+    tune.add_argument('--sampler', choices=('cmaes', 'tpe', 'legacy', 'compass'), default='cmaes',
+                      help='cmaes, tpe: Optuna; legacy: the earlier shrinking-Gaussian search, whose batch '
+                           'is --jobs; compass: a compass search about the gains in --config (needs '
+                           '--from-config; the last stage of the shipped gains\' procedure)')
     tune.add_argument('--batch', type=int, default=8,
                       help='Optuna: trials asked and told together (the answer depends on it, not on --jobs)')
     tune.add_argument('--from-config', action='store_true',
-                      help='Optuna: start from the gains in --config (trial 0, and the CMA-ES mean) '
-                           'instead of the code defaults')
+                      help='start from the gains in --config instead of the code defaults (Optuna: trial 0 '
+                           'and the CMA-ES mean; compass: its start)')
     tune.add_argument('--storage', metavar='FILE',
                       help='Optuna: keep the study in this journal file; the same command resumes it')
     tune.add_argument('--plant-variant', action='append', metavar='KEY=VALUE[,KEY=VALUE]',

@@ -11,9 +11,11 @@ Step 1, Eq. (8)-(12), with V_b = V_b0 + A_b (L - x) and e_p = p_b - p_bd:
     q_{mds2} = -k_{s1}\\,\\mathrm{sat}(e_p/\\eta)\\frac{V_b}{R T_s}
 
 (the seed's Eq. 12 lost the function name; a boundary-layer saturation satisfies Eq. 14), and
-Eq. (16)-(18): d/dt d_p0_hat = Proj(Gamma_1 e_p). The robust gain of Eq. (12) grows with the size
-of the model compensation, as Yao's ARC needs it to dominate a flow error that grows with the
-flow: k_s1 becomes h = k_s1 + delta/(1-delta) |q_mda| R T_s / V_b for a relative flow error
+Eq. (16)-(18): d/dt d_p0_hat = Proj(Gamma_1 psi(e_p)), where psi(e) = e is the seed's law and
+``gamma_d_small_error_ratio`` < 1 integrates errors inside ``gamma_d_error_scale_pa`` (the sensor's
+noise, at rest) more slowly (:mod:`pneumatic_arc.control.error_schedule`). The robust gain of
+Eq. (12) grows with the size of the model compensation, as Yao's ARC needs it to dominate a flow
+error that grows with the flow: k_s1 becomes h = k_s1 + delta/(1-delta) |q_mda| R T_s / V_b for a relative flow error
 bounded by delta (``flow_error_bound``; 0 is the seed's constant k_s1). Derivation and the bound
 it gives in docs/equations.md. ``feedforward_lead_s`` lets the caller hand q_mda the reference's
 dp_bd/dt that far ahead (:meth:`ArcParams.lead_step`), to lead the valve's spool.
@@ -42,7 +44,7 @@ import numpy as np
 from numba import njit
 
 from plant_sim.param_spec import ParameterError, param, validate
-from pneumatic_arc.control import backlash
+from pneumatic_arc.control import backlash, error_schedule
 from pneumatic_arc.control.area_map import AreaMap, grid_areas, grid_invert
 from pneumatic_arc.control.chamber_model import ChamberModel
 from pneumatic_arc.control.flow_model import FlowModelParams, path_gain_of
@@ -64,6 +66,8 @@ class ArcParams:
     eta_pa: float = param(2000.0, unit='Pa', lo=0.0, lo_open=True, hi=1e6, doc='boundary layer eta, Eq. (12)')
     gamma_d_per_s: float = param(200.0, unit='1/s^2', lo=0.0, hi=1e7,
                                  doc='adaptation rate Gamma_1 of d_p0_hat, Eq. (16)')
+    gamma_d_small_error_ratio: float = error_schedule.ratio_param('d_p0_hat')
+    gamma_d_error_scale_pa: float = error_schedule.scale_param('d_p0_hat')
     flow_error_bound: float = param(0.0, unit='1', lo=0.0, hi=0.9,
                                     doc='bound delta on the relative error of the delivered flow: the robust gain '
                                         'grows by delta/(1-delta) |dp/dt of q_mda| (docs/equations.md)')
@@ -103,15 +107,18 @@ class ArcParams:
     def noise_bandwidth_hz(self) -> float:
         """The bandwidth B [Hz] through which the loop, linearised at rest, passes the sensor's noise
         into the true pressure (docs/equations.md, "What the sensor noise costs"): with
-        k = k_p + k_s1/eta and Gamma_1 of Eq. (16), T(s) = (k s + Gamma_1)/(s^2 + k s + Gamma_1) and
+        k = k_p + k_s1/eta and g = Gamma_1 of Eq. (16) times ``gamma_d_small_error_ratio`` (the rate
+        at which it integrates errors well inside ``gamma_d_error_scale_pa``: the small-signal
+        loop), T(s) = (k s + g)/(s^2 + k s + g) and
 
-            B = integral_0^inf |T(j 2 pi f)|^2 df = (k^2 + Gamma_1) / (4 k),
+            B = integral_0^inf |T(j 2 pi f)|^2 df = (k^2 + g) / (4 k),
 
-        so white noise of std sigma sampled every T_s gives a true error of variance 2 sigma^2 T_s B."""
+        so white noise of std sigma << the error scale, sampled every T_s, gives a true error of
+        variance 2 sigma^2 T_s B."""
         k = self.k_p_per_s + self.k_s1_pa_per_s / self.eta_pa
         if k <= 0.0:
             return math.inf
-        return (k * k + self.gamma_d_per_s) / (4.0 * k)
+        return (k * k + self.gamma_d_per_s * self.gamma_d_small_error_ratio) / (4.0 * k)
 
     def vector(self, name: str) -> np.ndarray:
         """One of the three-number string fields (cq_initial, cq_lower, cq_upper) as an array."""
@@ -146,8 +153,8 @@ class ArcOutput:
 # --- the compiled step: slots of the packed constants, the state vector and the output ---------
 (P_KP, P_KS1, P_ETA, P_GAMMA_D, P_DELTA, P_DP0_MAX, P_ADAPT, P_TAU, P_FORGETTING, P_NORMALISATION, P_GAIN_LIMIT,
  P_PERIOD, P_R, P_TS, P_ALPHA, P_ALPHA_IN, P_ALPHA_OUT, P_B, P_LAM, P_CHOKED, P_EDGE, P_AREA, P_V0, P_STROKE,
- P_P_AMB, P_PLAY, P_REVERSAL) = range(27)
-N_CONSTANTS = 27
+ P_P_AMB, P_PLAY, P_REVERSAL, P_RATIO, P_SCALE) = range(29)
+N_CONSTANTS = 29
 X_DP0, X_PF, X_KNOWNF, X_LAST_V, X_FALLBACK, X_FILTER_TAU, X_FILTER_W, X_EPS, X_SIDE = range(9)
 """X_LAST_V is where the spool is (the last command behind the model of its play), X_SIDE the
 side of the play the command sits on."""
@@ -175,6 +182,7 @@ def constants(params: ArcParams, chamber: ChamberModel, model: FlowModelParams, 
     c[P_AREA], c[P_V0], c[P_STROKE] = chamber.piston_area_m2, chamber.dead_volume_m3, chamber.stroke_m
     c[P_P_AMB], c[P_PLAY] = chamber.ambient_pressure_pa, params.valve_hysteresis_v
     c[P_REVERSAL] = params.valve_play_reversal_v
+    c[P_RATIO], c[P_SCALE] = params.gamma_d_small_error_ratio, params.gamma_d_error_scale_pa
     return c
 
 
@@ -245,9 +253,11 @@ def _adapt(c: np.ndarray, x: np.ndarray, beta: np.ndarray, gamma: np.ndarray, lo
            upper: np.ndarray, grid: np.ndarray, e_p: float, p_b: float, v: float, volume: float, g_in: float,
            pr_in: float, g_out: float, pr_out: float) -> None:
     t = c[P_PERIOD]
-    # Eq. (16)-(17): d_p0_hat <- Proj(d_p0_hat + T Gamma_1 e_p), phi_1 = 1
+    # Eq. (16)-(17): d_p0_hat <- Proj(d_p0_hat + T Gamma_1 psi(e_p)), phi_1 = 1, psi scheduled on the
+    # error (control/error_schedule.py; psi(e) = e where gamma_d_small_error_ratio = 1, the seed's law)
     bound = c[P_DP0_MAX]
-    x[X_DP0] = min(bound, max(-bound, x[X_DP0] + t * c[P_GAMMA_D] * e_p))
+    rate = c[P_GAMMA_D] * error_schedule.scheduled(e_p, c[P_RATIO], c[P_SCALE])
+    x[X_DP0] = min(bound, max(-bound, x[X_DP0] + t * rate))
     if c[P_ADAPT] < 0.5:
         return
     # Step 2: filter both sides of Eq. (5) with H(s) = 1/(tau s + 1) (exact discretisation)

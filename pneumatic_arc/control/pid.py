@@ -5,7 +5,9 @@ u = u_bias + P + I + D, clamped to [u_clamp_min, u_clamp_max] (within 0..10 V), 
 - P = p e, e = p_bd - p_b in kPa (gains are per kPa so they read as ordinary numbers);
 - D = d * de_f/dt, the derivative of the error after a first-order low-pass of time constant
   ``derivative_filter_time_constant_s`` (exact discretisation), so noise is not amplified;
-- I = integral of i e, clamped to [i_clamp_min, i_clamp_max], with anti-windup:
+- I = integral of i psi(e), clamped to [i_clamp_min, i_clamp_max], psi(e) = e scheduled to a
+  fraction ``i_small_error_ratio`` inside ``i_error_scale_pa`` (:mod:`pneumatic_arc.control.error_schedule`,
+  as ARC's d_p0_hat; 1 is the textbook integral of e), with anti-windup:
   ``back_calculation`` (dI/dt = i e + (u_sat - u)/T_t) or ``conditional_integration``
   (integrate only while unsaturated or while the error drives out of saturation), or ``none``;
 - the command sent is the inverse of the spool's play (``valve_hysteresis_v``, measured on the
@@ -23,7 +25,7 @@ import numpy as np
 from numba import njit
 
 from plant_sim.param_spec import ParameterError, param, validate
-from pneumatic_arc.control import backlash
+from pneumatic_arc.control import backlash, error_schedule
 
 ANTIWINDUP_STRATEGIES = ('none', 'back_calculation', 'conditional_integration')
 
@@ -34,6 +36,8 @@ class PidParams:
 
     p: float = param(0.05, unit='V/kPa', lo=0.0, hi=1e3, doc='proportional gain')
     i: float = param(0.5, unit='V/(kPa s)', lo=0.0, hi=1e5, doc='integral gain')
+    i_small_error_ratio: float = error_schedule.ratio_param('I')
+    i_error_scale_pa: float = error_schedule.scale_param('I')
     d: float = param(0.0005, unit='V s/kPa', lo=0.0, hi=1e2, doc='derivative gain')
     derivative_filter_time_constant_s: float = param(0.005, unit='s', lo=1e-5, hi=10.0,
                                                      doc='low-pass on the error before differentiation')
@@ -78,8 +82,8 @@ class PidOutput:
 
 # --- the compiled step: packed constants and state -----------------------------------------
 (P_P, P_I, P_D, P_FILTER_W, P_I_MAX, P_I_MIN, P_U_MAX, P_U_MIN, P_BIAS, P_STRATEGY, P_TRACKING,
- P_PERIOD, P_PLAY, P_REVERSAL) = range(14)
-N_CONSTANTS = 14
+ P_PERIOD, P_PLAY, P_REVERSAL, P_RATIO, P_SCALE) = range(16)
+N_CONSTANTS = 16
 X_INTEGRAL, X_FILTERED, X_SPOOL, X_SIDE = range(4)
 """X_SPOOL: where the spool is (the last command behind the model of its play), X_SIDE the side
 of the play the command sits on."""
@@ -98,6 +102,7 @@ def constants(params: PidParams, period_s: float) -> np.ndarray:
     c[P_STRATEGY] = float(ANTIWINDUP_STRATEGIES.index(params.antiwindup_strategy))
     c[P_TRACKING], c[P_PERIOD] = params.tracking_time_constant, period_s
     c[P_PLAY], c[P_REVERSAL] = params.valve_hysteresis_v, params.valve_play_reversal_v
+    c[P_RATIO], c[P_SCALE] = params.i_small_error_ratio, params.i_error_scale_pa / 1000.0  # kPa, as e
     return c
 
 
@@ -105,12 +110,12 @@ def constants(params: PidParams, period_s: float) -> np.ndarray:
 def pid_step(c: np.ndarray, x: np.ndarray, pressure_pa: float, desired_pa: float, out: np.ndarray) -> None:
     """One control period (module docstring) into ``out``; integral and filter in ``x`` in place."""
     t = c[P_PERIOD]
-    if not (math.isfinite(pressure_pa) and math.isfinite(desired_pa)):
+    e = (desired_pa - pressure_pa) / 1000.0  # kPa
+    if not math.isfinite(e):  # a non-finite input, or two finite ones whose difference overflows
         out[O_VOLTAGE], out[O_SATURATED], out[O_ERROR] = c[P_BIAS], 1.0, math.nan
         out[O_P], out[O_I], out[O_D] = 0.0, x[X_INTEGRAL], 0.0
         x[X_SPOOL] = backlash.spool_after(x[X_SPOOL], c[P_BIAS], c[P_PLAY])
         return
-    e = (desired_pa - pressure_pa) / 1000.0  # kPa
     # D: derivative of the low-passed error, e_f += w (e - e_f), w = 1 - exp(-T/tau)
     if math.isnan(x[X_FILTERED]):
         x[X_FILTERED] = e
@@ -121,15 +126,17 @@ def pid_step(c: np.ndarray, x: np.ndarray, pressure_pa: float, desired_pa: float
     unsat = c[P_BIAS] + p_term + x[X_INTEGRAL] + d_term
     u = min(max(unsat, c[P_U_MIN]), c[P_U_MAX])
     saturated = u != unsat
-    # I with anti-windup, then clamped
+    # I with anti-windup, then clamped; it integrates psi(e), scheduled on the error
+    # (control/error_schedule.py; psi(e) = e where i_small_error_ratio = 1, the textbook integrator)
+    integrand = c[P_I] * error_schedule.scheduled(e, c[P_RATIO], c[P_SCALE])
     strategy = c[P_STRATEGY]
     if strategy == 1.0:  # back_calculation
-        x[X_INTEGRAL] += t * (c[P_I] * e + (u - unsat) / c[P_TRACKING])
+        x[X_INTEGRAL] += t * (integrand + (u - unsat) / c[P_TRACKING])
     elif strategy == 2.0:  # conditional_integration
         if not saturated or (unsat > u and e < 0) or (unsat < u and e > 0):
-            x[X_INTEGRAL] += t * c[P_I] * e
+            x[X_INTEGRAL] += t * integrand
     else:
-        x[X_INTEGRAL] += t * c[P_I] * e
+        x[X_INTEGRAL] += t * integrand
     x[X_INTEGRAL] = min(max(x[X_INTEGRAL], c[P_I_MIN]), c[P_I_MAX])
     command, x[X_SIDE] = backlash.inverse(x[X_SPOOL], x[X_SIDE], u, c[P_PLAY], c[P_REVERSAL])
     x[X_SPOOL] = backlash.spool_after(x[X_SPOOL], command, c[P_PLAY])

@@ -1,0 +1,80 @@
+"""Compass search from a parameter file's gains: the procedure's last, local stage (``tune --sampler compass``).
+
+A pattern search (Kolda, Lewis and Torczon, *Optimization by direct search*, SIAM Review 45, 2003)
+in the tuner's log space: from the start x (the file's searched values clipped into the box,
+:func:`tuning.config_in_box`) with a step of s decades, each searched parameter in turn is tried
+at x_i - s and x_i + s (clipped into the box, a point on its edge not tried again; both at once
+on two workers), and x moves to the
+lower of the two where its cost is below the best so far. A sweep over every parameter without a
+move halves s; the search ends at the budget or after a sweep without a move at the smallest
+step. Deterministic (no seed): the start and the budget give one answer.
+
+Why a stage of its own: CMA-ES steps in every parameter at once, and near a minimum on this
+rugged cost (one noise seed a run) a joint step almost always costs more, even where one
+parameter alone would lower it (README, "How the gains were chosen"). Same cost, same box, same
+budget rules as the other samplers (:func:`tuning.evaluate`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from pneumatic_arc.experiment import config as config_file
+from pneumatic_arc.experiment import engine
+from pneumatic_arc.experiment.scenario import Scenario
+from pneumatic_arc.experiment.tuning import Trial, Work, config_in_box, evaluate, search_space
+
+STEPS_DECADES = (0.2, 0.1, 0.05)
+"""The step, halved after each sweep without a move: factors of 1.58, 1.26 and 1.12."""
+
+
+def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerConfig, *, budget: int,
+         jobs: int = 1, cluster: str | None = None, weights: Sequence[float] | None = None,
+         progress: Callable[[int, Trial, Trial], None] | None = None) -> list[Trial]:
+    """Every trial in order, the first being ``cfg``'s gains (module docstring)."""
+    runs_weights = list(weights) if weights is not None else [1.0] * len(scenarios)
+    space = search_space(kind, cfg)
+    names = list(space)
+    lo = np.log10([space[n][0] for n in names])
+    hi = np.log10([space[n][1] for n in names])
+    start = config_in_box(kind, cfg)
+    trials: list[Trial] = []
+
+    def values_of(point: np.ndarray) -> dict[str, float]:
+        return {n: float(f'{10.0 ** v:.6g}') for n, v in zip(names, point, strict=True)}
+
+    with engine.executor(jobs, cluster) as run:
+        def score(points: list[np.ndarray]) -> list[Trial]:
+            candidates = [values_of(p) for p in points]
+            work: list[Work] = [(kind, list(scenarios), cfg, v, runs_weights) for v in candidates]
+            scored = [Trial(v, c) for v, c in zip(candidates, run(evaluate, work), strict=True)]
+            for trial in scored:
+                trials.append(trial)
+                if progress is not None:
+                    progress(len(trials), trial, min(trials, key=lambda tr: tr.cost))
+            return scored
+
+        x = np.log10([start[n] for n in names])
+        best = score([x])[0]
+        for step in STEPS_DECADES:
+            moved = True
+            while moved:
+                moved = False
+                for i in range(len(names)):
+                    if len(trials) + 2 > budget:
+                        return trials
+                    points = []
+                    for sign in (-1.0, 1.0):
+                        point = x.copy()
+                        point[i] = min(max(x[i] + sign * step, lo[i]), hi[i])
+                        if not np.array_equal(point, x):  # a step out of the box is no step
+                            points.append(point)
+                    if not points:
+                        continue
+                    scored = score(points)
+                    j = int(np.argmin([t.cost for t in scored]))
+                    if scored[j].cost < best.cost:
+                        x, best, moved = points[j], scored[j], True
+    return trials
