@@ -198,7 +198,7 @@ def test_the_shipped_family_is_what_the_shipped_headers_ran(kind: str) -> None:
 def test_compass_search_finds_a_known_minimum_from_the_file_and_stays_in_its_box(monkeypatch: pytest.MonkeyPatch,
                                                                                tmp_path: Path) -> None:
     """On a cost with a known minimum in log space (in place of the runs), the compass search starts at the
-    file's gains, moves one parameter at a time, ends within its smallest step of the minimum along every
+    file's gains, tries one parameter at a time, ends within its smallest step of the minimum along every
     parameter it can reach, stops at the budget, and gives one answer; the real cost runs from the CLI."""
     import numpy as np
 
@@ -217,9 +217,11 @@ def test_compass_search_finds_a_known_minimum_from_the_file_and_stays_in_its_box
     trials = compass_search.tune('pid', [], cfg, budget=400)
     assert trials == compass_search.tune('pid', [], cfg, budget=400)
     assert trials[0].values == pytest.approx(tuning.config_in_box('pid', cfg), rel=1e-5)
-    for i, trial in enumerate(trials[1:], start=1):  # one parameter at a time, about the best so far
-        before = min(trials[:i], key=lambda t: t.cost)
-        assert sum(not math.isclose(before.values[n], trial.values[n], rel_tol=1e-9) for n in box) == 1
+    def apart(a: tuning.Trial, b: tuning.Trial) -> int:
+        return sum(not math.isclose(a.values[n], b.values[n], rel_tol=1e-9) for n in box)
+
+    for i, trial in enumerate(trials[1:], start=1):  # one parameter at a time, about a point it has been at
+        assert any(apart(trial, earlier) == 1 for earlier in trials[:i])
     for trial in trials:
         assert all(box[n][0] * (1 - 1e-6) <= v <= box[n][1] * (1 + 1e-6) for n, v in trial.values.items())
     best = min(trials, key=lambda t: t.cost)
@@ -233,6 +235,7 @@ def test_compass_search_finds_a_known_minimum_from_the_file_and_stays_in_its_box
             '--jobs', '1', '--sampler', 'compass']
     refused = subprocess.run([*base, '--budget', '3'], cwd=ROOT, capture_output=True, text=True)
     assert refused.returncode == 2 and 'add --from-config' in refused.stderr and 'Traceback' not in refused.stderr
-    ran = subprocess.run([*base, '--budget', '3', '--from-config'], cwd=ROOT, capture_output=True, text=True,
+    # PID's file has no play to invert: 7 parameters, the ratio at its box's top, so 1 + 13 candidates
+    ran = subprocess.run([*base, '--budget', '14', '--from-config'], cwd=ROOT, capture_output=True, text=True,
                          check=True)
-    assert '[  3/3]' in ran.stdout and 'best cost' in ran.stdout
+    assert '[ 14/14]' in ran.stdout and 'best cost' in ran.stdout

@@ -1,13 +1,14 @@
 """Compass search from a parameter file's gains: the procedure's last, local stage (``tune --sampler compass``).
 
 A pattern search (Kolda, Lewis and Torczon, *Optimization by direct search*, SIAM Review 45, 2003)
-in the tuner's log space: from the start x (the file's searched values clipped into the box,
-:func:`tuning.config_in_box`) with a step of s decades, each searched parameter in turn is tried
-at x_i - s and x_i + s (clipped into the box, a point on its edge not tried again; both at once
-on two workers), and x moves to the
-lower of the two where its cost is below the best so far. A sweep over every parameter without a
-move halves s; the search ends at the budget or after a sweep without a move at the smallest
-step. Deterministic (no seed): the start and the budget give one answer.
+in the tuner's log space, with complete polling: from the start x (the file's searched values
+clipped into the box, :func:`tuning.config_in_box`) with a step of s decades, every searched
+parameter is tried at x_i - s and at x_i + s, the others held (clipped into the box, a point on
+its edge not tried again; the poll's candidates all at once on the workers), and x moves to the
+lowest of them where its cost is below x's. A poll without a move halves s; the search ends when
+the next poll would pass the budget or after a poll without a move at the smallest step.
+Deterministic (no seed), and the order of the parameters does not matter: the start and the
+budget give one answer.
 
 Why a stage of its own: CMA-ES steps in every parameter at once, and near a minimum on this
 rugged cost (one noise seed a run) a joint step almost always costs more, even where one
@@ -61,20 +62,18 @@ def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerCo
         for step in STEPS_DECADES:
             moved = True
             while moved:
-                moved = False
+                points = []
                 for i in range(len(names)):
-                    if len(trials) + 2 > budget:
-                        return trials
-                    points = []
                     for sign in (-1.0, 1.0):
                         point = x.copy()
                         point[i] = min(max(x[i] + sign * step, lo[i]), hi[i])
                         if not np.array_equal(point, x):  # a step out of the box is no step
                             points.append(point)
-                    if not points:
-                        continue
-                    scored = score(points)
-                    j = int(np.argmin([t.cost for t in scored]))
-                    if scored[j].cost < best.cost:
-                        x, best, moved = points[j], scored[j], True
+                if len(trials) + len(points) > budget:
+                    return trials
+                scored = score(points)
+                j = int(np.argmin([t.cost for t in scored]))
+                moved = scored[j].cost < best.cost
+                if moved:
+                    x, best = points[j], scored[j]
     return trials
