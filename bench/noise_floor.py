@@ -8,7 +8,8 @@ position noise alone kept off. True max / mean [kPa] and TV(u) [V/s] for each.
 Then ARC's loop linearised at rest, where it is linear inside the boundary layer
 (:meth:`ArcParams.noise_bandwidth_hz`, docs/equations.md): with
 k = k_p + k_s1 / eta and the adaptation d/dt d_p0_hat = Gamma_1 e_p of Eq. (16), the error obeys
-e' = -k e - (d_p0 - d_p0_hat), so the true pressure follows the measured noise n through
+e' = -k e - (d_p0 - d_p0_hat) (Gamma_1 times ``gamma_d_small_error_ratio`` for errors well inside
+``gamma_d_error_scale_pa``, as the noise's are), so the true pressure follows the measured noise n through
 
     T(s) = (k s + Gamma_1) / (s^2 + k s + Gamma_1),
 
@@ -106,9 +107,10 @@ def main() -> None:
 
     arc = files['arc'].arc
     k = arc.k_p_per_s + arc.k_s1_pa_per_s / arc.eta_pa
-    gamma = arc.gamma_d_per_s
+    gamma = arc.gamma_d_per_s * arc.gamma_d_small_error_ratio  # the small-signal rate (error_schedule)
     band = arc.noise_bandwidth_hz()
-    print(f'\nARC linearised at rest: k = k_p + k_s1/eta = {k:.2f} 1/s, Gamma_1 = {gamma:.0f} 1/s^2: a mode at '
+    print(f'\nARC linearised at rest: k = k_p + k_s1/eta = {k:.2f} 1/s, Gamma_1 = {arc.gamma_d_per_s:.0f} 1/s^2 '
+          f'times the small-error ratio {arc.gamma_d_small_error_ratio:.3g} = {gamma:.0f} 1/s^2: a mode at '
           f'{math.sqrt(gamma) / (2 * math.pi):.1f} Hz damped {k / (2 * math.sqrt(gamma)):.2f}; noise bandwidth '
           f'B = {band:.1f} Hz (feedback {k / 4:.1f}, adaptation {gamma / (4 * k):.1f})')
     for sc in references:

@@ -110,10 +110,11 @@ def test_arc_beats_pid_on_the_reference_scenarios(name: str) -> None:
     arc_true, pid_true = arc['true'], pid['true']
     assert isinstance(arc_true, dict) and isinstance(pid_true, dict)
     # issue 2's margins over the equally tuned PID: 2x on the true peak (met: 2.6x step, 3.2x sine);
-    # 1.5x on the true mean is not reached (1.22x, 1.46x with the gains tuned on the weighted family
-    # cost; README "Results"), so this checks what holds
+    # 1.5x on the true mean, met on the sine (1.71x) and not on the step (1.39x, README "Results"),
+    # so this checks what holds on each
     assert pid_true['max_abs_error_pa'] >= 2.0 * arc_true['max_abs_error_pa']
-    assert pid_true['mean_abs_error_pa'] >= 1.15 * arc_true['mean_abs_error_pa']  # 1.22x step, 1.46x sine
+    margin = 1.3 if name == 'step_moving' else 1.5
+    assert pid_true['mean_abs_error_pa'] >= margin * arc_true['mean_abs_error_pa']  # 1.39x step, 1.71x sine
     assert float(arc['control_tv_v_per_s']) < float(pid['control_tv_v_per_s'])  # type: ignore[arg-type]
     arc_measured = arc['measured']
     assert isinstance(arc_measured, dict)
