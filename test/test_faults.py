@@ -360,13 +360,17 @@ def test_a_restarted_controller_resumes_without_a_pressure_spike(tmp_path: Path)
     jump = int(np.argmax(cq_change))
     restart = int(recorded[jump + 1])
     assert cq_change[jump] > 10.0 * np.sort(cq_change)[-2]
-    # and d_p0_hat there is the new controller's first adaptation steps from zero, T Gamma_1 sum(e_p),
-    # Eq. (16): its first states may be unrecorded (the recorder matches the new process's publisher a
-    # little later), so the sum starts somewhere in that gap
-    gamma = config_file.load(config_file.session_file('arc')).arc.gamma_d_per_s
+    # and d_p0_hat there is the new controller's first adaptation steps from zero, T Gamma_1 sum(psi(e_p)),
+    # Eq. (16) with the shipped file's error schedule, psi(e) = e (rho + (1 - rho) min(1, (e/e_s)^2)):
+    # its first states may be unrecorded (the recorder matches the new process's publisher a little
+    # later), so the sum starts somewhere in that gap
+    arc = config_file.load(config_file.session_file('arc')).arc
+    rho, scale = arc.gamma_d_small_error_ratio, arc.gamma_d_error_scale_pa
     e_p = data['p_b_estimate_pa'] - data['p_b_desired_pa']
+    psi = e_p * (rho + (1.0 - rho) * np.minimum(1.0, (e_p / scale) ** 2))
     gap = restart - int(recorded[jump]) - 1
-    from_zero = [sc.period_s * gamma * float(np.sum(e_p[restart - m:restart + 1])) for m in range(gap + 1)]
+    from_zero = [sc.period_s * arc.gamma_d_per_s * float(np.sum(psi[restart - m:restart + 1]))
+                 for m in range(gap + 1)]
     assert any(d_hat[restart] == pytest.approx(v, rel=1e-9) for v in from_zero), (d_hat[restart], from_zero)
     error = np.abs(data['p_b_true_pa'] - data['p_b_desired_pa'])
     assert restart > 200
