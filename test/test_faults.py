@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 import time
 from collections.abc import Callable
@@ -470,10 +471,12 @@ def test_kalman_node_rejects_wild_readings_counts_them_and_warns(tmp_path: Path)
             pub.publish(RigSample(header=Header(stamp=stamp((first + k) * 1_000_000)),
                                   pressure_b_pa=wild.get(k, 3e5 + 50.0 * k), supply_pressure_pa=6e5))
             rclpy.spin_once(node, timeout_sec=0.0)
-        # /diagnostics comes once a second: one may carry a count from before the last wild sample
-        counted = '4 implausible pressure readings rejected'
-        while (sum(k >= first for k in estimates) < 400 or not any(counted in w for w in warnings)) \
-                and time.monotonic() < end:
+        # /diagnostics comes once a second, each report counting the readings rejected since the one
+        # before: a report may land inside the 400 samples and split the four (3, then 1)
+        def counted() -> int:
+            return sum(int(n) for w in warnings for n in re.findall(r'(\d+) implausible pressure readings', w))
+
+        while (sum(k >= first for k in estimates) < 400 or counted() < len(wild)) and time.monotonic() < end:
             rclpy.spin_once(node, timeout_sec=0.05)
     estimates = {k - first: m for k, m in estimates.items() if k >= first}
     assert len(estimates) == 400
@@ -482,7 +485,7 @@ def test_kalman_node_rejects_wild_readings_counts_them_and_warns(tmp_path: Path)
     b = np.array([estimates[k].chamber_b.pressure_pa for k in range(400)])
     assert np.all(np.isfinite(b))
     assert abs(b[-1] - (3e5 + 50.0 * 399)) < 1e3  # tracking the ramp again after the last wild one
-    assert any(counted in w for w in warnings), warnings
+    assert counted() == len(wild), warnings
 
 
 @needs_install
