@@ -20,7 +20,7 @@ tuned on the same weighted cost before the integrators' error schedule existed; 
 started from ``config/experiments/family_cost/``). It prints each search's best cost and the
 trial that first reached it, and the previous gains' costs; the lowest cost is what the procedure
 ships (the commands in the shipped files' headers are the winning search, run by ``pneumatic-arc
-tune``: the same functions, the same answer). About 25 minutes here. ``--budget`` shortens it (a
+tune``: the same functions, the same answer). About 16 minutes here. ``--budget`` shortens it (a
 smoke run, not the shipped answer).
 """
 
