@@ -213,7 +213,7 @@ def test_compass_search_finds_a_known_minimum_from_the_file_and_stays_in_its_box
         values = work[3]
         return float(sum(scale[n] * (np.log10(values[n] / target[n])) ** 2 for n in values))
 
-    monkeypatch.setattr(compass_search, 'evaluate', cost)
+    monkeypatch.setattr(tuning, 'evaluate', cost)  # every sampler scores through tuning.score
     trials = compass_search.tune('pid', [], cfg, budget=400)
     assert trials == compass_search.tune('pid', [], cfg, budget=400)
     assert trials[0].values == pytest.approx(tuning.config_in_box('pid', cfg), rel=1e-5)

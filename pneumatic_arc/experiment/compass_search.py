@@ -23,9 +23,9 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from pneumatic_arc.experiment import config as config_file
-from pneumatic_arc.experiment import engine
+from pneumatic_arc.experiment import engine, tuning
 from pneumatic_arc.experiment.scenario import Scenario
-from pneumatic_arc.experiment.tuning import Trial, Work, config_in_box, evaluate, search_space
+from pneumatic_arc.experiment.tuning import Trial, config_in_box, log_box, search_space, values_at
 
 STEPS_DECADES = (0.2, 0.1, 0.05)
 """The step, halved after each sweep without a move: factors of 1.58, 1.26 and 1.12."""
@@ -36,26 +36,14 @@ def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerCo
          progress: Callable[[int, Trial, Trial], None] | None = None) -> list[Trial]:
     """Every trial in order, the first being ``cfg``'s gains (module docstring)."""
     runs_weights = list(weights) if weights is not None else [1.0] * len(scenarios)
-    space = search_space(kind, cfg)
-    names = list(space)
-    lo = np.log10([space[n][0] for n in names])
-    hi = np.log10([space[n][1] for n in names])
+    names, lo, hi = log_box(search_space(kind, cfg))
     start = config_in_box(kind, cfg)
     trials: list[Trial] = []
 
-    def values_of(point: np.ndarray) -> dict[str, float]:
-        return {n: float(f'{10.0 ** v:.6g}') for n, v in zip(names, point, strict=True)}
-
     with engine.executor(jobs, cluster) as run:
         def score(points: list[np.ndarray]) -> list[Trial]:
-            candidates = [values_of(p) for p in points]
-            work: list[Work] = [(kind, list(scenarios), cfg, v, runs_weights) for v in candidates]
-            scored = [Trial(v, c) for v, c in zip(candidates, run(evaluate, work), strict=True)]
-            for trial in scored:
-                trials.append(trial)
-                if progress is not None:
-                    progress(len(trials), trial, min(trials, key=lambda tr: tr.cost))
-            return scored
+            candidates = [values_at(names, p) for p in points]
+            return tuning.score(run, kind, scenarios, cfg, runs_weights, candidates, trials, progress)
 
         x = np.log10([start[n] for n in names])
         best = score([x])[0]

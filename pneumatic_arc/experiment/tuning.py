@@ -180,6 +180,31 @@ def _in_box(space: dict[str, tuple[float, float]], controller: Any, kalman: Kalm
     return {n: min(max(float(current[n]), lo), hi) for n, (lo, hi) in space.items()}
 
 
+def log_box(space: dict[str, tuple[float, float]]) -> tuple[list[str], np.ndarray, np.ndarray]:
+    """(names, log10 lower bounds, log10 upper bounds) of a search box: the space the samplers step in."""
+    names = list(space)
+    return names, np.log10([space[n][0] for n in names]), np.log10([space[n][1] for n in names])
+
+
+def values_at(names: Sequence[str], point: np.ndarray) -> dict[str, float]:
+    """The candidate at a point of the log box, each value to six significant digits (as it is recorded)."""
+    return {n: float(f'{10.0 ** v:.6g}') for n, v in zip(names, point, strict=True)}
+
+
+def score(run: engine.Map[Work, float], kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerConfig,
+          runs_weights: list[float], candidates: list[dict[str, float]], trials: list[Trial],
+          progress: Callable[[int, Trial, Trial], None] | None) -> list[Trial]:
+    """Evaluate ``candidates`` through ``run`` (:func:`engine.executor`), append their trials to
+    ``trials`` in order, report each to ``progress``; returns the new trials."""
+    work: list[Work] = [(kind, list(scenarios), cfg, v, runs_weights) for v in candidates]
+    scored = [Trial(v, c) for v, c in zip(candidates, run(evaluate, work), strict=True)]
+    for trial in scored:
+        trials.append(trial)
+        if progress is not None:
+            progress(len(trials), trial, min(trials, key=lambda tr: tr.cost))
+    return scored
+
+
 def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerConfig, *, budget: int, seed: int = 0,
          jobs: int = 1, cluster: str | None = None, weights: Sequence[float] | None = None,
          progress: Callable[[int, Trial, Trial], None] | None = None) -> list[Trial]:
@@ -187,10 +212,7 @@ def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerCo
     way); returns every trial in order (the best is ``min(trials, key=cost)``). ``weights``: one per
     scenario (default all 1, :func:`weights_of`)."""
     runs_weights = list(weights) if weights is not None else [1.0] * len(scenarios)
-    space = search_space(kind, cfg)
-    names = list(space)
-    lo = np.log10([space[n][0] for n in names])
-    hi = np.log10([space[n][1] for n in names])
+    names, lo, hi = log_box(search_space(kind, cfg))
     start = np.log10(list(defaults_in_box(kind, cfg).values()))
     rng = np.random.default_rng(seed)
     trials: list[Trial] = []
@@ -212,13 +234,7 @@ def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerCo
         index = 0
         while index < budget:
             points = [candidate(i) for i in range(index, min(budget, index + batch))]
-            values = [{n: float(f'{10.0 ** v:.6g}') for n, v in zip(names, p, strict=True)} for p in points]
-            work: list[Work] = [(kind, list(scenarios), cfg, v, runs_weights) for v in values]
-            for v, c in zip(values, run(evaluate, work), strict=True):
-                trial = Trial(v, c)
-                trials.append(trial)
-                if progress is not None:
-                    progress(len(trials), trial, min(trials, key=lambda tr: tr.cost))
+            score(run, kind, scenarios, cfg, runs_weights, [values_at(names, p) for p in points], trials, progress)
             index += len(points)
     return trials
 
