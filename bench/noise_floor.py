@@ -106,8 +106,7 @@ def main() -> None:
         print(f'{sc.name}: PID / ARC true mean, row by row: ' + ', '.join(f'{r:.2f}x' for r in ratios))
 
     arc = files['arc'].arc
-    k = arc.k_p_per_s + arc.k_s1_pa_per_s / arc.eta_pa
-    gamma = arc.gamma_d_per_s * arc.gamma_d_small_error_ratio  # the small-signal rate (error_schedule)
+    k, gamma = arc.small_signal_loop()
     band = arc.noise_bandwidth_hz()
     print(f'\nARC linearised at rest: k = k_p + k_s1/eta = {k:.2f} 1/s, Gamma_1 = {arc.gamma_d_per_s:.0f} 1/s^2 '
           f'times the small-error ratio {arc.gamma_d_small_error_ratio:.3g} = {gamma:.0f} 1/s^2: a mode at '

@@ -104,21 +104,26 @@ class ArcParams:
         in-process runner both ask this, so they stay equal bit for bit)."""
         return min(step + round(self.feedforward_lead_s / period_s), last_step)
 
+    def small_signal_loop(self) -> tuple[float, float]:
+        """(k [1/s], g [1/s^2]) of the loop linearised at rest, e' = -k e_m - (d_p0_hat - d_p0),
+        d/dt d_p0_hat = g e_m: k = k_p + k_s1/eta (inside the boundary layer) and g = Gamma_1 times
+        ``gamma_d_small_error_ratio`` (errors well inside ``gamma_d_error_scale_pa``)."""
+        return (self.k_p_per_s + self.k_s1_pa_per_s / self.eta_pa,
+                self.gamma_d_per_s * self.gamma_d_small_error_ratio)
+
     def noise_bandwidth_hz(self) -> float:
         """The bandwidth B [Hz] through which the loop, linearised at rest, passes the sensor's noise
-        into the true pressure (docs/equations.md, "What the sensor noise costs"): with
-        k = k_p + k_s1/eta and g = Gamma_1 of Eq. (16) times ``gamma_d_small_error_ratio`` (the rate
-        at which it integrates errors well inside ``gamma_d_error_scale_pa``: the small-signal
-        loop), T(s) = (k s + g)/(s^2 + k s + g) and
+        into the true pressure (docs/equations.md, "What the sensor noise costs"): with (k, g) of
+        :meth:`small_signal_loop`, T(s) = (k s + g)/(s^2 + k s + g) and
 
             B = integral_0^inf |T(j 2 pi f)|^2 df = (k^2 + g) / (4 k),
 
         so white noise of std sigma << the error scale, sampled every T_s, gives a true error of
         variance 2 sigma^2 T_s B."""
-        k = self.k_p_per_s + self.k_s1_pa_per_s / self.eta_pa
+        k, g = self.small_signal_loop()
         if k <= 0.0:
             return math.inf
-        return (k * k + self.gamma_d_per_s * self.gamma_d_small_error_ratio) / (4.0 * k)
+        return (k * k + g) / (4.0 * k)
 
     def vector(self, name: str) -> np.ndarray:
         """One of the three-number string fields (cq_initial, cq_lower, cq_upper) as an array."""
