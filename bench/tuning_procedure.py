@@ -15,9 +15,10 @@ file inverting the spool's play measured by ``identify-valve`` (``valve_hysteres
    all the above, the previous gains included: one parameter at a time, where CMA-ES's joint
    steps miss what one parameter alone finds.
 
-The previous gains are the files shipped before this round (``config/experiments/weighted_cost/``,
-tuned on the same weighted cost before the integrators' error schedule existed; the round before
-started from ``config/experiments/family_cost/``). It prints each search's best cost and the
+The previous gains are the files shipped before this round (``config/experiments/error_schedule/``,
+tuned on the same weighted cost before the play's inverse could decide its side on a low-passed
+voltage; the rounds before started from ``config/experiments/weighted_cost/`` and
+``config/experiments/family_cost/``). It prints each search's best cost and the
 trial that first reached it, and the previous gains' costs; the lowest cost is what the procedure
 ships (the commands in the shipped files' headers are the winning search, run by ``pneumatic-arc
 tune``: the same functions, the same answer). About 16 minutes here. ``--budget`` shortens it (a
@@ -37,8 +38,8 @@ from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment.scenario import Scenario
 
 ROOT = Path(__file__).resolve().parents[1]
-BEFORE = ROOT / 'config/experiments/weighted_cost'
-"""The gains shipped before this round (weighted cost, no error schedule): the previous gains."""
+BEFORE = ROOT / 'config/experiments/error_schedule'
+"""The gains shipped before this round (no low-passed decision in the play's inverse): the previous gains."""
 
 
 def best(trials: list[tuning.Trial]) -> tuple[tuning.Trial, int]:

@@ -26,28 +26,58 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.floats(0.0, 0.5), st.sampled_from([0.0, 0.0, 0.01, 0.1]),
+@given(st.floats(0.0, 0.5), st.sampled_from([0.0, 0.0, 0.01, 0.1]), st.sampled_from([1.0, 1.0, 0.5, 0.05]),
        st.lists(st.floats(0.0, 10.0), min_size=1, max_size=60))
-def test_the_inverse_puts_the_simulated_spool_where_it_is_wanted(width: float, reversal: float,
+def test_the_inverse_puts_the_simulated_spool_where_it_is_wanted(width: float, reversal: float, weight: float,
                                                                    wanted: list[float]) -> None:
     """Through the simulator's play operator the spool lands on the wanted voltage (a controller's
     0..10 V, away from the ends by half the play) exactly, or within ``reversal`` when small
-    reversals are let through the play; the inverse's model of the spool is the simulator's spool."""
-    model = spool = valve.CENTRE_V
+    reversals are let through the play and the side is decided on the voltage itself; the inverse's
+    model of the spool is the simulator's spool whatever the side is decided on."""
+    model = spool = decided = valve.CENTRE_V
     side = 1.0
     for u_d in wanted:
-        command, side = backlash.inverse(model, side, u_d, width, reversal)
+        command, side, decided = backlash.inverse(model, side, decided, u_d, width, reversal, weight)
         assert 0.0 <= command <= 10.0
         spool = valve.backlash(spool, command, width)
         model = backlash.spool_after(model, command, width)
         assert model == spool
-        if width / 2 <= u_d <= 10.0 - width / 2:
+        if weight == 1.0 and width / 2 <= u_d <= 10.0 - width / 2:
             assert abs(spool - u_d) <= reversal + 1e-12
+
+
+@pytest.mark.parametrize('weight', [1.0, 0.5, 0.2])
+def test_a_low_passed_decision_ignores_an_alternating_voltage_below_its_closed_form_threshold(weight: float) -> None:
+    """u_d = 5 + A (-1)^k (noise at its worst: a reversal every period). On the play's upper side the
+    spool is held at 5 + A, and v, u_d low-passed with the weight a, settles to 5 +- B with
+    B = a A / (2 - a); the side changes once v < y - r, so the command never jumps for
+    r > A + B = 2 A / (2 - a) and jumps again and again below it (2 A for the decision on u_d itself)."""
+    amplitude, width = 0.01, 0.04
+    threshold = 2.0 * amplitude / (2.0 - weight)
+
+    def side_changes(reversal: float) -> int:
+        model = decided = valve.CENTRE_V
+        side, changes = 1.0, 0
+        for k in range(400):
+            before = side
+            command, side, decided = backlash.inverse(model, side, decided, 5.0 + amplitude * (-1.0) ** k, width,
+                                                      reversal, weight)
+            model = backlash.spool_after(model, command, width)
+            changes += side != before
+        return changes
+
+    assert side_changes(1.01 * threshold) == 0
+    assert side_changes(0.99 * threshold) > 100
+
+
+def test_the_decision_weight_is_one_minus_exp_of_minus_the_period_over_tau() -> None:
+    assert backlash.decision_weight(0.0, 1e-3) == 1.0
+    assert backlash.decision_weight(1e-3 / np.log(2.0), 1e-3) == pytest.approx(0.5, rel=1e-12)
 
 
 def test_no_play_sends_the_voltage_unchanged() -> None:
     for u_d in (0.0, 4.99, 5.0, 7.3, 10.0):
-        assert backlash.inverse(5.0, 1.0, u_d, 0.0, 0.0) == (u_d, 1.0)
+        assert backlash.inverse(5.0, 1.0, 5.0, u_d, 0.0, 0.0, 0.5) == (u_d, 1.0, u_d)
         assert backlash.spool_after(5.0, u_d, 0.0) == u_d
 
 

@@ -47,11 +47,13 @@ def test_search_is_seeded_starts_at_the_defaults_and_stays_in_its_box(kind: str,
         assert all(box[n][0] * (1 - 1e-6) <= v <= box[n][1] * (1 + 1e-6) for n, v in trial.values.items())
         assert trial.cost > 0.0 and not math.isnan(trial.cost)
     # both controllers search the Kalman noise the same way, and where their file inverts the
-    # spool's play, how far a reversal must go before the inverse turns (absent without a play)
+    # spool's play, how far a reversal must go before the inverse turns and the low-pass it
+    # decides on (both absent without a play)
     assert all(n in tuning.SEARCH_SPACE['arc'] and n in tuning.SEARCH_SPACE['pid'] for n in tuning.KALMAN_KEYS)
     with_play = tuning.apply(cfg, kind, {'valve_hysteresis_v': 0.04})
     own = cfg.arc if kind == 'arc' else cfg.pid
     assert ('valve_play_reversal_v' in box) == (own.valve_hysteresis_v > 0)
+    assert ('valve_play_decision_time_constant_s' in box) == (own.valve_hysteresis_v > 0)
     assert set(tuning.search_space(kind, with_play)) == set(tuning.SEARCH_SPACE[kind])
 
 

@@ -42,11 +42,12 @@ SEARCH_SPACE: dict[str, dict[str, tuple[float, float]]] = {
     'arc': {'k_p_per_s': (1.0, 500.0), 'k_s1_pa_per_s': (1e2, 1e6), 'eta_pa': (200.0, 1e5),
             'gamma_d_per_s': (1.0, 1e4), 'gamma_d_small_error_ratio': (0.01, 1.0),
             'gamma_d_error_scale_pa': (100.0, 1e4), 'flow_error_bound': (0.01, 0.6), 'feedforward_lead_s': (1e-4, 1e-2),
-            'valve_play_reversal_v': (1e-3, 0.2), 'process_noise_pa_per_s2': (1e5, 1e8)},
+            'valve_play_reversal_v': (1e-3, 0.2), 'valve_play_decision_time_constant_s': (1e-4, 1e-2),
+            'process_noise_pa_per_s2': (1e5, 1e8)},
     'pid': {'p': (0.005, 2.0), 'i': (0.01, 50.0), 'i_small_error_ratio': (0.01, 1.0),
             'i_error_scale_pa': (100.0, 1e4), 'd': (1e-6, 0.05),
             'derivative_filter_time_constant_s': (5e-4, 0.05), 'valve_play_reversal_v': (1e-3, 0.2),
-            'process_noise_pa_per_s2': (1e5, 1e8)},
+            'valve_play_decision_time_constant_s': (1e-4, 1e-2), 'process_noise_pa_per_s2': (1e5, 1e8)},
 }
 SHIPPED_FAMILY = ('step_moving', 'sine_moving', 'family/fast_sine', 'family/fast_rising_step',
                   'family/fast_falling_step')
@@ -155,11 +156,12 @@ def weights_of(scenarios: Sequence[Scenario], weighed: dict[int, float] | None) 
 
 def search_space(kind: str, cfg: config_file.ControllerConfig) -> dict[str, tuple[float, float]]:
     """The box searched for ``kind`` starting from ``cfg``: :data:`SEARCH_SPACE`, without
-    ``valve_play_reversal_v`` where the file inverts no play (``valve_hysteresis_v`` = 0), so a
-    file without it is searched exactly as before the inverse existed."""
+    ``valve_play_reversal_v`` and ``valve_play_decision_time_constant_s`` where the file inverts no
+    play (``valve_hysteresis_v`` = 0), so a file without it is searched exactly as before the
+    inverse existed."""
     space = dict(SEARCH_SPACE[kind])
     if (cfg.arc if kind == 'arc' else cfg.pid).valve_hysteresis_v <= 0.0:
-        del space['valve_play_reversal_v']
+        del space['valve_play_reversal_v'], space['valve_play_decision_time_constant_s']
     return space
 
 
