@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from plant_sim.param_spec import with_overrides
-from pneumatic_arc.evaluation.metrics import summarize
+from pneumatic_arc.evaluation.metrics import true_figures
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import runner, tuning
 from pneumatic_arc.experiment import scenario as scenario_file
@@ -57,12 +57,8 @@ def no_inverse(cfg: config_file.ControllerConfig, kind: str) -> config_file.Cont
 
 def cell(kind: str, cfg: config_file.ControllerConfig, sc: Scenario) -> tuple[str, float]:
     """('max / mean, TV' of one run, its true mean [Pa])."""
-    data = runner.run(sc, kind, config=cfg).data  # type: ignore[arg-type]
-    m = summarize(data, start_s=sc.metrics_start_s, steady=sc.is_step(), motion=sc.motion_interval())
-    true = m['true']
-    assert isinstance(true, dict)
-    mean = float(true['mean_abs_error_pa'])
-    return f"{true['max_abs_error_pa'] / 1e3:.3f} / {mean / 1e3:.3f}, {m['control_tv_v_per_s']:.1f}", mean
+    figures = true_figures(runner.run(sc, kind, config=cfg).data, sc)  # type: ignore[arg-type]
+    return figures.cell(), figures.mean_pa
 
 
 def held_spectrum(kind: str, cfg: config_file.ControllerConfig, sc: Scenario) -> tuple[np.ndarray, np.ndarray]:

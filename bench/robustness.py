@@ -12,7 +12,7 @@ import tempfile
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from pneumatic_arc.evaluation.metrics import summarize
+from pneumatic_arc.evaluation.metrics import true_figures
 from pneumatic_arc.experiment import runner, scenario, sweep
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -20,11 +20,8 @@ SCENARIOS = ROOT / 'config' / 'scenarios'
 def errors(sc: scenario.Scenario) -> str:
     cells = []
     for kind in ('arc', 'pid'):
-        m = summarize(runner.run(sc, kind).data, start_s=sc.metrics_start_s, steady=sc.is_step(),
-                      motion=sc.motion_interval())
-        true = m['true']
-        assert isinstance(true, dict)
-        cells.append(f"{true['max_abs_error_pa'] / 1e3:5.2f} / {true['mean_abs_error_pa'] / 1e3:4.2f}")
+        figures = true_figures(runner.run(sc, kind).data, sc)
+        cells.append(f'{figures.peak_pa / 1e3:5.2f} / {figures.mean_pa / 1e3:4.2f}')
     return ' | '.join(cells)
 
 

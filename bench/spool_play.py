@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from pneumatic_arc.control.area_map import measured_play_v
-from pneumatic_arc.evaluation.metrics import summarize
+from pneumatic_arc.evaluation.metrics import true_figures
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import runner, tuning
 from pneumatic_arc.experiment import scenario as scenario_file
@@ -42,15 +42,7 @@ def with_play(cfg: config_file.ControllerConfig, kind: str, width_v: float,
 
 def reference_cells(kind: str, cfg: config_file.ControllerConfig, references: list[Scenario]) -> list[str]:
     """True max / mean [kPa] and TV(u) [V/s] on each reference scenario, its own seed."""
-    cells = []
-    for sc in references:
-        data = runner.run(sc, kind, config=cfg).data  # type: ignore[arg-type]
-        m = summarize(data, start_s=sc.metrics_start_s, steady=sc.is_step(), motion=sc.motion_interval())
-        true = m['true']
-        assert isinstance(true, dict)
-        cells.append(f"{true['max_abs_error_pa'] / 1e3:.3f} / {true['mean_abs_error_pa'] / 1e3:.3f}, "
-                     f"{m['control_tv_v_per_s']:.1f}")
-    return cells
+    return [true_figures(runner.run(sc, kind, config=cfg).data, sc).cell() for sc in references]  # type: ignore[arg-type]
 
 
 def held_error_pa(kind: str, cfg: config_file.ControllerConfig, sc: Scenario) -> tuple[np.ndarray, np.ndarray]:

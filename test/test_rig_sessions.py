@@ -73,8 +73,8 @@ def test_lockstep_over_a_faulty_link_equals_the_in_process_run(tmp_path: Path) -
         k: target[k] for k in ('periods', 'commands_applied', 'missed_periods', 'bad_datagrams')}
     # the evaluation of a rig bag: no true errors (None in strict JSON, n/a in the table), figures drawn
     from pneumatic_arc.evaluation import figures, report
-    from pneumatic_arc.evaluation.metrics import summarize
-    metrics = summarize(recorded.data, start_s=sc.metrics_start_s, steady=sc.is_step(), motion=sc.motion_interval())
+    from pneumatic_arc.evaluation.metrics import summarize_scenario
+    metrics = summarize_scenario(recorded.data, sc)
     assert metrics['true'] is None and 'NaN' not in json.dumps(metrics)
     assert '| n/a | n/a |' in report.comparison_table([(sc, 'arc', metrics)])
     drawn = figures.draw([figures.Series('ARC', sc.name, 'arc', recorded.data)], tmp_path)

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import strict
 
-from pneumatic_arc.evaluation.metrics import summarize
+from pneumatic_arc.evaluation.metrics import summarize_scenario
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import runner, scenario, sweep
 
@@ -25,7 +25,7 @@ def short(sc: scenario.Scenario, duration: float) -> scenario.Scenario:
 
 def metrics(result: runner.RunResult) -> dict[str, object]:
     sc = result.scenario
-    return summarize(result.data, start_s=sc.metrics_start_s, steady=sc.is_step(), motion=sc.motion_interval())
+    return summarize_scenario(result.data, sc)
 
 
 def test_same_seed_same_run_bit_for_bit(step_scenario: scenario.Scenario) -> None:

@@ -13,7 +13,7 @@ from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.bag.provenance import provenance
 from pneumatic_arc.bag.writer import BagError
 from pneumatic_arc.control.area_map import AreaMap, AreaMapError
-from pneumatic_arc.evaluation.metrics import summarize
+from pneumatic_arc.evaluation.metrics import summarize_scenario
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import engine, runner, scenario
 from pneumatic_arc.experiment.trajectories import TrajectoryError
@@ -71,7 +71,7 @@ def _parse_sets(pairs: list[str]) -> dict[str, Any]:
 
 def _summary(result: runner.RunResult) -> dict[str, Any]:
     sc = result.scenario
-    m = summarize(result.data, start_s=sc.metrics_start_s, steady=sc.is_step(), motion=sc.motion_interval())
+    m = summarize_scenario(result.data, sc)
     return {'scenario': sc.name, 'controller': result.controller, 'seed': result.seed, **m,
             'sim_time_s': result.sim_time_s, 'wall_time_s': result.wall_time_s}
 
@@ -119,7 +119,7 @@ def _bag_summary(path: Path, rec: bag_reader.Recording | None = None
         raise UserError(msg)
     sc = scenario.parse(YAML(typ='safe', pure=True).load(text), Path(rec.custom_data.get('scenario_file', str(path))))
     controller = rec.custom_data.get('controller', '?')
-    m = summarize(rec.data, start_s=sc.metrics_start_s, steady=sc.is_step(), motion=sc.motion_interval())
+    m = summarize_scenario(rec.data, sc)
     summary = {'scenario': sc.name, 'controller': controller, 'seed': sc.seed, **m,
                'sim_time_s': float(len(rec.data['time_s']) * sc.period_s), 'bag': str(path), 'partial': rec.partial,
                'missing_periods': rec.missing_periods, 'made': provenance(rec.custom_data).as_dict()}

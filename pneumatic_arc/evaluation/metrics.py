@@ -8,7 +8,9 @@ scenario, and the control input's total variation per second sum |u_k - u_{k-1}|
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -83,3 +85,44 @@ def summarize(data: dict[str, np.ndarray], *, start_s: float, steady: bool,
         travel = float(np.nanmax(x[inside]) - x[np.isfinite(x)][0]) if np.any(np.isfinite(x[inside])) else None
         result['travel_achieved_m'] = travel
     return result
+
+
+class Windows(Protocol):
+    """Where a scenario's metrics are taken (:class:`pneumatic_arc.experiment.scenario.Scenario`)."""
+
+    @property
+    def metrics_start_s(self) -> float: ...
+
+    def is_step(self) -> bool: ...
+
+    def motion_interval(self) -> tuple[float, float] | None: ...
+
+
+def summarize_scenario(data: dict[str, np.ndarray], sc: Windows) -> dict[str, object]:
+    """:func:`summarize` over the windows of the scenario ``sc`` that produced ``data``."""
+    return summarize(data, start_s=sc.metrics_start_s, steady=sc.is_step(), motion=sc.motion_interval())
+
+
+@dataclass(frozen=True)
+class TrueFigures:
+    """The figures results are quoted in: the true error's mean and peak [Pa], TV(u) [V/s]."""
+
+    mean_pa: float
+    peak_pa: float
+    tv_v_per_s: float
+
+    def cell(self) -> str:
+        """'max / mean, TV' in kPa and V/s, as the README's tables print them."""
+        return f'{self.peak_pa / 1e3:.3f} / {self.mean_pa / 1e3:.3f}, {self.tv_v_per_s:.1f}'
+
+
+def true_figures(data: dict[str, np.ndarray], sc: Windows) -> TrueFigures:
+    """The :class:`TrueFigures` of a simulated run of ``sc`` (NaN where it has no true pressure)."""
+    m = summarize_scenario(data, sc)
+    true = m['true']
+    tv = m['control_tv_v_per_s']
+    assert isinstance(tv, float)
+    if not isinstance(true, dict):
+        return TrueFigures(math.nan, math.nan, tv)
+    mean, peak = true['mean_abs_error_pa'], true['max_abs_error_pa']  # None: a window without samples
+    return TrueFigures(math.nan if mean is None else mean, math.nan if peak is None else peak, tv)

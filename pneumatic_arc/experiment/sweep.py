@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from plant_sim.params import PlantParams
-from pneumatic_arc.evaluation.metrics import summarize
+from pneumatic_arc.evaluation.metrics import summarize_scenario
 from pneumatic_arc.experiment import engine, runner
 from pneumatic_arc.experiment.scenario import Scenario, load
 
@@ -72,7 +72,7 @@ def _run(args: tuple[Scenario, int, str, dict[str, float]]) -> Outcome:
     sc, index, kind, overrides = args
     variant = dataclasses.replace(sc, plant=dataclasses.replace(sc.plant, **overrides))  # type: ignore[arg-type]
     result = runner.run(variant, kind)  # type: ignore[arg-type]
-    m = summarize(result.data, start_s=sc.metrics_start_s, steady=sc.is_step(), motion=sc.motion_interval())
+    m = summarize_scenario(result.data, sc)
     true = m['true']
     assert isinstance(true, dict)
     peak, mean = float(true['max_abs_error_pa']), float(true['mean_abs_error_pa'])

@@ -31,7 +31,7 @@ from plant_sim.param_spec import ParameterError, with_overrides
 from pneumatic_arc.control.arc import ArcParams
 from pneumatic_arc.control.pid import PidParams
 from pneumatic_arc.estimation.kalman import KalmanParams
-from pneumatic_arc.evaluation.metrics import summarize
+from pneumatic_arc.evaluation.metrics import summarize_scenario
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import engine, runner
 from pneumatic_arc.experiment import scenario as scenario_file
@@ -115,7 +115,7 @@ class Trial:
 def cost_of(result: runner.RunResult) -> float:
     """J of one run (see module docstring)."""
     sc = result.scenario
-    m = summarize(result.data, start_s=sc.metrics_start_s, steady=sc.is_step(), motion=sc.motion_interval())
+    m = summarize_scenario(result.data, sc)
     true = m['true']
     assert isinstance(true, dict)
     mean, peak, tv = true['mean_abs_error_pa'], true['max_abs_error_pa'], m['control_tv_v_per_s']
