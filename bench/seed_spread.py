@@ -17,7 +17,7 @@ import numpy as np
 
 from pneumatic_arc.evaluation.metrics import true_figures
 from pneumatic_arc.experiment import config as config_file
-from pneumatic_arc.experiment import engine, runner
+from pneumatic_arc.experiment import engine, runner, tuning
 from pneumatic_arc.experiment import scenario as scenario_file
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -25,17 +25,26 @@ REFERENCES = ('step_moving', 'sine_moving')
 AIMS = {'mean': 1.5, 'peak': 2.0}
 """Issue 12's aims for the margins PID / ARC on the reference scenarios."""
 
-Work = tuple[str, str, int]
-"""(scenario name, controller, seed)."""
+Work = tuple[str, str, int, dict[str, float]]
+"""(scenario name, controller, seed, controller parameters set over the shipped file's)."""
 
 
 def one_run(work: Work) -> tuple[float, float, float]:
     """(true mean [Pa], true peak [Pa], TV(u) [V/s]) of one seeded run with the shipped file."""
-    name, kind, seed = work
+    name, kind, seed, changes = work
     sc = scenario_file.load(ROOT / 'config' / 'scenarios' / f'{name}.yaml')
-    cfg = config_file.load(ROOT / 'config' / f'{kind}.yaml')
+    cfg = tuning.apply(config_file.load(ROOT / 'config' / f'{kind}.yaml'), kind, changes)
     figures = true_figures(runner.run(sc, kind, seed=seed, config=cfg).data, sc)  # type: ignore[arg-type]
     return figures.mean_pa, figures.peak_pa, figures.tv_v_per_s
+
+
+def seeded(run: engine.Map[Work, tuple[float, float, float]], seeds: list[int],
+           changes: dict[str, dict[str, float]]) -> dict[tuple[str, str], np.ndarray]:
+    """(scenario, controller) -> rows (true mean, true peak, TV) seed by seed; ``changes`` by controller."""
+    keys = [(name, kind) for name in REFERENCES for kind in ('arc', 'pid')]
+    results = list(run(one_run, [(name, kind, seed, changes.get(kind, {})) for name, kind in keys for seed in seeds]))
+    n = len(seeds)
+    return {key: np.array(results[i * n:(i + 1) * n]) for i, key in enumerate(keys)}
 
 
 def spread(values: np.ndarray) -> str:
@@ -52,11 +61,8 @@ def main() -> None:
     if args.seeds < 1:
         raise SystemExit(f'--seeds must be at least 1, not {args.seeds}.')
     seeds = list(range(1, args.seeds + 1))
-    keys = [(name, kind) for name in REFERENCES for kind in ('arc', 'pid')]
     with engine.executor(args.jobs, None) as run:
-        results = list(run(one_run, [(name, kind, seed) for name, kind in keys for seed in seeds]))
-    n = len(seeds)
-    table = {key: np.array(results[i * n:(i + 1) * n]) for i, key in enumerate(keys)}
+        table = seeded(run, seeds, {})
     print(f'In process, the shipped files, seeds 1-{seeds[-1]}: median (min-max) over the seeds; true errors [kPa], '
           'TV(u) [V/s].')
     print('| scenario | controller | true mean | true peak | TV |\n|---|---|---|---|---|')

@@ -21,8 +21,8 @@ voltage; the rounds before started from ``config/experiments/weighted_cost/`` an
 ``config/experiments/family_cost/``). It prints each search's best cost and the
 trial that first reached it, and the previous gains' costs; the lowest cost is what the procedure
 ships (the commands in the shipped files' headers are the winning search, run by ``pneumatic-arc
-tune``: the same functions, the same answer). About 16 minutes here. ``--budget`` shortens it (a
-smoke run, not the shipped answer).
+tune``: the same functions, the same answer). About 20 minutes here (16 the round before, with
+one searched parameter fewer). ``--budget`` shortens it (a smoke run, not the shipped answer).
 """
 
 from __future__ import annotations
