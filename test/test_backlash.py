@@ -27,23 +27,25 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @settings(max_examples=300, deadline=None)
 @given(st.floats(0.0, 0.5), st.sampled_from([0.0, 0.0, 0.01, 0.1]), st.sampled_from([1.0, 1.0, 0.5, 0.05]),
-       st.lists(st.floats(0.0, 10.0), min_size=1, max_size=60))
+       st.sampled_from([0.0, 0.0, 1.0, 3.0]), st.lists(st.floats(0.0, 10.0), min_size=1, max_size=60))
 def test_the_inverse_puts_the_simulated_spool_where_it_is_wanted(width: float, reversal: float, weight: float,
-                                                                   wanted: list[float]) -> None:
+                                                                   kappa: float, wanted: list[float]) -> None:
     """Through the simulator's play operator the spool lands on the wanted voltage (a controller's
     0..10 V, away from the ends by half the play) exactly, or within ``reversal`` when small
-    reversals are let through the play and the side is decided on the voltage itself; the inverse's
-    model of the spool is the simulator's spool whatever the side is decided on."""
+    reversals are let through the play (within the reversal of the period, r + kappa s) and the side
+    is decided on the voltage itself; the inverse's model of the spool is the simulator's spool
+    whatever the side is decided on."""
     model = spool = decided = valve.CENTRE_V
-    side = 1.0
+    side, noise = 1.0, 0.0
     for u_d in wanted:
-        command, side, decided = backlash.inverse(model, side, decided, u_d, width, reversal, weight)
-        assert 0.0 <= command <= 10.0
+        command, side, decided, noise = backlash.inverse(model, side, decided, noise, u_d, width, reversal, weight,
+                                                         kappa, 0.1)
+        assert 0.0 <= command <= 10.0 and noise >= 0.0
         spool = valve.backlash(spool, command, width)
         model = backlash.spool_after(model, command, width)
         assert model == spool
         if weight == 1.0 and width / 2 <= u_d <= 10.0 - width / 2:
-            assert abs(spool - u_d) <= reversal + 1e-12
+            assert abs(spool - u_d) <= reversal + kappa * noise + 1e-12
 
 
 @pytest.mark.parametrize('weight', [1.0, 0.5, 0.2])
@@ -57,17 +59,45 @@ def test_a_low_passed_decision_ignores_an_alternating_voltage_below_its_closed_f
 
     def side_changes(reversal: float) -> int:
         model = decided = valve.CENTRE_V
-        side, changes = 1.0, 0
+        side, changes, noise = 1.0, 0, 0.0
         for k in range(400):
             before = side
-            command, side, decided = backlash.inverse(model, side, decided, 5.0 + amplitude * (-1.0) ** k, width,
-                                                      reversal, weight)
+            command, side, decided, noise = backlash.inverse(model, side, decided, noise,
+                                                             5.0 + amplitude * (-1.0) ** k, width, reversal, weight,
+                                                             0.0, 0.01)
             model = backlash.spool_after(model, command, width)
             changes += side != before
         return changes
 
     assert side_changes(1.01 * threshold) == 0
     assert side_changes(0.99 * threshold) > 100
+
+
+@pytest.mark.parametrize('weight', [1.0, 0.5])
+def test_a_reversal_scaled_by_the_measured_noise_holds_above_its_closed_form_ratio(weight: float) -> None:
+    """The same alternating u_d, the fixed reversal 0: v changes by 2B = 2 a A / (2 - a) every period,
+    so s, its mean change, settles to 2B and the reversal to kappa 2B; the side holds once
+    kappa 2B > A + B, kappa > 1/a, whatever A is (the reversal follows the noise), and turns again
+    and again below it. Counted after s has settled (10 of its time constants)."""
+    width, settle, periods = 0.04, 1000, 2000
+    noise_weight = backlash.decision_weight(0.1, 1e-3)  # tau_s = 0.1 s: 100 periods
+
+    def late_side_changes(kappa: float, amplitude: float) -> int:
+        model = decided = valve.CENTRE_V
+        side, changes, noise = 1.0, 0, 0.0
+        for k in range(periods):
+            before = side
+            command, side, decided, noise = backlash.inverse(model, side, decided, noise,
+                                                             5.0 + amplitude * (-1.0) ** k, width, 0.0, weight,
+                                                             kappa, noise_weight)
+            model = backlash.spool_after(model, command, width)
+            changes += k >= settle and side != before
+        assert noise == pytest.approx(2.0 * weight * amplitude / (2.0 - weight), rel=1e-3)
+        return changes
+
+    for amplitude in (0.003, 0.03):
+        assert late_side_changes(1.02 / weight, amplitude) == 0
+        assert late_side_changes(0.98 / weight, amplitude) > 100
 
 
 def test_the_decision_weight_is_one_minus_exp_of_minus_the_period_over_tau() -> None:
@@ -77,7 +107,7 @@ def test_the_decision_weight_is_one_minus_exp_of_minus_the_period_over_tau() -> 
 
 def test_no_play_sends_the_voltage_unchanged() -> None:
     for u_d in (0.0, 4.99, 5.0, 7.3, 10.0):
-        assert backlash.inverse(5.0, 1.0, 5.0, u_d, 0.0, 0.0, 0.5) == (u_d, 1.0, u_d)
+        assert backlash.inverse(5.0, 1.0, 5.0, 0.0, u_d, 0.0, 0.0, 0.5, 1.0, 0.1) == (u_d, 1.0, u_d, 0.0)
         assert backlash.spool_after(5.0, u_d, 0.0) == u_d
 
 

@@ -47,13 +47,12 @@ def test_search_is_seeded_starts_at_the_defaults_and_stays_in_its_box(kind: str,
         assert all(box[n][0] * (1 - 1e-6) <= v <= box[n][1] * (1 + 1e-6) for n, v in trial.values.items())
         assert trial.cost > 0.0 and not math.isnan(trial.cost)
     # both controllers search the Kalman noise the same way, and where their file inverts the
-    # spool's play, how far a reversal must go before the inverse turns and the low-pass it
-    # decides on (both absent without a play)
+    # spool's play, how far a reversal must go before the inverse turns, its part that follows the
+    # noise, and the low-pass it decides on (all absent without a play)
     assert all(n in tuning.SEARCH_SPACE['arc'] and n in tuning.SEARCH_SPACE['pid'] for n in tuning.KALMAN_KEYS)
     with_play = tuning.apply(cfg, kind, {'valve_hysteresis_v': 0.04})
     own = cfg.arc if kind == 'arc' else cfg.pid
-    assert ('valve_play_reversal_v' in box) == (own.valve_hysteresis_v > 0)
-    assert ('valve_play_decision_time_constant_s' in box) == (own.valve_hysteresis_v > 0)
+    assert all((key in box) == (own.valve_hysteresis_v > 0) for key in tuning.PLAY_KEYS)
     assert set(tuning.search_space(kind, with_play)) == set(tuning.SEARCH_SPACE[kind])
 
 
@@ -195,6 +194,42 @@ def test_the_shipped_family_is_what_the_shipped_headers_ran(kind: str) -> None:
     assert runs_weights[:2] == [6.5, 6.5] and set(runs_weights[2:]) == {1.0}
     assert sum(runs_weights[:2]) == sum(runs_weights[2:])  # the two weigh as much as the other 13 together
     assert tuning.shipped_family(ROOT / 'config' / 'scenarios', weighted=False)[1] == [1.0] * 15
+
+
+def test_compass_search_grids_the_play_threshold_pair_first_and_polls_from_its_best(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Where the file inverts a play, the trials after the start are the grid over the reversal and
+    its noise ratio (only those two moved, every combination at most half a decade apart along each,
+    both ends of the box in), and the polls start at the grid's best: on a cost whose minimum sits
+    at a grid point, the search ends there, a fixed reversal's file notwithstanding."""
+    import numpy as np
+
+    from pneumatic_arc.experiment import compass_search
+
+    cfg = tuning.apply(config_file.load(config_file.session_file('arc')), 'arc', {'valve_hysteresis_v': 0.04})
+    box = tuning.search_space('arc', cfg)
+    start = tuning.config_in_box('arc', cfg)
+    names, lo, hi = tuning.log_box(box)
+    grid = compass_search.pair_grid(names, lo, hi, np.log10([start[n] for n in names]))
+    corner = tuning.values_at(names, grid[-1])  # kappa and r at the top of their box
+    target = tuning.values_at(names, grid[len(grid) // 2])
+
+    def cost(work: tuning.Work) -> float:
+        return float(sum((np.log10(work[3][n] / target[n])) ** 2 for n in compass_search.PAIR))
+
+    monkeypatch.setattr(tuning, 'evaluate', cost)
+    trials = compass_search.tune('arc', [], cfg, budget=1 + len(grid) + 2 * len(box))
+    pair = set(compass_search.PAIR)
+    assert trials[0].values == pytest.approx(start, rel=1e-5)
+    for trial in trials[1:1 + len(grid)]:
+        moved = {n for n in box if not math.isclose(trial.values[n], start[n], rel_tol=1e-9)}
+        assert moved <= pair and moved
+    assert corner == pytest.approx({**start, **{n: box[n][1] for n in pair}}, rel=1e-5)
+    for n in pair:
+        values = sorted({round(math.log10(t.values[n]), 9) for t in trials[1:1 + len(grid)]})
+        assert values[0] == pytest.approx(math.log10(box[n][0])) and max(np.diff(values)) <= 0.5 + 1e-5
+    best = min(trials, key=lambda t: t.cost)
+    assert best.cost == pytest.approx(0.0, abs=1e-12) and best.values == pytest.approx(target, rel=1e-9)
 
 
 def test_compass_search_finds_a_known_minimum_from_the_file_and_stays_in_its_box(monkeypatch: pytest.MonkeyPatch,

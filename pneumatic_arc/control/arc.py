@@ -77,6 +77,8 @@ class ArcParams:
     valve_hysteresis_v: float = backlash.width_param()
     valve_play_reversal_v: float = backlash.reversal_param()
     valve_play_decision_time_constant_s: float = backlash.decision_param()
+    valve_play_reversal_noise_ratio: float = backlash.noise_ratio_param()
+    valve_play_noise_time_constant_s: float = backlash.noise_time_constant_param()
     d_p0_max_pa_per_s: float = param(3.0e5, unit='Pa/s', lo=0.0, hi=1e8,
                                      doc='projection bound |d_p0_hat| <= this, Eq. (16)')
     adapt_cq: bool = param(True, unit='', doc='estimate C_q on line (Step 2)')
@@ -159,13 +161,14 @@ class ArcOutput:
 # --- the compiled step: slots of the packed constants, the state vector and the output ---------
 (P_KP, P_KS1, P_ETA, P_GAMMA_D, P_DELTA, P_DP0_MAX, P_ADAPT, P_TAU, P_FORGETTING, P_NORMALISATION, P_GAIN_LIMIT,
  P_PERIOD, P_R, P_TS, P_ALPHA, P_ALPHA_IN, P_ALPHA_OUT, P_B, P_LAM, P_CHOKED, P_EDGE, P_AREA, P_V0, P_STROKE,
- P_P_AMB, P_PLAY, P_REVERSAL, P_RATIO, P_SCALE, P_DECISION) = range(30)
-N_CONSTANTS = 30
-X_DP0, X_PF, X_KNOWNF, X_LAST_V, X_FALLBACK, X_FILTER_TAU, X_FILTER_W, X_EPS, X_SIDE, X_DECIDED = range(10)
+ P_P_AMB, P_PLAY, P_REVERSAL, P_RATIO, P_SCALE, P_DECISION, P_NOISE_RATIO, P_NOISE_W) = range(32)
+N_CONSTANTS = 32
+X_DP0, X_PF, X_KNOWNF, X_LAST_V, X_FALLBACK, X_FILTER_TAU, X_FILTER_W, X_EPS, X_SIDE, X_DECIDED, X_NOISE = range(11)
 """X_LAST_V is where the spool is (the last command behind the model of its play), X_SIDE the
-side of the play the command sits on, X_DECIDED the low-passed voltage the side is decided on."""
-X_PHI = 10
-"""phi_f, the filtered regressor, fills slots 10..16 of the state vector."""
+side of the play the command sits on, X_DECIDED the low-passed voltage the side is decided on,
+X_NOISE its mean change a period (the reversal's noise part)."""
+X_PHI = 11
+"""phi_f, the filtered regressor, fills slots 11..17 of the state vector."""
 N_STATE = X_PHI + 7
 (O_VOLTAGE, O_SATURATED, O_ERROR, O_Q_MD, O_Q_MDA, O_Q_MDS1, O_Q_MDS2, O_DP0, O_CQ_IN, O_CQ_OUT,
  O_AREA) = 0, 1, 2, 3, 4, 5, 6, 7, 8, 11, 14
@@ -189,6 +192,8 @@ def constants(params: ArcParams, chamber: ChamberModel, model: FlowModelParams, 
     c[P_P_AMB], c[P_PLAY] = chamber.ambient_pressure_pa, params.valve_hysteresis_v
     c[P_REVERSAL] = params.valve_play_reversal_v
     c[P_DECISION] = backlash.decision_weight(params.valve_play_decision_time_constant_s, period_s)
+    c[P_NOISE_RATIO] = params.valve_play_reversal_noise_ratio
+    c[P_NOISE_W] = backlash.decision_weight(params.valve_play_noise_time_constant_s, period_s)
     c[P_RATIO], c[P_SCALE] = params.gamma_d_small_error_ratio, params.gamma_d_error_scale_pa
     return c
 
@@ -244,8 +249,9 @@ def arc_step(c: np.ndarray, x: np.ndarray, beta: np.ndarray, gamma: np.ndarray, 
     voltage, saturated = grid_invert(grid, q_md, c_in, c_out)
     a_in, a_out = grid_areas(grid, voltage)
     # the command that puts the spool, behind its play, at that voltage
-    command, x[X_SIDE], x[X_DECIDED] = backlash.inverse(x[X_LAST_V], x[X_SIDE], x[X_DECIDED], voltage, c[P_PLAY],
-                                                        c[P_REVERSAL], c[P_DECISION])
+    command, x[X_SIDE], x[X_DECIDED], x[X_NOISE] = backlash.inverse(
+        x[X_LAST_V], x[X_SIDE], x[X_DECIDED], x[X_NOISE], voltage, c[P_PLAY], c[P_REVERSAL], c[P_DECISION],
+        c[P_NOISE_RATIO], c[P_NOISE_W])
     out[O_VOLTAGE], out[O_SATURATED], out[O_ERROR] = command, 1.0 if saturated else 0.0, e_p
     out[O_Q_MD], out[O_Q_MDA], out[O_Q_MDS1], out[O_Q_MDS2] = q_md, q_mda, q_mds1, q_mds2
     out[O_AREA] = a_in if voltage >= 5.0 else a_out

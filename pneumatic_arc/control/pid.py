@@ -54,6 +54,8 @@ class PidParams:
     valve_hysteresis_v: float = backlash.width_param()
     valve_play_reversal_v: float = backlash.reversal_param()
     valve_play_decision_time_constant_s: float = backlash.decision_param()
+    valve_play_reversal_noise_ratio: float = backlash.noise_ratio_param()
+    valve_play_noise_time_constant_s: float = backlash.noise_time_constant_param()
 
     def __post_init__(self) -> None:
         validate(self, 'PidParams')
@@ -83,12 +85,13 @@ class PidOutput:
 
 # --- the compiled step: packed constants and state -----------------------------------------
 (P_P, P_I, P_D, P_FILTER_W, P_I_MAX, P_I_MIN, P_U_MAX, P_U_MIN, P_BIAS, P_STRATEGY, P_TRACKING,
- P_PERIOD, P_PLAY, P_REVERSAL, P_RATIO, P_SCALE, P_DECISION) = range(17)
-N_CONSTANTS = 17
-X_INTEGRAL, X_FILTERED, X_SPOOL, X_SIDE, X_DECIDED = range(5)
+ P_PERIOD, P_PLAY, P_REVERSAL, P_RATIO, P_SCALE, P_DECISION, P_NOISE_RATIO, P_NOISE_W) = range(19)
+N_CONSTANTS = 19
+X_INTEGRAL, X_FILTERED, X_SPOOL, X_SIDE, X_DECIDED, X_NOISE = range(6)
 """X_SPOOL: where the spool is (the last command behind the model of its play), X_SIDE the side
-of the play the command sits on, X_DECIDED the low-passed voltage the side is decided on."""
-N_STATE = 5
+of the play the command sits on, X_DECIDED the low-passed voltage the side is decided on, X_NOISE
+its mean change a period (the reversal's noise part)."""
+N_STATE = 6
 O_VOLTAGE, O_SATURATED, O_ERROR, O_P, O_I, O_D = range(6)
 N_OUTPUT = 6
 
@@ -104,6 +107,8 @@ def constants(params: PidParams, period_s: float) -> np.ndarray:
     c[P_TRACKING], c[P_PERIOD] = params.tracking_time_constant, period_s
     c[P_PLAY], c[P_REVERSAL] = params.valve_hysteresis_v, params.valve_play_reversal_v
     c[P_DECISION] = backlash.decision_weight(params.valve_play_decision_time_constant_s, period_s)
+    c[P_NOISE_RATIO] = params.valve_play_reversal_noise_ratio
+    c[P_NOISE_W] = backlash.decision_weight(params.valve_play_noise_time_constant_s, period_s)
     c[P_RATIO], c[P_SCALE] = params.i_small_error_ratio, params.i_error_scale_pa / 1000.0  # kPa, as e
     return c
 
@@ -140,8 +145,9 @@ def pid_step(c: np.ndarray, x: np.ndarray, pressure_pa: float, desired_pa: float
     else:
         x[X_INTEGRAL] += t * integrand
     x[X_INTEGRAL] = min(max(x[X_INTEGRAL], c[P_I_MIN]), c[P_I_MAX])
-    command, x[X_SIDE], x[X_DECIDED] = backlash.inverse(x[X_SPOOL], x[X_SIDE], x[X_DECIDED], u, c[P_PLAY],
-                                                        c[P_REVERSAL], c[P_DECISION])
+    command, x[X_SIDE], x[X_DECIDED], x[X_NOISE] = backlash.inverse(
+        x[X_SPOOL], x[X_SIDE], x[X_DECIDED], x[X_NOISE], u, c[P_PLAY], c[P_REVERSAL], c[P_DECISION],
+        c[P_NOISE_RATIO], c[P_NOISE_W])
     x[X_SPOOL] = backlash.spool_after(x[X_SPOOL], command, c[P_PLAY])
     out[O_VOLTAGE], out[O_SATURATED], out[O_ERROR] = command, 1.0 if saturated else 0.0, e * 1000.0
     out[O_P], out[O_I], out[O_D] = p_term, x[X_INTEGRAL], d_term
@@ -153,8 +159,8 @@ class PidController:
     def __init__(self, params: PidParams, period_s: float) -> None:
         self.period_s = period_s
         # integral [V], low-passed error [kPa] (set at the first step), the spool at the closed centre [V],
-        # the command on the play's upper side, the decision's low-pass at the centre [V]
-        self.state = np.array([0.0, math.nan, 5.0, 1.0, 5.0])
+        # the command on the play's upper side, the decision's low-pass at the centre [V], no noise seen yet
+        self.state = np.array([0.0, math.nan, 5.0, 1.0, 5.0, 0.0])
         self._out = np.zeros(N_OUTPUT)
         self.set_params(params)
 

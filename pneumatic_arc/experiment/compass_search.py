@@ -10,6 +10,13 @@ the next poll would pass the budget or after a poll without a move at the smalle
 Deterministic (no seed), and the order of the parameters does not matter: the start and the
 budget give one answer.
 
+Where the box holds the play inverse's reversal r and its noise ratio kappa (a file inverting the
+spool's play), the polls start from the best of x and a grid over that pair (every combination of
+r and kappa at about half-decade steps across the box, both ends in, the others as in x; the grid's
+candidates scored in one batch and counted in the budget). The two set one threshold, r + kappa s,
+so one can only grow as the other shrinks: a poll of one parameter at a time, from a file with a
+fixed reversal (kappa at the box's floor), never sees the joint move.
+
 Why a stage of its own: CMA-ES steps in every parameter at once, and near a minimum on this
 rugged cost (one noise seed a run) a joint step almost always costs more, even where one
 parameter alone would lower it (README, "How the gains were chosen"). Same cost, same box, same
@@ -29,6 +36,27 @@ from pneumatic_arc.experiment.tuning import Trial, config_in_box, log_box, searc
 
 STEPS_DECADES = (0.2, 0.1, 0.05)
 """The step, halved after each sweep without a move: factors of 1.58, 1.26 and 1.12."""
+PAIR = ('valve_play_reversal_v', 'valve_play_reversal_noise_ratio')
+"""The play inverse's threshold r + kappa s: the pair gridded before the polls."""
+PAIR_GRID_DECADES = 0.5
+"""The grid's widest step [decades] along each of the pair (the box's width divided evenly)."""
+
+
+def pair_grid(names: Sequence[str], lo: np.ndarray, hi: np.ndarray, x: np.ndarray) -> list[np.ndarray]:
+    """The grid over :data:`PAIR` about ``x`` (module docstring), ``x`` itself left out; none
+    where the box lacks either."""
+    if not all(n in names for n in PAIR):
+        return []
+    i, j = (list(names).index(n) for n in PAIR)
+    axes = [np.linspace(lo[k], hi[k], int(np.ceil((hi[k] - lo[k]) / PAIR_GRID_DECADES - 1e-9)) + 1) for k in (i, j)]
+    points = []
+    for a in axes[0]:
+        for b in axes[1]:
+            point = x.copy()
+            point[i], point[j] = a, b
+            if not np.array_equal(point, x):
+                points.append(point)
+    return points
 
 
 def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerConfig, *, budget: int,
@@ -46,7 +74,10 @@ def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerCo
             return tuning.score(run, kind, scenarios, cfg, runs_weights, candidates, trials, progress)
 
         x = np.log10([start[n] for n in names])
-        best = score([x])[0]
+        grid = pair_grid(names, lo, hi, x)
+        scored = score([x, *grid][:budget])
+        j = int(np.argmin([t.cost for t in scored]))  # the first of equal costs: x before the grid
+        x, best = ([x, *grid][j], scored[j])
         for step in STEPS_DECADES:
             moved = True
             while moved:

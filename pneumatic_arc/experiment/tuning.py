@@ -43,11 +43,12 @@ SEARCH_SPACE: dict[str, dict[str, tuple[float, float]]] = {
             'gamma_d_per_s': (1.0, 1e4), 'gamma_d_small_error_ratio': (0.01, 1.0),
             'gamma_d_error_scale_pa': (100.0, 1e4), 'flow_error_bound': (0.01, 0.6), 'feedforward_lead_s': (1e-4, 1e-2),
             'valve_play_reversal_v': (1e-3, 0.2), 'valve_play_decision_time_constant_s': (1e-4, 1e-2),
-            'process_noise_pa_per_s2': (1e5, 1e8)},
+            'valve_play_reversal_noise_ratio': (0.01, 10.0), 'process_noise_pa_per_s2': (1e5, 1e8)},
     'pid': {'p': (0.005, 2.0), 'i': (0.01, 50.0), 'i_small_error_ratio': (0.01, 1.0),
             'i_error_scale_pa': (100.0, 1e4), 'd': (1e-6, 0.05),
             'derivative_filter_time_constant_s': (5e-4, 0.05), 'valve_play_reversal_v': (1e-3, 0.2),
-            'valve_play_decision_time_constant_s': (1e-4, 1e-2), 'process_noise_pa_per_s2': (1e5, 1e8)},
+            'valve_play_decision_time_constant_s': (1e-4, 1e-2), 'valve_play_reversal_noise_ratio': (0.01, 10.0),
+            'process_noise_pa_per_s2': (1e5, 1e8)},
 }
 SHIPPED_FAMILY = ('step_moving', 'sine_moving', 'family/fast_sine', 'family/fast_rising_step',
                   'family/fast_falling_step')
@@ -61,6 +62,8 @@ SHIPPED_VARIANTS = ('valve_area_scale=0.75,supply_pressure_pa=4.5e5,moving_mass_
 SHIPPED_WEIGHTS = {'step_moving': 6.5, 'sine_moving': 6.5}
 """``tune --weight``: the reference scenarios on their own plant, the runs every result is quoted on,
 weigh together as much as the other 13 runs (2 x 6.5 = 13)."""
+PLAY_KEYS = ('valve_play_reversal_v', 'valve_play_decision_time_constant_s', 'valve_play_reversal_noise_ratio')
+"""The play inverse's searched parameters: searched only where the file inverts a play."""
 KALMAN_KEYS = ('process_noise_pa_per_s2',)
 """Searched for both controllers alike: each gets the Kalman filter that suits it. So is
 ``valve_play_reversal_v``, where the inverse of the spool's play trades the command's chatter
@@ -156,12 +159,13 @@ def weights_of(scenarios: Sequence[Scenario], weighed: dict[int, float] | None) 
 
 def search_space(kind: str, cfg: config_file.ControllerConfig) -> dict[str, tuple[float, float]]:
     """The box searched for ``kind`` starting from ``cfg``: :data:`SEARCH_SPACE`, without
-    ``valve_play_reversal_v`` and ``valve_play_decision_time_constant_s`` where the file inverts no
-    play (``valve_hysteresis_v`` = 0), so a file without it is searched exactly as before the
-    inverse existed."""
+    the play inverse's parameters (:data:`PLAY_KEYS`) where the file inverts no play
+    (``valve_hysteresis_v`` = 0), so a file without it is searched exactly as before the inverse
+    existed."""
     space = dict(SEARCH_SPACE[kind])
     if (cfg.arc if kind == 'arc' else cfg.pid).valve_hysteresis_v <= 0.0:
-        del space['valve_play_reversal_v'], space['valve_play_decision_time_constant_s']
+        for key in PLAY_KEYS:
+            del space[key]
     return space
 
 
