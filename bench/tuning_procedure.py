@@ -13,16 +13,17 @@ file inverting the spool's play measured by ``identify-valve`` (``valve_hysteres
    previous gains without it);
 4. the compass search (:mod:`pneumatic_arc.experiment.compass_search`) from the lowest cost of
    all the above, the previous gains included: one parameter at a time, where CMA-ES's joint
-   steps miss what one parameter alone finds.
+   steps miss what one parameter alone finds (after a grid of the play threshold's pair, reversal
+   and noise ratio, where the file inverts the play).
 
 The previous gains are the files shipped before this round (``config/experiments/error_schedule/``,
 tuned on the same weighted cost before the play's inverse could decide its side on a low-passed
-voltage; the rounds before started from ``config/experiments/weighted_cost/`` and
-``config/experiments/family_cost/``). It prints each search's best cost and the
-trial that first reached it, and the previous gains' costs; the lowest cost is what the procedure
-ships (the commands in the shipped files' headers are the winning search, run by ``pneumatic-arc
-tune``: the same functions, the same answer). About 20 minutes here (16 the round before, with
-one searched parameter fewer). ``--budget`` shortens it (a smoke run, not the shipped answer).
+voltage or scale its reversal with the noise; the rounds before started from
+``config/experiments/weighted_cost/`` and ``config/experiments/family_cost/``). It prints each
+search's best cost and the trial that first reached it, and the previous gains' costs; the lowest
+cost is what the procedure ships (the commands in the shipped files' headers are the winning
+search, run by ``pneumatic-arc tune``: the same functions, the same answer). About 20 minutes here
+(16 two rounds ago, with two searched parameters fewer). ``--budget`` shortens it (a smoke run, not the shipped answer).
 """
 
 from __future__ import annotations
