@@ -124,7 +124,9 @@ def test_with_the_inverse_a_valve_with_play_runs_as_one_without(controller: Lite
     cfg = config_file.load(config_file.session_file(controller))
 
     def true_error(s: scenario.Scenario, play_v: float) -> np.ndarray:
-        overrides: dict[str, object] = {'valve_hysteresis_v': play_v, 'valve_play_reversal_v': 0.0}
+        overrides: dict[str, object] = {'valve_hysteresis_v': play_v, 'valve_play_reversal_v': 0.0,
+                                        'valve_play_reversal_noise_ratio': 0.0,
+                                        'valve_play_decision_time_constant_s': 0.0}  # the exact inverse
         data = runner.run(s, controller, config=cfg, overrides=overrides).data
         still = data['time_s'] < float(sc.motion_spec['start_s'])
         return (data['p_b_true_pa'] - data['p_b_desired_pa'])[still]
