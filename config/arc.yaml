@@ -12,7 +12,7 @@ arc_node:
     flow_error_bound: 0.353381  # [1] bound delta on the relative error of the delivered flow: the robust gain grows by delta/(1-delta) |dp/dt of q_mda| (docs/equations.md)
     feedforward_lead_s: 0.00275319  # [s] q_mda takes dp_bd/dt this far ahead (rounded to periods): leads the lag of spool, sensor and filter (docs/equations.md)
     valve_hysteresis_v: 0.0416  # [V] width of the spool's play, measured by identify-valve: the command is its inverse (0: sent unchanged, a static valve)
-    valve_play_reversal_v: 0.00158489  # [V] the inverse of the play changes side once the voltage wanted has reversed by more than this (0: at every reversal)
+    valve_play_reversal_v: 0.00158489  # [V] the inverse of the play changes side once the voltage wanted has reversed by more than this, plus the noise part (0 and no noise part: at every reversal)
     valve_play_decision_time_constant_s: 0.000251189  # [s] the inverse of the play decides a reversal on the voltage wanted low-passed with this time constant (0: on the voltage itself)
     valve_play_reversal_noise_ratio: 3.16228  # [1] the reversal grows by this times the mean change of the voltage wanted from one period to the next (its noise; 0: a fixed reversal)
     valve_play_noise_time_constant_s: 0.1  # [s] the mean change of the voltage wanted (the reversal's noise part) is taken over about this time

@@ -18,7 +18,7 @@ pid_node:
     tracking_time_constant: 0.05  # [s] T_t of back-calculation
     use_estimate: true  # [] act on the Kalman estimate (true) or the raw pressure
     valve_hysteresis_v: 0.0  # [V] width of the spool's play, measured by identify-valve: the command is its inverse (0: sent unchanged, a static valve)
-    valve_play_reversal_v: 0.0  # [V] the inverse of the play changes side once the voltage wanted has reversed by more than this (0: at every reversal)
+    valve_play_reversal_v: 0.0  # [V] the inverse of the play changes side once the voltage wanted has reversed by more than this, plus the noise part (0 and no noise part: at every reversal)
 kalman_node:
   ros__parameters:
     process_noise_pa_per_s2: 1318360.0  # [Pa/s^2] std of the white second derivative w (Q = std^2)

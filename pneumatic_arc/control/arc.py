@@ -191,9 +191,9 @@ def constants(params: ArcParams, chamber: ChamberModel, model: FlowModelParams, 
     c[P_AREA], c[P_V0], c[P_STROKE] = chamber.piston_area_m2, chamber.dead_volume_m3, chamber.stroke_m
     c[P_P_AMB], c[P_PLAY] = chamber.ambient_pressure_pa, params.valve_hysteresis_v
     c[P_REVERSAL] = params.valve_play_reversal_v
-    c[P_DECISION] = backlash.decision_weight(params.valve_play_decision_time_constant_s, period_s)
+    c[P_DECISION] = backlash.low_pass_weight(params.valve_play_decision_time_constant_s, period_s)
     c[P_NOISE_RATIO] = params.valve_play_reversal_noise_ratio
-    c[P_NOISE_W] = backlash.decision_weight(params.valve_play_noise_time_constant_s, period_s)
+    c[P_NOISE_W] = backlash.low_pass_weight(params.valve_play_noise_time_constant_s, period_s)
     c[P_RATIO], c[P_SCALE] = params.gamma_d_small_error_ratio, params.gamma_d_error_scale_pa
     return c
 

@@ -30,9 +30,8 @@ actually sees, so a quiet rig gets a small reversal and a noisy one a large one.
 u_d = m + A (-1)^k the side holds once r_k > 2A / (2 - a), which for r = 0 is kappa > 1/a
 (docs/equations.md, "The spool's play"). r, kappa and tau are searched by the tuner for both
 controllers; `test_backlash.py` checks the inverse against the simulator's play operator and
-both thresholds. The
-command is clamped to the valve's 0..10 V; w = 0 passes u_d through unchanged (the seed's static
-valve). The width is measured on the flow bench (`pneumatic-arc
+both thresholds. The command is clamped to the valve's 0..10 V; w = 0 passes u_d through
+unchanged (the seed's static valve). The width is measured on the flow bench (`pneumatic-arc
 identify-valve`: the voltage shift between the sweep up and the sweep down at equal flow).
 """
 
@@ -57,7 +56,8 @@ def width_param() -> Any:
 def reversal_param() -> Any:
     """The dataclass field of a controller's ``valve_play_reversal_v``."""
     return param(0.0, unit='V', lo=0.0, hi=1.0, doc='the inverse of the play changes side once the voltage '
-                                                    'wanted has reversed by more than this (0: at every reversal)')
+                                                    'wanted has reversed by more than this, plus the noise part '
+                                                    '(0 and no noise part: at every reversal)')
 
 
 def decision_param() -> Any:
@@ -80,8 +80,9 @@ def noise_time_constant_param() -> Any:
                                                       'noise part) is taken over about this time')
 
 
-def decision_weight(time_constant_s: float, period_s: float) -> float:
-    """a = 1 - exp(-T/tau) of the decision's low-pass (module docstring); 1 for tau = 0."""
+def low_pass_weight(time_constant_s: float, period_s: float) -> float:
+    """The weight 1 - exp(-T/tau) of a first-order low-pass sampled every T (the decision's a and
+    the noise's b, module docstring); 1 for tau = 0, the signal itself."""
     return 1.0 - math.exp(-period_s / time_constant_s) if time_constant_s > 0.0 else 1.0
 
 

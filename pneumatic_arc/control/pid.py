@@ -106,9 +106,9 @@ def constants(params: PidParams, period_s: float) -> np.ndarray:
     c[P_STRATEGY] = float(ANTIWINDUP_STRATEGIES.index(params.antiwindup_strategy))
     c[P_TRACKING], c[P_PERIOD] = params.tracking_time_constant, period_s
     c[P_PLAY], c[P_REVERSAL] = params.valve_hysteresis_v, params.valve_play_reversal_v
-    c[P_DECISION] = backlash.decision_weight(params.valve_play_decision_time_constant_s, period_s)
+    c[P_DECISION] = backlash.low_pass_weight(params.valve_play_decision_time_constant_s, period_s)
     c[P_NOISE_RATIO] = params.valve_play_reversal_noise_ratio
-    c[P_NOISE_W] = backlash.decision_weight(params.valve_play_noise_time_constant_s, period_s)
+    c[P_NOISE_W] = backlash.low_pass_weight(params.valve_play_noise_time_constant_s, period_s)
     c[P_RATIO], c[P_SCALE] = params.i_small_error_ratio, params.i_error_scale_pa / 1000.0  # kPa, as e
     return c
 
