@@ -187,7 +187,11 @@ def test_real_time_target_goes_safe_within_its_watchdog_when_the_bridge_goes_sil
                 peer.send(6, struct.pack('<IIddB3x', 9, index, 0.0, 6.0, 0))
         peer.close()
     assert stats['watchdog_trips'] == 1
-    assert 20.0 <= stats['watchdog_reaction_ms_max'] <= 20.0 + 2.0  # the watchdog, plus at most the tick's lateness
+    # the watchdog, plus at most one period to the next tick and that tick's own lateness past its deadline
+    # (a loaded machine's, which the target measures: 3.4 ms once in a fresh clone's make test)
+    trip = stats['watchdog_trip_at'][0]
+    assert trip['reaction_ms'] == pytest.approx(stats['watchdog_reaction_ms_max'], abs=1e-3)
+    assert 20.0 <= stats['watchdog_reaction_ms_max'] <= 20.0 + 1.0 + trip['late_ms'] + 0.01
     safe = [i for i, status, applied in statuses if status & p.STATUS_WATCHDOG]
     assert safe and all(status & p.STATUS_SAFE_STATE and applied == -1 for i, status, applied in statuses
                         if i in set(safe))

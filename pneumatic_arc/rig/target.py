@@ -326,7 +326,9 @@ class ReferenceTarget:
                 worst = self.stats['watchdog_reaction_ms_max']
                 self.stats['watchdog_reaction_ms_max'] = reaction if worst is None else max(worst, reaction)
                 if len(self.stats['watchdog_trip_at']) < MAX_TRIPS_LISTED:
-                    self.stats['watchdog_trip_at'].append({'period': k, 'reaction_ms': round(reaction, 3)})
+                    # late_ms: how far past its deadline the tick that tripped ran (a loaded machine's share)
+                    self.stats['watchdog_trip_at'].append({'period': k, 'reaction_ms': round(reaction, 3),
+                                                           'late_ms': round((now - deadline) * 1e3, 3)})
             self.in_watchdog = stale
             self._apply(stale, periods)
             if periods > 1:
