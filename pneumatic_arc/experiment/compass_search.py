@@ -74,10 +74,10 @@ def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerCo
             return tuning.score(run, kind, scenarios, cfg, runs_weights, candidates, trials, progress)
 
         x = np.log10([start[n] for n in names])
-        grid = pair_grid(names, lo, hi, x)
-        scored = score([x, *grid][:budget])
+        first = [x, *pair_grid(names, lo, hi, x)][:budget]
+        scored = score(first)
         j = int(np.argmin([t.cost for t in scored]))  # the first of equal costs: x before the grid
-        x, best = ([x, *grid][j], scored[j])
+        x, best = first[j], scored[j]
         for step in STEPS_DECADES:
             moved = True
             while moved:
