@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from plant_sim import valve
 from plant_sim.flow_bench import play_test
 from plant_sim.params import PlantParams
-from pneumatic_arc.control import backlash
+from pneumatic_arc.control import backlash, low_pass
 from pneumatic_arc.control.area_map import measured_play_v
 from pneumatic_arc.control.identification import play_width
 from pneumatic_arc.experiment import config as config_file
@@ -80,7 +80,7 @@ def test_a_reversal_scaled_by_the_measured_noise_holds_above_its_closed_form_rat
     kappa 2B > A + B, kappa > 1/a, whatever A is (the reversal follows the noise), and turns again
     and again below it. Counted after s has settled (10 of its time constants)."""
     width, settle, periods = 0.04, 1000, 2000
-    noise_weight = backlash.low_pass_weight(0.1, 1e-3)  # tau_s = 0.1 s: 100 periods
+    noise_weight = low_pass.weight(0.1, 1e-3)  # tau_s = 0.1 s: 100 periods
 
     def late_side_changes(kappa: float, amplitude: float) -> int:
         model = decided = valve.CENTRE_V
@@ -101,8 +101,8 @@ def test_a_reversal_scaled_by_the_measured_noise_holds_above_its_closed_form_rat
 
 
 def test_the_low_pass_weight_is_one_minus_exp_of_minus_the_period_over_tau() -> None:
-    assert backlash.low_pass_weight(0.0, 1e-3) == 1.0
-    assert backlash.low_pass_weight(1e-3 / np.log(2.0), 1e-3) == pytest.approx(0.5, rel=1e-12)
+    assert low_pass.weight(0.0, 1e-3) == 1.0
+    assert low_pass.weight(1e-3 / np.log(2.0), 1e-3) == pytest.approx(0.5, rel=1e-12)
 
 
 def test_no_play_sends_the_voltage_unchanged() -> None:

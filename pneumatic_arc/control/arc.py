@@ -44,7 +44,7 @@ import numpy as np
 from numba import njit
 
 from plant_sim.param_spec import ParameterError, param, validate
-from pneumatic_arc.control import backlash, error_schedule
+from pneumatic_arc.control import backlash, error_schedule, low_pass
 from pneumatic_arc.control.area_map import AreaMap, grid_areas, grid_invert
 from pneumatic_arc.control.chamber_model import ChamberModel
 from pneumatic_arc.control.flow_model import FlowModelParams, path_gain_of
@@ -191,9 +191,9 @@ def constants(params: ArcParams, chamber: ChamberModel, model: FlowModelParams, 
     c[P_AREA], c[P_V0], c[P_STROKE] = chamber.piston_area_m2, chamber.dead_volume_m3, chamber.stroke_m
     c[P_P_AMB], c[P_PLAY] = chamber.ambient_pressure_pa, params.valve_hysteresis_v
     c[P_REVERSAL] = params.valve_play_reversal_v
-    c[P_DECISION] = backlash.low_pass_weight(params.valve_play_decision_time_constant_s, period_s)
+    c[P_DECISION] = low_pass.weight(params.valve_play_decision_time_constant_s, period_s)
     c[P_NOISE_RATIO] = params.valve_play_reversal_noise_ratio
-    c[P_NOISE_W] = backlash.low_pass_weight(params.valve_play_noise_time_constant_s, period_s)
+    c[P_NOISE_W] = low_pass.weight(params.valve_play_noise_time_constant_s, period_s)
     c[P_RATIO], c[P_SCALE] = params.gamma_d_small_error_ratio, params.gamma_d_error_scale_pa
     return c
 
@@ -277,7 +277,7 @@ def _adapt(c: np.ndarray, x: np.ndarray, beta: np.ndarray, gamma: np.ndarray, lo
     # Step 2: filter both sides of Eq. (5) with H(s) = 1/(tau s + 1) (exact discretisation)
     tau = c[P_TAU]
     if x[X_FILTER_TAU] != tau:
-        x[X_FILTER_TAU], x[X_FILTER_W] = tau, 1.0 - math.exp(-t / tau)
+        x[X_FILTER_TAU], x[X_FILTER_W] = tau, low_pass.weight(tau, t)
     w = x[X_FILTER_W]
     # phi of Eq. (19): dp_b/dt's flow terms per coefficient [Pa/s] at the last period's voltage
     a_in, a_out = grid_areas(grid, x[X_LAST_V])

@@ -37,7 +37,6 @@ identify-valve`: the voltage shift between the sweep up and the sweep down at eq
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 from numba import njit
@@ -78,12 +77,6 @@ def noise_time_constant_param() -> Any:
     """The dataclass field of a controller's ``valve_play_noise_time_constant_s``."""
     return param(0.1, unit='s', lo=1e-3, hi=10.0, doc="the mean change of the voltage wanted (the reversal's "
                                                       'noise part) is taken over about this time')
-
-
-def low_pass_weight(time_constant_s: float, period_s: float) -> float:
-    """The weight 1 - exp(-T/tau) of a first-order low-pass sampled every T (the decision's a and
-    the noise's b, module docstring); 1 for tau = 0, the signal itself."""
-    return 1.0 - math.exp(-period_s / time_constant_s) if time_constant_s > 0.0 else 1.0
 
 
 @njit(cache=True, error_model='numpy', inline='always')

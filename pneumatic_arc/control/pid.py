@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit
 
 from plant_sim.param_spec import ParameterError, param, validate
-from pneumatic_arc.control import backlash, error_schedule
+from pneumatic_arc.control import backlash, error_schedule, low_pass
 
 ANTIWINDUP_STRATEGIES = ('none', 'back_calculation', 'conditional_integration')
 
@@ -100,15 +100,15 @@ def constants(params: PidParams, period_s: float) -> np.ndarray:
     """Gains and limits packed for :func:`pid_step`; the derivative filter's weight w = 1 - exp(-T/tau)."""
     c = np.empty(N_CONSTANTS)
     c[P_P], c[P_I], c[P_D] = params.p, params.i, params.d
-    c[P_FILTER_W] = 1.0 - math.exp(-period_s / params.derivative_filter_time_constant_s)
+    c[P_FILTER_W] = low_pass.weight(params.derivative_filter_time_constant_s, period_s)
     c[P_I_MAX], c[P_I_MIN] = params.i_clamp_max, params.i_clamp_min
     c[P_U_MAX], c[P_U_MIN], c[P_BIAS] = params.u_clamp_max, params.u_clamp_min, params.u_bias_v
     c[P_STRATEGY] = float(ANTIWINDUP_STRATEGIES.index(params.antiwindup_strategy))
     c[P_TRACKING], c[P_PERIOD] = params.tracking_time_constant, period_s
     c[P_PLAY], c[P_REVERSAL] = params.valve_hysteresis_v, params.valve_play_reversal_v
-    c[P_DECISION] = backlash.low_pass_weight(params.valve_play_decision_time_constant_s, period_s)
+    c[P_DECISION] = low_pass.weight(params.valve_play_decision_time_constant_s, period_s)
     c[P_NOISE_RATIO] = params.valve_play_reversal_noise_ratio
-    c[P_NOISE_W] = backlash.low_pass_weight(params.valve_play_noise_time_constant_s, period_s)
+    c[P_NOISE_W] = low_pass.weight(params.valve_play_noise_time_constant_s, period_s)
     c[P_RATIO], c[P_SCALE] = params.i_small_error_ratio, params.i_error_scale_pa / 1000.0  # kPa, as e
     return c
 
