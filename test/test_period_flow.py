@@ -66,25 +66,27 @@ def test_preview_buffer_newer_replaces_older_from_its_first_point() -> None:
     assert buf.sample(5_000_000) is None
 
 
-def test_preview_points_are_the_runners_reference_samples() -> None:
-    """Point i of a preview from step k0 is reference.sample((k0 + i) * T): what the in-process runner computes."""
+@pytest.mark.parametrize(('name', 'first'), [('sine_moving', 4321), ('step_moving', 980), ('step_moving', 3990)])
+def test_preview_points_are_the_runners_reference_samples(name: str, first: int) -> None:
+    """Point i of a preview from step k0 is reference.sample((k0 + i) * T): what the in-process runner computes
+    (the preview's compiled loops against the point-by-point calls; across the step's start and the motion's)."""
     from pathlib import Path
 
     from pneumatic_arc.control.area_map import AreaMap
     from pneumatic_arc.control.chamber_model import ChamberModel
     from pneumatic_arc.experiment import config as config_file
 
-    sc = scenario.load(Path(__file__).resolve().parents[1] / 'config' / 'scenarios' / 'sine_moving.yaml')
+    sc = scenario.load(Path(__file__).resolve().parents[1] / 'config' / 'scenarios' / f'{name}.yaml')
     ref = sc.reference()
     motion = make_motion(sc, ChamberModel.from_plant(sc.plant), AreaMap.load(config_file.DEFAULT_AREA_MAP),
                          config_file.flow_model())
-    p = make_preview(ref, motion, 4321, 50, sc.period_s, 1_000_000)
-    for i in (0, 17, 49):
-        t = (4321 + i) * sc.period_s
+    p = make_preview(ref, motion, first, 50, sc.period_s, 1_000_000)
+    for i in range(50):
+        t = (first + i) * sc.period_s
         assert (p.pressure_pa[i], p.rate_pa_per_s[i]) == ref.sample(t)
         x_d = motion.desired_position(t)
         assert p.position_m[i] == x_d or (x_d is None and math.isnan(p.position_m[i]))
-    assert p.end_ns == (4321 + 50) * 1_000_000
+    assert p.end_ns == (first + 50) * 1_000_000
 
 
 def test_cpu_meter_counts_from_warm_up_and_real_time_request_is_validated() -> None:

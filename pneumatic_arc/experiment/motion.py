@@ -44,6 +44,10 @@ class NoMotion:
         """x_d(t) [m], or None where the motion defines none."""
         return None
 
+    def desired_positions(self, first_step: int, points: int, period_s: float) -> np.ndarray:
+        """x_d [m] at t = (first_step + i) period_s for i < points; NaN where the motion defines none."""
+        return np.full(points, math.nan)
+
 
 (C_AREA, C_RT, C_FC, C_BV, C_MASS, C_ALPHA, C_V0, C_STROKE, C_ALPHA_IN, C_ALPHA_OUT, C_P_AMB, C_TS, C_B, C_LAM,
  C_CHOKED, C_EDGE) = range(16)
@@ -88,6 +92,16 @@ def kinematics(start_s: float, end_s: float, travel_m: float, initial_position_m
 
 
 @njit(cache=True, error_model='numpy')
+def positions(start_s: float, end_s: float, travel_m: float, initial_position_m: float, first_step: int,
+              points: int, period_s: float) -> np.ndarray:
+    """x_d [m] of :func:`kinematics` at t = (first_step + i) period_s for i < points."""
+    x = np.empty(points)
+    for i in range(points):
+        x[i] = kinematics(start_s, end_s, travel_m, initial_position_m, (first_step + i) * period_s)[0]
+    return x
+
+
+@njit(cache=True, error_model='numpy')
 def active(start_s: float, end_s: float, t: float) -> bool:
     """The flow model drives valve A at ``t``: start_s <= t < end_s."""
     return not (t < start_s or t >= end_s)
@@ -112,6 +126,11 @@ class BackAndForthMotion:
     def desired_position(self, t: float) -> float | None:
         """x_d(t) [m]."""
         return self.kinematics(t)[0]
+
+    def desired_positions(self, first_step: int, points: int, period_s: float) -> np.ndarray:
+        """x_d [m] at t = (first_step + i) period_s for i < points (one compiled loop)."""
+        return positions(self.start_s, self.end_s, self.travel_m, self.initial_position_m, first_step, points,
+                         period_s)
 
     def active(self, t: float) -> bool:
         """Valve A follows the flow model at ``t``; outside [start_s, end_s) it vents."""
@@ -147,6 +166,10 @@ class CsvMotion:
     def desired_position(self, t: float) -> float | None:
         """A voltage table defines no desired position."""
         return None
+
+    def desired_positions(self, first_step: int, points: int, period_s: float) -> np.ndarray:
+        """A voltage table defines no desired position: NaN throughout."""
+        return np.full(points, math.nan)
 
 
 Motion = NoMotion | BackAndForthMotion | CsvMotion

@@ -13,13 +13,12 @@ float the in-process runner computes, so the graph stays equal to the runner bit
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from pneumatic_arc.experiment.motion import Motion
-from pneumatic_arc.experiment.trajectories import Reference
+from pneumatic_arc.experiment.trajectories import Reference, sample_reference
 
 
 @dataclass(frozen=True)
@@ -40,16 +39,10 @@ class Preview:
 
 def make_preview(reference: Reference, motion: Motion, first_step: int, points: int, period_s: float,
                  period_ns: int) -> Preview:
-    """Points ``first_step`` .. ``first_step + points - 1`` of the reference and the motion's position."""
-    p = np.empty(points)
-    dp = np.empty(points)
-    x = np.empty(points)
-    for i in range(points):
-        t = (first_step + i) * period_s
-        p[i], dp[i] = reference.sample(t)
-        x_d = motion.desired_position(t)
-        x[i] = math.nan if x_d is None else x_d
-    return Preview(first_step * period_ns, period_ns, p, dp, x)
+    """Points ``first_step`` .. ``first_step + points - 1`` of the reference and the motion's position
+    (compiled loops: the trajectory node builds one every half horizon in the control loop's thread)."""
+    p, dp = sample_reference(reference, first_step, points, period_s)
+    return Preview(first_step * period_ns, period_ns, p, dp, motion.desired_positions(first_step, points, period_s))
 
 
 class PreviewBuffer:

@@ -118,6 +118,26 @@ def sample(kind: int, c: np.ndarray, times_s: np.ndarray, pressures_pa: np.ndarr
     return ps[lo] + slope * (t - ts[lo]), slope
 
 
+@njit(cache=True, error_model='numpy')
+def sample_periods(kind: int, c: np.ndarray, times_s: np.ndarray, pressures_pa: np.ndarray, first_step: int,
+                   points: int, period_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(p_bd [Pa], dp_bd/dt [Pa/s]) at t = (first_step + i) period_s for i < points: :func:`sample` at
+    each, in one compiled loop (a preview of 500 points: 10 us against 1.1 ms called point by point)."""
+    p = np.empty(points)
+    dp = np.empty(points)
+    for i in range(points):
+        p[i], dp[i] = sample(kind, c, times_s, pressures_pa, (first_step + i) * period_s)
+    return p, dp
+
+
+def sample_reference(reference: Reference, first_step: int, points: int,
+                     period_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`sample_periods` of ``reference``."""
+    times, pressures = (reference.time_s, reference.pressure_pa) if isinstance(reference, CsvReference) else (
+        _NO_TABLE, _NO_TABLE)
+    return sample_periods(kind_of(reference), reference.constants(), times, pressures, first_step, points, period_s)
+
+
 def read_table(path: Path, columns: tuple[str, str], *, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
     """Two named numeric columns of a CSV file with a header; times strictly increasing, values in [lo, hi]."""
     if not path.exists():

@@ -9,6 +9,7 @@ a controller that joins late gets the newest), the first at start-up.
 
 from __future__ import annotations
 
+import array
 from pathlib import Path
 from typing import Any
 
@@ -77,7 +78,10 @@ class TrajectoryNode(Node):
         p = make_preview(self.reference, self.motion, first_step, points, self.period_s, self.period_ns)
         msg = ReferencePreview(sample_period=Duration(sec=0, nanosec=self.period_ns))
         msg.header.stamp = stamp(p.start_ns)
-        msg.pressure_pa, msg.rate_pa_per_s, msg.position_m = p.pressure_pa, p.rate_pa_per_s, p.position_m
+        # array.array from the bytes: rclpy's setter and serialiser check and convert a numpy array element by
+        # element (1.3 ms for a preview of 500 points here, against 0.07 ms)
+        msg.pressure_pa, msg.rate_pa_per_s, msg.position_m = (
+            array.array('d', a.tobytes()) for a in (p.pressure_pa, p.rate_pa_per_s, p.position_m))
         self.pub_preview.publish(msg)
         self.next_preview_step = first_step + max(1, points // 2)
 
