@@ -294,7 +294,8 @@ def spin(nodes: Sequence[Node], stop: dict[str, bool], until: Callable[[], bool]
         while not woken[0] and (timeout := deadline - monotonic()) > 0.0:
             if intra is not None and intra.pending:
                 intra.drain()
-                executor.spin_once(timeout_sec=0.0)
+                if intra.pending:  # the budget ran out: the executor's turn (else the branches below give it)
+                    executor.spin_once(timeout_sec=0.0)
                 spun = True
             elif waiter is None or not waiter.should_wait():
                 executor.spin_once(timeout_sec=timeout)
