@@ -29,7 +29,7 @@ from pneumatic_arc.experiment.closed_loop import COLUMNS
 from pneumatic_arc.experiment.motion import BackAndForthMotion, CsvMotion, Motion, NoMotion
 from pneumatic_arc.experiment.motion import plan as motion_plan
 from pneumatic_arc.experiment.scenario import Scenario, ScenarioError
-from pneumatic_arc.experiment.trajectories import CsvReference, Reference, TrajectoryError, kind_of, read_table
+from pneumatic_arc.experiment.trajectories import Reference, TrajectoryError, kind_of, read_table, tables
 
 ControllerKind = Literal['arc', 'pid']
 
@@ -145,13 +145,12 @@ def _loop_state(scenario: Scenario, plant: Plant, first: PlantMeasurement, kal_b
         empty = np.zeros(1)
         ctrl = (False, pid.constants, pid.state, empty, np.zeros((1, 1)), empty, empty, np.zeros((3, 2)),
                 pid.params.use_estimate)
+    ref_times, ref_pressures = tables(reference)
     return closed_loop.LoopState(
         plant.state, plant.held, plant.packed, plant.segments, p.valve_hysteresis_enabled, p.valve_hysteresis_v,
         period / steps, steps, p.integrator == 'exponential', plant.sensors, first_sample, noise, kal_b.state,
-        kal_s.state, kal_b.constants, kal_s.constants, kind_of(reference), reference.constants(),
-        reference.time_s if isinstance(reference, CsvReference) else np.zeros(0),
-        reference.pressure_pa if isinstance(reference, CsvReference) else np.zeros(0),
-        arc.params.lead_step(0, period, 10**9) if arc is not None else 0,
+        kal_s.state, kal_b.constants, kal_s.constants, kind_of(reference), reference.constants(), ref_times,
+        ref_pressures, arc.params.lead_step(0, period, 10**9) if arc is not None else 0,
         motion_plan(motion, np.arange(n) * period), *ctrl, n)
 
 

@@ -122,7 +122,8 @@ def sample(kind: int, c: np.ndarray, times_s: np.ndarray, pressures_pa: np.ndarr
 def sample_periods(kind: int, c: np.ndarray, times_s: np.ndarray, pressures_pa: np.ndarray, first_step: int,
                    points: int, period_s: float) -> tuple[np.ndarray, np.ndarray]:
     """(p_bd [Pa], dp_bd/dt [Pa/s]) at t = (first_step + i) period_s for i < points: :func:`sample` at
-    each, in one compiled loop (a preview of 500 points: 10 us against 1.1 ms called point by point)."""
+    each, in one compiled loop (a whole preview of 500 points, the motion's positions too, 0.05 ms here
+    against 1.7 ms sampled point by point from Python)."""
     p = np.empty(points)
     dp = np.empty(points)
     for i in range(points):
@@ -130,12 +131,17 @@ def sample_periods(kind: int, c: np.ndarray, times_s: np.ndarray, pressures_pa: 
     return p, dp
 
 
+def tables(reference: Reference) -> tuple[np.ndarray, np.ndarray]:
+    """The (times [s], pressures [Pa]) :func:`sample` takes for ``reference``: a table's, else empty."""
+    if isinstance(reference, CsvReference):
+        return reference.time_s, reference.pressure_pa
+    return _NO_TABLE, _NO_TABLE
+
+
 def sample_reference(reference: Reference, first_step: int, points: int,
                      period_s: float) -> tuple[np.ndarray, np.ndarray]:
     """:func:`sample_periods` of ``reference``."""
-    times, pressures = (reference.time_s, reference.pressure_pa) if isinstance(reference, CsvReference) else (
-        _NO_TABLE, _NO_TABLE)
-    return sample_periods(kind_of(reference), reference.constants(), times, pressures, first_step, points, period_s)
+    return sample_periods(kind_of(reference), reference.constants(), *tables(reference), first_step, points, period_s)
 
 
 def read_table(path: Path, columns: tuple[str, str], *, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
