@@ -163,6 +163,7 @@ def test_recorder_killed_at_a_random_moment_loses_at_most_a_second(tmp_path: Pat
             progress.append((time.monotonic(), last['k']))
         subprocess.run(['pkill', '-KILL', '-f', f'recorder_node --ros-args -p scenario_file:={path.resolve()}'],
                        check=True)
+        killed_at = time.monotonic()
         seen_at_kill = last['k']
     finally:
         leave_domain(node, saved)
@@ -180,11 +181,14 @@ def test_recorder_killed_at_a_random_moment_loses_at_most_a_second(tmp_path: Pat
     t_before, k_before = next((t, k) for t, k in progress if t >= t_kill - 1.0)
     rate = (k_kill - k_before) / (t_kill - t_before)
     bound = 0.5 * rate
+    # the observer stopped listening when it started pkill: the recorder may hold the steps the session ran
+    # until pkill was done (a loaded machine takes tens of ms to start it), at that rate
+    ahead = rate * (killed_at - t_kill)
     print(f'killed after {kill_after:.1f} s: {seen_at_kill} steps seen, {last_recovered} recovered, '
           f'lost {lost_steps} steps ({lost_steps} ms of session time); lockstep ran {rate:.0f} steps/s, so '
-          f'0.5 s of flush interval is {bound:.0f} steps')
-    # (the observer stopped listening a few ms before the kill: the recorder may hold a few steps more)
-    assert -20 <= lost_steps <= 1.2 * bound + 20
+          f'0.5 s of flush interval is {bound:.0f} steps; pkill took {1e3 * (killed_at - t_kill):.0f} ms '
+          f'({ahead:.0f} steps)')
+    assert -(ahead + 20) <= lost_steps <= 1.2 * bound + 20
     assert recovered.missing_periods == 0
 
 
