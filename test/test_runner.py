@@ -70,6 +70,17 @@ def test_compiled_loop_equals_the_interpreted_loop_bit_for_bit(kind: str, tmp_pa
         assert seen[-1] == 1.0 and len(seen) >= 10  # progress in chunks of the compiled loop
         for name in runner.COLUMNS:
             np.testing.assert_array_equal(compiled.data[name], interpreted.data[name], err_msg=f'{sc.name} {name}')
+    # chamber B's filter the other way than the shipped file has it (driven by the model's rate, or not),
+    # across the compiled loop's chunks
+    cfg = config_file.load(config_file.session_file(kind))
+    cfg = dataclasses.replace(cfg, kalman=dataclasses.replace(cfg.kalman, model_input=not cfg.kalman.model_input))
+    sc = cases[0]
+    compiled = runner.run(sc, kind, config=cfg, progress=seen.append)  # type: ignore[arg-type]
+    interpreted = runner.run(sc, kind, config=cfg, compiled=False)  # type: ignore[arg-type]
+    plain = runner.run(sc, kind)  # type: ignore[arg-type]
+    for name in runner.COLUMNS:
+        np.testing.assert_array_equal(compiled.data[name], interpreted.data[name], err_msg=f'filter flipped {name}')
+    assert not np.array_equal(compiled.data['p_b_estimate_pa'], plain.data['p_b_estimate_pa'])
 
 
 @pytest.mark.parametrize('name', ['sine_moving', 'step_moving'])

@@ -9,6 +9,20 @@ Model, with sampling period T and white process noise w on the second derivative
     B = \\begin{bmatrix}T^2/2\\\\ T\\end{bmatrix},\\; C = [1\\;\\, 0].
 
 The covariance update is P(k) = (I - K C) P(k|k-1); the seed's inverse there is a slip.
+
+Driven by the model (``model_input``, chamber B only): the filter is told the rate f(k-1) that the
+controller's model gives for the valve voltage the rig applied over the last period
+(:mod:`pneumatic_arc.estimation.chamber_rate`), and its second state is the model's rate error d,
+the same random walk (w then drives d, not the rate):
+
+.. math::
+
+    p(k) = p(k-1) + T (f(k-1) + d(k-1)) + \\tfrac{T^2}{2} w,\\quad d(k) = d(k-1) + T w,
+    \\quad \\widehat{dp/dt}(k) = f(k-1) + d(k).
+
+With f = 0 it is Eq. (23)-(25) bit for bit. A transient the command causes is then predicted
+rather than followed, so the filter may trust its model more (a smaller w) without lagging it.
+
 Written out for two states and compiled (:func:`update_state`, shared by the class the nodes use
 and the compiled closed loop); the tests check it against filterpy's
 ``KalmanFilter`` to 1e-9 and its limit gain against the discrete Riccati equation.
@@ -30,7 +44,8 @@ class KalmanParams:
     """Noise model of one pressure channel."""
 
     process_noise_pa_per_s2: float = param(3.0e6, unit='Pa/s^2', lo=0.0, lo_open=True, hi=1e12,
-                                           doc='std of the white second derivative w (Q = std^2)')
+                                           doc='std of the white second derivative w (Q = std^2); with '
+                                               "model_input, of the model's rate error")
     measurement_noise_pa: float = param(500.0, unit='Pa', lo=0.0, lo_open=True, hi=1e6,
                                         doc='std of the sensor noise v (R = std^2)')
     initial_pressure_std_pa: float = param(5000.0, unit='Pa', lo=0.0, lo_open=True, hi=1e7,
@@ -42,6 +57,9 @@ class KalmanParams:
     plausible_max_pa: float = param(1.0e7, unit='Pa', lo=1e5, hi=1e9,
                                     doc='a reading above this, below plausible_min_pa, or not finite is a sensor '
                                         'fault: skipped (predict only)')
+    model_input: bool = param(False, unit='', doc="chamber B's filter predicts with the model's rate for the valve "
+                                                 "voltage the rig applied (Eq. 1-2, C_q = 1); w then drives the "
+                                                 "model's rate error")
 
     def __post_init__(self) -> None:
         validate(self, 'KalmanParams')
@@ -68,14 +86,14 @@ def steady_state_gain(period_s: float, params: KalmanParams) -> np.ndarray:
 
 
 # slots of a filter's state vector and of its packed constants (for the compiled closed loop)
-S_P, S_RATE, S_P00, S_P01, S_P11, S_INNOVATION, S_K0, S_K1, S_REJECTED = range(9)
-N_STATE = 9
+S_P, S_RATE, S_P00, S_P01, S_P11, S_INNOVATION, S_K0, S_K1, S_REJECTED, S_RATE_ERROR = range(10)
+N_STATE = 10
 C_T, C_Q00, C_Q01, C_Q11, C_R, C_MIN, C_MAX = range(7)
 N_CONSTANTS = 7
 
 
 def initial_state(params: KalmanParams, initial_pressure_pa: float) -> np.ndarray:
-    """A filter's state vector at its first reading: p, dp/dt = 0, P0 diagonal."""
+    """A filter's state vector at its first reading: p, dp/dt = 0 (and d = 0), P0 diagonal."""
     x = np.zeros(N_STATE)
     x[S_P] = float(initial_pressure_pa)
     x[S_P00] = params.initial_pressure_std_pa**2
@@ -97,17 +115,20 @@ def constants(period_s: float, params: KalmanParams) -> np.ndarray:
 
 
 @njit(cache=True, error_model='numpy')
-def update_state(x: np.ndarray, c: np.ndarray, measured_pa: float) -> tuple[float, float]:
+def update_state(x: np.ndarray, c: np.ndarray, measured_pa: float, model_rate_pa_per_s: float) -> tuple[float, float]:
     """One step of Eq. (25) on the state vector ``x`` in place; returns (p, dp/dt).
+
+    ``model_rate_pa_per_s`` is f(k-1), the model's rate over the period that just ended (0 for
+    Eq. 23-25; module docstring): the prediction uses f + d, and d is the state that is corrected.
 
     A reading no absolute pressure sensor can give (not finite, below the plausible minimum or
     above the maximum) is a sensor fault: it is skipped (predict only) and the rejected flag set,
     so one wild value can neither overflow the state nor poison the filter for good.
     """
     t = c[C_T]
-    # x(k|k-1) = A x(k-1)
-    p_pred = x[S_P] + t * x[S_RATE]
-    r_pred = x[S_RATE]
+    # x(k|k-1) = A x(k-1) + [T f(k-1), 0]^T, the rate f + d
+    r_pred = model_rate_pa_per_s + x[S_RATE_ERROR]
+    p_pred = x[S_P] + t * r_pred
     # P(k|k-1) = A P A^T + B Q B^T
     p00 = x[S_P00] + 2.0 * t * x[S_P01] + t * t * x[S_P11] + c[C_Q00]
     p01 = x[S_P01] + t * x[S_P11] + c[C_Q01]
@@ -126,7 +147,8 @@ def update_state(x: np.ndarray, c: np.ndarray, measured_pa: float) -> tuple[floa
     # x(k) = x(k|k-1) + K (y - C x(k|k-1))
     innovation = measured_pa - p_pred
     x[S_P] = p_pred + k0 * innovation
-    x[S_RATE] = r_pred + k1 * innovation
+    x[S_RATE_ERROR] += k1 * innovation
+    x[S_RATE] = model_rate_pa_per_s + x[S_RATE_ERROR]
     # P(k) = (I - K C) P(k|k-1)
     x[S_P00] = (1.0 - k0) * p00
     x[S_P01] = (1.0 - k0) * p01
@@ -152,9 +174,10 @@ class PressureKalman:
         self.params = params
         self.constants = constants(self.period_s, params)
 
-    def update(self, measured_pa: float) -> tuple[float, float]:
-        """One step of Eq. (25); returns (p, dp/dt); an implausible reading sets :attr:`rejected`."""
-        return update_state(self.state, self.constants, float(measured_pa))
+    def update(self, measured_pa: float, model_rate_pa_per_s: float = 0.0) -> tuple[float, float]:
+        """One step of Eq. (25); returns (p, dp/dt); an implausible reading sets :attr:`rejected`.
+        ``model_rate_pa_per_s``: the model's rate over the period that just ended (module docstring)."""
+        return update_state(self.state, self.constants, float(measured_pa), float(model_rate_pa_per_s))
 
     @property
     def pressure_pa(self) -> float:

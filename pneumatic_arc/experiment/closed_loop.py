@@ -24,7 +24,8 @@ from plant_sim.plant import advance, chamber_temperatures_k, sample
 from plant_sim.rig_model import PA, PB, PS, V, X
 from pneumatic_arc.control import arc as arc_law
 from pneumatic_arc.control import pid as pid_law
-from pneumatic_arc.estimation.kalman import S_INNOVATION, update_state
+from pneumatic_arc.estimation.chamber_rate import chamber_b_rate
+from pneumatic_arc.estimation.kalman import S_INNOVATION, S_P, update_state
 from pneumatic_arc.experiment.motion import VENT_V, MotionPlan, active, flow_command_v, kinematics
 from pneumatic_arc.experiment.trajectories import sample as reference_sample
 
@@ -66,6 +67,13 @@ class LoopState:
     kalman_s: np.ndarray
     kalman_constants_b: np.ndarray
     kalman_constants_s: np.ndarray
+    model_input: bool
+    """Chamber B's filter is driven by the model's rate (:attr:`KalmanParams.model_input`)."""
+    rate_constants: np.ndarray
+    rate_grid: np.ndarray
+    """The model's constants and the area map's grid (:mod:`pneumatic_arc.estimation.chamber_rate`)."""
+    last_period: np.ndarray
+    """What the model's rate at the next period needs of this one: valve B's voltage, x and x' measured."""
     reference_kind: int
     reference_constants: np.ndarray
     reference_times_s: np.ndarray
@@ -93,6 +101,7 @@ def run_periods(s: LoopState, table: np.ndarray, first: int, last: int, period_s
              s.plant_state, s.held_v, s.packed, s.segments, s.hysteresis, s.hysteresis_v, s.step_s, s.steps,
              s.exponential, s.sensors, s.first_sample, s.noise,
              s.kalman_b, s.kalman_s, s.kalman_constants_b, s.kalman_constants_s,
+             s.model_input, s.rate_constants, s.rate_grid, s.last_period,
              s.reference_kind, s.reference_constants, s.reference_times_s, s.reference_pressures_pa,
              s.lead_periods, s.steps_total,
              m.back_and_forth, m.interval, m.constants, m.grid, m.voltage_v,
@@ -106,6 +115,7 @@ def _periods(table: np.ndarray, first: int, last: int, period_s: float,
              hysteresis_v: float, step_s: float, steps: int, exponential: bool, sensors: np.ndarray,
              first_sample: np.ndarray, noise: np.ndarray,
              kal_b: np.ndarray, kal_s: np.ndarray, kc_b: np.ndarray, kc_s: np.ndarray,
+             model_input: bool, rate_c: np.ndarray, rate_grid: np.ndarray, last_period: np.ndarray,
              ref_kind: int, ref_c: np.ndarray, ref_t: np.ndarray, ref_p: np.ndarray, lead: int, total: int,
              back_and_forth: bool, interval: np.ndarray, m_consts: np.ndarray, m_grid: np.ndarray,
              m_volts: np.ndarray,
@@ -122,8 +132,11 @@ def _periods(table: np.ndarray, first: int, last: int, period_s: float,
             pa_m, pb_m, ps_m, x_m, v_m = sample(y, sensors, noise[j], noise[j + 1], noise[j + 2], noise[j + 3],
                                                 noise[j + 4])
         _, t_b = chamber_temperatures_k(y, packed)
-        p_b, dp_b = update_state(kal_b, kc_b, pb_m)
-        p_s, _ = update_state(kal_s, kc_s, ps_m)
+        # the model's rate over the period that just ended, from the estimates at its start
+        f = chamber_b_rate(rate_c, rate_grid, last_period[0], kal_b[S_P], kal_s[S_P], last_period[1],
+                           last_period[2]) if model_input and k > 0 else 0.0
+        p_b, dp_b = update_state(kal_b, kc_b, pb_m, f)
+        p_s, _ = update_state(kal_s, kc_s, ps_m, 0.0)
         p_d, dp_d = reference_sample(ref_kind, ref_c, ref_t, ref_p, t)
         if back_and_forth:
             start, end, travel, x0 = interval[0], interval[1], interval[2], interval[3]
@@ -150,6 +163,7 @@ def _periods(table: np.ndarray, first: int, last: int, period_s: float,
             row[U_B], row[U_B + 1] = u_b, out[pid_law.O_SATURATED]
             row[PID_P], row[PID_P + 1], row[PID_P + 2] = out[pid_law.O_P], out[pid_law.O_I], out[pid_law.O_D]
         row[U_B + 2], row[U_B + 3] = t_b, kal_b[S_INNOVATION]
+        last_period[0], last_period[1], last_period[2] = u_b, x_m, v_m
         advance(y, held, u_a, u_b, packed, segments, hysteresis, hysteresis_v, step_s, steps, exponential)
 
 

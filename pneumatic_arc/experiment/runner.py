@@ -22,6 +22,7 @@ from pneumatic_arc.control.area_map import AreaMap
 from pneumatic_arc.control.chamber_model import ChamberModel
 from pneumatic_arc.control.flow_model import FlowModelParams
 from pneumatic_arc.control.pid import PidController, PidParams
+from pneumatic_arc.estimation.chamber_rate import ChamberRate
 from pneumatic_arc.estimation.kalman import PressureKalman
 from pneumatic_arc.experiment import closed_loop
 from pneumatic_arc.experiment import config as config_file
@@ -104,30 +105,33 @@ def run(scenario: Scenario, controller: ControllerKind, *, seed: int | None = No
     arc = ArcController(params, chamber, amap, flow, period) if isinstance(
         params, ArcParams) else None
     pid = PidController(params, period) if isinstance(params, PidParams) else None
+    rate = ChamberRate(chamber, amap, flow) if cfg.kalman.model_input else None
     n = scenario.steps
     table = closed_loop.empty_table(n)
     compiled = compiled and plant_factory is Plant
     if compiled:  # no period: loads the compiled loop from numba's cache (start-up, like the files)
         closed_loop.run_periods(_loop_state(dataclasses.replace(scenario, duration_s=scenario.period_s),
-                                            plant, first, kal_b, kal_s, arc, pid, reference, motion), table, 0, 0,
+                                            plant, first, kal_b, kal_s, rate, arc, pid, reference, motion), table,
+                                0, 0,
                                 period)
     started = time.perf_counter()
     if compiled:
-        loop = _loop_state(scenario, plant, first, kal_b, kal_s, arc, pid, reference, motion)
+        loop = _loop_state(scenario, plant, first, kal_b, kal_s, rate, arc, pid, reference, motion)
         chunk = max(1, n // 20) if progress is not None else n
         for start in range(0, n, chunk):
             closed_loop.run_periods(loop, table, start, min(n, start + chunk), period)
             if progress is not None:
                 progress(min(n, start + chunk) / n)
     else:
-        _interpreted_loop(table, scenario, plant, first, kal_b, kal_s, arc, pid, reference, motion, progress)
+        _interpreted_loop(table, scenario, plant, first, kal_b, kal_s, rate, arc, pid, reference, motion, progress)
     wall = time.perf_counter() - started
     out = {name: np.ascontiguousarray(table[:, i]) for i, name in enumerate(COLUMNS)}
     return RunResult(scenario, controller, seed, out, wall, params={'controller': params, 'kalman': cfg.kalman})
 
 
 def _loop_state(scenario: Scenario, plant: Plant, first: PlantMeasurement, kal_b: PressureKalman,
-                kal_s: PressureKalman, arc: ArcController | None, pid: PidController | None, reference: Reference,
+                kal_s: PressureKalman, rate: ChamberRate | None, arc: ArcController | None,
+                pid: PidController | None, reference: Reference,
                 motion: Motion) -> closed_loop.LoopState:
     """The compiled loop's arrays: the objects' own state, and what depends on time alone worked
     out by the same objects the interpreted loop asks period by period."""
@@ -149,26 +153,31 @@ def _loop_state(scenario: Scenario, plant: Plant, first: PlantMeasurement, kal_b
     return closed_loop.LoopState(
         plant.state, plant.held, plant.packed, plant.segments, p.valve_hysteresis_enabled, p.valve_hysteresis_v,
         period / steps, steps, p.integrator == 'exponential', plant.sensors, first_sample, noise, kal_b.state,
-        kal_s.state, kal_b.constants, kal_s.constants, kind_of(reference), reference.constants(), ref_times,
+        kal_s.state, kal_b.constants, kal_s.constants, rate is not None,
+        rate.constants if rate is not None else np.zeros(1), rate.grid if rate is not None else np.zeros((3, 2)),
+        np.full(3, np.nan), kind_of(reference), reference.constants(), ref_times,
         ref_pressures, arc.params.lead_step(0, period, 10**9) if arc is not None else 0,
         motion_plan(motion, np.arange(n) * period), *ctrl, n)
 
 
 def _interpreted_loop(table: np.ndarray, scenario: Scenario, plant: Plant, first: PlantMeasurement,
-                      kal_b: PressureKalman, kal_s: PressureKalman, arc: ArcController | None,
-                      pid: PidController | None, reference: Reference, motion: Motion,
+                      kal_b: PressureKalman, kal_s: PressureKalman, rate: ChamberRate | None,
+                      arc: ArcController | None, pid: PidController | None, reference: Reference, motion: Motion,
                       progress: Callable[[float], None] | None) -> None:
     """The loop in Python, period by period: for a plant other than :class:`Plant` (the bench's
     solve_ivp plant) and as the compiled loop's reference (``compiled=False``)."""
     n, period = scenario.steps, scenario.period_s
     meas = first
     report_every = max(1, n // 20)
+    last = (np.nan, np.nan, np.nan)  # valve B's voltage, x and x' measured at the last period
     for k in range(n):
         t = k * period
         if k:
             meas = plant.measure()
         truth = plant.truth()
-        p_b, dp_b = kal_b.update(meas.pressure_b_pa)
+        # the model's rate over the period that just ended, from the estimates at its start
+        f = rate(last[0], kal_b.pressure_pa, kal_s.pressure_pa, last[1], last[2]) if rate is not None and k else 0.0
+        p_b, dp_b = kal_b.update(meas.pressure_b_pa, f)
         p_s, _ = kal_s.update(meas.supply_pressure_pa)
         p_d, dp_d = reference.sample(t)
         u_a = motion.command(t, meas.pressure_a_pa, meas.pressure_b_pa, p_s, meas.position_m)
@@ -192,6 +201,7 @@ def _interpreted_loop(table: np.ndarray, scenario: Scenario, plant: Plant, first
             row += [u_b, float(o.saturated), truth.temperature_b_k, kal_b.innovation_pa] + [np.nan] * 11 + [
                 o.p_term_v, o.i_term_v, o.d_term_v]
         table[k, :len(row)] = row
+        last = (u_b, meas.position_m, meas.velocity_m_per_s)
         plant.step(u_a, u_b, period)
         if progress is not None and (k + 1) % report_every == 0:
             progress((k + 1) / n)
