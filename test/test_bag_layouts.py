@@ -1,10 +1,11 @@
 """Bags of the previous layouts read the same.
 
 0.2 had one rig/truth and one controller state a period (they now travel ten periods to a
-message, nodes/batches.py); 0.2 and 0.3 had estimates without the sample's readings passed on. A
-session's bag is rewritten here in that layout with rosbags (the old message definitions below:
-one message a point, the estimates without the passed-on fields, the other topics copied as they
-are), and both bags must give the same columns, decoded either way.
+message, nodes/batches.py); 0.2 and 0.3 had estimates without the sample's readings passed on;
+0.2-0.4 had samples without the voltages the rig applied. A session's bag is rewritten here in
+that layout with rosbags (the old message definitions below: one message a point, the estimates
+and the samples without the fields added since, the other topics copied as they are), and both
+bags must give the same columns, decoded either way.
 """
 
 from __future__ import annotations
@@ -23,7 +24,10 @@ from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.bag.writer import typestore
 from pneumatic_arc.experiment import scenario, session
 
-OLD = {  # pneumatic_arc_msgs 0.2.0, as recorded into the bags of that version (the estimates also 0.3.0's)
+OLD = {  # pneumatic_arc_msgs 0.2.0, as recorded into the bags of that version (the estimates also 0.3.0's,
+    # the sample also 0.3.0's and 0.4.0's)
+    'RigSample': 'std_msgs/Header header\nfloat64 pressure_a_pa\nfloat64 pressure_b_pa\nfloat64 supply_pressure_pa\n'
+                 'float64 pressure_variance_pa2\nfloat64 position_m\nfloat64 velocity_m_per_s\nuint32 status\n',
     'RigTruth': 'std_msgs/Header header\nfloat64 pressure_a_pa\nfloat64 pressure_b_pa\nfloat64 supply_pressure_pa\n'
                 'float64 position_m\nfloat64 velocity_m_per_s\nfloat64 temperature_b_k\n',
     'PidState': 'std_msgs/Header header\nfloat64 error_pa\nfloat64 p_term_v\nfloat64 i_term_v\nfloat64 d_term_v\n'
@@ -33,8 +37,10 @@ OLD = {  # pneumatic_arc_msgs 0.2.0, as recorded into the bags of that version (
                          'pneumatic_arc_msgs/ChannelEstimate supply\nuint32 rejected\n',
 }
 BATCHED = {'/rig/truth': 'RigTruth', '/pid/state': 'PidState'}
-RESHAPED = {'/estimator/pressures': 'PressureEstimates'}
+RESHAPED = {'/estimator/pressures': 'PressureEstimates', '/rig/sample': 'RigSample'}
 """Topics whose old type has fewer fields: the old message takes the fields it has."""
+ADDED_SINCE = ('u_a_applied_v', 'u_b_applied_v')
+"""Columns of fields the old layout does not have (the voltages the rig applied, 0.5)."""
 
 
 def _rewrite_in_the_old_layout(new: Path, old: Path) -> None:
@@ -89,4 +95,7 @@ def test_a_bag_of_the_previous_layout_reads_the_same(short_scenario: scenario.Sc
         old = bag_reader.read(tmp_path / 'old', fast=fast)
         assert old.data.keys() == new.data.keys()
         for name in new.data:
+            if name in ADDED_SINCE:  # not in the old layout: no value, not a wrong one
+                assert np.isfinite(new.data[name][1:]).all() and np.isnan(old.data[name]).all(), name
+                continue
             np.testing.assert_array_equal(old.data[name], new.data[name], err_msg=name)

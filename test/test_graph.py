@@ -30,15 +30,24 @@ from pneumatic_arc.experiment import runner, scenario, session
 @needs_install
 @pytest.mark.parametrize(('controller', 'compose', 'changes'), [
     ('arc', False, {}), ('pid', True, {}),
-    ('arc', True, {'feedforward_lead_s': 0.003, 'flow_error_bound': 0.3})])  # the preview read 3 periods ahead
-def test_lockstep_session_equals_the_in_process_run(short_scenario: scenario.Scenario, tmp_path: Path,
-                                                    controller: str, compose: bool, changes: dict[str, float]) -> None:
+    # the preview read 3 periods ahead; chamber B's filter the other way than the shipped file has it (None:
+    # driven by the model, with the voltage the sample says applied, or not)
+    ('arc', True, {'feedforward_lead_s': 0.003, 'flow_error_bound': 0.3, 'model_input': None}),
+    ('pid', False, {'model_input': None, 'process_noise_pa_per_s2': 1e7})])
+def test_lockstep_session_equals_the_in_process_run(short_scenario: scenario.Scenario, tmp_path: Path, controller: str,
+                                                    compose: bool, changes: dict[str, float | None]) -> None:
     cfg = config_file.load(config_file.session_file(controller))
     params_file = None
     if changes:
-        cfg = dataclasses.replace(cfg, arc=dataclasses.replace(cfg.arc, **changes))  # type: ignore[arg-type]
-        params_file = tmp_path / 'arc.yaml'
-        config_file.write(params_file, cfg, 'arc', 'test: shipped gains with a lead')
+        kalman = {k: v for k, v in changes.items() if k in {f.name for f in dataclasses.fields(cfg.kalman)}}
+        if 'model_input' in kalman:
+            kalman['model_input'] = not cfg.kalman.model_input
+        own = {k: v for k, v in changes.items() if k not in kalman}
+        cfg = dataclasses.replace(cfg, kalman=dataclasses.replace(cfg.kalman, **kalman))  # type: ignore[arg-type]
+        if own:
+            cfg = dataclasses.replace(cfg, arc=dataclasses.replace(cfg.arc, **own))  # type: ignore[arg-type]
+        params_file = tmp_path / f'{controller}.yaml'
+        config_file.write(params_file, cfg, controller, 'test: shipped gains with a lead, or the filter flipped')
     result = session.run_session(short_scenario, controller, tmp_path / 'bag', compose=compose, quiet=True,
                                  params_file=params_file)
     recorded = bag_reader.read(result.bag)

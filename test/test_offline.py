@@ -67,6 +67,14 @@ def test_replay_with_the_recorded_parameters_reproduces_the_recording(controller
         replay.replay(rec, {'warp_drive': 1.0})
     with pytest.raises(replay.ReplayError, match='process_noise_pa_per_s2'):
         replay.replay(rec, {'process_noise_pa_per_s2': -1.0})
+    # chamber B's filter the other way (driven by the model, or not) than the shipped file has it
+    cfg = config_file.load(config_file.session_file(controller))
+    cfg = dataclasses.replace(cfg, kalman=dataclasses.replace(cfg.kalman, model_input=not cfg.kalman.model_input))
+    config_file.write(tmp_path / 'other.yaml', cfg, controller, 'test')
+    rec = as_recording(runner.run(scenario.load(path), controller, config=cfg), tmp_path)  # type: ignore[arg-type]
+    rec.custom_data['parameters_0'] = (tmp_path / 'other.yaml').read_text()
+    same = replay.replay(rec)
+    assert all(v == 0.0 for v in same.max_abs_difference.values()), same.max_abs_difference
 
 
 def test_figures_are_drawn_for_arc_and_pid_on_shared_axes(tmp_path: Path) -> None:
@@ -207,7 +215,8 @@ def test_reader_counts_a_gap_inside_the_bag_but_not_a_cut_off_tail(tmp_path: Pat
     sc_text = (ROOT / 'config' / 'scenarios' / 'step_moving.yaml').read_text()
     writer = BagWriter(tmp_path / 'bag', {'scenario': sc_text, 'controller': 'arc', 'steps': '10'})
     for k in range(10):
-        writer.write('/rig/sample', k * 1_000_000, sample.pack(k * 1_000_000, 2e5, 3e5, 5.5e5, 0.0, 0.0, 0.0, 0))
+        writer.write('/rig/sample', k * 1_000_000,
+                     sample.pack(k * 1_000_000, 2e5, 3e5, 5.5e5, 0.0, 0.0, 0.0, 0, 5.0, 5.0))
         if k in commanded:
             writer.write('/valve_b/command', k * 1_000_000, valve.pack(k * 1_000_000, 5.5, False))
     writer.close()
@@ -229,7 +238,8 @@ def test_writer_closes_a_chunk_every_chunk_messages_and_a_second_reader_reads_th
     sample = Codec('RigSample')
     writer = BagWriter(tmp_path / 'bag', {'controller': 'arc'}, flush_interval_s=1e9, chunk_messages=100)
     for k in range(1050):
-        writer.write('/rig/sample', k * 1_000_000, sample.pack(k * 1_000_000, 2e5, 3e5 + k, 5.5e5, 0.0, 0.0, 0.0, 0))
+        writer.write('/rig/sample', k * 1_000_000,
+                     sample.pack(k * 1_000_000, 2e5, 3e5 + k, 5.5e5, 0.0, 0.0, 0.0, 0, 5.0, 5.0))
     writer.close()
     with (tmp_path / 'bag' / 'bag.mcap').open('rb') as f:
         reader = make_reader(f)

@@ -9,6 +9,8 @@ float64 pressure_variance_pa2  # variance of each pressure reading [Pa^2]
 float64 position_m             # carriage position, 0 at the chamber A end stop, + toward B [m]
 float64 velocity_m_per_s       # carriage velocity as the rig reports it [m/s]
 uint32 status                  # bit flags, STATUS_* below, of the bridge and the rig at this sample
+float64 valve_a_applied_v      # valve A voltage the rig applied over the period that ended at this sample [V]; NaN: none yet or not reported
+float64 valve_b_applied_v      # the same for valve B (the safe state's voltage when it held the safe state) [V]
 
 uint32 STATUS_SAFE_STATE=1     # commands were stale: both valves held in the safe state this period
 uint32 STATUS_INTERLOCK=2      # the over-pressure interlock limited valve B (no charging)

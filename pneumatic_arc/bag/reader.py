@@ -27,6 +27,8 @@ FIELDS: tuple[tuple[str, str, str], ...] = (
     ('/rig/sample', 'position_m', 'x_measured_m'),
     ('/rig/sample', 'velocity_m_per_s', 'v_measured_m_per_s'),
     ('/rig/sample', 'status', 'rig_status'),
+    ('/rig/sample', 'valve_a_applied_v', 'u_a_applied_v'),
+    ('/rig/sample', 'valve_b_applied_v', 'u_b_applied_v'),
     ('/rig/truth', 'pressure_b_pa', 'p_b_true_pa'),
     ('/rig/truth', 'pressure_a_pa', 'p_a_true_pa'),
     ('/rig/truth', 'supply_pressure_pa', 'p_s_true_pa'),
@@ -198,6 +200,8 @@ def read(path: Path, *, period_s: float | None = None, fast: bool = True) -> Rec
                     values = {k: v[intact] for k, v in values.items()}
                 for field, col in by_topic[topic]:
                     if decoded is None:
+                        if objects and not hasattr(objects[0], field.partition('.')[0]):
+                            continue  # a field added since the bag's version: its column stays NaN
                         columns[col] = _object_points(objects, stamps[intact], field, points or 1)
                     elif points is not None:
                         columns[col] = _unbatched(stamps[intact], values, field, points)

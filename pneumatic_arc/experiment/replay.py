@@ -1,6 +1,7 @@
 """Re-run the estimators and the controller of a recorded session on its recorded inputs.
 
-The Kalman filter runs again on the recorded raw pressures, and the controller (ARC with its
+The Kalman filter runs again on the recorded raw pressures (driven by the model, where its
+parameters say so, with the valve B voltages the samples say the rig applied), and the controller (ARC with its
 d_p0 and C_q estimators, or the PID) on the re-estimated pressures, the recorded cylinder state
 and the recorded reference, open loop: the plant does not answer the replayed commands. With the
 bag's own parameters the replay reproduces the recorded estimates and commands exactly; with
@@ -23,6 +24,7 @@ from pneumatic_arc.control.arc import ArcController, ArcParams
 from pneumatic_arc.control.area_map import AreaMap, AreaMapError
 from pneumatic_arc.control.chamber_model import ChamberModel
 from pneumatic_arc.control.pid import PidController, PidParams
+from pneumatic_arc.estimation.chamber_rate import ChamberRate
 from pneumatic_arc.estimation.kalman import KalmanParams, PressureKalman
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import scenario as scenario_file
@@ -88,11 +90,19 @@ def replay(rec: Recording, overrides: dict[str, Any] | None = None, area_map: Ar
                 if 'flow_model' in custom else config_file.flow_model())
     except (AreaMapError, ParameterError) as exc:
         raise ReplayError(f'{rec.path}: {exc}') from None
-    arc = ArcController(own, ChamberModel.from_plant(sc.plant), amap, flow, sc.period_s) \
-        if isinstance(own, ArcParams) else None
+    chamber = ChamberModel.from_plant(sc.plant)
+    arc = ArcController(own, chamber, amap, flow, sc.period_s) if isinstance(own, ArcParams) else None
     pid = PidController(own, sc.period_s) if isinstance(own, PidParams) else None
+    rate = ChamberRate(chamber, amap, flow) if kalman.model_input else None
+    # the voltage applied over the period that ended at each sample; where the samples do not say (bags
+    # before 0.5, an in-process run's table), the command answering the sample before
+    applied = np.asarray(d.get('u_b_applied_v', np.full(n, np.nan)), dtype=float).copy()
+    unknown = ~np.isfinite(applied)
+    applied[1:][unknown[1:]] = np.asarray(d['u_b_v'], dtype=float)[:-1][unknown[1:]]
     for k in range(n):
-        p_b, dp_b = kal_b.update(float(d['p_b_measured_pa'][k]))
+        f = rate(float(applied[k]), kal_b.pressure_pa, kal_s.pressure_pa, float(d['x_measured_m'][k - 1]),
+                 float(d['v_measured_m_per_s'][k - 1])) if rate is not None and k else 0.0
+        p_b, dp_b = kal_b.update(float(d['p_b_measured_pa'][k]), f)
         p_s, _ = kal_s.update(float(d['p_s_measured_pa'][k]))
         out['p_b_estimate_pa'][k], out['dp_b_estimate_pa_per_s'][k], out['p_s_estimate_pa'][k] = p_b, dp_b, p_s
         p_d = float(d['p_b_desired_pa'][k])

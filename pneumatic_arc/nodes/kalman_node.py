@@ -2,17 +2,24 @@
 
 Per period: one rig/sample in, one estimator/pressures out (both channels, and the sample's other
 readings as measured, with the sample's stamp), both as raw CDR through their codecs (the cheap
-per-period path, see pneumatic_arc.cdr).
+per-period path, see pneumatic_arc.cdr). With ``model_input`` chamber B's filter predicts with
+the model's rate for the valve B voltage the sample says the rig applied
+(pneumatic_arc.estimation.chamber_rate): no message more a period.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 from pneumatic_arc_msgs.msg import PressureEstimates, RigSample
 from rclpy.node import Node
 
+from pneumatic_arc.control.area_map import AreaMap
+from pneumatic_arc.control.chamber_model import ChamberModel
+from pneumatic_arc.estimation.chamber_rate import ChamberRate
 from pneumatic_arc.estimation.kalman import KalmanParams, PressureKalman
+from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.nodes.common import (
     ESTIMATES,
@@ -38,7 +45,16 @@ class KalmanNode(Node):
         sc = scenario_file.load(path)
         self.period_s = sc.period_s
         self.period_ns = round(1e9 / sc.control_rate_hz)
-        self.params = DataclassParameters(self, KalmanParams(), on_change=self._on_params)
+        self.params = DataclassParameters(self, KalmanParams(), read_only=('model_input',), on_change=self._on_params)
+        self.rate_model: ChamberRate | None = None
+        if self.params.value.model_input:
+            area_map = declare(self, 'area_map_file', str(config_file.DEFAULT_AREA_MAP), 'valve A_e(u) map')
+            flow_model = declare(self, 'flow_model_file', str(config_file.DEFAULT_FLOW_MODEL),
+                                 'polytropic factors a_in, a_out of Eq. (1)')
+            self.rate_model = ChamberRate(ChamberModel.from_plant(sc.plant), AreaMap.load(Path(area_map)),
+                                          config_file.flow_model(Path(flow_model)))
+        self._last_motion = (0.0, 0.0)
+        """The last sample's position and velocity: the model's rate over the period after it needs them."""
         self.filters: tuple[PressureKalman, PressureKalman] | None = None
         self._innovation_sq = 0.0
         self.rejected_readings = [0, 0]
@@ -54,6 +70,7 @@ class KalmanNode(Node):
         """The innovation's RMS over the report period beside the input rate; WARN for readings rejected."""
         level, message, values = status
         values['rejected_readings_b'], values['rejected_readings_supply'] = map(str, self.rejected_readings)
+        values['model_input'] = str(self.rate_model is not None).lower()
         total = sum(self.rejected_readings)
         if total > self._rejected_reported:
             said = (f'{total - self._rejected_reported} implausible pressure readings rejected (not finite or '
@@ -79,14 +96,19 @@ class KalmanNode(Node):
             if ns == self.last_ns:
                 self.pub.publish(self.out)
             return
+        model_rate = 0.0
         if self.filters is None:
             self.filters = (PressureKalman(self.period_s, self.params.value, sample.pressure_b_pa),
                             PressureKalman(self.period_s, self.params.value, sample.supply_pressure_pa))
+        elif self.rate_model is not None:  # over the period that just ended, from the estimates at its start
+            model_rate = self.rate_model(sample.valve_b_applied_v, self.filters[0].pressure_pa,
+                                         self.filters[1].pressure_pa, *self._last_motion)
+        self._last_motion = (sample.position_m, sample.velocity_m_per_s)
         values: list[Any] = []
         rejected = 0
-        for bit, (kf, reading) in enumerate(((self.filters[0], sample.pressure_b_pa),
-                                             (self.filters[1], sample.supply_pressure_pa))):
-            values += (*kf.update(reading), kf.p00, kf.p01, kf.p01, kf.p11, kf.innovation_pa)
+        for bit, (kf, reading, rate) in enumerate(((self.filters[0], sample.pressure_b_pa, model_rate),
+                                                   (self.filters[1], sample.supply_pressure_pa, 0.0))):
+            values += (*kf.update(reading, rate), kf.p00, kf.p01, kf.p01, kf.p11, kf.innovation_pa)
             if kf.rejected:
                 rejected |= 1 << bit
                 self.rejected_readings[bit] += 1

@@ -268,7 +268,7 @@ class PlantNode(LifecycleNode):
         self._status = 0
         ns = r.index * self.period_ns
         self.sample = SAMPLE.pack(ns, r.pressure_a_pa, r.pressure_b_pa, r.supply_pressure_pa, self.variance_pa2,
-                                  r.position_m, r.velocity_m_per_s, status)
+                                  r.position_m, r.velocity_m_per_s, status, r.valve_a_applied_v, r.valve_b_applied_v)
         self.pairs.published(r.index, time.time_ns())  # wall clock, as the middleware stamps what it receives
         self.runtime.cpu.tick(r.index)
         tenth = max(1, self.steps // 10)

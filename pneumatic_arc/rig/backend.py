@@ -91,6 +91,9 @@ class Reading:
     velocity_m_per_s: float
     status: int = 0
     """STATUS_* bits of :mod:`pneumatic_arc.rig.protocol` the rig set (safe state, watchdog, overrun ...)."""
+    valve_a_applied_v: float = math.nan
+    valve_b_applied_v: float = math.nan
+    """The voltages the rig applied over the period that ended at this sample [V]; NaN: none yet."""
     truth: Any = None
     """A simulator's true state (``plant_sim.PlantTruth``); None for a real rig."""
     received_s: float | None = None

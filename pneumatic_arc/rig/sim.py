@@ -32,18 +32,22 @@ class SimRig:
         self.period_ns = round(NANOSECONDS * scenario.period_s)
         self.periods = scenario.steps
         self.index = 0
+        self.applied_v = (math.nan, math.nan)
+        """The voltages held over the last period (NaN before the first)."""
 
     def sample(self, status: int = 0) -> Reading:
         """Sample every sensor now (draws the sensor noise), with the true state beside it."""
         m = self.plant.measure()
         return Reading(self.index, self.index * self.period_ns, m.pressure_a_pa, m.pressure_b_pa,
-                       m.supply_pressure_pa, m.position_m, m.velocity_m_per_s, status, self.plant.truth())
+                       m.supply_pressure_pa, m.position_m, m.velocity_m_per_s, status, *self.applied_v,
+                       truth=self.plant.truth())
 
     def hold(self, valve_a_v: float, valve_b_v: float, periods: int = 1) -> None:
         """Hold both voltages for ``periods`` periods."""
         for _ in range(periods):
             self.plant.step(valve_a_v, valve_b_v, self.period_s)
         self.index += periods
+        self.applied_v = (valve_a_v, valve_b_v)
 
 
 class SimBackend(Backend):

@@ -224,6 +224,7 @@ class UdpBackend(Backend):
             self.link.superseded_samples += len(self._samples)
             self._samples.append(Reading(d.index, d.target_time_ns, d.pressure_a_pa, d.pressure_b_pa,
                                          d.supply_pressure_pa, d.position_m, d.velocity_m_per_s, d.status,
+                                         d.applied_valve_a_v, d.applied_valve_b_v,
                                          received_s=received_s, arrived_s=arrived_s))
 
     def read(self) -> Reading | None:
