@@ -10,20 +10,24 @@ file inverting the spool's play measured by ``identify-valve`` (``valve_hysteres
    the best), from the code defaults;
 3. Optuna CMA-ES started at the best gains known before it (trial 0 and the CMA-ES mean): once
    with the inverse (the best of 1, 2 and the previous gains with it), once without (the
-   previous gains without it);
-4. the compass search (:mod:`pneumatic_arc.experiment.compass_search`) from the lowest cost of
-   all the above, the previous gains included: one parameter at a time, where CMA-ES's joint
-   steps miss what one parameter alone finds (after a grid of the play threshold's pair, reversal
-   and noise ratio, where the file inverts the play).
+   previous gains without it), and once with chamber B's Kalman filter driven by the model
+   (``model_input``, docs/equations.md) from the lowest cost of those;
+4. the compass search (:mod:`pneumatic_arc.experiment.compass_search`) three times, from the
+   lowest cost of each kind of file: with the inverse, without it (each of its search (3) and
+   the previous gains), and driven by the model (its search (3)): one parameter at a time, where
+   CMA-ES's joint steps miss what one parameter alone finds (after a grid of the play threshold's
+   pair, reversal and noise ratio, where the file inverts the play).
 
-The previous gains are the files shipped before this round (``config/experiments/error_schedule/``,
-tuned on the same weighted cost before the play's inverse could decide its side on a low-passed
-voltage or scale its reversal with the noise; the rounds before started from
-``config/experiments/weighted_cost/`` and ``config/experiments/family_cost/``). It prints each
+The previous gains are the files shipped before this round (``config/experiments/play_reversal_noise/``,
+tuned on the same weighted cost before chamber B's filter could be driven by the model; the rounds
+before started from ``config/experiments/error_schedule/``, ``config/experiments/weighted_cost/``
+and ``config/experiments/family_cost/``). It prints each
 search's best cost and the trial that first reached it, and the previous gains' costs; the lowest
 cost is what the procedure ships (the commands in the shipped files' headers are the winning
-search, run by ``pneumatic-arc tune``: the same functions, the same answer). About 20 minutes here
-(16 two rounds ago, with two searched parameters fewer). ``--budget`` shortens it (a smoke run, not the shipped answer).
+search, run by ``pneumatic-arc tune``: the same functions, the same answer; ``--write-start DIR``
+writes the files the compass searches start from, for that command). About 35 minutes here (20
+before the model-driven filter's search and the compass from each kind of file, 16 with two
+searched parameters fewer). ``--budget`` shortens it (a smoke run, not the shipped answer).
 """
 
 from __future__ import annotations
@@ -39,8 +43,8 @@ from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment.scenario import Scenario
 
 ROOT = Path(__file__).resolve().parents[1]
-BEFORE = ROOT / 'config/experiments/error_schedule'
-"""The gains shipped before this round (no low-passed decision in the play's inverse): the previous gains."""
+BEFORE = ROOT / 'config/experiments/play_reversal_noise'
+"""The gains shipped before this round (no model-driven Kalman filter): the previous gains."""
 
 
 def best(trials: list[tuning.Trial]) -> tuple[tuning.Trial, int]:
@@ -79,8 +83,13 @@ def search(kind: str, family: Family, label: str, cfg: config_file.ControllerCon
     return row, top
 
 
-def procedure(kind: str, family: Family, play_v: float) -> list[str]:
-    """Searches (1), (2), the previous gains' costs, both searches (3) and (4) for one controller: rows."""
+def model_driven(cfg: config_file.ControllerConfig) -> config_file.ControllerConfig:
+    """``cfg`` with chamber B's Kalman filter driven by the model (``model_input``)."""
+    return dataclasses.replace(cfg, kalman=dataclasses.replace(cfg.kalman, model_input=True))
+
+
+def procedure(kind: str, family: Family, play_v: float, write_start: Path | None) -> list[str]:
+    """Searches (1), (2), the previous gains' costs, the searches (3) and (4) for one controller: rows."""
     shipped = config_file.load(BEFORE / f'{kind}.yaml')
     before = tuning.apply(shipped, kind, {'valve_hysteresis_v': 0.0})
     with_inverse = tuning.apply(shipped, kind, {'valve_hysteresis_v': play_v})
@@ -103,13 +112,28 @@ def procedure(kind: str, family: Family, play_v: float) -> list[str]:
     row3b, third_b = search(kind, family, '(3) CMA-ES from the previous gains, no inverse', before, 'cmaes',
                             tuning.config_in_box(kind, before))
     rows += [row3, row3b]
-    # (4) the compass search from the lowest cost of all (a file's gains: the best trial put into it)
-    found = {'(3) with the inverse': (tuning.apply(start, kind, third.values), third.cost),
-             '(3) without it': (tuning.apply(before, kind, third_b.values), third_b.cost),
-             'the previous gains, no inverse': (before, previous['no inverse']),
-             'the previous gains, with the inverse': (with_inverse, previous['with the inverse'])}
-    label, (cfg, _) = min(found.items(), key=lambda item: item[1][1])
-    rows.append(search(kind, family, f'(4) compass from {label}', cfg, 'compass')[0])
+    # the best of each kind of file: with the play's inverse, without it
+    branches = {'with the inverse': min([('(3) with the inverse', tuning.apply(start, kind, third.values), third.cost),
+                                         ('the previous gains with the inverse', with_inverse,
+                                          previous['with the inverse'])], key=lambda b: b[2]),
+                'without it': min([('(3) without it', tuning.apply(before, kind, third_b.values), third_b.cost),
+                                   ('the previous gains without it', before, previous['no inverse'])],
+                                  key=lambda b: b[2])}
+    # (3) once more with the filter driven by the model, from the lowest cost so far
+    label, cfg, _ = min(branches.values(), key=lambda b: b[2])
+    driven = model_driven(cfg)
+    row3c, third_c = search(kind, family, f'(3) CMA-ES from {label}, the filter driven by the model', driven,
+                            'cmaes', tuning.config_in_box(kind, driven))
+    rows.append(row3c)
+    branches['driven by the model'] = ('(3) driven by the model', tuning.apply(driven, kind, third_c.values),
+                                       third_c.cost)
+    # (4) the compass search from the lowest cost of each kind (a file's gains: the best trial put into it)
+    for slug, (label, cfg, _) in branches.items():
+        if write_start is not None:  # the file `pneumatic-arc tune --sampler compass --from-config` reads
+            write_start.mkdir(parents=True, exist_ok=True)
+            config_file.write(write_start / f"{kind}-{slug.replace(' ', '-')}.yaml", cfg, kind,
+                              f'the start of the compass search (4) {slug}: {label}')
+        rows.append(search(kind, family, f'(4) compass, {slug}, from {label}', cfg, 'compass')[0])
     return rows
 
 
@@ -117,6 +141,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--budget', type=int, default=200, help='candidates a search (200: the shipped procedure)')
     ap.add_argument('--jobs', type=int, default=2, help='worker processes')
+    ap.add_argument('--write-start', type=Path, default=None, metavar='DIR',
+                    help="write each controller's start of the compass search (4) to DIR/<controller>.yaml")
     args = ap.parse_args()
     play = measured_play_v(config_file.DEFAULT_AREA_MAP)
     if play is None:
@@ -125,7 +151,7 @@ def main() -> None:
     family = Family(scenarios, weights, args.budget, args.jobs)
     print(f'{len(scenarios)} runs a candidate, weights {sorted(set(weights))}; inverse of a {play:.4f} V play; '
           f'budget {args.budget}', flush=True)
-    rows = procedure('arc', family, play) + procedure('pid', family, play)
+    rows = procedure('arc', family, play, args.write_start) + procedure('pid', family, play, args.write_start)
     print('\n| controller | search | cost (trial first reaching it) |\n|---|---|---|')
     print('\n'.join(rows))
 

@@ -41,12 +41,13 @@ TUNING_SEED_OFFSET = 1000
 SEARCH_SPACE: dict[str, dict[str, tuple[float, float]]] = {
     'arc': {'k_p_per_s': (1.0, 500.0), 'k_s1_pa_per_s': (1e2, 1e6), 'eta_pa': (200.0, 1e5),
             'gamma_d_per_s': (1.0, 1e4), 'gamma_d_small_error_ratio': (0.01, 1.0),
-            'gamma_d_error_scale_pa': (100.0, 1e4), 'flow_error_bound': (0.01, 0.6), 'feedforward_lead_s': (1e-4, 1e-2),
+            'gamma_d_error_scale_pa': (100.0, 1e4), 'flow_error_bound': (0.01, 0.85),
+            'feedforward_lead_s': (1e-4, 1e-2),
             'valve_play_reversal_v': (1e-3, 0.2), 'valve_play_decision_time_constant_s': (1e-4, 1e-2),
             'valve_play_reversal_noise_ratio': (0.01, 10.0), 'process_noise_pa_per_s2': (1e5, 1e8)},
-    'pid': {'p': (0.005, 2.0), 'i': (0.01, 50.0), 'i_small_error_ratio': (0.01, 1.0),
+    'pid': {'p': (0.005, 2.0), 'i': (0.01, 500.0), 'i_small_error_ratio': (0.01, 1.0),
             'i_error_scale_pa': (100.0, 1e4), 'd': (1e-6, 0.05),
-            'derivative_filter_time_constant_s': (5e-4, 0.05), 'valve_play_reversal_v': (1e-3, 0.2),
+            'derivative_filter_time_constant_s': (5e-4, 0.2), 'valve_play_reversal_v': (1e-3, 0.2),
             'valve_play_decision_time_constant_s': (1e-4, 1e-2), 'valve_play_reversal_noise_ratio': (0.01, 10.0),
             'process_noise_pa_per_s2': (1e5, 1e8)},
 }
