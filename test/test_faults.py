@@ -493,6 +493,56 @@ def test_kalman_node_rejects_wild_readings_counts_them_and_warns(tmp_path: Path)
 
 
 @needs_install
+def test_a_model_driven_filter_warns_when_the_rig_reports_no_applied_voltage(tmp_path: Path) -> None:
+    """With ``model_input`` the filter predicts with the valve B voltage each sample says was applied;
+    samples without one (NaN: a target that cannot say) are predicted without the model, counted,
+    and /diagnostics says WARN; samples with one are not counted."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from pneumatic_arc_msgs.msg import PressureEstimates, RigSample
+    from std_msgs.msg import Header
+
+    from pneumatic_arc.nodes.common import SENSOR_QOS, stamp
+
+    path = short_file(tmp_path, 3.0)
+    args = ['-p', f'scenario_file:={path}', '-p', 'model_input:=true']
+    with node_and_client('kalman_node', args, 'test_applied') as (_, node):
+        pub = node.create_publisher(RigSample, 'rig/sample', SENSOR_QOS)
+        got: list[PressureEstimates] = []
+        diagnostics: list[tuple[int, str, dict[str, str]]] = []
+        node.create_subscription(PressureEstimates, 'estimator/pressures', got.append, SENSOR_QOS)
+        node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: diagnostics.extend(
+            (s.level[0], s.message, {v.key: v.value for v in s.values}) for s in m.status
+            if s.name == 'kalman_node'), 10)
+        end = time.monotonic() + 30.0
+        k = 0
+
+        def send(applied_v: float) -> None:
+            nonlocal k
+            pub.publish(RigSample(header=Header(stamp=stamp(k * 1_000_000)), pressure_b_pa=3e5, supply_pressure_pa=6e5,
+                                  valve_a_applied_v=5.0, valve_b_applied_v=applied_v))
+            k += 1
+            rclpy.spin_once(node, timeout_sec=0.0)
+
+        while not got and time.monotonic() < end:  # matched both ways, with voltages applied
+            send(5.0)
+            rclpy.spin_once(node, timeout_sec=0.1)
+        while not diagnostics and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        quiet = list(diagnostics)
+        for _ in range(30):
+            send(float('nan'))
+        diagnostics.clear()
+        # a report may land inside the burst: the count is cumulative, so wait for all 30
+        while (not diagnostics or diagnostics[-1][2]['unmodelled_samples'] != '30') and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+    assert quiet and all(v['model_input'] == 'true' and v['unmodelled_samples'] == '0' for _, _, v in quiet)
+    warned = [m for level, m, _ in diagnostics if level == 1]
+    assert warned and all('without the valve B voltage applied' in m for m in warned), diagnostics
+    assert diagnostics[-1][2]['unmodelled_samples'] == '30'
+
+
+@needs_install
 @pytest.mark.slow
 def test_real_time_leaves_the_safe_state_once_a_stalled_controller_answers_again(tmp_path: Path) -> None:
     """The controller stops answering for 0.5 s (SIGSTOP, then SIGCONT): the bridge holds both

@@ -9,6 +9,7 @@ the model's rate for the valve B voltage the sample says the rig applied
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -55,6 +56,9 @@ class KalmanNode(Node):
                                           config_file.flow_model(Path(flow_model)))
         self._last_motion = (0.0, 0.0)
         """The last sample's position and velocity: the model's rate over the period after it needs them."""
+        self.unmodelled_samples = 0
+        """Samples that said no applied voltage while the filter is driven by the model (predicted without it)."""
+        self._unmodelled_reported = 0
         self.filters: tuple[PressureKalman, PressureKalman] | None = None
         self._innovation_sq = 0.0
         self.rejected_readings = [0, 0]
@@ -71,6 +75,12 @@ class KalmanNode(Node):
         level, message, values = status
         values['rejected_readings_b'], values['rejected_readings_supply'] = map(str, self.rejected_readings)
         values['model_input'] = str(self.rate_model is not None).lower()
+        if self.unmodelled_samples > self._unmodelled_reported:
+            said = (f'{self.unmodelled_samples - self._unmodelled_reported} samples without the valve B voltage '
+                    'applied: the filter driven by the model predicted without it (does the rig report it?)')
+            level, message = max(level, 1), said if level == 0 else f'{message}; {said}'
+            self._unmodelled_reported = self.unmodelled_samples
+        values['unmodelled_samples'] = str(self.unmodelled_samples)
         total = sum(self.rejected_readings)
         if total > self._rejected_reported:
             said = (f'{total - self._rejected_reported} implausible pressure readings rejected (not finite or '
@@ -101,6 +111,11 @@ class KalmanNode(Node):
             self.filters = (PressureKalman(self.period_s, self.params.value, sample.pressure_b_pa),
                             PressureKalman(self.period_s, self.params.value, sample.supply_pressure_pa))
         elif self.rate_model is not None:  # over the period that just ended, from the estimates at its start
+            if not math.isfinite(sample.valve_b_applied_v):
+                if not self.unmodelled_samples:
+                    self.get_logger().warning('model_input is on, but the rig reports no valve B voltage applied: '
+                                              'chamber B\'s filter predicts without the model while it does not')
+                self.unmodelled_samples += 1
             model_rate = self.rate_model(sample.valve_b_applied_v, self.filters[0].pressure_pa,
                                          self.filters[1].pressure_pa, *self._last_motion)
         self._last_motion = (sample.position_m, sample.velocity_m_per_s)
