@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>pneumatic_arc</name>
-  <version>0.4.0</version>
+  <version>0.5.0</version>
   <description>Adaptive robust pressure control (ARC) with a Kalman filter for a pneumatic cylinder chamber, after Cao, Zhu, Tao and Yao, with a simulated rig, a fair PID and offline evaluation.</description>
   <maintainer email="dev@pneumatic-arc.invalid">pneumatic_arc developers</maintainer>
   <license>Apache-2.0</license>

@@ -8,7 +8,7 @@ PACKAGE = 'pneumatic_arc'
 
 setup(
     name=PACKAGE,
-    version='0.4.0',
+    version='0.5.0',
     packages=find_packages(include=['pneumatic_arc', 'pneumatic_arc.*', 'plant_sim', 'plant_sim.*']),
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),

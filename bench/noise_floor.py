@@ -80,6 +80,7 @@ def main() -> None:
     files = {kind: config_file.load(ROOT / f'config/{kind}.yaml') for kind in ('arc', 'pid')}
     quiet: dict[str, Any] = {'pressure_noise_std_pa': 0.0, 'position_noise_std_m': 0.0}
     plants: list[tuple[str, dict[str, Any], bool]] = [('as shipped, on the scenario', {}, False),
+              ('the same gains, chamber B\'s filter the other way', {}, False),
               ('plant without play (no inverse)', {'valve_hysteresis_enabled': False}, True),
               ('position noise off, plant without play', {'valve_hysteresis_enabled': False,
                                                           'position_noise_std_m': 0.0}, True),
@@ -91,6 +92,10 @@ def main() -> None:
     for kind, cfg in files.items():
         for label, changes, play_off in plants:
             run_cfg = no_inverse(cfg, kind) if play_off else cfg
+            if 'other way' in label:  # driven by the model where the file's is not, and the other way round
+                run_cfg = dataclasses.replace(cfg, kalman=dataclasses.replace(
+                    cfg.kalman, model_input=not cfg.kalman.model_input))
+                label = f"{label} ({'driven by the model' if run_cfg.kalman.model_input else 'Eq. 23-25'})"
             cells = []
             for sc in references:
                 text, mean = cell(kind, run_cfg, plant_copy(sc, changes))
@@ -98,7 +103,8 @@ def main() -> None:
                 means[(kind, label, sc.name)] = mean
             print(f'| {kind.upper()}, {label} | ' + ' | '.join(cells) + ' |')
     for sc in references:
-        ratios = [means[('pid', label, sc.name)] / means[('arc', label, sc.name)] for label, _, _ in plants]
+        ratios = [means[('pid', label, sc.name)] / means[('arc', label, sc.name)] for label, _, _ in plants
+                  if 'other way' not in label]
         print(f'{sc.name}: PID / ARC true mean, row by row: ' + ', '.join(f'{r:.2f}x' for r in ratios))
 
     arc = files['arc'].arc
@@ -108,6 +114,9 @@ def main() -> None:
           f'times the small-error ratio {arc.gamma_d_small_error_ratio:.3g} = {gamma:.0f} 1/s^2: a mode at '
           f'{math.sqrt(gamma) / (2 * math.pi):.1f} Hz damped {k / (2 * math.sqrt(gamma)):.2f}; noise bandwidth '
           f'B = {band:.1f} Hz (feedback {k / 4:.1f}, adaptation {gamma / (4 * k):.1f})')
+    if files['arc'].kalman.model_input:
+        print("  (the seed's filter's closed form: ARC's file drives chamber B's filter by the model, which "
+              "passes less of the noise than the loop's bandwidth says; docs/equations.md)")
     for sc in references:
         sigma = sc.plant.pressure_noise_std_pa
         predicted = math.sqrt(2.0 / math.pi) * sigma * math.sqrt(2.0 * sc.period_s * band)

@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>pneumatic_arc_msgs</name>
-  <version>0.4.0</version>
+  <version>0.5.0</version>
   <description>Messages of the pneumatic_arc node graph: cylinder state, pressure estimates and references, valve commands, ARC and PID states.</description>
   <maintainer email="dev@pneumatic-arc.invalid">pneumatic_arc developers</maintainer>
   <license>Apache-2.0</license>

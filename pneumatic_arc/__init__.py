@@ -4,7 +4,7 @@ The ROS-free core lives here (``control``, ``estimation``, ``experiment``, ``eva
 ``nodes`` is the only subpackage that imports rclpy.
 """
 
-__version__ = '0.4.0'
+__version__ = '0.5.0'
 
 from plant_sim.compile_cache import configure as _configure_compile_cache
 
