@@ -116,12 +116,16 @@ def test_with_the_inverse_a_valve_with_play_runs_as_one_without(controller: Lite
     """The closed loop on a plant with a 0.04 V play, the controller inverting exactly that play,
     follows the loop on the same plant without play and without the inverse (to rounding) until
     the carriage moves (valve A, open loop, has the play too and no inverse); the loop that
-    ignores the play hunts about the closed centre and tracks worse."""
+    ignores the play hunts about the closed centre and tracks worse. The gains are the files of the
+    round before the model-driven Kalman filter (the seed's filter): a filter driven by the model
+    predicts with the command applied, which the play leaves half its width from the spool, so with
+    it the two loops differ by the model's error as well as by the inverse."""
     sc = scenario.load(ROOT / 'config/scenarios/step_moving.yaml')
     quiet = dataclasses.replace(sc.plant, pressure_noise_std_pa=0.0, valve_hysteresis_v=0.04)
     with_play = dataclasses.replace(sc, plant=quiet)
     without = dataclasses.replace(sc, plant=dataclasses.replace(quiet, valve_hysteresis_enabled=False))
-    cfg = config_file.load(config_file.session_file(controller))
+    cfg = config_file.load(ROOT / 'config' / 'experiments' / 'play_reversal_noise' / f'{controller}.yaml')
+    assert not cfg.kalman.model_input
 
     def true_error(s: scenario.Scenario, play_v: float) -> np.ndarray:
         overrides: dict[str, object] = {'valve_hysteresis_v': play_v, 'valve_play_reversal_v': 0.0,

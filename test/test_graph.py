@@ -33,7 +33,7 @@ from pneumatic_arc.experiment import runner, scenario, session
     # the preview read 3 periods ahead; chamber B's filter the other way than the shipped file has it (None:
     # driven by the model, with the voltage the sample says applied, or not)
     ('arc', True, {'feedforward_lead_s': 0.003, 'flow_error_bound': 0.3, 'model_input': None}),
-    ('pid', False, {'model_input': None, 'process_noise_pa_per_s2': 1e7})])
+    ('arc', False, {'model_input': None, 'process_noise_pa_per_s2': 2.4e7})])  # PID's gains need their filter
 def test_lockstep_session_equals_the_in_process_run(short_scenario: scenario.Scenario, tmp_path: Path, controller: str,
                                                     compose: bool, changes: dict[str, float | None]) -> None:
     cfg = config_file.load(config_file.session_file(controller))

@@ -263,7 +263,9 @@ def test_real_time_over_a_faulty_link_drops_what_is_bad_and_never_trips_the_watc
     assert target['stale_commands'] >= to_target['duplicated'] - to_target['corrupted']
     assert target['commands_applied'] <= sc.steps
     recorded = bag_reader.read(result.bag)
-    assert len(recorded.data['time_s']) == sc.steps
+    # the bag ends at the last sample that reached the bridge: the link may lose the last one or two too (a
+    # fresh clone's run lost sample 4999 of 5000)
+    assert sc.steps - 3 <= len(recorded.data['time_s']) <= sc.steps
     # the bridge's own stages lie inside the rig's loop (its sample sent -> the answer back)
     stages = result.stats['bridge_timing']
     assert set(stages) == {'arrival_to_receipt', 'receipt_to_publication', 'publication_to_commands',

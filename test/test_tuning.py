@@ -243,7 +243,10 @@ def test_compass_search_finds_a_known_minimum_from_the_file_and_stays_in_its_box
 
     cfg = config_file.load(config_file.session_file('pid'))
     box = tuning.search_space('pid', cfg)
-    target = {n: 10.0 ** (0.6 * np.log10(lo) + 0.4 * np.log10(hi)) for n, (lo, hi) in box.items()}
+    start = tuning.config_in_box('pid', cfg)
+    # the minimum 0.3 decades from the file's gains along every parameter (up, or down where up leaves the box),
+    # so the test does not depend on where the shipped file sits in the box
+    target = {n: start[n] * 10.0 ** (0.3 if start[n] * 10.0 ** 0.3 <= hi else -0.3) for n, (_, hi) in box.items()}
     scale = {n: 1.0 + i for i, n in enumerate(box)}  # a different curvature along each parameter
 
     def cost(work: tuning.Work) -> float:
@@ -272,7 +275,9 @@ def test_compass_search_finds_a_known_minimum_from_the_file_and_stays_in_its_box
             '--jobs', '1', '--sampler', 'compass']
     refused = subprocess.run([*base, '--budget', '3'], cwd=ROOT, capture_output=True, text=True)
     assert refused.returncode == 2 and 'add --from-config' in refused.stderr and 'Traceback' not in refused.stderr
-    # PID's file has no play to invert: 7 parameters, the ratio at its box's top, so 1 + 13 candidates
-    ran = subprocess.run([*base, '--budget', '14', '--from-config'], cwd=ROOT, capture_output=True, text=True,
+    # PID's file has no play to invert: 7 parameters, none on the box's edge, so 1 + 14 candidates a first poll
+    edge = sum(math.isclose(start[n], b, rel_tol=1e-9) for n, bounds in box.items() for b in bounds)
+    first = 1 + 2 * len(box) - edge
+    ran = subprocess.run([*base, '--budget', str(first), '--from-config'], cwd=ROOT, capture_output=True, text=True,
                          check=True)
-    assert '[ 14/14]' in ran.stdout and 'best cost' in ran.stdout
+    assert f'[{first:3d}/{first}]' in ran.stdout and 'best cost' in ran.stdout
