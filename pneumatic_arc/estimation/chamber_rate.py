@@ -24,43 +24,48 @@ import numpy as np
 from numba import njit
 
 from pneumatic_arc.control.area_map import AreaMap, grid_areas
-from pneumatic_arc.control.chamber_model import ChamberModel
+from pneumatic_arc.control.chamber_model import (
+    C_ALPHA,
+    C_ALPHA_IN,
+    C_ALPHA_OUT,
+    C_AREA,
+    C_B,
+    C_CHOKED,
+    C_EDGE,
+    C_LAM,
+    C_P_AMB,
+    C_RT,
+    C_STROKE,
+    C_TS,
+    C_V0,
+    ChamberModel,
+    model_constants,
+)
 from pneumatic_arc.control.flow_model import FlowModelParams, path_gain_of
-
-(R_AREA, R_V0, R_STROKE, R_RT, R_ALPHA, R_ALPHA_IN, R_ALPHA_OUT, R_P_AMB, R_TS, R_B, R_LAM, R_CHOKED,
- R_EDGE) = range(13)
-N_RATE_CONSTANTS = 13
-
-
-def rate_constants(chamber: ChamberModel, model: FlowModelParams) -> np.ndarray:
-    """Geometry and flow model packed for :func:`chamber_b_rate`."""
-    c, m = chamber, model
-    return np.array([c.piston_area_m2, c.dead_volume_m3, c.stroke_m, m.gas_constant_j_per_kg_k * c.supply_temperature_k,
-                     m.alpha, m.alpha_in, m.alpha_out, c.ambient_pressure_pa, c.supply_temperature_k,
-                     m.critical_ratio, m.laminar_ratio, m.choked_flow_parameter, m.laminar_edge_root])
 
 
 @njit(cache=True, error_model='numpy')
 def chamber_b_rate(c: np.ndarray, grid: np.ndarray, voltage_v: float, pressure_b_pa: float, supply_pa: float,
                    position_m: float, velocity_m_per_s: float) -> float:
-    """dp_b/dt [Pa/s] of the model for valve B held at ``voltage_v`` (module docstring); 0 for a
-    voltage that is not finite (no command applied yet)."""
+    """dp_b/dt [Pa/s] of the model for valve B held at ``voltage_v`` (module docstring; ``c`` from
+    :func:`~pneumatic_arc.control.chamber_model.model_constants`); 0 for a voltage that is not finite
+    (no command applied yet)."""
     if not math.isfinite(voltage_v):
         return 0.0
-    area = c[R_AREA]
-    volume = c[R_V0] + area * (c[R_STROKE] - max(0.0, min(c[R_STROKE], position_m)))
-    g_in, _ = path_gain_of(supply_pa, pressure_b_pa, c[R_TS], c[R_B], c[R_LAM], c[R_CHOKED], c[R_EDGE])
-    g_out, _ = path_gain_of(pressure_b_pa, c[R_P_AMB], c[R_TS], c[R_B], c[R_LAM], c[R_CHOKED], c[R_EDGE])
+    area = c[C_AREA]
+    volume = c[C_V0] + area * (c[C_STROKE] - max(0.0, min(c[C_STROKE], position_m)))
+    g_in, _ = path_gain_of(supply_pa, pressure_b_pa, c[C_TS], c[C_B], c[C_LAM], c[C_CHOKED], c[C_EDGE])
+    g_out, _ = path_gain_of(pressure_b_pa, c[C_P_AMB], c[C_TS], c[C_B], c[C_LAM], c[C_CHOKED], c[C_EDGE])
     a_in, a_out = grid_areas(grid, voltage_v)
-    q = c[R_ALPHA_IN] * a_in * g_in - c[R_ALPHA_OUT] * a_out * g_out
-    return c[R_RT] / volume * q + c[R_ALPHA] * pressure_b_pa * area * velocity_m_per_s / volume
+    q = c[C_ALPHA_IN] * a_in * g_in - c[C_ALPHA_OUT] * a_out * g_out
+    return c[C_RT] / volume * q + c[C_ALPHA] * pressure_b_pa * area * velocity_m_per_s / volume
 
 
 class ChamberRate:
     """:func:`chamber_b_rate` for one chamber model, area map and flow model."""
 
     def __init__(self, chamber: ChamberModel, area_map: AreaMap, model: FlowModelParams) -> None:
-        self.constants = rate_constants(chamber, model)
+        self.constants = model_constants(chamber, model)
         self.grid = area_map.grid
 
     def __call__(self, voltage_v: float, pressure_b_pa: float, supply_pa: float, position_m: float,

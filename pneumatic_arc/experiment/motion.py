@@ -23,7 +23,26 @@ import numpy as np
 from numba import njit
 
 from pneumatic_arc.control.area_map import AreaMap, grid_invert
-from pneumatic_arc.control.chamber_model import ChamberModel
+from pneumatic_arc.control.chamber_model import (
+    C_ALPHA,
+    C_ALPHA_IN,
+    C_ALPHA_OUT,
+    C_AREA,
+    C_B,
+    C_BV,
+    C_CHOKED,
+    C_EDGE,
+    C_FC,
+    C_LAM,
+    C_MASS,
+    C_P_AMB,
+    C_RT,
+    C_STROKE,
+    C_TS,
+    C_V0,
+    ChamberModel,
+    model_constants,
+)
 from pneumatic_arc.control.flow_model import FlowModelParams, path_gain_of
 
 VENT_V = 0.0
@@ -47,19 +66,6 @@ class NoMotion:
     def desired_positions(self, first_step: int, points: int, period_s: float) -> np.ndarray:
         """x_d [m] at t = (first_step + i) period_s for i < points; NaN where the motion defines none."""
         return np.full(points, math.nan)
-
-
-(C_AREA, C_RT, C_FC, C_BV, C_MASS, C_ALPHA, C_V0, C_STROKE, C_ALPHA_IN, C_ALPHA_OUT, C_P_AMB, C_TS, C_B, C_LAM,
- C_CHOKED, C_EDGE) = range(16)
-
-
-def flow_command_constants(chamber: ChamberModel, model: FlowModelParams) -> np.ndarray:
-    """Geometry, friction and flow model packed for :func:`flow_command_v`."""
-    c, m = chamber, model
-    return np.array([c.piston_area_m2, m.gas_constant_j_per_kg_k * c.supply_temperature_k, c.coulomb_friction_n,
-                     c.viscous_friction_ns_per_m, c.moving_mass_kg, m.alpha, c.dead_volume_m3, c.stroke_m,
-                     m.alpha_in, m.alpha_out, c.ambient_pressure_pa, c.supply_temperature_k, m.critical_ratio,
-                     m.laminar_ratio, m.choked_flow_parameter, m.laminar_edge_root])
 
 
 @njit(cache=True, error_model='numpy')
@@ -139,7 +145,7 @@ class BackAndForthMotion:
     @cached_property
     def constants(self) -> np.ndarray:
         """The chamber and flow model packed for :func:`flow_command_v`."""
-        return flow_command_constants(self.chamber, self.model)
+        return model_constants(self.chamber, self.model)
 
     def command(self, t: float, pressure_a_pa: float, pressure_b_pa: float, supply_pa: float,
                 position_m: float) -> float:
