@@ -35,6 +35,11 @@ from pneumatic_arc.nodes.common import (
 )
 
 
+def _warn(level: int, message: str, said: str) -> tuple[int, str]:
+    """The status raised to at least WARN with ``said`` added to its message (an OK's message replaced)."""
+    return max(level, 1), said if level == 0 else f'{message}; {said}'
+
+
 class KalmanNode(Node):
     """One filter per pressure channel; each estimate carries its sample's stamp."""
 
@@ -78,14 +83,14 @@ class KalmanNode(Node):
         if self.unmodelled_samples > self._unmodelled_reported:
             said = (f'{self.unmodelled_samples - self._unmodelled_reported} samples without the valve B voltage '
                     'applied: the filter driven by the model predicted without it (does the rig report it?)')
-            level, message = max(level, 1), said if level == 0 else f'{message}; {said}'
+            level, message = _warn(level, message, said)
             self._unmodelled_reported = self.unmodelled_samples
         values['unmodelled_samples'] = str(self.unmodelled_samples)
         total = sum(self.rejected_readings)
         if total > self._rejected_reported:
             said = (f'{total - self._rejected_reported} implausible pressure readings rejected (not finite or '
                     'outside plausible_min_pa..plausible_max_pa): a sensor fault?')
-            level, message = max(level, 1), said if level == 0 else f'{message}; {said}'
+            level, message = _warn(level, message, said)
         self._rejected_reported = total
         if steps:
             rms = (self._innovation_sq / steps) ** 0.5
