@@ -10,7 +10,7 @@ SOURCES := $(shell find msg_defs pneumatic_arc plant_sim config launch resource 
              -not -path '*/__pycache__/*' -not -name '*.pyc' 2>/dev/null) package.xml setup.py setup.cfg
 RUN := source ./env.sh >/dev/null &&
 
-.PHONY: setup demo test lint unit bench robustness kalman-input tuning-procedure spool-play noise-floor seed-spread play-decision soak clean
+.PHONY: setup demo test lint unit bench robustness kalman-input tuning-procedure spool-play noise-floor peaks seed-spread play-decision soak clean
 setup: $(BUILD_STAMP)
 	@echo "setup: up to date (.venv and install/ match requirements.txt and the sources)"
 
@@ -58,6 +58,9 @@ spool-play: setup
 
 noise-floor: setup
 	$(RUN) python bench/noise_floor.py --plot docs/figures/noise_floor.png
+
+peaks: setup
+	$(RUN) python bench/peaks.py --plot docs/figures/peaks.png
 
 seed-spread: setup
 	$(RUN) python bench/seed_spread.py --plot docs/figures/seed_spread.png
