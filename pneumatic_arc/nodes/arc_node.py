@@ -58,7 +58,8 @@ class ArcNode(Node):
         self.state = PointBatch('ArcState', self.period_ns, lambda data: self.pub_state.publish(data),
                                 last_ns=self.last_step * self.period_ns)
         self.preview = PreviewInput()
-        self.io = StampedAnswers(('est',), self._on_step, self.preview.covers)
+        self.io = StampedAnswers(('est',), self._on_step, self.preview.covers, after=self._add_state)
+        self._point: tuple[float | bool, ...] = ()
         self.rate = watch_inputs(self)
         self.create_subscription(PressureEstimates, 'estimator/pressures', self.io.callback('est', ESTIMATES), qos,
                                  raw=True)
@@ -74,10 +75,15 @@ class ArcNode(Node):
                           p_d, dp_ff)
         self.rate.tick(o.saturated)
         self.runtime.cpu.tick(ns // self.period_ns)
-        self.state.add(ns, (o.error_pa, o.q_md_kg_per_s, o.q_mda_kg_per_s, o.q_mds1_kg_per_s, o.q_mds2_kg_per_s,
-                            o.d_p0_hat_pa_per_s, *o.cq_charging, *o.cq_discharging, o.effective_area_m2,
-                            o.voltage_v, o.saturated))
+        self._point = (o.error_pa, o.q_md_kg_per_s, o.q_mda_kg_per_s, o.q_mds1_kg_per_s, o.q_mds2_kg_per_s,
+                       o.d_p0_hat_pa_per_s, *o.cq_charging, *o.cq_discharging, o.effective_area_m2,
+                       o.voltage_v, o.saturated)
         return [(self.pub_valve, VALVE.pack(ns, o.voltage_v, o.saturated))]
+
+    def _add_state(self, ns: int) -> None:
+        """The step's state into its batch once the command is out (a full batch is then sent, off the
+        command's path)."""
+        self.state.add(ns, self._point)
 
     def destroy_node(self) -> None:
         self.state.flush()

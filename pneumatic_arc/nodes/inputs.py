@@ -70,9 +70,12 @@ class StampedAnswers:
     """
 
     def __init__(self, names: Sequence[str], on_step: Callable[[int, dict[str, Any]], list[tuple[Any, bytes]]],
-                 ready: Callable[[int], bool] | None = None) -> None:
+                 ready: Callable[[int], bool] | None = None, after: Callable[[int], None] | None = None) -> None:
         self.sync = StampSync(names, self._step, ready)
         self._on_step = on_step
+        self._after = after
+        """Called with the stamp once a step's answer is out (not on a re-publication): the node's work
+        that the control chain does not wait for."""
         self.answer: list[tuple[Any, bytes]] = []
 
     def callback(self, key: str, codec: Codec) -> Callable[[bytes], None]:
@@ -88,6 +91,8 @@ class StampedAnswers:
     def _step(self, ns: int, inputs: dict[str, Any]) -> None:
         self.answer = self._on_step(ns, inputs)
         self.publish()
+        if self._after is not None:
+            self._after(ns)
 
     def publish(self) -> None:
         """(Re-)publish the last answer."""

@@ -59,6 +59,9 @@ class KalmanNode(Node):
                                  'polytropic factors a_in, a_out of Eq. (1)')
             self.rate_model = ChamberRate(ChamberModel.from_plant(sc.plant), AreaMap.load(Path(area_map)),
                                           config_file.flow_model(Path(flow_model)))
+            # load the compiled rate now: its first call, in the first period after the clock starts, took
+            # several periods' fresh commands (README, "Through the node graph")
+            self.rate_model(5.0, sc.plant.supply_pressure_pa / 2.0, sc.plant.supply_pressure_pa, 0.0, 0.0)
         self._last_motion = (0.0, 0.0)
         """The last sample's position and velocity: the model's rate over the period after it needs them."""
         self.unmodelled_samples = 0

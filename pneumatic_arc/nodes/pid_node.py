@@ -50,7 +50,8 @@ class PidNode(Node):
         self.state = PointBatch('PidState', self.period_ns, lambda data: self.pub_state.publish(data),
                                 last_ns=(sc.steps - 1) * self.period_ns)
         self.preview = PreviewInput()
-        self.io = StampedAnswers(('p',), self._on_step, self.preview.covers)
+        self.io = StampedAnswers(('p',), self._on_step, self.preview.covers, after=self._add_state)
+        self._point: tuple[float | bool, ...] = ()
         self.rate = watch_inputs(self)
         if self.params.value.use_estimate:
             self.create_subscription(PressureEstimates, 'estimator/pressures', self.io.callback('p', ESTIMATES), qos,
@@ -66,8 +67,13 @@ class PidNode(Node):
         o = self.pid.step(pressure, p_d)
         self.rate.tick(o.saturated)
         self.runtime.cpu.tick(ns // self.period_ns)
-        self.state.add(ns, (o.error_pa, o.p_term_v, o.i_term_v, o.d_term_v, o.voltage_v, o.saturated))
+        self._point = (o.error_pa, o.p_term_v, o.i_term_v, o.d_term_v, o.voltage_v, o.saturated)
         return [(self.pub_valve, VALVE.pack(ns, o.voltage_v, o.saturated))]
+
+    def _add_state(self, ns: int) -> None:
+        """The step's state into its batch once the command is out (a full batch is then sent, off the
+        command's path)."""
+        self.state.add(ns, self._point)
 
     def destroy_node(self) -> None:
         self.state.flush()

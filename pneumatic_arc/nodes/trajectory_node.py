@@ -13,6 +13,7 @@ import array
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from builtin_interfaces.msg import Duration
 from pneumatic_arc_msgs.msg import PressureEstimates, ReferencePreview, ValveCommand
 from rclpy.node import Node
@@ -61,9 +62,14 @@ class TrajectoryNode(Node):
         self.reference = sc.reference()
         self.motion = make_motion(sc, ChamberModel.from_plant(sc.plant), AreaMap.load(Path(area_map)),
                                   config_file.flow_model(Path(flow_model)))
+        # every branch the motion takes in the session called once now, not first in the loop: the motion's
+        # compiled flow model, first called when the carriage starts, took several periods' fresh commands
+        for t in np.arange(0.0, sc.duration_s, 0.05):
+            self.motion.command(float(t), sc.plant.supply_pressure_pa / 2.0, sc.plant.supply_pressure_pa / 2.0,
+                                sc.plant.supply_pressure_pa, sc.plant.initial_position_m)
         self.pub_preview = self.create_publisher(ReferencePreview, 'reference/preview', PREVIEW_QOS)
         self.pub_valve = self.create_publisher(ValveCommand, 'valve_a/command', COMMAND_QOS)
-        self.io = StampedAnswers(('est',), self._on_step)
+        self.io = StampedAnswers(('est',), self._on_step, after=self._after_step)
         self.rate = watch_inputs(self)
         self.create_subscription(PressureEstimates, 'estimator/pressures', self.io.callback('est', ESTIMATES), qos,
                                  raw=True)
@@ -85,11 +91,16 @@ class TrajectoryNode(Node):
         self.pub_preview.publish(msg)
         self.next_preview_step = first_step + max(1, points // 2)
 
-    def _on_step(self, ns: int, inputs: dict[str, Any]) -> list[tuple[Any, bytes]]:
+    def _after_step(self, ns: int) -> None:
+        """Once valve A's command for stamp ``ns`` is out: the next preview, when it is due."""
         k = ns // self.period_ns
         if k >= self.next_preview_step:
-            # half a horizon is still ahead of the controller: hand it the next one
+            # half a horizon is still ahead of the controller: hand it the next one (after the command,
+            # which the rig waits for: the preview is not needed for another half horizon)
             self._publish_preview(k + self.points // 2)
+
+    def _on_step(self, ns: int, inputs: dict[str, Any]) -> list[tuple[Any, bytes]]:
+        k = ns // self.period_ns
         est = inputs['est']
         u_a = self.motion.command(k * self.period_s, est.measured_pressure_a_pa, est.measured_pressure_b_pa,
                                   est.supply_pressure_pa, est.position_m)
