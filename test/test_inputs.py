@@ -48,3 +48,43 @@ def test_the_events_executor_never_calls_a_taken_subscription_back(monkeypatch: 
         node.destroy_node()
     finally:
         rclpy.shutdown()
+
+
+def test_the_loop_logger_reaches_rosout_as_the_nodes_own_lines_do(monkeypatch: pytest.MonkeyPatch) -> None:
+    """LoopLogger calls rcutils directly (nodes/common.py): its lines must arrive on /rosout with the
+    node's name and the level asked, like a line of ``get_logger()``, and respect the logger's level."""
+    import rclpy
+    from rcl_interfaces.msg import Log
+    from rclpy.logging import LoggingSeverity
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    from pneumatic_arc.nodes.common import LoopLogger
+
+    monkeypatch.setitem(os.environ, 'ROS_DOMAIN_ID', str(random.SystemRandom().randint(100, 200)))
+    monkeypatch.setitem(os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    rclpy.init()
+    try:
+        node = rclpy.create_node('test_loop_logger')
+        listener = rclpy.create_node('test_rosout_listener')
+        lines: list[Log] = []
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        listener.create_subscription(Log, '/rosout', lines.append, qos)
+        log = LoopLogger(node, 'test_function')
+        node.get_logger().set_level(LoggingSeverity.WARN)
+        log('info', 'below the level: not logged')
+        node.get_logger().set_level(LoggingSeverity.INFO)
+        log('info', 'step 1000/10000 (10%)')
+        log('error', 'chamber B above its limit')
+        node.get_logger().info('the same through rclpy')
+        end = time.monotonic() + 10.0
+        while len([m for m in lines if m.name == 'test_loop_logger']) < 3 and time.monotonic() < end:
+            rclpy.spin_once(listener, timeout_sec=0.05)
+        mine = [(m.level, m.msg, m.function) for m in lines if m.name == 'test_loop_logger']
+        here = 'test_the_loop_logger_reaches_rosout_as_the_nodes_own_lines_do'
+        assert mine == [(Log.INFO, 'step 1000/10000 (10%)', 'test_function'),
+                        (Log.ERROR, 'chamber B above its limit', 'test_function'),
+                        (Log.INFO, 'the same through rclpy', here)]
+        listener.destroy_node()
+        node.destroy_node()
+    finally:
+        rclpy.shutdown()

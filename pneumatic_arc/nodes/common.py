@@ -384,6 +384,40 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     return status
 
 
+class LoopLogger:
+    """Log lines written from the control loop, at what rcutils costs.
+
+    rclpy's ``node.get_logger().info(...)`` finds its caller with ``inspect.getframeinfo`` on every
+    call, which reads the caller's source lines: 360 µs of CPU a line on this machine, against 6 µs
+    for the rcutils call under it (measured; rclpy issue 775). A progress line once a tenth of a
+    session then cost the period it was written in its fresh command (README, "Through the node
+    graph"). This logger calls rcutils directly with a call site named once, so the line reaches
+    the console, ``/rosout`` and the log file as any of the node's lines do. Where this rclpy has
+    no such call, it falls back on the node's logger.
+    """
+
+    def __init__(self, node: Node, function_name: str) -> None:
+        from rclpy.logging import LoggingSeverity
+
+        self._logger = node.get_logger()
+        self._site = (function_name, os.path.abspath(sys.modules[type(node).__module__].__file__ or ''), 0)
+        self._severity = {'info': LoggingSeverity.INFO, 'warning': LoggingSeverity.WARN,
+                          'error': LoggingSeverity.ERROR}
+        try:
+            from rclpy.impl.implementation_singleton import rclpy_implementation
+            self._log: Callable[..., None] | None = rclpy_implementation.rclpy_logging_rcutils_log
+        except (ImportError, AttributeError):
+            self._log = None
+
+    def __call__(self, level: str, message: str) -> None:
+        """Log ``message`` at ``level`` ('info', 'warning' or 'error') if the node's logger is enabled for it."""
+        severity = self._severity[level]
+        if self._log is None:
+            getattr(self._logger, level)(message)
+        elif self._logger.is_enabled_for(severity):
+            self._log(severity, self._logger.name, message, *self._site)
+
+
 class Diagnostics:
     """Publishes the node's health on /diagnostics once a second (diagnostic_msgs/DiagnosticArray).
 

@@ -47,6 +47,7 @@ from pneumatic_arc.nodes.common import (
     VALVE,
     DataclassParameters,
     Diagnostics,
+    LoopLogger,
     Runtime,
     declare,
     run_node,
@@ -101,6 +102,9 @@ class PlantNode(LifecycleNode):
                                    venting_bit=VENTING)
         self._reported_episodes = 0
         self._diagnose_now = False
+        self._progress = ''
+        """The progress line of the sample just read, logged after its publication."""
+        self.loop_log = LoopLogger(self, 'plant_node')
         self._recorder_ready = False
         self.pairs = CommandPairs()
         """Both valves' commands by sample; ``pairs.answered`` is the newest sample answered."""
@@ -128,6 +132,9 @@ class PlantNode(LifecycleNode):
         self.pub_truth = self.create_publisher(RigTruth, 'rig/truth', qos)
         self.truth = PointBatch('RigTruth', self.period_ns, lambda data: self.outbox.append((self.pub_truth, data)))
         self.pub_clock = self.create_publisher(Clock, '/clock', qos)
+        self._clock_wanted = False
+        """A subscriber of /clock is matched (looked at every 50 ms): only then is it published."""
+        self.clock_messages = 0
         self.pub_info = self.create_publisher(String, 'rig/info', READY_QOS)
         self.create_subscription(Bool, 'recorder/ready', self._on_recorder_ready, READY_QOS)
         self.taken: list[tuple[str, Any]] = []
@@ -273,7 +280,8 @@ class PlantNode(LifecycleNode):
         self.runtime.cpu.tick(r.index)
         tenth = max(1, self.steps // 10)
         if r.index and r.index % tenth < 1 + max(skipped, 0):
-            self.get_logger().info(f'step {r.index}/{self.steps} ({r.index / self.steps:.0%})')
+            # logged once the sample is out (:meth:`_after`): a log line costs a write and a /rosout message
+            self._progress = f'step {r.index}/{self.steps} ({r.index / self.steps:.0%})'
         self._publish()
         t = r.truth
         if t is not None:  # after the sample: the control chain's message goes first
@@ -283,13 +291,17 @@ class PlantNode(LifecycleNode):
     def _publish(self) -> None:
         """Queue the sample's messages; they go out by :meth:`_flush`, after the lock is released."""
         self.outbox.append((self.pub_sample, self.sample))
-        if self.clock_every and self.k % self.clock_every == 0:
+        if self._clock_wanted and self.k % self.clock_every == 0:
             self.outbox.append((self.pub_clock, Clock(clock=stamp(self.k * self.period_ns))))
+            self.clock_messages += 1
         self._sent_at = time.monotonic()
 
     def _after(self) -> None:
         """What an entry point does once it has released the lock: publish, and release a finished rig."""
         self._flush()
+        if self._progress:
+            self.loop_log('info', self._progress)
+            self._progress = ''
         if self._diagnose_now:
             self._diagnose_now = False
             self.diagnostics.publish_now()
@@ -366,7 +378,7 @@ class PlantNode(LifecycleNode):
         command, bits, began = self.interlock.apply(measured, command_b_v)
         self._status |= bits
         if began:
-            self.get_logger().error(f'chamber B at {measured:.0f} Pa, above max_pressure_b_pa: venting')
+            self.loop_log('error', f'chamber B at {measured:.0f} Pa, above max_pressure_b_pa: venting')
             self._diagnose_now = True  # ERROR on /diagnostics at once, however short the episode
         return command
 
@@ -400,7 +412,8 @@ class PlantNode(LifecycleNode):
             'overpressure_periods': self.interlock.periods, 'vent_episodes': self.interlock.episodes,
             'latency_p50_ms': self.pairs.latencies.percentile_ms(50.0),
             'latency_p99_ms': self.pairs.latencies.percentile_ms(99.0),
-            'rig': self.info.as_dict() if self.info else None, 'failure': self.failure}
+            'rig': self.info.as_dict() if self.info else None, 'failure': self.failure,
+            'clock_messages': self.clock_messages}
         if self.link_stats is not None:
             stats['link'] = self.link_stats
         if (timing := self.timing.as_dict()) is not None:
@@ -477,6 +490,9 @@ class PlantNode(LifecycleNode):
         if now < self._next_check:
             return
         self._next_check = now + 0.05
+        # /clock only while someone listens (looked at here, every 50 ms): unheard, its 100 publications a
+        # second cost the period they fall in a third of the misses in real time (README, "Through the node graph")
+        self._clock_wanted = bool(self.clock_every) and self.pub_clock.get_subscription_count() > 0
         if self.backend is None or not self.active:
             return
         if self._last_answered_at is not None and now - self._last_answered_at > FINAL_GRACE_S:
