@@ -51,7 +51,7 @@ class BridgeParams:
     overpressure_margin_pa: float = param(20e3, unit='Pa', lo=0.0, hi=1e7,
                                           doc='no charging of chamber B closer than this to the limit')
     clock_rate_hz: float = param(100.0, unit='Hz', lo=0.0, hi=1e5,
-                                 doc='/clock publications per simulated second; 0: none')
+                                 doc='/clock publications per simulated second while a subscriber is matched; 0: none')
 
     def __post_init__(self) -> None:
         validate(self, 'plant_node')
