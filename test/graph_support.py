@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import os
+import random
 import subprocess
+import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -46,6 +48,37 @@ def short_file(tmp_path: Path, duration_s: float, motion_end_s: float | None = N
     path = tmp_path / 'short_variant.yaml'
     path.write_text(text)
     return path
+
+
+def session_heard(run: Callable[[int], object], name: str, listen: Callable[[Any], None], *,
+                  more: Callable[[], bool] = lambda: True, linger_s: float = 0.2) -> object:
+    """``run(domain)`` in a thread while a node ``name`` of this process spins on that domain;
+    returns what ``run`` returned (None if it raised). ``listen(node)`` makes its subscriptions;
+    the node is also a subscriber of rig/sample, so a session that expects one more
+    (``expected_subscribers``) starts its periods only once this process is matched and nothing
+    early goes past it. After the session it spins on for up to ``linger_s`` while ``more()``."""
+    import rclpy
+    from pneumatic_arc_msgs.msg import RigSample
+
+    from pneumatic_arc.nodes.common import BEST_EFFORT_SENSOR_QOS
+
+    domain = random.SystemRandom().randint(1, 200)
+    node, saved = enter_domain(session.session_environment(domain), name)
+    listen(node)
+    node.create_subscription(RigSample, 'rig/sample', lambda _m: None, BEST_EFFORT_SENSOR_QOS)
+    outcome: dict[str, object] = {}
+    worker = threading.Thread(target=lambda: outcome.setdefault('result', run(domain)))
+    worker.start()
+    try:
+        while worker.is_alive():
+            rclpy.spin_once(node, timeout_sec=0.01)
+        end = time.monotonic() + linger_s
+        while more() and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.01)
+    finally:
+        worker.join(timeout=120)
+        leave_domain(node, saved)
+    return outcome.get('result')
 
 
 @contextmanager

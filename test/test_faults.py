@@ -17,6 +17,7 @@ from graph_support import (
     leave_domain,
     needs_install,
     node_and_client,
+    session_heard,
     short_file,
 )
 
@@ -257,36 +258,16 @@ def test_real_time_statistics_count_what_a_slow_controller_did(tmp_path: Path) -
 
 def _diagnostics_during(run: Callable[[int], object], name: str) -> tuple[object, list[tuple[int, str]]]:
     """``run(domain)`` in a thread while this process listens to /diagnostics on that domain; returns
-    what ``run`` returned and every (level, message) of node ``name`` heard."""
-    import random
-    import threading
-
-    import rclpy
+    what ``run`` returned and every (level, message) of node ``name`` heard (a subscriber of
+    rig/sample too, graph_support.session_heard: on a loaded machine discovery took long enough to
+    miss the first 7 of 19 ERRORs)."""
     from diagnostic_msgs.msg import DiagnosticArray
 
-    domain = random.SystemRandom().randint(1, 200)
-    outcome: dict[str, object] = {}
     heard: list[tuple[int, str]] = []
-    env = session.session_environment(domain)
-    node, saved = enter_domain(env, 'test_diagnostics')
-    node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: heard.extend(
-        (s.level[0], s.message) for s in m.status if s.name == name), 100)
-    # a subscriber of rig/sample too: a session that expects one more (expected_subscribers) starts its
-    # periods only once this process is matched, so no early /diagnostics message goes past it (on a
-    # loaded machine discovery took long enough to miss the first 7 of 19 ERRORs)
-    from pneumatic_arc_msgs.msg import RigSample
-
-    from pneumatic_arc.nodes.common import BEST_EFFORT_SENSOR_QOS
-    node.create_subscription(RigSample, 'rig/sample', lambda _m: None, BEST_EFFORT_SENSOR_QOS)
-    worker = threading.Thread(target=lambda: outcome.setdefault('result', run(domain)))
-    worker.start()
-    try:
-        while worker.is_alive():
-            rclpy.spin_once(node, timeout_sec=0.05)
-    finally:
-        worker.join(timeout=120)
-        leave_domain(node, saved)
-    return outcome.get('result'), heard
+    result = session_heard(run, 'test_diagnostics', lambda node: node.create_subscription(
+        DiagnosticArray, '/diagnostics', lambda m: heard.extend(
+            (s.level[0], s.message) for s in m.status if s.name == name), 100), more=lambda: False)
+    return result, heard
 
 
 @needs_install

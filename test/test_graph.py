@@ -17,6 +17,7 @@ from graph_support import (
     leave_domain,
     needs_install,
     node_and_client,
+    session_heard,
     short_file,
     start_cli,
     wait_for_progress,
@@ -70,38 +71,16 @@ def test_lockstep_session_equals_the_in_process_run(short_scenario: scenario.Sce
 def test_clock_goes_out_only_while_someone_listens(short_scenario: scenario.Scenario, tmp_path: Path) -> None:
     """/clock at clock_rate_hz (100 Hz of simulated time) to a listener matched before the periods
     start, and none in a session nobody listens to (plant_node looks every 50 ms)."""
-    import random
-    import threading
-
-    import rclpy
-    from pneumatic_arc_msgs.msg import RigSample
     from rosgraph_msgs.msg import Clock
-
-    from pneumatic_arc.nodes.common import BEST_EFFORT_SENSOR_QOS
 
     unheard = session.run_session(short_scenario, 'pid', tmp_path / 'unheard', compose=True, quiet=True)
     assert unheard.stats['clock_messages'] == 0
-    domain = random.SystemRandom().randint(1, 200)
-    outcome: dict[str, object] = {}
-    env = session.session_environment(domain)
-    node, saved = enter_domain(env, 'test_clock')
     stamps: list[int] = []
-    node.create_subscription(Clock, '/clock', lambda m: stamps.append(m.clock.sec * 10**9 + m.clock.nanosec), 1000)
-    # one more subscriber of rig/sample: the periods start only once this process is in the graph
-    node.create_subscription(RigSample, 'rig/sample', lambda _m: None, BEST_EFFORT_SENSOR_QOS)
-    worker = threading.Thread(target=lambda: outcome.setdefault('result', session.run_session(
-        short_scenario, 'pid', tmp_path / 'heard', compose=True, quiet=True, domain_id=domain,
-        plant_overrides={'expected_subscribers': '3'})))
-    worker.start()
-    try:
-        while worker.is_alive():
-            rclpy.spin_once(node, timeout_sec=0.01)
-        for _ in range(20):
-            rclpy.spin_once(node, timeout_sec=0.01)
-    finally:
-        worker.join(timeout=120)
-        leave_domain(node, saved)
-    result = outcome['result']
+    result = session_heard(
+        lambda domain: session.run_session(short_scenario, 'pid', tmp_path / 'heard', compose=True, quiet=True,
+                                           domain_id=domain, plant_overrides={'expected_subscribers': '3'}),
+        'test_clock', lambda node: node.create_subscription(
+            Clock, '/clock', lambda m: stamps.append(m.clock.sec * 10**9 + m.clock.nanosec), 1000))
     assert isinstance(result, session.SessionResult)
     steps_per_tick = 10  # 1 kHz control, 100 Hz clock
     assert len(stamps) >= short_scenario.steps // steps_per_tick // 2, len(stamps)

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from graph_support import enter_domain, leave_domain, needs_install
+from graph_support import needs_install, session_heard
 
 from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.experiment import runner, scenario, session
@@ -135,33 +135,18 @@ def test_a_composed_session_listened_to_from_outside_equals_the_in_process_run(
     """valve_b/command goes through the middleware once this process subscribes to it, the other
     per-period topics stay in the composed process; the result is the in-process run's, and every
     command reaches the outside listener."""
-    import rclpy
-    from pneumatic_arc_msgs.msg import RigSample, ValveCommand
+    from pneumatic_arc_msgs.msg import ValveCommand
 
-    from pneumatic_arc.nodes.common import BEST_EFFORT_SENSOR_QOS, COMMAND_IN_QOS
+    from pneumatic_arc.nodes.common import COMMAND_IN_QOS
 
-    domain = random.SystemRandom().randint(1, 200)
-    node, saved = enter_domain(session.session_environment(domain), 'test_listener')
     heard: set[int] = set()
-    node.create_subscription(ValveCommand, 'valve_b/command',
-                             lambda m: heard.add(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec), COMMAND_IN_QOS)
-    # matched on rig/sample too: the session starts once this process is there (expected_subscribers)
-    node.create_subscription(RigSample, 'rig/sample', lambda _m: None, BEST_EFFORT_SENSOR_QOS)
-    outcome: dict[str, object] = {}
-    worker = threading.Thread(target=lambda: outcome.setdefault('result', session.run_session(
-        short_scenario, 'arc', tmp_path / 'bag', compose=True, quiet=True, domain_id=domain,
-        plant_overrides={'expected_subscribers': '3'})))
-    worker.start()
-    try:
-        while worker.is_alive():
-            rclpy.spin_once(node, timeout_sec=0.05)
-        end = time.monotonic() + 2.0
-        while len(heard) < short_scenario.steps and time.monotonic() < end:
-            rclpy.spin_once(node, timeout_sec=0.05)
-    finally:
-        worker.join(timeout=120)
-        leave_domain(node, saved)
-    result = outcome['result']
+    result = session_heard(
+        lambda domain: session.run_session(short_scenario, 'arc', tmp_path / 'bag', compose=True, quiet=True,
+                                           domain_id=domain, plant_overrides={'expected_subscribers': '3'}),
+        'test_listener', lambda node: node.create_subscription(
+            ValveCommand, 'valve_b/command', lambda m: heard.add(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec),
+            COMMAND_IN_QOS),
+        more=lambda: len(heard) < short_scenario.steps, linger_s=2.0)
     assert isinstance(result, session.SessionResult)
     topics = result.stats['intra_process']['topics']
     print(f'intra-process: {topics}, {result.stats["intra_process"]["delivered"]} handed over, '
