@@ -3,6 +3,7 @@ received is there to take (nodes/inputs.py relies on both)."""
 
 from __future__ import annotations
 
+import itertools
 import os
 import random
 import time
@@ -85,6 +86,51 @@ def test_the_loop_logger_reaches_rosout_as_the_nodes_own_lines_do(monkeypatch: p
                         (Log.ERROR, 'chamber B above its limit', 'test_function'),
                         (Log.INFO, 'the same through rclpy', here)]
         listener.destroy_node()
+        node.destroy_node()
+    finally:
+        rclpy.shutdown()
+
+
+def test_deferred_diagnostics_wait_for_the_answer_but_not_forever(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Diagnostics(deferred=True), nodes/common.py: while the node answers, each status goes out at the
+    first answer after its timer marked it due (publish_if_due), never from the timer; nothing goes
+    out before it is due; and a node that stops answering still reports, from its timer."""
+    import rclpy
+
+    from pneumatic_arc.nodes.common import Diagnostics
+
+    monkeypatch.setitem(os.environ, 'ROS_DOMAIN_ID', str(random.SystemRandom().randint(100, 200)))
+    monkeypatch.setitem(os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    rclpy.init()
+    try:
+        node = rclpy.create_node('test_deferred_diagnostics')
+        reported: list[float] = []
+        period = 0.3
+
+        def report() -> tuple[int, str, dict[str, str]]:
+            reported.append(time.monotonic())
+            return 0, 'ok', {}
+
+        diagnostics = Diagnostics(node, report, period_s=period, deferred=True)
+        started = time.monotonic()
+        diagnostics.publish_if_due()
+        assert reported == []  # not due yet: an answer alone sends nothing
+        # answering every 10 ms: each status goes out at the first answer after it fell due
+        answered: list[float] = []
+        while time.monotonic() - started < 4 * period:
+            rclpy.spin_once(node, timeout_sec=0.01)
+            before = len(reported)
+            diagnostics.publish_if_due()
+            if len(reported) > before:
+                answered.append(time.monotonic())
+        assert len(answered) == len(reported) >= 3  # every one sent at an answer, none by the timer
+        assert all(b - a > 0.5 * period for a, b in itertools.pairwise(reported))
+        # no answers: the timer sends each status itself
+        count = len(reported)
+        end = time.monotonic() + 4 * period
+        while time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.01)
+        assert len(reported) - count >= 3
         node.destroy_node()
     finally:
         rclpy.shutdown()

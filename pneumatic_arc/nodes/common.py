@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import math
 import os
 import signal
 import sys
@@ -422,23 +423,48 @@ class Diagnostics:
     """Publishes the node's health on /diagnostics once a second (diagnostic_msgs/DiagnosticArray).
 
     ``report`` returns (level, message, values): level 0 OK, 1 WARN, 2 ERROR.
+
+    ``deferred``: a node of the control chain publishes its status when it is due and the node has
+    just sent its command (:meth:`publish_if_due`, called at every answer), not whenever its timer
+    fires: a publication costs about 60 µs, and one landing while the chain answers a sample made
+    that period miss its fresh command (README, "Through the node graph"). The timer then only
+    marks the status due, or publishes it itself where the node has not answered for
+    ``DEFER_LIMIT_S`` (no input: it must still say so) or left the last one unsent.
     """
 
+    DEFER_LIMIT_S = 0.05
+
     def __init__(self, node: Node, report: Callable[[], tuple[int, str, dict[str, str]]],
-                 period_s: float = 1.0) -> None:
+                 period_s: float = 1.0, *, deferred: bool = False) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
 
         self.node = node
         self.report = report
         # deep enough that a slow monitor keeps every ERROR of a burst (a reliable writer keeps its last 100)
         self.pub = node.create_publisher(DiagnosticArray, '/diagnostics', 100)
-        node.create_timer(period_s, self._publish)
+        self.deferred = deferred
+        self._due = False
+        self._answered_at = -math.inf
+        node.create_timer(period_s, self._on_timer)
 
     def publish_now(self) -> None:
         """Publish the status at once (an ERROR that ends the node must not wait for the timer)."""
         self._publish()
 
+    def publish_if_due(self) -> None:
+        """The node's answer is out (deferred): publish the status if it is due."""
+        self._answered_at = time.monotonic()
+        if self._due:
+            self._publish()
+
+    def _on_timer(self) -> None:
+        if self.deferred and not self._due and time.monotonic() - self._answered_at < self.DEFER_LIMIT_S:
+            self._due = True  # the node is answering: its next answer sends it
+        else:
+            self._publish()
+
     def _publish(self) -> None:
+        self._due = False
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
         level, message, values = self.report()
@@ -461,6 +487,13 @@ class RateCounter:
         self.saturated = 0
         self.last_input = time.monotonic()
         self._since = time.monotonic()
+        self.diagnostics: Diagnostics | None = None
+        """The node's deferred /diagnostics (:func:`watch_inputs`): :meth:`answered` publishes it when due."""
+
+    def answered(self) -> None:
+        """The node's command for the period is out: its /diagnostics status goes now if it is due."""
+        if self.diagnostics is not None:
+            self.diagnostics.publish_if_due()
 
     def tick(self, saturated: bool = False) -> None:
         """Count one handled control period."""
@@ -489,7 +522,8 @@ def watch_inputs(node: Node, refine: Callable[[int, Status], Status] | None = No
     """Declare ``input_timeout_s`` and report the node's rate and stale inputs on /diagnostics.
 
     ``refine(steps, status)`` may add to the status before it is published; ``steps`` are the
-    periods handled since the last report.
+    periods handled since the last report. The status is deferred (:class:`Diagnostics`): the node
+    calls the returned counter's :meth:`RateCounter.answered` once each period's answer is out.
     """
     timeout = {'s': declare(node, 'input_timeout_s', 0.5, 'inputs older than this are reported stale [s]',
                             read_only=False)}
@@ -506,6 +540,6 @@ def watch_inputs(node: Node, refine: Callable[[int, Status], Status] | None = No
         return refine(steps, status) if refine is not None else status
 
     node.add_post_set_parameters_callback(on_set)
-    Diagnostics(node, report)
+    rate.diagnostics = Diagnostics(node, report, deferred=True)
     return rate
 

@@ -144,6 +144,7 @@ class KalmanNode(Node):
         self._innovation_sq += self.filters[0].innovation_pa ** 2
         self.runtime.cpu.tick(ns // self.period_ns)
         self.pub.publish(self.out)
+        self.rate.answered()  # the estimates are out: /diagnostics now, if due
 
 
 def main(args: list[str] | None = None) -> int:

@@ -72,8 +72,9 @@ class PidNode(Node):
 
     def _add_state(self, ns: int) -> None:
         """The step's state into its batch once the command is out (a full batch is then sent, off the
-        command's path)."""
+        command's path), and the node's /diagnostics if due."""
         self.state.add(ns, self._point)
+        self.rate.answered()
 
     def destroy_node(self) -> None:
         self.state.flush()

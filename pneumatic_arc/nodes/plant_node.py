@@ -125,7 +125,9 @@ class PlantNode(LifecycleNode):
         """A remote rig: where the bridge's part of each period goes (rig/bridge_timing.py)."""
         self._status = 0
         self._last_measured_b = 0.0
-        self.diagnostics = Diagnostics(self, self._report)
+        # a remote rig's bridge is idle from its datagram out to the next sample in: its status goes then
+        # (:meth:`_after`); the simulator's wakes only at its deadlines, where the next sample is due
+        self.diagnostics = Diagnostics(self, self._report, deferred=cfg.backend == 'udp')
         self.variance_pa2 = sc.plant.pressure_noise_std_pa ** 2
         self.sample = b''
         self.pub_sample = self.create_publisher(RigSample, 'rig/sample', qos)
@@ -305,6 +307,8 @@ class PlantNode(LifecycleNode):
         if self._diagnose_now:
             self._diagnose_now = False
             self.diagnostics.publish_now()
+        elif self.backend is not None and self.backend.waits and 0 <= self.k <= self.pairs.answered:
+            self.diagnostics.publish_if_due()  # the newest sample is answered: nothing due until the next
         if self.finished and self.backend is not None:
             self.close()
 

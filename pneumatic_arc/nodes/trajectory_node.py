@@ -92,12 +92,13 @@ class TrajectoryNode(Node):
         self.next_preview_step = first_step + max(1, points // 2)
 
     def _after_step(self, ns: int) -> None:
-        """Once valve A's command for stamp ``ns`` is out: the next preview, when it is due."""
+        """Once valve A's command for stamp ``ns`` is out: the next preview and /diagnostics, when due."""
         k = ns // self.period_ns
         if k >= self.next_preview_step:
             # half a horizon is still ahead of the controller: hand it the next one (after the command,
             # which the rig waits for: the preview is not needed for another half horizon)
             self._publish_preview(k + self.points // 2)
+        self.rate.answered()
 
     def _on_step(self, ns: int, inputs: dict[str, Any]) -> list[tuple[Any, bytes]]:
         k = ns // self.period_ns
