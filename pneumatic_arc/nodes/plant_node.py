@@ -282,7 +282,7 @@ class PlantNode(LifecycleNode):
         self.runtime.cpu.tick(r.index)
         tenth = max(1, self.steps // 10)
         if r.index and r.index % tenth < 1 + max(skipped, 0):
-            # logged once the sample is out (:meth:`_after`): a log line costs a write and a /rosout message
+            # logged once the sample is out (:meth:`_after`), through LoopLogger: nothing goes before the sample
             self._progress = f'step {r.index}/{self.steps} ({r.index / self.steps:.0%})'
         self._publish()
         t = r.truth
