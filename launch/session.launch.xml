@@ -25,12 +25,14 @@
   <arg name="params_file" default="$(find-pkg-share pneumatic_arc)/config/$(var controller).yaml"
        description="parameter file of the Kalman filter and the controller"/>
   <arg name="composed" default="false" description="true: every node in one process (composed_session)"/>
-  <let name="sensor_qos" value="$(eval &quot;'best_effort' if '$(var mode)' == 'realtime' else 'reliable'&quot;)"/>
+  <!-- the per-period streams (sensors and valve commands): best effort in real time, where a late message is worthless -->
+  <let name="stream_qos" value="$(eval &quot;'best_effort' if '$(var mode)' == 'realtime' else 'reliable'&quot;)"/>
 
   <node pkg="pneumatic_arc" exec="composed_session" output="screen" on_exit="shutdown" if="$(var composed)">
     <param from="$(var params_file)"/>
     <param name="scenario_file" value="$(var scenario)"/>
-    <param name="sensor_qos" value="$(var sensor_qos)"/>
+    <param name="sensor_qos" value="$(var stream_qos)"/>
+    <param name="command_qos" value="$(var stream_qos)"/>
     <param name="bag_path" value="$(var bag)"/>
     <param name="controller" value="$(var controller)"/>
     <param name="params_files" value="[$(var params_file)]"/>
@@ -44,7 +46,8 @@
   <group unless="$(var composed)">
     <node pkg="pneumatic_arc" exec="recorder_node" name="recorder_node" output="screen" on_exit="shutdown">
       <param name="scenario_file" value="$(var scenario)"/>
-      <param name="sensor_qos" value="$(var sensor_qos)"/>
+      <param name="sensor_qos" value="$(var stream_qos)"/>
+      <param name="command_qos" value="$(var stream_qos)"/>
       <param name="bag_path" value="$(var bag)"/>
       <param name="controller" value="$(var controller)"/>
       <param name="params_files" value="[$(var params_file)]"/>
@@ -53,20 +56,23 @@
     <node pkg="pneumatic_arc" exec="kalman_node" name="kalman_node" output="screen">
       <param from="$(var params_file)"/>
       <param name="scenario_file" value="$(var scenario)"/>
-      <param name="sensor_qos" value="$(var sensor_qos)"/>
+      <param name="sensor_qos" value="$(var stream_qos)"/>
     </node>
     <node pkg="pneumatic_arc" exec="trajectory_node" name="trajectory_node" output="screen">
       <param name="scenario_file" value="$(var scenario)"/>
-      <param name="sensor_qos" value="$(var sensor_qos)"/>
+      <param name="sensor_qos" value="$(var stream_qos)"/>
+      <param name="command_qos" value="$(var stream_qos)"/>
     </node>
     <node pkg="pneumatic_arc" exec="$(var controller)_node" name="$(var controller)_node" output="screen">
       <param from="$(var params_file)"/>
       <param name="scenario_file" value="$(var scenario)"/>
-      <param name="sensor_qos" value="$(var sensor_qos)"/>
+      <param name="sensor_qos" value="$(var stream_qos)"/>
+      <param name="command_qos" value="$(var stream_qos)"/>
     </node>
     <node pkg="pneumatic_arc" exec="plant_node" name="plant_node" output="screen">
       <param name="scenario_file" value="$(var scenario)"/>
-      <param name="sensor_qos" value="$(var sensor_qos)"/>
+      <param name="sensor_qos" value="$(var stream_qos)"/>
+      <param name="command_qos" value="$(var stream_qos)"/>
       <param name="mode" value="$(var mode)"/>
       <param name="backend" value="$(var backend)"/>
       <param name="rig_address" value="$(var rig_address)"/>

@@ -7,6 +7,7 @@ import subprocess
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -88,6 +89,48 @@ def test_clock_goes_out_only_while_someone_listens(short_scenario: scenario.Scen
     period_ns = round(1e9 / short_scenario.control_rate_hz)
     assert all(ns % (steps_per_tick * period_ns) == 0 for ns in stamps)
     assert np.all(np.diff(stamps) == steps_per_tick * period_ns)  # every tick, in order, from the first heard
+
+
+@needs_install
+def test_real_time_sends_the_commands_best_effort_and_still_records_them(short_scenario: scenario.Scenario,
+                                                                         tmp_path: Path) -> None:
+    """In real time the valve commands go best effort (command_qos), publishers and subscribers alike,
+    as the ROS graph reports them; the states stay reliable and transient local; the bag still holds
+    the commands. A node started by hand keeps reliable, transient-local commands (lockstep)."""
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+
+    seen: dict[str, set[tuple[str, str, str]]] = {}
+
+    def look(node: Any) -> None:
+        for topic in ('/valve_a/command', '/valve_b/command', '/arc/state'):
+            for kind, infos in (('pub', node.get_publishers_info_by_topic(topic)),
+                                ('sub', node.get_subscriptions_info_by_topic(topic))):
+                seen.setdefault(topic, set()).update(
+                    (kind, i.node_name, i.qos_profile.reliability.name) for i in infos
+                    if i.node_name not in ('test_qos', '_NODE_NAME_UNKNOWN_'))  # one not yet named, seen again
+                if topic == '/arc/state' and kind == 'pub':
+                    seen.setdefault('state durability', set()).update(i.qos_profile.durability.name for i in infos)
+
+    result = session_heard(
+        lambda domain: session.run_session(short_scenario, 'arc', tmp_path / 'rt', mode='realtime', quiet=True,
+                                           domain_id=domain, plant_overrides={'expected_subscribers': '3'}),
+        'test_qos', lambda node: node.create_timer(0.2, lambda: look(node)))
+    assert isinstance(result, session.SessionResult)
+    best_effort = ReliabilityPolicy.BEST_EFFORT.name
+    for topic, publisher in (('/valve_a/command', 'trajectory_node'), ('/valve_b/command', 'arc_node')):
+        assert seen[topic] == {('pub', publisher, best_effort), ('sub', 'plant_node', best_effort),
+                               ('sub', 'recorder_node', best_effort)}, seen[topic]
+    assert {r for _kind, _node, r in seen['/arc/state']} == {ReliabilityPolicy.RELIABLE.name}
+    assert seen['state durability'] == {DurabilityPolicy.TRANSIENT_LOCAL.name}
+    u_b = bag_reader.read(result.bag).data['u_b_v']
+    assert np.mean(np.isfinite(u_b)) > 0.9, np.mean(np.isfinite(u_b))
+    with node_and_client('trajectory_node', ['-p', f'scenario_file:={short_scenario.path}'], 'test_qos') as (_p, c):
+        end = time.monotonic() + 20
+        while not (infos := c.get_publishers_info_by_topic('/valve_a/command')) and time.monotonic() < end:
+            time.sleep(0.1)
+        [info] = infos
+        assert info.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+        assert info.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
 
 
 @needs_install

@@ -82,9 +82,12 @@ def test_launch_file_starts_the_session_nodes_with_the_session_parameters(contro
         assert launch_files == files and all(Path(f).exists() for f in launch_files), node
 
 
-def test_launch_file_chooses_best_effort_sensors_in_real_time_only() -> None:
-    text = LAUNCH.read_text()
-    assert '''$(eval &quot;'best_effort' if '$(var mode)' == 'realtime' else 'reliable'&quot;)''' in text
+def test_launch_file_chooses_best_effort_sensors_and_commands_in_real_time_only() -> None:
+    root = ET.parse(LAUNCH).getroot()
+    [let] = [e for e in root.iter('let') if e.get('name') == 'stream_qos']
+    assert let.get('value') == "$(eval \"'best_effort' if '$(var mode)' == 'realtime' else 'reliable'\")"
+    qos = [p.get('value') for p in root.iter('param') if p.get('name') in ('sensor_qos', 'command_qos')]
+    assert qos and set(qos) == {'$(var stream_qos)'}
 
 
 @needs_install

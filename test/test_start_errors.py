@@ -43,6 +43,7 @@ BAD = [
     ('plant_node', ['mode:=fast'], "mode must be 'lockstep' or 'realtime', not 'fast'"),
     ('plant_node', ['backend:=can'], "backend must be 'sim' or 'udp', not 'can'"),
     ('plant_node', ['sensor_qos:=fast'], "sensor_qos must be 'reliable' or 'best_effort'"),
+    ('trajectory_node', ['command_qos:=fast'], "command_qos must be 'reliable' or 'best_effort'"),
     ('plant_node', ['cpu_affinity:=x'], "cpu_affinity = 'x' is not a comma-separated list of CPU numbers"),
     ('plant_node', ['cpu_affinity:=1'], 'cpu_affinity = 1 must be a str like the default \'\' (a number or a boolean '
                                         'is read as one: quote it, cpu_affinity:="\'1\'")'),

@@ -108,18 +108,19 @@ def session_plan(scenario_path: str, controller: str, bag: Path, params: Path, m
     launch/session.launch.xml gives the same nodes (a test holds the two together)."""
     qos = 'best_effort' if mode == 'realtime' else 'reliable'
     common = ['-p', f'scenario_file:={scenario_path}', '-p', f'sensor_qos:={qos}']
+    commands = ['-p', f'command_qos:={qos}']  # the nodes that publish or take valve commands
     controller_node = 'arc_node' if controller == 'arc' else 'pid_node'
     subscribers = 2  # of rig/sample: kalman and recorder (a PID on raw pressure is a third): at least these
     # real time: the recorder on CPU time the chain does not want (SCHED_IDLE; README, "Through the node graph")
     background = str(mode == 'realtime').lower()
     plan = [
-        ('recorder_node', ['-p', f'bag_path:={bag.resolve()}', '-p', f'controller:={controller}',
+        ('recorder_node', [*commands, '-p', f'bag_path:={bag.resolve()}', '-p', f'controller:={controller}',
                            '-p', f'background:={background}',
                            '-p', f'params_files:=[{params.resolve()}]', '-p', f"git_revision:='{git_revision()}'"]),
         ('kalman_node', ['--params-file', str(params)]),
-        ('trajectory_node', []),
-        (controller_node, ['--params-file', str(params)]),
-        ('plant_node', ['-p', f'mode:={mode}', '-p', f'expected_subscribers:={subscribers}',
+        ('trajectory_node', commands),
+        (controller_node, [*commands, '--params-file', str(params)]),
+        ('plant_node', [*commands, '-p', f'mode:={mode}', '-p', f'expected_subscribers:={subscribers}',
                         '-p', 'wait_for_recorder:=true',
                         *[arg for k, v in plant_overrides.items() for arg in ('-p', f'{k}:={v}')]]),
     ]
@@ -130,7 +131,8 @@ def composed_plan(plan: list[tuple[str, list[str]]], params: Path, stats_path: P
                   intra_process: bool = True) -> list[tuple[str, list[str]]]:
     """``plan`` as one process (``composed_session``): the nodes' parameters as global arguments,
     one parameter file, one statistics file; what the launch file's ``composed:=true`` gives it."""
-    pairs = [(extra[i], extra[i + 1]) for _, extra in plan for i in range(0, len(extra), 2)]
+    # a parameter several nodes get (command_qos) once
+    pairs = list(dict.fromkeys((extra[i], extra[i + 1]) for _, extra in plan for i in range(0, len(extra), 2)))
     # one process, set up once as the plant asks: a node's own scheduling is not everybody's
     own = ('stats_file:=', 'background:=')
     merged = [arg for flag, value in pairs if flag == '-p' and not value.startswith(own) for arg in (flag, value)]

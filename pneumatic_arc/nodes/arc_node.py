@@ -20,12 +20,13 @@ from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.nodes.batches import PointBatch
 from pneumatic_arc.nodes.common import (
-    COMMAND_QOS,
     ESTIMATES,
     PREVIEW_QOS,
+    STATE_QOS,
     VALVE,
     DataclassParameters,
     Runtime,
+    command_qos,
     declare,
     run_node,
     sensor_qos,
@@ -52,8 +53,8 @@ class ArcNode(Node):
                                           on_change=lambda p: self.arc.set_params(p))
         self.arc = ArcController(self.params.value, ChamberModel.from_plant(sc.plant), AreaMap.load(Path(area_map)),
                                  config_file.flow_model(Path(flow_model)), sc.period_s)
-        self.pub_valve = self.create_publisher(ValveCommand, 'valve_b/command', COMMAND_QOS)
-        self.pub_state = self.create_publisher(ArcState, 'arc/state', COMMAND_QOS)
+        self.pub_valve = self.create_publisher(ValveCommand, 'valve_b/command', command_qos(self))
+        self.pub_state = self.create_publisher(ArcState, 'arc/state', STATE_QOS)
         # publish looked up at each batch: composed, IntraProcess.wire replaces it after start-up
         self.state = PointBatch('ArcState', self.period_ns, lambda data: self.pub_state.publish(data),
                                 last_ns=self.last_step * self.period_ns)

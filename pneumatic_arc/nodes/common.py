@@ -59,17 +59,27 @@ SAMPLE = Codec('RigSample')
 ESTIMATES, VALVE = Codec('PressureEstimates'), Codec('ValveCommand')
 """The per-period messages' CDR codecs (the controllers' states have theirs in their nodes)."""
 SENSOR_TOPICS = ('rig/sample', 'rig/truth', 'estimator/pressures', '/clock')
-"""The sensor streams (and their estimates); commands and references are always reliable."""
+"""The sensor streams (and their estimates): their QoS follows ``sensor_qos``."""
+COMMAND_TOPICS = ('valve_a/command', 'valve_b/command')
+"""The valve commands: their QoS follows ``command_qos``; states and references are always reliable."""
 PREVIEW_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 """The reference preview: a few messages a second, kept for a controller that joins late."""
 COMMAND_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-"""Valve commands and controller states, published and recorded: a subscriber that matches a publisher
-late (the recorder, when a controller was restarted and its new process answers at once) still gets
-the last thousand. A volatile publisher (``ros2 topic pub``) reaches the bridge but not the recorder."""
+"""Valve commands (``command_qos`` reliable, lockstep) and the controllers' states (always), published and
+recorded: a subscriber that matches a publisher late (the recorder, when a controller was restarted and
+its new process answers at once) still gets the last thousand. A volatile publisher (``ros2 topic pub``)
+reaches the bridge but not the recorder."""
+STATE_QOS = COMMAND_QOS
+"""The controllers' states (ten periods a message): reliable and transient local in every mode."""
 COMMAND_IN_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 """The bridge's valve-command subscription: volatile, a command is for its own period, never replayed."""
+BEST_EFFORT_COMMAND_QOS = RECORDER_BEST_EFFORT_QOS
+"""Real time (``command_qos`` best_effort), the controllers' publishers and the recorder: a reliable writer
+costs its process a heartbeat and its DDS event thread a wake-up on every message, and the readers
+acknowledgements; a command that is late at the rig's deadline is worthless, and the bridge applies the
+newest there anyway (README, "Through the node graph")."""
 NANOSECONDS = 1_000_000_000
 
 
@@ -150,6 +160,20 @@ def sensor_qos(node: Node, *, recorder: bool = False) -> QoSProfile:
     if choice == 'reliable':
         return SENSOR_QOS
     return RECORDER_BEST_EFFORT_QOS if recorder else BEST_EFFORT_SENSOR_QOS
+
+
+def command_qos(node: Node, *, bridge: bool = False) -> QoSProfile:
+    """The QoS of this node's valve-command publishers or subscriptions, from its read-only parameter
+    ``command_qos``: ``reliable`` (lockstep: every command, transient local for the recorder) or
+    ``best_effort`` (real time). A best-effort bridge hears a reliable publisher too, never the reverse
+    (rclpy then warns of incompatible QoS): the session sets every node alike."""
+    choice = declare(node, 'command_qos', 'reliable', 'valve commands: reliable (lockstep) | best_effort (real time)')
+    if choice not in ('reliable', 'best_effort'):
+        msg = f"{node.get_name()}: command_qos must be 'reliable' or 'best_effort', not {choice!r}."
+        raise ValueError(msg)
+    if choice == 'reliable':
+        return COMMAND_IN_QOS if bridge else COMMAND_QOS
+    return BEST_EFFORT_SENSOR_QOS if bridge else BEST_EFFORT_COMMAND_QOS
 
 
 def declare(node: Node, name: str, default: Any, description: str, *, read_only: bool = True) -> Any:

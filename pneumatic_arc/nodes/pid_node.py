@@ -16,13 +16,14 @@ from pneumatic_arc.control.pid import PidController, PidParams
 from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.nodes.batches import PointBatch
 from pneumatic_arc.nodes.common import (
-    COMMAND_QOS,
     ESTIMATES,
     PREVIEW_QOS,
     SAMPLE,
+    STATE_QOS,
     VALVE,
     DataclassParameters,
     Runtime,
+    command_qos,
     declare,
     run_node,
     sensor_qos,
@@ -44,8 +45,8 @@ class PidNode(Node):
         self.params = DataclassParameters(self, PidParams(), read_only=('use_estimate',),
                                           on_change=lambda p: self.pid.set_params(p))
         self.pid = PidController(self.params.value, sc.period_s)
-        self.pub_valve = self.create_publisher(ValveCommand, 'valve_b/command', COMMAND_QOS)
-        self.pub_state = self.create_publisher(PidState, 'pid/state', COMMAND_QOS)
+        self.pub_valve = self.create_publisher(ValveCommand, 'valve_b/command', command_qos(self))
+        self.pub_state = self.create_publisher(PidState, 'pid/state', STATE_QOS)
         # publish looked up at each batch: composed, IntraProcess.wire replaces it after start-up
         self.state = PointBatch('PidState', self.period_ns, lambda data: self.pub_state.publish(data),
                                 last_ns=(sc.steps - 1) * self.period_ns)

@@ -41,7 +41,6 @@ from pneumatic_arc import strict_json
 from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.nodes.batches import PointBatch
 from pneumatic_arc.nodes.common import (
-    COMMAND_IN_QOS,
     READY_QOS,
     SAMPLE,
     VALVE,
@@ -49,6 +48,7 @@ from pneumatic_arc.nodes.common import (
     Diagnostics,
     LoopLogger,
     Runtime,
+    command_qos,
     declare,
     run_node,
     sensor_qos,
@@ -141,12 +141,13 @@ class PlantNode(LifecycleNode):
         self.create_subscription(Bool, 'recorder/ready', self._on_recorder_ready, READY_QOS)
         self.taken: list[tuple[str, Any]] = []
         """realtime, simulated: the command subscriptions, taken at each deadline (no callback)."""
+        commands = command_qos(self, bridge=True)
         for valve in ('a', 'b'):
             topic = f'valve_{valve}/command'
             if cfg.mode == 'realtime' and cfg.backend == 'sim':
-                self.taken.append((valve, taken_subscription(self, ValveCommand, topic, COMMAND_IN_QOS)))
+                self.taken.append((valve, taken_subscription(self, ValveCommand, topic, commands)))
             else:
-                self.create_subscription(ValveCommand, topic, self._command_callback(valve), COMMAND_IN_QOS, raw=True)
+                self.create_subscription(ValveCommand, topic, self._command_callback(valve), commands, raw=True)
         # a backend with its own receiving thread hands samples over from there (the EventsExecutor
         # has no guard conditions); the lock keeps that thread and the executor's callbacks apart
         self.lock = threading.RLock()

@@ -35,13 +35,15 @@ from pneumatic_arc.bag.writer import BagWriter
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.nodes.common import (
-    COMMAND_QOS,
+    COMMAND_TOPICS,
     PREVIEW_QOS,
     READY_QOS,
     REALTIME_QOS,
     REALTIME_TOPIC,
     SENSOR_TOPICS,
+    STATE_QOS,
     Runtime,
+    command_qos,
     declare,
     run_node,
     sensor_qos,
@@ -101,14 +103,15 @@ class RecorderNode(Node):
         self.finished = False
         self._closed = False
         self._last_at: float | None = None
-        sensors = sensor_qos(self, recorder=True)
+        sensors, commands = sensor_qos(self, recorder=True), command_qos(self)
         self.subscriptions_by_topic = {}
         # the per-period streams but the pacer are taken, not called back: no executor sees their
         # subscriptions, so a message there wakes nobody (module docstring)
         self.polled: list[tuple[str, Any]] = []
         for topic, msgtype in TOPICS.items():
             name = topic.lstrip('/')
-            qos = sensors if name in SENSOR_TOPICS else PREVIEW_QOS if name == 'reference/preview' else COMMAND_QOS
+            qos = (sensors if name in SENSOR_TOPICS else commands if name in COMMAND_TOPICS
+                   else PREVIEW_QOS if name == 'reference/preview' else STATE_QOS)
             if topic in (PACER, '/reference/preview'):
                 sub = self.create_subscription(message_class(msgtype), topic, self._callback(topic), qos, raw=True)
             else:

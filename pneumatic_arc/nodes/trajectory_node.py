@@ -25,11 +25,11 @@ from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.experiment.preview import make_preview
 from pneumatic_arc.experiment.runner import make_motion
 from pneumatic_arc.nodes.common import (
-    COMMAND_QOS,
     ESTIMATES,
     PREVIEW_QOS,
     VALVE,
     Runtime,
+    command_qos,
     declare,
     run_node,
     sensor_qos,
@@ -68,7 +68,7 @@ class TrajectoryNode(Node):
             self.motion.command(float(t), sc.plant.supply_pressure_pa / 2.0, sc.plant.supply_pressure_pa / 2.0,
                                 sc.plant.supply_pressure_pa, sc.plant.initial_position_m)
         self.pub_preview = self.create_publisher(ReferencePreview, 'reference/preview', PREVIEW_QOS)
-        self.pub_valve = self.create_publisher(ValveCommand, 'valve_a/command', COMMAND_QOS)
+        self.pub_valve = self.create_publisher(ValveCommand, 'valve_a/command', command_qos(self))
         self.io = StampedAnswers(('est',), self._on_step, after=self._after_step)
         self.rate = watch_inputs(self)
         self.create_subscription(PressureEstimates, 'estimator/pressures', self.io.callback('est', ESTIMATES), qos,
