@@ -260,13 +260,15 @@ def _diagnostics_during(run: Callable[[int], object], name: str) -> tuple[object
     """``run(domain)`` in a thread while this process listens to /diagnostics on that domain; returns
     what ``run`` returned and every (level, message) of node ``name`` heard (a subscriber of
     rig/sample too, graph_support.session_heard: on a loaded machine discovery took long enough to
-    miss the first 7 of 19 ERRORs)."""
+    miss the first 7 of 19 ERRORs). It listens on for a moment after the session: a short lockstep
+    session ends before this node has taken every status it was sent (one callback a turn, among
+    the samples), and without that it once heard 5 of 19 ERRORs."""
     from diagnostic_msgs.msg import DiagnosticArray
 
     heard: list[tuple[int, str]] = []
     result = session_heard(run, 'test_diagnostics', lambda node: node.create_subscription(
         DiagnosticArray, '/diagnostics', lambda m: heard.extend(
-            (s.level[0], s.message) for s in m.status if s.name == name), 100), more=lambda: False)
+            (s.level[0], s.message) for s in m.status if s.name == name), 100))
     return result, heard
 
 
