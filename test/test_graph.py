@@ -122,8 +122,11 @@ def test_real_time_sends_the_commands_best_effort_and_still_records_them(short_s
                                ('sub', 'recorder_node', best_effort)}, seen[topic]
     assert {r for _kind, _node, r in seen['/arc/state']} == {ReliabilityPolicy.RELIABLE.name}
     assert seen['state durability'] == {DurabilityPolicy.TRANSIENT_LOCAL.name}
-    u_b = bag_reader.read(result.bag).data['u_b_v']
-    assert np.mean(np.isfinite(u_b)) > 0.9, np.mean(np.isfinite(u_b))
+    # the recorder hears the best-effort commands: the bag holds one for (nearly) every period the rig had one
+    # in time (a stall of the machine can leave periods with none, which no QoS brings back)
+    recorded = int(np.sum(np.isfinite(bag_reader.read(result.bag).data['u_b_v'])))
+    answered = short_scenario.steps - result.stats['missing_commands']
+    assert recorded >= 0.95 * answered > 0, (recorded, answered)
     with node_and_client('trajectory_node', ['-p', f'scenario_file:={short_scenario.path}'], 'test_qos') as (_p, c):
         end = time.monotonic() + 20
         while not (infos := c.get_publishers_info_by_topic('/valve_a/command')) and time.monotonic() < end:
