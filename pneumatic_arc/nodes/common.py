@@ -67,12 +67,12 @@ PREVIEW_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, histo
 """The reference preview: a few messages a second, kept for a controller that joins late."""
 COMMAND_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-"""Valve commands (``command_qos`` reliable, lockstep) and the controllers' states (always), published and
-recorded: a subscriber that matches a publisher late (the recorder, when a controller was restarted and
-its new process answers at once) still gets the last thousand. A volatile publisher (``ros2 topic pub``)
-reaches the bridge but not the recorder."""
+"""Valve commands with ``command_qos`` reliable (lockstep), published and recorded: a subscriber that
+matches a publisher late (the recorder, when a controller was restarted and its new process answers at
+once) still gets the last thousand. A volatile publisher (``ros2 topic pub``) reaches the bridge but not
+the recorder."""
 STATE_QOS = COMMAND_QOS
-"""The controllers' states (ten periods a message): reliable and transient local in every mode."""
+"""The controllers' states (ten periods a message): the same, reliable and transient local, in every mode."""
 COMMAND_IN_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 """The bridge's valve-command subscription: volatile, a command is for its own period, never replayed."""
 BEST_EFFORT_COMMAND_QOS = RECORDER_BEST_EFFORT_QOS
@@ -151,13 +151,18 @@ class DataclassParameters:
             self._on_change(self.value)
 
 
+def _reliable(node: Node, name: str, streams: str) -> bool:
+    """The read-only parameter ``name`` (reliable | best_effort) of a kind of stream: True for reliable."""
+    choice = declare(node, name, 'reliable', f'{streams}: reliable (lockstep) | best_effort (real time)')
+    if choice not in ('reliable', 'best_effort'):
+        msg = f"{node.get_name()}: {name} must be 'reliable' or 'best_effort', not {choice!r}."
+        raise ValueError(msg)
+    return bool(choice == 'reliable')
+
+
 def sensor_qos(node: Node, *, recorder: bool = False) -> QoSProfile:
     """The QoS of this node's sensor streams, from its read-only parameter ``sensor_qos``."""
-    choice = declare(node, 'sensor_qos', 'reliable', 'sensor streams: reliable (lockstep) | best_effort (real time)')
-    if choice not in ('reliable', 'best_effort'):
-        msg = f"{node.get_name()}: sensor_qos must be 'reliable' or 'best_effort', not {choice!r}."
-        raise ValueError(msg)
-    if choice == 'reliable':
+    if _reliable(node, 'sensor_qos', 'sensor streams'):
         return SENSOR_QOS
     return RECORDER_BEST_EFFORT_QOS if recorder else BEST_EFFORT_SENSOR_QOS
 
@@ -167,11 +172,7 @@ def command_qos(node: Node, *, bridge: bool = False) -> QoSProfile:
     ``command_qos``: ``reliable`` (lockstep: every command, transient local for the recorder) or
     ``best_effort`` (real time). A best-effort bridge hears a reliable publisher too, never the reverse
     (rclpy then warns of incompatible QoS): the session sets every node alike."""
-    choice = declare(node, 'command_qos', 'reliable', 'valve commands: reliable (lockstep) | best_effort (real time)')
-    if choice not in ('reliable', 'best_effort'):
-        msg = f"{node.get_name()}: command_qos must be 'reliable' or 'best_effort', not {choice!r}."
-        raise ValueError(msg)
-    if choice == 'reliable':
+    if _reliable(node, 'command_qos', 'valve commands'):
         return COMMAND_IN_QOS if bridge else COMMAND_QOS
     return BEST_EFFORT_SENSOR_QOS if bridge else BEST_EFFORT_COMMAND_QOS
 
