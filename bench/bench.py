@@ -246,6 +246,7 @@ def bench_sessions(sine: scenario.Scenario, in_process: float) -> None:
               f'without a fresh command, latency p50 {s.get("latency_p50_ms", 0):.2f} / p99 '
               f'{s.get("latency_p99_ms", 0):.2f} ms, loop {s.get("real_time_factor", 0):.3f}x the wall clock, '
               f'{s.get("overruns", 0)} overruns; CPU {_cpu(s)}; {_recorded(out / f"realtime_{i}", steps)}')
+        print(_stages(s, simulated=True))
     bench_rig_link(long, out)
     from pneumatic_arc.bag import reader
     from pneumatic_arc.evaluation.metrics import summarize
@@ -279,9 +280,19 @@ def bench_rig_link(long: scenario.Scenario, out: Path) -> None:
               f'fresh command, latency p50 {t["latency_p50_ms"]:.2f} / p99 {t["latency_p99_ms"]:.2f} ms, '
               f'{t["overruns"]} target overruns, {t["safe_state_periods"]} safe-state periods; CPU {_cpu(r.stats)}, '
               f'the target {t["cpu_ms_per_period"]:.3f} ms a period')
-        stages = r.stats.get('bridge_timing') or {}
-        print('    in the bridge, p50 / p99 [ms]: ' + '; '.join(
-            f'{name.replace("_", " ")} {s["p50_ms"]:.2f} / {s["p99_ms"]:.2f}' for name, s in stages.items()))
+        print(_stages(r.stats, simulated=False))
+
+
+def _stages(stats: dict, *, simulated: bool) -> str:
+    """The bridge's split of its part of each period (rig/bridge_timing.py), p50 / p99 [ms]; for the
+    simulated rig the sample is 'received' at its deadline."""
+    names = {'receipt_to_publication': 'deadline to publication',
+             'publication_to_commands': 'publication to commands taken at the next deadline',
+             'commands_to_sent': 'commands to the simulator'}
+    stages = stats.get('bridge_timing') or {}
+    return '    in the bridge, p50 / p99 [ms]: ' + '; '.join(
+        f'{(names.get(name) if simulated else None) or name.replace("_", " ")} {s["p50_ms"]:.2f} / {s["p99_ms"]:.2f}'
+        for name, s in stages.items())
 
 
 if __name__ == '__main__':

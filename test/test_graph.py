@@ -127,6 +127,13 @@ def test_real_time_sends_the_commands_best_effort_and_still_records_them(short_s
     recorded = int(np.sum(np.isfinite(bag_reader.read(result.bag).data['u_b_v'])))
     answered = short_scenario.steps - result.stats['missing_commands']
     assert recorded >= 0.95 * answered > 0, (recorded, answered)
+    # the simulated rig's sample is due at its deadline, on the bridge's clock: deadline -> rig/sample out ->
+    # the commands taken at the next deadline is one period and the bridge's wake-up (rig/bridge_timing.py)
+    stages = result.stats['bridge_timing']
+    period_ms = short_scenario.period_s * 1e3
+    assert 0.0 < stages['receipt_to_publication']['p50_ms'] < period_ms
+    lap_ms = stages['receipt_to_publication']['p50_ms'] + stages['publication_to_commands']['p50_ms']
+    assert 0.9 * period_ms < lap_ms < 2.0 * period_ms, stages
     with node_and_client('trajectory_node', ['-p', f'scenario_file:={short_scenario.path}'], 'test_qos') as (_p, c):
         end = time.monotonic() + 20
         while not (infos := c.get_publishers_info_by_topic('/valve_a/command')) and time.monotonic() < end:

@@ -122,7 +122,7 @@ class PlantNode(LifecycleNode):
         self._looked_at = 0.0
         """When the loop last looked for a sample (:meth:`on_deadline`, monotonic [s])."""
         self.timing = BridgeTiming()
-        """A remote rig: where the bridge's part of each period goes (rig/bridge_timing.py)."""
+        """Real time: where the bridge's part of each period goes (rig/bridge_timing.py)."""
         self._status = 0
         self._last_measured_b = 0.0
         # a remote rig's bridge is idle from its datagram out to the next sample in: its status goes then

@@ -97,7 +97,8 @@ class Reading:
     truth: Any = None
     """A simulator's true state (``plant_sim.PlantTruth``); None for a real rig."""
     received_s: float | None = None
-    """When the backend had it (monotonic clock [s]) where it came over a link; None in the process."""
+    """When the backend had it (monotonic clock [s]) where it came over a link; a simulator in real time:
+    the sample's due time (its deadline); None in lockstep in the process."""
     arrived_s: float | None = None
     """When it reached the host (monotonic clock [s]: a socket's kernel timestamp), where known."""
 

@@ -1,4 +1,4 @@
-"""Where a remote rig's period goes inside the bridge, measured stage by stage.
+"""Where a rig's period goes inside the bridge, measured stage by stage.
 
 The rig's own statistics give the whole loop (its sample sent, the command answering it back);
 these split the bridge's part of it, each stage a :class:`~pneumatic_arc.realtime.LatencyHistogram`
@@ -12,6 +12,13 @@ these split the bridge's part of it, each stage a :class:`~pneumatic_arc.realtim
 - ``commands_to_sent``: that command -> the command datagram sent to the rig.
 
 What is left of the rig's figure is the link and the rig's own wake-ups.
+
+The simulated rig in real time (``backend:=sim``) has its sample at its due time, the period's
+deadline on the bridge's clock: ``receipt_to_publication`` is then the bridge's wake-up after the
+deadline and its work up to ``rig/sample`` out, ``publication_to_commands`` runs to the next
+deadline, where the bridge takes the commands that came (the graph's time is not in it), and
+``commands_to_sent`` the simulator taking the pair. Every µs of the first is taken from the
+graph's period: the commands answering that sample must be in by the next deadline.
 """
 
 from __future__ import annotations

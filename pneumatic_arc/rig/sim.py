@@ -35,12 +35,13 @@ class SimRig:
         self.applied_v = (math.nan, math.nan)
         """The voltages held over the last period (NaN before the first)."""
 
-    def sample(self, status: int = 0) -> Reading:
-        """Sample every sensor now (draws the sensor noise), with the true state beside it."""
+    def sample(self, status: int = 0, due_s: float | None = None) -> Reading:
+        """Sample every sensor now (draws the sensor noise), with the true state beside it; ``due_s``: the
+        sample's instant on the host's monotonic clock, where the rig keeps the wall clock (real time)."""
         m = self.plant.measure()
         return Reading(self.index, self.index * self.period_ns, m.pressure_a_pa, m.pressure_b_pa,
                        m.supply_pressure_pa, m.position_m, m.velocity_m_per_s, status, *self.applied_v,
-                       truth=self.plant.truth())
+                       truth=self.plant.truth(), received_s=due_s)
 
     def hold(self, valve_a_v: float, valve_b_v: float, periods: int = 1) -> None:
         """Hold both voltages for ``periods`` periods."""
@@ -95,7 +96,9 @@ class SimBackend(Backend):
         if self.rig.index >= self.rig.periods:
             self.finished = True
             return None
-        return self.rig.sample((STATUS_OVERRUN if periods > 1 else 0) | (STATUS_SAFE_STATE if self._safe else 0))
+        # received at its due time: the bridge's timing then splits the deadline -> rig/sample out (its wake-up)
+        return self.rig.sample((STATUS_OVERRUN if periods > 1 else 0) | (STATUS_SAFE_STATE if self._safe else 0),
+                               due_s=self._t0 + self.rig.index * self.rig.period_s)
 
     def next_due(self) -> float:
         if self._t0 is None or self.finished:
