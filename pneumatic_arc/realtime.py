@@ -9,6 +9,10 @@ refuses it (an unprivileged user gets a one-line warning and the default schedul
 - ``gc.freeze()`` after start-up and a high threshold for the youngest generation, so a
   collection pause is rare and short (the loop allocates few objects a period);
 - CPU affinity;
+- the loop thread's timer slack (``prctl(PR_SET_TIMERSLACK)``): how much later than asked the
+  kernel may end its timed waits, 50 µs by default on Linux for a thread of the normal policy
+  (SCHED_FIFO has none). A loop that sleeps to its deadlines (the bridge's executor, the
+  reference target's select) wakes that much late; 1 µs by default here;
 - SCHED_IDLE for every thread of the process (``background``): it then runs only on CPU time
   that no thread of the normal or a real-time policy wants, so its work never delays a period's.
   A real-time session runs its recorder so (README, "Through the node graph"); Linux keeps the
@@ -28,6 +32,8 @@ import numpy as np
 
 MCL_CURRENT = 1
 MCL_FUTURE = 2
+PR_SET_TIMERSLACK = 29
+PR_GET_TIMERSLACK = 30
 GC_THRESHOLD = 100_000
 """Generation-0 threshold in the loop (CPython's default is 700)."""
 
@@ -44,6 +50,8 @@ class RealtimeRequest:
     """CPU affinity; empty keeps every CPU."""
     background: bool = False
     """SCHED_IDLE for every thread (module docstring); excludes ``priority``."""
+    timer_slack_ns: int = 1000
+    """The loop thread's timer slack [ns] (module docstring); 0 keeps the system's (Linux: 50 000)."""
 
     def __post_init__(self) -> None:
         if self.background and self.priority:
@@ -51,6 +59,9 @@ class RealtimeRequest:
             raise ValueError(msg)
         if not 0 <= self.priority <= 98:
             msg = f'realtime_priority = {self.priority} is impossible: it must be 0 (off) or 1..98.'
+            raise ValueError(msg)
+        if self.timer_slack_ns < 0:
+            msg = f'timer_slack_ns = {self.timer_slack_ns} is impossible: it must be 0 (the system\'s) or more.'
             raise ValueError(msg)
         online = os.cpu_count() or 1
         bad = [c for c in self.cpus if not 0 <= c < online]
@@ -68,12 +79,15 @@ class RealtimeReport:
     memory_locked: bool = False
     gc_frozen: bool = False
     cpus: tuple[int, ...] = ()
+    timer_slack_ns: int = 0
+    """The loop thread's timer slack [ns] as the kernel reports it afterwards."""
     refused: list[str] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, object]:
         """Plain values (JSON, diagnostics)."""
         return {'scheduler': self.scheduler, 'priority': self.priority, 'memory_locked': self.memory_locked,
-                'gc_frozen': self.gc_frozen, 'cpus': list(self.cpus), 'refused': list(self.refused)}
+                'gc_frozen': self.gc_frozen, 'cpus': list(self.cpus), 'timer_slack_ns': self.timer_slack_ns,
+                'refused': list(self.refused)}
 
 
 def set_up(request: RealtimeRequest) -> RealtimeReport:
@@ -85,8 +99,11 @@ def set_up(request: RealtimeRequest) -> RealtimeReport:
             report.cpus = tuple(sorted(os.sched_getaffinity(0)))
         except OSError as exc:
             report.refused.append(f'cpu affinity {list(request.cpus)}: {exc.strerror}')
+    libc = _libc()
+    if request.timer_slack_ns and libc.prctl(PR_SET_TIMERSLACK, request.timer_slack_ns, 0, 0, 0) != 0:
+        report.refused.append(f'timer slack {request.timer_slack_ns} ns: {os.strerror(ctypes.get_errno())}')
+    report.timer_slack_ns = timer_slack_ns()
     if request.lock_memory:
-        libc = ctypes.CDLL(ctypes.util.find_library('c') or 'libc.so.6', use_errno=True)
         if libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0:
             report.memory_locked = True
         else:
@@ -110,6 +127,15 @@ def set_up(request: RealtimeRequest) -> RealtimeReport:
         gc.set_threshold(GC_THRESHOLD, 50, 100)
         report.gc_frozen = True
     return report
+
+
+def timer_slack_ns() -> int:
+    """The calling thread's timer slack [ns] (``prctl(PR_GET_TIMERSLACK)``)."""
+    return int(_libc().prctl(PR_GET_TIMERSLACK, 0, 0, 0, 0))
+
+
+def _libc() -> ctypes.CDLL:
+    return ctypes.CDLL(ctypes.util.find_library('c') or 'libc.so.6', use_errno=True)
 
 
 class CpuMeter:

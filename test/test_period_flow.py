@@ -102,6 +102,29 @@ def test_cpu_meter_counts_from_warm_up_and_real_time_request_is_validated() -> N
         RealtimeRequest(cpus=(4096,))
     with pytest.raises(ValueError, match='exclude each other'):
         RealtimeRequest(background=True, priority=10)
+    with pytest.raises(ValueError, match='timer_slack_ns = -1 is impossible'):
+        RealtimeRequest(timer_slack_ns=-1)
+
+
+def test_the_timer_slack_asked_for_is_the_one_the_kernel_reports_for_the_thread() -> None:
+    """The kernel's own account (/proc/<pid>/timerslack_ns) must show what the set-up asked for, and 0
+    must leave the inherited slack alone. In child processes, since it changes the thread."""
+    code = '''
+import sys
+from pneumatic_arc.realtime import RealtimeRequest, set_up
+report = set_up(RealtimeRequest(timer_slack_ns=int(sys.argv[1]), freeze_gc=False))
+with open('/proc/self/timerslack_ns') as f:
+    print(report.timer_slack_ns, int(f.read()), report.refused)
+'''
+    def run(ns: int) -> list[str]:
+        out = subprocess.run([sys.executable, '-c', code, str(ns)], capture_output=True, text=True, check=True,
+                             timeout=60)
+        return out.stdout.strip().split(maxsplit=2)
+
+    with open('/proc/self/timerslack_ns') as f:
+        inherited = int(f.read())
+    assert run(1000) == ['1000', '1000', '[]']
+    assert run(0) == [str(inherited), str(inherited), '[]']
 
 
 def test_background_puts_every_thread_of_the_process_on_sched_idle() -> None:

@@ -210,8 +210,8 @@ def declare_checked(node: Node, name: str, default: Any, descriptor: ParameterDe
 class Runtime:
     """Every node's process-level parameters: its real-time set-up and where its statistics go.
 
-    ``realtime_priority``, ``background``, ``lock_memory``, ``freeze_gc``, ``cpu_affinity``
-    (read-only) choose the set-up of :mod:`pneumatic_arc.realtime`; ``stats_file`` gets the
+    ``realtime_priority``, ``background``, ``lock_memory``, ``freeze_gc``, ``cpu_affinity``,
+    ``timer_slack_ns`` (read-only) choose the set-up of :mod:`pneumatic_arc.realtime`; ``stats_file`` gets the
     node's statistics (CPU per period in steady state, what the set-up got, and what the node
     adds) as JSON at the end.
     """
@@ -224,6 +224,8 @@ class Runtime:
         lock = declare(node, 'lock_memory', False, 'mlockall the process (no page faults in the loop)')
         freeze = declare(node, 'freeze_gc', True, 'gc.freeze() after start-up and a high gen-0 threshold')
         cpus = declare(node, 'cpu_affinity', '', 'CPUs for the process, e.g. "1" or "0,1"; empty: all')
+        slack = declare(node, 'timer_slack_ns', RealtimeRequest.timer_slack_ns,
+                        'how late the kernel may end the loop thread\'s timed waits [ns]; 0: the system\'s (50 000)')
         self.stats_file = declare(node, 'stats_file', '', 'write this node\'s statistics (JSON) here at the end')
         try:
             wanted = tuple(int(c) for c in str(cpus).replace(' ', '').split(',') if c)
@@ -232,7 +234,7 @@ class Runtime:
             raise ValueError(msg) from None
         try:
             self.request = RealtimeRequest(priority=int(priority), lock_memory=bool(lock), freeze_gc=bool(freeze),
-                                           cpus=wanted, background=bool(background))
+                                           cpus=wanted, background=bool(background), timer_slack_ns=int(slack))
         except ValueError as exc:
             raise ValueError(f'{node.get_name()}: {exc}') from None
         self.report: RealtimeReport | None = None
@@ -260,6 +262,7 @@ class Runtime:
             return {}
         return {'scheduler': f'{r.scheduler}' + (f' {r.priority}' if r.priority else ''),
                 'memory_locked': str(r.memory_locked), 'gc_frozen': str(r.gc_frozen),
+                'timer_slack_ns': str(r.timer_slack_ns),
                 'cpu_ms_per_period': 'n/a' if self.cpu.ms_per_period is None else f'{self.cpu.ms_per_period:.3f}'}
 
     def write_stats(self) -> None:
