@@ -288,10 +288,10 @@ def _stages(stats: dict, *, simulated: bool) -> str:
     simulated rig the sample is 'received' at its deadline."""
     names = {'receipt_to_publication': 'deadline to publication',
              'publication_to_commands': 'publication to commands taken at the next deadline',
-             'commands_to_sent': 'commands to the simulator'}
+             'commands_to_sent': 'commands to the simulator'} if simulated else {}
     stages = stats.get('bridge_timing') or {}
     return '    in the bridge, p50 / p99 [ms]: ' + '; '.join(
-        f'{(names.get(name) if simulated else None) or name.replace("_", " ")} {s["p50_ms"]:.2f} / {s["p99_ms"]:.2f}'
+        f'{names.get(name, name.replace("_", " "))} {s["p50_ms"]:.2f} / {s["p99_ms"]:.2f}'
         for name, s in stages.items())
 
 

@@ -11,8 +11,8 @@ refuses it (an unprivileged user gets a one-line warning and the default schedul
 - CPU affinity;
 - the loop thread's timer slack (``prctl(PR_SET_TIMERSLACK)``): how much later than asked the
   kernel may end its timed waits, 50 µs by default on Linux for a thread of the normal policy
-  (SCHED_FIFO has none). A loop that sleeps to its deadlines (the bridge's executor, the
-  reference target's select) wakes that much late; 1 µs by default here;
+  (SCHED_FIFO has none). A loop that sleeps to its deadlines (the bridge's executor) wakes up to
+  that much late; 1 µs by default here;
 - SCHED_IDLE for every thread of the process (``background``): it then runs only on CPU time
   that no thread of the normal or a real-time policy wants, so its work never delays a period's.
   A real-time session runs its recorder so (README, "Through the node graph"); Linux keeps the
