@@ -87,7 +87,7 @@ class SimBackend(Backend):
         if self._t0 is None or self.finished:
             return None
         now = time.monotonic()
-        if now < self._t0 + (self.rig.index + 1) * self.rig.period_s:
+        if now < self._due_s(self.rig.index + 1):
             return None
         # whole periods that have really passed since the last sample (not past the end): >1 is an overrun
         k = self.rig.index
@@ -98,12 +98,17 @@ class SimBackend(Backend):
             return None
         # received at its due time: the bridge's timing then splits the deadline -> rig/sample out (its wake-up)
         return self.rig.sample((STATUS_OVERRUN if periods > 1 else 0) | (STATUS_SAFE_STATE if self._safe else 0),
-                               due_s=self._t0 + self.rig.index * self.rig.period_s)
+                               due_s=self._due_s(self.rig.index))
 
     def next_due(self) -> float:
         if self._t0 is None or self.finished:
             return math.inf
-        return self._t0 + (self.rig.index + 1) * self.rig.period_s
+        return self._due_s(self.rig.index + 1)
+
+    def _due_s(self, index: int) -> float:
+        """When sample ``index`` is due on the monotonic clock [s] (the clock runs from the first answer)."""
+        assert self._t0 is not None
+        return self._t0 + index * self.rig.period_s
 
     def write(self, index: int, valve_a_v: float, valve_b_v: float, *, safe: bool = False) -> None:
         self.link.commands_sent += 1
