@@ -103,6 +103,46 @@ def test_a_weighed_scenario_counts_its_weight_in_the_cost_and_bad_weights_are_re
         assert len(done.stderr.strip().splitlines()) == 1
 
 
+def test_a_goal_scores_the_figure_it_names_on_the_seed_it_names(tmp_path: Path) -> None:
+    """``tuning.Goal``: the true mean or peak [kPa] of the run at the scenario's own seed (here read
+    straight off the run's table), or for 'aims' the largest of mean, peak and TV over their limits,
+    the largest over the runs; J on the tuning seeds by default; a search with a goal reports
+    as its lowest the figure its best values give, and keeps a study of its own in a journal."""
+    import numpy as np
+
+    from pneumatic_arc.experiment import optuna_search, runner
+
+    sc = short(tmp_path)
+    cfg = config_file.load(config_file.session_file('arc'))
+    data = runner.run(sc, 'arc', config=cfg).data
+    window = data['time_s'] >= sc.metrics_start_s
+    error = np.abs(data['p_b_true_pa'] - data['p_b_desired_pa'])[window]
+    work: tuning.Work = ('arc', [sc], cfg, {}, [1.0])
+    own = tuning.Goal('true_mean', seed_offset=0)
+    assert tuning.evaluate(work, own) == pytest.approx(error.mean() / 1000.0, rel=1e-12)
+    assert tuning.evaluate(work, tuning.Goal('true_peak', seed_offset=0)) == pytest.approx(error.max() / 1000.0,
+                                                                                        rel=1e-12)
+    u, t = data['u_b_v'][window], data['time_s'][window]
+    tv = np.abs(np.diff(u)).sum() / (t[-1] - t[0])
+    mean, peak = error.mean() / 1000.0, error.max() / 1000.0
+    # 'aims': the largest figure / limit of a run, the largest over the runs
+    cases = (((2 * mean, 2 * peak, 2 * tv), 0.5), ((mean, peak / 4, tv), 4.0), ((mean, peak, tv / 3), 3.0))
+    for lims, expected in cases:
+        aims = tuning.Goal('aims', seed_offset=0, limits=(lims, (10 * mean, 10 * peak, 10 * tv)))
+        assert tuning.evaluate(('arc', [sc, sc], cfg, {}, [1.0, 1.0]), aims) == pytest.approx(expected, rel=1e-9)
+    with pytest.raises(ValueError, match='one limit triple a run'):
+        tuning.evaluate(work, tuning.Goal('aims', seed_offset=0, limits=()))
+    tuned = runner.run(sc, 'arc', seed=sc.seed + tuning.TUNING_SEED_OFFSET, config=cfg)
+    assert tuning.evaluate(work) == tuning.cost_of(tuned) != tuning.evaluate(work, tuning.Goal('cost', seed_offset=0))
+    trials = optuna_search.tune('arc', [sc], cfg, budget=4, seed=1, batch=2, goal=own,
+                                start=tuning.config_in_box('arc', cfg))
+    best = min(trials, key=lambda tr: tr.cost)
+    assert trials[0].cost == pytest.approx(error.mean() / 1000.0, rel=1e-12)
+    assert best.cost == tuning.evaluate(('arc', [sc], cfg, best.values, [1.0]), own)
+    assert optuna_search.study_name('arc', 'cmaes', 1, 2, [sc]) == optuna_search.study_name(
+        'arc', 'cmaes', 1, 2, [sc], goal=tuning.COST) != optuna_search.study_name('arc', 'cmaes', 1, 2, [sc], goal=own)
+
+
 @pytest.mark.parametrize('sampler', ['cmaes', 'tpe'])
 def test_optuna_search_is_seeded_starts_at_the_defaults_and_does_not_depend_on_jobs(sampler: str,
                                                                                    tmp_path: Path) -> None:
@@ -136,7 +176,8 @@ def test_optuna_study_resumes_from_its_journal_and_a_failed_candidate_is_a_faile
     found: list[int] = []
     calls: list[dict[str, float]] = []
 
-    def fails_every_other(args: tuple[Any, ...]) -> float:
+    def fails_every_other(args: tuple[Any, ...], goal: tuning.Goal = tuning.COST) -> float:
+        assert goal == tuning.COST
         calls.append(args[3])
         return math.inf if len(calls) % 2 else 1.0
 

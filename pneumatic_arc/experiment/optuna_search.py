@@ -14,6 +14,7 @@ uninterrupted run's: the sampler's random state starts again).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 import warnings
@@ -24,18 +25,21 @@ from typing import Any
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import engine
 from pneumatic_arc.experiment.scenario import Scenario
-from pneumatic_arc.experiment.tuning import Trial, Work, defaults_in_box, evaluate, search_space
+from pneumatic_arc.experiment.tuning import COST, Goal, Trial, Work, defaults_in_box, evaluate, search_space
 
 SAMPLERS = ('cmaes', 'tpe')
 DEFAULT_BATCH = 8
 
 
 def study_name(kind: str, sampler: str, seed: int, batch: int, scenarios: Sequence[Scenario],
-               start: dict[str, float] | None = None, weights: Sequence[float] | None = None) -> str:
+               start: dict[str, float] | None = None, weights: Sequence[float] | None = None,
+               goal: Goal = COST) -> str:
     """A name that changes with anything that changes the search: a journal holds one study per command."""
     what = '|'.join(f'{sc.name}:{sc.duration_s}:{sc.seed}:{sc.plant}' for sc in scenarios) + f'|{start}'
     if weights is not None and any(w != 1.0 for w in weights):  # unweighted: the name of before weights
         what += f'|{list(weights)}'
+    if goal != COST:  # the tuner's: the name of before goals
+        what += f'|{goal}'
     digest = hashlib.sha256(what.encode()).hexdigest()[:12]
     return f'pneumatic_arc-{kind}-{sampler}-seed{seed}-batch{batch}-{digest}'
 
@@ -45,10 +49,11 @@ def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerCo
          batch: int = DEFAULT_BATCH,
          storage: Path | None = None, progress: Callable[[int, Trial, Trial], None] | None = None,
          resumed: Callable[[int], None] | None = None, start: dict[str, float] | None = None,
-         weights: Sequence[float] | None = None) -> list[Trial]:
+         weights: Sequence[float] | None = None, goal: Goal = COST) -> list[Trial]:
     """Every finished trial in order (failed ones cost infinity); the best is ``min(trials, key=cost)``.
     ``start`` (default: the code's defaults) is trial 0 and, for CMA-ES, the search's initial mean.
-    ``weights``: one per scenario, as :func:`tuning.evaluate` takes them (default all 1)."""
+    ``weights``: one per scenario, as :func:`tuning.evaluate` takes them (default all 1); ``goal``:
+    what a trial's cost is (:class:`tuning.Goal`, default J on the tuning seeds)."""
     runs_weights = list(weights) if weights is not None else [1.0] * len(scenarios)
     import optuna
     from optuna.distributions import BaseDistribution, FloatDistribution
@@ -68,7 +73,7 @@ def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerCo
     if storage is not None:
         from optuna.storages.journal import JournalFileBackend
         kept = optuna.storages.JournalStorage(JournalFileBackend(str(storage)))
-    name = study_name(kind, sampler, seed, batch, scenarios, start, runs_weights)
+    name = study_name(kind, sampler, seed, batch, scenarios, start, runs_weights, goal)
     study = optuna.create_study(study_name=name, storage=kept, sampler=chosen, direction='minimize',
                                 load_if_exists=True)
     for stale in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
@@ -85,7 +90,7 @@ def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerCo
             asked = [study.ask(space) for _ in range(min(batch, budget - len(trials)))]
             values = [{n: float(f'{t.params[n]:.6g}') for n in space} for t in asked]
             work: list[Work] = [(kind, list(scenarios), cfg, v, runs_weights) for v in values]
-            for t, v, c in zip(asked, values, run(evaluate, work), strict=True):
+            for t, v, c in zip(asked, values, run(functools.partial(evaluate, goal=goal), work), strict=True):
                 if math.isfinite(c):
                     study.tell(t, c)
                 else:

@@ -11,7 +11,10 @@ A run that saturates more than half the time, or yields a non-finite error, cost
 The candidate's cost is the weighted mean of its runs' J, each run's weight 1 unless the command
 weighs a scenario's run on its own plant otherwise (``tune --weight FILE=W``).
 Tuning runs use seed ``scenario.seed + 1000`` so the reported runs (the scenario's own seed) see
-a noise realisation the tuner never saw. Plant variants (``tune --plant-variant``) add copies of
+a noise realisation the tuner never saw. A :class:`Goal` other than :data:`COST` makes the same
+search minimise one true figure instead of J, optionally on the scenarios' own seeds: not to tune
+(J is what both controllers are tuned on) but to ask how low a figure can go at all
+(``bench/aim_bounds.py``). Plant variants (``tune --plant-variant``) add copies of
 every scenario on a changed plant, so gains are scored on the nominal rig and on rigs the
 controllers are not told about (robust tuning), the same set for both controllers.
 """
@@ -23,7 +26,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -116,8 +119,29 @@ class Trial:
     cost: float
 
 
-def cost_of(result: runner.RunResult) -> float:
-    """J of one run (see module docstring)."""
+@dataclass(frozen=True)
+class Goal:
+    """What a search minimises, run by run: ``'cost'`` (J, module docstring), ``'true_mean'`` or
+    ``'true_peak'`` (the true error's mean or peak [kPa], nothing else), or ``'aims'``: the largest
+    of true mean / limit, true peak / limit and TV / limit, with one (true mean [kPa], true peak
+    [kPa], TV(u) [V/s]) of ``limits`` for each run (below 1: the run stays inside all three). Each run
+    on seed ``scenario.seed + seed_offset`` (0: the seed every result is quoted on). The candidate's
+    figure is the runs' weighted mean, for ``'aims'`` their largest."""
+
+    figure: Literal['cost', 'true_mean', 'true_peak', 'aims'] = 'cost'
+    seed_offset: int = TUNING_SEED_OFFSET
+    limits: tuple[tuple[float, float, float], ...] = ()
+
+
+COST = Goal()
+"""The tuner's goal: J on the tuning seeds."""
+
+
+def cost_of(result: runner.RunResult, figure: str = 'cost',
+            limits: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> float:
+    """J of one run (see module docstring), or the figure ``figure`` of :class:`Goal` (``limits``
+    for ``'aims'``); infinity for a run that saturates more than half the time or yields a
+    non-finite figure."""
     sc = result.scenario
     m = summarize_scenario(result.data, sc)
     true = m['true']
@@ -127,6 +151,12 @@ def cost_of(result: runner.RunResult) -> float:
     assert isinstance(saturated, float) and isinstance(tv, float)
     if not all(math.isfinite(v) for v in (mean, peak, tv)) or saturated > 0.5:
         return math.inf
+    if figure == 'true_mean':
+        return mean / 1000.0
+    if figure == 'true_peak':
+        return peak / 1000.0
+    if figure == 'aims':
+        return max(mean / 1000.0 / limits[0], peak / 1000.0 / limits[1], tv / limits[2])
     return mean / 1000.0 + 0.2 * peak / 1000.0 + 0.01 * tv
 
 
@@ -134,18 +164,22 @@ Work = tuple[str, list[Scenario], config_file.ControllerConfig, dict[str, float]
 """One candidate for a worker: controller, scenarios, base file, searched values, the runs' weights."""
 
 
-def evaluate(args: Work) -> float:
-    """Weighted mean cost of one candidate over the scenarios (a process-pool worker)."""
+def evaluate(args: Work, goal: Goal = COST) -> float:
+    """Weighted mean cost of one candidate over the scenarios (a process-pool worker), or of the
+    figure another ``goal`` names."""
     kind, scenarios, base, values, weights = args
+    if goal.figure == 'aims' and len(goal.limits) != len(scenarios):
+        msg = f"Goal 'aims' needs one limit triple a run: {len(goal.limits)} for {len(scenarios)} runs."
+        raise ValueError(msg)
     cfg = apply(base, kind, values)
     costs = []
-    for sc in scenarios:
+    for i, sc in enumerate(scenarios):
         try:
-            result = runner.run(sc, kind, seed=sc.seed + TUNING_SEED_OFFSET, config=cfg)  # type: ignore[arg-type]
+            result = runner.run(sc, kind, seed=sc.seed + goal.seed_offset, config=cfg)  # type: ignore[arg-type]
         except (ValueError, FloatingPointError):
             return math.inf
-        costs.append(cost_of(result))
-    return float(np.average(costs, weights=weights))
+        costs.append(cost_of(result, goal.figure, *goal.limits[i:i + 1]))
+    return max(costs) if goal.figure == 'aims' else float(np.average(costs, weights=weights))
 
 
 def weights_of(scenarios: Sequence[Scenario], weighed: dict[int, float] | None) -> list[float]:
