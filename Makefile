@@ -10,7 +10,7 @@ SOURCES := $(shell find msg_defs pneumatic_arc plant_sim config launch resource 
              -not -path '*/__pycache__/*' -not -name '*.pyc' 2>/dev/null) package.xml setup.py setup.cfg
 RUN := source ./env.sh >/dev/null &&
 
-.PHONY: setup demo test lint unit bench robustness kalman-input tuning-procedure spool-play noise-floor peaks seed-spread play-decision soak clean
+.PHONY: setup demo test lint unit bench robustness kalman-input tuning-procedure spool-play noise-floor peaks seed-spread play-decision aim-bounds soak clean
 setup: $(BUILD_STAMP)
 	@echo "setup: up to date (.venv and install/ match requirements.txt and the sources)"
 
@@ -67,6 +67,9 @@ seed-spread: setup
 
 play-decision: setup
 	$(RUN) python bench/play_decision.py
+
+aim-bounds: setup
+	$(RUN) python bench/aim_bounds.py
 
 soak: setup
 	$(RUN) python bench/soak.py
