@@ -30,7 +30,8 @@ import sys
 import time
 from pathlib import Path
 
-from plant_sim.param_spec import with_overrides
+import noise_floor
+
 from pneumatic_arc.evaluation.metrics import TrueFigures, true_figures
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import optuna_search, runner, tuning
@@ -70,8 +71,7 @@ def lowest(scenarios: list[Scenario], cfg: config_file.ControllerConfig, goal: t
     trials = optuna_search.tune('arc', scenarios, cfg, budget=budget, sampler='cmaes', seed=0, jobs=jobs,
                                 start=tuning.config_in_box('arc', cfg), goal=goal, progress=progress)
     best = min(trials, key=lambda tr: tr.cost)
-    first = next(i for i, tr in enumerate(trials) if tr.cost == best.cost)
-    return best, first, tuning.apply(cfg, 'arc', best.values)
+    return best, trials.index(best), tuning.apply(cfg, 'arc', best.values)
 
 
 def main() -> None:
@@ -118,10 +118,9 @@ def main() -> None:
         runs = [figures(sc, 'arc', found).cell() for sc in references]
         print(f'| {label} | {best.cost:.3f} ({first}) | {runs[0]} | {runs[1]} | '
               f'{"yes" if best.cost < 1.0 else "no"} |', flush=True)
-    step = references[0]
-    perfect = dataclasses.replace(step, plant=with_overrides(step.plant, PERFECT_SENSORS, 'perfect sensors'))
-    cfg = tuning.apply(shipped['arc'], 'arc', {'valve_hysteresis_v': 0.0})
-    best, first, found = lowest([perfect], cfg, tuning.Goal('true_peak', seed_offset=0), args.budget, args.jobs,
+    perfect = noise_floor.plant_copy(references[0], PERFECT_SENSORS)
+    best, first, found = lowest([perfect], noise_floor.no_inverse(shipped['arc'], 'arc'),
+                                tuning.Goal('true_peak', seed_offset=0), args.budget, args.jobs,
                                 'step true_peak, perfect sensors')
     print(f'\n3. step_moving with perfect sensors and no play (inverse off), true peak alone: lowest '
           f'{best.cost:.3f} kPa (trial {first}), that run {figures(perfect, "arc", found).cell()}')

@@ -137,8 +137,7 @@ COST = Goal()
 """The tuner's goal: J on the tuning seeds."""
 
 
-def cost_of(result: runner.RunResult, figure: str = 'cost',
-            limits: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> float:
+def cost_of(result: runner.RunResult, figure: str = 'cost', limits: tuple[float, float, float] | None = None) -> float:
     """J of one run (see module docstring), or the figure ``figure`` of :class:`Goal` (``limits``
     for ``'aims'``); infinity for a run that saturates more than half the time or yields a
     non-finite figure."""
@@ -156,6 +155,7 @@ def cost_of(result: runner.RunResult, figure: str = 'cost',
     if figure == 'true_peak':
         return peak / 1000.0
     if figure == 'aims':
+        assert limits is not None, "figure 'aims' needs the run's limits"
         return max(mean / 1000.0 / limits[0], peak / 1000.0 / limits[1], tv / limits[2])
     return mean / 1000.0 + 0.2 * peak / 1000.0 + 0.01 * tv
 
@@ -178,7 +178,7 @@ def evaluate(args: Work, goal: Goal = COST) -> float:
             result = runner.run(sc, kind, seed=sc.seed + goal.seed_offset, config=cfg)  # type: ignore[arg-type]
         except (ValueError, FloatingPointError):
             return math.inf
-        costs.append(cost_of(result, goal.figure, *goal.limits[i:i + 1]))
+        costs.append(cost_of(result, goal.figure, goal.limits[i] if goal.limits else None))
     return max(costs) if goal.figure == 'aims' else float(np.average(costs, weights=weights))
 
 
