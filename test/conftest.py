@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import random
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -29,3 +32,17 @@ def short_scenario(tmp_path: Path) -> scenario.Scenario:
     path = tmp_path / 'short.yaml'
     path.write_text(SHORT)
     return scenario.load(path)
+
+
+@pytest.fixture
+def ros_domain(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
+    """rclpy initialised on a domain of its own, localhost only, shut down afterwards."""
+    import rclpy
+
+    monkeypatch.setitem(os.environ, 'ROS_DOMAIN_ID', str(random.SystemRandom().randint(100, 200)))
+    monkeypatch.setitem(os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    rclpy.init()
+    try:
+        yield
+    finally:
+        rclpy.shutdown()

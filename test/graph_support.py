@@ -60,7 +60,7 @@ def session_heard(run: Callable[[int], object], name: str, listen: Callable[[Any
     import rclpy
     from pneumatic_arc_msgs.msg import RigSample
 
-    from pneumatic_arc.nodes.common import BEST_EFFORT_SENSOR_QOS
+    from pneumatic_arc.nodes.qos import BEST_EFFORT_SENSOR_QOS
 
     domain = random.SystemRandom().randint(1, 200)
     node, saved = enter_domain(session.session_environment(domain), name)

@@ -40,7 +40,7 @@ def test_a_silent_controller_that_was_charging_stops_the_charging_within_the_tim
     from diagnostic_msgs.msg import DiagnosticArray
     from pneumatic_arc_msgs.msg import RigSample, RigTruth, ValveCommand
 
-    from pneumatic_arc.nodes.common import BEST_EFFORT_SENSOR_QOS, COMMAND_QOS
+    from pneumatic_arc.nodes.qos import BEST_EFFORT_SENSOR_QOS, COMMAND_QOS
 
     path = short_file(tmp_path, 3.0)
     path.write_text(path.read_text().replace('travel_m: 0.1', 'travel_m: 0.0'))  # the piston held still
@@ -128,7 +128,7 @@ def test_recorder_killed_at_a_random_moment_loses_at_most_a_second(tmp_path: Pat
     from pneumatic_arc_msgs.msg import ValveCommand
 
     from pneumatic_arc.bag.repair import repair
-    from pneumatic_arc.nodes.common import COMMAND_QOS
+    from pneumatic_arc.nodes.qos import COMMAND_QOS
 
     path = short_file(tmp_path, 40.0, 30.0)
     sc = scenario.load(path)
@@ -202,7 +202,7 @@ def test_real_time_statistics_count_what_a_slow_controller_did(tmp_path: Path) -
     import rclpy
     from pneumatic_arc_msgs.msg import RigSample, ValveCommand
 
-    from pneumatic_arc.nodes.common import BEST_EFFORT_SENSOR_QOS, COMMAND_QOS
+    from pneumatic_arc.nodes.qos import BEST_EFFORT_SENSOR_QOS, COMMAND_QOS
 
     delay_s = 0.0005
     path = short_file(tmp_path, 3.0)
@@ -433,7 +433,8 @@ def test_kalman_node_rejects_wild_readings_counts_them_and_warns(tmp_path: Path)
     from pneumatic_arc_msgs.msg import PressureEstimates, RigSample
     from std_msgs.msg import Header
 
-    from pneumatic_arc.nodes.common import SENSOR_QOS, stamp
+    from pneumatic_arc.nodes.messages import stamp
+    from pneumatic_arc.nodes.qos import SENSOR_QOS
 
     path = short_file(tmp_path, 3.0)
     wild = {50: float('nan'), 120: 1e308, 121: -5.0, 300: float('inf')}
@@ -485,7 +486,8 @@ def test_a_model_driven_filter_warns_when_the_rig_reports_no_applied_voltage(tmp
     from pneumatic_arc_msgs.msg import PressureEstimates, RigSample
     from std_msgs.msg import Header
 
-    from pneumatic_arc.nodes.common import SENSOR_QOS, stamp
+    from pneumatic_arc.nodes.messages import stamp
+    from pneumatic_arc.nodes.qos import SENSOR_QOS
 
     path = short_file(tmp_path, 3.0)
     args = ['-p', f'scenario_file:={path}', '-p', 'model_input:=true']

@@ -189,7 +189,8 @@ def test_arc_node_takes_a_valid_gain_and_refuses_an_invalid_one(short_scenario: 
     from pneumatic_arc.control.arc import ArcController, ArcParams
     from pneumatic_arc.control.area_map import AreaMap
     from pneumatic_arc.control.chamber_model import ChamberModel
-    from pneumatic_arc.nodes.common import COMMAND_QOS, PREVIEW_QOS, SENSOR_QOS, stamp
+    from pneumatic_arc.nodes.messages import stamp
+    from pneumatic_arc.nodes.qos import COMMAND_QOS, PREVIEW_QOS, SENSOR_QOS
 
     with node_and_client('arc_node', ['-p', f'scenario_file:={short_scenario.path}'], 'test_client') as (_, node):
         commands: dict[int, float] = {}
@@ -361,7 +362,7 @@ class _Chaos:
     def __init__(self, node: object) -> None:
         from pneumatic_arc_msgs.msg import PressureEstimates, RigSample
 
-        from pneumatic_arc.nodes.common import SENSOR_QOS
+        from pneumatic_arc.nodes.qos import SENSOR_QOS
 
         self.sent = 0
         self.previous: dict[str, object] = {}

@@ -1,30 +1,11 @@
 """The nodes' helpers against rclpy itself: a taken subscription and the EventsExecutor (it never
 calls it back, and what it received is there to take: nodes/inputs.py relies on both), the loop
-logger's lines on /rosout and the deferred /diagnostics (nodes/common.py)."""
+logger's lines on /rosout (nodes/loop_log.py) and the deferred /diagnostics (nodes/diagnostics.py)."""
 
 from __future__ import annotations
 
 import itertools
-import os
-import random
 import time
-from collections.abc import Iterator
-
-import pytest
-
-
-@pytest.fixture
-def ros_domain(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
-    """rclpy initialised on a domain of its own, localhost only, shut down afterwards."""
-    import rclpy
-
-    monkeypatch.setitem(os.environ, 'ROS_DOMAIN_ID', str(random.SystemRandom().randint(100, 200)))
-    monkeypatch.setitem(os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    rclpy.init()
-    try:
-        yield
-    finally:
-        rclpy.shutdown()
 
 
 def test_the_events_executor_never_calls_a_taken_subscription_back(ros_domain: None) -> None:
@@ -62,14 +43,14 @@ def test_the_events_executor_never_calls_a_taken_subscription_back(ros_domain: N
 
 
 def test_the_loop_logger_reaches_rosout_as_the_nodes_own_lines_do(ros_domain: None) -> None:
-    """LoopLogger calls rcutils directly (nodes/common.py): its lines must arrive on /rosout with the
+    """LoopLogger calls rcutils directly (nodes/loop_log.py): its lines must arrive on /rosout with the
     node's name and the level asked, like a line of ``get_logger()``, and respect the logger's level."""
     import rclpy
     from rcl_interfaces.msg import Log
     from rclpy.logging import LoggingSeverity
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-    from pneumatic_arc.nodes.common import LoopLogger
+    from pneumatic_arc.nodes.loop_log import LoopLogger
 
     node = rclpy.create_node('test_loop_logger')
     listener = rclpy.create_node('test_rosout_listener')
@@ -96,12 +77,12 @@ def test_the_loop_logger_reaches_rosout_as_the_nodes_own_lines_do(ros_domain: No
 
 
 def test_deferred_diagnostics_wait_for_the_answer_but_not_forever(ros_domain: None) -> None:
-    """Diagnostics(deferred=True), nodes/common.py: while the node answers, each status goes out at the
+    """Diagnostics(deferred=True), nodes/diagnostics.py: while the node answers, each status goes out at the
     first answer after its timer marked it due (publish_if_due), never from the timer; nothing goes
     out before it is due; and a node that stops answering still reports, from its timer."""
     import rclpy
 
-    from pneumatic_arc.nodes.common import Diagnostics
+    from pneumatic_arc.nodes.diagnostics import Diagnostics
 
     node = rclpy.create_node('test_deferred_diagnostics')
     reported: list[float] = []

@@ -137,7 +137,7 @@ def test_a_composed_session_listened_to_from_outside_equals_the_in_process_run(
     command reaches the outside listener."""
     from pneumatic_arc_msgs.msg import ValveCommand
 
-    from pneumatic_arc.nodes.common import COMMAND_IN_QOS
+    from pneumatic_arc.nodes.qos import COMMAND_IN_QOS
 
     heard: set[int] = set()
     result = session_heard(

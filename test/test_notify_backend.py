@@ -61,8 +61,9 @@ def test_a_backend_that_notifies_from_its_own_thread(monkeypatch: pytest.MonkeyP
     import rclpy
     from pneumatic_arc_msgs.msg import RigSample, ValveCommand
 
-    from pneumatic_arc.nodes.common import BEST_EFFORT_SENSOR_QOS, COMMAND_QOS, spin
+    from pneumatic_arc.nodes.loop import spin
     from pneumatic_arc.nodes.plant_node import PlantNode
+    from pneumatic_arc.nodes.qos import BEST_EFFORT_SENSOR_QOS, COMMAND_QOS
 
     monkeypatch.setitem(os.environ, 'ROS_DOMAIN_ID', str(random.SystemRandom().randint(100, 200)))
     monkeypatch.setitem(os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')

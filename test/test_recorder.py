@@ -21,7 +21,8 @@ def test_streams_without_a_valve_b_command_still_reach_the_bag(tmp_path: Path) -
     import rclpy
     from pneumatic_arc_msgs.msg import RigSample
 
-    from pneumatic_arc.nodes.common import SENSOR_QOS, stamp
+    from pneumatic_arc.nodes.messages import stamp
+    from pneumatic_arc.nodes.qos import SENSOR_QOS
 
     path = short_file(tmp_path, 1.2)
     bag = tmp_path / 'bag'

@@ -169,7 +169,7 @@ def test_lifecycle_drives_the_bridge_configure_activate_deactivate_cleanup(tmp_p
     from lifecycle_msgs.srv import ChangeState, GetState
     from pneumatic_arc_msgs.msg import RigSample, ValveCommand
 
-    from pneumatic_arc.nodes.common import BEST_EFFORT_SENSOR_QOS, COMMAND_QOS
+    from pneumatic_arc.nodes.qos import BEST_EFFORT_SENSOR_QOS, COMMAND_QOS
 
     # a watchdog of 200 ms: this test's Python client answers the samples and may stall for tens of ms
     # the target runs 3 s (it outlives the transitions, which cleanup ends: 'stopped'), the bridge 20 s
@@ -281,7 +281,7 @@ def test_a_silent_target_puts_an_error_on_diagnostics_and_the_bridge_stops_with_
     from graph_support import node_and_client
     from pneumatic_arc_msgs.msg import ValveCommand
 
-    from pneumatic_arc.nodes.common import COMMAND_QOS
+    from pneumatic_arc.nodes.qos import COMMAND_QOS
 
     path = tmp_path / 'short.yaml'
     path.write_text(SHORT)

@@ -29,7 +29,7 @@ from ruamel.yaml import YAML
 from pneumatic_arc import paths
 from pneumatic_arc.bag.topics import CUSTOM_TYPES, TOPICS
 
-# What every publisher of the graph offers (pneumatic_arc.nodes.common): reliable, keep last 1000, volatile.
+# What every publisher of the graph offers (pneumatic_arc.nodes.qos): reliable, keep last 1000, volatile.
 GRAPH_QOS = Qos(QosHistory.KEEP_LAST, 1000, QosReliability.RELIABLE, QosDurability.VOLATILE, QosTime(0, 0),
                 QosTime(0, 0), QosLiveliness.AUTOMATIC, QosTime(0, 0), False)
 

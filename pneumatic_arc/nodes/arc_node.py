@@ -19,20 +19,13 @@ from pneumatic_arc.control.chamber_model import ChamberModel
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.nodes.batches import PointBatch
-from pneumatic_arc.nodes.common import (
-    ESTIMATES,
-    PREVIEW_QOS,
-    STATE_QOS,
-    VALVE,
-    DataclassParameters,
-    Runtime,
-    command_qos,
-    declare,
-    run_node,
-    sensor_qos,
-    watch_inputs,
-)
+from pneumatic_arc.nodes.diagnostics import watch_inputs
 from pneumatic_arc.nodes.inputs import PreviewInput, StampedAnswers
+from pneumatic_arc.nodes.loop import run_node
+from pneumatic_arc.nodes.messages import ESTIMATES, VALVE
+from pneumatic_arc.nodes.parameters import DataclassParameters, declare
+from pneumatic_arc.nodes.qos import PREVIEW_QOS, STATE_QOS, command_qos, sensor_qos
+from pneumatic_arc.nodes.runtime import Runtime
 
 
 class ArcNode(Node):

@@ -20,9 +20,10 @@ from rclpy.node import Node
 
 from plant_sim.param_spec import ParameterError
 from pneumatic_arc.nodes.arc_node import ArcNode
-from pneumatic_arc.nodes.common import declare, init, spin, start_error, stop_on_signals
 from pneumatic_arc.nodes.intra_process import IntraProcess
 from pneumatic_arc.nodes.kalman_node import KalmanNode
+from pneumatic_arc.nodes.loop import init, spin, start_error, stop_on_signals
+from pneumatic_arc.nodes.parameters import declare
 from pneumatic_arc.nodes.pid_node import PidNode
 from pneumatic_arc.nodes.plant_node import PlantNode
 from pneumatic_arc.nodes.recorder_node import RecorderNode

@@ -17,7 +17,8 @@ from rclpy.qos import QoSProfile
 
 from pneumatic_arc.cdr import Codec
 from pneumatic_arc.experiment.preview import Preview, PreviewBuffer
-from pneumatic_arc.nodes.common import NANOSECONDS, stamp_ns
+from pneumatic_arc.nodes.messages import NANOSECONDS, stamp_ns
+from pneumatic_arc.nodes.rclpy_compat import detach_subscription, reattach_subscriptions
 
 
 class StampSync:
@@ -105,17 +106,13 @@ def taken_subscription(node: Node, msg_type: Any, topic: str, qos: QoSProfile) -
     queue until taken (:func:`take_raw`), and wakes nobody.
 
     rclpy's executors, the EventsExecutor too, find a node's subscriptions in its
-    ``_subscriptions`` list (rclpy 7, Jazzy); this one is created as usual and then taken out of
+    subscription list (rclpy 7, Jazzy; :mod:`.rclpy_compat`); this one is created as usual and then taken out of
     that list, so it is still the node's subscription in the ROS graph (``ros2 node info``) and its
     QoS events are still handled. :func:`give_back` returns it before the node is destroyed.
     ``test_inputs.py`` checks this against the EventsExecutor.
     """
     sub = node.create_subscription(msg_type, topic, _never_called, qos, raw=True)
-    listed = getattr(node, '_subscriptions', None)
-    if not isinstance(listed, list) or sub not in listed:
-        msg = 'this rclpy keeps a node\'s subscriptions elsewhere; pneumatic_arc.nodes.inputs needs rclpy 7 (Jazzy)'
-        raise RuntimeError(msg)
-    listed.remove(sub)
+    detach_subscription(node, sub)
     taken = getattr(node, 'taken_subscriptions', None)
     if taken is None:
         taken = []
@@ -127,7 +124,7 @@ def taken_subscription(node: Node, msg_type: Any, topic: str, qos: QoSProfile) -
 def give_back(node: Node, subscriptions: Sequence[Any]) -> None:
     """Return subscriptions made by :func:`taken_subscription` to their node (``destroy_node``
     then destroys them with the others)."""
-    node._subscriptions.extend(s for s in subscriptions if s not in node._subscriptions)
+    reattach_subscriptions(node, subscriptions)
 
 
 def _never_called(_data: bytes) -> None:

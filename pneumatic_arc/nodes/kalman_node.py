@@ -22,17 +22,12 @@ from pneumatic_arc.estimation.chamber_rate import ChamberRate
 from pneumatic_arc.estimation.kalman import KalmanParams, PressureKalman
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import scenario as scenario_file
-from pneumatic_arc.nodes.common import (
-    ESTIMATES,
-    SAMPLE,
-    DataclassParameters,
-    Runtime,
-    Status,
-    declare,
-    run_node,
-    sensor_qos,
-    watch_inputs,
-)
+from pneumatic_arc.nodes.diagnostics import Status, watch_inputs
+from pneumatic_arc.nodes.loop import run_node
+from pneumatic_arc.nodes.messages import ESTIMATES, SAMPLE
+from pneumatic_arc.nodes.parameters import DataclassParameters, declare
+from pneumatic_arc.nodes.qos import sensor_qos
+from pneumatic_arc.nodes.runtime import Runtime
 
 
 def _warn(level: int, message: str, said: str) -> tuple[int, str]:

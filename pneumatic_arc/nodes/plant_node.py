@@ -40,21 +40,14 @@ from std_msgs.msg import Bool, String
 from pneumatic_arc import strict_json
 from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.nodes.batches import PointBatch
-from pneumatic_arc.nodes.common import (
-    READY_QOS,
-    SAMPLE,
-    VALVE,
-    DataclassParameters,
-    Diagnostics,
-    LoopLogger,
-    Runtime,
-    command_qos,
-    declare,
-    run_node,
-    sensor_qos,
-    stamp,
-)
+from pneumatic_arc.nodes.diagnostics import Diagnostics
 from pneumatic_arc.nodes.inputs import give_back, take_raw_received, taken_subscription
+from pneumatic_arc.nodes.loop import run_node
+from pneumatic_arc.nodes.loop_log import LoopLogger
+from pneumatic_arc.nodes.messages import SAMPLE, VALVE, stamp
+from pneumatic_arc.nodes.parameters import DataclassParameters, declare
+from pneumatic_arc.nodes.qos import READY_QOS, command_qos, sensor_qos
+from pneumatic_arc.nodes.runtime import Runtime
 from pneumatic_arc.rig.backend import Backend, LinkSetup, Reading, RigError, TargetInfo
 from pneumatic_arc.rig.bridge_params import FIELDS, BridgeParams
 from pneumatic_arc.rig.bridge_timing import BridgeTiming
@@ -157,7 +150,7 @@ class PlantNode(LifecycleNode):
         self.link_stats: dict[str, Any] | None = None
         self._last_answered_at: float | None = None
         self.wake_loop: Callable[[], None] = lambda: None
-        """Set by the spin loop (:func:`pneumatic_arc.nodes.common.spin`): the next deadline moved earlier."""
+        """Set by the spin loop (:func:`pneumatic_arc.nodes.loop.spin`): the next deadline moved earlier."""
         if cfg.autostart:
             self.trigger_configure()
             if self.backend is None:  # a rig that cannot be reached is a start error (one sentence, exit 2)

@@ -34,7 +34,10 @@ from pneumatic_arc.bag.topics import TOPICS
 from pneumatic_arc.bag.writer import BagWriter
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import scenario as scenario_file
-from pneumatic_arc.nodes.common import (
+from pneumatic_arc.nodes.inputs import give_back, take_raw, taken_subscription
+from pneumatic_arc.nodes.loop import run_node
+from pneumatic_arc.nodes.parameters import declare
+from pneumatic_arc.nodes.qos import (
     COMMAND_TOPICS,
     PREVIEW_QOS,
     READY_QOS,
@@ -42,13 +45,10 @@ from pneumatic_arc.nodes.common import (
     REALTIME_TOPIC,
     SENSOR_TOPICS,
     STATE_QOS,
-    Runtime,
     command_qos,
-    declare,
-    run_node,
     sensor_qos,
 )
-from pneumatic_arc.nodes.inputs import give_back, take_raw, taken_subscription
+from pneumatic_arc.nodes.runtime import Runtime
 
 
 def message_class(msgtype: str) -> Any:
@@ -101,6 +101,7 @@ class RecorderNode(Node):
         self.writer = BagWriter(Path(bag), custom)
         self.seen: dict[str, int] = {}
         self.finished = False
+        self.exit_status = 0
         self._closed = False
         self._last_at: float | None = None
         sensors, commands = sensor_qos(self, recorder=True), command_qos(self)

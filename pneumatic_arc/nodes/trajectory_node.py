@@ -24,19 +24,13 @@ from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.experiment.preview import make_preview
 from pneumatic_arc.experiment.runner import make_motion
-from pneumatic_arc.nodes.common import (
-    ESTIMATES,
-    PREVIEW_QOS,
-    VALVE,
-    Runtime,
-    command_qos,
-    declare,
-    run_node,
-    sensor_qos,
-    stamp,
-    watch_inputs,
-)
+from pneumatic_arc.nodes.diagnostics import watch_inputs
 from pneumatic_arc.nodes.inputs import StampedAnswers
+from pneumatic_arc.nodes.loop import run_node
+from pneumatic_arc.nodes.messages import ESTIMATES, VALVE, stamp
+from pneumatic_arc.nodes.parameters import declare
+from pneumatic_arc.nodes.qos import PREVIEW_QOS, command_qos, sensor_qos
+from pneumatic_arc.nodes.runtime import Runtime
 
 
 class TrajectoryNode(Node):
