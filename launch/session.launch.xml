@@ -9,6 +9,8 @@
 
   The session ends when the bridge has run the scenario's periods: the recorder closes its bag and
   exits, and the launch shuts the other nodes down (Ctrl-C ends it earlier; the bag stays readable).
+  Every node has stop_with_parent: however ros2 launch ends (SIGKILL included), its nodes stop with it,
+  the bridge leaving the valves in the safe state.
   `pneumatic-arc evaluate BAG` reads the bag.
 
   composed:=true runs the same nodes in one process (composed_session, as the compose option of `experiment`),
@@ -32,6 +34,7 @@
     <param from="$(var params_file)"/>
     <param name="scenario_file" value="$(var scenario)"/>
     <param name="sensor_qos" value="$(var stream_qos)"/>
+    <param name="stop_with_parent" value="true"/>
     <param name="command_qos" value="$(var stream_qos)"/>
     <param name="bag_path" value="$(var bag)"/>
     <param name="controller" value="$(var controller)"/>
@@ -47,6 +50,7 @@
     <node pkg="pneumatic_arc" exec="recorder_node" name="recorder_node" output="screen" on_exit="shutdown">
       <param name="scenario_file" value="$(var scenario)"/>
       <param name="sensor_qos" value="$(var stream_qos)"/>
+      <param name="stop_with_parent" value="true"/>
       <param name="command_qos" value="$(var stream_qos)"/>
       <param name="bag_path" value="$(var bag)"/>
       <param name="controller" value="$(var controller)"/>
@@ -57,21 +61,25 @@
       <param from="$(var params_file)"/>
       <param name="scenario_file" value="$(var scenario)"/>
       <param name="sensor_qos" value="$(var stream_qos)"/>
+      <param name="stop_with_parent" value="true"/>
     </node>
     <node pkg="pneumatic_arc" exec="trajectory_node" name="trajectory_node" output="screen">
       <param name="scenario_file" value="$(var scenario)"/>
       <param name="sensor_qos" value="$(var stream_qos)"/>
+      <param name="stop_with_parent" value="true"/>
       <param name="command_qos" value="$(var stream_qos)"/>
     </node>
     <node pkg="pneumatic_arc" exec="$(var controller)_node" name="$(var controller)_node" output="screen">
       <param from="$(var params_file)"/>
       <param name="scenario_file" value="$(var scenario)"/>
       <param name="sensor_qos" value="$(var stream_qos)"/>
+      <param name="stop_with_parent" value="true"/>
       <param name="command_qos" value="$(var stream_qos)"/>
     </node>
     <node pkg="pneumatic_arc" exec="plant_node" name="plant_node" output="screen">
       <param name="scenario_file" value="$(var scenario)"/>
       <param name="sensor_qos" value="$(var stream_qos)"/>
+      <param name="stop_with_parent" value="true"/>
       <param name="command_qos" value="$(var stream_qos)"/>
       <param name="mode" value="$(var mode)"/>
       <param name="backend" value="$(var backend)"/>

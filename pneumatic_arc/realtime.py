@@ -129,6 +129,24 @@ def set_up(request: RealtimeRequest) -> RealtimeReport:
     return report
 
 
+def leave_background(pid: int | None = None) -> int:
+    """Every SCHED_IDLE thread of process ``pid`` (default: this one) back to the normal policy; how many.
+
+    A process on idle time that is told to stop must get the CPU to do it (the recorder closing its
+    bag while the rest of a loaded machine runs): the session lifts it before it signals a node
+    (:mod:`pneumatic_arc.experiment.supervisor`), and a node lifts itself when a signal reaches it.
+    """
+    moved = 0
+    for tid in os.listdir(f'/proc/{pid or "self"}/task'):
+        try:
+            if os.sched_getscheduler(int(tid)) == os.SCHED_IDLE:
+                os.sched_setscheduler(int(tid), os.SCHED_OTHER, os.sched_param(0))
+                moved += 1
+        except OSError:  # a thread that ended meanwhile, or one not ours to change
+            continue
+    return moved
+
+
 def timer_slack_ns() -> int:
     """The calling thread's timer slack [ns] (``prctl(PR_GET_TIMERSLACK)``)."""
     return int(_libc().prctl(PR_GET_TIMERSLACK, 0, 0, 0, 0))

@@ -324,3 +324,61 @@ def test_a_silent_target_puts_an_error_on_diagnostics_and_the_bridge_stops_with_
     fake.close()
     assert any('has been silent for' in e for e in errors), errors
     assert 'has been silent for 0.5 s' in strict.loads(stats.read_text())['failure']
+
+
+@needs_install
+@pytest.mark.slow
+def test_a_lockstep_bridge_deactivated_holds_the_safe_state_for_a_period_and_counts_it(tmp_path: Path) -> None:
+    """``ros2 lifecycle set /plant_node deactivate`` in lockstep: the waiting sample is answered with the safe
+    state, the next sample shows it held (status and applied voltages), and the bridge's statistics count
+    exactly the periods its samples report in the safe state (the stop at the end answers one more)."""
+    import json
+
+    import rclpy
+    from graph_support import call_service, node_and_client, short_file
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+    from pneumatic_arc_msgs.msg import RigSample, ValveCommand
+
+    from pneumatic_arc.nodes.qos import COMMAND_QOS, SENSOR_QOS
+    from pneumatic_arc.rig.bridge_params import BridgeParams
+
+    stats_file = tmp_path / 'plant.json'
+    args = ['-p', f'scenario_file:={short_file(tmp_path, 2.0)}', '-p', 'autostart:=false', '-p',
+            'expected_subscribers:=1', '-p', 'wait_for_recorder:=false', '-p', f'stats_file:={stats_file}']
+    with node_and_client('plant_node', args, 'test_deactivate') as (proc, node):
+        change = node.create_client(ChangeState, '/plant_node/change_state')
+        assert change.wait_for_service(timeout_sec=20)
+
+        def transition(t: int) -> bool:
+            return bool(call_service(node, change, ChangeState.Request(transition=Transition(id=t))).success)
+
+        pubs = [node.create_publisher(ValveCommand, f'valve_{v}/command', COMMAND_QOS) for v in 'ab']
+        seen: list[RigSample] = []
+
+        def on_sample(msg: RigSample) -> None:
+            seen.append(msg)
+            for pub, volts in zip(pubs, (0.0, 5.6), strict=True):
+                pub.publish(ValveCommand(header=msg.header, voltage_v=volts))
+
+        node.create_subscription(RigSample, 'rig/sample', on_sample, SENSOR_QOS)
+        assert transition(Transition.TRANSITION_CONFIGURE) and transition(Transition.TRANSITION_ACTIVATE)
+        end = time.monotonic() + 60
+        while len(seen) < 300 and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.01)
+        assert transition(Transition.TRANSITION_DEACTIVATE)
+        settle = time.monotonic() + 1.0
+        while time.monotonic() < settle:
+            rclpy.spin_once(node, timeout_sec=0.01)
+        proc.terminate()  # the stop answers the waiting sample with the safe state too: listen to the end
+        while proc.poll() is None and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.01)
+    safe_v = BridgeParams().safe_voltage_v
+    shown_safe = [m for m in seen if m.status & p.STATUS_SAFE_STATE]
+    assert shown_safe, 'no sample after deactivate shows the safe state'
+    last = seen[-1]
+    assert last.status & p.STATUS_SAFE_STATE
+    assert (last.valve_a_applied_v, last.valve_b_applied_v) == (pytest.approx(safe_v), pytest.approx(safe_v))
+    stats = json.loads(stats_file.read_text())
+    assert stats['safe_state_periods'] == len({m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+                                               for m in shown_safe}) >= 1

@@ -240,5 +240,7 @@ def read(path: Path, *, period_s: float | None = None, fast: bool = True) -> Rec
     # periods without a valve B command before the last one recorded (a cut-off tail is 'partial', not a gap)
     commanded = np.nonzero(np.isfinite(data['u_b_v']))[0] if steps else np.zeros(0, dtype=int)
     gaps = int(np.sum(np.isnan(data['u_b_v'][:commanded[-1]]))) if len(commanded) else 0
-    return Recording(path, data, custom, partial=steps < expected, missing_periods=gaps,
+    # a session stopped by a signal is partial even where its last period made it in (the recorder says so)
+    stopped = custom.get('session_end') == 'stopped'
+    return Recording(path, data, custom, partial=steps < expected or stopped, missing_periods=gaps,
                      unreadable_messages=unreadable + inconsistent)

@@ -68,6 +68,7 @@ def main(args: list[str] | None = None) -> int:
             own = plant.runtime.extra
             plant.runtime.extra = lambda: {**(own() if own is not None else {}), 'intra_process': intra.report()}
         plant.runtime.apply()
+        stop['spinning'] = True
         # the recorder ends itself at the last period's command; if that period never came (a real-time
         # rig whose last sample was lost) the session ends a second after the bridge did
         spin(nodes, stop, lambda: recorder.finished or plant.failure is not None

@@ -21,6 +21,7 @@ from rclpy.node import Node
 from plant_sim.param_spec import ParameterError
 from pneumatic_arc.nodes.rclpy_compat import RCLError
 from pneumatic_arc.nodes.runtime import Runtime
+from pneumatic_arc.realtime import leave_background
 from pneumatic_arc.rig.backend import RigError
 
 if TYPE_CHECKING:
@@ -178,15 +179,20 @@ def spin(nodes: Sequence[Node], stop: dict[str, bool], until: Callable[[], bool]
 
 
 def stop_on_signals() -> dict[str, bool]:
-    """Each of :data:`STOP_SIGNALS` sets the returned flag: every node stops the same way, in order
-    (:func:`spin`). The first also arms a hard exit :data:`HARD_EXIT_S` later (SIGALRM, default action)."""
-    stop = {'now': False}
+    """Each of :data:`STOP_SIGNALS` sets the returned flag ``now``: every node stops the same way, in
+    order (:func:`spin`). Before the process spins (``spinning`` still False: the node is being built)
+    there is nothing to stop in order, and the signal raises KeyboardInterrupt instead. The first signal
+    also arms a hard exit :data:`HARD_EXIT_S` later (SIGALRM, default action)."""
+    stop = {'now': False, 'spinning': False}
 
     def on_signal(_sig: int, _frame: object) -> None:
         if not stop['now']:
             signal.signal(signal.SIGALRM, signal.SIG_DFL)
             signal.setitimer(signal.ITIMER_REAL, HARD_EXIT_S)
+            leave_background()  # a process on idle time must get the CPU for its orderly stop
         stop['now'] = True
+        if not stop['spinning']:
+            raise KeyboardInterrupt
 
     for sig in STOP_SIGNALS:
         signal.signal(sig, on_signal)
@@ -233,6 +239,7 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
         if runtime is not None:
             runtime.apply()
         finishing = node if isinstance(node, Finishing) else None
+        stop['spinning'] = True
         spin([node], stop, lambda: finishing is not None and finishing.finished)
         if finishing is not None:
             finishing.close()

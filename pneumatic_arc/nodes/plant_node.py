@@ -89,6 +89,10 @@ class PlantNode(LifecycleNode):
         self.active = False
         self.k = -1
         self.finished = False
+        self.stopping = False
+        """Asked to stop (:meth:`request_stop`): every sample is answered with the safe state until one shows it."""
+        self._safe_from = -1
+        """Stopping: the first sample answered with the safe state (a later sample shows the rig held it)."""
         self.failure: str | None = None
         self.exit_status = 0
         self.interlock = Interlock(cfg.max_pressure_b_pa, cfg.overpressure_margin_pa, interlock_bit=INTERLOCK,
@@ -204,7 +208,10 @@ class PlantNode(LifecycleNode):
     def on_deactivate(self, state: State) -> TransitionCallbackReturn:
         with self.lock:
             self.active = False
-            self._write_safe()
+            if self.cfg.mode == 'lockstep' and 0 <= self.pairs.answered < self.k:
+                self._answer_safe(self.k)  # the waiting sample: the rig holds the safe state over its period
+            else:
+                self._write_safe()
         self.get_logger().info('deactivated: both valves in the safe state')
         return super().on_deactivate(state)
 
@@ -263,6 +270,8 @@ class PlantNode(LifecycleNode):
                 # never hold a stale command: both valves to the safe state until commands return
                 self._write_safe(r.index)
                 self.counts.safe_periods += 1 + max(skipped, 0)
+                if self.stopping and self._safe_from < 0:
+                    self._safe_from = r.index
         self.k = r.index
         if r.received_s is not None:
             self.timing.received(r.index, r.received_s, r.arrived_s)
@@ -283,6 +292,8 @@ class PlantNode(LifecycleNode):
         if t is not None:  # after the sample: the control chain's message goes first
             self.truth.add(ns, (t.pressure_a_pa, t.pressure_b_pa, t.supply_pressure_pa, t.position_m,
                                 t.velocity_m_per_s, t.temperature_b_k))
+        if self.stopping and 0 <= self._safe_from < r.index:
+            self._finish()  # this sample reports the safe state held over the period before it: the last one
 
     def _publish(self) -> None:
         """Queue the sample's messages; they go out by :meth:`_flush`, after the lock is released."""
@@ -370,6 +381,14 @@ class PlantNode(LifecycleNode):
             backend.write(self.k if k is None else k, self.cfg.safe_voltage_v, self._interlock(self.cfg.safe_voltage_v),
                           safe=True)
 
+    def _answer_safe(self, k: int) -> None:
+        """Lockstep: answer the waiting sample k with the safe state. The rig holds it over the period, the
+        next sample shows it, and the period counts as one in the safe state (``safe_state_periods``)."""
+        self._write_safe(k)
+        self.pairs.answer(k)
+        self.counts.safe_periods += 1
+        self._pump()
+
     def _interlock(self, command_b_v: float) -> float:
         """Valve B's command through the over-pressure interlock (:mod:`pneumatic_arc.rig.interlock`)."""
         measured = self._last_measured_b
@@ -410,13 +429,31 @@ class PlantNode(LifecycleNode):
             'overpressure_periods': self.interlock.periods, 'vent_episodes': self.interlock.episodes,
             'latency_p50_ms': self.pairs.latencies.percentile_ms(50.0),
             'latency_p99_ms': self.pairs.latencies.percentile_ms(99.0),
-            'rig': self.info.as_dict() if self.info else None, 'failure': self.failure,
+            'rig': self.info.as_dict() if self.info else None, 'failure': self.failure, 'stopped': self.stopping,
             'clock_messages': self.clock_messages}
         if self.link_stats is not None:
             stats['link'] = self.link_stats
         if (timing := self.timing.as_dict()) is not None:
             stats['bridge_timing'] = timing
         return stats
+
+    def request_stop(self) -> None:
+        """The process was told to stop (a signal; :class:`~pneumatic_arc.nodes.loop.Stoppable`): both valves
+        to the safe state, and finish once a sample shows the rig held it, so the session's last samples
+        (and its bag) carry the safe state. Lockstep answers the waiting sample with it; real time answers
+        each new sample with it, as a deactivated bridge does. A rig that never got a command finishes at once."""
+        with self.lock:
+            if not (self.finished or self.stopping):
+                self.stopping = True
+                self.get_logger().info('stopping: both valves to the safe state')
+                if self.backend is None or not self._started or self.pairs.answered < 0:
+                    self._finish()
+                else:
+                    self.active = False
+                    if self.cfg.mode == 'lockstep' and self.k > self.pairs.answered:
+                        self._safe_from = self.k
+                        self._answer_safe(self.k)
+        self._after()
 
     @property
     def finished_at_s(self) -> float:

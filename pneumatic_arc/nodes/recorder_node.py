@@ -68,6 +68,8 @@ def header_stamp_ns(cdr: bytes) -> int:
 
 PACER = '/valve_b/command'
 """The period's last message: its arrival wakes the recorder, which then takes the other streams."""
+STOP_WAIT_S = 0.5
+"""Asked to stop (a signal), the recorder waits this long at most for the bridge's last messages."""
 
 
 class RecorderNode(Node):
@@ -103,6 +105,9 @@ class RecorderNode(Node):
         self.finished = False
         self.exit_status = 0
         self._closed = False
+        self._bridge_done = False
+        """The bridge's statistics came (rig/info at its end): everything it sent is on its way."""
+        self._stop_asked_at: float | None = None
         self._last_at: float | None = None
         sensors, commands = sensor_qos(self, recorder=True), command_qos(self)
         self.subscriptions_by_topic = {}
@@ -135,7 +140,11 @@ class RecorderNode(Node):
         if self._closed:
             return
         self.writer.set_custom('rig', msg.data)
-        mode = json.loads(msg.data).get('mode')
+        info = json.loads(msg.data)
+        if 'statistics' in info:
+            self._bridge_done = True
+            self.finished = self.finished or self._stop_asked_at is not None
+        mode = info.get('mode')
         if mode:
             self.writer.set_custom('mode', str(mode))  # lockstep | realtime: how the periods were timed
 
@@ -183,12 +192,23 @@ class RecorderNode(Node):
             self.get_logger().info('recording: every topic of the session is matched')
         if self._last_at is not None and time.monotonic() - self._last_at > 0.3:
             self.finished = True
+        if self._stop_asked_at is not None and time.monotonic() - self._stop_asked_at > STOP_WAIT_S:
+            self.finished = True
+
+    def request_stop(self) -> None:
+        """The process was told to stop (:class:`~pneumatic_arc.nodes.loop.Stoppable`): record on until the
+        bridge's last statistics are in (its safe-state samples came before them), :data:`STOP_WAIT_S` at most."""
+        if self._stop_asked_at is None:
+            self._stop_asked_at = time.monotonic()
+        self.finished = self.finished or self._bridge_done
 
     def close(self) -> None:
         """Index and metadata: called on every clean exit, finished or interrupted."""
         if self._closed:
             return
         self._drain()
+        # a bag whose last period never came in is partial however it ended (bag/reader.py reads this)
+        self.writer.set_custom('session_end', 'finished' if self._last_at is not None else 'stopped')
         self._closed = True
         self.writer.close()
         self.get_logger().info(f'bag closed: {self.writer.count} messages')

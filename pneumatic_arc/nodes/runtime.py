@@ -13,6 +13,7 @@ from rclpy.node import Node
 from pneumatic_arc import strict_json
 from pneumatic_arc.nodes.parameters import declare
 from pneumatic_arc.nodes.qos import READY_QOS, REALTIME_TOPIC
+from pneumatic_arc.process import stop_with_parent
 from pneumatic_arc.realtime import CpuMeter, RealtimeReport, RealtimeRequest, set_up
 
 
@@ -20,7 +21,8 @@ class Runtime:
     """Every node's process-level parameters: its real-time set-up and where its statistics go.
 
     ``realtime_priority``, ``background``, ``lock_memory``, ``freeze_gc``, ``cpu_affinity``,
-    ``timer_slack_ns`` (read-only) choose the set-up of :mod:`pneumatic_arc.realtime`; ``stats_file`` gets the
+    ``timer_slack_ns`` (read-only) choose the set-up of :mod:`pneumatic_arc.realtime`; ``stop_with_parent``
+    ends the process with the one that started it (:mod:`pneumatic_arc.process`); ``stats_file`` gets the
     node's statistics (CPU per period in steady state, what the set-up got, and what the node
     adds) as JSON at the end.
     """
@@ -36,6 +38,10 @@ class Runtime:
         slack = declare(node, 'timer_slack_ns', RealtimeRequest.timer_slack_ns,
                         'how late the kernel may end the loop thread\'s timed waits [ns]; 0: the system\'s (50 000)')
         self.stats_file = declare(node, 'stats_file', '', 'write this node\'s statistics (JSON) here at the end')
+        if declare(node, 'stop_with_parent', False,
+                   'stop (as on Ctrl-C) when the process that started this one ends, however it ends '
+                   '(PR_SET_PDEATHSIG): what a launcher sets, so no node outlives its session'):
+            stop_with_parent()
         try:
             wanted = tuple(int(c) for c in str(cpus).replace(' ', '').split(',') if c)
         except ValueError:
