@@ -7,6 +7,7 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import yaml
 
@@ -75,9 +76,14 @@ def cmd_experiment(args: argparse.Namespace) -> int:
                                      compose=args.compose, intra_process=not args.no_intra_process,
                                      quiet=args.quiet, plant_overrides=rig,
                                      respawn=(f'{args.controller}_node',) if args.respawn_controller else (),
-                                     realtime=session.realtime_setup(args.realtime_priority, args.lock_memory))
+                                     realtime=session.realtime_setup(args.realtime_priority, args.lock_memory),
+                                     announce=True)
     except session.SessionError as exc:
         raise UserError(str(exc)) from None
+    if result.stopped_by is not None:
+        print(_stopped_line(result), file=sys.stderr, flush=True)
+        if not (result.bag / 'metadata.yaml').exists():
+            return result.exit_status  # stopped before the recorder had a bag to close: nothing to evaluate
     _, _, summary, partial = _bag_summary(result.bag)
     summary['wall_time_s'] = result.wall_time_s
     summary['timing'] = result.stats
@@ -100,7 +106,21 @@ def cmd_experiment(args: argparse.Namespace) -> int:
             print('restarted: ' + ', '.join(f'{n} x{c}' for n, c in t['restarts'].items()))
         print(f'bag: {result.bag}' + (' (partial: the session was interrupted)' if partial or result.interrupted
                                       else ''))
-    return 130 if result.interrupted else 0
+    return result.exit_status
+
+
+def _stopped_line(result: Any) -> str:
+    """What the session says when a signal stopped it: the signal, the nodes, the bag."""
+    from pneumatic_arc.experiment.supervisor import signal_name
+
+    killed = f"; {', '.join(result.killed)} did not stop in time and were killed" if result.killed else ''
+    if (result.bag / 'metadata.yaml').exists():
+        bag = f'the bag is kept at {result.bag} (partial)'
+    elif result.bag.exists():
+        bag = f'the bag at {result.bag} was not closed: `pneumatic-arc bag repair {result.bag}` rebuilds it'
+    else:
+        bag = f'no bag was recorded at {result.bag}'
+    return f'pneumatic-arc: stopped by {signal_name(result.stopped_by)}: every node stopped{killed}; {bag}.'
 
 
 def gaps_note(rec: bag_reader.Recording, mode: str | None) -> str:

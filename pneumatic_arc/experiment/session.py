@@ -1,15 +1,17 @@
 """An experiment session: every node as its own process, recorded to a bag, then evaluated.
 
 The nodes are the installed executables (``lib/pneumatic_arc/<node>``, what ``ros2 run``
-starts), on a fresh ``ROS_DOMAIN_ID`` with localhost-only discovery, so parallel sessions
-never hear each other. The session waits for the plant to finish, lets the recorder close its
-bag, stops the rest with SIGTERM, and reads the bag back. Ctrl-C stops every node and keeps a
-readable bag; a node that dies ends the session with its name, and the bag is kept.
+starts), with localhost-only discovery, on the user's ``ROS_DOMAIN_ID`` or a free domain the
+session picks and prints (:mod:`pneumatic_arc.experiment.domains`: two sessions never share one).
+The session waits for the plant to finish, lets the recorder close its bag, stops the rest, and
+reads the bag back. Its processes are supervised (:mod:`pneumatic_arc.experiment.supervisor`):
+however the session ends — Ctrl-C, SIGTERM, SIGHUP, SIGQUIT, SIGKILL, an OOM kill — every node
+stops within about a second, the bridge leaves the valves in the safe state, and the bag is
+closed, marked partial. A node that dies ends the session with its name, and the bag is kept.
 """
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import random
@@ -24,6 +26,7 @@ from typing import Any
 
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment.scenario import Scenario
+from pneumatic_arc.experiment.supervisor import SignalWatch, Supervisor
 
 
 class SessionError(RuntimeError):
@@ -36,9 +39,23 @@ class SessionResult:
 
     bag: Path
     wall_time_s: float
-    interrupted: bool
+    stopped_by: int | None
+    """The signal that stopped the session early (SIGINT for Ctrl-C), None when it ran to its end."""
     stats: dict[str, Any] = field(default_factory=dict)
     """The plant's timing statistics: real_time_factor, latency_p50_ms, latency_p99_ms, missing_commands."""
+    domain_id: int = -1
+    killed: tuple[str, ...] = ()
+    """Nodes that had not stopped within the stop bound and were killed."""
+
+    @property
+    def interrupted(self) -> bool:
+        """The session was stopped by a signal before its end."""
+        return self.stopped_by is not None
+
+    @property
+    def exit_status(self) -> int:
+        """What the command exits with: 128 + the signal's number when stopped by one, else 0."""
+        return 0 if self.stopped_by is None else 128 + self.stopped_by
 
 
 def executable(node: str) -> Path:
@@ -67,7 +84,8 @@ def git_revision() -> str:
 
 
 def session_environment(domain_id: int | None = None) -> dict[str, str]:
-    """The environment of a session's nodes: own domain, localhost discovery only."""
+    """The environment of a session's nodes: ``domain_id`` (default: a random one, for a node started
+    alone in a test), localhost discovery only."""
     env = dict(os.environ)
     env['ROS_DOMAIN_ID'] = str(domain_id if domain_id is not None else random.SystemRandom().randint(1, 200))
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -107,7 +125,9 @@ def session_plan(scenario_path: str, controller: str, bag: Path, params: Path, m
     """The arguments every node gets, and per node (in start order) its own: what
     launch/session.launch.xml gives the same nodes (a test holds the two together)."""
     qos = 'best_effort' if mode == 'realtime' else 'reliable'
-    common = ['-p', f'scenario_file:={scenario_path}', '-p', f'sensor_qos:={qos}']
+    # stop_with_parent: what a launcher other than the session relies on (the session's children have it from
+    # fork already, pneumatic_arc.process); given here too, so the launch file and the plan stay one
+    common = ['-p', f'scenario_file:={scenario_path}', '-p', f'sensor_qos:={qos}', '-p', 'stop_with_parent:=true']
     commands = ['-p', f'command_qos:={qos}']  # the nodes that publish or take valve commands
     controller_node = 'arc_node' if controller == 'arc' else 'pid_node'
     subscribers = 2  # of rig/sample: kalman and recorder (a PID on raw pressure is a third): at least these
@@ -141,110 +161,180 @@ def composed_plan(plan: list[tuple[str, list[str]]], params: Path, stats_path: P
     return [('composed_session', merged)]
 
 
-def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: Path | None = None,
-                mode: str = 'lockstep', compose: bool = False, intra_process: bool = True,
-                domain_id: int | None = None,
-                timeout_s: float | None = None, quiet: bool = False,
-                plant_overrides: dict[str, str] | None = None, respawn: tuple[str, ...] = (),
-                wrappers: dict[str, list[str]] | None = None, env_overrides: dict[str, str] | None = None,
-                realtime: dict[str, dict[str, str]] | None = None) -> SessionResult:
-    """Run one session to its end (see module docstring).
+@dataclass(frozen=True)
+class SessionOptions:
+    """How a session runs; every field has the default of ``pneumatic-arc experiment``."""
 
-    The nodes read the scenario from ``scenario.path``: a Scenario changed in memory after loading
-    is refused, since the graph would run the file's version. A node named in ``respawn`` that dies
-    is started again with its parameters (as launch's respawn does) instead of ending the session.
-    ``wrappers`` puts a command in front of a node's (``ip netns exec HOST`` runs it on another
-    host of a network namespace pair); ``env_overrides`` changes the nodes' environment;
-    ``realtime`` gives nodes their real-time set-up parameters (``{node: {'realtime_priority': '20'}}``).
-    Composed, the per-period topics are handed over in the process unless ``intra_process`` is False
-    (:mod:`pneumatic_arc.nodes.intra_process`).
-    """
-    from pneumatic_arc.experiment import scenario as scenario_file
+    params_file: Path | None = None
+    """The Kalman filter's and the controller's parameter file (default: config/<controller>.yaml)."""
+    mode: str = 'lockstep'
+    """lockstep | realtime."""
+    compose: bool = False
+    """Every node in one process (``composed_session``)."""
+    intra_process: bool = True
+    """Composed: the per-period topics handed over in the process (:mod:`pneumatic_arc.nodes.intra_process`)."""
+    domain_id: int | None = None
+    """The ROS domain; default: the user's ``ROS_DOMAIN_ID``, else a free one (:mod:`.domains`)."""
+    timeout_s: float | None = None
+    """The whole session's limit (default: 60 s + 20x the scenario's duration)."""
+    quiet: bool = False
+    """The nodes' output goes to a log file of each instead of the terminal (a failing node's last lines are
+    quoted in the error)."""
+    plant_overrides: dict[str, str] = field(default_factory=dict)
+    """The bridge's ``-p`` parameters (``backend``, ``rig_address``, ``--bridge-param``)."""
+    respawn: tuple[str, ...] = ()
+    """Nodes started again with their parameters when they die (as launch's respawn), instead of ending it."""
+    wrappers: dict[str, list[str]] = field(default_factory=dict)
+    """A command in front of a node's (``ip netns exec HOST`` runs it on another host of a namespace pair)."""
+    env_overrides: dict[str, str] = field(default_factory=dict)
+    """Changes to the nodes' environment."""
+    realtime: dict[str, dict[str, str]] = field(default_factory=dict)
+    """Per node, its real-time set-up parameters (:func:`realtime_setup`)."""
+    announce: bool = False
+    """Print the session's domain before it starts (the CLI; tests keep quiet)."""
 
-    try:
-        on_disk = scenario_file.load(scenario.path)
-    except scenario_file.ScenarioError as exc:
-        raise SessionError(str(exc)) from None
-    if on_disk != scenario:
-        msg = f'{scenario.path} differs from the scenario passed in; the nodes would run the file. Save it first.'
-        raise SessionError(msg)
-    if bag.exists():
-        msg = f'{bag} exists already, not overwriting; choose another --bag directory.'
-        raise SessionError(msg)
-    bag.parent.mkdir(parents=True, exist_ok=True)
-    params = params_file if params_file is not None else config_file.session_file(controller)
-    scenario_path = str(scenario.path.resolve())
-    # the nodes' statistics files: read at the end, removed with the directory whatever happens
-    with tempfile.TemporaryDirectory(prefix='pneumatic_arc_') as stats_tmp:
-        stats_dir = Path(stats_tmp)
-        stats_path = stats_dir / 'plant_node.json'
-        common, plan = session_plan(scenario_path, controller, bag, params, mode, plant_overrides or {})
+    def __post_init__(self) -> None:
+        if self.mode not in ('lockstep', 'realtime'):
+            msg = f"mode must be 'lockstep' or 'realtime', not {self.mode!r}."
+            raise SessionError(msg)
+
+
+class Session:
+    """One session's processes from start to statistics: :meth:`run` (see the module docstring)."""
+
+    BRIDGES = ('plant_node', 'composed_session')
+    RECORDERS = ('recorder_node', 'composed_session')
+    """Nodes whose death leaves a bag to repair."""
+
+    def __init__(self, scenario: Scenario, controller: str, bag: Path, options: SessionOptions) -> None:
+        self.scenario, self.controller, self.bag, self.options = scenario, controller, bag, options
+        self.memory: dict[str, list[tuple[float, float]]] = {}
+        self._sampled_at = 0.0
+        self._started = time.monotonic()
+        self._stats_dir = Path('.')
+        """Where the nodes write their statistics and (quiet) logs: a temporary directory while :meth:`run` runs."""
+
+    def _check(self) -> None:
+        """Refuse before any node starts: a scenario changed in memory, a bag that exists."""
+        from pneumatic_arc.experiment import scenario as scenario_file
+
+        try:
+            on_disk = scenario_file.load(self.scenario.path)
+        except scenario_file.ScenarioError as exc:
+            raise SessionError(str(exc)) from None
+        if on_disk != self.scenario:
+            msg = (f'{self.scenario.path} differs from the scenario passed in; the nodes would run the file. '
+                   'Save it first.')
+            raise SessionError(msg)
+        if self.bag.exists():
+            msg = f'{self.bag} exists already, not overwriting; choose another --bag directory.'
+            raise SessionError(msg)
+
+    def _plan(self, stats_dir: Path) -> list[tuple[str, list[str]]]:
+        """Per node (in start order), its whole command line."""
+        o = self.options
+        params = o.params_file if o.params_file is not None else config_file.session_file(self.controller)
+        common, plan = session_plan(str(self.scenario.path.resolve()), self.controller, self.bag, params, o.mode,
+                                    o.plant_overrides)
         for node, extra in plan:
             extra += ['-p', f'stats_file:={stats_dir / node}.json']
-            extra += [arg for k, v in (realtime or {}).get(node, {}).items() for arg in ('-p', f'{k}:={v}')]
-        if compose:
-            plan = composed_plan(plan, params, stats_path, intra_process=intra_process)
-        env = session_environment(domain_id)
-        env.update(env_overrides or {})
-        output = subprocess.DEVNULL if quiet else None
-        processes: dict[str, subprocess.Popen[bytes]] = {}
-        commands: dict[str, list[str]] = {}
-        restarts: dict[str, int] = {}
-        memory: dict[str, list[tuple[float, float]]] = {}
-        sampled_at = 0.0
-        started = time.monotonic()
-        deadline = started + (timeout_s if timeout_s is not None else 60.0 + 20.0 * scenario.duration_s)
-        interrupted = False
+            extra += [arg for k, v in o.realtime.get(node, {}).items() for arg in ('-p', f'{k}:={v}')]
+        if o.compose:
+            plan = composed_plan(plan, params, stats_dir / 'plant_node.json', intra_process=o.intra_process)
+        return [(node, [*o.wrappers.get(node, []), str(executable(node)), '--ros-args', *common, *extra])
+                for node, extra in plan]
+
+    def run(self) -> SessionResult:
+        """Run the session to its end, or until a stop signal; raises SessionError for a node that failed."""
+        from pneumatic_arc.experiment import domains
+
+        self._check()
         try:
-            for node, extra in plan:
-                cmd = [*(wrappers or {}).get(node, []), str(executable(node)), '--ros-args', *common, *extra]
-                commands[node] = cmd
-                # the plant's log carries the session's progress (step k/N), so it always reaches the terminal
-                shown = None if node in ('plant_node', 'composed_session') else output
-                processes[node] = subprocess.Popen(cmd, env=env, stdout=shown, stderr=shown)
-            while True:
-                time.sleep(0.05)
-                plant = processes['composed_session' if compose else 'plant_node'].poll()
-                if time.monotonic() - sampled_at > 5.0:
-                    sampled_at = time.monotonic()
-                    for node, proc in processes.items():
-                        rss = resident_memory_mb(proc.pid)
-                        if rss is not None:
-                            memory.setdefault(node, []).append((sampled_at - started, rss))
-                for node, proc in list(processes.items()):
-                    code = proc.poll()
-                    if code not in (None, 0) and node in respawn:
-                        restarts[node] = restarts.get(node, 0) + 1
-                        print(f'{node} exited with status {code}; starting it again', file=sys.stderr, flush=True)
-                        processes[node] = subprocess.Popen(commands[node], env=env, stdout=output, stderr=output)
-                        continue
-                    if code == 2:
-                        # a start error (the only exit 2 of a node), said by the node in one sentence above
-                        msg = (f'{node} refused to start (exit 2, the reason above); no session ran, '
-                               f'{bag} holds no data.')
-                        raise SessionError(msg)
-                    if code not in (None, 0):
-                        hint = f'; rebuild it with `pneumatic-arc bag repair {bag}`' if node in (
-                            'recorder_node', 'composed_session') else ''
-                        reason = _failure(stats_dir / f'{node}.json' if not compose else stats_path)
-                        msg = f'{node} exited with status {code}{reason}; the bag so far is kept at {bag}{hint}.'
-                        raise SessionError(msg)
-                if plant == 0:
-                    break
-                if time.monotonic() > deadline:
-                    msg = f'the session did not finish within {deadline - started:.0f} s; the bag is kept at {bag}.'
-                    raise SessionError(msg)
-            if not compose:
-                with contextlib.suppress(subprocess.TimeoutExpired):
-                    processes['recorder_node'].wait(timeout=15.0)
-        except KeyboardInterrupt:
-            interrupted = True
-        finally:
-            stop_all(processes)
-        stats = json.loads(stats_path.read_text()) if stats_path.exists() else {}
+            lease = domains.lease(self.options.domain_id)
+        except domains.DomainError as exc:
+            raise SessionError(str(exc)) from None
+        if self.options.announce:
+            how = ('your ROS_DOMAIN_ID' if lease.chosen_by_user
+                   else f'a free one; `export ROS_DOMAIN_ID={lease.domain_id}` in another shell to join')
+            print(f'session on ROS domain {lease.domain_id} ({how})', file=sys.stderr, flush=True)
+        self.bag.parent.mkdir(parents=True, exist_ok=True)
+        # the nodes' statistics files and logs: read at the end, removed with the directory whatever happens
+        with tempfile.TemporaryDirectory(prefix='pneumatic_arc_') as tmp, SignalWatch() as signals:
+            stats_dir = self._stats_dir = Path(tmp)
+            env = {**session_environment(lease.domain_id), **self.options.env_overrides}
+            supervisor = Supervisor(env, stats_dir if self.options.quiet else None)
+            killed: list[str] = []
+            try:
+                for node, command in self._plan(stats_dir):
+                    supervisor.start(node, command)
+                self._watch(supervisor, signals)
+            except KeyboardInterrupt:  # a session run outside the main thread has no SignalWatch of its own
+                signals.received.append(signal.SIGINT)
+            finally:
+                killed = supervisor.stop()
+                lease.release()
+            stats = self._statistics(supervisor, stats_dir)
+        return SessionResult(self.bag, time.monotonic() - self._started, signals.first, stats, lease.domain_id,
+                             tuple(killed))
+
+    def _watch(self, supervisor: Supervisor, signals: SignalWatch) -> None:
+        """Until the bridge has finished (then the recorder has up to 15 s to close its bag), a stop signal,
+        a node that failed (SessionError) or the session's time limit."""
+        o = self.options
+        bridge = 'composed_session' if o.compose else 'plant_node'
+        limit = o.timeout_s if o.timeout_s is not None else 60.0 + 20.0 * self.scenario.duration_s
+        deadline = self._started + limit
+        bridge_done_at: float | None = None
+        while not signals.received:
+            time.sleep(0.05)
+            self._sample_memory(supervisor)
+            for node, code in supervisor.exited():
+                if code != 0 and node in o.respawn:
+                    print(f'{node} exited with status {code}; starting it again', file=sys.stderr, flush=True)
+                    supervisor.respawn(node)
+                elif code != 0:
+                    raise SessionError(self._failure_message(supervisor, node, code))
+            running = supervisor.running()
+            if bridge not in running and bridge_done_at is None:
+                bridge_done_at = time.monotonic()
+            if bridge_done_at is not None and ('recorder_node' not in running
+                                               or time.monotonic() - bridge_done_at > 15.0):
+                return
+            if time.monotonic() > deadline:
+                msg = f'the session did not finish within {limit:.0f} s; the bag is kept at {self.bag}.'
+                raise SessionError(msg)
+
+    def _failure_message(self, supervisor: Supervisor, node: str, code: int) -> str:
+        """One sentence for a node that ended with ``code``: what it said last, where the bag is."""
+        said = supervisor.log_tail(node)
+        said = f': {said.splitlines()[-1]}' if said else ''
+        if code == 2:
+            # a start error (the only exit 2 of a node), said by the node in one sentence
+            where = said or ' (the reason above)'
+            return f'{node} refused to start (exit 2){where}; no session ran, {self.bag} holds no data.'
+        hint = f'; rebuild it with `pneumatic-arc bag repair {self.bag}`' if node in self.RECORDERS else ''
+        stats_name = 'plant_node' if node == 'composed_session' else node
+        reason = _failure(self._stats_dir / f'{stats_name}.json')
+        return f'{node} exited with status {code}{reason}; the bag so far is kept at {self.bag}{hint}.'
+
+    def _sample_memory(self, supervisor: Supervisor) -> None:
+        """Every node's resident memory, every 5 s."""
+        now = time.monotonic()
+        if now - self._sampled_at <= 5.0:
+            return
+        self._sampled_at = now
+        for node in supervisor.running():
+            rss = resident_memory_mb(supervisor.pid(node))
+            if rss is not None:
+                self.memory.setdefault(node, []).append((now - self._started, rss))
+
+    def _statistics(self, supervisor: Supervisor, stats_dir: Path) -> dict[str, Any]:
+        """The bridge's statistics, with every node's CPU per period and real-time set-up, restarts, memory."""
+        stats_path = stats_dir / 'plant_node.json'
+        stats: dict[str, Any] = json.loads(stats_path.read_text()) if stats_path.exists() else {}
         cpu: dict[str, float | None] = {}
         realtime_got: dict[str, Any] = {}
-        for node in processes:
+        for node in supervisor.children:
             path = stats_path if node == 'composed_session' else stats_dir / f'{node}.json'
             if path.exists():
                 node_stats = json.loads(path.read_text())
@@ -254,11 +344,19 @@ def run_session(scenario: Scenario, controller: str, bag: Path, *, params_file: 
             cpu['total'] = sum(v for v in cpu.values() if v is not None)
         stats['cpu_ms_per_period'] = cpu
         stats['realtime_setup'] = realtime_got
-        stats['composed'] = compose
-        stats['restarts'] = restarts
-        stats['memory_mb'] = memory
-        return SessionResult(bag, time.monotonic() - started, interrupted, stats)
+        stats['composed'] = self.options.compose
+        stats['restarts'] = supervisor.restarts()
+        stats['memory_mb'] = self.memory
+        return stats
 
+
+def run_session(scenario: Scenario, controller: str, bag: Path, **options: Any) -> SessionResult:
+    """Run one session to its end (:class:`Session`; ``options`` are :class:`SessionOptions`' fields).
+
+    The nodes read the scenario from ``scenario.path``: a Scenario changed in memory after loading
+    is refused, since the graph would run the file's version.
+    """
+    return Session(scenario, controller, bag, SessionOptions(**options)).run()
 
 def _failure(stats_file: Path) -> str:
     """': <why>' when a node wrote why it stopped (the bridge: the rig link lost), else ''."""
@@ -267,21 +365,3 @@ def _failure(stats_file: Path) -> str:
     except (OSError, ValueError):
         return ''
     return f' ({failure})' if failure else ''
-
-
-def stop_all(processes: dict[str, subprocess.Popen[bytes]], grace_s: float = 10.0) -> None:
-    """SIGTERM every running node (the recorder last), wait, then SIGKILL what is left."""
-    order = [n for n in processes if n != 'recorder_node'] + (['recorder_node'] if 'recorder_node' in processes else [])
-    for node in order:
-        proc = processes[node]
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGTERM)
-    end = time.monotonic() + grace_s
-    for node in order:
-        proc = processes[node]
-        try:
-            proc.wait(timeout=max(0.1, end - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            print(f'{node} ignored SIGTERM; killing it', file=sys.stderr)
-            proc.kill()
-            proc.wait()
