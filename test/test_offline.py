@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -89,6 +90,48 @@ def test_figures_are_drawn_for_arc_and_pid_on_shared_axes(tmp_path: Path) -> Non
     report = tmp_path / 'report.md'
     figures.markdown_report('| table |', files, report, ['a note'])
     assert '](figs/step_moving_fig5_tracking.png)' in report.read_text()
+
+
+def test_the_error_figure_marks_each_runs_max_and_mean_and_the_sensor_noise_floor() -> None:
+    sc = short('step_moving', 1.0)
+    start_s, floor = 0.3, (1.9, 0.4)
+    runs = [figures.Series(kind.upper(), sc.name, kind, runner.run(sc, kind).data, metrics_start_s=start_s,
+                           noise_floor_kpa=floor) for kind in ('arc', 'pid')]
+    fig = figures.error_figure(sc.name, runs)
+    measured, true = fig.axes[0], fig.axes[1]
+    assert 'seed' not in fig.get_suptitle().lower() and 'measured' in fig.get_suptitle()
+    levels = {round(abs(float(line.get_ydata()[0])), 9) for line in measured.lines if len(line.get_ydata()) == 2}
+    assert {0.4, 1.9} <= levels  # the sensor alone: its mean and max |e| over the window
+    for ax, column in ((measured, 'p_b_measured_pa'), (true, 'p_b_true_pa')):
+        markers = [(float(line.get_xdata()[0]), float(line.get_ydata()[0])) for line in ax.lines
+                   if line.get_marker() == 'o']
+        dashed = {round(abs(float(line.get_ydata()[0])), 9) for line in ax.lines if line.get_linestyle() == '--'}
+        for run in runs:
+            t = run.data['time_s']
+            e = (run.data[column] - run.data['p_b_desired_pa'])[t >= start_s] / 1e3
+            k = int(np.argmax(np.abs(e)))
+            assert (float(t[t >= start_s][k]), float(e[k])) in markers  # the largest |e| after the start
+            assert round(float(np.mean(np.abs(e))), 9) in dashed  # +- the mean |e|
+    plt.close(fig)
+
+
+def test_the_sweep_histogram_counts_whole_plants_with_its_legend_clear_of_the_bars() -> None:
+    rng = np.random.default_rng(0)
+    outcomes = [sweep.Outcome(i, kind, {}, float(rng.uniform(1e3, 3e3)), float(rng.uniform(1e2, 3e2)), True)
+                for i in range(7) for kind in ('arc', 'pid')]
+    fig = figures.sweep_histogram_figure(outcomes, 'sine_moving')
+    fig.canvas.draw()
+    legends = [legend.get_window_extent() for ax in fig.axes if (legend := ax.get_legend()) is not None]
+    legends += [legend.get_window_extent() for legend in fig.legends]
+    assert legends
+    for ax in fig.axes:
+        ticks = ax.yaxis.get_major_locator()()
+        assert np.all(ticks == np.round(ticks)), ticks  # counts of plants: whole numbers
+        for bar in ax.patches:
+            box = bar.get_window_extent()
+            if box.height > 0:
+                assert not any(box.overlaps(legend) for legend in legends)
+    plt.close(fig)
 
 
 def test_sweep_reports_every_run_and_flags_none_as_unstable_on_gentle_plants() -> None:

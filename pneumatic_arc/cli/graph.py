@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 from plant_sim.param_spec import ParameterError, check_value
@@ -15,7 +16,7 @@ from pneumatic_arc import strict_json
 from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.bag.provenance import Provenance, mixed_modes, provenance
 from pneumatic_arc.cli.common import UserError, _bag_summary, _parse_sets, _print_summary
-from pneumatic_arc.evaluation.report import comparison_table
+from pneumatic_arc.evaluation.report import comparison_table, noise_floor_kpa
 from pneumatic_arc.experiment import scenario
 from pneumatic_arc.rig.bridge_params import FIELDS, BridgeParams
 from pneumatic_arc.tables import write_columns_csv
@@ -144,7 +145,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         rec = bag_reader.read(Path(name))
         sc, controller, summary, partial = _bag_summary(Path(name), rec)
         rows.append((sc, controller, summary))
-        series.append(figures.Series(f'{controller.upper()}', sc.name, controller, rec.data))
+        # the simulated sensor's floor; a rig's recording (no true pressure) has a sensor of its own
+        has_truth = bool(np.any(np.isfinite(rec.data['p_b_true_pa'])))
+        floor = noise_floor_kpa(sc) if (args.plots or args.report) and has_truth else None
+        series.append(figures.Series(f'{controller.upper()}', sc.name, controller, rec.data,
+                                     metrics_start_s=sc.metrics_start_s, noise_floor_kpa=floor))
         made = provenance(rec.custom_data)
         made_all.append(made)
         gaps = gaps_note(rec, made.mode)

@@ -24,12 +24,19 @@ COLOURS = {'arc': 'tab:blue', 'pid': 'tab:red'}
 
 @dataclass(frozen=True)
 class Series:
-    """One run to draw: its label, scenario name, controller and columns (runner/bag names)."""
+    """One run to draw: its label, scenario name, controller and columns (runner/bag names).
+
+    ``metrics_start_s`` is where the metrics window starts (the scenario's ``metrics.start_s``), so the
+    max and mean marked on the error figure are the table's; ``noise_floor_kpa`` is the chamber B
+    sensor's own (max, mean) |error| over that window (``report.noise_floor_kpa``), drawn as the floor
+    no controller's measured error can go below."""
 
     label: str
     scenario: str
     controller: str
     data: dict[str, np.ndarray]
+    metrics_start_s: float = 0.0
+    noise_floor_kpa: tuple[float, float] | None = None
 
 
 def _save(fig: plt.Figure, path: Path) -> Path:
@@ -93,19 +100,7 @@ def _scenario_figures(name: str, group: list[Series], out: Path) -> list[Path]:
     ax.legend()
     files.append(_save(fig, out / f'{name}_fig5_tracking.png'))
     # Fig. 6/8: errors
-    fig, axs = _axes(f'{name}: tracking error e = p_b - p_bd (seed Fig. 6/8)', 'error [kPa]', rows=2)
-    for r in group:
-        d = r.data
-        axs[0].plot(d['time_s'], (d['p_b_measured_pa'] - d['p_b_desired_pa']) / 1e3, color=COLOURS.get(r.controller),
-                    lw=0.6, label=r.label)
-        axs[1].plot(d['time_s'], (d['p_b_true_pa'] - d['p_b_desired_pa']) / 1e3, color=COLOURS.get(r.controller),
-                    lw=0.8, label=r.label)
-    axs[0].set_ylabel('measured error [kPa]')
-    axs[1].set_ylabel('true error [kPa]')
-    if not any(_has_truth(r) for r in group):
-        axs[1].text(0.5, 0.5, 'n/a: a rig has no true pressure', ha='center', va='center', transform=axs[1].transAxes)
-    axs[0].legend()
-    files.append(_save(fig, out / f'{name}_fig6_errors.png'))
+    files.append(_save(error_figure(name, group), out / f'{name}_fig6_errors.png'))
     # Fig. 9: control inputs
     fig, (ax,) = _axes(f'{name}: control input of valve B (seed Fig. 9)', 'valve B [V]')
     for r in group:
@@ -133,6 +128,50 @@ def _scenario_figures(name: str, group: list[Series], out: Path) -> list[Path]:
     return files
 
 
+def error_figure(name: str, group: Sequence[Series]) -> plt.Figure:
+    """Measured and true tracking error of every run, each run's max and mean |e| over the metrics
+    window marked, and on the measured panel the sensor's noise floor. (The seed's Fig. 6 and 8 show
+    the measured error of ARC and PID on its rig.)"""
+    from pneumatic_arc.evaluation.metrics import error_metrics
+
+    fig, axs = _axes('', 'error [kPa]', rows=2)
+    fig.set_size_inches(11.5, 6.6)
+    fig.suptitle(f'{name}: tracking error e = p_b - p_bd of ARC and PID, measured (top) and true (bottom)')
+    floor = next((r.noise_floor_kpa for r in group if r.noise_floor_kpa is not None), None)
+    if floor is not None:
+        axs[0].axhspan(-floor[1], floor[1], color='0.6', alpha=0.3, lw=0, zorder=3)
+        for sign in (-1.0, 1.0):
+            axs[0].axhline(sign * floor[1], color='k', lw=1.2, zorder=4,
+                           label=f'sensor noise alone: mean |e| {floor[1]:.2f} kPa' if sign > 0 else None)
+            axs[0].axhline(sign * floor[0], color='k', lw=1.0, ls=':', zorder=4,
+                           label=f'sensor noise alone: max |e| {floor[0]:.2f} kPa' if sign > 0 else None)
+    for r in group:
+        d = r.data
+        t = d['time_s']
+        for ax, column, lw in ((axs[0], 'p_b_measured_pa', 0.6), (axs[1], 'p_b_true_pa', 0.8)):
+            e = d[column] - d['p_b_desired_pa']
+            m = error_metrics(t, e, start_s=r.metrics_start_s)
+            colour = COLOURS.get(r.controller)
+            if not np.isfinite(m.max_abs_error_pa):
+                continue
+            ax.plot(t, e / 1e3, color=colour, lw=lw, alpha=0.7,
+                    label=f'{r.label}: max {m.max_abs_error_pa / 1e3:.2f}, mean {m.mean_abs_error_pa / 1e3:.2f} kPa')
+            window = np.flatnonzero((t >= r.metrics_start_s) & np.isfinite(e))
+            k = window[np.argmax(np.abs(e[window]))]
+            ax.plot(t[k], e[k] / 1e3, 'o', ms=8, mfc='none', mec=colour, mew=1.8, zorder=5)
+            for sign in (-1.0, 1.0):
+                ax.axhline(sign * m.mean_abs_error_pa / 1e3, color=colour, lw=1.2, ls='--', zorder=5)
+    axs[0].set_ylabel('measured error [kPa]')
+    axs[1].set_ylabel('true error [kPa]')
+    if not any(_has_truth(r) for r in group):
+        axs[1].text(0.5, 0.5, 'n/a: a rig has no true pressure', ha='center', va='center', transform=axs[1].transAxes)
+    for ax in axs:
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8, loc='upper left', bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
+                      title='o: max |e|, dashed: mean |e|', title_fontsize=8)
+    return fig
+
+
 def markdown_report(table: str, figures: Sequence[Path], report: Path, notes: Sequence[str] = ()) -> None:
     """A Markdown report: the metrics table, notes, then every figure (paths relative to the report)."""
     lines = ['# pneumatic_arc evaluation', '', table, '']
@@ -146,20 +185,35 @@ def markdown_report(table: str, figures: Sequence[Path], report: Path, notes: Se
 
 
 def sweep_histogram(outcomes: Sequence[Any], path: Path, scenario: str) -> Path:
-    """Histograms of the true peak and mean error of both controllers over a sweep (stable runs)."""
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    """``sweep_histogram_figure`` written to ``path``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return _save(sweep_histogram_figure(outcomes, scenario), path)
+
+
+def sweep_histogram_figure(outcomes: Sequence[Any], scenario: str) -> plt.Figure:
+    """Histograms of the true peak and mean error of both controllers over a sweep (stable runs):
+    whole plants on the count axis, the legend beside the bars."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.0))
     for ax, key, title in ((axes[0], 'true_max_pa', 'true peak error'), (axes[1], 'true_mean_pa', 'true mean error')):
         for kind in ('pid', 'arc'):
             values = [getattr(o, key) / 1e3 for o in outcomes if o.controller == kind and o.stable]
             if values:
                 ax.hist(values, bins=15, alpha=0.6, color=COLOURS[kind], label=kind.upper())
         ax.set_xlabel(f'{title} [kPa]')
-        ax.set_ylabel('plants')
-        ax.grid(True, alpha=0.3)
-        ax.legend()
+        _count_axis(ax)
+    if axes[1].get_legend_handles_labels()[0]:
+        axes[1].legend(loc='upper left', bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)  # beside the bars
     fig.suptitle(f'{scenario}: sweep over drawn plants')
-    path.parent.mkdir(parents=True, exist_ok=True)
-    return _save(fig, path)
+    return fig
+
+
+def _count_axis(ax: plt.Axes) -> None:
+    """A histogram's count axis: plants, whole numbers only."""
+    from matplotlib.ticker import MaxNLocator
+
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.set_ylabel('plants')
+    ax.grid(True, alpha=0.3)
 
 
 def sweep_ratio_figure(ratios: dict[str, np.ndarray], path: Path, plants: int) -> Path:
@@ -173,9 +227,8 @@ def sweep_ratio_figure(ratios: dict[str, np.ndarray], path: Path, plants: int) -
         ax.axvline(1.0, color='k', lw=1)
         ax.set_xscale('log')
         ax.set_xlabel('ARC / PID true peak error')
-        ax.set_ylabel('plants')
+        _count_axis(ax)
         ax.set_title(f'{name}: ahead on {np.mean(r < 1.0):.0%}, median {np.median(r):.2f}', fontsize=9)
-        ax.grid(True, alpha=0.3)
     fig.suptitle(f'ARC against PID on {plants} drawn plants, per reference')
     path.parent.mkdir(parents=True, exist_ok=True)
     return _save(fig, path)
