@@ -7,6 +7,7 @@ import math
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -92,6 +93,11 @@ def test_figures_are_drawn_for_arc_and_pid_on_shared_axes(tmp_path: Path) -> Non
     assert '](figs/step_moving_fig5_tracking.png)' in report.read_text()
 
 
+def xy(line: Any) -> np.ndarray:
+    """A drawn line's points, (n, 2)."""
+    return np.asarray(line.get_xydata(), dtype=float)
+
+
 def test_the_error_figure_marks_each_runs_max_and_mean_and_the_sensor_noise_floor() -> None:
     sc = short('step_moving', 1.0)
     start_s, floor = 0.3, (1.9, 0.4)
@@ -100,12 +106,11 @@ def test_the_error_figure_marks_each_runs_max_and_mean_and_the_sensor_noise_floo
     fig = figures.error_figure(sc.name, runs)
     measured, true = fig.axes[0], fig.axes[1]
     assert 'seed' not in fig.get_suptitle().lower() and 'measured' in fig.get_suptitle()
-    levels = {round(abs(float(line.get_ydata()[0])), 9) for line in measured.lines if len(line.get_ydata()) == 2}
+    levels = {round(abs(float(xy(line)[0, 1])), 9) for line in measured.lines if len(xy(line)) == 2}
     assert {0.4, 1.9} <= levels  # the sensor alone: its mean and max |e| over the window
     for ax, column in ((measured, 'p_b_measured_pa'), (true, 'p_b_true_pa')):
-        markers = [(float(line.get_xdata()[0]), float(line.get_ydata()[0])) for line in ax.lines
-                   if line.get_marker() == 'o']
-        dashed = {round(abs(float(line.get_ydata()[0])), 9) for line in ax.lines if line.get_linestyle() == '--'}
+        markers = [(float(xy(line)[0, 0]), float(xy(line)[0, 1])) for line in ax.lines if line.get_marker() == 'o']
+        dashed = {round(abs(float(xy(line)[0, 1])), 9) for line in ax.lines if line.get_linestyle() == '--'}
         for run in runs:
             t = run.data['time_s']
             e = (run.data[column] - run.data['p_b_desired_pa'])[t >= start_s] / 1e3
