@@ -1,6 +1,6 @@
 """`make tuning-procedure`: the procedure that chose the shipped gains, run for both controllers.
 
-README, "How the gains were chosen". For each controller alike, on the shipped files' family
+docs/explanation/gains.md says what it found. For each controller alike, on the shipped files' family
 (:data:`pneumatic_arc.experiment.tuning.SHIPPED_FAMILY`, its plant variants and weights, the cost
 of :func:`pneumatic_arc.experiment.tuning.evaluate`), budget 200, two workers, the controller's
 file inverting the spool's play measured by ``identify-valve`` (``valve_hysteresis_v``):
@@ -18,16 +18,13 @@ file inverting the spool's play measured by ``identify-valve`` (``valve_hysteres
    CMA-ES's joint steps miss what one parameter alone finds (after a grid of the play threshold's
    pair, reversal and noise ratio, where the file inverts the play).
 
-The previous gains are the files shipped before this round (``config/experiments/play_reversal_noise/``,
-tuned on the same weighted cost before chamber B's filter could be driven by the model; the rounds
-before started from ``config/experiments/error_schedule/``, ``config/experiments/weighted_cost/``
-and ``config/experiments/family_cost/``). It prints each
-search's best cost and the trial that first reached it, and the previous gains' costs; the lowest
-cost is what the procedure ships (the commands in the shipped files' headers are the winning
-search, run by ``pneumatic-arc tune``: the same functions, the same answer; ``--write-start DIR``
-writes the files the compass searches start from, for that command). About 35 minutes here (20
-before the model-driven filter's search and the compass from each kind of file, 16 with two
-searched parameters fewer). ``--budget`` shortens it (a smoke run, not the shipped answer).
+The previous gains are the gains tuned on the same weighted cost for the seed's Kalman filter
+(``config/experiments/seed_filter/``, no model-driven filter). It prints each search's best cost
+and the trial that first reached it, and the previous gains' costs; the lowest cost is what the
+procedure ships (the commands in the shipped files' headers are the winning search, run by
+``pneumatic-arc tune``: the same functions, the same answer; ``--write-start DIR`` writes the
+files the compass searches start from, for that command). About 30 minutes on two cores.
+``--budget`` shortens it (a smoke run, not the shipped answer).
 """
 
 from __future__ import annotations
@@ -43,8 +40,8 @@ from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment.scenario import Scenario
 
 ROOT = Path(__file__).resolve().parents[1]
-BEFORE = ROOT / 'config/experiments/play_reversal_noise'
-"""The gains shipped before this round (no model-driven Kalman filter): the previous gains."""
+BEFORE = ROOT / 'config/experiments/seed_filter'
+"""The gains tuned for the seed's Kalman filter (no model-driven filter): the previous gains."""
 
 
 def best(trials: list[tuning.Trial]) -> tuple[tuning.Trial, int]:

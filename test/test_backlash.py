@@ -116,15 +116,15 @@ def test_with_the_inverse_a_valve_with_play_runs_as_one_without(controller: Lite
     """The closed loop on a plant with a 0.04 V play, the controller inverting exactly that play,
     follows the loop on the same plant without play and without the inverse (to rounding) until
     the carriage moves (valve A, open loop, has the play too and no inverse); the loop that
-    ignores the play hunts about the closed centre and tracks worse. The gains are the files of the
-    round before the model-driven Kalman filter (the seed's filter): a filter driven by the model
+    ignores the play hunts about the closed centre and tracks worse. The gains are those tuned for
+    the seed's Kalman filter (config/experiments/seed_filter/): a filter driven by the model
     predicts with the command applied, which the play leaves half its width from the spool, so with
     it the two loops differ by the model's error as well as by the inverse."""
     sc = scenario.load(ROOT / 'config/scenarios/step_moving.yaml')
     quiet = dataclasses.replace(sc.plant, pressure_noise_std_pa=0.0, valve_hysteresis_v=0.04)
     with_play = dataclasses.replace(sc, plant=quiet)
     without = dataclasses.replace(sc, plant=dataclasses.replace(quiet, valve_hysteresis_enabled=False))
-    cfg = config_file.load(ROOT / 'config' / 'experiments' / 'play_reversal_noise' / f'{controller}.yaml')
+    cfg = config_file.load(ROOT / 'config' / 'experiments' / 'seed_filter' / f'{controller}.yaml')
     assert not cfg.kalman.model_input
 
     def true_error(s: scenario.Scenario, play_v: float) -> np.ndarray:
@@ -149,8 +149,8 @@ def test_the_play_test_measures_the_simulated_play(width: float) -> None:
 
 
 def test_the_shipped_controllers_invert_the_play_the_valve_map_measured_or_none() -> None:
-    """Each shipped file inverts the play identify-valve measured, or none (README, "The spool's
-    play": the tuning rule kept it off this round); never another width."""
+    """Each shipped file inverts the play identify-valve measured, or none (the tuning procedure
+    chooses whether, docs/explanation/gains.md); never another width."""
     measured = measured_play_v(ROOT / 'config/valve_area_map.yaml')
     assert measured == pytest.approx(0.04, abs=0.004)  # the simulated valve's play
     for kind in ('arc', 'pid'):

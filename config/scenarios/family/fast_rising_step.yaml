@@ -1,6 +1,6 @@
 # A rising step early in the run, 200 -> 350 kPa through a 4 Hz second-order generator (peak
 # demanded rate 1.39 MPa/s, three times the step reference scenario's), then the carriage moves.
-# Issue 12's faster reference family, on the reference scenarios' plant; absolute pressures, SI units.
+# One of the three faster references the tuning family adds to the reference scenarios, on their plant; absolute pressures, SI units.
 name: fast_rising_step
 duration: 5.0
 control_rate: 1000.0

@@ -1,6 +1,6 @@
 # A 1 Hz sine of 75 kPa amplitude about 275 kPa (peak demanded rate 0.47 MPa/s, three times the
 # sine reference scenario's), starting at 0.5 s; the carriage moves from 2 s.
-# Issue 12's faster reference family, on the reference scenarios' plant; absolute pressures, SI units.
+# One of the three faster references the tuning family adds to the reference scenarios, on their plant; absolute pressures, SI units.
 name: fast_sine
 duration: 5.0
 control_rate: 1000.0
