@@ -1,6 +1,6 @@
-"""`make aim-bounds`: how far ARC can go on the reference scenarios at all (README, "What the aims ask of ARC").
+"""`make aim-bounds`: how far ARC can go on the reference scenarios at all (docs/explanation/results.md).
 
-Issue 12 aims, on the reference scenarios, for margins PID / ARC of at least 1.5x on the true
+The project aims, on the reference scenarios, for margins PID / ARC of at least 1.5x on the true
 mean and 2x on the true peak, ARC's command staying smoother (TV). Against the shipped PID, at the
 seed every result is quoted on, that asks ARC for a true mean of at most PID's / 1.5, a true peak
 of at most PID's / 2 and a TV below PID's, on each scenario, all at once.
@@ -42,7 +42,7 @@ from pneumatic_arc.experiment.tuning import Trial
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCES = ('step_moving', 'sine_moving')
 AIMS = {'true_mean': 1.5, 'true_peak': 2.0}
-"""Issue 12's aims for the margins PID / ARC on the reference scenarios."""
+"""The aims for the margins PID / ARC on the reference scenarios."""
 PERFECT_SENSORS = {'sensor_noise_enabled': False, 'sensor_quantisation_enabled': False, 'sensor_lag_enabled': False,
                    'velocity_noise_std_m_per_s': 0.0, 'valve_hysteresis_enabled': False}
 """The plant of the last search: sensors that report the truth, a spool without play."""

@@ -215,7 +215,7 @@ def bench_sessions(sine: scenario.Scenario, in_process: float) -> None:
     """Sessions through the graph (ARC, recorder on): lockstep 10 s and real time 60 s, per process and composed.
 
     For each: wall time, the loop against the wall clock, sensor-to-command latency, periods without
-    a fresh command, and CPU per period in steady state by node process (issue 13's aims).
+    a fresh command, and CPU per period in steady state by node process (the real-time aims).
     """
     from pneumatic_arc.experiment import session
 

@@ -1,4 +1,4 @@
-"""`make kalman-input`: chamber B's Kalman filter driven by the model (issue 12 item 5), measured.
+"""`make kalman-input`: chamber B's Kalman filter driven by the model, measured.
 
 The shipped filter (Eq. 23-25) models chamber B's pressure as a random walk of its rate. Driven by
 the model (``KalmanParams.model_input``, :mod:`pneumatic_arc.estimation.kalman`), it predicts with

@@ -1,4 +1,6 @@
-"""`make noise-floor`: where the true mean error on the reference scenarios comes from (README, "Why the mean").
+"""`make noise-floor`: where the true mean error on the reference scenarios comes from.
+
+Written up in docs/explanation/noise_and_peaks.md.
 
 Both controllers with their shipped files, in process, each reference scenario on its own seed,
 on its own plant and on copies of it with one cause taken away at a time: the spool's play (and

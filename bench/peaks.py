@@ -1,4 +1,4 @@
-"""`make peaks`: where the true peak error on the reference scenarios comes from (README, "Where the peaks come from").
+"""`make peaks`: where the true peak error on the reference scenarios comes from (docs/explanation/noise_and_peaks.md).
 
 Both controllers with their shipped files, in process, each reference scenario on its own seed.
 For each run the three largest true errors |p_b - p_bd| after the metrics' start, at least

@@ -1,4 +1,6 @@
-"""`make play-decision`: what the play inverse's decision and reversal settings buy (README, "Why the mean").
+"""`make play-decision`: what the play inverse's decision and reversal settings buy.
+
+Written up in docs/explanation/noise_and_peaks.md.
 
 The inverse of the spool's play changes side once the voltage it decides on (the voltage wanted,
 low-passed with ``valve_play_decision_time_constant_s``) has reversed by r + kappa s
@@ -33,8 +35,8 @@ KAPPA = 'valve_play_reversal_noise_ratio'
 ROWS: tuple[tuple[float, float, float], ...] = ((0.0, 0.0212723, 0.0), (0.0, 0.010, 0.0), (0.0, 0.005, 0.0),
                                                 (0.00144, 0.010, 0.0), (0.00144, 0.005, 0.0), (0.0, 0.005, 2.0),
                                                 (0.0, 0.003, 3.0))
-"""(decision time constant [s], reversal [V], noise ratio), after the file's own: the fixed 21 mV
-reversal of the files shipped before the noise ratio first; 1.44 ms is a = 0.5 at 1 kHz."""
+"""(decision time constant [s], reversal [V], noise ratio), after the file's own: a fixed 21 mV
+reversal (half the play) first; 1.44 ms is a = 0.5 at 1 kHz."""
 COMPARED = (0.00144, 0.010, 0.0)
 """The setting the family's runs are compared on, one by one, against the file's own."""
 GRID_TAU_S = (0.0005, 0.001, 0.002, 0.004)

@@ -3,7 +3,7 @@
 Each variant changes the reference scenarios' plant (the controllers are not told) and prints
 the true-pressure max and mean error of both controllers. The last rows are a falling step that
 ends with the carriage striking chamber A's end stop, and a CSV trajectory. A second table runs
-the faster reference family (config/scenarios/family/, issue 12) on the same plants.
+the faster reference family (config/scenarios/family/) on the same plants.
 """
 
 from __future__ import annotations

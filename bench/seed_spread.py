@@ -1,10 +1,12 @@
-"""`make seed-spread`: how much the quoted margins owe to the reference scenarios' noise seed (README, "Results").
+"""`make seed-spread`: how much the quoted margins owe to the reference scenarios' noise seed.
+
+Written up in docs/explanation/results.md.
 
 The reference scenarios run on seed 1, and every result is quoted on it. The same scenarios, the
 same shipped files, in process, on seeds 1 to N (``--seeds``, 20 by default) show what another
 draw of the sensor noise does: for each scenario and controller the true mean, the true peak and
-TV(u), and the ratios PID / ARC of the true mean and the true peak seed by seed (the margins of
-issue 12, whose aims are 1.5x and 2x), with their median, range and the share of seeds that meets
+TV(u), and the ratios PID / ARC of the true mean and the true peak seed by seed (the margins
+whose aims are 1.5x and 2x), with their median, range and the share of seeds that meets
 each aim. ``--plot FILE`` draws both ratios seed by seed, seed 1 marked.
 """
 
@@ -23,7 +25,7 @@ from pneumatic_arc.experiment import scenario as scenario_file
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCES = ('step_moving', 'sine_moving')
 AIMS = {'mean': 1.5, 'peak': 2.0}
-"""Issue 12's aims for the margins PID / ARC on the reference scenarios."""
+"""The aims for the margins PID / ARC on the reference scenarios."""
 
 Work = tuple[str, str, int, dict[str, float]]
 """(scenario name, controller, seed, controller parameters set over the shipped file's)."""

@@ -1,10 +1,10 @@
-"""`make spool-play`: what inverting the valve spool's play buys, measured (README, "The spool's play").
+"""`make spool-play`: what inverting the valve spool's play buys, measured (docs/explanation/fast_transients.md).
 
 Every row runs in process on the reference scenarios with their own seed and prints the true
 max / mean error [kPa] and TV(u) [V/s], and the family cost the tuner minimises (its 15 runs on
-the tuner's seeds, unweighted, :func:`pneumatic_arc.experiment.tuning.evaluate`). The round that
-measured it started from the files shipped then (``config/experiments/family_cost/``, tuned on the
-unweighted family cost, no inverse). Rows: those files as they are; their gains with the play
+the tuner's seeds, unweighted, :func:`pneumatic_arc.experiment.tuning.evaluate`). It starts
+from gains tuned without the inverse (``config/experiments/family_cost/``, on the unweighted
+family cost). Rows: those files as they are; their gains with the play
 inverted at every reversal and with reversals under half the play let through; their gains on a
 plant without play; the gains the tuning
 procedure found with the inverse on, on the family and on the reference scenarios alone
@@ -31,7 +31,7 @@ from pneumatic_arc.experiment.scenario import Scenario
 ROOT = Path(__file__).resolve().parents[1]
 EXPERIMENTS = ROOT / 'config/experiments/spool_play'
 BEFORE = ROOT / 'config/experiments/family_cost'
-"""The files shipped before the tuning cost weighed the reference scenarios: this bench's start."""
+"""Gains tuned on the unweighted family cost, without the inverse: this bench's start."""
 
 
 def with_play(cfg: config_file.ControllerConfig, kind: str, width_v: float,
@@ -69,7 +69,7 @@ def main() -> None:
     print('| | step_moving | sine_moving | family cost |\n|---|---|---|---|')
     files = {kind: config_file.load(BEFORE / f'{kind}.yaml') for kind in ('arc', 'pid')}
     for kind, before in files.items():
-        rows = [('family-cost gains, no inverse (shipped before the weighted cost)', before, references),
+        rows = [('family-cost gains, no inverse', before, references),
                 ('family-cost gains, inverse at every reversal', with_play(before, kind, play, 0.0), references),
                 ('family-cost gains, inverse, reversal 0.02 V', with_play(before, kind, play, 0.02), references),
                 ('family-cost gains, no inverse, plant without play', before, no_play),

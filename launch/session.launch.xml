@@ -13,7 +13,7 @@
 
   composed:=true runs the same nodes in one process (composed_session, as the compose option of `experiment`),
   where the per-period topics are handed over within the process: the layout that holds 1 kHz
-  against a rig on a small machine (README, "Running on your rig").
+  against a rig on a small machine (docs/howto/rig_bringup.md).
 -->
 <launch>
   <arg name="scenario" description="scenario YAML file (absolute path)"/>

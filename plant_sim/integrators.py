@@ -27,7 +27,7 @@ the rig, the valve port in the laminar tail of the flow law (about 4e4 1/s), all
 
 So the step follows accuracy and the slower explicit modes (the stick band of friction, the end
 stop, the tube's acoustics): 5 steps a millisecond, 20 evaluations of the derivative and 10 of
-the two valves' flows. Checked against Radau in the tests, with the errors quoted in the README.
+the two valves' flows. Checked against Radau in the tests, with the errors quoted in docs/explanation/realtime.md.
 """
 
 from __future__ import annotations

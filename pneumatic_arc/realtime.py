@@ -15,7 +15,7 @@ refuses it (an unprivileged user gets a one-line warning and the default schedul
   that much late; 1 µs by default here;
 - SCHED_IDLE for every thread of the process (``background``): it then runs only on CPU time
   that no thread of the normal or a real-time policy wants, so its work never delays a period's.
-  A real-time session runs its recorder so (README, "Through the node graph"); Linux keeps the
+  A real-time session runs its recorder so (docs/explanation/realtime.md); Linux keeps the
   policy per thread, so every thread that exists is set, and threads started later inherit it.
 """
 

@@ -235,7 +235,7 @@ def test_pid_and_kalman_never_emit_nan_or_leave_0_10_v(inputs: list[tuple[float,
 
 
 def test_one_wild_reading_does_not_poison_the_kalman_filter() -> None:
-    """1e308 after normal samples used to give (3.1e307, inf) and then NaN for ever; a reading no
+    """1e308 after normal samples would give (3.1e307, inf) and then NaN for ever; a reading no
     absolute sensor can give is skipped, and the filter goes on as if that sample were missing."""
     from pneumatic_arc.estimation.kalman import KalmanParams, PressureKalman
 

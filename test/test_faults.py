@@ -380,7 +380,7 @@ def test_a_restarted_controller_resumes_without_a_pressure_spike(tmp_path: Path)
     assert all(int(recorded[jump]) < k < restart for k in lost[lost < restart]), (lost, int(recorded[jump]), restart)
     print(f'commands the bag lacks: {len(lost) - len(late)} at the kill, {len(late)} after the restart')
     # no spike: the restarted controller tracks within a small factor of how it tracked before
-    # (the README's runs: 357-590 Pa after, 350-584 Pa before)
+    # (measured runs: 357-590 Pa after, 350-584 Pa before)
     assert after < 1.5e3 and after < 3.0 * before
 
 

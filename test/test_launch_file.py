@@ -2,7 +2,7 @@
 
 `launch` is on no registry, so CI cannot run the file; this test holds it to what can be checked
 without it: every executable and parameter file it names is installed, and it gives each node the
-parameters `pneumatic-arc experiment` gives it (docs: README, "Launch")."""
+parameters `pneumatic-arc experiment` gives it (docs/howto/rig_bringup.md)."""
 
 from __future__ import annotations
 

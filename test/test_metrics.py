@@ -1,4 +1,4 @@
-"""The metrics every README figure passes through, against closed forms."""
+"""The metrics every figure of the docs passes through, against closed forms."""
 
 from __future__ import annotations
 

@@ -121,7 +121,7 @@ def test_arc_beats_pid_on_the_reference_scenarios(name: str) -> None:
     arc_true, pid_true = arc['true'], pid['true']
     assert isinstance(arc_true, dict) and isinstance(pid_true, dict)
     # the aimed margins over the equally tuned PID, 2x on the true peak and 1.5x on the true mean, are not
-    # met since both controllers' filters are driven by the model (README "Results": peak 1.27x step,
+    # met since both controllers' filters are driven by the model (docs/explanation/results.md: peak 1.27x step,
     # 1.80x sine; mean 1.26x, 1.25x), so this checks what holds: ARC ahead on both, by a little less
     peak_margin = 1.2 if name == 'step_moving' else 1.7
     assert pid_true['max_abs_error_pa'] >= peak_margin * arc_true['max_abs_error_pa']
@@ -129,7 +129,7 @@ def test_arc_beats_pid_on_the_reference_scenarios(name: str) -> None:
     assert float(arc['control_tv_v_per_s']) < float(pid['control_tv_v_per_s'])  # type: ignore[arg-type]
     arc_measured = arc['measured']
     assert isinstance(arc_measured, dict)
-    # the measured-error aims of issue 2 (max 3.0 kPa / 2.5 kPa, mean 0.5 kPa)
+    # the measured-error aims (max 3.0 kPa / 2.5 kPa, mean 0.5 kPa)
     assert arc_measured['max_abs_error_pa'] < (3.0e3 if name == 'step_moving' else 2.5e3)
     assert arc_measured['mean_abs_error_pa'] < 0.5e3
     if name == 'step_moving':
@@ -138,7 +138,7 @@ def test_arc_beats_pid_on_the_reference_scenarios(name: str) -> None:
 
 BEHIND: dict[tuple[str, str], str] = {}
 """Where ARC is known to be behind PID on the peak error. The test asserts it is behind there, so
-the day it is ahead again the entry must go (and the README's robustness table say so)."""
+the day it is ahead again the entry must go (and docs/explanation/results.md's robustness tables say so)."""
 
 
 @pytest.mark.slow

@@ -73,7 +73,7 @@ def test_bad_start_parameter_is_one_sentence_and_exit_2(node: str, params: list[
 def test_a_session_that_ends_in_an_error_leaves_no_temporary_files(tmp_path: Path,
                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
     """The nodes' statistics files live in a temporary directory that goes with the session, also
-    when a node refuses to start (every session used to leave one behind in /tmp)."""
+    when a node refuses to start (none is left behind in /tmp)."""
     import tempfile
 
     from pneumatic_arc.experiment import scenario

@@ -1,7 +1,7 @@
 """Write raw (CDR) messages to a rosbag2 MCAP bag (version 9) with the definitions embedded.
 
 Crash safety: rosbags closes an MCAP chunk at 1 MiB and writes the index and ``metadata.yaml``
-only at close, so a killed writer used to leave nothing. Here the pending chunk is closed and
+only at close, so a killed writer would leave nothing. Here the pending chunk is closed and
 flushed to the file at least every ``flush_interval_s`` of wall time, and the session's custom
 data is written at once to ``session.yaml`` beside the MCAP file, so ``pneumatic-arc bag repair``
 can rebuild index and metadata from what reached the disk.
@@ -10,7 +10,7 @@ Real time: closing a chunk writes its message index in Python, about 1 µs a mes
 thread that records. In a composed session that is the control loop's thread, so a chunk of half
 a second (some 3500 messages) stalled the loop for several periods at once. A chunk is therefore
 also closed after ``chunk_messages`` messages, which bounds each stall to a fraction of a period
-for the same total work (README, "Through the node graph").
+for the same total work (docs/explanation/realtime.md).
 """
 
 from __future__ import annotations

@@ -112,7 +112,7 @@ class TrueFigures:
     tv_v_per_s: float
 
     def cell(self) -> str:
-        """'max / mean, TV' in kPa and V/s, as the README's tables print them."""
+        """'max / mean, TV' in kPa and V/s, as the docs' tables print them."""
         return f'{self.peak_pa / 1e3:.3f} / {self.mean_pa / 1e3:.3f}, {self.tv_v_per_s:.1f}'
 
 

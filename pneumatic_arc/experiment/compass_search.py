@@ -19,7 +19,7 @@ fixed reversal (kappa at the box's floor), never sees the joint move.
 
 Why a stage of its own: CMA-ES steps in every parameter at once, and near a minimum on this
 rugged cost (one noise seed a run) a joint step almost always costs more, even where one
-parameter alone would lower it (README, "How the gains were chosen"). Same cost, same box, same
+parameter alone would lower it (docs/explanation/gains.md). Same cost, same box, same
 budget rules as the other samplers (:func:`tuning.evaluate`).
 """
 

@@ -111,7 +111,7 @@ def session_plan(scenario_path: str, controller: str, bag: Path, params: Path, m
     commands = ['-p', f'command_qos:={qos}']  # the nodes that publish or take valve commands
     controller_node = 'arc_node' if controller == 'arc' else 'pid_node'
     subscribers = 2  # of rig/sample: kalman and recorder (a PID on raw pressure is a third): at least these
-    # real time: the recorder on CPU time the chain does not want (SCHED_IDLE; README, "Through the node graph")
+    # real time: the recorder on CPU time the chain does not want (SCHED_IDLE; docs/explanation/realtime.md)
     background = str(mode == 'realtime').lower()
     plan = [
         ('recorder_node', [*commands, '-p', f'bag_path:={bag.resolve()}', '-p', f'controller:={controller}',

@@ -33,7 +33,7 @@ FAR_FROM_DEFAULTS: dict[str, dict[str, float]] = {
     'mass 3 kg, 313 K': {'moving_mass_kg': 3.0, 'ambient_temperature_k': 313.0},
     'bore 32 mm': {'bore_m': 0.032},
 }
-"""Named plants far from the defaults (issue 2's robustness check): `make robustness` and the tests."""
+"""Named plants far from the defaults (the robustness check): `make robustness` and the tests."""
 RANGES: dict[str, tuple[float, float]] = {
     'valve_area_scale': (0.75, 1.25),
     'supply_pressure_pa': (4.0e5, 7.0e5),

@@ -57,7 +57,7 @@ SEARCH_SPACE: dict[str, dict[str, tuple[float, float]]] = {
 SHIPPED_FAMILY = ('step_moving', 'sine_moving', 'family/fast_sine', 'family/fast_rising_step',
                   'family/fast_falling_step')
 """The scenario files (under config/scenarios/) the shipped gains were tuned on: the two reference
-scenarios and three references three times as fast (issue 12)."""
+scenarios and three references three times as fast."""
 SHIPPED_VARIANTS = ('valve_area_scale=0.75,supply_pressure_pa=4.5e5,moving_mass_kg=3,ambient_temperature_k=283,'
                     'coulomb_friction_n=40,static_friction_n=60,pressure_noise_std_pa=1000',
                     'valve_area_scale=1.25,supply_pressure_pa=7e5,moving_mass_kg=1,ambient_temperature_k=313,'

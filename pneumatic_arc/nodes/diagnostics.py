@@ -20,7 +20,7 @@ class Diagnostics:
     ``deferred``: a node of the control chain publishes its status when it is due and the node has
     just sent its command (:meth:`publish_if_due`, called at every answer), not whenever its timer
     fires: a publication costs about 60 µs, and one landing while the chain answers a sample made
-    that period miss its fresh command (README, "Through the node graph"). The timer then only
+    that period miss its fresh command (docs/explanation/realtime.md). The timer then only
     marks the status due, or publishes it itself where the node has not answered for
     ``DEFER_LIMIT_S`` (no input: it must still say so) or left the last one unsent.
     """

@@ -2,7 +2,7 @@
 
 rclcpp's components have it (``use_intra_process_comms``); rclpy has nothing of the kind. Through
 the middleware a message costs its publisher 30-56 µs and every process it reaches 28-92 µs on
-this machine, whatever its size (README, "what a message costs"), and composed, where publisher
+this machine, whatever its size (docs/graph.md, "What one period costs"), and composed, where publisher
 and subscribers are one process, it pays both, plus a wake-up of the executor's thread by the
 middleware's. :class:`IntraProcess` hands the message over inside the process instead, the way
 rclcpp does, for the topics of :data:`WIRED` once every node of the process is built

@@ -55,7 +55,7 @@ class KalmanNode(Node):
             self.rate_model = ChamberRate(ChamberModel.from_plant(sc.plant), AreaMap.load(Path(area_map)),
                                           config_file.flow_model(Path(flow_model)))
             # load the compiled rate now: its first call, in the first period after the clock starts, took
-            # several periods' fresh commands (README, "Through the node graph")
+            # several periods' fresh commands (docs/explanation/realtime.md)
             self.rate_model(5.0, sc.plant.supply_pressure_pa / 2.0, sc.plant.supply_pressure_pa, 0.0, 0.0)
         self._last_motion = (0.0, 0.0)
         """The last sample's position and velocity: the model's rate over the period after it needs them."""

@@ -109,7 +109,7 @@ def spin(nodes: Sequence[Node], stop: dict[str, bool], until: Callable[[], bool]
     deadline (``spin_once`` with the time left as timeout), and never busy-waits. The deadline is
     worked out once per round, not after every callback, and ``until()`` and ``stop`` are looked
     at between rounds, at most 0.1 s apart: a callback costs one trip through this loop, about a
-    dozen a period composed (README, "Through the node graph"). A callback that moves its node's
+    dozen a period composed (docs/explanation/realtime.md). A callback that moves its node's
     deadline earlier calls the node's ``wake_loop()`` (set here), which ends the round. A bridge
     whose backend blocks on a socket has ``should_wait()`` and ``wait_backend()``: while it has
     nothing of the period left to do, the loop runs what is ready in the executor and then blocks

@@ -16,10 +16,10 @@ class LoopLogger:
 
     rclpy's ``node.get_logger().info(...)`` finds its caller with ``inspect.getframeinfo`` on every
     call, which reads the caller's source lines: 360 µs of CPU a line on this machine, against 6 µs
-    for the rcutils call under it (measured; rclpy issue 775). A progress line once a tenth of a
-    session then cost the period it was written in its fresh command (README, "Through the node
-    graph"). This logger calls rcutils directly with a call site named once, so the line reaches
-    the console, ``/rosout`` and the log file as any of the node's lines do. Where this rclpy has
+    for the rcutils call under it (measured; ros2/rclpy#775). A progress line once a tenth of a
+    session then cost the period it was written in its fresh command
+    (docs/explanation/realtime.md). This logger calls rcutils directly with a call site named once,
+    so the line reaches the console, ``/rosout`` and the log file as any of the node's lines do. Where this rclpy has
     no such call, it falls back on the node's logger.
     """
 

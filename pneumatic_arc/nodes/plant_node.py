@@ -489,7 +489,7 @@ class PlantNode(LifecycleNode):
             return
         self._next_check = now + 0.05
         # /clock only while someone listens (looked at here, every 50 ms): unheard, its 100 publications a
-        # second made the periods they fell in miss twice as often in real time (README, "Through the node graph")
+        # second made the periods they fell in miss twice as often in real time (docs/explanation/realtime.md)
         self._clock_wanted = bool(self.clock_every) and self.pub_clock.get_subscription_count() > 0
         if self.backend is None or not self.active:
             return

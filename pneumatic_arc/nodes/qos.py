@@ -54,7 +54,7 @@ BEST_EFFORT_COMMAND_QOS = RECORDER_BEST_EFFORT_QOS
 """Real time (``command_qos`` best_effort), the controllers' publishers and the recorder: a reliable writer
 costs its process a heartbeat and its DDS event thread a wake-up on every message, and the readers
 acknowledgements; a command that is late at the rig's deadline is worthless, and the bridge applies the
-newest there anyway (README, "Through the node graph")."""
+newest there anyway (docs/explanation/realtime.md)."""
 
 
 def _reliable(node: Node, name: str, streams: str) -> bool:

@@ -11,7 +11,7 @@ The recorder wakes once a period, not once a message: only valve B's command (th
 message) and the low-rate topics have callbacks; the other per-period streams are taken
 subscriptions (:func:`~pneumatic_arc.nodes.inputs.taken_subscription`: no executor sees them), and
 the recorder takes what they hold at each valve B command, every 0.1 s and at close. A message
-then costs a take, not a wake-up of the process (README, "Through the node graph"), and a
+then costs a take, not a wake-up of the process (docs/explanation/realtime.md), and a
 recorder starved of CPU (on idle time, in real time) catches up a period's streams in one go instead of losing the
 best-effort ones from its queues.
 """

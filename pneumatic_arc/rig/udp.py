@@ -4,7 +4,7 @@ No thread of its own: the bridge's loop blocks in :meth:`UdpBackend.wait` (a ``s
 socket, the interpreter released) when it has nothing else to do, and :meth:`UdpBackend.read`
 takes what the socket holds without blocking. A receiving thread would have to win the
 interpreter from the executor's thread before it could publish a sample; composed, that wait was
-0.47 / 3.31 ms (p50 / p99, README "Through the node graph"). Samples whose index is not newer than
+0.47 / 3.31 ms (p50 / p99, docs/explanation/realtime.md). Samples whose index is not newer than
 the last (duplicated, reordered, late) are dropped and counted; a bad datagram is counted and
 dropped. In lockstep the target re-sends a sample it has no answer to; the backend then re-sends
 its answer, if it has one.
