@@ -10,7 +10,7 @@ SOURCES := $(shell find msg_defs pneumatic_arc plant_sim config launch resource 
              -not -path '*/__pycache__/*' -not -name '*.pyc' 2>/dev/null) package.xml setup.py setup.cfg
 RUN := source ./env.sh >/dev/null &&
 
-.PHONY: setup demo test lint unit bench robustness kalman-input tuning-procedure spool-play noise-floor peaks seed-spread play-decision aim-bounds soak clean
+.PHONY: setup demo test lint unit docs docs-figures bench robustness kalman-input tuning-procedure spool-play noise-floor peaks seed-spread play-decision aim-bounds soak clean
 setup: $(BUILD_STAMP)
 	@echo "setup: up to date (.venv and install/ match requirements.txt and the sources)"
 
@@ -39,7 +39,17 @@ unit: setup
 	$(RUN) python -m pytest -q -m "not slow"
 
 test: setup
-	$(RUN) ruff check . && mypy && python -m pytest -q
+	$(RUN) ruff check . && mypy && $(SPHINX) && python -m pytest -q
+
+# the docs: Sphinx with MyST, warnings (a missing page, a broken link or anchor) as errors
+SPHINX := sphinx-build -W --keep-going -n -q -b html docs build/docs
+docs: setup
+	$(RUN) $(SPHINX)
+	@echo "docs: build/docs/index.html"
+
+# the docs' tables of figures, re-measured by the commands that print them (tools/docs_figures.py)
+docs-figures: setup
+	$(RUN) python tools/docs_figures.py
 
 bench: setup
 	$(RUN) python bench/bench.py
