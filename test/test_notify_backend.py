@@ -30,7 +30,7 @@ class ThreadedBackend(Backend):
         self.on_driver_thread = 0
 
     def open(self, setup: LinkSetup) -> TargetInfo:
-        return TargetInfo('threaded test card', setup.period_s, setup.watchdog_s, PERIODS, 0.0, 10.0, 0.0)
+        return TargetInfo('threaded test card', setup.period_s, setup.watchdog_s, PERIODS, 0.0, 10.0, None)
 
     def start(self) -> None:
         self.thread = threading.Thread(target=self._driver, daemon=True)

@@ -4,6 +4,7 @@ docs/rig_protocol.md, the target against a peer written from that document (stru
 from __future__ import annotations
 
 import contextlib
+import math
 import socket
 import struct
 import threading
@@ -17,11 +18,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from plant_sim.param_spec import ParameterError
+from pneumatic_arc import strict_json
 from pneumatic_arc.experiment import scenario
 from pneumatic_arc.rig import protocol as p
 from pneumatic_arc.rig.backend import LinkSetup, RigError
+from pneumatic_arc.rig.bridge_params import BridgeParams
+from pneumatic_arc.rig.sim import SimBackend
 from pneumatic_arc.rig.target import ReferenceTarget, TargetConfig
-from pneumatic_arc.rig.udp import UdpBackend, parse_address
+from pneumatic_arc.rig.udp import UdpBackend, parse_address, resolve_address
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = ((ROOT / 'config' / 'scenarios' / 'sine_moving.yaml').read_text().replace('duration: 10.0', 'duration: 0.6')
@@ -91,6 +96,87 @@ def test_rig_addresses() -> None:
     for bad in ('udp://host', 'tcp//x:1', 'udp://:5800', 'udp://h:99999'):
         with pytest.raises(ValueError, match='udp://HOST:PORT'):
             parse_address(bad)
+
+
+def test_a_rig_address_resolves_to_an_ipv4_address_or_says_why_not() -> None:
+    assert resolve_address('udp://10.0.0.2:5800') == ('10.0.0.2', 5800)
+    assert resolve_address('udp://localhost:5800') == (socket.gethostbyname('localhost'), 5800)
+    for bad, why in (('udp://256.1.1.1:5800', r"'udp://256\.1\.1\.1:5800': 256\.1\.1\.1 is not an IPv4 address"),
+                     ('udp://1.2.3:5800', r'1\.2\.3 is not an IPv4 address'),  # inet_aton would take it as 1.2.0.3
+                     ('udp://nonexistent.invalid:5800', r'the host name nonexistent\.invalid does not resolve to an '
+                                                        r'IPv4 address'),
+                     ('udp://[::1]:5800', r'::1 is an IPv6 address; the rig link is IPv4')):
+        with pytest.raises(ValueError, match=why):
+            resolve_address(bad)
+
+
+@pytest.mark.parametrize(('change', 'says'), [
+    ({'max_pressure_pa': math.nan}, 'max_pressure_pa must be finite, not nan'),
+    ({'max_pressure_pa': math.inf}, 'max_pressure_pa must be finite, not inf'),
+    ({'max_pressure_pa': -1.0}, 'max_pressure_pa = -1 Pa abs is impossible: it must be >= 120000'),
+    ({'max_pressure_pa': 5e9}, 'max_pressure_pa = 5e[+]09 Pa abs is impossible: it must be <= 1e[+]08'),
+    ({'watchdog_ms': 0}, 'watchdog_ms = 0 ms is impossible: it must be >= 1'),
+    ({'watchdog_ms': 5000}, 'watchdog_ms = 5000 ms is impossible: it must be <= 1000'),
+    ({'mode': 'fast'}, "mode must be 'lockstep' or 'realtime', not 'fast'"),
+])
+def test_the_targets_limits_follow_the_bridges_rules(change: dict[str, Any], says: str) -> None:
+    with pytest.raises(ParameterError, match=f'^rig-target: {says}'):
+        TargetConfig(**change)
+    bridge = {'max_pressure_pa': 'max_pressure_b_pa', 'watchdog_ms': 'command_timeout_s'}.get(next(iter(change)))
+    if bridge is not None and 'finite' in says:  # the same rule refuses the bridge's limit
+        with pytest.raises(ParameterError, match=r'must be finite'):
+            BridgeParams(**{bridge: next(iter(change.values()))})
+
+
+def test_the_targets_limits_against_its_scenario(tmp_path: Path) -> None:
+    path = tmp_path / 'slow.yaml'
+    path.write_text(SHORT.replace('control_rate: 1000.0', 'control_rate: 100.0'))
+    slow = scenario.load(path)
+    with pytest.raises(ParameterError, match=r'watchdog_ms = 5 ms must be at least one period \(10 ms\)'):
+        TargetConfig(watchdog_ms=5).check_against(slow)
+    top = slow.plant.ambient_pressure_pa + slow.plant.pressure_sensor_range_pa
+    with pytest.raises(ParameterError, match=r'max_pressure_pa = .* is at or above what the pressure sensor can read'):
+        TargetConfig(max_pressure_pa=top).check_against(slow)
+    TargetConfig(watchdog_ms=10, max_pressure_pa=top - 1.0).check_against(slow)
+
+
+def test_rig_target_refuses_a_limit_that_is_not_one_before_it_listens(tmp_path: Path) -> None:
+    """``rig-target --max-pressure-pa nan`` served a whole session whose hard limit never tripped."""
+    import subprocess
+    import sys
+
+    path = tmp_path / 'short.yaml'
+    path.write_text(SHORT)
+    for value in ('nan', '-1', 'inf', '5e9'):
+        done = subprocess.run([sys.executable, '-m', 'pneumatic_arc.cli', 'rig-target', str(path), '--listen',
+                               '127.0.0.1:0', '--max-pressure-pa', value], capture_output=True, text=True, timeout=60)
+        assert done.returncode == 2 and 'listening' not in done.stdout, (value, done.stdout, done.stderr)
+        assert done.stderr.startswith('pneumatic-arc: error: --max-pressure-pa'), done.stderr
+
+
+def test_a_rig_without_a_hard_limit_of_its_own_says_none_not_zero(tmp_path: Path) -> None:
+    """WELCOME's 0 means no limit: rig/info and the statistics say null."""
+    fake = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    fake.bind(('127.0.0.1', 0))
+
+    def answer() -> None:
+        data, addr = fake.recvfrom(2048)
+        hello = p.decode(data)[1]
+        assert isinstance(hello, p.Hello)
+        fake.sendto(p.encode(p.Welcome(hello.session, hello.period_ns, hello.watchdog_ms, 10, 0.0, 10.0, 0.0,
+                                       'a rig with no limit'), 0), addr)
+
+    threading.Thread(target=answer, daemon=True).start()
+    backend = UdpBackend(fake.getsockname(), open_timeout_s=2.0)
+    info = backend.open(LinkSetup('realtime', 0.001, 0.05, 5.0))
+    backend.close()
+    fake.close()
+    assert info.max_pressure_pa is None
+    assert '"max_pressure_pa": null' in strict_json.dumps(info.as_dict())
+    path = tmp_path / 'short.yaml'
+    path.write_text(SHORT)
+    sim = SimBackend(scenario.load(path), -1)  # the simulator in the bridge has none either
+    assert sim.open(LinkSetup('lockstep', 0.001, 0.05, 5.0)).as_dict()['max_pressure_pa'] is None
 
 
 # --- the reference target against a peer written from the document ------------------------------

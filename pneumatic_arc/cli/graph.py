@@ -47,8 +47,9 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
     rig: dict[str, str] = {}
     if args.rig is not None:
-        from pneumatic_arc.rig.udp import parse_address
+        from pneumatic_arc.rig.udp import parse_address, resolve_address
         try:
+            resolve_address(args.rig)  # the bridge's own rule, before any node starts
             host, port = parse_address(args.rig)
         except ValueError as exc:
             raise UserError(f'--rig: {exc}.') from None
@@ -217,18 +218,22 @@ def cmd_rig_target(args: argparse.Namespace) -> int:
     import socket
 
     from pneumatic_arc.rig.target import ReferenceTarget, TargetConfig, write_stats
-    from pneumatic_arc.rig.udp import parse_address
+    from pneumatic_arc.rig.udp import resolve_address
 
     try:
-        host, port = parse_address(args.listen, any_port=True)
+        host, port = resolve_address(args.listen, any_port=True)
     except ValueError as exc:
         raise UserError(f'--listen: {exc}.') from None
-    try:
+    sc = scenario.load(args.scenario)
+    try:  # the bridge's rules for the same limits (pneumatic_arc.rig.bridge_params), before the socket opens
         config = TargetConfig(mode=args.mode, watchdog_ms=args.watchdog_ms, max_pressure_pa=args.max_pressure_pa,
                               seed=args.seed)
-    except ValueError as exc:
-        raise UserError(f'{exc}.') from None
-    sc = scenario.load(args.scenario)
+        config.check_against(sc)
+    except ParameterError as exc:
+        text = str(exc)
+        for option in ('watchdog_ms', 'max_pressure_pa', 'seed'):
+            text = text.replace(f'rig-target: {option}', f'--{option.replace("_", "-")}')
+        raise UserError(text) from None
     stats_path = Path(args.stats) if args.stats else None
     if stats_path is not None and not stats_path.parent.is_dir():
         raise UserError(f'--stats: the directory {stats_path.parent} does not exist.')

@@ -79,8 +79,11 @@ class PlantNode(LifecycleNode):
                           ambient_pa=sc.plant.ambient_pressure_pa, sensor_range_pa=sc.plant.pressure_sensor_range_pa)
         self.setup = LinkSetup(cfg.mode, sc.period_s, cfg.command_timeout_s, cfg.safe_voltage_v)
         if cfg.backend == 'udp':
-            from pneumatic_arc.rig.udp import parse_address
-            self.address = parse_address(cfg.rig_address)  # a bad address is a start error
+            from pneumatic_arc.rig.udp import resolve_address
+            try:
+                self.address = resolve_address(cfg.rig_address)  # a bad or unresolvable address is a start error
+            except ValueError as exc:
+                raise ValueError(f'plant_node: rig_address {exc}.') from None
         self.period_ns = round(1e9 / sc.control_rate_hz)
         self.clock_every = round(sc.control_rate_hz / cfg.clock_rate_hz) if cfg.clock_rate_hz > 0 else 0
         self.steps = sc.steps
@@ -190,6 +193,12 @@ class PlantNode(LifecycleNode):
     def on_configure(self, state: State) -> TransitionCallbackReturn:
         try:
             self._configure()
+        except OSError as exc:  # the socket refused the address (no route, no such interface)
+            why = exc.strerror or str(exc)
+            self._configure_error = f'plant_node: cannot reach the rig at {self.cfg.rig_address}: {why}.'
+            if not self.cfg.autostart:
+                self.get_logger().error(self._configure_error)
+            return TransitionCallbackReturn.FAILURE
         except RigError as exc:
             self._configure_error = str(exc)
             if not self.cfg.autostart:  # else it is the start error, said once by the entry point

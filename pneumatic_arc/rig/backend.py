@@ -67,8 +67,9 @@ class TargetInfo:
     """Periods the rig runs the session for (0: until the bridge ends it)."""
     min_voltage_v: float
     max_voltage_v: float
-    max_pressure_pa: float
-    """The rig's own hard limit on a chamber [Pa abs]; 0: it has none (the bridge's interlock is all)."""
+    max_pressure_pa: float | None
+    """The rig's own hard limit on a chamber [Pa abs]; None: it has none (the bridge's interlock is all;
+    the protocol's WELCOME says 0)."""
     has_truth: bool = False
 
     def as_dict(self) -> dict[str, Any]:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import Any
 
 from plant_sim.param_spec import ParameterError, param, validate
 
@@ -21,6 +22,40 @@ VALVE_CLOSED_CENTRE_V = 5.0
 """A valve commanded here closes both its paths (seed Fig. 2): the safe state of a rig's valves."""
 BACKENDS = ('sim', 'udp')
 MODES = ('lockstep', 'realtime')
+PRESSURE_LIMIT_MIN_PA, PRESSURE_LIMIT_MAX_PA = 1.2e5, 1e8
+"""An over-pressure limit [Pa abs] lies above ambient (a limit below it would vent a chamber at rest)
+and far below any pneumatic rating (1000 bar); the rig's pressure sensor bounds it further
+(:func:`check_pressure_limit`)."""
+WATCHDOG_MAX_S = 1.0
+"""The longest watchdog a bridge asks of a rig and a target accepts: a second of valves holding a
+stale command is already far beyond what a pressure loop survives."""
+
+
+def pressure_limit(default: float, doc: str) -> Any:
+    """A field for an over-pressure limit [Pa abs], finite and within :data:`PRESSURE_LIMIT_MIN_PA`..
+    :data:`PRESSURE_LIMIT_MAX_PA`: the bridge's ``max_pressure_b_pa`` and the reference target's
+    ``max_pressure_pa`` follow this one rule."""
+    return param(default, unit='Pa abs', lo=PRESSURE_LIMIT_MIN_PA, hi=PRESSURE_LIMIT_MAX_PA, doc=doc)
+
+
+def check_pressure_limit(label: str, limit_pa: float, *, ambient_pa: float, sensor_range_pa: float) -> None:
+    """An over-pressure limit must lie below what the pressure sensor can read (ambient plus its gauge
+    full scale): above that the sensor reads full scale and the limit would never be seen."""
+    top = ambient_pa + sensor_range_pa
+    if limit_pa >= top:
+        msg = (f'{label} = {limit_pa:g} Pa is at or above what the pressure sensor can read ({top:g} Pa abs: '
+               f'ambient plus its {sensor_range_pa:g} Pa full scale); the limit would never be seen.')
+        raise ParameterError(msg)
+
+
+def check_watchdog(label: str, watchdog_s: float, *, period_s: float, in_ms: bool = False) -> None:
+    """A watchdog (stale commands put the valves in the safe state) of at least one control period: a
+    shorter one trips between any two commands. ``in_ms``: ``label`` is given in ms, not s."""
+    if watchdog_s < period_s:
+        scale, unit = (1e3, 'ms') if in_ms else (1.0, 's')
+        msg = (f'{label} = {watchdog_s * scale:g} {unit} must be at least one period ({period_s * scale:g} {unit}) '
+               'of the scenario.')
+        raise ParameterError(msg)
 
 
 @dataclass(frozen=True)
@@ -39,15 +74,14 @@ class BridgeParams:
     resend_timeout_s: float = param(0.5, unit='s', lo=0.0, lo_open=True, hi=60.0,
                                     doc='re-publish an unanswered sample after this long')
     wait_for_recorder: bool = param(False, unit='', doc='start only once the recorder reports every topic matched')
-    command_timeout_s: float = param(0.05, unit='s', lo=0.0, lo_open=True, hi=1.0,
+    command_timeout_s: float = param(0.05, unit='s', lo=0.0, lo_open=True, hi=WATCHDOG_MAX_S,
                                      doc="commands older than this put both valves in the safe state; the rig's "
                                          'watchdog (at least one period)')
     safe_voltage_v: float = param(VALVE_CLOSED_CENTRE_V, unit='V', lo=VALVE_MIN_V, hi=VALVE_MAX_V,
                                   doc='safe state of both valves (the closed centre)')
     safe_voltage_off_centre: bool = param(False, unit='',
                                           doc="allow a safe_voltage_v other than the valves' closed centre (5 V)")
-    max_pressure_b_pa: float = param(8.0e5, unit='Pa abs', lo=1.2e5, hi=1e8,
-                                     doc='over-pressure limit: above it valve B vents chamber B')
+    max_pressure_b_pa: float = pressure_limit(8.0e5, doc='over-pressure limit: above it valve B vents chamber B')
     overpressure_margin_pa: float = param(20e3, unit='Pa', lo=0.0, hi=1e7,
                                           doc='no charging of chamber B closer than this to the limit')
     clock_rate_hz: float = param(100.0, unit='Hz', lo=0.0, hi=1e5,
@@ -77,20 +111,13 @@ class BridgeParams:
         higher than the control rate, an over-pressure limit inside the pressure sensor's range
         (ambient plus its gauge full scale: above that the sensor reads full scale and the limit
         would never be seen)."""
-        if self.command_timeout_s < period_s:
-            msg = (f'plant_node: command_timeout_s = {self.command_timeout_s:g} s must be at least one period '
-                   f'({period_s:g} s).')
-            raise ParameterError(msg)
+        check_watchdog('plant_node: command_timeout_s', self.command_timeout_s, period_s=period_s)
         if self.clock_rate_hz > control_rate_hz:
             msg = (f'plant_node: clock_rate_hz = {self.clock_rate_hz:g} is impossible: it must be in 0..'
                    f'{control_rate_hz:g} (the control rate).')
             raise ParameterError(msg)
-        top = ambient_pa + sensor_range_pa
-        if self.max_pressure_b_pa >= top:
-            msg = (f'plant_node: max_pressure_b_pa = {self.max_pressure_b_pa:g} Pa is at or above what the pressure '
-                   f'sensor can read ({top:g} Pa abs: ambient plus its {sensor_range_pa:g} Pa full scale); the '
-                   'interlock would never see it.')
-            raise ParameterError(msg)
+        check_pressure_limit('plant_node: max_pressure_b_pa', self.max_pressure_b_pa, ambient_pa=ambient_pa,
+                             sensor_range_pa=sensor_range_pa)
 
 
 FIELDS = tuple(f.name for f in dataclasses.fields(BridgeParams))

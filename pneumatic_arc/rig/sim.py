@@ -75,7 +75,7 @@ class SimBackend(Backend):
         self.safe_voltage_v = setup.safe_voltage_v
         self._held = (setup.safe_voltage_v, setup.safe_voltage_v)
         return TargetInfo('plant_sim in-process', self.rig.period_s, setup.watchdog_s, self.rig.periods,
-                          0.0, 10.0, 0.0, has_truth=True)
+                          0.0, 10.0, None, has_truth=True)
 
     def start(self) -> None:
         self._pending = self.rig.sample()

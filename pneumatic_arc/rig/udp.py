@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import ipaddress
 import random
 import select
 import socket
@@ -44,6 +45,31 @@ def parse_address(text: str, *, any_port: bool = False) -> tuple[str, int]:
         msg = f'{text!r} is not a rig address of the form udp://HOST:PORT'
         raise ValueError(msg)
     return host, int(port)
+
+
+def resolve_address(text: str, *, any_port: bool = False) -> tuple[str, int]:
+    """(IPv4 address, port) of a rig address (:func:`parse_address`) whose host is an IPv4 address or
+    a name that resolves to one; otherwise a ValueError that names the address and says why. The
+    link is IPv4 (the socket is ``AF_INET``): an IPv6 address is refused, not tried."""
+    host, port = parse_address(text, any_port=any_port)
+    bare = host.removeprefix('[').removesuffix(']')
+    if ':' in bare:
+        msg = f'{text!r}: {bare} is an IPv6 address; the rig link is IPv4 (udp://A.B.C.D:PORT, or a host name with one)'
+        raise ValueError(msg)
+    if all(part.isdigit() for part in host.split('.')):  # meant as a dotted quad: never looked up as a name
+        try:
+            ipaddress.IPv4Address(host)
+        except ValueError:
+            msg = f'{text!r}: {host} is not an IPv4 address (four numbers 0..255, as in 192.168.1.50)'
+            raise ValueError(msg) from None
+        return host, port
+    try:
+        found = socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_DGRAM)
+    except (socket.gaierror, UnicodeError) as exc:
+        why = exc.strerror if isinstance(exc, socket.gaierror) else 'not a valid host name'
+        msg = f'{text!r}: the host name {host} does not resolve to an IPv4 address ({why})'
+        raise ValueError(msg) from None
+    return str(found[0][4][0]), port
 
 
 class UdpBackend(Backend):
@@ -118,7 +144,8 @@ class UdpBackend(Backend):
                 raise RigError(msg)
             if isinstance(reply, p.Welcome) and reply.session == self.session:
                 self.info = TargetInfo(reply.identity, reply.period_ns * 1e-9, reply.watchdog_ms * 1e-3, reply.periods,
-                                       reply.min_voltage_v, reply.max_voltage_v, reply.max_pressure_pa)
+                                       reply.min_voltage_v, reply.max_voltage_v,
+                                       reply.max_pressure_pa if reply.max_pressure_pa > 0.0 else None)
                 self.sock.setblocking(False)
                 return self.info
         msg = (f'no answer from a rig target at {self.name} within {self.open_timeout_s:g} s; is '
