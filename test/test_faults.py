@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import re
 import subprocess
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -290,6 +291,26 @@ def test_over_pressure_margin_holds_chamber_b_below_the_limit(short_scenario: sc
           f'venting episodes, true pressure max {peak / 1e3:.1f} kPa (limit {limit / 1e3:.0f})')
     assert held > 300  # the reference sits above the limit from 0.2 s on: the interlock works for most of it
     assert peak < limit + 5e3
+
+
+@needs_install
+def test_a_limit_written_3e5_on_the_command_line_is_the_limit_the_bridge_holds(short_scenario: scenario.Scenario,
+                                                                              tmp_path: Path) -> None:
+    """``--bridge-param max_pressure_b_pa=3e5`` was refused ("must be a number in Pa abs, not '3e5'"): the
+    value is read as YAML 1.2 reads it, and the bridge holds chamber B at that limit, below the 330 kPa
+    the scenario asks for."""
+    from pneumatic_arc_msgs.msg import RigSample
+
+    bag = tmp_path / 'bag'
+    done = subprocess.run([sys.executable, '-m', 'pneumatic_arc.cli', 'experiment', str(short_scenario.path),
+                           '--controller', 'arc', '--compose', '--quiet', '--bag', str(bag),
+                           '--bridge-param', 'max_pressure_b_pa=3e5'], cwd=Path(__file__).parents[1],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    data = bag_reader.read(bag).data
+    held = int(np.sum(data['rig_status'].astype(int) & RigSample.STATUS_INTERLOCK > 0))
+    assert short_scenario.reference_spec['final_pa'] > 320e3  # the demand lies above the limit
+    assert held > 300 and float(np.nanmax(data['p_b_true_pa'])) < 300e3 + 5e3
 
 
 @needs_install

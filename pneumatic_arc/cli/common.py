@@ -9,6 +9,7 @@ from typing import Any
 
 from plant_sim.param_spec import ParameterError
 from pneumatic_arc import paths, strict_json
+from pneumatic_arc.assignments import read_assignment
 from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.bag.provenance import provenance
 from pneumatic_arc.bag.writer import BagError
@@ -52,21 +53,8 @@ def _progress(label: str) -> Callable[[float], None]:
 
 
 def _parse_sets(pairs: list[str]) -> dict[str, Any]:
-    values: dict[str, Any] = {}
-    for pair in pairs:
-        if '=' not in pair:
-            msg = f'--set takes name=value, not {pair!r}.'
-            raise UserError(msg)
-        name, text = pair.split('=', 1)
-        lowered = text.strip().lower()
-        if lowered in ('true', 'false'):
-            values[name.strip()] = lowered == 'true'
-            continue
-        try:
-            values[name.strip()] = int(text) if text.strip().lstrip('-').isdigit() else float(text)
-        except ValueError:
-            values[name.strip()] = text
-    return values
+    """``--set NAME=VALUE`` items, each value read as YAML 1.2 (:mod:`pneumatic_arc.assignments`)."""
+    return dict(read_assignment(pair, '--set') for pair in pairs)
 
 
 def _summary(result: runner.RunResult) -> dict[str, Any]:

@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import difflib
 import json
 import sys
 import time
 from pathlib import Path
 
-import yaml
-
-from plant_sim.param_spec import ParameterError, check_value
+from plant_sim.param_spec import ParameterError, check_value, with_overrides
 from pneumatic_arc import strict_json
+from pneumatic_arc.assignments import read_assignment
 from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.bag.provenance import Provenance, mixed_modes, provenance
 from pneumatic_arc.cli.common import UserError, _bag_summary, _parse_sets, _print_summary
@@ -25,15 +25,30 @@ BRIDGE_PARAMETERS = tuple(name for name in FIELDS if name not in SESSION_SETS)
 """plant_node parameters a session may set (--bridge-param); the rest the session sets itself."""
 
 
-def _bridge_value(name: str, text: str) -> str:
-    """``text`` checked by the bridge's own rule for ``name``, as a ``-p`` value of the right ROS type."""
-    try:
-        value = check_value(BridgeParams, name, yaml.safe_load(text), '--bridge-param')
-    except (ParameterError, yaml.YAMLError) as exc:
-        raise UserError(str(exc).rstrip('.') + '.') from None
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    return repr(float(value)) if isinstance(value, float) else str(value)
+def _bridge_value(pair: str) -> tuple[str, bool | int | float]:
+    """``--bridge-param NAME=VALUE``: the value read as YAML 1.2 (:mod:`pneumatic_arc.assignments`) and
+    checked by the bridge's own rule for NAME."""
+    name, value = read_assignment(pair, '--bridge-param')
+    if name in SESSION_SETS:
+        msg = (f'--bridge-param: {name} is the session\'s to set (from --mode, --rig and the graph it starts), '
+               'not a --bridge-param.')
+        raise UserError(msg)
+    if name not in BRIDGE_PARAMETERS:
+        near = difflib.get_close_matches(name, BRIDGE_PARAMETERS, n=3, cutoff=0.6)
+        hint = f'nearest: {", ".join(near)}' if near else f'one of {", ".join(BRIDGE_PARAMETERS)}'
+        msg = f'--bridge-param: {name!r} is not a parameter of the bridge a session may set ({hint}).'
+        raise UserError(msg)
+    return name, check_value(BridgeParams, name, value, '--bridge-param')
+
+
+def bridge_params(pairs: list[str]) -> dict[str, str]:
+    """The ``--bridge-param`` items, checked together by the bridge's rules (a safe voltage off the
+    closed centre, a margin above the limit), as ``-p`` values of the types the node declares (5 for
+    a float is 5.0)."""
+    values = dict(_bridge_value(pair) for pair in pairs)
+    with_overrides(BridgeParams(), values, '--bridge-param')
+    return {name: ('true' if v else 'false') if isinstance(v, bool) else repr(v) if isinstance(v, float) else str(v)
+            for name, v in values.items()}
 
 
 def cmd_experiment(args: argparse.Namespace) -> int:
@@ -54,14 +69,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         except ValueError as exc:
             raise UserError(f'--rig: {exc}.') from None
         rig = {'backend': 'udp', 'rig_address': f'udp://{host}:{port}'}
-    for pair in args.bridge_param:
-        name, sep, value = pair.partition('=')
-        if not sep or not value:
-            raise UserError(f'--bridge-param takes NAME=VALUE, not {pair!r}.')
-        if name not in BRIDGE_PARAMETERS:
-            known = ', '.join(BRIDGE_PARAMETERS)
-            raise UserError(f'--bridge-param: {name!r} is not a bridge parameter; one of {known}.')
-        rig[name] = _bridge_value(name, value)  # typed as the node declares it: 5 for a float means 5.0
+    rig.update(bridge_params(args.bridge_param))
     if args.no_intra_process and not args.compose:
         raise UserError('--no-intra-process is for --compose: a process a node has nothing to hand over in a process.')
     sc = scenario.load(args.scenario)

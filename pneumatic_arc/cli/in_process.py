@@ -11,6 +11,7 @@ from pathlib import Path
 
 from plant_sim.param_spec import ParameterError
 from pneumatic_arc import __version__, strict_json
+from pneumatic_arc.assignments import read_value
 from pneumatic_arc.cli.common import (
     REFERENCE_SCENARIOS,
     UserError,
@@ -125,11 +126,11 @@ def _weighed(items: list[str], files: list[str]) -> dict[int, float]:
         if index is None:
             msg = f'--weight {item!r}: write FILE=W with FILE one of the scenario files tuned on.'
             raise ParameterError(msg)
-        try:
-            weighed[index] = float(value)
-        except ValueError:
+        weight = read_value(value, what=f'--weight {item!r}')
+        if isinstance(weight, bool) or not isinstance(weight, (int, float)):
             msg = f'--weight {item!r}: {value!r} is not a number.'
-            raise ParameterError(msg) from None
+            raise ParameterError(msg)
+        weighed[index] = float(weight)
     return weighed
 
 

@@ -75,8 +75,9 @@ KALMAN_KEYS = ('process_noise_pa_per_s2',)
 
 
 def parse_variant(text: str) -> dict[str, Any]:
-    """``KEY=VALUE[,KEY=VALUE]`` of PlantParams fields; values read as YAML scalars; ParameterError."""
-    from ruamel.yaml import YAML
+    """``KEY=VALUE[,KEY=VALUE]`` of PlantParams fields; values read as YAML 1.2 scalars
+    (:func:`pneumatic_arc.assignments.read_value`); ParameterError."""
+    from pneumatic_arc.assignments import read_value
 
     changes: dict[str, Any] = {}
     for item in filter(None, (part.strip() for part in text.split(','))):
@@ -84,7 +85,7 @@ def parse_variant(text: str) -> dict[str, Any]:
         if not sep or not key.strip():
             msg = f'plant variant {text!r}: write KEY=VALUE[,KEY=VALUE], e.g. valve_area_scale=0.75.'
             raise ParameterError(msg)
-        changes[key.strip()] = YAML(typ='safe', pure=True).load(value)
+        changes[key.strip()] = read_value(value, what=f'plant variant {key.strip()}=')
     if not changes:
         msg = f'plant variant {text!r} changes nothing.'
         raise ParameterError(msg)
