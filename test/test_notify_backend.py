@@ -82,6 +82,7 @@ def test_a_backend_that_notifies_from_its_own_thread(monkeypatch: pytest.MonkeyP
                      '-p', 'rig_address:=udp://127.0.0.1:9', '-p', 'sensor_qos:=best_effort'])
     try:
         plant = PlantNode()
+        plant.start()  # configure and activate (autostart), as run_node does once the parameters are checked
         helper = rclpy.create_node('test_notify_graph')
         seen: list[int] = []
         pub_a = helper.create_publisher(ValveCommand, 'valve_a/command', COMMAND_QOS)

@@ -23,7 +23,7 @@ from pneumatic_arc.nodes.diagnostics import watch_inputs
 from pneumatic_arc.nodes.inputs import PreviewInput, StampedAnswers
 from pneumatic_arc.nodes.loop import run_node
 from pneumatic_arc.nodes.messages import ESTIMATES, VALVE
-from pneumatic_arc.nodes.parameters import DataclassParameters, declare
+from pneumatic_arc.nodes.parameters import DataclassParameters, declare, declare_required
 from pneumatic_arc.nodes.qos import PREVIEW_QOS, STATE_QOS, command_qos, sensor_qos
 from pneumatic_arc.nodes.runtime import Runtime
 
@@ -35,7 +35,8 @@ class ArcNode(Node):
         super().__init__('arc_node')
         self.runtime = Runtime(self)
         qos = sensor_qos(self)
-        path = declare(self, 'scenario_file', '', 'scenario YAML (rig geometry and control period)')
+        path = declare_required(self, 'scenario_file', 'scenario YAML (rig geometry and control period)',
+                                example='FILE.yaml')
         area_map = declare(self, 'area_map_file', str(config_file.DEFAULT_AREA_MAP), 'valve A_e(u) map')
         flow_model = declare(self, 'flow_model_file', str(config_file.DEFAULT_FLOW_MODEL),
                              'polytropic factors a_in, a_out of Eq. (1)')

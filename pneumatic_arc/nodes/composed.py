@@ -1,12 +1,15 @@
 """composed_session: every node of a session in one process, on one EventsExecutor.
 
 Same nodes, same topics, same parameters (``--params-file`` sections per node, ``-p`` for all);
-only the process boundary is gone, which makes sessions cheaper. The process is set up for real
-time once, as the plant node's parameters ask, and its statistics go to the plant's
-``stats_file`` (CPU per period is the whole process's). The per-period topics between its nodes
-are handed over in the process (:mod:`pneumatic_arc.nodes.intra_process`), as rclcpp's components
-do with ``use_intra_process_comms``; ``-p use_intra_process_comms:=false`` sends them through the
-middleware like a process a node. ``controller`` (arc | pid) chooses the controller node.
+only the process boundary is gone, which makes sessions cheaper. A ``-p`` parameter (or a ``/**``
+section's) reaches every node, so it is refused at start-up only when no node of the process
+declares it; a node's own section must name parameters of that node (:mod:`pneumatic_arc.undeclared`).
+The process is set up for real time once, as the plant node's parameters ask, and its statistics
+go to the plant's ``stats_file`` (CPU per period is the whole process's). The per-period topics
+between its nodes are handed over in the process (:mod:`pneumatic_arc.nodes.intra_process`), as
+rclcpp's components do with ``use_intra_process_comms``; ``-p use_intra_process_comms:=false``
+sends them through the middleware like a process a node. ``controller`` (arc | pid) chooses the
+controller node.
 """
 
 from __future__ import annotations
@@ -23,27 +26,31 @@ from pneumatic_arc.nodes.arc_node import ArcNode
 from pneumatic_arc.nodes.intra_process import IntraProcess
 from pneumatic_arc.nodes.kalman_node import KalmanNode
 from pneumatic_arc.nodes.loop import init, spin, start_error, stop_on_signals
-from pneumatic_arc.nodes.parameters import declare
+from pneumatic_arc.nodes.parameters import check_declared, declare, names_of
 from pneumatic_arc.nodes.pid_node import PidNode
 from pneumatic_arc.nodes.plant_node import PlantNode
 from pneumatic_arc.nodes.recorder_node import RecorderNode
 from pneumatic_arc.nodes.trajectory_node import TrajectoryNode
 from pneumatic_arc.rig.backend import RigError
+from pneumatic_arc.undeclared import SWITCH, NodeNames
 
 
-def _choices() -> tuple[str, bool]:
+def _choices() -> tuple[str, bool, NodeNames]:
     """``controller`` (arc | pid) and ``use_intra_process_comms``, read as the nodes read their
-    parameters (``-p``, a parameter file's ``/**`` section: what ``ros2 launch`` writes)."""
+    parameters (``-p``, a parameter file's ``/**`` section: what ``ros2 launch`` writes), and what the
+    process's own node was given and declares (for :func:`check_declared`)."""
     probe = rclpy.create_node('composed_session')
     try:
         controller = declare(probe, 'controller', 'arc', 'arc | pid: the controller node of the session')
         intra = declare(probe, 'use_intra_process_comms', True, 'the per-period topics handed over in the process')
+        declare(probe, SWITCH, False, 'true: start even when given parameters no node of the process declares')
+        names = names_of(probe)
     finally:
         probe.destroy_node()
     if controller not in ('arc', 'pid'):
         msg = f"composed_session: controller must be 'arc' or 'pid', not {controller!r}."
         raise ValueError(msg)
-    return str(controller), bool(intra)
+    return str(controller), bool(intra), names
 
 
 def main(args: list[str] | None = None) -> int:
@@ -54,7 +61,7 @@ def main(args: list[str] | None = None) -> int:
     nodes: list[Node] = []
     status = 0
     try:
-        controller, intra_process = _choices()
+        controller, intra_process, process_names = _choices()
         # the control chain's subscriptions first: a sample's deliveries are handled in that order, the
         # recorder's after the controller's
         nodes = [KalmanNode(), TrajectoryNode(), ArcNode() if controller == 'arc' else PidNode()]
@@ -62,6 +69,10 @@ def main(args: list[str] | None = None) -> int:
         nodes.append(recorder)
         plant = PlantNode()
         nodes.append(plant)
+        # every node's parameters come to every node here: each name must be one some node declares
+        check_declared([process_names, *(names_of(n) for n in nodes)], 'composed_session', plant.get_logger())
+        recorder.start()  # the bag, then the rig
+        plant.start()
         # the bridge's deliveries before the recorder's: a period's commands reach the rig first
         intra = IntraProcess.wire([*nodes[:3], plant, recorder]) if intra_process else None
         if intra is not None:  # the session's statistics say how each wired topic went

@@ -25,7 +25,7 @@ from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.nodes.diagnostics import Status, watch_inputs
 from pneumatic_arc.nodes.loop import run_node
 from pneumatic_arc.nodes.messages import ESTIMATES, SAMPLE
-from pneumatic_arc.nodes.parameters import DataclassParameters, declare
+from pneumatic_arc.nodes.parameters import DataclassParameters, declare, declare_required
 from pneumatic_arc.nodes.qos import sensor_qos
 from pneumatic_arc.nodes.runtime import Runtime
 
@@ -42,7 +42,7 @@ class KalmanNode(Node):
         super().__init__('kalman_node')
         self.runtime = Runtime(self)
         qos = sensor_qos(self)
-        path = declare(self, 'scenario_file', '', 'scenario YAML (for the control period)')
+        path = declare_required(self, 'scenario_file', 'scenario YAML (for the control period)', example='FILE.yaml')
         sc = scenario_file.load(path)
         self.period_s = sc.period_s
         self.period_ns = round(1e9 / sc.control_rate_hz)

@@ -1,7 +1,8 @@
 """A node process's life: ``rclpy.init``, the spin loop, signals, start errors, a clean exit.
 
 What the loop asks of a node is written as :class:`typing.Protocol`\\ s (:class:`Clocked`,
-:class:`BackendWaiter`, :class:`Stoppable`, :class:`Finishing`), so mypy checks the nodes that offer them.
+:class:`BackendWaiter`, :class:`Stoppable`, :class:`Starting`, :class:`Finishing`), so mypy checks the nodes
+that offer them.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from plant_sim.param_spec import ParameterError
+from pneumatic_arc.nodes.parameters import check_declared, names_of
 from pneumatic_arc.nodes.rclpy_compat import RCLError
 from pneumatic_arc.nodes.runtime import Runtime
 from pneumatic_arc.rig.backend import RigError
@@ -74,6 +76,18 @@ class HasRuntime(Protocol):
     """A node with a process set-up and statistics (:class:`~pneumatic_arc.nodes.runtime.Runtime`)."""
 
     runtime: Runtime
+
+
+@runtime_checkable
+class Starting(Protocol):
+    """A node whose start has effects outside the process (the bridge opens its rig, the recorder its
+    bag): it is built first, which declares and checks its parameters, and started only once every
+    node of the process has been built and the parameters given to them checked
+    (:func:`pneumatic_arc.nodes.parameters.check_declared`)."""
+
+    def start(self) -> None:
+        """Open what the node works on; a user's mistake is a start error (one sentence, exit 2)."""
+        ...
 
 
 @runtime_checkable
@@ -217,11 +231,13 @@ def init(args: list[str]) -> int:
 
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
-    """rclpy.init, build the node, set the process up, spin until shutdown, clean exit.
+    """rclpy.init, build the node, check what it was given, start it, set the process up, spin until
+    shutdown, clean exit.
 
-    A node with a :class:`Runtime` gets its process set up and writes its statistics at the end; a
-    :class:`Finishing` node runs until it is ``finished`` (or stopped by a signal), is closed, and
-    its ``exit_status`` is the process's."""
+    A parameter the node does not declare is a start error (:func:`check_declared`); a
+    :class:`Starting` node is started after that check. A node with a :class:`Runtime` gets its
+    process set up and writes its statistics at the end; a :class:`Finishing` node runs until it
+    is ``finished`` (or stopped by a signal), is closed, and its ``exit_status`` is the process's."""
     if init(sys.argv if args is None else args):
         return 2
     stop = stop_on_signals()
@@ -229,6 +245,9 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     status = 0
     try:
         node = factory()
+        check_declared([names_of(node)], node.get_name(), node.get_logger())
+        if isinstance(node, Starting):
+            node.start()
         runtime = node.runtime if isinstance(node, HasRuntime) else None
         if runtime is not None:
             runtime.apply()

@@ -4,12 +4,15 @@ Every field of a parameter dataclass becomes a ROS parameter with a descriptor (
 the unit, range, read-only where asked). A set request is validated by building the new dataclass
 (:func:`plant_sim.param_spec.with_overrides`); a bad value is refused with that error as the
 reason, and an accepted one reaches the core from the next step. A value given at start-up that
-the declaration refuses is one sentence (a ValueError: exit 2).
+the declaration refuses is one sentence (a ValueError: exit 2), and so is a parameter given that no
+node of the process declares (:func:`check_declared`, the rule of :mod:`pneumatic_arc.undeclared`)
+or a required one not given (:func:`declare_required`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import difflib
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -19,6 +22,7 @@ from rclpy.parameter import Parameter
 
 from plant_sim.param_spec import ParameterError, with_overrides
 from pneumatic_arc.nodes.rclpy_compat import parameter_overrides
+from pneumatic_arc.undeclared import SWITCH, NodeNames, find, sentence
 
 
 def _descriptor(field: dataclasses.Field[Any], read_only: bool) -> ParameterDescriptor:
@@ -51,10 +55,8 @@ class DataclassParameters:
             values[f.name] = declared.value
         try:
             self.value = with_overrides(initial, values, node.get_name())
-        except ParameterError as exc:  # one sentence, exit 2: name the node whichever rule refused it
-            text = str(exc).removeprefix(f'{type(initial).__name__}: ')
-            raise ParameterError(text if text.startswith(f'{node.get_name()}: ') else f'{node.get_name()}: {text}') \
-                from None
+        except ParameterError as exc:  # one sentence, exit 2
+            raise ParameterError(self._named(exc)) from None
         self._pending = self.value
         node.add_on_set_parameters_callback(self._validate)
         node.add_post_set_parameters_callback(self._apply)
@@ -67,8 +69,15 @@ class DataclassParameters:
         try:
             self._pending = with_overrides(self.value, changes, self.node.get_name())
         except ParameterError as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
+            return SetParametersResult(successful=False, reason=self._named(exc))
         return SetParametersResult(successful=True)
+
+    def _named(self, exc: ParameterError) -> str:
+        """The rule's sentence naming the node, whichever rule refused the value (a field's or the
+        dataclass's, which names its class)."""
+        name = self.node.get_name()
+        text = str(exc).removeprefix(f'{type(self.value).__name__}: ')
+        return text if text.startswith(f'{name}: ') else f'{name}: {text}'
 
     def _apply(self, params: list[Parameter]) -> None:
         names = {f.name for f in dataclasses.fields(self.value)}
@@ -77,7 +86,6 @@ class DataclassParameters:
         self.value = self._pending
         if self._on_change is not None:
             self._on_change(self.value)
-
 
 
 def declare(node: Node, name: str, default: Any, description: str, *, read_only: bool = True) -> Any:
@@ -110,3 +118,38 @@ def declare_checked(node: Node, name: str, default: Any, descriptor: ParameterDe
         raise ValueError(msg) from None
 
 
+
+
+def declare_required(node: Node, name: str, description: str, *, example: str) -> str:
+    """Declare a string parameter the node cannot run without; not given (or empty), one sentence
+    naming it, and a given name close to it if there is one (a misspelling)."""
+    value = str(declare(node, name, '', description))
+    if not value:
+        strays = [given for given in parameter_overrides(node) if not node.has_parameter(given)]
+        near = difflib.get_close_matches(name, strays, n=1, cutoff=0.6)
+        hint = f' ({near[0]} was given: is it {name} misspelt?)' if near else ''
+        msg = f'{node.get_name()}: no {name} given{hint}; start it with -p {name}:={example} ({description}).'
+        raise ValueError(msg)
+    return value
+
+
+def names_of(node: Node) -> NodeNames:
+    """What ``node`` was given at start-up and what it has declared, for :func:`check_declared`."""
+    declared = frozenset(node.list_parameters([], 0).names)
+    ignores = bool(node.get_parameter(SWITCH).value) if SWITCH in declared else False
+    return NodeNames(node.get_name(), frozenset(parameter_overrides(node)), declared, ignores)
+
+
+def check_declared(names: Sequence[NodeNames], process: str, logger: Any) -> None:
+    """Refuse, in one sentence (a ValueError: exit 2), the parameters the process's nodes were given
+    and do not declare (:mod:`pneumatic_arc.undeclared`); the ones the nodes' switch lets through
+    are each logged as a warning on ``logger``. Call once every node has declared its parameters and
+    before any of them starts (opens its rig, its bag)."""
+    found = find(names)
+    refused = [u for u in found if not u.ignored]
+    if refused:
+        raise ValueError(sentence(refused, process, alone=len(names) == 1))
+    for u in found:
+        verb = 'does' if len(u.nodes) == 1 else 'do'
+        who = f'no node of {process} declares' if u.everywhere else f'{", ".join(u.nodes)} {verb} not declare'
+        logger.warning(f'ignoring the parameter {u.name}, which {who} ({SWITCH} is true)')

@@ -19,7 +19,7 @@ from pneumatic_arc.nodes.diagnostics import watch_inputs
 from pneumatic_arc.nodes.inputs import PreviewInput, StampedAnswers
 from pneumatic_arc.nodes.loop import run_node
 from pneumatic_arc.nodes.messages import ESTIMATES, SAMPLE, VALVE
-from pneumatic_arc.nodes.parameters import DataclassParameters, declare
+from pneumatic_arc.nodes.parameters import DataclassParameters, declare_required
 from pneumatic_arc.nodes.qos import PREVIEW_QOS, STATE_QOS, command_qos, sensor_qos
 from pneumatic_arc.nodes.runtime import Runtime
 
@@ -31,7 +31,7 @@ class PidNode(Node):
         super().__init__('pid_node')
         self.runtime = Runtime(self)
         qos = sensor_qos(self)
-        path = declare(self, 'scenario_file', '', 'scenario YAML (control period)')
+        path = declare_required(self, 'scenario_file', 'scenario YAML (control period)', example='FILE.yaml')
         sc = scenario_file.load(path)
         self.period_ns = round(1e9 / sc.control_rate_hz)
         self.params = DataclassParameters(self, PidParams(), read_only=('use_estimate',),

@@ -45,7 +45,7 @@ from pneumatic_arc.nodes.inputs import give_back, take_raw_received, taken_subsc
 from pneumatic_arc.nodes.loop import run_node
 from pneumatic_arc.nodes.loop_log import LoopLogger
 from pneumatic_arc.nodes.messages import SAMPLE, VALVE, stamp
-from pneumatic_arc.nodes.parameters import DataclassParameters, declare
+from pneumatic_arc.nodes.parameters import DataclassParameters, declare_required
 from pneumatic_arc.nodes.qos import READY_QOS, command_qos, sensor_qos
 from pneumatic_arc.nodes.runtime import Runtime
 from pneumatic_arc.rig.backend import Backend, LinkSetup, Reading, RigError, TargetInfo
@@ -71,7 +71,8 @@ class PlantNode(LifecycleNode):
         self.runtime = Runtime(self)
         self.runtime.extra = self._stats
         qos = sensor_qos(self)
-        path = declare(self, 'scenario_file', '', 'scenario YAML: the period, the length and (sim) the plant')
+        path = declare_required(self, 'scenario_file', 'scenario YAML: the period, the length and (sim) the plant',
+                                example='FILE.yaml')
         self.cfg: BridgeParams = DataclassParameters(self, BridgeParams(), read_only=FIELDS).value
         cfg = self.cfg
         self.scenario = sc = scenario_file.load(path)
@@ -154,10 +155,16 @@ class PlantNode(LifecycleNode):
         self._last_answered_at: float | None = None
         self.wake_loop: Callable[[], None] = lambda: None
         """Set by the spin loop (:func:`pneumatic_arc.nodes.loop.spin`): the next deadline moved earlier."""
-        if cfg.autostart:
+
+    def start(self) -> None:
+        """With ``autostart``, configure (open the rig) and activate: called once the process's parameters
+        are checked (:class:`pneumatic_arc.nodes.loop.Starting`). A rig that cannot be reached is a start
+        error (one sentence, exit 2)."""
+        if self.cfg.autostart:
             self.trigger_configure()
-            if self.backend is None:  # a rig that cannot be reached is a start error (one sentence, exit 2)
-                raise RigError(self._configure_error)
+            if self.backend is None:
+                raise RigError(self._configure_error or f'plant_node: the rig at {self.cfg.rig_address} could not be '
+                               'configured (the log above says why).')
             self.trigger_activate()
 
     # --- lifecycle -------------------------------------------------------------------------------

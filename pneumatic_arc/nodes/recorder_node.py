@@ -36,7 +36,7 @@ from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.nodes.inputs import give_back, take_raw, taken_subscription
 from pneumatic_arc.nodes.loop import run_node
-from pneumatic_arc.nodes.parameters import declare
+from pneumatic_arc.nodes.parameters import declare, declare_required
 from pneumatic_arc.nodes.qos import (
     COMMAND_TOPICS,
     PREVIEW_QOS,
@@ -76,8 +76,8 @@ class RecorderNode(Node):
     def __init__(self) -> None:
         super().__init__('recorder_node')
         self.runtime = Runtime(self)
-        bag = declare(self, 'bag_path', '', 'bag directory to create (must not exist)')
-        path = declare(self, 'scenario_file', '', 'scenario YAML, stored in the bag')
+        bag = declare_required(self, 'bag_path', 'bag directory to create (must not exist)', example='DIR')
+        path = declare_required(self, 'scenario_file', 'scenario YAML, stored in the bag', example='FILE.yaml')
         params_files = declare(self, 'params_files', [''], 'parameter files of the session, stored in the bag')
         controller = declare(self, 'controller', '', 'arc | pid, stored in the bag')
         revision = declare(self, 'git_revision', 'unknown', 'git revision of the code, stored in the bag')
@@ -98,11 +98,17 @@ class RecorderNode(Node):
         for i, f in enumerate(p for p in params_files if p):
             custom[f'parameters_{i}'] = Path(f).read_text()
         custom.update({key: Path(f).read_text() for key, f in models.items()})
-        self.writer = BagWriter(Path(bag), custom)
+        if Path(bag).exists():  # said as this node is started; a session says it first, as its command line has it
+            msg = (f'recorder_node: bag_path {bag} exists already, not overwriting; give bag_path a directory that '
+                   'does not exist (the session launch file: bag:=DIR).')
+            raise ValueError(msg)
+        self._bag, self._custom = Path(bag), custom
+        self._writer: BagWriter | None = None
         self.seen: dict[str, int] = {}
         self.finished = False
         self.exit_status = 0
-        self._closed = False
+        self._closed = True
+        """No bag open: not started yet (:meth:`start`), or closed."""
         self._last_at: float | None = None
         sensors, commands = sensor_qos(self, recorder=True), command_qos(self)
         self.subscriptions_by_topic = {}
@@ -130,6 +136,20 @@ class RecorderNode(Node):
         self.ready_pub = self.create_publisher(Bool, 'recorder/ready', READY_QOS)
         self._ready = False
         self.create_timer(0.1, self._on_timer)
+
+    def start(self) -> None:
+        """Create the bag: once the process's parameters are checked (:class:`pneumatic_arc.nodes.loop.Starting`),
+        so a node refused at start-up leaves no bag behind."""
+        self._writer = BagWriter(self._bag, self._custom)
+        self._closed = False
+
+    @property
+    def writer(self) -> BagWriter:
+        """The bag :meth:`start` created."""
+        if self._writer is None:
+            msg = 'recorder_node: the bag is not open before start()'
+            raise RuntimeError(msg)
+        return self._writer
 
     def _on_rig_info(self, msg: String) -> None:
         if self._closed:

@@ -14,6 +14,7 @@ from pneumatic_arc import strict_json
 from pneumatic_arc.nodes.parameters import declare
 from pneumatic_arc.nodes.qos import READY_QOS, REALTIME_TOPIC
 from pneumatic_arc.realtime import CpuMeter, RealtimeReport, RealtimeRequest, set_up
+from pneumatic_arc.undeclared import SWITCH
 
 
 class Runtime:
@@ -22,7 +23,8 @@ class Runtime:
     ``realtime_priority``, ``background``, ``lock_memory``, ``freeze_gc``, ``cpu_affinity``,
     ``timer_slack_ns`` (read-only) choose the set-up of :mod:`pneumatic_arc.realtime`; ``stats_file`` gets the
     node's statistics (CPU per period in steady state, what the set-up got, and what the node
-    adds) as JSON at the end.
+    adds) as JSON at the end. ``ignore_undeclared_parameters`` (read-only) lets the node start with
+    parameters it does not declare (:mod:`pneumatic_arc.undeclared`).
     """
 
     def __init__(self, node: Node) -> None:
@@ -36,6 +38,8 @@ class Runtime:
         slack = declare(node, 'timer_slack_ns', RealtimeRequest.timer_slack_ns,
                         'how late the kernel may end the loop thread\'s timed waits [ns]; 0: the system\'s (50 000)')
         self.stats_file = declare(node, 'stats_file', '', 'write this node\'s statistics (JSON) here at the end')
+        declare(node, SWITCH, False, 'true: start even when given parameters no node of the process declares (each '
+                'logged and ignored); false: such a parameter stops the node at start-up')
         try:
             wanted = tuple(int(c) for c in str(cpus).replace(' ', '').split(',') if c)
         except ValueError:

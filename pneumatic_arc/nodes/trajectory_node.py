@@ -28,7 +28,7 @@ from pneumatic_arc.nodes.diagnostics import watch_inputs
 from pneumatic_arc.nodes.inputs import StampedAnswers
 from pneumatic_arc.nodes.loop import run_node
 from pneumatic_arc.nodes.messages import ESTIMATES, VALVE, stamp
-from pneumatic_arc.nodes.parameters import declare
+from pneumatic_arc.nodes.parameters import declare, declare_required
 from pneumatic_arc.nodes.qos import PREVIEW_QOS, command_qos, sensor_qos
 from pneumatic_arc.nodes.runtime import Runtime
 
@@ -40,7 +40,7 @@ class TrajectoryNode(Node):
         super().__init__('trajectory_node')
         self.runtime = Runtime(self)
         qos = sensor_qos(self)
-        path = declare(self, 'scenario_file', '', 'scenario YAML with reference and motion')
+        path = declare_required(self, 'scenario_file', 'scenario YAML with reference and motion', example='FILE.yaml')
         area_map = declare(self, 'area_map_file', str(config_file.DEFAULT_AREA_MAP), 'valve A_e(u) map')
         flow_model = declare(self, 'flow_model_file', str(config_file.DEFAULT_FLOW_MODEL),
                              'polytropic factors a_in, a_out of Eq. (1)')
