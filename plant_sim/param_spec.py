@@ -8,6 +8,7 @@ The same metadata validates a dataclass (:func:`validate`), reads scenario or YA
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 from collections.abc import Mapping
 from typing import Any, TypeVar
@@ -40,8 +41,10 @@ def check_value(cls: type, name: str, value: Any, source: str = '') -> Any:
     where = f'{source}: ' if source else ''
     fields = {f.name: f for f in dataclasses.fields(cls)}
     if name not in fields:
+        near = difflib.get_close_matches(name, sorted(fields), n=3, cutoff=0.6)
+        nearest = f' (nearest: {", ".join(near)})' if near else ''
         known = ', '.join(sorted(fields))
-        msg = f'{where}unknown parameter {name!r} for {cls.__name__}; known: {known}.'
+        msg = f'{where}unknown parameter {name!r} for {cls.__name__}{nearest}; known: {known}.'
         raise ParameterError(msg)
     field = fields[name]
     default = field.default

@@ -52,6 +52,25 @@ BAD = [
     *[(node, ['scenario_file:=/nonexistent.yaml'], '/nonexistent.yaml: no such scenario file')
       for node in ('arc_node', 'pid_node', 'kalman_node', 'trajectory_node', 'recorder_node', 'plant_node')],
     ('composed_session', ['k_p_per_s:=-5.0'], 'error: arc_node: parameter k_p_per_s = -5.0'),
+    # a name the node does not declare: refused with the nearest it does, not run on the default
+    ('plant_node', ['max_pressure_b:=300000.0'], 'max_pressure_b (nearest: max_pressure_b_pa) is not a parameter of '
+                                                 'plant_node; correct the name or leave it out (or start with -p '
+                                                 'ignore_undeclared_parameters:=true'),
+    ('plant_node', ['safe_voltage:=4.0'], 'safe_voltage (nearest: safe_voltage_v, safe_voltage_off_centre)'),
+    ('arc_node', ['k_p_per_sec:=5.0'],
+     'k_p_per_sec (nearest: k_p_per_s, k_s1_pa_per_s) is not a parameter of arc_node'),
+    ('kalman_node', ['kalman_node:measurement_noise:=500.0'], 'measurement_noise (nearest: measurement_noise_pa)'),
+    ('kalman_node', ['area_map_file:=/x.yaml'], 'area_map_file (no declared name is near it) is not a parameter'),
+    ('recorder_node', ['bag_path:=/nonexistent/bag', 'controler:=arc'], 'controler (nearest: controller)'),
+    ('plant_node', ['backend:=udp', 'rig_address:=udp://127.0.0.1:9', 'rig_adress:=udp://127.0.0.1:9'],
+     'rig_adress (nearest: rig_address)'),  # refused before the bridge looks for the rig
+    # a rig address that cannot be one: said from the node with the address and why
+    ('plant_node', ['backend:=udp', 'rig_address:=udp://256.1.1.1:5800'],
+     "rig_address 'udp://256.1.1.1:5800': 256.1.1.1 is not an IPv4 address"),
+    ('plant_node', ['backend:=udp', 'rig_address:=udp://nonexistent.invalid:5800'],
+     "rig_address 'udp://nonexistent.invalid:5800': the host name nonexistent.invalid does not resolve"),
+    ('plant_node', ['backend:=udp', 'rig_address:=udp://[::1]:5800'],
+     "rig_address 'udp://[::1]:5800': ::1 is an IPv6 address; the rig link is IPv4"),
 ]
 
 
@@ -59,6 +78,8 @@ BAD = [
 @pytest.mark.parametrize(('node', 'params', 'says'), BAD)
 def test_bad_start_parameter_is_one_sentence_and_exit_2(node: str, params: list[str], says: str) -> None:
     scenario = [] if any(p.startswith('scenario_file:=') for p in params) else [f'scenario_file:={SINE}']
+    if node == 'recorder_node' and not any(p.startswith('bag_path:=') for p in params):
+        scenario.append('bag_path:=/nonexistent/bag')  # required: its absence would be said first
     args = [arg for p in [*scenario, *params] for arg in ('-p', p)]
     done = subprocess.run([str(session.executable(node)), '--ros-args', *args], env=session.session_environment(),
                           capture_output=True, text=True, timeout=60)
@@ -86,3 +107,113 @@ def test_a_session_that_ends_in_an_error_leaves_no_temporary_files(tmp_path: Pat
     with pytest.raises(session.SessionError, match='refused to start'):
         session.run_session(scenario.load(SINE), 'arc', tmp_path / 'bag', params_file=params, quiet=True)
     assert list(temporary.iterdir()) == []
+
+
+@pytest.mark.skipif(not INSTALLED, reason='no colcon install/ (run make setup)')
+@pytest.mark.parametrize('node', ['arc_node', 'pid_node', 'kalman_node', 'trajectory_node', 'recorder_node',
+                                  'plant_node'])
+def test_a_node_started_without_its_scenario_names_the_parameter(node: str, tmp_path: Path) -> None:
+    args = ['-p', f'bag_path:={tmp_path / "bag"}'] if node == 'recorder_node' else []
+    done = _started(node, [*args, '-p', f'scenario_flie:={SINE}'])
+    said = done.stderr.strip().splitlines()
+    assert done.returncode == 2 and len(said) == 1, done.stderr
+    assert said[0].startswith(f'{node}: error: no scenario_file given (scenario_flie was given: is it scenario_file '
+                              'misspelt?); start it with -p scenario_file:=FILE.yaml'), said
+    assert not (tmp_path / 'bag').exists()
+
+
+def _started(node: str, args: list[str]) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([str(session.executable(node)), '--ros-args', *args], env=session.session_environment(),
+                          capture_output=True, text=True, timeout=60)
+
+
+@pytest.mark.skipif(not INSTALLED, reason='no colcon install/ (run make setup)')
+def test_an_existing_bag_is_refused_in_the_words_of_the_node_not_of_the_cli() -> None:
+    done = _started('recorder_node', ['-p', f'scenario_file:={SINE}', '-p', 'bag_path:=/tmp'])
+    assert done.returncode == 2
+    assert 'bag_path /tmp exists already, not overwriting; give bag_path a directory that does not exist (the ' \
+           'session launch file: bag:=DIR)' in done.stderr
+    assert '--bag' not in done.stderr  # an option of `pneumatic-arc experiment`, which started nothing here
+
+
+@pytest.mark.skipif(not INSTALLED, reason='no colcon install/ (run make setup)')
+def test_a_parameter_file_with_a_misspelt_name_stops_the_node_and_other_sections_do_not(tmp_path: Path) -> None:
+    params = tmp_path / 'params.yaml'
+    params.write_text('arc_node:\n  ros__parameters:\n    k_p_per_sec: 20.0\n'
+                      'kalman_node:\n  ros__parameters:\n    not_an_arc_parameter: 1.0\n')
+    done = _started('arc_node', ['-p', f'scenario_file:={SINE}', '--params-file', str(params)])
+    assert done.returncode == 2, done.stderr
+    said = done.stderr.strip().splitlines()
+    assert said == ['arc_node: error: k_p_per_sec (nearest: k_p_per_s, k_s1_pa_per_s) is not a parameter of '
+                    'arc_node; correct the name or leave it out (or start with -p ignore_undeclared_parameters:=true '
+                    'to run without it).'], said  # kalman_node's section is not arc_node's concern
+    everyone = tmp_path / 'everyone.yaml'
+    everyone.write_text('/**:\n  ros__parameters:\n    sensor_qos: reliable\n    sensor_qoss: reliable\n')
+    done = _started('kalman_node', ['-p', f'scenario_file:={SINE}', '--params-file', str(everyone)])
+    assert done.returncode == 2 and 'sensor_qoss (nearest: sensor_qos) is not a parameter of kalman_node' in \
+        done.stderr, done.stderr
+
+
+@pytest.mark.skipif(not INSTALLED, reason='no colcon install/ (run make setup)')
+def test_composed_refuses_a_name_no_node_declares_before_it_creates_the_bag(tmp_path: Path) -> None:
+    bag = tmp_path / 'bag'
+    done = _started('composed_session', ['-p', f'scenario_file:={SINE}', '-p', f'bag_path:={bag}',
+                                         '-p', 'k_p_per_sec:=5.0'])
+    said = done.stderr.strip().splitlines()
+    assert done.returncode == 2 and said == [
+        'composed_session: error: k_p_per_sec (nearest: k_p_per_s, k_s1_pa_per_s) is a parameter of no node of '
+        'composed_session; correct the name or leave it out (or start with -p ignore_undeclared_parameters:=true to '
+        'run without it).'], done.stderr
+    assert not bag.exists()  # refused before the recorder created its bag
+
+
+def _cli(args: list[str]) -> subprocess.CompletedProcess[str]:
+    import sys
+    return subprocess.run([sys.executable, '-m', 'pneumatic_arc.cli', *args], cwd=ROOT, capture_output=True,
+                          text=True, timeout=300)
+
+
+@pytest.mark.skipif(not INSTALLED, reason='no colcon install/ (run make setup)')
+def test_experiment_checks_its_parameter_file_before_any_node_starts(tmp_path: Path) -> None:
+    """``experiment --config`` with a misspelt gain ran ARC on the node's default, exit 0."""
+    from graph_support import short_file
+
+    sc = short_file(tmp_path, 1.2)
+    for edit, says in (
+            (('k_p_per_s:', 'k_p_per_sec:'), "arc_node: unknown parameter 'k_p_per_sec' for ArcParams (nearest: "
+                                             'k_p_per_s, k_s1_pa_per_s)'),
+            (('k_p_per_s:', 'k_p_per_s: -5.0 #'), 'k_p_per_s = -5 1/s is impossible'),
+            (('arc_node:', 'plant_node:\n  ros__parameters:\n    mode: realtime\narc_node:'),
+             "the section 'plant_node' reaches no node of a session")):
+        params = tmp_path / 'params.yaml'
+        params.write_text((ROOT / 'config' / 'arc.yaml').read_text().replace(*edit, 1))
+        bag = tmp_path / 'bag'
+        done = _cli(['experiment', str(sc), '--controller', 'arc', '--config', str(params), '--bag', str(bag),
+                     '--quiet'])
+        said = done.stderr.strip().splitlines()
+        assert done.returncode == 2 and len(said) == 1 and says in said[0], done.stderr
+        assert said[0].startswith(f'pneumatic-arc: error: {params}')
+        assert not bag.exists()  # no node started: the recorder would have created it
+
+
+@pytest.mark.skipif(not INSTALLED, reason='no colcon install/ (run make setup)')
+def test_experiment_names_the_nearest_bridge_parameter_and_a_rig_address_that_cannot_be_one(tmp_path: Path) -> None:
+    from graph_support import short_file
+
+    sc = short_file(tmp_path, 1.2)
+    bag = tmp_path / 'bag'
+    cases = [
+        (['--bridge-param', 'max_pressure_b=3e5'], "--bridge-param: 'max_pressure_b' is not a parameter of the bridge "
+                                                    'a session may set (nearest: max_pressure_b_pa)'),
+        (['--rig', 'udp://256.1.1.1:5800'], "--rig: 'udp://256.1.1.1:5800': 256.1.1.1 is not an IPv4 address (four "
+                                            'numbers 0..255, as in 192.168.1.50).'),
+        (['--rig', 'udp://nonexistent.invalid:5800'], "--rig: 'udp://nonexistent.invalid:5800': the host name "
+                                                      'nonexistent.invalid does not resolve to an IPv4 address'),
+        (['--rig', 'udp://[::1]:5800'], "--rig: 'udp://[::1]:5800': ::1 is an IPv6 address; the rig link is IPv4"),
+    ]
+    for extra, says in cases:
+        done = _cli(['experiment', str(sc), '--controller', 'arc', '--bag', str(bag), '--quiet', *extra])
+        said = done.stderr.strip().splitlines()
+        assert done.returncode == 2 and len(said) == 1 and said[0].startswith(f'pneumatic-arc: error: {says}'), \
+            (extra, done.stderr)
+        assert not bag.exists()

@@ -322,3 +322,35 @@ def test_compass_search_finds_a_known_minimum_from_the_file_and_stays_in_its_box
     ran = subprocess.run([*base, '--budget', str(first), '--from-config'], cwd=ROOT, capture_output=True, text=True,
                          check=True)
     assert f'[{first:3d}/{first}]' in ran.stdout and 'best cost' in ran.stdout
+
+
+def test_a_storage_or_a_parameter_file_that_cannot_be_one_is_one_sentence_before_any_trial(tmp_path: Path) -> None:
+    """``tune --storage`` in a missing directory, a directory, a file that is not a journal, and ``tune`` /
+    ``simulate --config`` of random bytes: tracebacks before; each one sentence and exit 2, no trial run."""
+    sc = short(tmp_path)
+    noise = tmp_path / 'noise.bin'
+    noise.write_bytes(bytes(range(128, 256)) * 4)
+    text = tmp_path / 'notes.txt'
+    text.write_text('a note, not a journal\n')
+    tune = ['tune', str(sc.path), '--controller', 'pid', '--budget', '1', '--dry-run']
+    cases = [
+        ([*tune, '--storage', str(tmp_path / 'missing' / 'study.log')],
+         f'--storage {tmp_path / "missing" / "study.log"}: the directory {tmp_path / "missing"} does not exist.'),
+        ([*tune, '--storage', str(tmp_path)], f'--storage {tmp_path} is a directory; give a file'),
+        ([*tune, '--storage', str(noise)], f'--storage {noise} is not an Optuna journal'),
+        ([*tune, '--storage', str(text)], f'--storage {text} is not an Optuna journal'),
+        ([*tune, '--config', str(noise)], f'{noise}: not a parameter file (not UTF-8 text: byte 0 is 0x80).'),
+        (['simulate', str(sc.path), '--controller', 'arc', '--config', str(noise)],
+         f'{noise}: not a parameter file (not UTF-8 text'),
+        (['simulate', str(sc.path), '--controller', 'arc', '--config', str(tmp_path)],
+         f'{tmp_path} is a directory, not a parameter file.'),
+    ]
+    for args, says in cases:
+        done = subprocess.run([sys.executable, '-m', 'pneumatic_arc.cli', *args], cwd=ROOT, capture_output=True,
+                              text=True, timeout=120)
+        said = done.stderr.strip().splitlines()
+        assert done.returncode == 2 and len(said) == 1 and said[0].startswith(f'pneumatic-arc: error: {says}'), \
+            (args, done.stderr)
+        assert not done.stdout, (args, done.stdout)  # no trial reported, no metrics printed
+    assert text.read_text() == 'a note, not a journal\n' and not (tmp_path / 'missing').exists()
+    assert noise.read_bytes() == bytes(range(128, 256)) * 4  # Optuna appended nothing to a file not its own

@@ -16,6 +16,7 @@ from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.bag.provenance import Provenance, mixed_modes, provenance
 from pneumatic_arc.cli.common import UserError, _bag_summary, _parse_sets, _print_summary
 from pneumatic_arc.evaluation.report import comparison_table
+from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import scenario
 from pneumatic_arc.rig.bridge_params import FIELDS, BridgeParams
 from pneumatic_arc.tables import write_columns_csv
@@ -76,6 +77,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     stamp = time.strftime('%Y%m%d-%H%M%S')
     bag = Path(args.bag) if args.bag else Path('bags') / f'{sc.name}_{args.controller}_{stamp}'
     params = Path(args.config) if args.config else None
+    config_file.check_session_file(params if params is not None else config_file.session_file(args.controller))
     print(f'session {sc.name} / {args.controller.upper()}: {args.mode}, '
           f'{"one process" if args.compose else "a process per node"}, '
           f'rig {rig.get("rig_address", "simulated in the bridge")}, bag {bag}', file=sys.stderr, flush=True)

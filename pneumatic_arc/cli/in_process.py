@@ -62,6 +62,12 @@ def cmd_tune(args: argparse.Namespace) -> int:
         raise UserError(f'--batch must be at least 1, not {args.batch}.')
     if args.storage and args.sampler in ('legacy', 'compass'):
         raise UserError('--storage keeps an Optuna study: it needs --sampler cmaes or tpe.')
+    if args.storage:
+        from pneumatic_arc.experiment import optuna_search
+        try:
+            optuna_search.open_journal(Path(args.storage))  # before any work: the file, not an hour in
+        except optuna_search.StorageError as exc:
+            raise UserError(str(exc)) from None
     if args.from_config and args.sampler == 'legacy':
         raise UserError('--from-config starts an Optuna study: it needs --sampler cmaes or tpe.')
     if args.sampler == 'compass' and not args.from_config:

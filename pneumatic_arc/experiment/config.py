@@ -55,9 +55,18 @@ class ControllerConfig:
 def read_sections(path: Path) -> dict[str, dict[str, Any]]:
     """``{node: {param: value}}`` from a ROS 2 parameter file."""
     try:
-        text = path.read_text()
+        text = path.read_text(encoding='utf-8')
     except FileNotFoundError:
         msg = f'{path}: no such parameter file.'
+        raise ConfigError(msg) from None
+    except IsADirectoryError:
+        msg = f'{path} is a directory, not a parameter file.'
+        raise ConfigError(msg) from None
+    except UnicodeDecodeError as exc:
+        msg = f'{path}: not a parameter file (not UTF-8 text: byte {exc.start} is 0x{exc.object[exc.start]:02x}).'
+        raise ConfigError(msg) from None
+    except OSError as exc:
+        msg = f'{path}: cannot read it ({exc.strerror or exc}).'
         raise ConfigError(msg) from None
     return parse_sections(text, path)
 
@@ -110,6 +119,22 @@ def from_sections(sections: dict[str, dict[str, Any]], path: Path | str) -> Cont
         except ParameterError as exc:
             raise ConfigError(str(exc)) from None
     return ControllerConfig(values['arc_node'], values['pid_node'], values['kalman_node'])
+
+
+def check_session_file(path: Path) -> ControllerConfig:
+    """A session's parameter file (``experiment --config``), checked before any node starts: read as
+    :func:`load` reads it for ``simulate --config`` (every key of the controllers' and the Kalman
+    filter's sections a parameter of theirs, every value within its rules), and no section for a
+    node the file does not reach: a session gives it to ``kalman_node`` and the controller's node,
+    each reading its own section, so any other section would be settings no node reads."""
+    config = load(path)
+    for node in read_sections(path):
+        if node not in NODE_SECTIONS:
+            known = ', '.join(NODE_SECTIONS)
+            msg = (f'{path}: the section {node!r} reaches no node of a session, which reads {known} from this '
+                   "file, each its own section; the bridge's parameters go with --bridge-param.")
+            raise ConfigError(msg)
+    return config
 
 
 def _yaml_scalar(value: object) -> str:

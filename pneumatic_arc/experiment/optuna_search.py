@@ -28,6 +28,50 @@ from pneumatic_arc.experiment.scenario import Scenario
 from pneumatic_arc.experiment.tuning import COST, Goal, Trial, Work, defaults_in_box, evaluate, search_space
 
 SAMPLERS = ('cmaes', 'tpe')
+
+
+class StorageError(ValueError):
+    """A ``--storage`` file that cannot keep an Optuna study; the message names it and says why."""
+
+
+def open_journal(path: Path) -> Any:
+    """The Optuna journal in ``path`` (a new one when the file does not exist, in a directory that
+    does); StorageError in one sentence for a directory, a missing directory or a file that is not a
+    journal, before any trial runs."""
+    import optuna
+    from optuna.storages.journal import JournalFileBackend
+
+    if path.is_dir():
+        msg = f'--storage {path} is a directory; give a file, e.g. {path / "study.log"}.'
+        raise StorageError(msg)
+    if not path.parent.is_dir():
+        msg = f'--storage {path}: the directory {path.parent} does not exist.'
+        raise StorageError(msg)
+    not_journal = (f'--storage {path} is not an Optuna journal (what an earlier `tune --storage` wrote); give '
+                   'a new file name to start a study there.')
+    try:
+        if not _journal_lines(path):  # read before Optuna appends anything to a file that is not its own
+            raise StorageError(not_journal)
+        return optuna.storages.JournalStorage(JournalFileBackend(str(path)))
+    except (ValueError, LookupError, TypeError, AttributeError):  # not JSON, not UTF-8, not the journal's records
+        raise StorageError(not_journal) from None
+    except OSError as exc:
+        msg = f'--storage {path}: cannot use it ({exc.strerror or exc}).'
+        raise StorageError(msg) from None
+
+
+def _journal_lines(path: Path) -> bool:
+    """True for a file that does not exist yet, is empty, or holds Optuna journal records: JSON objects
+    with an ``op_code``, one a line (the last may be cut short by a crash, if one came before it)."""
+    import json
+
+    if not path.exists():
+        return True
+    lines = path.read_bytes().decode('utf-8').split('\n')
+    whole, last = lines[:-1], lines[-1]
+    if not whole:
+        return not last  # an empty file; a single unfinished line is no journal
+    return all(isinstance(record := json.loads(line), dict) and 'op_code' in record for line in whole if line)
 DEFAULT_BATCH = 8
 
 
@@ -69,10 +113,7 @@ def tune(kind: str, scenarios: Sequence[Scenario], cfg: config_file.ControllerCo
             chosen: Any = optuna.samplers.CmaEsSampler(seed=seed, x0=first if start is not None else None)
     else:
         chosen = optuna.samplers.TPESampler(seed=seed)
-    kept = None
-    if storage is not None:
-        from optuna.storages.journal import JournalFileBackend
-        kept = optuna.storages.JournalStorage(JournalFileBackend(str(storage)))
+    kept = open_journal(storage) if storage is not None else None
     name = study_name(kind, sampler, seed, batch, scenarios, start, runs_weights, goal)
     study = optuna.create_study(study_name=name, storage=kept, sampler=chosen, direction='minimize',
                                 load_if_exists=True)
