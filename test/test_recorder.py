@@ -45,3 +45,32 @@ def test_streams_without_a_valve_b_command_still_reach_the_bag(tmp_path: Path) -
     p_b = recorded.data['p_b_measured_pa']
     assert np.array_equal(p_b[:300], 3e5 + np.arange(300.0))
     assert np.all(np.isnan(recorded.data['u_b_v']))
+
+
+@pytest.mark.parametrize(('controller', 'absent', 'present'), [('arc', '/pid/state', '/arc/state'),
+                                                              ('pid', '/arc/state', '/pid/state')])
+def test_the_recorder_subscribes_to_the_running_controllers_state_only(
+        controller: str, absent: str, present: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A subscriber of the other controller's state has no publisher in a session (``ros2 doctor`` flags it)."""
+    import os
+    import random
+
+    import rclpy
+
+    from pneumatic_arc.nodes.recorder_node import RecorderNode
+
+    monkeypatch.setitem(os.environ, 'ROS_DOMAIN_ID', str(random.SystemRandom().randint(1, 200)))
+    monkeypatch.setitem(os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    rclpy.init(args=['--ros-args', '-p', f'scenario_file:={short_file(tmp_path, 1.2)}',
+                     '-p', f'bag_path:={tmp_path / "bag"}', '-p', f'controller:={controller}'])
+    try:
+        recorder = RecorderNode()
+        end = time.monotonic() + 10.0
+        while recorder.count_subscribers(present) == 0 and time.monotonic() < end:
+            time.sleep(0.05)  # the graph lists the node's own subscriptions once the middleware has them
+        assert recorder.count_subscribers(present) == 1
+        assert recorder.count_subscribers(absent) == 0
+        assert absent not in recorder.expected and not (tmp_path / 'bag').exists()  # built, not started: no bag
+        recorder.destroy_node()
+    finally:
+        rclpy.shutdown()

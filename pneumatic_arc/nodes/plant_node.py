@@ -54,6 +54,7 @@ from pneumatic_arc.rig.bridge_timing import BridgeTiming
 from pneumatic_arc.rig.command_pairs import CommandPairs
 from pneumatic_arc.rig.interlock import Interlock
 from pneumatic_arc.rig.period_counts import PeriodCounts
+from pneumatic_arc.rig.session_summary import finished_line
 
 SAFE, INTERLOCK, VENTING, OVERRUN = (RigSample.STATUS_SAFE_STATE, RigSample.STATUS_INTERLOCK,
                                      RigSample.STATUS_VENTING, RigSample.STATUS_OVERRUN)
@@ -448,7 +449,7 @@ class PlantNode(LifecycleNode):
             self.link_stats = dataclasses.asdict(self.backend.link)
         self.truth.flush()
         stats = self._stats()
-        self.get_logger().info(f'finished: {stats}')
+        self.get_logger().info(finished_line(stats))  # the whole statistics: the stats file and rig/info
         self._publish_info(stats)  # the rig is released by the entry point, once it has let go of the lock
 
     # --- the loop: start-up, re-sends, a simulator's clock -----------------------------------------

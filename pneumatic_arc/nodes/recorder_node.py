@@ -115,7 +115,11 @@ class RecorderNode(Node):
         # the per-period streams but the pacer are taken, not called back: no executor sees their
         # subscriptions, so a message there wakes nobody (module docstring)
         self.polled: list[tuple[str, Any]] = []
-        for topic, msgtype in TOPICS.items():
+        # the session's topics: every one but the state of the controller that is not running
+        other = '/pid/state' if controller == 'arc' else '/arc/state' if controller == 'pid' else ''
+        self.expected = [t for t in TOPICS if t != other]
+        for topic in self.expected:
+            msgtype = TOPICS[topic]
             name = topic.lstrip('/')
             qos = (sensors if name in SENSOR_TOPICS else commands if name in COMMAND_TOPICS
                    else PREVIEW_QOS if name == 'reference/preview' else STATE_QOS)
@@ -125,9 +129,6 @@ class RecorderNode(Node):
                 sub = taken_subscription(self, message_class(msgtype), topic, qos)
                 self.polled.append((topic, sub))
             self.subscriptions_by_topic[topic] = sub
-        # the session's topics: every one but the state of the controller that is not running
-        other = '/pid/state' if controller == 'arc' else '/arc/state' if controller == 'pid' else ''
-        self.expected = [t for t in TOPICS if t != other]
         # the bridge's rig: which backend, the target's identity and limits, and at the end its statistics
         self.create_subscription(String, 'rig/info', self._on_rig_info, READY_QOS)
         # what real-time set-up each process of the session got (one latched message per process)
