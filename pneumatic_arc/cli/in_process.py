@@ -11,6 +11,7 @@ from pathlib import Path
 
 from plant_sim.param_spec import ParameterError
 from pneumatic_arc import __version__, strict_json
+from pneumatic_arc.assignments import read_value
 from pneumatic_arc.cli.common import (
     REFERENCE_SCENARIOS,
     UserError,
@@ -61,6 +62,12 @@ def cmd_tune(args: argparse.Namespace) -> int:
         raise UserError(f'--batch must be at least 1, not {args.batch}.')
     if args.storage and args.sampler in ('legacy', 'compass'):
         raise UserError('--storage keeps an Optuna study: it needs --sampler cmaes or tpe.')
+    if args.storage:
+        from pneumatic_arc.experiment import optuna_search
+        try:
+            optuna_search.open_journal(Path(args.storage))  # before any work: the file, not an hour in
+        except optuna_search.StorageError as exc:
+            raise UserError(str(exc)) from None
     if args.from_config and args.sampler == 'legacy':
         raise UserError('--from-config starts an Optuna study: it needs --sampler cmaes or tpe.')
     if args.sampler == 'compass' and not args.from_config:
@@ -125,11 +132,11 @@ def _weighed(items: list[str], files: list[str]) -> dict[int, float]:
         if index is None:
             msg = f'--weight {item!r}: write FILE=W with FILE one of the scenario files tuned on.'
             raise ParameterError(msg)
-        try:
-            weighed[index] = float(value)
-        except ValueError:
+        weight = read_value(value, what=f'--weight {item!r}')
+        if isinstance(weight, bool) or not isinstance(weight, (int, float)):
             msg = f'--weight {item!r}: {value!r} is not a number.'
-            raise ParameterError(msg) from None
+            raise ParameterError(msg)
+        weighed[index] = float(weight)
     return weighed
 
 

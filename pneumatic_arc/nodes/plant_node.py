@@ -45,7 +45,7 @@ from pneumatic_arc.nodes.inputs import give_back, take_raw_received, taken_subsc
 from pneumatic_arc.nodes.loop import run_node
 from pneumatic_arc.nodes.loop_log import LoopLogger
 from pneumatic_arc.nodes.messages import SAMPLE, VALVE, stamp
-from pneumatic_arc.nodes.parameters import DataclassParameters, declare
+from pneumatic_arc.nodes.parameters import DataclassParameters, declare_required
 from pneumatic_arc.nodes.qos import READY_QOS, command_qos, sensor_qos
 from pneumatic_arc.nodes.runtime import Runtime
 from pneumatic_arc.rig.backend import Backend, LinkSetup, Reading, RigError, TargetInfo
@@ -54,6 +54,7 @@ from pneumatic_arc.rig.bridge_timing import BridgeTiming
 from pneumatic_arc.rig.command_pairs import CommandPairs
 from pneumatic_arc.rig.interlock import Interlock
 from pneumatic_arc.rig.period_counts import PeriodCounts
+from pneumatic_arc.rig.session_summary import finished_line
 
 SAFE, INTERLOCK, VENTING, OVERRUN = (RigSample.STATUS_SAFE_STATE, RigSample.STATUS_INTERLOCK,
                                      RigSample.STATUS_VENTING, RigSample.STATUS_OVERRUN)
@@ -71,7 +72,8 @@ class PlantNode(LifecycleNode):
         self.runtime = Runtime(self)
         self.runtime.extra = self._stats
         qos = sensor_qos(self)
-        path = declare(self, 'scenario_file', '', 'scenario YAML: the period, the length and (sim) the plant')
+        path = declare_required(self, 'scenario_file', 'scenario YAML: the period, the length and (sim) the plant',
+                                example='FILE.yaml')
         self.cfg: BridgeParams = DataclassParameters(self, BridgeParams(), read_only=FIELDS).value
         cfg = self.cfg
         self.scenario = sc = scenario_file.load(path)
@@ -79,8 +81,11 @@ class PlantNode(LifecycleNode):
                           ambient_pa=sc.plant.ambient_pressure_pa, sensor_range_pa=sc.plant.pressure_sensor_range_pa)
         self.setup = LinkSetup(cfg.mode, sc.period_s, cfg.command_timeout_s, cfg.safe_voltage_v)
         if cfg.backend == 'udp':
-            from pneumatic_arc.rig.udp import parse_address
-            self.address = parse_address(cfg.rig_address)  # a bad address is a start error
+            from pneumatic_arc.rig.udp import resolve_address
+            try:
+                self.address = resolve_address(cfg.rig_address)  # a bad or unresolvable address is a start error
+            except ValueError as exc:
+                raise ValueError(f'plant_node: rig_address {exc}.') from None
         self.period_ns = round(1e9 / sc.control_rate_hz)
         self.clock_every = round(sc.control_rate_hz / cfg.clock_rate_hz) if cfg.clock_rate_hz > 0 else 0
         self.steps = sc.steps
@@ -155,10 +160,16 @@ class PlantNode(LifecycleNode):
         self._last_answered_at: float | None = None
         self.wake_loop: Callable[[], None] = lambda: None
         """Set by the spin loop (:func:`pneumatic_arc.nodes.loop.spin`): the next deadline moved earlier."""
-        if cfg.autostart:
+
+    def start(self) -> None:
+        """With ``autostart``, configure (open the rig) and activate: called once the process's parameters
+        are checked (:class:`pneumatic_arc.nodes.loop.Starting`). A rig that cannot be reached is a start
+        error (one sentence, exit 2)."""
+        if self.cfg.autostart:
             self.trigger_configure()
-            if self.backend is None:  # a rig that cannot be reached is a start error (one sentence, exit 2)
-                raise RigError(self._configure_error)
+            if self.backend is None:
+                raise RigError(self._configure_error or f'plant_node: the rig at {self.cfg.rig_address} could not be '
+                               'configured (the log above says why).')
             self.trigger_activate()
 
     # --- lifecycle -------------------------------------------------------------------------------
@@ -194,6 +205,12 @@ class PlantNode(LifecycleNode):
     def on_configure(self, state: State) -> TransitionCallbackReturn:
         try:
             self._configure()
+        except OSError as exc:  # the socket refused the address (no route, no such interface)
+            why = exc.strerror or str(exc)
+            self._configure_error = f'plant_node: cannot reach the rig at {self.cfg.rig_address}: {why}.'
+            if not self.cfg.autostart:
+                self.get_logger().error(self._configure_error)
+            return TransitionCallbackReturn.FAILURE
         except RigError as exc:
             self._configure_error = str(exc)
             if not self.cfg.autostart:  # else it is the start error, said once by the entry point
@@ -469,7 +486,7 @@ class PlantNode(LifecycleNode):
             self.link_stats = dataclasses.asdict(self.backend.link)
         self.truth.flush()
         stats = self._stats()
-        self.get_logger().info(f'finished: {stats}')
+        self.get_logger().info(finished_line(stats))  # the whole statistics: the stats file and rig/info
         self._publish_info(stats)  # the rig is released by the entry point, once it has let go of the lock
 
     # --- the loop: start-up, re-sends, a simulator's clock -----------------------------------------

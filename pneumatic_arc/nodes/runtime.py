@@ -15,6 +15,7 @@ from pneumatic_arc.nodes.parameters import declare
 from pneumatic_arc.nodes.qos import READY_QOS, REALTIME_TOPIC
 from pneumatic_arc.process import stop_with_parent
 from pneumatic_arc.realtime import CpuMeter, RealtimeReport, RealtimeRequest, set_up
+from pneumatic_arc.undeclared import SWITCH
 
 
 class Runtime:
@@ -24,7 +25,8 @@ class Runtime:
     ``timer_slack_ns`` (read-only) choose the set-up of :mod:`pneumatic_arc.realtime`; ``stop_with_parent``
     ends the process with the one that started it (:mod:`pneumatic_arc.process`); ``stats_file`` gets the
     node's statistics (CPU per period in steady state, what the set-up got, and what the node
-    adds) as JSON at the end.
+    adds) as JSON at the end. ``ignore_undeclared_parameters`` (read-only) lets the node start with
+    parameters it does not declare (:mod:`pneumatic_arc.undeclared`).
     """
 
     def __init__(self, node: Node) -> None:
@@ -42,6 +44,8 @@ class Runtime:
                    'stop (as on Ctrl-C) when the process that started this one ends, however it ends '
                    '(PR_SET_PDEATHSIG): what a launcher sets, so no node outlives its session'):
             stop_with_parent()
+        declare(node, SWITCH, False, 'true: start even when given parameters no node of the process declares (each '
+                'logged and ignored); false: such a parameter stops the node at start-up')
         try:
             wanted = tuple(int(c) for c in str(cpus).replace(' ', '').split(',') if c)
         except ValueError:
