@@ -1,4 +1,4 @@
-"""docs/graph.md's parameter reference against the nodes' own declarations, and what starts the nodes against it.
+"""docs/reference/parameters.md's parameter reference against the nodes' own declarations, and what starts the nodes against it.
 
 The tables are written from the declarations (``python -m pneumatic_arc.nodes.parameter_table``);
 every parameter the session, the launch file and the shipped parameter files give a node is one that
@@ -23,7 +23,7 @@ from pneumatic_arc.nodes import parameter_table
 from pneumatic_arc.rig.bridge_params import FIELDS
 
 ROOT = Path(__file__).resolve().parents[1]
-DOC = ROOT / 'docs' / 'graph.md'
+DOC = ROOT / 'docs' / 'reference' / 'parameters.md'
 COMPOSED_OWN = {'controller', 'use_intra_process_comms'}
 """composed_session's own node declares these (and the switch) beside its nodes'."""
 
@@ -49,7 +49,7 @@ def _names(declared: dict[str, list[parameter_table.Declared]]) -> dict[str, set
 
 def test_the_parameter_tables_are_the_nodes_declarations(declared: dict[str, list[parameter_table.Declared]]) -> None:
     assert parameter_table.rewrite(DOC, declared) == DOC.read_text(), \
-        'docs/graph.md: run `python -m pneumatic_arc.nodes.parameter_table`'
+        'docs/reference/parameters.md: run `python -m pneumatic_arc.nodes.parameter_table`'
     text = DOC.read_text()
     for name in ('area_map_file', 'flow_model_file', 'model_input', 'preview_horizon_s', 'wait_for_recorder',
                  'ignore_undeclared_parameters'):

@@ -1,10 +1,10 @@
-"""Every node's parameters, read from the declarations themselves, as Markdown tables (docs/graph.md).
+"""Every node's parameters, read from the declarations themselves, as Markdown tables (docs/reference/parameters.md).
 
 Each node is built, not started (no rig opened, no bag created: :class:`~pneumatic_arc.nodes.loop.Starting`),
 with a scenario file and a bag path given, and its declared parameters are read back with their
 descriptors; ``kalman_node`` is built a second time with ``model_input: true``, with which it
 declares its model's files. ``python -m pneumatic_arc.nodes.parameter_table`` rewrites the tables
-in docs/graph.md; ``test/test_parameter_docs.py`` holds the two together, and holds the launch file
+in docs/reference/parameters.md; ``test/test_parameter_docs.py`` holds the two together, and holds the launch file
 and the session's arguments to the names the nodes declare.
 """
 
@@ -121,9 +121,9 @@ def markdown(tables: dict[str, list[Declared]]) -> str:
     """The tables: what every node declares alike, then each node's own."""
     common = set.intersection(*({d for d in t} for t in tables.values()))
     names = {d.name for d in common}
-    lines = [BEGIN, '', '#### Every node', '', *_rows(sorted(common, key=lambda d: d.name))]
+    lines = [BEGIN, '', '### Every node', '', *_rows(sorted(common, key=lambda d: d.name))]
     for node, declared in tables.items():
-        lines += ['', f'#### `{node}`', '', *_rows([d for d in declared if d.name not in names])]
+        lines += ['', f'### `{node}`', '', *_rows([d for d in declared if d.name not in names])]
     return '\n'.join([*lines, '', END])
 
 
@@ -141,7 +141,7 @@ def rewrite(doc: Path, tables: dict[str, list[Declared]]) -> str:
 def main() -> int:
     os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(1, 200))
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    doc = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parents[2] / 'docs' / 'graph.md'
+    doc = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parents[2] / 'docs' / 'reference' / 'parameters.md'
     doc.write_text(rewrite(doc, collect()))
     print(f'parameter tables written to {doc}')
     return 0

@@ -437,7 +437,9 @@ class PlantNode(LifecycleNode):
         return 0, 'ok', values
 
     def _stats(self) -> dict[str, Any]:
-        wall = (time.monotonic() if not self.finished else self._finished_at) - self._started_at
+        # the wall time of the periods run: none before the graph connected (a bridge stopped while waiting)
+        wall = (time.monotonic() if not self.finished else self._finished_at) - self._started_at if self._started \
+            else 0.0
         sim = max(self.k + 1, 0) * self.period_ns * 1e-9
         stats: dict[str, Any] = {
             'mode': self.cfg.mode, 'backend': self.cfg.backend, 'steps': self.steps, 'wall_time_s': wall,
