@@ -35,6 +35,14 @@ def describe(cls: type, name: str) -> dict[str, Any]:
     raise KeyError(msg)
 
 
+def _as_float(value: float) -> float:
+    """``value`` as a float; an integer beyond the largest float is infinite."""
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf if value > 0 else -math.inf
+
+
 def check_value(cls: type, name: str, value: Any, source: str = '') -> Any:
     """Return ``value`` converted to the field's type, or raise ParameterError naming it."""
     where = f'{source}: ' if source else ''
@@ -67,8 +75,8 @@ def check_value(cls: type, name: str, value: Any, source: str = '') -> Any:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             msg = f'{where}{name} must be a number in {meta.get("unit", "")}, not {value!r}.'
             raise ParameterError(msg)
-        number = float(value)
-    if not math.isfinite(number):
+        number = _as_float(value)
+    if not math.isfinite(_as_float(number)):
         msg = f'{where}{name} must be finite, not {value!r}.'
         raise ParameterError(msg)
     lo, hi = meta.get('lo'), meta.get('hi')

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from pneumatic_arc.bounds import MAX_TABLE_BYTES, InputBoundError, read_text
+
 
 def write_columns_csv(path: Path, columns: Mapping[str, np.ndarray]) -> None:
     """One column per entry, the names as the header, 9 significant digits."""
@@ -24,10 +26,14 @@ def read_columns_csv(path: Path, names: tuple[str, ...], *, row_hint: str,
     """The rows of a table whose header starts with ``names``, as floats (one row per line).
 
     Every value must be finite and, if given, pass ``row_ok``; otherwise the error names the line
-    and says what was expected (``row_hint``). Further columns are ignored.
+    and says what was expected (``row_hint``). Further columns are ignored. A file larger than
+    :data:`~pneumatic_arc.bounds.MAX_TABLE_BYTES` is refused before it is read.
     """
     try:
-        lines = path.read_text().strip().splitlines()
+        lines = read_text(path, MAX_TABLE_BYTES, 'a table',
+                          advice=': thin it out, the rows are interpolated linearly').strip().splitlines()
+    except InputBoundError as exc:
+        raise TableError(str(exc)) from None
     except (OSError, UnicodeDecodeError) as exc:
         msg = f'{path}: cannot read it ({exc}).'
         raise TableError(msg) from None

@@ -110,14 +110,12 @@ def _load_area_map(path: str | None) -> AreaMap:
 def _bag_summary(path: Path, rec: bag_reader.Recording | None = None
                  ) -> tuple[scenario.Scenario, str, dict[str, Any], bool]:
     """Metrics of a recorded session, with the scenario and controller the bag names."""
-    from ruamel.yaml import YAML
-
     rec = rec if rec is not None else bag_reader.read(path)
     text = rec.custom_data.get('scenario')
     if text is None:
         msg = f'{path}: the bag has no scenario in its custom data; was it recorded by pneumatic_arc?'
         raise UserError(msg)
-    sc = scenario.parse(YAML(typ='safe', pure=True).load(text), Path(rec.custom_data.get('scenario_file', str(path))))
+    sc = scenario.parse_text(text, Path(rec.custom_data.get('scenario_file', str(path))))
     controller = rec.custom_data.get('controller', '?')
     m = summarize_scenario(rec.data, sc)
     summary = {'scenario': sc.name, 'controller': controller, 'seed': sc.seed, **m,

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 from numba import njit
-from ruamel.yaml import YAML
 
+from pneumatic_arc.bounds import MAX_YAML_BYTES, InputBoundError, load_yaml, read_text, read_yaml
 from pneumatic_arc.interpolation import segment
 
 MIN_RELATIVE_STEP = 1e-4
@@ -116,7 +116,9 @@ class AreaMap:
     def parse(cls, text: str, source: str) -> AreaMap:
         """A map from the text of a map file (``source`` names it in errors)."""
         try:
-            data = YAML(typ='safe', pure=True).load(text)
+            data = load_yaml(text, f'area map {source}')
+        except InputBoundError as exc:
+            raise AreaMapError(str(exc)) from None
         except Exception as exc:  # ruamel raises many types for bad YAML
             msg = f'area map {source} is not valid YAML: {exc}'
             raise AreaMapError(msg) from None
@@ -130,7 +132,7 @@ class AreaMap:
 
 def measured_play_v(path: Path) -> float | None:
     """The spool's play [V] identify-valve measured and wrote into the map file, None if it has none."""
-    data = YAML(typ='safe', pure=True).load(path.read_text())
+    data = read_yaml(path, 'an area map')
     value = data.get('spool_play_v') if isinstance(data, dict) else None
     return None if value is None else float(value)
 
@@ -185,10 +187,14 @@ def grid_invert(grid: np.ndarray, desired_flow_kg_s: float, charging_gain: float
 def _load(path: str, _mtime_ns: int, _size: int) -> AreaMap:
     """The map of ``path`` as it was at that modification time and size (the cache's key)."""
     try:
-        text = Path(path).read_text()
+        text = read_text(Path(path), MAX_YAML_BYTES, 'an area map')
     except FileNotFoundError:
         msg = f'area map {path} does not exist; create it with `pneumatic-arc identify-valve`.'
         raise AreaMapError(msg) from None
+    except InputBoundError as exc:
+        raise AreaMapError(f'area map {exc}') from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise AreaMapError(f'area map {path}: cannot read it ({exc}).') from None
     return AreaMap.parse(text, path)
 
 

@@ -15,10 +15,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from ruamel.yaml import YAML
 
 from plant_sim.chamber_bench import ChamberTest
 from plant_sim.param_spec import ParameterError, with_overrides
+from pneumatic_arc.bounds import MAX_YAML_BYTES, InputBoundError, load_yaml, read_text
 from pneumatic_arc.control.flow_model import FlowModelParams
 from pneumatic_arc.tables import TableError, read_columns_csv, write_columns_csv
 
@@ -94,17 +94,23 @@ def save(path: Path, model: FlowModelParams, header: str) -> None:
 def load(path: Path) -> FlowModelParams:
     """FlowModelParams with the factors of a file written by :func:`save`; raises ParameterError."""
     try:
-        text = path.read_text()
+        text = read_text(path, MAX_YAML_BYTES, 'a flow model')
     except FileNotFoundError:
         msg = f'flow model {path} does not exist; create it with `pneumatic-arc identify-thermal`.'
         raise ParameterError(msg) from None
+    except InputBoundError as exc:
+        raise ParameterError(f'flow model {exc}') from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ParameterError(f'flow model {path}: cannot read it ({exc}).') from None
     return parse(text, str(path))
 
 
 def parse(text: str, source: str) -> FlowModelParams:
     """FlowModelParams from the text of a flow-model file (``source`` names it in errors)."""
     try:
-        data = YAML(typ='safe', pure=True).load(text)
+        data = load_yaml(text, f'flow model {source}')
+    except InputBoundError as exc:
+        raise ParameterError(str(exc)) from None
     except Exception as exc:  # ruamel raises many types for bad YAML
         msg = f'flow model {source} is not valid YAML: {exc}'
         raise ParameterError(msg) from None

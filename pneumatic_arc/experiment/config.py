@@ -16,11 +16,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ruamel.yaml import YAML
 from ruamel.yaml.error import YAMLError
 
 from plant_sim.param_spec import ParameterError, with_overrides
 from pneumatic_arc import paths
+from pneumatic_arc.bounds import MAX_YAML_BYTES, InputBoundError, load_yaml, read_text
 from pneumatic_arc.control import thermal_identification
 from pneumatic_arc.control.arc import ArcParams
 from pneumatic_arc.control.flow_model import FlowModelParams
@@ -55,9 +55,14 @@ class ControllerConfig:
 def read_sections(path: Path) -> dict[str, dict[str, Any]]:
     """``{node: {param: value}}`` from a ROS 2 parameter file."""
     try:
-        text = path.read_text()
+        text = read_text(path, MAX_YAML_BYTES, 'a parameter file')
     except FileNotFoundError:
         msg = f'{path}: no such parameter file.'
+        raise ConfigError(msg) from None
+    except InputBoundError as exc:
+        raise ConfigError(str(exc)) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        msg = f'{path}: cannot read it ({exc}).'
         raise ConfigError(msg) from None
     return parse_sections(text, path)
 
@@ -65,7 +70,9 @@ def read_sections(path: Path) -> dict[str, dict[str, Any]]:
 def parse_sections(text: str, path: Path | str) -> dict[str, dict[str, Any]]:
     """``{node: {param: value}}`` from the text of a ROS 2 parameter file (``path`` names it in errors)."""
     try:
-        data = YAML(typ='safe', pure=True).load(text)
+        data = load_yaml(text, path)
+    except InputBoundError as exc:
+        raise ConfigError(str(exc)) from None
     except YAMLError as exc:
         msg = f'{path}: not valid YAML: {exc}'.replace('\n', ' ')
         raise ConfigError(msg) from None

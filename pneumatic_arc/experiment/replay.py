@@ -15,7 +15,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from ruamel.yaml import YAML
 
 from plant_sim.param_spec import ParameterError, with_overrides
 from pneumatic_arc.bag.reader import Recording
@@ -66,8 +65,7 @@ def replay(rec: Recording, overrides: dict[str, Any] | None = None, area_map: Ar
     if controller not in ('arc', 'pid') or 'scenario' not in custom or 'parameters_0' not in custom:
         msg = f'{rec.path}: the bag does not say which controller, scenario and parameters it ran; cannot replay.'
         raise ReplayError(msg)
-    sc = scenario_file.parse(YAML(typ='safe', pure=True).load(custom['scenario']),
-                             rec.path / 'scenario (custom data)')
+    sc = scenario_file.parse_text(custom['scenario'], rec.path / 'scenario (custom data)')
     cfg = config_file.from_sections(config_file.parse_sections(custom['parameters_0'], 'bag parameters'),
                                     'bag parameters')
     kalman_over, own_over = _split_overrides(overrides or {}, controller)

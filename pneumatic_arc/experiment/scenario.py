@@ -14,11 +14,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ruamel.yaml import YAML
 from ruamel.yaml.error import YAMLError
 
 from plant_sim.param_spec import ParameterError, with_overrides
 from plant_sim.params import PlantParams
+from pneumatic_arc.bounds import MAX_YAML_BYTES, InputBoundError, load_yaml, read_text
 from pneumatic_arc.experiment.trajectories import (
     CsvReference,
     Reference,
@@ -43,6 +43,13 @@ MOTION_FIELDS = {
     'back_and_forth': ('start_s', 'end_s', 'travel_m'),
     'csv': ('path',),
 }
+MAX_DURATION_S = 86400.0
+"""Longest run a scenario may ask for: a day (what it costs is checked before it starts,
+:mod:`pneumatic_arc.experiment.footprint`)."""
+MIN_RATE_HZ, MAX_RATE_HZ = 1.0, 100000.0
+"""The control rates a scenario may ask for [Hz]."""
+PERIOD_TOLERANCE = 1e-5
+"""How far below one whole period a duration may fall and still count as one (1/3 s written 0.333333)."""
 TOP_LEVEL = ('name', 'duration', 'control_rate', 'seed', 'plant', 'reference', 'motion', 'controller', 'metrics')
 REQUIRED = ('name', 'duration', 'control_rate', 'seed', 'reference', 'motion')
 
@@ -100,19 +107,33 @@ class Scenario:
         return None
 
 
-def _number(section: Mapping[str, Any], key: str, where: str, *, lo: float | None = None,
+def _finite(value: object) -> float | None:
+    """``value`` as a float if it is a finite number (not a bool), else None (an integer past any float too)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    try:
+        number = float(value)
+    except OverflowError:
+        return None
+    return number if math.isfinite(number) else None
+
+
+def _number(section: Mapping[str, Any], key: str, where: str, *, within: str = '', lo: float | None = None,
             hi: float | None = None, lo_open: bool = False) -> float:
-    value = section[key]
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        msg = f'{where}.{key} must be a finite number, not {value!r}.'
+    """``section[key]`` as a finite float within [lo, hi]; the error names the file ``where`` and
+    the key (``within.key`` for a key of the section ``within``)."""
+    label = f'{where}: {within}.{key}' if within else f'{where}: {key}'
+    value = _finite(section[key])
+    if value is None:
+        msg = f'{label} must be a finite number, not {section[key]!r}.'
         raise ScenarioError(msg)
     if lo is not None and (value < lo or (lo_open and value <= lo)):
-        msg = f'{where}.{key} = {value:g} is impossible: it must be {">" if lo_open else ">="} {lo:g}.'
+        msg = f'{label} = {value:g} is impossible: it must be {">" if lo_open else ">="} {lo:g}.'
         raise ScenarioError(msg)
     if hi is not None and value > hi:
-        msg = f'{where}.{key} = {value:g} is impossible: it must be <= {hi:g}.'
+        msg = f'{label} = {value:g} is impossible: it must be <= {hi:g}.'
         raise ScenarioError(msg)
-    return float(value)
+    return value
 
 
 def _section(data: Mapping[str, Any], key: str, where: str, kinds: Mapping[str, tuple[str, ...]]) -> dict[str, Any]:
@@ -136,6 +157,90 @@ def _section(data: Mapping[str, Any], key: str, where: str, kinds: Mapping[str, 
     return dict(section)
 
 
+def _mapping(data: Mapping[str, Any], key: str, where: str, what: str) -> Mapping[str, Any]:
+    """The optional section ``key`` (empty when absent or left blank); anything but a mapping is an error."""
+    section = data.get(key)
+    if section is None:
+        return {}
+    if not isinstance(section, Mapping):
+        msg = f'{where}: {key} must be a mapping of {what}, not {type(section).__name__}.'
+        raise ScenarioError(msg)
+    return section
+
+
+def _timing(data: Mapping[str, Any], where: str) -> tuple[float, float]:
+    """(duration [s], control rate [Hz]): a run of at least one whole control period."""
+    duration = _number(data, 'duration', where, lo=0.0, lo_open=True, hi=MAX_DURATION_S)
+    rate = _number(data, 'control_rate', where, lo=MIN_RATE_HZ, hi=MAX_RATE_HZ)
+    if duration * rate < 1.0 - PERIOD_TOLERANCE:
+        msg = (f'{where}: duration = {duration:g} s is shorter than one control period ({1.0 / rate:g} s at '
+               f'control_rate {rate:g} Hz): make it at least one period.')
+        raise ScenarioError(msg)
+    return duration, rate
+
+
+def _plant(data: Mapping[str, Any], where: str) -> PlantParams:
+    try:
+        return with_overrides(PlantParams(), dict(_mapping(data, 'plant', where, 'plant parameters')),
+                              f'{where}: plant')
+    except ParameterError as exc:
+        text = str(exc)
+        msg = text if text.startswith(where) else f'{where}: plant: {text}'
+        raise ScenarioError(msg) from None
+
+
+def _reference(data: Mapping[str, Any], where: str, plant: PlantParams, duration: float,
+               rate: float) -> dict[str, Any]:
+    reference = _section(data, 'reference', where, REFERENCE_FIELDS)
+    p_lo, p_hi = plant.ambient_pressure_pa * 0.5, plant.supply_pressure_pa
+    if reference['type'] == 'step':
+        for key in ('initial_pa', 'final_pa'):
+            _number(reference, key, where, within='reference', lo=p_lo, hi=p_hi)
+        _number(reference, 'time_s', where, within='reference', lo=0.0, hi=duration)
+        _number(reference, 'bandwidth_hz', where, within='reference', lo=0.0, lo_open=True, hi=rate / 2)
+    elif reference['type'] == 'sine':
+        offset = _number(reference, 'offset_pa', where, within='reference', lo=p_lo, hi=p_hi)
+        amplitude = _number(reference, 'amplitude_pa', where, within='reference', lo=0.0)
+        if offset - amplitude < p_lo or offset + amplitude > p_hi:
+            msg = (f'{where}: reference: offset_pa +- amplitude_pa must stay within [{p_lo:g}, {p_hi:g}] Pa '
+                   '(above vacuum, below the supply).')
+            raise ScenarioError(msg)
+        _number(reference, 'frequency_hz', where, within='reference', lo=0.0, hi=rate / 2)
+        _number(reference, 'start_s', where, within='reference', lo=0.0)
+    elif not isinstance(reference['path'], str) or not reference['path']:
+        msg = f'{where}: reference.path must be a file path.'
+        raise ScenarioError(msg)
+    return reference
+
+
+def _motion(data: Mapping[str, Any], where: str, plant: PlantParams, duration: float) -> dict[str, Any]:
+    motion = _section(data, 'motion', where, MOTION_FIELDS)
+    if motion['type'] == 'back_and_forth':
+        start = _number(motion, 'start_s', where, within='motion', lo=0.0)
+        end = _number(motion, 'end_s', where, within='motion', lo=0.0)
+        if not start < end <= duration:
+            msg = f'{where}: motion needs start_s < end_s <= duration ({start:g}, {end:g}, {duration:g}).'
+            raise ScenarioError(msg)
+        room = plant.stroke_m - plant.initial_position_m
+        _number(motion, 'travel_m', where, within='motion', lo=0.0, hi=room)
+    elif motion['type'] == 'csv' and (not isinstance(motion['path'], str) or not motion['path']):
+        msg = f'{where}: motion.path must be a file path.'
+        raise ScenarioError(msg)
+    return motion
+
+
+def _metrics_start(data: Mapping[str, Any], where: str, duration: float, rate: float) -> float:
+    """metrics.start_s, which must leave at least the run's last period to measure."""
+    metrics = _mapping(data, 'metrics', where, 'start_s')
+    if any(k != 'start_s' for k in metrics):
+        msg = f'{where}: metrics accepts only start_s.'
+        raise ScenarioError(msg)
+    if not metrics:
+        return 0.0
+    last = (round(duration * rate) - 1) * (1.0 / rate)  # the last period's time, as the runner computes it
+    return _number(metrics, 'start_s', where, within='metrics', lo=0.0, hi=last)
+
+
 def parse(data: Any, path: Path) -> Scenario:
     """Validate a parsed YAML document; ``path`` names the file in every error."""
     where = str(path)
@@ -153,80 +258,44 @@ def parse(data: Any, path: Path) -> Scenario:
     if not isinstance(data['name'], str) or not data['name']:
         msg = f'{where}: name must be a non-empty string.'
         raise ScenarioError(msg)
-    duration = _number(data, 'duration', where, lo=0.0, lo_open=True, hi=86400.0)
-    rate = _number(data, 'control_rate', where, lo=1.0, hi=100000.0)
+    duration, rate = _timing(data, where)
     seed = data['seed']
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         msg = f'{where}: seed must be a non-negative integer, not {seed!r}.'
         raise ScenarioError(msg)
-    plant_overrides = data.get('plant') or {}
-    if not isinstance(plant_overrides, Mapping):
-        msg = f'{where}: plant must be a mapping of plant parameters.'
-        raise ScenarioError(msg)
-    try:
-        plant = with_overrides(PlantParams(), dict(plant_overrides), f'{where}: plant')
-    except ParameterError as exc:
-        text = str(exc)
-        msg = text if text.startswith(where) else f'{where}: plant: {text}'
-        raise ScenarioError(msg) from None
-    reference = _section(data, 'reference', where, REFERENCE_FIELDS)
-    p_lo, p_hi = plant.ambient_pressure_pa * 0.5, plant.supply_pressure_pa
-    if reference['type'] == 'step':
-        for key in ('initial_pa', 'final_pa'):
-            _number(reference, key, f'{where}: reference', lo=p_lo, hi=p_hi)
-        _number(reference, 'time_s', f'{where}: reference', lo=0.0, hi=duration)
-        _number(reference, 'bandwidth_hz', f'{where}: reference', lo=0.0, lo_open=True, hi=rate / 2)
-    elif reference['type'] == 'sine':
-        offset = _number(reference, 'offset_pa', f'{where}: reference', lo=p_lo, hi=p_hi)
-        amplitude = _number(reference, 'amplitude_pa', f'{where}: reference', lo=0.0)
-        if offset - amplitude < p_lo or offset + amplitude > p_hi:
-            msg = (f'{where}: reference: offset_pa +- amplitude_pa must stay within [{p_lo:g}, {p_hi:g}] Pa '
-                   '(above vacuum, below the supply).')
-            raise ScenarioError(msg)
-        _number(reference, 'frequency_hz', f'{where}: reference', lo=0.0, hi=rate / 2)
-        _number(reference, 'start_s', f'{where}: reference', lo=0.0)
-    elif not isinstance(reference['path'], str):
-        msg = f'{where}: reference.path must be a file path.'
-        raise ScenarioError(msg)
-    motion = _section(data, 'motion', where, MOTION_FIELDS)
-    if motion['type'] == 'back_and_forth':
-        start = _number(motion, 'start_s', f'{where}: motion', lo=0.0)
-        end = _number(motion, 'end_s', f'{where}: motion', lo=0.0)
-        if not start < end <= duration:
-            msg = f'{where}: motion needs start_s < end_s <= duration ({start:g}, {end:g}, {duration:g}).'
-            raise ScenarioError(msg)
-        room = plant.stroke_m - plant.initial_position_m
-        _number(motion, 'travel_m', f'{where}: motion', lo=0.0, hi=room)
-    elif motion['type'] == 'csv' and not isinstance(motion['path'], str):
-        msg = f'{where}: motion.path must be a file path.'
-        raise ScenarioError(msg)
-    controller = data.get('controller') or {}
-    if not isinstance(controller, Mapping):
-        msg = f'{where}: controller must be a mapping of controller parameters.'
-        raise ScenarioError(msg)
-    metrics = data.get('metrics') or {}
-    if not isinstance(metrics, Mapping) or any(k != 'start_s' for k in metrics):
-        msg = f'{where}: metrics accepts only start_s.'
-        raise ScenarioError(msg)
-    metrics_start = _number(metrics, 'start_s', f'{where}: metrics', lo=0.0, hi=duration) if metrics else 0.0
+    plant = _plant(data, where)
+    reference = _reference(data, where, plant, duration, rate)
+    motion = _motion(data, where, plant, duration)
+    controller = _mapping(data, 'controller', where, 'controller parameters')
+    metrics_start = _metrics_start(data, where, duration, rate)
     return Scenario(data['name'], duration, rate, seed, plant, reference, motion, dict(controller), metrics_start,
                     path)
 
 
-def load(path: str | Path) -> Scenario:
-    """Read and validate a scenario file."""
-    path = Path(path)
+def parse_text(text: str, path: Path) -> Scenario:
+    """A scenario from the text of a scenario file (a bag keeps one), read within the bounds of
+    :mod:`pneumatic_arc.bounds`; ``path`` names it in every error."""
     try:
-        text = path.read_text()
-    except FileNotFoundError:
-        msg = f'{path}: no such scenario file.'
-        raise ScenarioError(msg) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        msg = f'{path}: cannot read it ({exc}).'
-        raise ScenarioError(msg) from None
-    try:
-        data = YAML(typ='safe', pure=True).load(text)
+        data = load_yaml(text, path)
+    except InputBoundError as exc:
+        raise ScenarioError(str(exc)) from None
     except YAMLError as exc:
         msg = f'{path}: not valid YAML: {exc}'.replace('\n', ' ')
         raise ScenarioError(msg) from None
     return parse(data, path)
+
+
+def load(path: str | Path) -> Scenario:
+    """Read and validate a scenario file (at most :data:`~pneumatic_arc.bounds.MAX_YAML_BYTES`)."""
+    path = Path(path)
+    try:
+        text = read_text(path, MAX_YAML_BYTES, 'a scenario file')
+    except FileNotFoundError:
+        msg = f'{path}: no such scenario file.'
+        raise ScenarioError(msg) from None
+    except InputBoundError as exc:
+        raise ScenarioError(str(exc)) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        msg = f'{path}: cannot read it ({exc}).'
+        raise ScenarioError(msg) from None
+    return parse_text(text, path)

@@ -31,6 +31,7 @@ from typing import Any, Literal
 import numpy as np
 
 from plant_sim.param_spec import ParameterError, with_overrides
+from pneumatic_arc.bounds import InputBoundError, load_yaml
 from pneumatic_arc.control.arc import ArcParams
 from pneumatic_arc.control.pid import PidParams
 from pneumatic_arc.estimation.kalman import KalmanParams
@@ -76,15 +77,16 @@ KALMAN_KEYS = ('process_noise_pa_per_s2',)
 
 def parse_variant(text: str) -> dict[str, Any]:
     """``KEY=VALUE[,KEY=VALUE]`` of PlantParams fields; values read as YAML scalars; ParameterError."""
-    from ruamel.yaml import YAML
-
     changes: dict[str, Any] = {}
     for item in filter(None, (part.strip() for part in text.split(','))):
         key, sep, value = item.partition('=')
         if not sep or not key.strip():
             msg = f'plant variant {text!r}: write KEY=VALUE[,KEY=VALUE], e.g. valve_area_scale=0.75.'
             raise ParameterError(msg)
-        changes[key.strip()] = YAML(typ='safe', pure=True).load(value)
+        try:
+            changes[key.strip()] = load_yaml(value, f'plant variant {key.strip()}')
+        except InputBoundError as exc:
+            raise ParameterError(str(exc)) from None
     if not changes:
         msg = f'plant variant {text!r} changes nothing.'
         raise ParameterError(msg)
