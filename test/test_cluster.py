@@ -147,3 +147,60 @@ def test_workers_that_lack_the_project_are_one_sentence(tmp_path: Path) -> None:
     with dask_cluster(1, worker_env=bare) as (address, _):
         done = refused(tmp_path, address)
     assert 'cannot import pneumatic_arc' in done.stderr and 'env.sh' in done.stderr
+
+
+@contextmanager
+def tcp_server(greeting: bytes | None) -> Iterator[str]:
+    """A TCP server on localhost that sends ``greeting`` to each connection (None: says nothing), reads
+    what comes and keeps the connection open: what an SSH daemon or a silent service looks like."""
+    import threading
+
+    listener = socket.create_server(('127.0.0.1', 0))
+    listener.settimeout(0.2)
+    held: list[socket.socket] = []
+    stop = threading.Event()
+
+    def serve() -> None:
+        while not stop.is_set():
+            try:
+                connection, _ = listener.accept()
+            except TimeoutError:
+                continue
+            held.append(connection)
+            if greeting is not None:
+                connection.sendall(greeting)
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    try:
+        yield f'tcp://127.0.0.1:{listener.getsockname()[1]}'
+    finally:
+        stop.set()
+        thread.join(timeout=5)
+        for connection in held:
+            connection.close()
+        listener.close()
+
+
+def test_a_server_that_is_not_a_dask_scheduler_is_one_sentence(tmp_path: Path) -> None:
+    with tcp_server(b'SSH-2.0-OpenSSH_9.6p1 Ubuntu-3ubuntu13\r\n') as address:
+        started = time.monotonic()
+        done = refused(tmp_path, address)
+        took = time.monotonic() - started
+    assert f'the server at {address} does not answer as a Dask scheduler does' in done.stderr
+    assert took < 30.0  # Python's start and the imports; no waiting
+
+
+def test_a_silent_server_is_given_up_within_the_stated_timeout(tmp_path: Path) -> None:
+    with tcp_server(None) as address:
+        started = time.monotonic()
+        done = refused(tmp_path, address)
+        took = time.monotonic() - started
+    assert (f'the server at {address} accepted a connection but sent no Dask greeting within '
+            f'{engine.CONNECT_TIMEOUT_S:g} s') in done.stderr
+    assert engine.CONNECT_TIMEOUT_S <= took < engine.CONNECT_TIMEOUT_S + 20.0  # not the minutes Dask waited
+
+
+def test_the_greeting_check_lets_a_real_scheduler_through() -> None:
+    with dask_cluster(1) as (address, _):
+        engine.greet(address)  # a Dask scheduler's handshake: no error

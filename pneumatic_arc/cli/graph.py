@@ -16,7 +16,7 @@ from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.bag.provenance import Provenance, mixed_modes, provenance
 from pneumatic_arc.cli.common import UserError, _bag_summary, _parse_sets, _print_summary
 from pneumatic_arc.evaluation.report import comparison_table
-from pneumatic_arc.experiment import scenario
+from pneumatic_arc.experiment import footprint, scenario
 from pneumatic_arc.rig.bridge_params import FIELDS, BridgeParams
 from pneumatic_arc.tables import write_columns_csv
 
@@ -66,6 +66,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     sc = scenario.load(args.scenario)
     stamp = time.strftime('%Y%m%d-%H%M%S')
     bag = Path(args.bag) if args.bag else Path('bags') / f'{sc.name}_{args.controller}_{stamp}'
+    footprint.check(sc, *footprint.session_needs(bag))  # before any node starts
     params = Path(args.config) if args.config else None
     print(f'session {sc.name} / {args.controller.upper()}: {args.mode}, '
           f'{"one process" if args.compose else "a process per node"}, '
@@ -216,6 +217,7 @@ def cmd_bag_repair(args: argparse.Namespace) -> int:
 def cmd_rig_target(args: argparse.Namespace) -> int:
     import socket
 
+    from pneumatic_arc.rig.protocol import MAX_PERIODS
     from pneumatic_arc.rig.target import ReferenceTarget, TargetConfig, write_stats
     from pneumatic_arc.rig.udp import parse_address
 
@@ -229,6 +231,9 @@ def cmd_rig_target(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise UserError(f'{exc}.') from None
     sc = scenario.load(args.scenario)
+    if sc.steps > MAX_PERIODS:
+        raise UserError(f'{sc.path}: {sc.steps} periods are more than the rig protocol counts ({MAX_PERIODS}, '
+                        'a 32-bit sample index): shorten duration or lower control_rate.')
     stats_path = Path(args.stats) if args.stats else None
     if stats_path is not None and not stats_path.parent.is_dir():
         raise UserError(f'--stats: the directory {stats_path.parent} does not exist.')

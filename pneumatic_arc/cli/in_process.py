@@ -25,12 +25,13 @@ from pneumatic_arc.cli.common import (
 )
 from pneumatic_arc.evaluation.report import comparison_table
 from pneumatic_arc.experiment import config as config_file
-from pneumatic_arc.experiment import engine, runner, scenario, tuning
+from pneumatic_arc.experiment import engine, footprint, runner, scenario, tuning
 from pneumatic_arc.progress import Progress
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     sc = scenario.load(args.scenario)
+    footprint.check(sc, footprint.runner_need('simulate', out=Path(args.out) if args.out else None))
     cfg = config_file.load(Path(args.config) if args.config else config_file.session_file(args.controller))
     result = runner.run(sc, args.controller, seed=args.seed, config=cfg, area_map=_load_area_map(args.area_map),
                         overrides=_parse_sets(args.set), progress=None if args.json else _progress(sc.name))
@@ -57,6 +58,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         weights = tuning.weights_of(scenarios, _weighed(args.weight or [], args.scenario))
     except ParameterError as exc:
         raise UserError(str(exc)) from None
+    footprint.check_runs(scenarios, 'tune', copies=_runs_at_once(args))
     if args.batch < 1:
         raise UserError(f'--batch must be at least 1, not {args.batch}.')
     if args.storage and args.sampler in ('legacy', 'compass'):
@@ -141,6 +143,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise UserError(msg)
     _check_where(args)
     scenarios = [scenario.load(path) for path in args.scenario]
+    footprint.check_runs(scenarios, 'sweep', copies=_runs_at_once(args))
     names = [sc.name for sc in scenarios]
     if len(set(names)) < len(names):
         raise UserError('sweep: two of the scenarios have the same name; give each reference its own.')
@@ -195,11 +198,24 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _check_where(args: argparse.Namespace) -> None:
-    """``--jobs`` and ``--cluster`` make sense before any work starts."""
+    """``--jobs`` and ``--cluster`` make sense before any work starts; beyond the CPUs, one line says
+    how many worker processes run."""
     if args.jobs < 1:
         raise UserError(f'--jobs must be at least 1, not {args.jobs}.')
     if args.cluster is not None:
         engine.parse_cluster(args.cluster)
+    note = engine.cpu_cap_note(args.jobs, args.cluster)
+    if note is not None:
+        print(f'pneumatic-arc: {note}', file=sys.stderr, flush=True)
+
+
+def _runs_at_once(args: argparse.Namespace) -> int:
+    """Runs held in this machine's memory at once: one a local worker process (none on a remote cluster,
+    whose workers check their own memory before each run)."""
+    if args.cluster is None:
+        return engine.worker_processes(args.jobs)
+    how, where = engine.parse_cluster(args.cluster)
+    return engine.worker_processes(int(where)) if how == 'local' else 0
 
 
 def cmd_demo(args: argparse.Namespace) -> int:

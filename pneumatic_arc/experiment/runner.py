@@ -24,7 +24,7 @@ from pneumatic_arc.control.flow_model import FlowModelParams
 from pneumatic_arc.control.pid import PidController, PidParams
 from pneumatic_arc.estimation.chamber_rate import ChamberRate
 from pneumatic_arc.estimation.kalman import PressureKalman
-from pneumatic_arc.experiment import closed_loop
+from pneumatic_arc.experiment import closed_loop, footprint
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment.closed_loop import COLUMNS
 from pneumatic_arc.experiment.motion import BackAndForthMotion, CsvMotion, Motion, NoMotion
@@ -87,7 +87,9 @@ def run(scenario: Scenario, controller: ControllerKind, *, seed: int | None = No
         plant_factory: Callable[..., Plant] = Plant, compiled: bool = True) -> RunResult:
     """Run ``scenario`` with ``controller`` in process; deterministic for a seed. The loop is
     compiled (:mod:`~pneumatic_arc.experiment.closed_loop`) unless ``compiled`` is false or the plant
-    is not :class:`Plant`; both loops give the same table bit for bit."""
+    is not :class:`Plant`; both loops give the same table bit for bit. A run that would not fit in
+    the memory free now is refused before it starts (:class:`footprint.FootprintError`)."""
+    footprint.check(scenario, footprint.runner_need('the in-process run'))
     cfg = config if config is not None else config_file.load(config_file.session_file(controller))
     amap = area_map if area_map is not None else AreaMap.load(config_file.DEFAULT_AREA_MAP)
     flow = model if model is not None else config_file.flow_model()

@@ -32,7 +32,9 @@ from std_msgs.msg import Bool, String
 from pneumatic_arc import __version__
 from pneumatic_arc.bag.topics import TOPICS
 from pneumatic_arc.bag.writer import BagWriter
+from pneumatic_arc.bounds import MAX_YAML_BYTES, read_text
 from pneumatic_arc.experiment import config as config_file
+from pneumatic_arc.experiment import footprint
 from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.nodes.inputs import give_back, take_raw, taken_subscription
 from pneumatic_arc.nodes.loop import run_node
@@ -66,6 +68,16 @@ def header_stamp_ns(cdr: bytes) -> int:
     return sec * 1_000_000_000 + nanosec
 
 
+def stored_text(path: str) -> str:
+    """The text of a file the bag keeps (a parameter file, a model file), read within the YAML size
+    bound; an unreadable one is a ValueError naming it (the node's one-sentence start error)."""
+    try:
+        return read_text(Path(path), MAX_YAML_BYTES, 'a file the bag keeps')
+    except (OSError, UnicodeDecodeError) as exc:
+        msg = f'{path}: cannot read it ({exc}).'
+        raise ValueError(msg) from None
+
+
 PACER = '/valve_b/command'
 """The period's last message: its arrival wakes the recorder, which then takes the other streams."""
 
@@ -89,6 +101,7 @@ class RecorderNode(Node):
                   'flow_model': declare(self, 'flow_model_file', str(config_file.DEFAULT_FLOW_MODEL),
                                         'a_in, a_out of the session, stored in the bag')}
         sc = scenario_file.load(path)
+        footprint.check(sc, footprint.recorder_need(Path(bag)))
         self.steps = sc.steps
         self.period_ns = round(1e9 / sc.control_rate_hz)
         custom = {'scenario': Path(path).read_text(), 'scenario_file': path, 'controller': controller,
@@ -96,8 +109,8 @@ class RecorderNode(Node):
                   'package_version': __version__, 'git_revision': revision, 'composed': str(composed).lower(),
                   'intra_process': str(bool(composed and intra)).lower()}
         for i, f in enumerate(p for p in params_files if p):
-            custom[f'parameters_{i}'] = Path(f).read_text()
-        custom.update({key: Path(f).read_text() for key, f in models.items()})
+            custom[f'parameters_{i}'] = stored_text(f)
+        custom.update({key: stored_text(f) for key, f in models.items()})
         self.writer = BagWriter(Path(bag), custom)
         self.seen: dict[str, int] = {}
         self.finished = False

@@ -32,6 +32,8 @@ VERSION = 1
 HEADER = struct.Struct('<4sHBBI')
 CRC = struct.Struct('<I')
 IDENTITY_BYTES = 32
+MAX_PERIODS = 2**32 - 1
+"""The most periods a session can count: WELCOME's periods and a sample's index are u32."""
 TEXT_BYTES = 64
 
 
