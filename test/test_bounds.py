@@ -263,3 +263,18 @@ def test_a_duration_shorter_than_a_period_is_refused_before_any_work(tmp_path: P
         assert said == [f'pneumatic-arc: error: {path}: duration = 1e-09 s is shorter than one control period '
                         '(0.001 s at control_rate 1000 Hz): make it at least one period.'], said
     assert not (tmp_path / 'bag').exists()
+
+
+def test_tune_refuses_a_scenario_too_short_to_score_before_any_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    """One period is a run (simulate prints its figures), but not one tune can score: every candidate
+    would cost infinity, and the command reported that as its best, exit 0."""
+    def no_run(*_args: object, **_kwargs: object) -> None:
+        raise AssertionError('a run was started')
+
+    monkeypatch.setattr(runner, 'run', no_run)
+    path = write(tmp_path, TINY.replace('duration: 1e-9', 'duration: 0.001'))
+    assert main(['tune', str(path), '--controller', 'pid', '--budget', '2', '--jobs', '1', '--dry-run']) == 2
+    said = capsys.readouterr().err.strip().splitlines()
+    assert said == [f'pneumatic-arc: error: {path}: tune scores a run on at least 2 periods from metrics.start_s (TV '
+                    'of the command), this one has 1: lengthen duration or lower metrics.start_s.'], said

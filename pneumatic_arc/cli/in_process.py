@@ -55,6 +55,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     try:
         variants = [tuning.parse_variant(text) for text in args.plant_variant or []]
         scenarios = tuning.with_variants([scenario.load(p) for p in args.scenario], variants)
+        tuning.check_scorable(scenarios)
         weights = tuning.weights_of(scenarios, _weighed(args.weight or [], args.scenario))
     except ParameterError as exc:
         raise UserError(str(exc)) from None

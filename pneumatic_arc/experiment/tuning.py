@@ -184,6 +184,27 @@ def evaluate(args: Work, goal: Goal = COST) -> float:
     return max(costs) if goal.figure == 'aims' else float(np.average(costs, weights=weights))
 
 
+SCORED_PERIODS_MIN = 2
+"""Periods from metrics.start_s a run needs to be scored: TV(u) is a difference of two commands."""
+
+
+def scored_periods(sc: Scenario) -> int:
+    """Periods of a run of ``sc`` that its metrics window holds (t = k T >= metrics.start_s)."""
+    first = math.ceil(sc.metrics_start_s * sc.control_rate_hz - 1e-9)
+    return max(0, sc.steps - first)
+
+
+def check_scorable(scenarios: Sequence[Scenario]) -> None:
+    """ParameterError naming the first scenario whose runs cannot be scored (every candidate would
+    cost infinity): fewer than :data:`SCORED_PERIODS_MIN` periods in its metrics window."""
+    for sc in scenarios:
+        if scored_periods(sc) < SCORED_PERIODS_MIN:
+            msg = (f'{sc.path}: tune scores a run on at least {SCORED_PERIODS_MIN} periods from metrics.start_s '
+                   f'(TV of the command), this one has {scored_periods(sc)}: lengthen duration or lower '
+                   'metrics.start_s.')
+            raise ParameterError(msg)
+
+
 def weights_of(scenarios: Sequence[Scenario], weighed: dict[int, float] | None) -> list[float]:
     """Each run's weight in the cost: ``weighed[i]`` for the ``i``-th scenario as given (on its own
     plant; :func:`with_variants` puts those first), 1 for every other run."""
