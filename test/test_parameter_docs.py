@@ -1,4 +1,4 @@
-"""docs/reference/parameters.md's parameter reference against the nodes' own declarations, and what starts the nodes against it.
+"""docs/reference/parameters.md against the nodes' own declarations, and what starts the nodes against it.
 
 The tables are written from the declarations (``python -m pneumatic_arc.nodes.parameter_table``);
 every parameter the session, the launch file and the shipped parameter files give a node is one that

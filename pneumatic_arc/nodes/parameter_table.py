@@ -141,7 +141,8 @@ def rewrite(doc: Path, tables: dict[str, list[Declared]]) -> str:
 def main() -> int:
     os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(1, 200))
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    doc = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parents[2] / 'docs' / 'reference' / 'parameters.md'
+    default = Path(__file__).resolve().parents[2] / 'docs' / 'reference' / 'parameters.md'
+    doc = Path(sys.argv[1]) if len(sys.argv) > 1 else default
     doc.write_text(rewrite(doc, collect()))
     print(f'parameter tables written to {doc}')
     return 0
