@@ -139,6 +139,16 @@ def _object_points(objects: list[Any], stamps: np.ndarray, field: str,
     return np.array(out_stamps, dtype=np.int64), np.array(out_values, dtype=float)
 
 
+def _repair_advice(path: Path) -> str:
+    """What ``bag repair`` would recover of the unreadable bag at ``path`` ('' if it cannot help)."""
+    from pneumatic_arc.bag.repair import advice
+
+    try:
+        return advice(path)
+    except OSError:
+        return ''
+
+
 def read(path: Path, *, period_s: float | None = None, fast: bool = True) -> Recording:
     """All recorded series of a session bag; raises BagError for what is not a usable bag.
 
@@ -210,10 +220,10 @@ def read(path: Path, *, period_s: float | None = None, fast: bool = True) -> Rec
     except BagError:
         raise
     except (ReaderError, AnyReaderError, FileNotFoundError, OSError) as exc:
-        msg = f'{path}: not a readable bag ({exc}).'
+        msg = f'{path}: not a readable bag ({str(exc).rstrip(".")}).{_repair_advice(path)}'
         raise BagError(msg) from None
     except Exception as exc:  # a corrupt file makes the MCAP and CDR readers fail in many ways
-        msg = f'{path}: the bag is corrupt ({type(exc).__name__}: {exc}).'
+        msg = f'{path}: the bag is corrupt ({type(exc).__name__}: {str(exc).rstrip(".")}).{_repair_advice(path)}'
         raise BagError(msg) from None
     steps = max((int(np.max(np.rint(st / period_ns))) + 1 for st, _ in columns.values() if len(st)), default=0)
     data = {'time_s': np.arange(steps) * period_ns / 1e9}

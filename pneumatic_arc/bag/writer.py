@@ -11,13 +11,19 @@ thread that records. In a composed session that is the control loop's thread, so
 a second (some 3500 messages) stalled the loop for several periods at once. A chunk is therefore
 also closed after ``chunk_messages`` messages, which bounds each stall to a fraction of a period
 for the same total work (README, "Through the node graph").
+
+While it records, the writer holds an exclusive ``flock`` on its MCAP file (:func:`recording`):
+``bag repair`` refuses a bag whose file is locked so, and the kernel drops the lock when the
+recorder's process ends, however it ends, so a crashed recording is never taken for a live one.
 """
 
 from __future__ import annotations
 
+import fcntl
 import io
 import time
 from pathlib import Path
+from typing import BinaryIO
 
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
@@ -49,6 +55,27 @@ def typestore() -> Typestore:
     return store
 
 
+def lock_file(file: Path) -> BinaryIO | None:
+    """``file`` opened and locked exclusively, or None if another open file holds its lock."""
+    handle = file.open('rb')
+    try:
+        fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        handle.close()
+        return None
+    return handle
+
+
+def recording(bag: Path) -> Path | None:
+    """The MCAP file of ``bag`` that a writer holds open now (a session records it), or None."""
+    for file in sorted(bag.glob('*.mcap')):
+        handle = lock_file(file)
+        if handle is None:
+            return file
+        handle.close()
+    return None
+
+
 SIDECAR = 'session.yaml'
 """Beside the MCAP file: the custom data, written when the bag is opened (for repair after a crash)."""
 CHUNK_MESSAGES = 256
@@ -72,6 +99,8 @@ class BagWriter:
             self._writer.open()
         except WriterError as exc:
             raise BagError(f'{path}: {exc}') from None
+        storage_path = getattr(self._writer.storage, 'path', None)
+        self._lock = lock_file(storage_path) if storage_path is not None else None
         self._connections = {topic: self._writer.add_connection(topic, msgtype, typestore=store,
                                                                 offered_qos_profiles=[GRAPH_QOS])
                              for topic, msgtype in TOPICS.items()}
@@ -118,5 +147,10 @@ class BagWriter:
         self._flushed_at = time.monotonic()
 
     def close(self) -> None:
-        """Write the index and metadata.yaml."""
-        self._writer.close()
+        """Write the index and metadata.yaml, then let go of the file's lock."""
+        try:
+            self._writer.close()
+        finally:
+            if self._lock is not None:
+                self._lock.close()
+                self._lock = None

@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 from plant_sim.param_spec import ParameterError, check_value
@@ -133,6 +134,16 @@ def _rig_of(custom: dict[str, str]) -> str:
     return f"{target.get('identity', '?')} over udp at {info.get('address', '?')}"
 
 
+def _check_window(path: Path, time_s: np.ndarray, sc: scenario.Scenario) -> None:
+    """One sentence for a bag with no period in its scenario's metrics window (it ended before)."""
+    if np.any(time_s >= sc.metrics_start_s):
+        return
+    end = f'ends at bag time {time_s[-1]:.3f} s' if len(time_s) else 'holds no period'
+    msg = (f'{path}: the bag {end}, before the metrics window starts (metrics.start_s = {sc.metrics_start_s:g} s): '
+           'there is nothing to evaluate.')
+    raise UserError(msg)
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from pneumatic_arc.evaluation import figures
 
@@ -143,6 +154,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     for name in args.bag:
         rec = bag_reader.read(Path(name))
         sc, controller, summary, partial = _bag_summary(Path(name), rec)
+        _check_window(Path(name), rec.data['time_s'], sc)
         rows.append((sc, controller, summary))
         series.append(figures.Series(f'{controller.upper()}', sc.name, controller, rec.data))
         made = provenance(rec.custom_data)
@@ -208,8 +220,13 @@ def cmd_bag_repair(args: argparse.Namespace) -> int:
     if not result.repaired:
         print(f'{result.bag}: {result.reason}')
         return 0
+    if not result.rebuilt:
+        print(f'{result.bag}: {result.reason} ({result.messages} messages up to bag time '
+              f'{result.last_stamp_ns / 1e9:.3f} s)')
+        return 0
+    kept = ', '.join(p.name for p in result.kept)
     print(f'{result.bag}: rebuilt from {result.messages} messages up to bag time {result.last_stamp_ns / 1e9:.3f} s '
-          f'({result.reason}); the original file is kept as *.mcap.crashed')
+          f'({result.reason}); the originals are kept beside it: {kept}')
     return 0
 
 

@@ -156,8 +156,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     bag = sub.add_parser('bag', help='bag maintenance')
     bag_sub = bag.add_subparsers(dest='bag_command', required=True)
-    rep_bag = bag_sub.add_parser('repair', help='rebuild index and metadata of a bag a crash left incomplete')
-    rep_bag.add_argument('bag', help='bag directory')
+    rep_bag = bag_sub.add_parser('repair', help='rebuild index and metadata of a bag a crash left incomplete, or the '
+                                               'metadata.yaml it lost (never of a bag being recorded)')
+    rep_bag.add_argument('bag', help='bag directory, or a file in it')
     rep_bag.set_defaults(func=cmd_bag_repair)
 
     tgt = sub.add_parser('rig-target', help='serve the simulator behind the rig protocol (a reference I/O target)')

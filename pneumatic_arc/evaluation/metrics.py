@@ -61,6 +61,11 @@ def total_variation_per_s(time_s: np.ndarray, control_v: np.ndarray, *, start_s:
     return float(np.sum(np.abs(np.diff(u))) / span) if span > 0 else float('nan')
 
 
+def _fraction(flags: np.ndarray) -> float:
+    """The share of True in ``flags``; NaN for none (a window without samples), without numpy's warning."""
+    return float(np.mean(flags)) if len(flags) else float('nan')
+
+
 def summarize(data: dict[str, np.ndarray], *, start_s: float, steady: bool,
               motion: tuple[float, float] | None) -> dict[str, object]:
     """The metrics block of ``simulate --json`` and ``evaluate --json`` for one run's series.
@@ -77,7 +82,7 @@ def summarize(data: dict[str, np.ndarray], *, start_s: float, steady: bool,
         'true': error_metrics(t, true, start_s=start_s, steady=steady).as_dict() if has_truth else None,
         'moving': (error_metrics(t, measured, start_s=motion[0], end_s=motion[1]).as_dict() if motion else None),
         'control_tv_v_per_s': total_variation_per_s(t, data['u_b_v'], start_s=start_s),
-        'saturated_fraction': float(np.mean(data['saturated'][t >= start_s] > 0.5)),
+        'saturated_fraction': _fraction(data['saturated'][t >= start_s] > 0.5),
     }
     x = data['x_true_m'] if has_truth else data['x_measured_m']
     if motion is not None:
