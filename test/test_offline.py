@@ -270,3 +270,18 @@ def test_evaluate_calls_periods_without_a_command_damage_in_lockstep_and_unanswe
     both = note('realtime', 7, 2)
     assert 'the bag is damaged: 2 unreadable message(s);' in both and 'control periods without data' not in both
     assert '7 control periods without a valve B command' in both
+
+
+def test_evaluate_says_partial_of_a_real_time_bag_cut_short_with_periods_missing(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A real-time bag always lacks a few commands (samples the chain never answered); cut short, its
+    banner still says partial, as its --json does."""
+    from bag_support import STEPS, session_bag
+
+    from pneumatic_arc.cli.main import main
+
+    bag = session_bag(tmp_path / 'rt', STEPS // 2, custom={'mode': 'realtime'}, skip_commands=(100, 200))
+    assert main(['evaluate', str(bag)]) == 0
+    banner = capsys.readouterr().out.splitlines()[0]
+    assert banner.startswith(f'{bag}: short_step / ARC (partial bag: the session ended early)'), banner
+    assert '2 control periods without a valve B command' in banner

@@ -15,6 +15,7 @@ from plant_sim.param_spec import ParameterError, check_value
 from pneumatic_arc import strict_json
 from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.bag.provenance import Provenance, mixed_modes, provenance
+from pneumatic_arc.cli import outputs
 from pneumatic_arc.cli.common import UserError, _bag_summary, _parse_sets, _print_summary
 from pneumatic_arc.evaluation.report import comparison_table
 from pneumatic_arc.experiment import scenario
@@ -64,6 +65,8 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         rig[name] = _bridge_value(name, value)  # typed as the node declares it: 5 for a float means 5.0
     if args.no_intra_process and not args.compose:
         raise UserError('--no-intra-process is for --compose: a process a node has nothing to hand over in a process.')
+    if args.bag:
+        outputs.new_bag_directory(args.bag, '--bag')
     sc = scenario.load(args.scenario)
     stamp = time.strftime('%Y%m%d-%H%M%S')
     bag = Path(args.bag) if args.bag else Path('bags') / f'{sc.name}_{args.controller}_{stamp}'
@@ -147,6 +150,12 @@ def _check_window(path: Path, time_s: np.ndarray, sc: scenario.Scenario) -> None
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from pneumatic_arc.evaluation import figures
 
+    if args.plots:
+        outputs.output_directory(args.plots, '--plots')
+    if args.report:
+        outputs.output_file(args.report, '--report', example='report.md')
+        if not args.plots:
+            outputs.output_directory(str(Path(args.report).parent / 'figures'), '--report')
     rows = []
     series = []
     notes = []
@@ -161,7 +170,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         made_all.append(made)
         gaps = gaps_note(rec, made.mode)
         note = f"{name}: {sc.name} / {controller.upper()}" + (
-            ' (partial bag: the session ended early)' if partial and not gaps else '')
+            ' (partial bag: the session ended early)' if partial else '')
         if made.describe():
             note += f' ({made.describe()})'
         rig = _rig_of(rec.custom_data)
@@ -195,6 +204,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 def cmd_replay(args: argparse.Namespace) -> int:
     from pneumatic_arc.experiment import replay
 
+    if args.out:
+        outputs.output_directory(args.out, '--out')
     rec = bag_reader.read(Path(args.bag))
     try:
         result = replay.replay(rec, _parse_sets(args.set))

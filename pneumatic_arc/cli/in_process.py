@@ -11,6 +11,7 @@ from pathlib import Path
 
 from plant_sim.param_spec import ParameterError
 from pneumatic_arc import __version__, strict_json
+from pneumatic_arc.cli import outputs
 from pneumatic_arc.cli.common import (
     REFERENCE_SCENARIOS,
     UserError,
@@ -140,6 +141,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         msg = f'--variants must be at least 1, not {args.variants}.'
         raise UserError(msg)
     _check_where(args)
+    if args.plot:
+        outputs.figure_file(args.plot, '--plot')
     scenarios = [scenario.load(path) for path in args.scenario]
     names = [sc.name for sc in scenarios]
     if len(set(names)) < len(names):
