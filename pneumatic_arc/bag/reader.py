@@ -2,12 +2,13 @@
 
 Evaluation never sees a message object: this module is the only reader. Rows are control
 periods k = stamp / period; a column a bag lacks (the simulator's hidden states it does not
-publish) is NaN. A bag cut short by a crash is read up to where it ends.
+publish) is NaN. A bag cut short by a crash is read up to where it ends. Beside the columns, the
+parameter events the bag holds come as plain values (:mod:`pneumatic_arc.bag.parameter_events`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +17,9 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.rosbag2.errors import ReaderError
 from rosbags.typesys import Stores, get_typestore
 
+from pneumatic_arc.bag import parameter_events
+from pneumatic_arc.bag.parameter_events import ParameterUpdate
+from pneumatic_arc.bag.topics import PARAMETER_EVENTS
 from pneumatic_arc.bag.writer import BagError
 from pneumatic_arc.cdr import batch_points, cdr_offsets, msg_fields
 
@@ -74,6 +78,8 @@ class Recording:
     unreadable_messages: int = 0
     """Messages the metadata counts that could not be read, or whose stamp disagrees with their bag
     time (damage inside the file); left out of ``data``."""
+    parameter_updates: list[ParameterUpdate] = field(default_factory=list)
+    """What ``/parameter_events`` recorded, at bag time (none in bags from before it was recorded)."""
 
 
 def _value(msg: Any, field: str) -> float:
@@ -149,6 +155,70 @@ def _repair_advice(path: Path) -> str:
         return ''
 
 
+def _decode_topic(reader: Any, msgtype: str, messages: list[bytes], log_times: list[int],
+                  wanted: list[tuple[str, str]], fast: bool) -> tuple[dict[str, tuple[np.ndarray, np.ndarray]], int]:
+    """The columns ``wanted`` ((field, column) pairs) of one topic's messages, and how many of them
+    were damaged in the file (left out)."""
+    decoded = _columnar(messages, msgtype) if fast else None
+    points = batch_points(msgtype)
+    objects: list[Any] = []
+    if decoded is not None:
+        stamps, values = decoded
+    else:
+        objects = [reader.deserialize(r, msgtype) for r in messages]
+        stamps = np.array([o.header.stamp.sec * 1_000_000_000 + o.header.stamp.nanosec for o in objects],
+                          dtype=np.int64)
+    # bag time is the header stamp: a message whose stamp disagrees was damaged in the file
+    # (a chunk without a checksum reads back whatever overwrote it); it is left out, not placed
+    intact = stamps == np.asarray(log_times, dtype=np.int64)
+    if decoded is None:
+        objects = [o for o, ok in zip(objects, intact, strict=True) if ok]
+    elif points is not None:
+        values = {k: v[intact] for k, v in values.items()}
+    columns: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    for name, col in wanted:
+        if decoded is None:
+            if objects and not hasattr(objects[0], name.partition('.')[0]):
+                continue  # a field added since the bag's version: its column stays NaN
+            columns[col] = _object_points(objects, stamps[intact], name, points or 1)
+        elif points is not None:
+            columns[col] = _unbatched(stamps[intact], values, name, points)
+        else:
+            columns[col] = (stamps[intact], values[name][intact])
+    return columns, int(np.sum(~intact))
+
+
+def _lay_previews(data: dict[str, np.ndarray], previews: list[Any], log_times: list[int], period_ns: int) -> int:
+    """Each preview's points on their periods (a newer preview replaces what older ones said from its
+    first point on); returns the previews damaged in the file (left out)."""
+    steps = len(data['time_s'])
+    damaged = 0
+    for _field, col in PREVIEW_COLUMNS:
+        data[col] = np.full(steps, np.nan)
+    for preview, log_time in zip(previews, log_times, strict=True):
+        start_ns = preview.header.stamp.sec * 1_000_000_000 + preview.header.stamp.nanosec
+        if start_ns != log_time:
+            damaged += 1  # as in _decode_topic
+            continue
+        first = round(start_ns / period_ns)
+        for name, col in PREVIEW_COLUMNS:
+            values_ahead = np.asarray(getattr(preview, name), dtype=float)[:max(0, steps - first)]
+            data[col][first:] = np.nan
+            data[col][first:first + len(values_ahead)] = values_ahead
+    return damaged
+
+
+def _check_topics(path: Path, topics: set[str]) -> None:
+    if '/rig/sample' not in topics and all(t in topics for t in OLD_LAYOUT_TOPICS):
+        msg = (f'{path} is of the old layout (one topic per sensor, pneumatic_arc 0.1); '
+               'evaluate it with that version, or record the session again.')
+        raise BagError(msg)
+    missing = [t for t in REQUIRED if t not in topics]
+    if missing:
+        msg = f'{path}: not a pneumatic_arc session bag; missing topics {", ".join(missing)}.'
+        raise BagError(msg)
+
+
 def read(path: Path, *, period_s: float | None = None, fast: bool = True) -> Recording:
     """All recorded series of a session bag; raises BagError for what is not a usable bag.
 
@@ -161,23 +231,14 @@ def read(path: Path, *, period_s: float | None = None, fast: bool = True) -> Rec
     try:
         with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
             storage = getattr(reader.readers[0], 'storage', None)
-            metadata = getattr(storage, 'metadata', None)
-            custom = dict(getattr(metadata, 'custom', None) or {})
-            topics = {c.topic for c in reader.connections}
-            if '/rig/sample' not in topics and all(t in topics for t in OLD_LAYOUT_TOPICS):
-                msg = (f'{path} is of the old layout (one topic per sensor, pneumatic_arc 0.1); '
-                       'evaluate it with that version, or record the session again.')
-                raise BagError(msg)
-            missing = [t for t in REQUIRED if t not in topics]
-            if missing:
-                msg = f'{path}: not a pneumatic_arc session bag; missing topics {", ".join(missing)}.'
-                raise BagError(msg)
+            custom = dict(getattr(getattr(storage, 'metadata', None), 'custom', None) or {})
+            _check_topics(path, {c.topic for c in reader.connections})
             rate = float(custom.get('control_rate_hz', 0.0)) or (1.0 / period_s if period_s else 1000.0)
             period_ns = round(1e9 / rate)
-            wanted = {t for t, _, _ in FIELDS} | {PREVIEW_TOPIC}
+            wanted = {t for t, _, _ in FIELDS} | {PREVIEW_TOPIC, PARAMETER_EVENTS}
             by_topic: dict[str, list[tuple[str, str]]] = {}
-            for topic, field, col in FIELDS:
-                by_topic.setdefault(topic, []).append((field, col))
+            for topic, name, col in FIELDS:
+                by_topic.setdefault(topic, []).append((name, col))
             connections = [c for c in reader.connections if c.topic in wanted]
             types = {c.topic: c.msgtype for c in connections}
             raws: dict[str, list[bytes]] = {t: [] for t in types}
@@ -187,36 +248,16 @@ def read(path: Path, *, period_s: float | None = None, fast: bool = True) -> Rec
                 log_times[connection.topic].append(log_time)
             declared = sum(int(getattr(c, 'msgcount', 0) or 0) for c in connections)
             unreadable = max(0, declared - sum(len(r) for r in raws.values()))
+            previews = [reader.deserialize(r, types[PREVIEW_TOPIC]) for r in raws.pop(PREVIEW_TOPIC, [])]
+            preview_times = log_times.pop(PREVIEW_TOPIC, [])
+            events = [reader.deserialize(r, types[PARAMETER_EVENTS]) for r in raws.pop(PARAMETER_EVENTS, [])]
+            updates = parameter_events.updates(events, log_times.pop(PARAMETER_EVENTS, []))
             columns: dict[str, tuple[np.ndarray, np.ndarray]] = {}
             inconsistent = 0
-            previews: list[Any] = [reader.deserialize(r, types[PREVIEW_TOPIC]) for r in raws.pop(PREVIEW_TOPIC, [])]
-            preview_times = log_times.pop(PREVIEW_TOPIC, [])
             for topic, messages in raws.items():
-                decoded = _columnar(messages, types[topic]) if fast else None
-                points = batch_points(types[topic])
-                if decoded is not None:
-                    stamps, values = decoded
-                else:
-                    objects: list[Any] = [reader.deserialize(r, types[topic]) for r in messages]
-                    stamps = np.array([o.header.stamp.sec * 1_000_000_000 + o.header.stamp.nanosec
-                                       for o in objects], dtype=np.int64)
-                # bag time is the header stamp: a message whose stamp disagrees was damaged in the file
-                # (a chunk without a checksum reads back whatever overwrote it); it is left out, not placed
-                intact = stamps == np.asarray(log_times[topic], dtype=np.int64)
-                inconsistent += int(np.sum(~intact))
-                if decoded is None:
-                    objects = [o for o, ok in zip(objects, intact, strict=True) if ok]
-                elif points is not None:
-                    values = {k: v[intact] for k, v in values.items()}
-                for field, col in by_topic[topic]:
-                    if decoded is None:
-                        if objects and not hasattr(objects[0], field.partition('.')[0]):
-                            continue  # a field added since the bag's version: its column stays NaN
-                        columns[col] = _object_points(objects, stamps[intact], field, points or 1)
-                    elif points is not None:
-                        columns[col] = _unbatched(stamps[intact], values, field, points)
-                    else:
-                        columns[col] = (stamps[intact], values[field][intact])
+                got, damaged = _decode_topic(reader, types[topic], messages, log_times[topic], by_topic[topic], fast)
+                columns.update(got)
+                inconsistent += damaged
     except BagError:
         raise
     except (ReaderError, AnyReaderError, FileNotFoundError, OSError) as exc:
@@ -233,22 +274,10 @@ def read(path: Path, *, period_s: float | None = None, fast: bool = True) -> Rec
             col_stamps, col_values = columns[col]
             arr[np.rint(col_stamps / period_ns).astype(int)] = col_values
         data[col] = arr
-    for _field, col in PREVIEW_COLUMNS:
-        data[col] = np.full(steps, np.nan)
-    for preview, log_time in zip(previews, preview_times, strict=True):
-        start_ns = preview.header.stamp.sec * 1_000_000_000 + preview.header.stamp.nanosec
-        if start_ns != log_time:
-            inconsistent += 1  # damaged in the file, as above
-            continue
-        first = round(start_ns / period_ns)
-        for name, col in PREVIEW_COLUMNS:
-            # a newer preview replaces what older ones said from its first point on
-            values_ahead = np.asarray(getattr(preview, name), dtype=float)[:max(0, steps - first)]
-            data[col][first:] = np.nan
-            data[col][first:first + len(values_ahead)] = values_ahead
+    inconsistent += _lay_previews(data, previews, preview_times, period_ns)
     expected = int(custom.get('steps', steps) or steps)
     # periods without a valve B command before the last one recorded (a cut-off tail is 'partial', not a gap)
     commanded = np.nonzero(np.isfinite(data['u_b_v']))[0] if steps else np.zeros(0, dtype=int)
     gaps = int(np.sum(np.isnan(data['u_b_v'][:commanded[-1]]))) if len(commanded) else 0
     return Recording(path, data, custom, partial=steps < expected, missing_periods=gaps,
-                     unreadable_messages=unreadable + inconsistent)
+                     unreadable_messages=unreadable + inconsistent, parameter_updates=updates)

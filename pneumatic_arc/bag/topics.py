@@ -3,7 +3,8 @@
 Per control period the graph carries one rig/sample, one estimator/pressures and one command per
 valve; the simulator's truth (rig/truth) and the controller's state go ten periods to a message
 (pneumatic_arc/nodes/batches.py), and the reference goes ahead as reference/preview a few times a
-second.
+second. Beside them the recorder keeps ``/parameter_events``, what every node says of its
+parameters, at the session time each event arrived in (:mod:`pneumatic_arc.bag.event_time`).
 """
 
 from __future__ import annotations
@@ -27,6 +28,14 @@ TOPICS: Final[dict[str, str]] = {
     '/pid/state': 'pneumatic_arc_msgs/msg/PidState',
 }
 """Recorded topics. ``/clock`` is published in sim time but not recorded (the stamps carry it)."""
+
+PARAMETER_EVENTS = '/parameter_events'
+EVENT_TOPICS: Final[dict[str, str]] = {PARAMETER_EVENTS: 'rcl_interfaces/msg/ParameterEvent'}
+"""Recorded too, but stamped by a node's own clock: their bag time is the session time they arrived in."""
+
+TIMING_TOPICS: Final[tuple[str, ...]] = ('/rig/sample', '/estimator/pressures', '/valve_b/command')
+"""One message a period each, from one node each (bridge, Kalman, controller): what places that
+node's parameter events on the session's time axis (:mod:`pneumatic_arc.bag.event_time`)."""
 
 CUSTOM_TYPES: Final[tuple[str, ...]] = ('RigSample', 'RigTruth', 'ChannelEstimate', 'PressureEstimates',
                                         'ReferencePreview', 'ValveCommand', 'ArcState', 'PidState')

@@ -33,7 +33,7 @@ from rosbags.typesys.store import Typestore
 from ruamel.yaml import YAML
 
 from pneumatic_arc import paths
-from pneumatic_arc.bag.topics import CUSTOM_TYPES, TOPICS
+from pneumatic_arc.bag.topics import CUSTOM_TYPES, EVENT_TOPICS, TOPICS
 
 # What every publisher of the graph offers (pneumatic_arc.nodes.qos): reliable, keep last 1000, volatile.
 GRAPH_QOS = Qos(QosHistory.KEEP_LAST, 1000, QosReliability.RELIABLE, QosDurability.VOLATILE, QosTime(0, 0),
@@ -103,7 +103,7 @@ class BagWriter:
         self._lock = lock_file(storage_path) if storage_path is not None else None
         self._connections = {topic: self._writer.add_connection(topic, msgtype, typestore=store,
                                                                 offered_qos_profiles=[GRAPH_QOS])
-                             for topic, msgtype in TOPICS.items()}
+                             for topic, msgtype in {**TOPICS, **EVENT_TOPICS}.items()}
         self.path = path
         self.custom = dict(custom_data)
         for key, value in custom_data.items():

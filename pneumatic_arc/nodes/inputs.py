@@ -131,17 +131,30 @@ def _never_called(_data: bytes) -> None:
     """The callback of a taken subscription: no executor sees it."""
 
 
-def take_raw_received(subscription: Any) -> Iterator[tuple[bytes, int]]:
-    """Every message waiting in a raw subscription's queue, oldest first, as CDR bytes with the time
-    the middleware received it (``received_timestamp``: wall clock, ns since the epoch). What the
-    process's own publishers handed over (:mod:`pneumatic_arc.nodes.intra_process`) comes first."""
+def _take_raw(subscription: Any, when: str) -> Iterator[tuple[bytes, int]]:
+    """Every message waiting in a raw subscription's queue, oldest first, with its ``when`` time of
+    the middleware's message info. What the process's own publishers handed over
+    (:mod:`pneumatic_arc.nodes.intra_process`) comes first, with the time of the hand-over, which is
+    both its publication and its receipt."""
     local = getattr(subscription, 'intra_process_queue', None)
     while local:
         yield local.popleft()
     handle = subscription.handle
     with handle:
         while (got := handle.take_message(subscription.msg_type, True)) is not None:
-            yield got[0], got[1]['received_timestamp']
+            yield got[0], got[1][when]
+
+
+def take_raw_received(subscription: Any) -> Iterator[tuple[bytes, int]]:
+    """Every message waiting in a raw subscription's queue, oldest first, as CDR bytes with the time
+    the middleware received it (``received_timestamp``: wall clock, ns since the epoch)."""
+    return _take_raw(subscription, 'received_timestamp')
+
+
+def take_raw_sent(subscription: Any) -> Iterator[tuple[bytes, int]]:
+    """The same with the time its publisher's middleware sent it (``source_timestamp``: the
+    publisher's wall clock, ns since the epoch)."""
+    return _take_raw(subscription, 'source_timestamp')
 
 
 def take_raw(subscription: Any) -> Iterator[bytes]:

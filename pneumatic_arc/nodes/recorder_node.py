@@ -7,10 +7,13 @@ the bridge says of its rig (``rig/info``: backend, mode, the target's identity a
 the end the bridge's and the link's statistics). With a known
 number of steps the recorder finishes by itself once the last valve B command is in.
 
-The recorder wakes once a period, not once a message: only valve B's command (the period's last
-message) and the low-rate topics have callbacks; the other per-period streams are taken
-subscriptions (:func:`~pneumatic_arc.nodes.inputs.taken_subscription`: no executor sees them), and
-the recorder takes what they hold at each valve B command, every 0.1 s and at close. A message
+The recorder wakes once a period, not once a message: only valve A's command and the low-rate
+topics have callbacks; the other per-period streams are taken subscriptions
+(:func:`~pneumatic_arc.nodes.inputs.taken_subscription`: no executor sees them), and the recorder
+takes what they hold at each valve A command, every 0.1 s and at close. Valve B's command is one
+of them so that it comes with the time its controller sent it: ``/parameter_events`` (what every
+node says of its parameters, recorded as ``ros2 bag record`` does) is placed at the session time
+of the first period its node answered after the change (:mod:`pneumatic_arc.bag.event_time`). A message
 then costs a take, not a wake-up of the process (README, "Through the node graph"), and a
 recorder starved of CPU (on idle time, in real time) catches up a period's streams in one go instead of losing the
 best-effort ones from its queues.
@@ -26,15 +29,18 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from rcl_interfaces.msg import ParameterEvent
 from rclpy.node import Node
+from rclpy.qos import qos_profile_parameter_events
 from std_msgs.msg import Bool, String
 
 from pneumatic_arc import __version__
-from pneumatic_arc.bag.topics import TOPICS
+from pneumatic_arc.bag.event_time import EventTimes, event_origin
+from pneumatic_arc.bag.topics import PARAMETER_EVENTS, TIMING_TOPICS, TOPICS
 from pneumatic_arc.bag.writer import BagWriter
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import scenario as scenario_file
-from pneumatic_arc.nodes.inputs import give_back, take_raw, taken_subscription
+from pneumatic_arc.nodes.inputs import give_back, take_raw_sent, taken_subscription
 from pneumatic_arc.nodes.loop import run_node
 from pneumatic_arc.nodes.parameters import declare
 from pneumatic_arc.nodes.qos import (
@@ -66,8 +72,9 @@ def header_stamp_ns(cdr: bytes) -> int:
     return sec * 1_000_000_000 + nanosec
 
 
-PACER = '/valve_b/command'
-"""The period's last message: its arrival wakes the recorder, which then takes the other streams."""
+PACER = '/valve_a/command'
+"""Its arrival wakes the recorder, which then takes the other streams (valve B's command of the same
+period at the latest with the next)."""
 
 
 class RecorderNode(Node):
@@ -127,6 +134,11 @@ class RecorderNode(Node):
         # what real-time set-up each process of the session got (one latched message per process)
         self.realtime: dict[str, Any] = {}
         self.create_subscription(String, REALTIME_TOPIC, self._on_realtime, REALTIME_QOS)
+        # what every node says of its parameters, at the session time each event arrived in
+        self.events = EventTimes(self.period_ns)
+        self._timing: dict[str, tuple[str, ...]] = {}
+        self.create_subscription(ParameterEvent, PARAMETER_EVENTS, self._on_parameter_event,
+                                 qos_profile_parameter_events, raw=True)
         self.ready_pub = self.create_publisher(Bool, 'recorder/ready', READY_QOS)
         self._ready = False
         self.create_timer(0.1, self._on_timer)
@@ -154,25 +166,47 @@ class RecorderNode(Node):
         if self._closed:
             return
         for topic, sub in self.polled:
-            for data in take_raw(sub):
-                self._write(topic, data)
+            for data, sent_ns in take_raw_sent(sub):
+                self._write(topic, data, sent_ns)
 
     def _on_raw(self, topic: str, data: bytes) -> None:
         if topic == PACER:
             self._drain()
         self._write(topic, data)
 
-    def _write(self, topic: str, data: bytes) -> None:
+    def _write(self, topic: str, data: bytes, sent_ns: int | None = None) -> None:
         ns = header_stamp_ns(data)
         if ns <= self.seen.get(topic, -1):
             return
         self.seen[topic] = ns
         self.writer.write(topic, ns, bytes(data))
+        if sent_ns is not None and topic in TIMING_TOPICS:
+            self._write_events(self.events.sent(topic, ns, sent_ns))
         if topic == '/valve_b/command':
             k = ns // self.period_ns
             self.runtime.cpu.tick(k)
             if k >= self.steps - 1:
                 self._last_at = time.monotonic()
+
+    def _write_events(self, placed: list[tuple[int, bytes]]) -> None:
+        for ns, data in placed:
+            self.writer.write(PARAMETER_EVENTS, ns, data)
+
+    def _timing_topics(self, node: str) -> tuple[str, ...]:
+        """The timing topics ``node`` (fully qualified) is the one publisher of, as the ROS graph says."""
+        if node not in self._timing:
+            mine = tuple(t for t in TIMING_TOPICS if [f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                                                      for i in self.get_publishers_info_by_topic(t)] == [node])
+            if not mine:
+                return ()  # not (yet) a publisher of one: asked again at its next event
+            self._timing[node] = mine
+        return self._timing[node]
+
+    def _on_parameter_event(self, data: bytes) -> None:
+        if self._closed:
+            return
+        self._drain()  # every period message taken so far, to compare the event with
+        self._write_events(self.events.arrived(bytes(data), self._timing_topics(event_origin(data)[1])))
 
     def _on_timer(self) -> None:
         self._drain()
@@ -189,6 +223,7 @@ class RecorderNode(Node):
         if self._closed:
             return
         self._drain()
+        self._write_events(self.events.close())
         self._closed = True
         self.writer.close()
         self.get_logger().info(f'bag closed: {self.writer.count} messages')
