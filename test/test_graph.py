@@ -248,6 +248,69 @@ def test_arc_node_takes_a_valid_gain_and_refuses_an_invalid_one(short_scenario: 
 
 
 @needs_install
+@pytest.mark.parametrize('compose', [False, True])
+def test_parameters_set_during_a_session_are_in_the_bag_and_replay_applies_them_at_their_times(
+        short_scenario: scenario.Scenario, tmp_path: Path, compose: bool, capsys: pytest.CaptureFixture[str]) -> None:
+    """What ``ros2 param set`` does mid-session, through the nodes' parameter services from a node beside
+    the session: a gain of the controller and the Kalman filter's process noise. Both are in the bag at the
+    period their node first answered with them; evaluate lists them with the values they replaced;
+    replay applies them there and gives the recorded commands again, to the tolerance the graph has
+    against the in-process run, where without them it does not."""
+    from pneumatic_arc_msgs.msg import ValveCommand
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    from pneumatic_arc.cli.main import main
+    from pneumatic_arc.experiment import replay
+    from pneumatic_arc.experiment.live_changes import live_changes
+    from pneumatic_arc.nodes.qos import COMMAND_QOS
+
+    requests = [(300, '/arc_node', 'k_p_per_s', 80.0), (650, '/kalman_node', 'process_noise_pa_per_s2', 3.0e7)]
+    futures: list[Any] = []
+
+    def listen(node: Any) -> None:
+        clients = {name: node.create_client(SetParameters, f'{name}/set_parameters') for _, name, _, _ in requests}
+
+        def on_command(msg: ValveCommand) -> None:
+            k = (msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec) // 10**6
+            if len(futures) < len(requests) and k >= requests[len(futures)][0]:
+                _, name, parameter, value = requests[len(futures)]
+                futures.append(clients[name].call_async(SetParameters.Request(parameters=[Parameter(
+                    name=parameter, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))])))
+
+        node.create_subscription(ValveCommand, 'valve_b/command', on_command, COMMAND_QOS)
+
+    result = session_heard(
+        lambda domain: session.run_session(short_scenario, 'arc', tmp_path / 'bag', compose=compose, quiet=True,
+                                           domain_id=domain, plant_overrides={'expected_subscribers': '3'}),
+        'test_live_parameters', listen, more=lambda: not all(f.done() for f in futures), linger_s=5.0)
+    assert isinstance(result, session.SessionResult)
+    assert len(futures) == 2 and all(f.done() and f.result().results[0].successful for f in futures)
+    rec = bag_reader.read(result.bag)
+    changes = live_changes(rec.custom_data, rec.parameter_updates)
+    cfg = config_file.load(config_file.session_file('arc'))
+    assert [(c.node, c.name, c.old, c.new) for c in changes] == [
+        ('/arc_node', 'k_p_per_s', cfg.arc.k_p_per_s, 80.0),
+        ('/kalman_node', 'process_noise_pa_per_s2', cfg.kalman.process_noise_pa_per_s2, 3.0e7)]
+    assert 0.3 <= changes[0].time_s < changes[1].time_s < short_scenario.duration_s
+    replayed = replay.replay(rec)
+    assert replayed.applied == changes and replayed.not_applied == []
+    assert replayed.max_abs_difference['u_b_v'] <= 1e-9, replayed.max_abs_difference
+    for column in ('p_b_estimate_pa', 'dp_b_estimate_pa_per_s', 'd_p0_hat_pa_per_s'):
+        assert replayed.max_abs_difference[column] <= 1e-12 * np.nanmax(np.abs(rec.data[column])), column
+    unchanged = replay.replay(dataclasses.replace(rec, parameter_updates=[]))
+    assert unchanged.max_abs_difference['u_b_v'] > 1e-3
+    # one period early or late is not the same replay: the times are the periods, not near them
+    k = round(changes[0].time_s / short_scenario.period_s)
+    recorded, shifted = rec.data['u_b_v'], unchanged.data['u_b_v']
+    assert recorded[k - 1] == pytest.approx(shifted[k - 1], abs=1e-9) and abs(recorded[k] - shifted[k]) > 1e-6
+    assert main(['evaluate', str(result.bag)]) == 0
+    listed = [line for line in capsys.readouterr().out.splitlines() if 'parameter changed' in line]
+    assert listed == [f'{result.bag}: parameter changed at {c.describe()}' for c in changes]
+    assert f'{cfg.arc.k_p_per_s!r} -> 80.0' in listed[0]
+
+
+@needs_install
 @pytest.mark.slow
 def test_ctrl_c_stops_every_node_and_keeps_a_readable_bag(tmp_path: Path) -> None:
     import signal

@@ -16,6 +16,7 @@ from pneumatic_arc.control.area_map import AreaMap, AreaMapError
 from pneumatic_arc.evaluation.metrics import summarize_scenario
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import engine, runner, scenario
+from pneumatic_arc.experiment.live_changes import live_changes
 from pneumatic_arc.experiment.trajectories import TrajectoryError
 from pneumatic_arc.tables import TableError, write_columns_csv
 
@@ -120,7 +121,9 @@ def _bag_summary(path: Path, rec: bag_reader.Recording | None = None
     sc = scenario.parse(YAML(typ='safe', pure=True).load(text), Path(rec.custom_data.get('scenario_file', str(path))))
     controller = rec.custom_data.get('controller', '?')
     m = summarize_scenario(rec.data, sc)
+    changes = live_changes(rec.custom_data, rec.parameter_updates)
     summary = {'scenario': sc.name, 'controller': controller, 'seed': sc.seed, **m,
                'sim_time_s': float(len(rec.data['time_s']) * sc.period_s), 'bag': str(path), 'partial': rec.partial,
-               'missing_periods': rec.missing_periods, 'made': provenance(rec.custom_data).as_dict()}
+               'missing_periods': rec.missing_periods, 'made': provenance(rec.custom_data).as_dict(),
+               'parameter_changes': [c.as_dict() for c in changes]}
     return sc, controller, summary, rec.partial

@@ -19,6 +19,7 @@ from pneumatic_arc.cli import outputs
 from pneumatic_arc.cli.common import UserError, _bag_summary, _parse_sets, _print_summary
 from pneumatic_arc.evaluation.report import comparison_table
 from pneumatic_arc.experiment import scenario
+from pneumatic_arc.experiment.live_changes import live_changes
 from pneumatic_arc.rig.bridge_params import FIELDS, BridgeParams
 from pneumatic_arc.tables import write_columns_csv
 
@@ -147,6 +148,19 @@ def _check_window(path: Path, time_s: np.ndarray, sc: scenario.Scenario) -> None
     raise UserError(msg)
 
 
+def _banner(head: str, rec: bag_reader.Recording, made: Provenance) -> str:
+    """evaluate's line for one bag: what it is, how it was made, what it lacks."""
+    note = head + (' (partial bag: the session ended early)' if rec.partial else '')
+    if made.describe():
+        note += f' ({made.describe()})'
+    rig = _rig_of(rec.custom_data)
+    if rig:
+        note += f' (rig: {rig})'
+    if rec.custom_data.get('recovered') == 'true':
+        note += f" (recovered by `bag repair` after a crash: {rec.custom_data.get('recovered_messages')} messages)"
+    return note + gaps_note(rec, made.mode)
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from pneumatic_arc.evaluation import figures
 
@@ -162,28 +176,22 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     made_all: list[Provenance] = []
     for name in args.bag:
         rec = bag_reader.read(Path(name))
-        sc, controller, summary, partial = _bag_summary(Path(name), rec)
+        sc, controller, summary, _ = _bag_summary(Path(name), rec)
         _check_window(Path(name), rec.data['time_s'], sc)
         rows.append((sc, controller, summary))
-        series.append(figures.Series(f'{controller.upper()}', sc.name, controller, rec.data))
+        changes = live_changes(rec.custom_data, rec.parameter_updates)
+        series.append(figures.Series(f'{controller.upper()}', sc.name, controller, rec.data,
+                                     tuple((c.time_s, c.setting()) for c in changes)))
         made = provenance(rec.custom_data)
         made_all.append(made)
-        gaps = gaps_note(rec, made.mode)
-        note = f"{name}: {sc.name} / {controller.upper()}" + (
-            ' (partial bag: the session ended early)' if partial else '')
-        if made.describe():
-            note += f' ({made.describe()})'
-        rig = _rig_of(rec.custom_data)
-        if rig:
-            note += f' (rig: {rig})'
-        if rec.custom_data.get('recovered') == 'true':
-            note += f" (recovered by `bag repair` after a crash: {rec.custom_data.get('recovered_messages')} messages)"
-        note += gaps
+        note = _banner(f'{name}: {sc.name} / {controller.upper()}', rec, made)
         notes.append(note)
+        changed = [f'{name}: parameter changed at {c.describe()}' for c in changes]
+        notes += changed
         if args.json:
             print(strict_json.dumps(summary))  # JSON Lines: one object per bag, one line each
         else:
-            print(note)
+            print('\n'.join([note, *changed]))
     table = comparison_table(rows)
     if not args.json:
         print(table)
@@ -213,6 +221,10 @@ def cmd_replay(args: argparse.Namespace) -> int:
         raise UserError(str(exc)) from None
     changed = ', '.join(args.set) if args.set else 'none (the bag\'s own parameters)'
     print(f'replayed {args.bag} ({result.controller.upper()}, {len(rec.data["time_s"])} periods), overrides: {changed}')
+    for change in result.applied:
+        print(f'applied the live change at {change.describe()}')
+    for change, why in result.not_applied:
+        print(f'not applied: the live change at {change.describe()} ({why})')
     print(f"{'column':<26}{'max |replayed - recorded|':>28}")
     for name, value in result.max_abs_difference.items():
         print(f'{name:<26}{value:>28.6g}')

@@ -3,7 +3,8 @@
 Fig. 4 open-loop motion, Fig. 5/7 pressure tracking, Fig. 6/8 tracking errors, Fig. 9 control
 inputs; beyond the seed: ARC's estimates (d_p0_hat, C_q coefficients) and the Kalman innovation.
 Runs of one scenario share their axes, so ARC and PID are compared on one figure. Units: kPa, s,
-V, mm.
+V, mm. A parameter changed during a run (``ros2 param set``) is a dotted vertical line at its
+time on every time axis, in the run's colour, named on the top one.
 """
 
 from __future__ import annotations
@@ -30,9 +31,23 @@ class Series:
     scenario: str
     controller: str
     data: dict[str, np.ndarray]
+    changes: tuple[tuple[float, str], ...] = ()
+    """(session time [s], what was set) of each parameter changed during the run."""
 
 
-def _save(fig: plt.Figure, path: Path) -> Path:
+def _mark_changes(fig: plt.Figure, runs: Sequence[Series]) -> None:
+    """Each run's parameter changes on every axis of ``fig`` (all time axes), named on the top one."""
+    for r in runs:
+        for time_s, label in r.changes:
+            for i, ax in enumerate(fig.axes):
+                ax.axvline(time_s, color=COLOURS.get(r.controller, 'k'), ls=':', lw=1.0)
+                if i == 0:
+                    ax.annotate(f'{r.label}: {label}', xy=(time_s, 1.0), xycoords=('data', 'axes fraction'),
+                                rotation=90, ha='right', va='top', fontsize=7)
+
+
+def _save(fig: plt.Figure, path: Path, runs: Sequence[Series] = ()) -> Path:
+    _mark_changes(fig, runs)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -80,7 +95,7 @@ def _scenario_figures(name: str, group: list[Series], out: Path) -> list[Path]:
         ax_u.plot(r.data['time_s'], r.data['u_a_v'], color=COLOURS.get(r.controller), lw=0.8, label=r.label)
     ax_u.set_ylabel('valve A [V]')
     ax_x.legend()
-    files.append(_save(fig, out / f'{name}_fig4_motion.png'))
+    files.append(_save(fig, out / f'{name}_fig4_motion.png', group))
     # Fig. 5/7: tracking
     fig, (ax,) = _axes(f'{name}: chamber B pressure (seed Fig. 5/7)', 'pressure [kPa abs]')
     ax.plot(t0, first['p_b_desired_pa'] / 1e3, 'k--', lw=1, label='desired p_bd')
@@ -91,7 +106,7 @@ def _scenario_figures(name: str, group: list[Series], out: Path) -> list[Path]:
             ax.plot(r.data['time_s'], r.data['p_b_true_pa'] / 1e3, color=COLOURS.get(r.controller), lw=1.2,
                     label=f'{r.label} true')
     ax.legend()
-    files.append(_save(fig, out / f'{name}_fig5_tracking.png'))
+    files.append(_save(fig, out / f'{name}_fig5_tracking.png', group))
     # Fig. 6/8: errors
     fig, axs = _axes(f'{name}: tracking error e = p_b - p_bd (seed Fig. 6/8)', 'error [kPa]', rows=2)
     for r in group:
@@ -105,13 +120,13 @@ def _scenario_figures(name: str, group: list[Series], out: Path) -> list[Path]:
     if not any(_has_truth(r) for r in group):
         axs[1].text(0.5, 0.5, 'n/a: a rig has no true pressure', ha='center', va='center', transform=axs[1].transAxes)
     axs[0].legend()
-    files.append(_save(fig, out / f'{name}_fig6_errors.png'))
+    files.append(_save(fig, out / f'{name}_fig6_errors.png', group))
     # Fig. 9: control inputs
     fig, (ax,) = _axes(f'{name}: control input of valve B (seed Fig. 9)', 'valve B [V]')
     for r in group:
         ax.plot(r.data['time_s'], r.data['u_b_v'], color=COLOURS.get(r.controller), lw=0.7, label=r.label)
     ax.legend()
-    files.append(_save(fig, out / f'{name}_fig9_control.png'))
+    files.append(_save(fig, out / f'{name}_fig9_control.png', group))
     # beyond the seed: ARC's estimates and the Kalman innovation
     arc_runs = [r for r in group if r.controller == 'arc' and np.any(np.isfinite(r.data['d_p0_hat_pa_per_s']))]
     if arc_runs:
@@ -123,13 +138,13 @@ def _scenario_figures(name: str, group: list[Series], out: Path) -> list[Path]:
                 axs[1].plot(d['time_s'], d[key], lw=0.9, label=key)
         axs[1].set_ylabel('C_q coefficients [1]')
         axs[1].legend(ncol=3, fontsize=8)
-        files.append(_save(fig, out / f'{name}_arc_estimates.png'))
+        files.append(_save(fig, out / f'{name}_arc_estimates.png', arc_runs))
     fig, (ax,) = _axes(f'{name}: Kalman innovation of chamber B', 'innovation [kPa]')
     for r in group:
         ax.plot(r.data['time_s'], r.data['innovation_b_pa'] / 1e3, color=COLOURS.get(r.controller), lw=0.5,
                 label=r.label)
     ax.legend()
-    files.append(_save(fig, out / f'{name}_kalman_innovation.png'))
+    files.append(_save(fig, out / f'{name}_kalman_innovation.png', group))
     return files
 
 

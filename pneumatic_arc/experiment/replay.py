@@ -6,12 +6,19 @@ d_p0 and C_q estimators, or the PID) on the re-estimated pressures, the recorded
 and the recorded reference, open loop: the plant does not answer the replayed commands. With the
 bag's own parameters the replay reproduces the recorded estimates and commands exactly; with
 other parameters it shows what they would have estimated on the same data.
+
+Parameters set while the session ran (``ros2 param set``, in the bag's ``/parameter_events``) are
+applied at their times: a change the Kalman node or the controller took in period k is applied
+before the replay's step k, as the node did (:mod:`pneumatic_arc.experiment.live_changes`). What the
+replay does not rerun (the bridge, the trajectory node), a parameter the node does not hold in its
+dataclass, and a parameter ``--set`` holds for the whole replay are not applied; the result says
+which changes were applied and why the others were not.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -28,6 +35,7 @@ from pneumatic_arc.estimation.chamber_rate import ChamberRate
 from pneumatic_arc.estimation.kalman import KalmanParams, PressureKalman
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import scenario as scenario_file
+from pneumatic_arc.experiment.live_changes import LiveChange, live_changes
 
 COMPARED = ('p_b_estimate_pa', 'dp_b_estimate_pa_per_s', 'p_s_estimate_pa', 'u_b_v', 'd_p0_hat_pa_per_s',
             'cq_in_a0', 'cq_out_a0', 'pid_i_v')
@@ -44,6 +52,48 @@ class ReplayResult:
     data: dict[str, np.ndarray]
     max_abs_difference: dict[str, float]
     controller: str
+    applied: list[LiveChange] = field(default_factory=list)
+    """The session's live changes the replay applied at their times."""
+    not_applied: list[tuple[LiveChange, str]] = field(default_factory=list)
+    """The others, each with why."""
+
+
+@dataclass
+class _Schedule:
+    """The live changes to apply, by step, per replayed node ('kalman' or 'controller')."""
+
+    steps: dict[int, list[tuple[str, LiveChange]]] = field(default_factory=dict)
+    applied: list[LiveChange] = field(default_factory=list)
+    not_applied: list[tuple[LiveChange, str]] = field(default_factory=list)
+
+    def due(self, k: int) -> dict[str, dict[str, Any]]:
+        """{'kalman' | 'controller': {name: value}} of the changes in effect from step ``k``."""
+        out: dict[str, dict[str, Any]] = {}
+        for target, change in self.steps.pop(k, []):
+            out.setdefault(target, {})[change.name] = change.new
+        return out
+
+
+def _schedule(rec: Recording, controller: str, held: set[str], period_s: float) -> _Schedule:
+    """Sort the bag's live changes into the ones to apply (by step) and the others (with why)."""
+    own_node = f'{controller}_node'
+    fields_of = {'kalman_node': {f.name for f in dataclasses.fields(KalmanParams)},
+                 own_node: {f.name for f in dataclasses.fields(config_file.NODE_SECTIONS[own_node])}}
+    schedule = _Schedule()
+    for change in live_changes(rec.custom_data, rec.parameter_updates):
+        node = change.node_name
+        if node not in fields_of:
+            schedule.not_applied.append((change, f'the replay does not rerun {node}'))
+        elif change.name not in fields_of[node] or change.new is None:
+            schedule.not_applied.append((change, f'{change.name} is not a parameter {node} computes with'))
+        elif change.name in held:
+            schedule.not_applied.append((change, f'--set holds {change.name} for the whole replay'))
+        else:
+            k = max(0, round(change.time_s / period_s))
+            target = 'kalman' if node == 'kalman_node' else 'controller'
+            schedule.steps.setdefault(k, []).append((target, change))
+            schedule.applied.append(change)
+    return schedule
 
 
 def _split_overrides(overrides: dict[str, Any], controller: str) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -57,6 +107,70 @@ def _split_overrides(overrides: dict[str, Any], controller: str) -> tuple[dict[s
         raise ReplayError(msg)
     return ({k: v for k, v in overrides.items() if k in kalman_names},
             {k: v for k, v in overrides.items() if k in own_names})
+
+
+def _changed(params: Any, values: dict[str, Any], node: str, time_s: float) -> Any:
+    try:
+        return with_overrides(params, values, f'the change at {time_s:.3f} s to {node}')
+    except ParameterError as exc:
+        raise ReplayError(str(exc)) from None
+
+
+class _Chain:
+    """The Kalman filters and the controller as the session ran them, stepped on the recorded inputs."""
+
+    def __init__(self, rec: Recording, sc: Any, kalman: KalmanParams, own: ArcParams | PidParams,
+                 area_map: AreaMap | None) -> None:
+        custom, d = rec.custom_data, rec.data
+        self.kalman = kalman
+        self.kal_b = PressureKalman(sc.period_s, kalman, float(d['p_b_measured_pa'][0]))
+        self.kal_s = PressureKalman(sc.period_s, kalman, float(d['p_s_measured_pa'][0]))
+        # the bag's own valve map and flow model (bags before they were recorded: the shipped files)
+        try:
+            amap = area_map if area_map is not None else (
+                AreaMap.parse(custom['area_map'], 'area map (custom data)') if 'area_map' in custom
+                else AreaMap.load(config_file.DEFAULT_AREA_MAP))
+            flow = (thermal_identification.parse(custom['flow_model'], 'flow model (custom data)')
+                    if 'flow_model' in custom else config_file.flow_model())
+        except (AreaMapError, ParameterError) as exc:
+            raise ReplayError(f'{rec.path}: {exc}') from None
+        chamber = ChamberModel.from_plant(sc.plant)
+        self.arc = ArcController(own, chamber, amap, flow, sc.period_s) if isinstance(own, ArcParams) else None
+        self.pid = PidController(own, sc.period_s) if isinstance(own, PidParams) else None
+        self.rate = ChamberRate(chamber, amap, flow) if kalman.model_input else None
+        self.node = 'arc_node' if self.arc is not None else 'pid_node'
+
+    def apply(self, due: dict[str, dict[str, Any]], time_s: float) -> None:
+        """The live changes in effect from this step on (set_params, as the nodes' callbacks do)."""
+        if 'kalman' in due:
+            self.kalman = _changed(self.kalman, due['kalman'], 'kalman_node', time_s)
+            self.kal_b.set_params(self.kalman)
+            self.kal_s.set_params(self.kalman)
+        if 'controller' in due and self.arc is not None:
+            self.arc.set_params(_changed(self.arc.params, due['controller'], self.node, time_s))
+        elif 'controller' in due and self.pid is not None:
+            self.pid.set_params(_changed(self.pid.params, due['controller'], self.node, time_s))
+
+    def step(self, k: int, d: dict[str, np.ndarray], applied_v: float, lead_end: int,
+             out: dict[str, np.ndarray]) -> None:
+        """Step ``k``: the filters on the recorded pressures, the controller on their estimates."""
+        n = len(d['time_s'])
+        f = self.rate(applied_v, self.kal_b.pressure_pa, self.kal_s.pressure_pa, float(d['x_measured_m'][k - 1]),
+                      float(d['v_measured_m_per_s'][k - 1])) if self.rate is not None and k else 0.0
+        p_b, dp_b = self.kal_b.update(float(d['p_b_measured_pa'][k]), f)
+        p_s, _ = self.kal_s.update(float(d['p_s_measured_pa'][k]))
+        out['p_b_estimate_pa'][k], out['dp_b_estimate_pa_per_s'][k], out['p_s_estimate_pa'][k] = p_b, dp_b, p_s
+        p_d = float(d['p_b_desired_pa'][k])
+        if self.arc is not None:
+            # the feed-forward lead reads the recorded reference ahead (the bag's end at most)
+            period_s = self.arc.period_s
+            dp_ff = float(d['dp_b_desired_pa_per_s'][min(self.arc.params.lead_step(k, period_s, lead_end), n - 1)])
+            o = self.arc.step(p_b, p_s, float(d['x_measured_m'][k]), float(d['v_measured_m_per_s'][k]), p_d, dp_ff)
+            out['u_b_v'][k], out['d_p0_hat_pa_per_s'][k] = o.voltage_v, o.d_p0_hat_pa_per_s
+            out['cq_in_a0'][k], out['cq_out_a0'][k] = o.cq_charging[0], o.cq_discharging[0]
+        elif self.pid is not None:
+            po = self.pid.step(p_b if self.pid.params.use_estimate else float(d['p_b_measured_pa'][k]), p_d)
+            out['u_b_v'][k], out['pid_i_v'][k] = po.voltage_v, po.i_term_v
 
 
 def replay(rec: Recording, overrides: dict[str, Any] | None = None, area_map: AreaMap | None = None) -> ReplayResult:
@@ -76,50 +190,34 @@ def replay(rec: Recording, overrides: dict[str, Any] | None = None, area_map: Ar
         own = with_overrides(cfg.arc if controller == 'arc' else cfg.pid, own_over, '--set')
     except ParameterError as exc:
         raise ReplayError(str(exc)) from None
+    schedule = _schedule(rec, controller, set(overrides or {}), sc.period_s)
+    # a change before the first sample: the filters and the controller start with it, as the nodes' do
+    first = schedule.due(0)
+    kalman = _changed(kalman, first['kalman'], 'kalman_node', 0.0) if 'kalman' in first else kalman
+    own = _changed(own, first['controller'], f'{controller}_node', 0.0) if 'controller' in first else own
+    chain = _Chain(rec, sc, kalman, own, area_map)
     d = rec.data
     n = len(d['time_s'])
     out = {name: np.full(n, np.nan) for name in COMPARED}
-    kal_b = PressureKalman(sc.period_s, kalman, float(d['p_b_measured_pa'][0]))
-    kal_s = PressureKalman(sc.period_s, kalman, float(d['p_s_measured_pa'][0]))
-    # the bag's own valve map and flow model (bags before they were recorded: the shipped files)
-    try:
-        amap = area_map if area_map is not None else (
-            AreaMap.parse(custom['area_map'], 'area map (custom data)') if 'area_map' in custom
-            else AreaMap.load(config_file.DEFAULT_AREA_MAP))
-        flow = (thermal_identification.parse(custom['flow_model'], 'flow model (custom data)')
-                if 'flow_model' in custom else config_file.flow_model())
-    except (AreaMapError, ParameterError) as exc:
-        raise ReplayError(f'{rec.path}: {exc}') from None
-    chamber = ChamberModel.from_plant(sc.plant)
-    arc = ArcController(own, chamber, amap, flow, sc.period_s) if isinstance(own, ArcParams) else None
-    pid = PidController(own, sc.period_s) if isinstance(own, PidParams) else None
-    rate = ChamberRate(chamber, amap, flow) if kalman.model_input else None
     # the voltage applied over the period that ended at each sample; where the samples do not say (bags
     # before 0.5, an in-process run's table), the command answering the sample before
     applied = np.asarray(d.get('u_b_applied_v', np.full(n, np.nan)), dtype=float).copy()
     unknown = ~np.isfinite(applied)
     applied[1:][unknown[1:]] = np.asarray(d['u_b_v'], dtype=float)[:-1][unknown[1:]]
     for k in range(n):
-        f = rate(float(applied[k]), kal_b.pressure_pa, kal_s.pressure_pa, float(d['x_measured_m'][k - 1]),
-                 float(d['v_measured_m_per_s'][k - 1])) if rate is not None and k else 0.0
-        p_b, dp_b = kal_b.update(float(d['p_b_measured_pa'][k]), f)
-        p_s, _ = kal_s.update(float(d['p_s_measured_pa'][k]))
-        out['p_b_estimate_pa'][k], out['dp_b_estimate_pa_per_s'][k], out['p_s_estimate_pa'][k] = p_b, dp_b, p_s
-        p_d = float(d['p_b_desired_pa'][k])
-        if arc is not None:
-            # the feed-forward lead reads the recorded reference ahead (the bag's end at most)
-            dp_ff = float(d['dp_b_desired_pa_per_s'][min(arc.params.lead_step(k, sc.period_s, sc.steps - 1), n - 1)])
-            o = arc.step(p_b, p_s, float(d['x_measured_m'][k]), float(d['v_measured_m_per_s'][k]), p_d, dp_ff)
-            out['u_b_v'][k], out['d_p0_hat_pa_per_s'][k] = o.voltage_v, o.d_p0_hat_pa_per_s
-            out['cq_in_a0'][k], out['cq_out_a0'][k] = o.cq_charging[0], o.cq_discharging[0]
-        elif pid is not None:
-            po = pid.step(p_b if pid.params.use_estimate else float(d['p_b_measured_pa'][k]), p_d)
-            out['u_b_v'][k], out['pid_i_v'][k] = po.voltage_v, po.i_term_v
+        if k in schedule.steps:
+            chain.apply(schedule.due(k), k * sc.period_s)
+        chain.step(k, d, float(applied[k]), sc.steps - 1, out)
+    return ReplayResult(out, _differences(out, d), controller, schedule.applied, schedule.not_applied)
+
+
+def _differences(out: dict[str, np.ndarray], recorded_data: dict[str, np.ndarray]) -> dict[str, float]:
+    """The largest |replayed - recorded| of each column both have."""
     diff = {}
     for name, values in out.items():
-        recorded = d.get(name)
+        recorded = recorded_data.get(name)
         if recorded is None or not np.any(np.isfinite(values)):
             continue
         both = np.isfinite(values) & np.isfinite(recorded)
         diff[name] = float(np.max(np.abs(values[both] - recorded[both]))) if np.any(both) else float('nan')
-    return ReplayResult(out, diff, controller)
+    return diff
