@@ -30,6 +30,27 @@ def test_a_bag_being_recorded_is_refused_and_left_as_it_was(tmp_path: Path) -> N
     assert len(reader.read(tmp_path / 'live').data['time_s']) == 300
 
 
+def test_a_recorder_process_holds_its_bag_until_it_dies_however_it_dies(tmp_path: Path) -> None:
+    """The lock is the kernel's: another process's live writer is refused, and once that process is
+    killed outright (SIGKILL, no clean-up) the same bag is repaired."""
+    code = ('import sys, time; sys.path.insert(0, "test"); from pathlib import Path; '
+            'from bag_support import session_writer; '
+            f'w = session_writer(Path({str(tmp_path / "bag")!r}), 300); print("ready", flush=True); time.sleep(60)')
+    proc = subprocess.Popen([sys.executable, '-c', code], cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None and proc.stdout.readline().strip() == 'ready'
+        before = snapshot(tmp_path)
+        with pytest.raises(BagError, match='is being recorded'):
+            repair(tmp_path / 'bag')
+        assert snapshot(tmp_path) == before
+    finally:
+        proc.kill()
+        proc.wait(timeout=10)
+    result = repair(tmp_path / 'bag')
+    assert result.rebuilt and result.messages == 601
+    assert reader.read(tmp_path / 'bag').custom_data['recovered'] == 'true'
+
+
 def test_lost_metadata_comes_back_from_the_mcap_files_own_copy(tmp_path: Path) -> None:
     bag = session_bag(tmp_path / 'bag', 400, custom={'mode': 'lockstep'})
     original = reader.read(bag)
@@ -123,6 +144,16 @@ def test_evaluate_of_a_cut_bag_says_how_much_repair_recovers_and_repair_does(tmp
     assert f'`pneumatic-arc bag repair {bag}` recovers it up to bag time 0.699 s.' in out.stderr
     repair(bag)
     assert int(np.max(np.nonzero(np.isfinite(reader.read(bag).data['u_b_v']))[0])) == 699
+    # a bag cut short after it was complete (a copy that broke off): metadata.yaml says more than the file holds
+    broken = session_bag(tmp_path / 'broken', 700, custom={'mode': 'lockstep'})
+    (broken / 'broken.mcap').write_bytes((broken / 'broken.mcap').read_bytes()[:120_000])
+    with pytest.raises(BagError, match=r'File end magic is invalid\)\. `pneumatic-arc bag repair .*broken` recovers it '
+                                       r'up to bag time 0\.\d{3} s\.'):
+        reader.read(broken)
+    result = repair(broken)
+    assert result.rebuilt and sorted(p.name for p in result.kept) == ['broken.mcap.crashed', 'metadata.yaml.crashed']
+    rebuilt = reader.read(broken)
+    assert rebuilt.custom_data['mode'] == 'lockstep' and rebuilt.custom_data['recovered'] == 'true'
     # a complete file without its metadata.yaml: the advice is the metadata
     complete = session_bag(tmp_path / 'complete', 50)
     (complete / 'metadata.yaml').unlink()
