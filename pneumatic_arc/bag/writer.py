@@ -11,13 +11,19 @@ thread that records. In a composed session that is the control loop's thread, so
 a second (some 3500 messages) stalled the loop for several periods at once. A chunk is therefore
 also closed after ``chunk_messages`` messages, which bounds each stall to a fraction of a period
 for the same total work (docs/explanation/realtime.md).
+
+While it records, the writer holds an exclusive ``flock`` on its MCAP file (:func:`recording`):
+``bag repair`` refuses a bag whose file is locked so, and the kernel drops the lock when the
+recorder's process ends, however it ends, so a crashed recording is never taken for a live one.
 """
 
 from __future__ import annotations
 
+import fcntl
 import io
 import time
 from pathlib import Path
+from typing import BinaryIO
 
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
@@ -27,7 +33,7 @@ from rosbags.typesys.store import Typestore
 from ruamel.yaml import YAML
 
 from pneumatic_arc import paths
-from pneumatic_arc.bag.topics import CUSTOM_TYPES, TOPICS
+from pneumatic_arc.bag.topics import CUSTOM_TYPES, EVENT_TOPICS, TOPICS
 
 # What every publisher of the graph offers (pneumatic_arc.nodes.qos): reliable, keep last 1000, volatile.
 GRAPH_QOS = Qos(QosHistory.KEEP_LAST, 1000, QosReliability.RELIABLE, QosDurability.VOLATILE, QosTime(0, 0),
@@ -47,6 +53,27 @@ def typestore() -> Typestore:
         types.update(get_types_from_msg(text, f'pneumatic_arc_msgs/msg/{name}'))
     store.register(types)
     return store
+
+
+def lock_file(file: Path) -> BinaryIO | None:
+    """``file`` opened and locked exclusively, or None if another open file holds its lock."""
+    handle = file.open('rb')
+    try:
+        fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        handle.close()
+        return None
+    return handle
+
+
+def recording(bag: Path) -> Path | None:
+    """The MCAP file of ``bag`` that a writer holds open now (a session records it), or None."""
+    for file in sorted(bag.glob('*.mcap')):
+        handle = lock_file(file)
+        if handle is None:
+            return file
+        handle.close()
+    return None
 
 
 SIDECAR = 'session.yaml'
@@ -72,9 +99,11 @@ class BagWriter:
             self._writer.open()
         except WriterError as exc:
             raise BagError(f'{path}: {exc}') from None
+        storage_path = getattr(self._writer.storage, 'path', None)
+        self._lock = lock_file(storage_path) if storage_path is not None else None
         self._connections = {topic: self._writer.add_connection(topic, msgtype, typestore=store,
                                                                 offered_qos_profiles=[GRAPH_QOS])
-                             for topic, msgtype in TOPICS.items()}
+                             for topic, msgtype in {**TOPICS, **EVENT_TOPICS}.items()}
         self.path = path
         self.custom = dict(custom_data)
         for key, value in custom_data.items():
@@ -118,5 +147,10 @@ class BagWriter:
         self._flushed_at = time.monotonic()
 
     def close(self) -> None:
-        """Write the index and metadata.yaml."""
-        self._writer.close()
+        """Write the index and metadata.yaml, then let go of the file's lock."""
+        try:
+            self._writer.close()
+        finally:
+            if self._lock is not None:
+                self._lock.close()
+                self._lock = None

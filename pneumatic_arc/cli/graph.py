@@ -17,10 +17,12 @@ from pneumatic_arc import strict_json
 from pneumatic_arc.assignments import read_assignment
 from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.bag.provenance import Provenance, mixed_modes, provenance
+from pneumatic_arc.cli import outputs
 from pneumatic_arc.cli.common import UserError, _bag_summary, _parse_sets, _print_summary
 from pneumatic_arc.evaluation.report import comparison_table, noise_floor_kpa
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import footprint, scenario
+from pneumatic_arc.experiment.live_changes import live_changes
 from pneumatic_arc.rig.bridge_params import FIELDS, BridgeParams
 from pneumatic_arc.tables import write_columns_csv
 
@@ -76,6 +78,8 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     rig.update(bridge_params(args.bridge_param))
     if args.no_intra_process and not args.compose:
         raise UserError('--no-intra-process is for --compose: a process a node has nothing to hand over in a process.')
+    if args.bag:
+        outputs.new_bag_directory(args.bag, '--bag')
     sc = scenario.load(args.scenario)
     stamp = time.strftime('%Y%m%d-%H%M%S')
     bag = Path(args.bag) if args.bag else Path('bags') / f'{sc.name}_{args.controller}_{stamp}'
@@ -167,40 +171,64 @@ def _rig_of(custom: dict[str, str]) -> str:
     return f"{target.get('identity', '?')} over udp at {info.get('address', '?')}"
 
 
+def _check_window(path: Path, time_s: np.ndarray, sc: scenario.Scenario) -> None:
+    """One sentence for a bag with no period in its scenario's metrics window (it ended before)."""
+    if np.any(time_s >= sc.metrics_start_s):
+        return
+    end = f'ends at bag time {time_s[-1]:.3f} s' if len(time_s) else 'holds no period'
+    msg = (f'{path}: the bag {end}, before the metrics window starts (metrics.start_s = {sc.metrics_start_s:g} s): '
+           'there is nothing to evaluate.')
+    raise UserError(msg)
+
+
+def _banner(head: str, rec: bag_reader.Recording, made: Provenance) -> str:
+    """evaluate's line for one bag: what it is, how it was made, what it lacks."""
+    note = head + (' (partial bag: the session ended early)' if rec.partial else '')
+    if made.describe():
+        note += f' ({made.describe()})'
+    rig = _rig_of(rec.custom_data)
+    if rig:
+        note += f' (rig: {rig})'
+    if rec.custom_data.get('recovered') == 'true':
+        note += f" (recovered by `bag repair` after a crash: {rec.custom_data.get('recovered_messages')} messages)"
+    return note + gaps_note(rec, made.mode)
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from pneumatic_arc.evaluation import figures
 
+    if args.plots:
+        outputs.output_directory(args.plots, '--plots')
+    if args.report:
+        outputs.output_file(args.report, '--report', example='report.md')
+        if not args.plots:
+            outputs.output_directory(str(Path(args.report).parent / 'figures'), '--report')
     rows = []
     series = []
     notes = []
     made_all: list[Provenance] = []
     for name in args.bag:
         rec = bag_reader.read(Path(name))
-        sc, controller, summary, partial = _bag_summary(Path(name), rec)
+        sc, controller, summary, _ = _bag_summary(Path(name), rec)
+        _check_window(Path(name), rec.data['time_s'], sc)
         rows.append((sc, controller, summary))
         # the simulated sensor's floor; a rig's recording (no true pressure) has a sensor of its own
         has_truth = bool(np.any(np.isfinite(rec.data['p_b_true_pa'])))
         floor = noise_floor_kpa(sc) if (args.plots or args.report) and has_truth else None
+        changes = live_changes(rec.custom_data, rec.parameter_updates)
         series.append(figures.Series(f'{controller.upper()}', sc.name, controller, rec.data,
+                                     tuple((c.time_s, c.setting()) for c in changes),
                                      metrics_start_s=sc.metrics_start_s, noise_floor_kpa=floor))
         made = provenance(rec.custom_data)
         made_all.append(made)
-        gaps = gaps_note(rec, made.mode)
-        note = f"{name}: {sc.name} / {controller.upper()}" + (
-            ' (partial bag: the session ended early)' if partial and not gaps else '')
-        if made.describe():
-            note += f' ({made.describe()})'
-        rig = _rig_of(rec.custom_data)
-        if rig:
-            note += f' (rig: {rig})'
-        if rec.custom_data.get('recovered') == 'true':
-            note += f" (recovered by `bag repair` after a crash: {rec.custom_data.get('recovered_messages')} messages)"
-        note += gaps
+        note = _banner(f'{name}: {sc.name} / {controller.upper()}', rec, made)
         notes.append(note)
+        changed = [f'{name}: parameter changed at {c.describe()}' for c in changes]
+        notes += changed
         if args.json:
             print(strict_json.dumps(summary))  # JSON Lines: one object per bag, one line each
         else:
-            print(note)
+            print('\n'.join([note, *changed]))
     table = comparison_table(rows)
     if not args.json:
         print(table)
@@ -221,6 +249,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 def cmd_replay(args: argparse.Namespace) -> int:
     from pneumatic_arc.experiment import replay
 
+    if args.out:
+        outputs.output_directory(args.out, '--out')
     rec = bag_reader.read(Path(args.bag))
     try:
         result = replay.replay(rec, _parse_sets(args.set))
@@ -228,6 +258,10 @@ def cmd_replay(args: argparse.Namespace) -> int:
         raise UserError(str(exc)) from None
     changed = ', '.join(args.set) if args.set else 'none (the bag\'s own parameters)'
     print(f'replayed {args.bag} ({result.controller.upper()}, {len(rec.data["time_s"])} periods), overrides: {changed}')
+    for change in result.applied:
+        print(f'applied the live change at {change.describe()}')
+    for change, why in result.not_applied:
+        print(f'not applied: the live change at {change.describe()} ({why})')
     print(f"{'column':<26}{'max |replayed - recorded|':>28}")
     for name, value in result.max_abs_difference.items():
         print(f'{name:<26}{value:>28.6g}')
@@ -246,8 +280,13 @@ def cmd_bag_repair(args: argparse.Namespace) -> int:
     if not result.repaired:
         print(f'{result.bag}: {result.reason}')
         return 0
+    if not result.rebuilt:
+        print(f'{result.bag}: {result.reason} ({result.messages} messages up to bag time '
+              f'{result.last_stamp_ns / 1e9:.3f} s)')
+        return 0
+    kept = ', '.join(p.name for p in result.kept)
     print(f'{result.bag}: rebuilt from {result.messages} messages up to bag time {result.last_stamp_ns / 1e9:.3f} s '
-          f'({result.reason}); the original file is kept as *.mcap.crashed')
+          f'({result.reason}); the originals are kept beside it: {kept}')
     return 0
 
 
