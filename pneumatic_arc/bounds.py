@@ -3,7 +3,7 @@
 Every reader of a user's scenario, parameter file, model file or table goes through here, so a
 wrong path (``/dev/zero``, a log file, a generated YAML bomb) is one sentence naming the file and
 the bound it hit, before it fills the memory or overflows Python's stack. The bounds are far above
-what the project's own files need (docs/bounds.md):
+what the project's own files need (docs/reference/bounds.md):
 
 - a table (CSV) at most :data:`MAX_TABLE_BYTES`: a reference or motion table is interpolated
   linearly between its rows, so a long run needs no more rows than its trajectory has corners;

@@ -1,7 +1,7 @@
 """What a run of a scenario holds as it runs, checked against what this machine has free before it starts.
 
 What grows with a run's periods, per control period (measured with ``python bench/footprint.py``,
-docs/bounds.md, and rounded up):
+docs/reference/bounds.md, and rounded up):
 
 - the in-process runner (simulate, tune, sweep) keeps its whole time series, one row of
   :data:`~pneumatic_arc.experiment.closed_loop.COLUMNS` a period, hands a copy of each column
