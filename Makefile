@@ -10,7 +10,7 @@ SOURCES := $(shell find msg_defs pneumatic_arc plant_sim config launch resource 
              -not -path '*/__pycache__/*' -not -name '*.pyc' 2>/dev/null) package.xml setup.py setup.cfg
 RUN := source ./env.sh >/dev/null &&
 
-.PHONY: setup demo test lint unit docs docs-figures bench robustness kalman-input tuning-procedure spool-play noise-floor peaks seed-spread play-decision aim-bounds soak clean
+.PHONY: setup demo test lint unit docs docs-figures bench robustness kalman-input tuning-procedure spool-play noise-floor peaks seed-spread play-decision aim-bounds footprint soak clean
 setup: $(BUILD_STAMP)
 	@echo "setup: up to date (.venv and install/ match requirements.txt and the sources)"
 
@@ -80,6 +80,9 @@ play-decision: setup
 
 aim-bounds: setup
 	$(RUN) python bench/aim_bounds.py
+
+footprint: setup
+	$(RUN) python bench/footprint.py
 
 soak: setup
 	$(RUN) python bench/soak.py

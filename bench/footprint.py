@@ -1,5 +1,5 @@
 """`python bench/footprint.py`: what a run holds per control period, beside the figures
-:mod:`pneumatic_arc.experiment.footprint` refuses a scenario with (docs/bounds.md).
+:mod:`pneumatic_arc.experiment.footprint` refuses a scenario with (docs/reference/bounds.md).
 
 Each figure is the growth between a short and a longer run of the same scenario (graph_support's
 short step at 1 kHz), divided by the periods between them, so what every run holds whatever its
