@@ -1,7 +1,8 @@
-"""The rig link's datagrams (protocol version 1): fixed sizes, little-endian, CRC-32 at the end.
+"""The rig link's datagrams (protocol version 2): fixed sizes, little-endian, CRC-32 at the end.
 
-Every datagram is a 12-byte header, a payload whose size the type fixes, and a 4-byte CRC-32
-(``zlib.crc32``, the IEEE 802.3 polynomial) of everything before it:
+Every datagram is a 12-byte header, a payload whose size the type fixes, and a 4-byte CRC-32 of
+everything before it (``zlib.crc32``: reflected polynomial 0xEDB88320, register 0xFFFFFFFF, final
+XOR 0xFFFFFFFF; check value 0xCBF43926 for the ASCII bytes "123456789"):
 
 ======  ====  =======================================================================
 offset  type  header field
@@ -13,9 +14,12 @@ offset  type  header field
 8       u32   sequence number of the sender, +1 per datagram sent
 ======  ====  =======================================================================
 
-docs/rig_protocol.md has the byte table of every payload and the session's sequence; this module
-is that table in code (one ``struct.Struct`` per type). :func:`decode` never raises anything but
-:class:`ProtocolError`, whatever bytes it is given.
+docs/rig_protocol.md has the byte table of every payload, the checks a receiver makes and the
+session's rules; this module is that table in code (one ``struct.Struct`` per type) and runs the
+checks F1-F9 in the document's order (:class:`Check`). :func:`decode` never raises anything but
+:class:`ProtocolError`, whatever bytes it is given; the error names the check that failed.
+test/data/rig_protocol_vectors.json holds one datagram of each type as this module encodes it
+(written by tools/rig_protocol_vectors.py).
 """
 
 from __future__ import annotations
@@ -28,15 +32,43 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 MAGIC = b'PARC'
-VERSION = 1
+VERSION = 2
 HEADER = struct.Struct('<4sHBBI')
 CRC = struct.Struct('<I')
 IDENTITY_BYTES = 32
 TEXT_BYTES = 64
 
 
+class Check(enum.IntEnum):
+    """The receiver's checks on a datagram, in the order it makes them (docs/rig_protocol.md, F1-F9)."""
+
+    LENGTH = 1
+    """F1: at least a header and a checksum (16 bytes)."""
+    MAGIC = 2
+    """F2: the first four bytes are ``PARC``."""
+    CHECKSUM = 3
+    """F3: the CRC-32 of every byte before the last four equals the last four."""
+    VERSION = 4
+    """F4: the protocol version is this one (a failure here is :class:`VersionError`)."""
+    TYPE = 5
+    """F5: a datagram type of this version."""
+    SIZE = 6
+    """F6: the size of that type."""
+    FLAGS = 7
+    """F7: the header's flags byte is 0."""
+    CODE = 8
+    """F8: every enumerated field holds a value this version defines."""
+    DIRECTION = 9
+    """F9: a type this side receives."""
+
+
 class ProtocolError(ValueError):
-    """A datagram that is not a valid datagram of this protocol (the message says what is wrong)."""
+    """A datagram that is not a valid datagram of this protocol (the message says what is wrong,
+    ``check`` which of the receiver's checks it failed)."""
+
+    def __init__(self, check: Check, message: str) -> None:
+        super().__init__(message)
+        self.check = check
 
 
 class Kind(enum.IntEnum):
@@ -68,6 +100,7 @@ class Refusal(enum.IntEnum):
     BUSY = 4
     NO_SESSION = 5
     WATCHDOG = 6
+    SAFE_VOLTAGE = 7
 
 
 class ByeReason(enum.IntEnum):
@@ -87,6 +120,8 @@ STATUS_OVERRUN = 16
 STATUS_WATCHDOG = 32
 COMMAND_SAFE_STATE = 1
 """COMMAND flag: put both valves in the safe state (the voltages are then the safe voltages)."""
+COMMAND_FLAGS = COMMAND_SAFE_STATE
+"""Every COMMAND flag this version defines; another bit set fails check F8."""
 
 
 @dataclass(frozen=True)
@@ -125,11 +160,13 @@ class Welcome:
 class Refuse:
     """Target to bridge: no session, and why (with the target's protocol version)."""
 
+    session: int
+    """The session of the datagram refused; 0 for a datagram of another protocol version."""
     reason: Refusal
     target_version: int
     text: str
     KIND: ClassVar[Kind] = Kind.REFUSE
-    LAYOUT: ClassVar[struct.Struct] = struct.Struct(f'<BxH{TEXT_BYTES}s')
+    LAYOUT: ClassVar[struct.Struct] = struct.Struct(f'<IBxH{TEXT_BYTES}s')
 
 
 @dataclass(frozen=True)
@@ -209,10 +246,23 @@ class Stats:
 Datagram = Hello | Welcome | Refuse | Start | Sample | Command | Bye | Stats
 TYPES: dict[Kind, Any] = {t.KIND: t for t in (Hello, Welcome, Refuse, Start, Sample, Command, Bye, Stats)}
 SIZES: dict[Kind, int] = {kind: HEADER.size + t.LAYOUT.size + CRC.size for kind, t in TYPES.items()}
+TO_TARGET = frozenset({Kind.HELLO, Kind.START, Kind.COMMAND, Kind.BYE})
+"""The types a target receives (check F9 at a target)."""
+TO_BRIDGE = frozenset({Kind.WELCOME, Kind.REFUSE, Kind.SAMPLE, Kind.STATS, Kind.BYE})
+"""The types a bridge receives (check F9 at a bridge)."""
+CODES: dict[Kind, tuple[int, str, type[enum.IntEnum]]] = {
+    Kind.HELLO: (1, 'mode', Mode), Kind.REFUSE: (1, 'reason', Refusal), Kind.BYE: (1, 'reason', ByeReason)}
+"""The enumerated payload field of a type: its position among the payload's fields, its name, its values."""
 
 
 def _text(raw: bytes) -> str:
-    return raw.rstrip(b'\0').decode('utf-8', errors='replace')
+    """A text field: UTF-8 up to the first NUL (a byte sequence that is not UTF-8 reads as U+FFFD)."""
+    return raw.split(b'\0', 1)[0].decode('utf-8', errors='replace')
+
+
+def _text_bytes(text: str, size: int) -> bytes:
+    """``text`` as UTF-8 in at most ``size`` bytes, whole characters only (struct pads with NUL)."""
+    return text.encode('utf-8')[:size].decode('utf-8', errors='ignore').encode('utf-8')
 
 
 def encode(datagram: Datagram, sequence: int) -> bytes:
@@ -221,59 +271,57 @@ def encode(datagram: Datagram, sequence: int) -> bytes:
     for f in dataclasses.fields(datagram):
         value = getattr(datagram, f.name)
         if isinstance(value, str):
-            size = IDENTITY_BYTES if isinstance(datagram, Welcome) else TEXT_BYTES
-            value = value.encode('utf-8')[:size]
+            value = _text_bytes(value, IDENTITY_BYTES if isinstance(datagram, Welcome) else TEXT_BYTES)
         values.append(value)
     body = HEADER.pack(MAGIC, VERSION, datagram.KIND, 0, sequence & 0xFFFFFFFF) + datagram.LAYOUT.pack(*values)
     return body + CRC.pack(zlib.crc32(body))
 
 
-def decode(data: bytes) -> tuple[int, Datagram]:
-    """(sequence, datagram) of one received datagram.
+def decode(data: bytes, accept: frozenset[Kind] | None = None) -> tuple[int, Datagram]:
+    """(sequence, datagram) of one received datagram, after the checks F1-F9 in the document's order.
 
-    Raises :class:`ProtocolError` for a short or long datagram, a wrong magic, checksum, type or
-    field value, and :class:`VersionError` for another protocol version.
+    ``accept``: the types this side receives (:data:`TO_TARGET`, :data:`TO_BRIDGE`); None: every type
+    (check F9 is then skipped). Raises :class:`VersionError` for another protocol version (F4) and
+    :class:`ProtocolError`, naming the check, for anything else that is not a valid datagram.
     """
     if len(data) < HEADER.size + CRC.size:
-        msg = f'datagram of {len(data)} bytes is shorter than a header and a checksum'
-        raise ProtocolError(msg)
-    magic, version, kind, _flags, sequence = HEADER.unpack_from(data)
+        raise ProtocolError(Check.LENGTH, f'datagram of {len(data)} bytes is shorter than a header and a checksum')
+    magic, version, kind, flags, sequence = HEADER.unpack_from(data)
     if magic != MAGIC:
-        msg = f'datagram does not start with {MAGIC!r}'
-        raise ProtocolError(msg)
+        raise ProtocolError(Check.MAGIC, f'datagram does not start with {MAGIC!r}')
     (crc,) = CRC.unpack_from(data, len(data) - CRC.size)
     if crc != zlib.crc32(memoryview(data)[:-CRC.size]):
-        msg = 'datagram checksum does not match'
-        raise ProtocolError(msg)
+        raise ProtocolError(Check.CHECKSUM, 'datagram checksum does not match')
     if version != VERSION:
         raise VersionError(version)
     try:
         kind = Kind(kind)
     except ValueError:
-        msg = f'datagram type {kind} is not a type of protocol version {VERSION}'
-        raise ProtocolError(msg) from None
+        raise ProtocolError(Check.TYPE, f'datagram type {kind} is not a type of protocol version {VERSION}') from None
     if len(data) != SIZES[kind]:
-        msg = f'{kind.name} datagram of {len(data)} bytes, expected {SIZES[kind]}'
-        raise ProtocolError(msg)
+        raise ProtocolError(Check.SIZE, f'{kind.name} datagram of {len(data)} bytes, expected {SIZES[kind]}')
+    if flags != 0:
+        raise ProtocolError(Check.FLAGS, f'{kind.name} datagram with header flags {flags:#04x}, expected 0')
     cls = TYPES[kind]
     fields = list(cls.LAYOUT.unpack_from(data, HEADER.size))
-    try:
-        if cls is Hello:
-            fields[1] = Mode(fields[1])
-        elif cls is Refuse:
-            fields[0] = Refusal(fields[0])
-        elif cls is Bye:
-            fields[1] = ByeReason(fields[1])
-    except ValueError:
-        msg = f'{kind.name} datagram has an unknown code'
-        raise ProtocolError(msg) from None
+    if kind in CODES:
+        position, name, codes = CODES[kind]
+        try:
+            fields[position] = codes(fields[position])
+        except ValueError:
+            raise ProtocolError(Check.CODE, f'{kind.name} datagram has an unknown {name} {fields[position]}') from None
+    elif kind == Kind.COMMAND and fields[4] & ~COMMAND_FLAGS:
+        raise ProtocolError(Check.CODE, f'COMMAND datagram with flags {fields[4]:#04x}, of which this version '
+                                        f'defines {COMMAND_FLAGS:#04x} only')
+    if accept is not None and kind not in accept:
+        raise ProtocolError(Check.DIRECTION, f'{kind.name} datagram, a type this side never receives')
     fields = [_text(f) if isinstance(f, bytes) else f for f in fields]
     return sequence, cls(*fields)
 
 
 class VersionError(ProtocolError):
-    """A datagram of another protocol version."""
+    """A datagram of another protocol version (check F4)."""
 
     def __init__(self, version: int) -> None:
-        super().__init__(f'datagram of protocol version {version}, this side speaks version {VERSION}')
+        super().__init__(Check.VERSION, f'datagram of protocol version {version}, this side speaks version {VERSION}')
         self.version = version
