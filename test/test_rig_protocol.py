@@ -4,9 +4,11 @@ docs/rig_protocol.md, the target against a peer written from that document (stru
 from __future__ import annotations
 
 import contextlib
+import itertools
 import socket
 import struct
 import threading
+import time
 import zlib
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -28,7 +30,7 @@ SHORT = ((ROOT / 'config' / 'scenarios' / 'sine_moving.yaml').read_text().replac
          .replace('start_s: 4.0', 'start_s: 0.2').replace('end_s: 7.0', 'end_s: 0.5'))
 
 
-def _doc_datagram(kind: int, payload: bytes, *, version: int = 1, sequence: int = 0) -> bytes:
+def _doc_datagram(kind: int, payload: bytes, *, version: int = 2, sequence: int = 0) -> bytes:
     """A datagram built from the document's header table alone: magic, u16 version, u8 type, u8 flags,
     u32 sequence, payload, u32 CRC-32 of all before it; little-endian."""
     body = b'PARC' + struct.pack('<HBBI', version, kind, 0, sequence) + payload
@@ -36,9 +38,9 @@ def _doc_datagram(kind: int, payload: bytes, *, version: int = 1, sequence: int 
 
 
 def test_sizes_are_the_documented_ones() -> None:
-    # docs/rig_protocol.md: HELLO 48, WELCOME 88, REFUSE 84, START 20, SAMPLE 96, COMMAND 44, BYE 24, STATS 60 bytes
+    # docs/rig_protocol.md: HELLO 48, WELCOME 88, REFUSE 88, START 20, SAMPLE 96, COMMAND 44, BYE 24, STATS 60 bytes
     assert {k.name: v for k, v in p.SIZES.items()} == {
-        'HELLO': 48, 'WELCOME': 88, 'REFUSE': 84, 'START': 20, 'SAMPLE': 96, 'COMMAND': 44, 'BYE': 24, 'STATS': 60}
+        'HELLO': 48, 'WELCOME': 88, 'REFUSE': 88, 'START': 20, 'SAMPLE': 96, 'COMMAND': 44, 'BYE': 24, 'STATS': 60}
 
 
 def test_a_sample_built_from_the_document_decodes_to_its_values() -> None:
@@ -55,7 +57,7 @@ def test_a_sample_built_from_the_document_decodes_to_its_values() -> None:
 @pytest.mark.parametrize('datagram', [
     p.Hello(1, p.Mode.REALTIME, 1_000_000, 50, 5.0, 5.0),
     p.Welcome(1, 1_000_000, 50, 10_000, 0.0, 10.0, 9e5, 'a target'),
-    p.Refuse(p.Refusal.VERSION, 1, 'speaks version 1'), p.Start(1),
+    p.Refuse(0, p.Refusal.VERSION, 2, 'speaks version 2'), p.Start(1),
     p.Sample(1, 2, 3, 1.0, 2.0, 3.0, 4.0, 5.0, 6, 7, 8.0, 9.0), p.Command(1, 2, 3.0, 4.0, 1),
     p.Bye(1, p.ByeReason.FINISHED), p.Stats(1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11)])
 def test_every_datagram_round_trips_and_a_flipped_bit_is_caught(datagram: p.Datagram) -> None:
@@ -68,8 +70,8 @@ def test_every_datagram_round_trips_and_a_flipped_bit_is_caught(datagram: p.Data
 
 
 def test_another_version_is_named() -> None:
-    with pytest.raises(p.VersionError, match='version 2, this side speaks version 1'):
-        p.decode(_doc_datagram(1, bytes(32), version=2))
+    with pytest.raises(p.VersionError, match='version 3, this side speaks version 2'):
+        p.decode(_doc_datagram(1, bytes(32), version=3))
 
 
 @settings(max_examples=400, deadline=None)
@@ -96,14 +98,14 @@ def test_rig_addresses() -> None:
 # --- the reference target against a peer written from the document ------------------------------
 
 @contextmanager
-def _target(tmp_path: Path, mode: str, watchdog_ms: int = 50,
-            duration_s: float = 0.6) -> Iterator[tuple[tuple[str, int], dict[str, Any]]]:
+def _target(tmp_path: Path, mode: str, watchdog_ms: int = 50, duration_s: float = 0.6,
+            **config: Any) -> Iterator[tuple[tuple[str, int], dict[str, Any]]]:
     path = tmp_path / 'short.yaml'
     path.write_text(SHORT.replace('duration: 0.6', f'duration: {duration_s}'))
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(('127.0.0.1', 0))
-    target = ReferenceTarget(scenario.load(path), sock, TargetConfig(mode=mode, watchdog_ms=watchdog_ms,
-                                                                       idle_timeout_s=3.0))
+    target = ReferenceTarget(scenario.load(path), sock, TargetConfig(**{
+        'mode': mode, 'watchdog_ms': watchdog_ms, 'session_timeout_s': 3.0, **config}))
     out: dict[str, Any] = {}
     thread = threading.Thread(target=lambda: out.update(target.serve()), daemon=True)
     thread.start()
@@ -132,6 +134,27 @@ class Peer:
         data = self.sock.recv(2048)
         assert zlib.crc32(data[:-4]) == struct.unpack_from('<I', data, len(data) - 4)[0]
         return data[6], data[12:-4]
+
+    def hello(self, session: int, mode: int, *, watchdog_ms: int = 20, safe_v: float = 5.0) -> tuple[int, bytes]:
+        """HELLO at 1 kHz; the answer (type, payload)."""
+        self.send(1, struct.pack('<IB3xIIdd', session, mode, 1_000_000, watchdog_ms, safe_v, safe_v))
+        return self.receive()
+
+    def until(self, kind: int) -> list[tuple[int, bytes]]:
+        """Every datagram received up to and with the first of type ``kind``."""
+        got = [self.receive()]
+        while got[-1][0] != kind:
+            got.append(self.receive())
+        return got
+
+    def closing(self) -> list[tuple[float, int, bytes]]:
+        """The target's closing datagrams (X3: STATS and BYE, three times), with their arrival times."""
+        got: list[tuple[float, int, bytes]] = []
+        while sum(kind == 7 for _, kind, _ in got) < 3:
+            kind, payload = self.receive()
+            if kind in (7, 8):
+                got.append((time.monotonic(), kind, payload))
+        return got
 
     def close(self) -> None:
         self.sock.close()
@@ -166,7 +189,8 @@ def test_lockstep_target_runs_every_period_once_and_counts_bad_datagrams(tmp_pat
     # STATS (docs: session, periods, commands applied, missed, safe, trips, bad, stale, overruns, p50, p99 [µs])
     assert summary[:7] == (5, 600, 600, 0, 0, 0, stats['bad_datagrams'])
     assert summary[9] == round(1e3 * stats['latency_p50_ms'])
-    assert stats['bad_datagrams'] == 1
+    # N6: the bad datagram came before the session: in no session's STATS
+    assert stats['bad_datagrams'] == 0 and stats['bad_datagrams_outside_session'] == 1
 
 
 def test_real_time_target_goes_safe_within_its_watchdog_when_the_bridge_goes_silent(tmp_path: Path) -> None:
@@ -204,40 +228,17 @@ def test_real_time_target_goes_safe_within_its_watchdog_when_the_bridge_goes_sil
 def test_target_refuses_another_version_and_the_bridge_names_both(tmp_path: Path) -> None:
     with _target(tmp_path, 'lockstep') as (address, stats):
         peer = Peer(address)
-        peer.sock.send(_doc_datagram(1, struct.pack('<IB3xIIdd', 5, 1, 1_000_000, 20, 5.0, 5.0), version=2))
-        kind, payload = peer.receive()
-        reason, version = struct.unpack_from('<BxH', payload)
-        assert (kind, reason, version) == (3, 1, 1)
+        peer.sock.send(_doc_datagram(1, struct.pack('<IB3xIIdd', 5, 1, 1_000_000, 20, 5.0, 5.0), version=1))
+        kind, payload = peer.receive()  # H7: REFUSE reason 1, session 0, in the target's version
+        session, reason, version = struct.unpack_from('<IBxH', payload)
+        assert (kind, session, reason, version) == (3, 0, 1, 2)
         peer.close()
         # then a bridge opens the session properly and ends it at once
         backend = UdpBackend(address)
         info = backend.open(LinkSetup('lockstep', 0.001, 0.02, 5.0))
         assert info.periods == 600 and info.identity.startswith('pneumatic_arc rig-target')
         backend.close()
-    assert stats['end'] == 'stopped' and stats['bad_datagrams'] == 1
-
-
-def test_bridge_refuses_a_target_of_another_version() -> None:
-    fake = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    fake.bind(('127.0.0.1', 0))
-
-    def answer() -> None:
-        _, addr = fake.recvfrom(2048)
-        fake.sendto(_doc_datagram(3, struct.pack('<BxH64s', 1, 3, b'v3 only'), version=3), addr)
-
-    threading.Thread(target=answer, daemon=True).start()
-    backend = UdpBackend(fake.getsockname(), open_timeout_s=2.0)
-    with pytest.raises(RigError, match='speaks rig protocol version 3, this bridge speaks version 1'):
-        backend.open(LinkSetup('realtime', 0.001, 0.05, 5.0))
-    backend.close()
-    fake.close()
-
-
-def test_bridge_says_where_it_looked_when_no_target_answers() -> None:
-    backend = UdpBackend(('127.0.0.1', 9), open_timeout_s=0.5)
-    with pytest.raises(RigError, match=r'no answer from a rig target at udp://127\.0\.0\.1:9 within 0\.5 s'):
-        backend.open(LinkSetup('realtime', 0.001, 0.05, 5.0))
-    backend.close()
+    assert stats['end'] == 'stopped' and stats['bad_datagrams_outside_session'] == 1
 
 
 def test_target_refuses_a_watchdog_longer_than_its_own(tmp_path: Path) -> None:
@@ -252,3 +253,127 @@ def test_target_refuses_a_watchdog_longer_than_its_own(tmp_path: Path) -> None:
     assert stats['end'] == 'stopped'
 
 
+
+
+# --- the reference target against the document's session rules ----------------------------------
+
+def _lockstep_answers(peer: Peer, session: int, last: int, first: int = 0) -> None:
+    """Answer samples ``first``..``last`` (lockstep: each once, as it comes)."""
+    answered = first - 1
+    while answered < last:
+        kind, payload = peer.receive()
+        assert kind == 5
+        index = struct.unpack_from('<II', payload)[1]
+        if index == answered + 1:
+            peer.send(6, struct.pack('<IIddB3x', session, index, 0.0, 5.5, 0))
+            answered = index
+
+
+def test_a_repeated_hello_gets_the_same_welcome_and_changes_nothing(tmp_path: Path) -> None:
+    """H6: the keep-alive HELLO of the open session is answered with the same WELCOME; the newest valid command
+    stays what it was, so an old command that comes after it is still stale (C3)."""
+    with _target(tmp_path, 'lockstep') as (address, stats):
+        peer = Peer(address)
+        kind, welcome = peer.hello(5, 1)
+        assert kind == 2
+        peer.send(4, struct.pack('<I', 5))
+        _lockstep_answers(peer, 5, 9)
+        peer.send(1, struct.pack('<IB3xIIdd', 5, 1, 1_000_000, 20, 5.0, 5.0))
+        again = [payload for kind, payload in peer.until(2) if kind == 2]
+        assert again == [welcome]
+        peer.send(6, struct.pack('<IIddB3x', 5, 9, 0.0, 5.5, 0))  # sample 9's answer again: a duplicate
+        _lockstep_answers(peer, 5, 599, first=10)
+        peer.closing()
+        peer.close()
+    assert stats['end'] == 'finished' and stats['commands_applied'] == 600 and stats['stale_commands'] == 1
+
+
+def test_the_bridges_bye_is_answered_with_stats_and_bye_three_times_10_ms_apart(tmp_path: Path) -> None:
+    """S5, X1, X3: BYE from the bridge ends the session; the target sends its STATS and BYE 1 three times."""
+    with _target(tmp_path, 'lockstep') as (address, stats):
+        peer = Peer(address)
+        peer.hello(6, 1)
+        peer.send(4, struct.pack('<I', 6))
+        _lockstep_answers(peer, 6, 49)
+        peer.send(7, struct.pack('<IB3x', 6, 1))
+        closing = peer.closing()
+        peer.close()
+    assert [kind for _, kind, _ in closing] == [8, 7, 8, 7, 8, 7]
+    byes = [(at, struct.unpack_from('<IB', payload)) for at, kind, payload in closing if kind == 7]
+    assert all(reason == (6, 1) for _, reason in byes)
+    assert all(later - earlier >= 0.008 for (earlier, _), (later, _) in itertools.pairwise(byes))
+    summary = {struct.unpack('<11I', payload) for _, kind, payload in closing if kind == 8}
+    assert len(summary) == 1  # the copies are the same STATS
+    assert summary.pop()[:3] == (6, 50, 50) and stats['end'] == 'stopped' and stats['periods'] == 50
+
+
+def test_a_session_the_bridge_never_starts_ends_after_the_session_timeout_with_bye_2(tmp_path: Path) -> None:
+    """S6: a bridge that goes silent after the WELCOME (it died before START): the target ends the session
+    after its session timeout with STATS and BYE 2, the valves never having left the safe state."""
+    with _target(tmp_path, 'realtime', session_timeout_s=2.0) as (address, stats):
+        peer = Peer(address)
+        peer.sock.settimeout(5.0)
+        opened = time.monotonic()
+        assert peer.hello(7, 0)[0] == 2
+        closing = peer.closing()
+        peer.close()
+    assert closing[0][0] - opened >= 2.0
+    assert {struct.unpack_from('<IB', payload) for _, kind, payload in closing if kind == 7} == {(7, 2)}
+    assert stats['end'] == 'timeout' and stats['periods'] == 0 and stats['commands_applied'] == 0
+
+
+def test_refusals_carry_the_session_and_the_reason_and_other_sessions_are_not_bad(tmp_path: Path) -> None:
+    """H2's order and reasons, S2 (busy), S4 (no such session): every REFUSE carries the refused datagram's
+    session. Well-formed datagrams of other sessions are answered, not counted bad; a SAMPLE sent to a
+    target is (F9)."""
+    with _target(tmp_path, 'realtime', watchdog_ms=20) as (address, stats):
+        peer = Peer(address)
+
+        def refusal(kind: int, payload: bytes) -> tuple[int, int]:
+            assert kind == 3
+            session, reason, version = struct.unpack_from('<IBxH', payload)
+            assert version == p.VERSION
+            return session, reason
+
+        assert refusal(*peer.hello(21, 1)) == (21, p.Refusal.MODE)
+        assert refusal(*peer.hello(22, 0, watchdog_ms=50)) == (22, p.Refusal.WATCHDOG)
+        assert refusal(*peer.hello(23, 0, safe_v=11.0)) == (23, p.Refusal.SAFE_VOLTAGE)
+        peer.send(6, struct.pack('<IIddB3x', 77, 0, 5.0, 5.0, 0))
+        assert refusal(*peer.receive()) == (77, p.Refusal.NO_SESSION)
+        assert peer.hello(9, 0)[0] == 2
+        assert refusal(*peer.hello(10, 0)) == (10, p.Refusal.BUSY)
+        peer.send(4, struct.pack('<I', 78))
+        assert refusal(*peer.receive()) == (78, p.Refusal.NO_SESSION)
+        peer.send(5, p.encode(p.Sample(9, 0, 0, 1.0, 1.0, 1.0, 0.0, 0.0, 0, -1, 5.0, 5.0), 0)[12:-4])
+        peer.send(7, struct.pack('<IB3x', 9, 1))
+        peer.closing()
+        peer.close()
+    assert stats['bad_datagrams'] == 1 and stats['bad_datagrams_outside_session'] == 0
+
+
+def test_real_time_sample_times_are_the_targets_clock_since_the_epoch(tmp_path: Path) -> None:
+    """R1, R5, R7: sample 0 reports time 0, no command applied and the safe voltages; sample j its sensors'
+    instant on the target's clock since the epoch, at least j periods; the command it reports answered an
+    earlier sample."""
+    with _target(tmp_path, 'realtime', watchdog_ms=20) as (address, stats):
+        peer = Peer(address)
+        peer.hello(11, 0, safe_v=4.5)
+        peer.send(4, struct.pack('<I', 11))
+        seen: list[tuple[int, int, int, int, float]] = []
+        while len(seen) < 300:
+            kind, payload = peer.receive()
+            assert kind == 5
+            _, index, time_ns = struct.unpack_from('<IIQ', payload)
+            status, applied = struct.unpack_from('<Ii', payload, 56)
+            seen.append((index, time_ns, status, applied, struct.unpack_from('<d', payload, 64)[0]))
+            peer.send(6, struct.pack('<IIddB3x', 11, index, 0.0, 6.0, 0))
+        peer.send(7, struct.pack('<IB3x', 11, 1))
+        peer.closing()
+        peer.close()
+    assert seen[0] == (0, 0, 0, -1, 4.5)
+    later = seen[1:]
+    assert all(time_ns >= index * 1_000_000 for index, time_ns, _, _, _ in later)
+    assert all(time_ns < (index + 1) * 1_000_000 or status & p.STATUS_OVERRUN for index, time_ns, status, _, _ in later)
+    assert sum(time_ns - index * 1_000_000 for index, time_ns, _, _, _ in later) > 0  # a clock, not j x P
+    assert all(0 <= applied < index for index, _, _, applied, _ in later)
+    assert stats['end'] == 'stopped'

@@ -245,7 +245,7 @@ def cmd_rig_target(args: argparse.Namespace) -> int:
         raise UserError(f'--listen: {exc}.') from None
     try:
         config = TargetConfig(mode=args.mode, watchdog_ms=args.watchdog_ms, max_pressure_pa=args.max_pressure_pa,
-                              seed=args.seed)
+                              until_bye=args.until_bye, seed=args.seed)
     except ValueError as exc:
         raise UserError(f'{exc}.') from None
     sc = scenario.load(args.scenario)
@@ -270,8 +270,10 @@ def cmd_rig_target(args: argparse.Namespace) -> int:
     # the simulator first (its compiled kernels load, or compile in a clone whose cache is cold: 30 s here),
     # then "listening": a bridge that reads that line must get its WELCOME within its 5 s
     target = ReferenceTarget(sc, sock, config)
-    print(f'rig-target: listening on udp://{bound_host}:{bound_port} ({sc.name}, {sc.steps} periods of '
-          f'{sc.period_s * 1e3:g} ms, {args.mode}, watchdog up to {args.watchdog_ms} ms)', flush=True)
+    periods = (f'periods of {sc.period_s * 1e3:g} ms until the bridge ends the session' if args.until_bye
+               else f'{sc.steps} periods of {sc.period_s * 1e3:g} ms')
+    print(f'rig-target: listening on udp://{bound_host}:{bound_port} ({sc.name}, {periods}, {args.mode}, '
+          f'watchdog up to {args.watchdog_ms} ms)', flush=True)
     try:
         stats = target.serve()
     except KeyboardInterrupt:

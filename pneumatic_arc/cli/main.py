@@ -169,6 +169,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help='longest watchdog accepted from the bridge: no valid command for this long, safe state')
     tgt.add_argument('--max-pressure-pa', type=float, default=9.0e5,
                      help='the target\'s own hard limit on either chamber [Pa abs]: above it the valve vents')
+    tgt.add_argument('--until-bye', action='store_true',
+                     help='run until the bridge ends the session (WELCOME periods 0), not the scenario\'s periods')
     tgt.add_argument('--seed', type=int, default=-1, help='noise seed (default: the scenario\'s)')
     tgt.add_argument('--stats', metavar='FILE', help='write the session\'s statistics here (JSON)')
     tgt.add_argument('--realtime-priority', type=int, default=0, metavar='P',

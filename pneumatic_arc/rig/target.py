@@ -1,16 +1,21 @@
 """The reference I/O target: the simulator behind the rig protocol, in its own process.
 
-It does what docs/rig_protocol.md asks of a real target and nothing more, so a bridge tested
-against it is tested against the document:
+It does what docs/rig_protocol.md asks of a target and nothing more, so a bridge tested against it
+is tested against the document (the rule names below are the document's):
 
-- it serves one session: HELLO, WELCOME, START, then the scenario's periods, then BYE;
-- real time: it owns the clock (its own loop, ``time.monotonic`` deadlines, no ROS); at each
-  period it applies the newest valid command, and puts both valves in the safe state by itself
-  when no valid command has come for the session's watchdog;
-- lockstep (simulators only): it integrates a period once the command answering the sample is
-  in, and re-sends an unanswered sample every :data:`RESEND_S`;
-- it vents a chamber above its own hard limit, whatever the bridge commands;
-- every datagram that is not valid is counted (before a session too) and dropped.
+- it serves one session: HELLO, WELCOME, START, the periods, then STATS and BYE three times (X3);
+  a HELLO repeated is answered with the same WELCOME (H6), any other with REFUSE 4 (S2);
+- real time: it owns the clock (its own loop, ``time.monotonic`` deadlines, no ROS); at each tick
+  it takes the newest valid command (C1-C4), and puts both valves in the safe state by itself when no
+  valid command has come for the session's watchdog (W1);
+- lockstep (simulators only): it integrates a period once the command answering the waiting sample
+  is in, and re-sends that sample every :data:`RESEND_S` (L3);
+- it is a simulator in the sense of R3: it computes a period at the tick that ends it, with the
+  command newest then;
+- it vents a chamber above its own hard limit, whatever the bridge commands (V1);
+- it ends the session itself when the bridge has been silent for its session timeout (S6), and
+  answers the bridge's BYE with its STATS (X1-X3);
+- every datagram that fails the receiver's checks is counted (N6) and dropped.
 """
 
 from __future__ import annotations
@@ -41,11 +46,20 @@ On a machine the target shares with the graph (the reference target on this 2-co
 pairs, 857 / 591 / 644 against 828 / 1104 / 785 periods without a fresh command, p99 1.90-1.99
 against 2.02-2.73 ms, the target's CPU 0.21-0.22 against 0.28-0.30 ms a period."""
 RESEND_S = 0.05
-"""An unanswered sample (lockstep, or sample 0 before the clock starts) is re-sent this often."""
+"""An unanswered sample (lockstep, or sample 0 before the clock starts) is re-sent this often (R1, L3)."""
+COPIES = 3
+COPY_SPACING_S = 0.01
+"""The closing STATS and BYE go out :data:`COPIES` times, this far apart (X3)."""
+MIN_VOLTAGE_V, MAX_VOLTAGE_V = 0.0, 10.0
+"""The valve voltages this target takes (WELCOME's range)."""
+UNTIL_BYE = 2**32 - 1
+"""The periods a session of ``periods`` 0 (until BYE) may run at most: the sample index's range."""
 
 
 MAX_TRIPS_LISTED = 100
 """The statistics list the period and the reaction of the first this many watchdog trips."""
+ENDS = {'finished': p.ByeReason.FINISHED, 'stopped': p.ByeReason.STOPPED, 'timeout': p.ByeReason.ERROR}
+"""How a session ended (the statistics' ``end``) and the BYE reason the target sends for it (X1)."""
 
 
 @dataclass(frozen=True)
@@ -57,8 +71,10 @@ class TargetConfig:
     """The longest watchdog the target accepts from a HELLO."""
     max_pressure_pa: float = 9.0e5
     """The target's hard limit on either chamber [Pa abs]: above it, that valve vents (0 V)."""
-    idle_timeout_s: float = 10.0
-    """No datagram from the bridge for this long before START or in lockstep: the session ends."""
+    session_timeout_s: float = 10.0
+    """No datagram of the open session from the bridge for this long: the session ends (S6, BYE 2)."""
+    until_bye: bool = False
+    """WELCOME ``periods`` 0: run until the bridge's BYE instead of the scenario's periods."""
     seed: int = -1
     identity: str = f'pneumatic_arc rig-target {__version__}'
 
@@ -68,6 +84,9 @@ class TargetConfig:
             raise ValueError(msg)
         if not 1 <= self.watchdog_ms <= 1000:
             msg = f'--watchdog-ms {self.watchdog_ms} must be 1..1000 ms'
+            raise ValueError(msg)
+        if not self.session_timeout_s >= 2.0:
+            msg = f'the session timeout {self.session_timeout_s} s must be at least 2 s (docs/rig_protocol.md S6)'
             raise ValueError(msg)
 
 
@@ -80,11 +99,13 @@ class ReferenceTarget:
         self.sock.setblocking(False)
         self.config = config
         self.rig = SimRig(scenario, config.seed)
+        self.periods = UNTIL_BYE if config.until_bye else self.rig.periods
         self.mode = p.Mode.LOCKSTEP if config.mode == 'lockstep' else p.Mode.REALTIME
         self.buffer = bytearray(2048)
         self.sequence = 0
         self.peer: Any = None
         self.session = 0
+        self.welcome: p.Welcome | None = None
         self.watchdog_s = config.watchdog_ms * 1e-3
         self.safe = (5.0, 5.0)
         self.latency = LatencyHistogram()
@@ -93,28 +114,39 @@ class ReferenceTarget:
             'identity': config.identity, 'mode': config.mode, 'periods': 0, 'commands_applied': 0,
             'missed_periods': 0, 'safe_state_periods': 0, 'watchdog_trips': 0, 'watchdog_reaction_ms_max': None,
             'watchdog_trip_at': [],
-            'bad_datagrams': 0, 'stale_commands': 0, 'overruns': 0, 'venting_periods': 0, 'end': None,
-            'cpu_ms_per_period': None}
+            'bad_datagrams': 0, 'bad_datagrams_outside_session': 0, 'stale_commands': 0, 'overruns': 0,
+            'venting_periods': 0, 'end': None, 'cpu_ms_per_period': None}
         # the newest valid command: (sample it answers, valve A, valve B, safe flag), and when it came
         self.held: tuple[int, float, float, bool] = (-1, 5.0, 5.0, True)
         self.applied: tuple[int, float, float] = (-1, 5.0, 5.0)
         """What the valves got in the last period: the command's sample (-1: safe state), both voltages."""
+        self.newest_sent = -1
+        """The newest sample index sent (C2: a command may answer it or an older one)."""
         self.last_valid_at = 0.0
+        self.heard_at = 0.0
+        """When a well-formed datagram of the open session last came (S6)."""
         self.fresh = False
         self.in_watchdog = False
         self.started = False
         self.t0 = 0.0
         self.status = 0
-        self.opened_at = 0.0
         self._last_sample: tuple[int, int, float, float, float, float, float] = (0, 0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
     # --- datagrams ---------------------------------------------------------------------------
     def _send(self, datagram: p.Datagram, to: Any = None) -> None:
-        self.sock.sendto(p.encode(datagram, self.sequence), to if to is not None else self.peer)
+        with contextlib.suppress(OSError):  # the bridge's port closed meanwhile (ICMP): the link's loss
+            self.sock.sendto(p.encode(datagram, self.sequence), to if to is not None else self.peer)
         self.sequence += 1
 
+    def _refuse(self, session: int, reason: p.Refusal, text: str, to: Any) -> None:
+        self._send(p.Refuse(session, reason, p.VERSION, text), to)
+
+    def _bad(self) -> None:
+        """A datagram that failed the checks F1-F9: the session's count while one is open (N6)."""
+        self.stats['bad_datagrams' if self.peer is not None else 'bad_datagrams_outside_session'] += 1
+
     def _receive(self, timeout_s: float) -> tuple[p.Datagram, Any] | None:
-        """One valid datagram within ``timeout_s``, or None; a bad one is counted (and refused for a version)."""
+        """One well-formed datagram within ``timeout_s``, or None; a bad one is counted (and refused for a version)."""
         # select's timeout is a timeval (µs); a socket timeout would be rounded up to whole ms by poll()
         if not select.select((self.sock,), (), (), max(timeout_s, 0.0))[0]:
             return None
@@ -123,68 +155,79 @@ class ReferenceTarget:
         except (BlockingIOError, ConnectionRefusedError):
             return None
         try:
-            _, datagram = p.decode(bytes(self.buffer[:n]))
-        except p.VersionError as exc:
-            self.stats['bad_datagrams'] += 1
-            self._send(p.Refuse(p.Refusal.VERSION, p.VERSION, f'this target speaks version {p.VERSION}, '
-                                f'not {exc.version}'), addr)
+            _, datagram = p.decode(bytes(self.buffer[:n]), p.TO_TARGET)
+        except p.VersionError as exc:  # H7: answered in this version, whatever the datagram was
+            self._bad()
+            self._refuse(0, p.Refusal.VERSION, f'this target speaks version {p.VERSION}, not {exc.version}', addr)
             return None
         except p.ProtocolError:
-            self.stats['bad_datagrams'] += 1
+            self._bad()
             return None
         return datagram, addr
 
     def _hello(self, hello: p.Hello, addr: Any) -> None:
-        if self.peer is not None and (addr != self.peer or hello.session != self.session):
-            self._send(p.Refuse(p.Refusal.BUSY, p.VERSION, 'the target serves another session'), addr)
+        if self.peer is not None:
+            if addr == self.peer and hello.session == self.session and self.welcome is not None:
+                self._send(self.welcome)  # H6: the same WELCOME, nothing else changes
+            else:
+                self._refuse(hello.session, p.Refusal.BUSY, 'the target serves another session', addr)
             return
         reason = self._refusal(hello)
         if reason is not None:
-            self._send(p.Refuse(reason[0], p.VERSION, reason[1]), addr)
+            self._refuse(hello.session, reason[0], reason[1], addr)
             return
         self.peer, self.session = addr, hello.session
+        self.heard_at = time.monotonic()
         self.watchdog_s = hello.watchdog_ms * 1e-3
         self.safe = (hello.safe_voltage_a_v, hello.safe_voltage_b_v)
         self.held = (-1, *self.safe, True)
         self.applied = (-1, *self.safe)
-        self._send(p.Welcome(self.session, self.rig.period_ns, hello.watchdog_ms, self.rig.periods, 0.0, 10.0,
-                             self.config.max_pressure_pa, self.config.identity))
+        self.welcome = p.Welcome(self.session, self.rig.period_ns, hello.watchdog_ms,
+                                 0 if self.config.until_bye else self.rig.periods, MIN_VOLTAGE_V, MAX_VOLTAGE_V,
+                                 self.config.max_pressure_pa, self.config.identity)
+        self._send(self.welcome)
 
     def _refusal(self, hello: p.Hello) -> tuple[p.Refusal, str] | None:
+        """H2's checks, in the document's order: mode, period, watchdog, safe voltages."""
         if hello.mode != self.mode:
             asked = hello.mode.name.lower()
             return p.Refusal.MODE, f'this target runs {self.config.mode}, the bridge asked for {asked}'
         if hello.period_ns != self.rig.period_ns:
             return p.Refusal.PERIOD, (f'this target samples every {self.rig.period_ns} ns, the bridge asked for '
                                       f'{hello.period_ns} ns')
-        if not self.rig.period_ns / 1e6 <= hello.watchdog_ms <= self.config.watchdog_ms:
+        if not (hello.watchdog_ms >= 1 and hello.watchdog_ms * 1_000_000 >= self.rig.period_ns
+                and hello.watchdog_ms <= self.config.watchdog_ms):
             return p.Refusal.WATCHDOG, (f'watchdog {hello.watchdog_ms} ms is outside 1 period..'
                                         f'{self.config.watchdog_ms} ms, the target\'s limit')
-        if not all(0.0 <= v <= 10.0 for v in (hello.safe_voltage_a_v, hello.safe_voltage_b_v)):
-            return p.Refusal.WATCHDOG, 'safe voltages must be within 0..10 V'
+        if not all(MIN_VOLTAGE_V <= v <= MAX_VOLTAGE_V for v in (hello.safe_voltage_a_v, hello.safe_voltage_b_v)):
+            return p.Refusal.SAFE_VOLTAGE, f'safe voltages must be within {MIN_VOLTAGE_V:g}..{MAX_VOLTAGE_V:g} V'
         return None
 
-    def _handle(self, datagram: p.Datagram, addr: Any, k: int) -> str | None:
-        """Take one datagram while a session is open; 'stopped' when the bridge ended it."""
+    def _handle(self, datagram: p.Datagram, addr: Any) -> str | None:
+        """Take one well-formed datagram (the target table of the document); 'stopped' on the bridge's BYE."""
         if isinstance(datagram, p.Hello):
+            if self.peer is not None and addr == self.peer and datagram.session == self.session:
+                self.heard_at = time.monotonic()
             self._hello(datagram, addr)
             return None
-        if getattr(datagram, 'session', None) != self.session or addr != self.peer:
-            if isinstance(datagram, (p.Command, p.Start)):
-                self._send(p.Refuse(p.Refusal.NO_SESSION, p.VERSION, 'no such session'), addr)
-            self.stats['bad_datagrams'] += 1
+        if self.peer is None or getattr(datagram, 'session', None) != self.session or addr != self.peer:
+            if isinstance(datagram, (p.Command, p.Start)):  # S4; a BYE of another session is dropped
+                self._refuse(getattr(datagram, 'session', 0), p.Refusal.NO_SESSION, 'no such session', addr)
             return None
+        self.heard_at = time.monotonic()
         if isinstance(datagram, p.Bye):
             return 'stopped'
         if isinstance(datagram, p.Start):
-            self.started = True
+            self.started = True  # S7: a START after the first is a probe, nothing more
         elif isinstance(datagram, p.Command):
-            self._command(datagram, k)
+            self._command(datagram)
         return None
 
-    def _command(self, c: p.Command, k: int) -> None:
-        if c.answers > k or c.answers <= self.held[0] or not all(0.0 <= v <= 10.0 for v in (c.valve_a_v, c.valve_b_v)):
-            self.stats['stale_commands'] += 1  # repeated, older than the newest, from the future or out of range
+    def _command(self, c: p.Command) -> None:
+        """C1-C4: valid, it is the newest command; else stale."""
+        if c.answers > self.newest_sent or c.answers <= self.held[0] or not all(
+                MIN_VOLTAGE_V <= v <= MAX_VOLTAGE_V for v in (c.valve_a_v, c.valve_b_v)):
+            self.stats['stale_commands'] += 1  # from the future, repeated or older, out of range (or NaN)
             return
         now = time.monotonic()
         self.held = (c.answers, c.valve_a_v, c.valve_b_v, bool(c.flags & p.COMMAND_SAFE_STATE))
@@ -195,47 +238,51 @@ class ReferenceTarget:
         if sent is not None:
             self.latency.add(now - sent)
 
+    def _silent(self) -> bool:
+        """S6: the bridge has sent nothing of the session for the session timeout."""
+        return time.monotonic() - self.heard_at > self.config.session_timeout_s
+
     # --- the session ---------------------------------------------------------------------------
     def serve(self) -> dict[str, Any]:
         """Serve one session to its end; the statistics (also written by the caller)."""
         _timer_slack(1000)
+        end = self._open()
+        if end is None:
+            end = self._lockstep() if self.mode == p.Mode.LOCKSTEP else self._realtime()
+        self.stats['end'] = end
+        return self._close(ENDS[end])
+
+    def _open(self) -> str | None:
+        """IDLE and OPEN: the handshake, then START; how the session ended if it ended before START."""
         while self.peer is None or not self.started:
             got = self._receive(0.5)
-            if got is None:
-                if self.peer is not None and time.monotonic() - self.opened_at > self.config.idle_timeout_s:
-                    self.stats['end'] = 'idle'
-                    return self.finish()
-                continue
-            datagram, addr = got
-            if self.peer is None:
-                if isinstance(datagram, p.Hello):
-                    self._hello(datagram, addr)
-                    self.opened_at = time.monotonic()
-                elif isinstance(datagram, (p.Command, p.Start)):
-                    self._send(p.Refuse(p.Refusal.NO_SESSION, p.VERSION, 'no such session'), addr)
-                    self.stats['bad_datagrams'] += 1
-                else:
-                    self.stats['bad_datagrams'] += 1
-            elif self._handle(datagram, addr, -1) == 'stopped':
-                self.stats['end'] = 'stopped'
-                return self.finish()
-        end = self._lockstep() if self.mode == p.Mode.LOCKSTEP else self._realtime()
-        self.stats['end'] = end
+            if self.peer is not None and self._silent():
+                return 'timeout'
+            if got is not None and self._handle(*got) == 'stopped':
+                return 'stopped'
+        return None
+
+    def _close(self, reason: p.ByeReason) -> dict[str, Any]:
+        """X2-X3: the safe state, then STATS and BYE three times 10 ms apart; the statistics."""
+        self.applied = (-1, *self.safe)
         stats = self.finish()
-        if end == 'finished':
-            summary = p.Stats(self.session, *(int(stats[k]) for k in (
-                'periods', 'commands_applied', 'missed_periods', 'safe_state_periods', 'watchdog_trips',
-                'bad_datagrams', 'stale_commands', 'overruns')),
-                *(round(1e3 * (stats[k] or 0.0)) for k in ('latency_p50_ms', 'latency_p99_ms')))
-            for _ in range(3):
-                self._send(summary)
-                self._send(p.Bye(self.session, p.ByeReason.FINISHED))
+        summary = p.Stats(self.session, *(int(stats[k]) for k in (
+            'periods', 'commands_applied', 'missed_periods', 'safe_state_periods', 'watchdog_trips',
+            'bad_datagrams', 'stale_commands', 'overruns')),
+            *(round(1e3 * (stats[k] or 0.0)) for k in ('latency_p50_ms', 'latency_p99_ms')))
+        for copy in range(COPIES):
+            if copy:
+                time.sleep(COPY_SPACING_S)
+            self._send(summary)
+            self._send(p.Bye(self.session, reason))
         return stats
 
-    def _sample(self) -> None:
+    def _sample(self, time_ns: int | None = None) -> None:
+        """Read the sensors and send the sample; ``time_ns`` since the epoch (R5), default the simulated time."""
         r = self.rig.sample()
-        self._last_sample = (r.index, r.time_ns, r.pressure_a_pa, r.pressure_b_pa, r.supply_pressure_pa,
-                             r.position_m, r.velocity_m_per_s)
+        self._last_sample = (r.index, r.time_ns if time_ns is None else time_ns, r.pressure_a_pa, r.pressure_b_pa,
+                             r.supply_pressure_pa, r.position_m, r.velocity_m_per_s)
+        self.newest_sent = r.index
         self._send_again()
         self.sent_at[r.index] = time.monotonic()
         if len(self.sent_at) > 2000:
@@ -252,9 +299,10 @@ class ReferenceTarget:
             self.status |= p.STATUS_SAFE_STATE | (p.STATUS_WATCHDOG if safe_by_watchdog else 0)
             self.stats['safe_state_periods'] += periods
         p_a, p_b = self._last_sample[2], self._last_sample[3]
-        if p_a > self.config.max_pressure_pa or p_b > self.config.max_pressure_pa:
-            u_a = 0.0 if p_a > self.config.max_pressure_pa else u_a
-            u_b = 0.0 if p_b > self.config.max_pressure_pa else u_b
+        limit = self.config.max_pressure_pa
+        if limit and (p_a > limit or p_b > limit):
+            u_a = 0.0 if p_a > limit else u_a
+            u_b = 0.0 if p_b > limit else u_b
             self.status |= p.STATUS_VENTING
             self.stats['venting_periods'] += periods
         self.applied = (index, u_a, u_b)
@@ -263,80 +311,94 @@ class ReferenceTarget:
 
     def _lockstep(self) -> str:
         self._sample()
-        sent = heard = time.monotonic()
-        while self.rig.index < self.rig.periods:
+        sent = time.monotonic()
+        while self.rig.index < self.periods:
             got = self._receive(RESEND_S - (time.monotonic() - sent))
-            now = time.monotonic()
             if got is None:
-                if now - heard > self.config.idle_timeout_s:
-                    return 'idle'
-                if now - sent >= RESEND_S:
+                if self._silent():
+                    return 'timeout'
+                if time.monotonic() - sent >= RESEND_S:
                     self._send_again()
-                    sent = now
+                    sent = time.monotonic()
                 continue
-            heard = now
-            if self._handle(*got, self.rig.index) == 'stopped':
+            if self._handle(*got) == 'stopped':
                 return 'stopped'
             if self.held[0] == self.rig.index:
                 self._apply(False, 1)
-                if self.rig.index < self.rig.periods:
+                if self.rig.index < self.periods:
                     self._sample()
                     sent = time.monotonic()
         return 'finished'
 
     def _send_again(self) -> None:
-        """Re-send the unanswered sample (the same bytes of measurement: the noise is drawn once)."""
+        """Send the newest sample (again: the same payload, the noise drawn once; a new sequence number)."""
         self._send(p.Sample(self.session, *self._last_sample, self.status, *self.applied))
 
-    def _realtime(self) -> str:
-        self._sample()
+    def _wait_for_sample_0(self) -> str | None:
+        """R1: sample 0, re-sent every RESEND_S until a valid command answers it; how the session ended if it did."""
+        self._sample(0)
         sent = time.monotonic()
-        started = sent
         while not self.fresh:  # sample 0 waits for the whole graph to answer once
             got = self._receive(RESEND_S - (time.monotonic() - sent))
-            if got is not None and self._handle(*got, 0) == 'stopped':
+            if got is not None and self._handle(*got) == 'stopped':
                 return 'stopped'
-            if time.monotonic() - started > self.config.idle_timeout_s:
-                return 'idle'  # the graph never answered sample 0
+            if self._silent():
+                return 'timeout'  # the graph never answered sample 0
             if time.monotonic() - sent >= RESEND_S and not self.fresh:
                 self._send_again()
                 sent = time.monotonic()
-        self.t0 = self.last_valid_at
+        return None
+
+    def _realtime(self) -> str:
+        end = self._wait_for_sample_0()
+        if end is not None:
+            return end
+        self.t0 = self.last_valid_at  # R2: the epoch
         cpu_started, first = time.process_time(), self.rig.index
         period = self.rig.period_s
-        while self.rig.index < self.rig.periods:
+        while self.rig.index < self.periods:
             k = self.rig.index
             deadline = self.t0 + (k + 1) * period
             while (remaining := deadline - time.monotonic()) > 0:
                 # sleep in select to SPIN_S before the deadline, then poll: the tick lands within a few µs
                 got = self._receive(remaining - SPIN_S if remaining > SPIN_S else 0.0)
-                if got is not None and self._handle(*got, k) == 'stopped':
+                if got is not None and self._handle(*got) == 'stopped':
                     return 'stopped'
-            now = time.monotonic()
-            periods = min(max(1, int((now - self.t0) / period) - k), self.rig.periods - k)
-            self.stats['overruns'] += periods - 1
-            if not self.fresh:
-                self.stats['missed_periods'] += 1
-            self.stats['missed_periods'] += periods - 1
-            self.fresh = False
-            stale = now - self.last_valid_at > self.watchdog_s
-            if stale and not self.in_watchdog:
-                self.stats['watchdog_trips'] += 1
-                reaction = (now - self.last_valid_at) * 1e3
-                worst = self.stats['watchdog_reaction_ms_max']
-                self.stats['watchdog_reaction_ms_max'] = reaction if worst is None else max(worst, reaction)
-                if len(self.stats['watchdog_trip_at']) < MAX_TRIPS_LISTED:
-                    # late_ms: how far past its deadline the tick that tripped ran (a loaded machine's share)
-                    self.stats['watchdog_trip_at'].append({'period': k, 'reaction_ms': round(reaction, 3),
-                                                           'late_ms': round((now - deadline) * 1e3, 3)})
-            self.in_watchdog = stale
-            self._apply(stale, periods)
-            if periods > 1:
-                self.status |= p.STATUS_OVERRUN
-            if self.rig.index < self.rig.periods:
-                self._sample()
+            if self._silent():
+                return 'timeout'
+            self._tick(k, deadline)
         self.stats['cpu_ms_per_period'] = (time.process_time() - cpu_started) * 1e3 / max(1, self.rig.index - first)
         return 'finished'
+
+    def _tick(self, k: int, deadline: float) -> None:
+        """The tick after sample k: the periods that passed (R4), the watchdog (W1-W2), the counts, the next sample."""
+        now = time.monotonic()
+        period = self.rig.period_s
+        periods = min(max(1, int((now - self.t0) / period) - k), self.periods - k)
+        self.stats['overruns'] += periods - 1
+        self.stats['missed_periods'] += (0 if self.fresh else 1) + periods - 1
+        self.fresh = False
+        stale = now - self.last_valid_at >= self.watchdog_s
+        if stale and not self.in_watchdog:
+            self._trip(k, now, deadline)
+        self.in_watchdog = stale
+        self._apply(stale, periods)
+        if periods > 1:
+            self.status |= p.STATUS_OVERRUN
+        if self.rig.index < self.periods:
+            # R5: the instant of the tick, whose state the simulator has just computed (at least m periods)
+            self._sample(max(self.rig.index * self.rig.period_ns, round((now - self.t0) * 1e9)))
+
+    def _trip(self, k: int, now: float, deadline: float) -> None:
+        """A watchdog trip (W2) at the tick after sample k: counted, and its reaction listed."""
+        self.stats['watchdog_trips'] += 1
+        reaction = (now - self.last_valid_at) * 1e3
+        worst = self.stats['watchdog_reaction_ms_max']
+        self.stats['watchdog_reaction_ms_max'] = reaction if worst is None else max(worst, reaction)
+        if len(self.stats['watchdog_trip_at']) < MAX_TRIPS_LISTED:
+            # late_ms: how far past its deadline the tick that tripped ran (a loaded machine's share)
+            self.stats['watchdog_trip_at'].append({'period': k, 'reaction_ms': round(reaction, 3),
+                                                   'late_ms': round((now - deadline) * 1e3, 3)})
 
     def finish(self) -> dict[str, Any]:
         """The statistics as JSON-ready values."""
