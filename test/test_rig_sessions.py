@@ -3,6 +3,7 @@ between, the bridge's lifecycle, a target that dies, restarts or goes silent."""
 
 from __future__ import annotations
 
+import contextlib
 import socket
 import threading
 import time
@@ -252,8 +253,10 @@ def test_real_time_over_a_faulty_link_drops_what_is_bad_and_never_trips_the_watc
           f'{target["missed_periods"]} of {target["periods"]}, watchdog trips {target["watchdog_trips"]}; bridge '
           f'lost {link["lost_samples"]}, stale {link["stale_samples"]}, bad {link["bad_datagrams"]}')
     assert target['end'] == 'finished' and target['periods'] == sc.steps
-    # a flipped bit never passes the CRC-32: every corrupted datagram is counted bad, on the side it reached
-    assert target['bad_datagrams'] == to_target['corrupted'] and link['bad_datagrams'] == to_bridge['corrupted']
+    # a flipped bit never passes the CRC-32: every corrupted datagram is counted bad, on the side it reached (at the
+    # target, a corrupted HELLO before the session is in no session's count, N6)
+    assert target['bad_datagrams'] + target['bad_datagrams_outside_session'] == to_target['corrupted']
+    assert link['bad_datagrams'] == to_bridge['corrupted']
     # isolated losses never leave the rig without a valid command for its 50 ms watchdog
     assert target['watchdog_trips'] == 0 and target['safe_state_periods'] == 0
     # a sample lost, corrupted or held back behind the next one leaves a gap; one that comes again or late is dropped
@@ -275,19 +278,23 @@ def test_real_time_over_a_faulty_link_drops_what_is_bad_and_never_trips_the_watc
 
 @needs_install
 def test_a_silent_target_puts_an_error_on_diagnostics_and_the_bridge_stops_with_the_reason(tmp_path: Path) -> None:
-
+    """B6, B9, B4: a target that goes silent mid-session: ERROR on /diagnostics, exit 1, the reason in the
+    statistics; and what the bridge sent the target is what a conforming target acts on: one COMMAND per
+    sample in rising order (no command answering a sample already answered, which a target drops as
+    stale), then BYE; the sentence names the target's watchdog as what keeps the valves safe."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from graph_support import node_and_client
-    from pneumatic_arc_msgs.msg import ValveCommand
+    from pneumatic_arc_msgs.msg import RigSample, ValveCommand
 
-    from pneumatic_arc.nodes.qos import COMMAND_QOS
+    from pneumatic_arc.nodes.qos import BEST_EFFORT_SENSOR_QOS, COMMAND_QOS
 
     path = tmp_path / 'short.yaml'
     path.write_text(SHORT)
     fake = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     fake.bind(('127.0.0.1', 0))
     fake.settimeout(20.0)
+    heard: list[p.Datagram] = []
 
     def target_that_goes_silent() -> None:
         data, addr = fake.recvfrom(2048)
@@ -297,12 +304,21 @@ def test_a_silent_target_puts_an_error_on_diagnostics_and_the_bridge_stops_with_
                              0), addr)
         while not isinstance(p.decode(fake.recvfrom(2048)[0])[1], p.Start):
             pass
-        for k in range(300):  # 0.3 s of samples, then nothing: the target's power is cut
+        fake.setblocking(False)
+        for k in range(300):  # 0.3 s of samples, then nothing: the target's power is cut, its receiver still on
             fake.sendto(p.encode(p.Sample(hello.session, k, k * 1_000_000, 2e5, 3e5, 5.5e5, 0.0, 0.0, 0, -1, 5.0, 5.0),
                                  k + 1), addr)
             time.sleep(0.001)
+            with contextlib.suppress(BlockingIOError):
+                while True:
+                    heard.append(p.decode(fake.recv(2048))[1])
+        fake.settimeout(5.0)
+        with contextlib.suppress(TimeoutError, OSError):
+            while sum(isinstance(d, p.Bye) for d in heard) < 3:
+                heard.append(p.decode(fake.recv(2048))[1])
 
-    threading.Thread(target=target_that_goes_silent, daemon=True).start()
+    listener = threading.Thread(target=target_that_goes_silent, daemon=True)
+    listener.start()
     stats = tmp_path / 'plant.json'
     host, port = fake.getsockname()
     args = ['-p', f'scenario_file:={path}', '-p', 'mode:=realtime', '-p', 'sensor_qos:=best_effort',
@@ -310,8 +326,9 @@ def test_a_silent_target_puts_an_error_on_diagnostics_and_the_bridge_stops_with_
             '-p', 'expected_subscribers:=0',
             '-p', f'stats_file:={stats}']
     with node_and_client('plant_node', args, 'test_silent') as (proc, node):
-        node.create_publisher(ValveCommand, 'valve_a/command', COMMAND_QOS)
-        node.create_publisher(ValveCommand, 'valve_b/command', COMMAND_QOS)
+        pubs = [node.create_publisher(ValveCommand, f'valve_{v}/command', COMMAND_QOS) for v in 'ab']
+        node.create_subscription(RigSample, 'rig/sample', lambda m: [
+            pub.publish(ValveCommand(header=m.header, voltage_v=5.5)) for pub in pubs], BEST_EFFORT_SENSOR_QOS)
         errors: list[str] = []
         node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: errors.extend(
             s.message for s in m.status if s.name == 'plant_node' and s.level == b'\x02'), 10)
@@ -321,9 +338,14 @@ def test_a_silent_target_puts_an_error_on_diagnostics_and_the_bridge_stops_with_
         for _ in range(20):
             rclpy.spin_once(node, timeout_sec=0.02)
         assert proc.poll() == 1
+    listener.join(timeout=10)
     fake.close()
     assert any('has been silent for' in e for e in errors), errors
-    assert 'has been silent for 0.5 s' in strict.loads(stats.read_text())['failure']
+    failure = strict.loads(stats.read_text())['failure']
+    assert 'has been silent for 0.5 s' in failure and 'its watchdog holds both valves in the safe state' in failure
+    answers = [d.answers for d in heard if isinstance(d, p.Command)]
+    assert len(answers) > 100 and answers == sorted(set(answers))
+    assert [type(d) for d in heard[-3:]] == [p.Bye] * 3 and heard[-1].reason == p.ByeReason.STOPPED
 
 
 @needs_install
@@ -382,3 +404,28 @@ def test_a_lockstep_bridge_deactivated_holds_the_safe_state_for_a_period_and_cou
     stats = json.loads(stats_file.read_text())
     assert stats['safe_state_periods'] == len({m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
                                                for m in shown_safe}) >= 1
+
+
+@needs_install
+def test_a_target_that_runs_until_bye_puts_its_stats_in_the_session_and_the_bag(tmp_path: Path) -> None:
+    """R6, B3, B8, B10: a target whose WELCOME says 0 periods (``rig-target --until-bye``) runs until the bridge
+    ends the session; the bridge publishes the scenario's steps only, ends the session with BYE once it has
+    answered the last, and the target's STATS reach the session's JSON (``link``) and the bag."""
+    from pneumatic_arc.bag import reader as bag_reader
+    from pneumatic_arc.experiment import session
+
+    sc = _session_scenario(tmp_path, duration_s=0.8)
+    with target_process(sc.path, mode='lockstep', stats=tmp_path / 'target.json', extra=('--until-bye',)) as (
+            proc, address):
+        result = session.run_session(sc, 'arc', tmp_path / 'bag', compose=True, quiet=True,
+                                     plant_overrides={'backend': 'udp', 'rig_address': f'udp://{address[0]}:{address[1]}'})
+        assert proc.wait(timeout=10) == 0
+    target = strict.loads((tmp_path / 'target.json').read_text())
+    assert result.stats['rig']['periods'] == 0 and target['end'] == 'stopped'
+    theirs = result.stats['link']['extra']['target']
+    assert {k: theirs[k] for k in ('periods', 'commands_applied', 'bad_datagrams')} == {
+        k: target[k] for k in ('periods', 'commands_applied', 'bad_datagrams')}
+    assert target['commands_applied'] == sc.steps
+    recorded = bag_reader.read(result.bag)
+    assert len(recorded.data['time_s']) == sc.steps
+    assert strict.loads(recorded.custom_data['rig'])['statistics']['link']['extra']['target'] == theirs

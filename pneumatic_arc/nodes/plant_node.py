@@ -93,6 +93,8 @@ class PlantNode(LifecycleNode):
         """Asked to stop (:meth:`request_stop`): every sample is answered with the safe state until one shows it."""
         self._safe_from = -1
         """Stopping: the first sample answered with the safe state (a later sample shows the rig held it)."""
+        self._ending = False
+        """The bridge has ended the session (:meth:`_end`) and waits for the rig's account of it."""
         self.failure: str | None = None
         self.exit_status = 0
         self.interlock = Interlock(cfg.max_pressure_b_pa, cfg.overpressure_margin_pa, interlock_bit=INTERLOCK,
@@ -231,6 +233,8 @@ class PlantNode(LifecycleNode):
             self.truth.flush()
         if backend is not None:
             backend.close()  # joins the backend's thread: not under the lock that thread may be waiting for
+            if self.link_stats is None:  # however the node ends, its statistics carry the link's
+                self.link_stats = dataclasses.asdict(backend.link)
         self._flush()
 
     # --- samples in: the period's publications ----------------------------------------------------
@@ -247,9 +251,10 @@ class PlantNode(LifecycleNode):
         while (reading := backend.read()) is not None:
             self._on_reading(reading)
         if backend.failure is not None and not self.finished:
+            # nothing more to the rig but the end of the session (BYE, at close): a command now would answer a
+            # sample answered already; the sentence says what keeps the valves safe
             self.failure = backend.failure
-            self.get_logger().error(f'{backend.failure}; both valves commanded to the safe state')
-            self._write_safe()
+            self.get_logger().error(f'{backend.failure}; ending the session')
             self.exit_status = 1
             self.diagnostics.publish_now()  # ERROR: the rig link is lost
             self._finish()
@@ -257,6 +262,8 @@ class PlantNode(LifecycleNode):
             self._finish()
 
     def _on_reading(self, r: Reading) -> None:
+        if r.index >= self.steps or self._ending:
+            return  # past the session's length (a rig that runs until BYE), or the session is ending: not published
         now = time.monotonic()
         skipped = r.index - self.k - 1
         if self.k >= 0:
@@ -293,7 +300,7 @@ class PlantNode(LifecycleNode):
             self.truth.add(ns, (t.pressure_a_pa, t.pressure_b_pa, t.supply_pressure_pa, t.position_m,
                                 t.velocity_m_per_s, t.temperature_b_k))
         if self.stopping and 0 <= self._safe_from < r.index:
-            self._finish()  # this sample reports the safe state held over the period before it: the last one
+            self._end()  # this sample reports the safe state held over the period before it: the last one
 
     def _publish(self) -> None:
         """Queue the sample's messages; they go out by :meth:`_flush`, after the lock is released."""
@@ -369,6 +376,8 @@ class PlantNode(LifecycleNode):
         if k >= self.steps - 1 and not safe and not self.finished:
             if self.cfg.backend == 'sim':
                 self._finish()
+            elif self.info is not None and self.info.periods == 0:
+                self._end()  # a rig that runs until BYE: the bridge ends the session and takes the rig's account
             elif self._last_answered_at is None:
                 # a remote rig ends the session itself (its statistics, then BYE); wait a moment for it
                 self._last_answered_at = time.monotonic()
@@ -454,6 +463,19 @@ class PlantNode(LifecycleNode):
                         self._safe_from = self.k
                         self._answer_safe(self.k)
         self._after()
+
+    def _end(self) -> None:
+        """End the session from the bridge's side: the backend's BYE, then :meth:`_finish` once the rig has
+        given its account (``backend.finished``, seen by :meth:`_pump`)."""
+        if self._ending or self.finished:
+            return
+        self._ending = True
+        if self.backend is None:
+            self._finish()
+            return
+        self.backend.end()
+        if self.backend.finished:
+            self._finish()
 
     @property
     def finished_at_s(self) -> float:

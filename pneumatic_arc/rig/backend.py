@@ -7,6 +7,7 @@ the safe state on stale commands, the over-pressure interlock, /diagnostics. A b
 - ``start``: lets the rig sample (activate);
 - ``read``: hands over the next sample, if one has come (never blocks);
 - ``write``: sends both valve voltages answering a sample, or the safe state;
+- ``end``: ends the session from the bridge's side and collects the rig's own account of it;
 - ``close``: ends the session and releases the rig (cleanup).
 
 How the node learns that a sample is there, one of three ways:
@@ -158,6 +159,11 @@ class Backend(ABC):
     @abstractmethod
     def write(self, index: int, valve_a_v: float, valve_b_v: float, *, safe: bool = False) -> None:
         """Both valve voltages answering sample ``index``; ``safe``: this is the safe state."""
+
+    def end(self) -> None:
+        """End the session from the bridge's side (its last step answered, or a stop): ``finished`` once the rig
+        has given its account of the session (at once for a rig that has none to give)."""
+        self.finished = True
 
     @abstractmethod
     def close(self) -> None:
