@@ -345,7 +345,8 @@ def test_a_silent_target_puts_an_error_on_diagnostics_and_the_bridge_stops_with_
     assert 'has been silent for 0.5 s' in failure and 'its watchdog holds both valves in the safe state' in failure
     answers = [d.answers for d in heard if isinstance(d, p.Command)]
     assert len(answers) > 100 and answers == sorted(set(answers))
-    assert [type(d) for d in heard[-3:]] == [p.Bye] * 3 and heard[-1].reason == p.ByeReason.STOPPED
+    byes = heard[-3:]
+    assert all(isinstance(d, p.Bye) and d.reason == p.ByeReason.STOPPED for d in byes), byes
 
 
 @needs_install

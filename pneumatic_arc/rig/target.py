@@ -314,9 +314,9 @@ class ReferenceTarget:
         sent = time.monotonic()
         while self.rig.index < self.periods:
             got = self._receive(RESEND_S - (time.monotonic() - sent))
+            if self._silent():
+                return 'timeout'
             if got is None:
-                if self._silent():
-                    return 'timeout'
                 if time.monotonic() - sent >= RESEND_S:
                     self._send_again()
                     sent = time.monotonic()

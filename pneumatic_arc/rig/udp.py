@@ -126,6 +126,7 @@ class UdpBackend(Backend):
             try:
                 _, reply = p.decode(bytes(buffer[:n]), p.TO_BRIDGE)
             except p.VersionError as exc:
+                self.link.bad_datagrams += 1
                 raise RigError(self._version_sentence(exc.version)) from None
             except p.ProtocolError:
                 self.link.bad_datagrams += 1
@@ -221,7 +222,7 @@ class UdpBackend(Backend):
 
     def _fail(self, sentence: str) -> None:
         """B9: the link is lost for good (the first reason counts); the node ends the session."""
-        if self.failure is None and not self.finished and self._ending_at is None:
+        if self.failure is None and not self.finished and self._ending_at is None and self._bye_at is None:
             self.failure = sentence
 
     def _housekeeping(self, now: float) -> None:
