@@ -28,9 +28,9 @@ BOUND_S = 2.5
 """Every node gone this long after the signal: the session kills what is left at STOP_BOUND_S (2 s)."""
 
 
-def _scenario(tmp_path: Path, duration_s: float = 4.0) -> Path:
+def _scenario(tmp_path: Path, duration_s: float = 3.0) -> Path:
     path = tmp_path / 'supervised.yaml'
-    path.write_text(SHORT.replace('duration: 1.2', f'duration: {duration_s}').replace('end_s: 1.1', 'end_s: 3.5'))
+    path.write_text(SHORT.replace('duration: 1.2', f'duration: {duration_s}').replace('end_s: 1.1', 'end_s: 2.8'))
     return path
 
 
@@ -79,7 +79,7 @@ def _stop_a_session(tmp_path: Path, sig: signal.Signals, mode: str, compose: boo
             '--mode', mode, *(['--compose'] if compose else [])]
     cli = start_cli(args)
     try:
-        wait_for_progress(bag, rows=300)
+        wait_for_progress(bag, rows=200)
         time.sleep(random.Random(seed).uniform(0.0, 0.8))
         nodes = children_of(cli.pid)
         assert nodes, 'the session has no node processes'
@@ -110,7 +110,7 @@ def _assert_partial_and_safe(bag: Path) -> None:
     assert int(rec.data['rig_status'][last]) & STATUS_SAFE_STATE
 
 
-CAUGHT = [  # (signal, mode, composed): every stop signal, each mode and layout at least once
+CAUGHT = [  # (signal, mode, composed): every stop signal, each mode and layout at least once; Ctrl-C twice
     (signal.SIGINT, 'lockstep', False),
     (signal.SIGTERM, 'realtime', True),
     (signal.SIGHUP, 'lockstep', True),
@@ -122,7 +122,9 @@ CAUGHT = [  # (signal, mode, composed): every stop signal, each mode and layout 
                                                                  for s, m, c in CAUGHT])
 def test_a_stop_signal_ends_every_node_closes_the_bag_partial_and_leaves_the_valves_safe(
         tmp_path: Path, sig: signal.Signals, mode: str, compose: bool) -> None:
-    cli, bag, _, err = _stop_a_session(tmp_path, sig, mode, compose, seed=int(sig))
+    # a second Ctrl-C 50 ms after the first (a user who hits it twice) must not cut the stop short
+    again = 0.05 if sig == signal.SIGINT else None
+    cli, bag, _, err = _stop_a_session(tmp_path, sig, mode, compose, seed=int(sig), second_after_s=again)
     assert cli.returncode == 128 + sig
     assert f'stopped by {sig.name}: every node stopped; the bag is kept at {bag} (partial)' in err  # none killed
     _assert_partial_and_safe(bag)
@@ -133,13 +135,6 @@ def test_a_stop_signal_ends_every_node_closes_the_bag_partial_and_leaves_the_val
 def test_a_killed_session_still_stops_every_node_and_closes_the_bag(tmp_path: Path, mode: str, compose: bool) -> None:
     cli, bag, _, _ = _stop_a_session(tmp_path, signal.SIGKILL, mode, compose, seed=9 + int(compose))
     assert cli.returncode == -signal.SIGKILL
-    _assert_partial_and_safe(bag)
-
-
-def test_a_second_ctrl_c_still_closes_the_bag_and_names_it(tmp_path: Path) -> None:
-    cli, bag, _, err = _stop_a_session(tmp_path, signal.SIGINT, 'lockstep', False, seed=2, second_after_s=0.05)
-    assert cli.returncode == 130
-    assert f'the bag is kept at {bag} (partial)' in err
     _assert_partial_and_safe(bag)
 
 
