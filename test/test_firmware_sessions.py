@@ -181,6 +181,19 @@ def test_real_time_over_a_faulty_link_drops_what_is_bad_and_never_trips_the_watc
     _evaluate(tmp_path / 'bag')
 
 
+@needs_install
+def test_a_hello_the_target_refuses_stops_the_session_with_the_targets_sentence(tmp_path: Path) -> None:
+    """H2 and H5 end to end: the bridge asks for 1 ms, this target samples every 2 ms."""
+    scenario = short_file(tmp_path, 1.2)
+    with target_process('--mode', 'realtime', '--period-ns', '2000000') as (proc, address):
+        done = subprocess.run([sys.executable, '-m', 'pneumatic_arc.cli', 'experiment', str(scenario), '--controller',
+                               'arc', '--mode', 'realtime', '--rig', f'udp://{address[0]}:{address[1]}', '--bag',
+                               str(tmp_path / 'bag'), '--quiet'], cwd=ROOT, capture_output=True, text=True, timeout=120)
+        assert proc.poll() is None   # it opened nothing and serves on
+    assert done.returncode != 0
+    assert 'this target samples every 2000000 ns' in done.stderr, done.stderr[-2000:]
+
+
 @pytest.mark.parametrize(('args', 'says'), [
     (['--watchdog-ms', '0'], '--watchdog-ms takes an integer within 1..1000 ms'),
     (['--period-ns', '1000000', '--watchdog-ms', '1', '--period-ns', '2000000'], 'at least one period'),
