@@ -108,6 +108,13 @@ static uint64_t get_u64(const uint8_t *p)
     return (uint64_t)get_u32(p) | ((uint64_t)get_u32(p + 4) << 32);
 }
 
+/* i32, two's complement, without relying on the conversion of an out-of-range unsigned value */
+static int32_t get_i32(const uint8_t *p)
+{
+    uint32_t u = get_u32(p);
+    return u <= 0x7FFFFFFFu ? (int32_t)u : -(int32_t)(~u) - 1;
+}
+
 static double get_f64(const uint8_t *p)
 {
     uint64_t bits = get_u64(p);
@@ -142,6 +149,36 @@ static int side_receives(parc_side side, uint8_t type)
 
 /* --- payloads: one function per type and direction, offsets from the document's tables --------- */
 
+static void encode_sample(const parc_sample *s, uint8_t *b)
+{
+    put_u32(b + 16, s->index);
+    put_u64(b + 20, s->target_time_ns);
+    put_f64(b + 28, s->pressure_a_pa);
+    put_f64(b + 36, s->pressure_b_pa);
+    put_f64(b + 44, s->supply_pressure_pa);
+    put_f64(b + 52, s->position_m);
+    put_f64(b + 60, s->velocity_m_per_s);
+    put_u32(b + 68, s->status);
+    put_u32(b + 72, (uint32_t)s->applied_index);
+    put_f64(b + 76, s->applied_valve_a_v);
+    put_f64(b + 84, s->applied_valve_b_v);
+}
+
+static void decode_sample(const uint8_t *b, parc_sample *s)
+{
+    s->index = get_u32(b + 16);
+    s->target_time_ns = get_u64(b + 20);
+    s->pressure_a_pa = get_f64(b + 28);
+    s->pressure_b_pa = get_f64(b + 36);
+    s->supply_pressure_pa = get_f64(b + 44);
+    s->position_m = get_f64(b + 52);
+    s->velocity_m_per_s = get_f64(b + 60);
+    s->status = get_u32(b + 68);
+    s->applied_index = get_i32(b + 72);
+    s->applied_valve_a_v = get_f64(b + 76);
+    s->applied_valve_b_v = get_f64(b + 84);
+}
+
 static void encode_payload(const parc_msg *m, uint8_t *b)
 {
     switch (m->type) {
@@ -166,21 +203,9 @@ static void encode_payload(const parc_msg *m, uint8_t *b)
         put_u16(b + 18, m->u.refuse.target_version);
         memcpy(b + 20, m->u.refuse.text, PARC_TEXT_SIZE);
         break;
-    case PARC_SAMPLE: {
-        const parc_sample *s = &m->u.sample;
-        put_u32(b + 16, s->index);
-        put_u64(b + 20, s->target_time_ns);
-        put_f64(b + 28, s->pressure_a_pa);
-        put_f64(b + 36, s->pressure_b_pa);
-        put_f64(b + 44, s->supply_pressure_pa);
-        put_f64(b + 52, s->position_m);
-        put_f64(b + 60, s->velocity_m_per_s);
-        put_u32(b + 68, s->status);
-        put_u32(b + 72, (uint32_t)s->applied_index);
-        put_f64(b + 76, s->applied_valve_a_v);
-        put_f64(b + 84, s->applied_valve_b_v);
+    case PARC_SAMPLE:
+        encode_sample(&m->u.sample, b);
         break;
-    }
     case PARC_COMMAND:
         put_u32(b + 16, m->u.command.answers);
         put_f64(b + 20, m->u.command.valve_a_v);
@@ -229,21 +254,9 @@ static void decode_payload(const uint8_t *b, parc_msg *m)
         m->u.refuse.target_version = get_u16(b + 18);
         memcpy(m->u.refuse.text, b + 20, PARC_TEXT_SIZE);
         break;
-    case PARC_SAMPLE: {
-        parc_sample *s = &m->u.sample;
-        s->index = get_u32(b + 16);
-        s->target_time_ns = get_u64(b + 20);
-        s->pressure_a_pa = get_f64(b + 28);
-        s->pressure_b_pa = get_f64(b + 36);
-        s->supply_pressure_pa = get_f64(b + 44);
-        s->position_m = get_f64(b + 52);
-        s->velocity_m_per_s = get_f64(b + 60);
-        s->status = get_u32(b + 68);
-        s->applied_index = (int32_t)get_u32(b + 72);
-        s->applied_valve_a_v = get_f64(b + 76);
-        s->applied_valve_b_v = get_f64(b + 84);
+    case PARC_SAMPLE:
+        decode_sample(b, &m->u.sample);
         break;
-    }
     case PARC_COMMAND:
         m->u.command.answers = get_u32(b + 16);
         m->u.command.valve_a_v = get_f64(b + 20);
