@@ -98,7 +98,7 @@ def serve(name: str, command: list[str], out: Path, scenario: Path, seconds: flo
         listening.wait(timeout=120)
         if target.poll() is not None:
             sys.exit(f'firmware_aims: the {name} target did not start (exit {target.returncode}).')
-        if name == 'python_target':
+        if name.startswith('python_target'):
             threading.Timer(8.0, running.set).start()   # about the composed session's start-up
         result = _experiment(scenario, port, out / f'bag_{name}', seconds, session_priority)
         (out / f'{name}_session.json').write_text(json.dumps(result, indent=1))
@@ -143,11 +143,11 @@ def main() -> None:
     session_at = args.session_priority or 'SCHED_OTHER'
     print(f'firmware aims: {args.seconds:g} s composed real-time sessions (ARC) at 1 kHz, targets and bare loop at '
           f'SCHED_FIFO {args.priority}, session at {session_at}; files in {out}', flush=True)
-    for _ in range(args.repeat):
+    for run in range(1, args.repeat + 1):
         if args.only in (None, 'c'):
             print(f'load before the C target: {_load()}', flush=True)
-            c = serve('c_target', [str(BUILD / 'parc-target'), '--mode', 'realtime'], out, scenario, args.seconds,
-                      args.priority, args.session_priority)
+            command = [str(BUILD / 'parc-target'), '--mode', 'realtime']
+            c = serve(f'c_target_{run}', command, out, scenario, args.seconds, args.priority, args.session_priority)
             bare = c['bare']
             print(f'C target: {_missed(c)}; tick lateness p50 {c["lateness_p50_us"]:.0f} us, p99 '
                   f'{c["lateness_p99_us"]:.0f} us, max {c["lateness_max_us"]:.0f} us over {c["ticks"]} ticks')
@@ -158,8 +158,9 @@ def main() -> None:
                   flush=True)
         if args.only in (None, 'python'):
             print(f'load before the Python target: {_load()}', flush=True)
-            py = serve('python_target', [sys.executable, '-m', 'pneumatic_arc.cli', 'rig-target', str(scenario)], out,
-                       scenario, args.seconds, args.priority, args.session_priority)
+            command = [sys.executable, '-m', 'pneumatic_arc.cli', 'rig-target', str(scenario)]
+            py = serve(f'python_target_{run}', command, out, scenario, args.seconds, args.priority,
+                       args.session_priority)
             bare = py['bare']
             print(f'Python target: {_missed(py)}; bare loop beside it: p99 {bare.get("lateness_p99_us", 0):.0f} us, '
                   f'max {bare.get("lateness_max_us", 0):.0f} us', flush=True)
