@@ -51,15 +51,18 @@ def _the_targets_stats_reached_the_bag(result: dict[str, Any], target: dict[str,
 
 
 @needs_install
-def test_lockstep_session_runs_its_n_periods_to_bye_0_and_evaluate_reads_the_bag(tmp_path: Path) -> None:
+@pytest.mark.parametrize('until_bye', [False, True], ids=['n_periods', 'until_bye'])
+def test_lockstep_session_runs_to_its_end_and_evaluate_reads_the_bag(tmp_path: Path, until_bye: bool) -> None:
+    """N periods: the target ends with BYE 0 after the answer to sample N - 1 (L4). N = 0: the bridge
+    ends with BYE 1 after its last step (B8), and the target's last sample is the one after it (N1)."""
     scenario = short_file(tmp_path, 1.2)
     steps = int(1.2 * STEPS_PER_S)
-    with target_process('--mode', 'lockstep', '--periods', str(steps), '--stats', str(tmp_path / 't.json')) as (
-            proc, address):
+    with target_process('--mode', 'lockstep', '--periods', '0' if until_bye else str(steps), '--stats',
+                        str(tmp_path / 't.json')) as (proc, address):
         result = _experiment(scenario, address, tmp_path / 'bag')
         assert proc.wait(timeout=10) == 0
     target = _stats(tmp_path / 't.json')
-    assert target['end'] == 'finished' and target['mode'] == 'lockstep'
+    assert target['end'] == ('stopped' if until_bye else 'finished') and target['mode'] == 'lockstep'
     assert target['periods'] == target['commands_applied'] == steps
     # the bridge never sent it a datagram that fails F1-F9, in the session or out of it
     assert target['bad_datagrams'] == target['bad_datagrams_outside_session'] == 0
@@ -72,18 +75,19 @@ def test_lockstep_session_runs_its_n_periods_to_bye_0_and_evaluate_reads_the_bag
 
 @needs_install
 @pytest.mark.slow
-def test_real_time_composed_session_runs_until_the_bridges_bye(tmp_path: Path) -> None:
+def test_real_time_composed_session_runs_its_n_periods(tmp_path: Path) -> None:
+    """WELCOME's N is the scenario's steps: an overrun that skips the bridge's last step cannot leave it
+    waiting for a sample that never comes (with N = 0 it would wait with no bound)."""
     scenario = short_file(tmp_path, 3.0, motion_end_s=2.5)
     steps = int(3.0 * STEPS_PER_S)
-    with target_process('--mode', 'realtime', '--stats', str(tmp_path / 't.json')) as (proc, address):
+    with target_process('--mode', 'realtime', '--periods', str(steps), '--stats', str(tmp_path / 't.json')) as (
+            proc, address):
         result = _experiment(scenario, address, tmp_path / 'bag', '--mode', 'realtime', '--compose')
         assert proc.wait(timeout=10) == 0
     target = _stats(tmp_path / 't.json')
     print(f'real time against the C target: {target["missed_periods"]} of {target["periods"]} periods without a '
           f'fresh command, {target["watchdog_trips"]} watchdog trips, tick lateness p99 {target["lateness_p99_us"]} us')
-    # WELCOME's N is 0: the bridge ran the scenario's steps and ended the session with BYE 1 (R6, B8)
-    assert target['end'] == 'stopped' and target['mode'] == 'realtime'
-    assert steps - 1 <= target['periods'] <= steps + 1000   # N1: the last tick, its sample the bridge's last step
+    assert target['end'] == 'finished' and target['mode'] == 'realtime' and target['periods'] == steps
     assert target['ticks'] == target['periods'] - target['overruns']   # each tick's lateness is counted
     assert target['commands_applied'] >= 0.5 * target['periods']   # at the default scheduler on a shared machine
     _the_targets_stats_reached_the_bag(result, target)
