@@ -10,7 +10,8 @@
   The session ends when the bridge has run the scenario's periods: the recorder closes its bag and
   exits, and the launch shuts the other nodes down (Ctrl-C ends it earlier; the bag stays readable).
   Every node has stop_with_parent: however ros2 launch ends (SIGKILL included), its nodes stop with it,
-  the bridge leaving the valves in the safe state.
+  the bridge leaving the valves in the safe state. Every node has use_sim_time: its clock is the session's,
+  the /clock the bridge publishes, so the header stamps (session time) and the nodes' clocks agree.
   `pneumatic-arc evaluate BAG` reads the bag.
 
   composed:=true runs the same nodes in one process (composed_session, as the compose option of `experiment`),
@@ -35,6 +36,7 @@
     <param name="scenario_file" value="$(var scenario)"/>
     <param name="sensor_qos" value="$(var stream_qos)"/>
     <param name="stop_with_parent" value="true"/>
+    <param name="use_sim_time" value="true"/>
     <param name="command_qos" value="$(var stream_qos)"/>
     <param name="bag_path" value="$(var bag)"/>
     <param name="controller" value="$(var controller)"/>
@@ -51,6 +53,7 @@
       <param name="scenario_file" value="$(var scenario)"/>
       <param name="sensor_qos" value="$(var stream_qos)"/>
       <param name="stop_with_parent" value="true"/>
+      <param name="use_sim_time" value="true"/>
       <param name="command_qos" value="$(var stream_qos)"/>
       <param name="bag_path" value="$(var bag)"/>
       <param name="controller" value="$(var controller)"/>
@@ -62,11 +65,13 @@
       <param name="scenario_file" value="$(var scenario)"/>
       <param name="sensor_qos" value="$(var stream_qos)"/>
       <param name="stop_with_parent" value="true"/>
+      <param name="use_sim_time" value="true"/>
     </node>
     <node pkg="pneumatic_arc" exec="trajectory_node" name="trajectory_node" output="screen">
       <param name="scenario_file" value="$(var scenario)"/>
       <param name="sensor_qos" value="$(var stream_qos)"/>
       <param name="stop_with_parent" value="true"/>
+      <param name="use_sim_time" value="true"/>
       <param name="command_qos" value="$(var stream_qos)"/>
     </node>
     <node pkg="pneumatic_arc" exec="$(var controller)_node" name="$(var controller)_node" output="screen">
@@ -74,12 +79,14 @@
       <param name="scenario_file" value="$(var scenario)"/>
       <param name="sensor_qos" value="$(var stream_qos)"/>
       <param name="stop_with_parent" value="true"/>
+      <param name="use_sim_time" value="true"/>
       <param name="command_qos" value="$(var stream_qos)"/>
     </node>
     <node pkg="pneumatic_arc" exec="plant_node" name="plant_node" output="screen">
       <param name="scenario_file" value="$(var scenario)"/>
       <param name="sensor_qos" value="$(var stream_qos)"/>
       <param name="stop_with_parent" value="true"/>
+      <param name="use_sim_time" value="true"/>
       <param name="command_qos" value="$(var stream_qos)"/>
       <param name="mode" value="$(var mode)"/>
       <param name="backend" value="$(var backend)"/>

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import subprocess
 import time
 from collections.abc import Callable
@@ -69,26 +70,62 @@ def test_lockstep_session_equals_the_in_process_run(short_scenario: scenario.Sce
 
 
 @needs_install
-def test_clock_goes_out_only_while_someone_listens(short_scenario: scenario.Scenario, tmp_path: Path) -> None:
-    """/clock at clock_rate_hz (100 Hz of simulated time) to a listener matched before the periods
-    start, and none in a session nobody listens to (plant_node looks every 50 ms)."""
+@pytest.mark.parametrize(('mode', 'compose'), [('lockstep', False), ('realtime', True)])
+def test_every_node_keeps_session_time_as_its_clock(tmp_path: Path, mode: str, compose: bool) -> None:
+    """Every node of a session runs on /clock (use_sim_time), which the bridge publishes at clock_rate_hz
+    (100 Hz of session time): /clock goes out at every tick in order, each node's /diagnostics is stamped
+    in session time as the samples are (not wall time), and the bag says where session time sat on the
+    wall clock."""
+    import time
+
+    from diagnostic_msgs.msg import DiagnosticArray
+    from pneumatic_arc_msgs.msg import RigSample
     from rosgraph_msgs.msg import Clock
 
-    unheard = session.run_session(short_scenario, 'pid', tmp_path / 'unheard', compose=True, quiet=True)
-    assert unheard.stats['clock_messages'] == 0
-    stamps: list[int] = []
+    from pneumatic_arc.nodes.qos import BEST_EFFORT_SENSOR_QOS
+
+    path = short_file(tmp_path, 3.0, motion_end_s=2.5)
+    sc = scenario.load(path)
+    clock: list[int] = []
+    samples: list[int] = []
+    statuses: dict[str, list[int]] = {}
+
+    def listen(node: Any) -> None:
+        node.create_subscription(Clock, '/clock', lambda m: clock.append(m.clock.sec * 10**9 + m.clock.nanosec),
+                                 BEST_EFFORT_SENSOR_QOS)  # as rclpy's own clock subscription: either publisher
+        node.create_subscription(RigSample, 'rig/sample', lambda m: samples.append(
+            m.header.stamp.sec * 10**9 + m.header.stamp.nanosec), BEST_EFFORT_SENSOR_QOS)
+        node.create_subscription(DiagnosticArray, '/diagnostics', on_status, 100)
+
+    def on_status(m: Any) -> None:
+        for status in m.status:
+            statuses.setdefault(status.name, []).append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)
+
+    wall_before = time.time_ns()
     result = session_heard(
-        lambda domain: session.run_session(short_scenario, 'pid', tmp_path / 'heard', compose=True, quiet=True,
+        lambda domain: session.run_session(sc, 'arc', tmp_path / 'bag', mode=mode, compose=compose, quiet=True,
                                            domain_id=domain, plant_overrides={'expected_subscribers': '3'}),
-        'test_clock', lambda node: node.create_subscription(
-            Clock, '/clock', lambda m: stamps.append(m.clock.sec * 10**9 + m.clock.nanosec), 1000))
+        'test_clock', listen)
     assert isinstance(result, session.SessionResult)
-    steps_per_tick = 10  # 1 kHz control, 100 Hz clock
-    assert len(stamps) >= short_scenario.steps // steps_per_tick // 2, len(stamps)
-    assert result.stats['clock_messages'] >= len(stamps)
-    period_ns = round(1e9 / short_scenario.control_rate_hz)
-    assert all(ns % (steps_per_tick * period_ns) == 0 for ns in stamps)
-    assert np.all(np.diff(stamps) == steps_per_tick * period_ns)  # every tick, in order, from the first heard
+    period_ns = round(1e9 / sc.control_rate_hz)
+    tick_ns = 10 * period_ns  # 1 kHz control, 100 Hz clock
+    assert clock and all(ns % tick_ns == 0 for ns in clock)
+    if mode == 'lockstep':  # every tick from the first one after the listeners matched (looked at every 50 ms)
+        assert result.stats['clock_messages'] >= 0.8 * sc.steps // 10
+        assert np.all(np.isin(np.diff(clock), (0, tick_ns)))  # a re-sent step's tick goes again
+    else:  # in order; a tick whose period an overrun skipped is not sent
+        assert np.all(np.diff(clock) >= 0)
+    last_sample_ns = max(samples)
+    chain = ('plant_node', 'kalman_node', 'trajectory_node', 'arc_node')
+    for node in chain:
+        stamps = statuses.get(node, [])
+        assert stamps, (node, sorted(statuses))
+        # session time, as the samples: 0 before the first /clock, never past the last sample's stamp
+        assert all(0 <= ns <= last_sample_ns for ns in stamps), (node, stamps, last_sample_ns)
+    assert max(max(statuses[n]) for n in chain) > 0  # the clocks moved with /clock during the session
+    anchor = json.loads(bag_reader.read(result.bag).custom_data['wall_clock_at_sample_ns'])
+    assert anchor['stamp_ns'] == 0
+    assert wall_before < anchor['wall_ns'] < time.time_ns()
 
 
 @needs_install

@@ -58,23 +58,24 @@ def test_an_event_goes_to_the_first_period_its_node_published_after_it() -> None
     # set between command 4 and 5, heard before command 5 (the usual order): it waits for command 5
     early = event_cdr('/arc_node', sent_ns[4] + 1000, changed={'k_p_per_s': 80.0})
     assert event_origin(early) == (sent_ns[4] + 1000, '/arc_node')
-    assert times.arrived(early, [command]) == []
+    assert times.arrived(early, [command], sent_ns[4] + 1000) == []
     assert times.sent(estimates, 5 * PERIOD_NS, sent_ns[5]) == []  # another node's message places nothing
     assert times.sent(command, 5 * PERIOD_NS, sent_ns[5]) == [(5 * PERIOD_NS, early)]
-    # heard late, after commands 6..9 were recorded: placed at once, at the first command after its stamp
+    # heard late, after commands 6..9 were recorded: placed at once, at the first command published after it
     for k in range(6, 10):
         times.sent(command, k * PERIOD_NS, sent_ns[k])
     late = event_cdr('/arc_node', sent_ns[7] + 5, changed={'k_s1_pa_per_s': 1e5})
-    assert times.arrived(late, [command]) == [(8 * PERIOD_NS, late)]
+    assert times.arrived(late, [command], sent_ns[7] + 5) == [(8 * PERIOD_NS, late)]
     # a node without a timing topic (ros2 param on the recorder itself): the newest period recorded
-    assert times.arrived(event_cdr('/recorder_node', WALL_NS, changed={'x': 1}), []) == [
+    assert times.arrived(event_cdr('/recorder_node', WALL_NS, changed={'x': 1}), [], WALL_NS) == [
         (9 * PERIOD_NS, event_cdr('/recorder_node', WALL_NS, changed={'x': 1}))]
-    # a node on sim time stamps session time: taken as it is
+    # a node on sim time stamps the event with the /clock it last heard (here period 3): the time it was
+    # published places it, at the first period the change acts on
     sim = event_cdr('/arc_node', 3 * PERIOD_NS, changed={'eta_pa': 50.0})
-    assert times.arrived(sim, [command]) == [(3 * PERIOD_NS, sim)]
+    assert times.arrived(sim, [command], sent_ns[8] + 7) == [(9 * PERIOD_NS, sim)]
     # the session ends before the node publishes again: one period after its last message
     last = event_cdr('/arc_node', sent_ns[9] + 1, changed={'eta_pa': 60.0})
-    assert times.arrived(last, [command]) == []
+    assert times.arrived(last, [command], sent_ns[9] + 1) == []
     assert times.close() == [(10 * PERIOD_NS, last)]
 
 

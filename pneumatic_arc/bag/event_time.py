@@ -1,24 +1,21 @@
-"""Session time for the messages a node stamps with its own clock: ``/parameter_events``.
+"""Session time for the messages a node sends on its own schedule: ``/parameter_events``.
 
 Bag time in this project is session time, the header stamp of the period's messages (period k at
-k T from 0). A ParameterEvent (rcl_interfaces) is stamped with its node's clock, wall time, so
-the recorder places it at the session time it arrived in, as its node saw it: the period of the
-first message that node published after the event, the first period the change acts on (rclpy
-publishes the event when the set is done, between two of the node's callbacks). Both sides are
-stamped on the node's host, the event by the node's clock and each of its period messages by the
-middleware when it was published (``source_timestamp``), so the order holds across hosts too. The
-event itself is written as it came.
+k T from 0). A ParameterEvent (rcl_interfaces) is published when a set is done, between two of its
+node's callbacks, so the recorder places it at the period the change first acts on: the period of
+the first message that node published after the event. Both sides are compared on the time the
+middleware stamped when each was published (``source_timestamp``: the wall clock of the node's
+host), not on the event's own stamp (its node's clock: session time under ``use_sim_time``, which
+moves in steps of the /clock rate), so the order holds across hosts and whatever clock the node
+keeps. The event itself is written as it came.
 
 - A node that publishes one of :data:`~pneumatic_arc.bag.topics.TIMING_TOPICS` (bridge, Kalman,
-  controller): its first message there published after the event's stamp; an event that arrives
-  before that message (the usual case) waits for it.
+  controller): its first message there published after the event; an event that arrives before
+  that message (the usual case) waits for it.
 - A node that publishes none (``ros2 param`` itself, the trajectory node, the recorder): the
   newest period the recorder had when the event arrived.
-- A stamp before :data:`WALL_CLOCK_FROM_NS` is not wall time (a node on sim time stamps session
-  time): it is taken as it is.
 - At close, an event still waiting goes one period after its node's last message.
 """
-
 from __future__ import annotations
 
 import struct
@@ -26,8 +23,6 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-WALL_CLOCK_FROM_NS = 10**18
-"""2001-09-09 in ns since the epoch: a ParameterEvent stamped earlier was stamped in session time."""
 HISTORY = 4096
 """Period messages remembered per topic (4 s at 1 kHz): how late an event may arrive and still be placed."""
 
@@ -46,7 +41,7 @@ def event_origin(cdr: bytes) -> tuple[int, str]:
 class _Waiting:
     """An event whose node has not yet published after it."""
 
-    clock_ns: int
+    published_ns: int
     topics: tuple[str, ...]
     data: bytes
 
@@ -76,32 +71,30 @@ class EventTimes:
         self.newest_ns = max(self.newest_ns, stamp_ns)
         if not self._waiting:
             return []
-        placed = [(stamp_ns, w.data) for w in self._waiting if topic in w.topics and source_ns > w.clock_ns]
+        placed = [(stamp_ns, w.data) for w in self._waiting if topic in w.topics and source_ns > w.published_ns]
         if placed:
-            self._waiting = [w for w in self._waiting if not (topic in w.topics and source_ns > w.clock_ns)]
+            self._waiting = [w for w in self._waiting if not (topic in w.topics and source_ns > w.published_ns)]
         return placed
 
-    def _first_after(self, clock_ns: int, topics: Sequence[str]) -> int | None:
-        """The stamp of the earliest remembered message on ``topics`` published after ``clock_ns``."""
+    def _first_after(self, published_ns: int, topics: Sequence[str]) -> int | None:
+        """The stamp of the earliest remembered message on ``topics`` published after ``published_ns``."""
         first: int | None = None
         for topic in topics:
             for source_ns, stamp_ns in reversed(self._sent.get(topic, ())):
-                if source_ns <= clock_ns:
+                if source_ns <= published_ns:
                     break
                 first = stamp_ns if first is None else min(first, stamp_ns)
         return first
 
-    def arrived(self, data: bytes, topics: Sequence[str]) -> list[tuple[int, bytes]]:
-        """An event whose node publishes ``topics`` of the timing topics (none: it publishes none)."""
-        clock_ns, _node = event_origin(data)
-        if clock_ns < WALL_CLOCK_FROM_NS:
-            return [(max(0, clock_ns), data)]
+    def arrived(self, data: bytes, topics: Sequence[str], source_ns: int) -> list[tuple[int, bytes]]:
+        """An event published at ``source_ns`` (its middleware's ``source_timestamp``) by a node that
+        publishes ``topics`` of the timing topics (none: it publishes none)."""
         if not topics:
             return [(self.newest_ns, data)]
-        first = self._first_after(clock_ns, topics)
+        first = self._first_after(source_ns, topics)
         if first is not None:
             return [(first, data)]
-        self._waiting.append(_Waiting(clock_ns, tuple(topics), data))
+        self._waiting.append(_Waiting(source_ns, tuple(topics), data))
         return []
 
     def close(self) -> list[tuple[int, bytes]]:

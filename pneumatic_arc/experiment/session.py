@@ -127,7 +127,9 @@ def session_plan(scenario_path: str, controller: str, bag: Path, params: Path, m
     qos = 'best_effort' if mode == 'realtime' else 'reliable'
     # stop_with_parent: what a launcher other than the session relies on (the session's children have it from
     # fork already, pneumatic_arc.process); given here too, so the launch file and the plan stay one
-    common = ['-p', f'scenario_file:={scenario_path}', '-p', f'sensor_qos:={qos}', '-p', 'stop_with_parent:=true']
+    # use_sim_time: every node's clock is the session's (the bridge's /clock), as the header stamps are
+    common = ['-p', f'scenario_file:={scenario_path}', '-p', f'sensor_qos:={qos}', '-p', 'stop_with_parent:=true',
+              '-p', 'use_sim_time:=true']
     commands = ['-p', f'command_qos:={qos}']  # the nodes that publish or take valve commands
     controller_node = 'arc_node' if controller == 'arc' else 'pid_node'
     subscribers = 2  # of rig/sample: kalman and recorder (a PID on raw pressure is a third): at least these

@@ -9,6 +9,7 @@ from collections.abc import Callable
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from pneumatic_arc.nodes.messages import steady_clock
 from pneumatic_arc.nodes.parameters import declare
 
 
@@ -38,7 +39,8 @@ class Diagnostics:
         self.deferred = deferred
         self._due = False
         self._answered_at = -math.inf
-        node.create_timer(period_s, self._on_timer)
+        # on the steady clock: a status says how the node is doing in wall time, before /clock starts too
+        node.create_timer(period_s, self._on_timer, clock=steady_clock())
 
     def publish_now(self) -> None:
         """Publish the status at once (an ERROR that ends the node must not wait for the timer)."""

@@ -1,8 +1,14 @@
-"""The per-period messages' CDR codecs and header stamps (integer nanoseconds of session time)."""
+"""The per-period messages' CDR codecs and header stamps (integer nanoseconds of session time).
+
+Session time is the graph's clock: period k is stamped k T from 0, the bridge publishes it on /clock,
+and every node of a session runs with ``use_sim_time`` (docs/graph.md, "Time"), so a stamp and a
+node's clock agree, in lockstep and in real time alike. What is about wall time (the /diagnostics
+timer, the recorder's look for its publishers) runs on :func:`steady_clock`."""
 
 from __future__ import annotations
 
 from builtin_interfaces.msg import Time
+from rclpy.clock import Clock, ClockType
 
 from pneumatic_arc.cdr import Codec
 
@@ -21,3 +27,8 @@ def stamp_ns(t: Time) -> int:
     return int(t.sec) * NANOSECONDS + int(t.nanosec)
 
 
+
+
+def steady_clock() -> Clock:
+    """A monotonic clock for a node's timers that keep wall time whatever ``use_sim_time`` says."""
+    return Clock(clock_type=ClockType.STEADY_TIME)

@@ -25,7 +25,7 @@ REQUIRED = ('scenario_file', 'bag_path')
 BEGIN = '<!-- BEGIN parameter tables: written by `python -m pneumatic_arc.nodes.parameter_table` -->'
 END = '<!-- END parameter tables -->'
 MODEL_ONLY = ' (declared with `model_input: true`)'
-RCLPY_OWN = {'use_sim_time': "rclpy's own: the node's clock and timers follow /clock"}
+RCLPY_OWN = {'use_sim_time': "rclpy's own: the node's clock follows /clock (true in a session: docs/graph.md, Time)"}
 """What rclpy declares in every node without a description."""
 
 

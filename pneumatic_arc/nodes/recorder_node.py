@@ -11,8 +11,8 @@ The recorder wakes once a period, not once a message: only valve A's command and
 topics have callbacks; the other per-period streams are taken subscriptions
 (:func:`~pneumatic_arc.nodes.inputs.taken_subscription`: no executor sees them), and the recorder
 takes what they hold at each valve A command, every 0.1 s and at close. Valve B's command is one
-of them so that it comes with the time its controller sent it: ``/parameter_events`` (what every
-node says of its parameters, recorded as ``ros2 bag record`` does) is placed at the session time
+of them so that it comes with the time its controller sent it; ``/parameter_events`` (what every
+node says of its parameters, recorded as ``ros2 bag record`` does) is another, placed at the session time
 of the first period its node answered after the change (:mod:`pneumatic_arc.bag.event_time`). A message
 then costs a take, not a wake-up of the process (docs/explanation/realtime.md), and a
 recorder starved of CPU (on idle time, in real time) catches up a period's streams in one go instead of losing the
@@ -44,6 +44,7 @@ from pneumatic_arc.experiment import footprint
 from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.nodes.inputs import give_back, take_raw_sent, taken_subscription
 from pneumatic_arc.nodes.loop import run_node
+from pneumatic_arc.nodes.messages import steady_clock
 from pneumatic_arc.nodes.parameters import declare, declare_required
 from pneumatic_arc.nodes.qos import (
     COMMAND_TOPICS,
@@ -127,6 +128,7 @@ class RecorderNode(Node):
         self._bag, self._custom = Path(bag), custom
         self._writer: BagWriter | None = None
         self.seen: dict[str, int] = {}
+        self._wall_anchored = False
         self.finished = False
         self.exit_status = 0
         self._closed = True
@@ -162,11 +164,12 @@ class RecorderNode(Node):
         # what every node says of its parameters, at the session time each event arrived in
         self.events = EventTimes(self.period_ns)
         self._timing: dict[str, tuple[str, ...]] = {}
-        self.create_subscription(ParameterEvent, PARAMETER_EVENTS, self._on_parameter_event,
-                                 qos_profile_parameter_events, raw=True)
+        # taken with the time each event was published (the EventsExecutor passes a callback no message info)
+        self.parameter_events = taken_subscription(self, ParameterEvent, PARAMETER_EVENTS,
+                                                   qos_profile_parameter_events)
         self.ready_pub = self.create_publisher(Bool, 'recorder/ready', READY_QOS)
         self._ready = False
-        self.create_timer(0.1, self._on_timer)
+        self.create_timer(0.1, self._on_timer, clock=steady_clock())  # readiness is looked for before /clock runs
 
     def start(self) -> None:
         """Create the bag: once the process's parameters are checked (:class:`pneumatic_arc.nodes.loop.Starting`),
@@ -211,6 +214,8 @@ class RecorderNode(Node):
         for topic, sub in self.polled:
             for data, sent_ns in take_raw_sent(sub):
                 self._write(topic, data, sent_ns)
+        for data, sent_ns in take_raw_sent(self.parameter_events):  # after the period messages they follow
+            self._write_events(self.events.arrived(bytes(data), self._timing_topics(event_origin(data)[1]), sent_ns))
 
     def _on_raw(self, topic: str, data: bytes) -> None:
         if topic == PACER:
@@ -225,6 +230,10 @@ class RecorderNode(Node):
         self.writer.write(topic, ns, bytes(data))
         if sent_ns is not None and topic in TIMING_TOPICS:
             self._write_events(self.events.sent(topic, ns, sent_ns))
+            if topic == '/rig/sample' and not self._wall_anchored:
+                # where session time sits on the bridge host's wall clock: the first sample's publication
+                self._wall_anchored = True
+                self.writer.set_custom('wall_clock_at_sample_ns', json.dumps({'stamp_ns': ns, 'wall_ns': sent_ns}))
         if topic == '/valve_b/command':
             k = ns // self.period_ns
             self.runtime.cpu.tick(k)
@@ -244,12 +253,6 @@ class RecorderNode(Node):
                 return ()  # not (yet) a publisher of one: asked again at its next event
             self._timing[node] = mine
         return self._timing[node]
-
-    def _on_parameter_event(self, data: bytes) -> None:
-        if self._closed:
-            return
-        self._drain()  # every period message taken so far, to compare the event with
-        self._write_events(self.events.arrived(bytes(data), self._timing_topics(event_origin(data)[1])))
 
     def _on_timer(self) -> None:
         self._drain()
@@ -283,7 +286,7 @@ class RecorderNode(Node):
         self.get_logger().info(f'bag closed: {self.writer.count} messages')
 
     def destroy_node(self) -> None:
-        give_back(self, [sub for _, sub in self.polled])
+        give_back(self, [*(sub for _, sub in self.polled), self.parameter_events])
         super().destroy_node()
 
 
