@@ -106,6 +106,8 @@ def test_the_error_figure_marks_each_runs_max_and_mean_and_the_sensor_noise_floo
     fig = figures.error_figure(sc.name, runs)
     measured, true = fig.axes[0], fig.axes[1]
     assert 'seed' not in fig.get_suptitle().lower() and 'measured' in fig.get_suptitle()
+    assert 'of ARC and PID,' in fig.get_suptitle()
+    assert 'of ARC,' in figures.error_figure(sc.name, runs[:1]).get_suptitle()  # names only the runs it shows
     levels = {round(abs(float(xy(line)[0, 1])), 9) for line in measured.lines if len(xy(line)) == 2}
     assert {0.4, 1.9} <= levels  # the sensor alone: its mean and max |e| over the window
     for ax, column in ((measured, 'p_b_measured_pa'), (true, 'p_b_true_pa')):
@@ -333,3 +335,14 @@ def test_evaluate_says_partial_of_a_real_time_bag_cut_short_with_periods_missing
     banner = capsys.readouterr().out.splitlines()[0]
     assert banner.startswith(f'{bag}: short_step / ARC (partial bag: the session ended early)'), banner
     assert '2 control periods without a valve B command' in banner
+
+
+@pytest.mark.parametrize(('missed', 'latency', 'warned'), [(31, 0.4, True), (30, 0.4, False), (900, None, False)])
+def test_a_real_time_session_that_missed_its_rate_says_so(capsys: pytest.CaptureFixture[str], missed: int,
+                                                          latency: float | None, warned: bool) -> None:
+    """Past 1 % of 3000 periods without a fresh command a real-time session warns; lockstep (no latency) never."""
+    from pneumatic_arc.cli import graph
+
+    graph._warn_if_behind({'missing_commands': missed, 'overruns': 7, 'latency_p50_ms': latency}, 3000)
+    err = capsys.readouterr().err
+    assert ('did not hold real time: 31 of 3000 periods (1.0%)' in err) == warned, err

@@ -124,7 +124,23 @@ def cmd_experiment(args: argparse.Namespace) -> int:
             print('restarted: ' + ', '.join(f'{n} x{c}' for n, c in t['restarts'].items()))
         print(f'bag: {result.bag}' + (' (partial: the session was interrupted)' if partial or result.interrupted
                                       else ''))
+        _warn_if_behind(t, sc.steps)
     return result.exit_status
+
+
+MISSED_WARNING_FRACTION = 0.01
+"""A real-time session whose rig went without a fresh command in more periods than this is said not to
+have held real time (the set-up's aim, docs/explanation/realtime.md)."""
+
+
+def _warn_if_behind(timing: dict[str, Any], steps: int) -> None:
+    """One line on stderr when a real-time session missed its rate: its data are valid, its timing not."""
+    missed = int(timing.get('missing_commands') or 0)
+    if timing.get('latency_p50_ms') is None or steps <= 0 or missed <= MISSED_WARNING_FRACTION * steps:
+        return
+    print(f'warning: the session did not hold real time: {missed} of {steps} periods ({missed / steps:.1%}) went '
+          f"without a fresh command and {timing.get('overruns', 0)} overran; its results are not those of its "
+          'rate (a loaded machine? docs/explanation/realtime.md says what holds 1 kHz)', file=sys.stderr)
 
 
 def _stopped_line(result: Any) -> str:

@@ -151,7 +151,8 @@ def error_figure(name: str, group: Sequence[Series]) -> plt.Figure:
 
     fig, axs = _axes('', 'error [kPa]', rows=2)
     fig.set_size_inches(11.5, 6.6)
-    fig.suptitle(f'{name}: tracking error e = p_b - p_bd of ARC and PID, measured (top) and true (bottom)')
+    runs = ' and '.join(dict.fromkeys(r.label for r in group))  # the runs the figure shows, in their order
+    fig.suptitle(f'{name}: tracking error e = p_b - p_bd of {runs}, measured (top) and true (bottom)')
     floor = next((r.noise_floor_kpa for r in group if r.noise_floor_kpa is not None), None)
     if floor is not None:
         axs[0].axhspan(-floor[1], floor[1], color='0.6', alpha=0.3, lw=0, zorder=3)
