@@ -35,5 +35,10 @@ setup(
             'recorder_node = pneumatic_arc.nodes.recorder_node:main',
             'composed_session = pneumatic_arc.nodes.composed:main',
         ],
+        # the bridge's rig backends (backend:=NAME); a package of your own adds its backend to this group
+        'pneumatic_arc.rig_backends': [
+            'sim = pneumatic_arc.rig.bridge.sim:SimBackend',
+            'udp = pneumatic_arc.rig.bridge.udp:UdpBackend',
+        ],
     },
 )

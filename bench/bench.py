@@ -284,7 +284,7 @@ def bench_rig_link(long: scenario.Scenario, out: Path) -> None:
 
 
 def _stages(stats: dict, *, simulated: bool) -> str:
-    """The bridge's split of its part of each period (rig/bridge_timing.py), p50 / p99 [ms]; for the
+    """The bridge's split of its part of each period (rig/bridge/timing.py), p50 / p99 [ms]; for the
     simulated rig the sample is 'received' at its deadline."""
     names = {'receipt_to_publication': 'deadline to publication',
              'publication_to_commands': 'publication to commands taken at the next deadline',

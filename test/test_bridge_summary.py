@@ -10,7 +10,7 @@ from typing import Any
 
 import pytest
 
-from pneumatic_arc.rig.session_summary import finished_line
+from pneumatic_arc.rig.bridge.summary import finished_line
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -56,9 +56,9 @@ def test_the_bridge_logs_one_short_line_when_it_finishes(plant: Any, monkeypatch
             said.append(text)
 
     monkeypatch.setattr(plant, 'get_logger', Logger)
-    plant.k = 9999
-    plant.pairs.latencies.add(0.45e-3)
-    plant._finish()
+    plant.bridge.k = 9999
+    plant.bridge.pairs.latencies.add(0.45e-3)
+    plant.bridge.finish()
     [line] = said
     assert line.startswith('finished: 10000 steps, lockstep on sim') and len(line) < 300, line
     assert '{' not in line and not re.search(r'\d\.\d{6,}', line), line  # no dict repr, no float noise

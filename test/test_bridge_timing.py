@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from pneumatic_arc.rig.bridge_timing import STAGES, BridgeTiming
+from pneumatic_arc.rig.bridge.timing import STAGES, BridgeTiming
 
 
 def test_each_stage_is_the_time_between_its_two_instants() -> None:

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from pneumatic_arc.rig.command_pairs import KEEP_PUBLISHED, CommandPairs
-from pneumatic_arc.rig.period_counts import PeriodCounts
+from pneumatic_arc.rig.bridge.command_pairs import KEEP_PUBLISHED, CommandPairs
+from pneumatic_arc.rig.bridge.period_counts import PeriodCounts
 
 
 def test_a_pair_goes_out_once_both_halves_are_in_whichever_comes_first() -> None:

@@ -25,7 +25,7 @@ from graph_support import (
 from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import scenario, session
-from pneumatic_arc.rig.bridge_params import BridgeParams
+from pneumatic_arc.rig.bridge.params import BridgeParams
 
 CHARGE_V = 6.0
 """The silent controller's last command: valve B charging chamber B (5 V is the closed centre)."""

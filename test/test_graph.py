@@ -128,7 +128,7 @@ def test_real_time_sends_the_commands_best_effort_and_still_records_them(short_s
     answered = short_scenario.steps - result.stats['missing_commands']
     assert recorded >= 0.95 * answered > 0, (recorded, answered)
     # the simulated rig's sample is due at its deadline, on the bridge's clock: deadline -> rig/sample out ->
-    # the commands taken at the next deadline is one period and the bridge's wake-up (rig/bridge_timing.py)
+    # the commands taken at the next deadline is one period and the bridge's wake-up (rig/bridge/timing.py)
     stages = result.stats['bridge_timing']
     period_ms = short_scenario.period_s * 1e3
     assert 0.0 < stages['receipt_to_publication']['p50_ms'] < period_ms

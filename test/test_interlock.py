@@ -1,6 +1,6 @@
 """The over-pressure interlock alone: its thresholds and its hysteresis, from its definition."""
 
-from pneumatic_arc.rig.interlock import VENT_RELEASE_PA, Interlock
+from pneumatic_arc.rig.bridge.interlock import VENT_RELEASE_PA, Interlock
 
 MAX_PA, MARGIN_PA = 8.0e5, 20e3
 HOLD, VENT = 1, 2

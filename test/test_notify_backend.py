@@ -14,7 +14,7 @@ from typing import Any
 
 import pytest
 
-from pneumatic_arc.rig.backend import Backend, LinkSetup, Reading, TargetInfo
+from pneumatic_arc.rig.bridge.backend import Backend, LinkSetup, Reading, TargetInfo
 
 PERIODS = 300
 
@@ -64,18 +64,19 @@ def test_a_backend_that_notifies_from_its_own_thread(monkeypatch: pytest.MonkeyP
     from pneumatic_arc.nodes.loop import spin
     from pneumatic_arc.nodes.plant_node import PlantNode
     from pneumatic_arc.nodes.qos import BEST_EFFORT_SENSOR_QOS, COMMAND_QOS
+    from pneumatic_arc.rig.bridge.session import Bridge
 
     monkeypatch.setitem(os.environ, 'ROS_DOMAIN_ID', str(random.SystemRandom().randint(100, 200)))
     monkeypatch.setitem(os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     backend = ThreadedBackend()
 
-    def configure(node: PlantNode) -> None:
-        node.info = backend.open(node.setup)
-        node.steps = PERIODS
-        backend.notify = node._on_notify
-        node.backend = backend
+    def configure(bridge: Bridge, notify: Any) -> None:
+        bridge.info = backend.open(bridge.setup)
+        bridge.steps = PERIODS
+        backend.notify = notify
+        bridge.backend = backend
 
-    monkeypatch.setattr(PlantNode, '_configure', configure)
+    monkeypatch.setattr(Bridge, 'configure', configure)
     sc_path = Path(__file__).parents[1] / 'config/scenarios/sine_moving.yaml'
     # backend:=udp gives the node its command callbacks (a simulator's are taken at its deadline instead)
     rclpy.init(args=['--ros-args', '-p', f'scenario_file:={sc_path}', '-p', 'mode:=realtime', '-p', 'backend:=udp',

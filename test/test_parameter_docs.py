@@ -20,7 +20,7 @@ import pytest
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import session
 from pneumatic_arc.nodes import parameter_table
-from pneumatic_arc.rig.bridge_params import FIELDS
+from pneumatic_arc.rig.bridge.params import FIELDS
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / 'docs' / 'reference' / 'parameters.md'

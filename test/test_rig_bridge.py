@@ -15,9 +15,9 @@ from typing import Any
 import pytest
 from test_rig_protocol import _doc_datagram, _target
 
-from pneumatic_arc.rig import protocol as p
-from pneumatic_arc.rig.backend import LinkSetup, RigError
-from pneumatic_arc.rig.udp import UdpBackend
+from pneumatic_arc.rig.bridge.backend import LinkSetup, RigError
+from pneumatic_arc.rig.bridge.udp import UdpBackend
+from pneumatic_arc.rig.link import protocol as p
 
 
 @pytest.mark.parametrize('version', [1, 3])

@@ -23,12 +23,13 @@ from hypothesis import strategies as st
 from plant_sim.param_spec import ParameterError
 from pneumatic_arc import strict_json
 from pneumatic_arc.experiment import scenario
-from pneumatic_arc.rig import protocol as p
-from pneumatic_arc.rig.backend import LinkSetup, RigError
-from pneumatic_arc.rig.bridge_params import BridgeParams
-from pneumatic_arc.rig.sim import SimBackend
+from pneumatic_arc.rig.bridge.backend import LinkSetup, RigError
+from pneumatic_arc.rig.bridge.params import BridgeParams
+from pneumatic_arc.rig.bridge.sim import SimBackend
+from pneumatic_arc.rig.bridge.udp import UdpBackend
+from pneumatic_arc.rig.link import protocol as p
+from pneumatic_arc.rig.link.address import parse_address, resolve_address
 from pneumatic_arc.rig.target import ReferenceTarget, TargetConfig
-from pneumatic_arc.rig.udp import UdpBackend, parse_address, resolve_address
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = ((ROOT / 'config' / 'scenarios' / 'sine_moving.yaml').read_text().replace('duration: 10.0', 'duration: 0.6')

@@ -16,7 +16,7 @@ from graph_support import needs_install, wait_for_progress
 from test_rig_protocol import SHORT, _target
 
 from pneumatic_arc.experiment import scenario
-from pneumatic_arc.rig import protocol as p
+from pneumatic_arc.rig.link import protocol as p
 from pneumatic_arc.rig.target import target_process
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -39,7 +39,7 @@ def test_lockstep_over_a_faulty_link_equals_the_in_process_run(tmp_path: Path) -
 
     from pneumatic_arc.bag import reader as bag_reader
     from pneumatic_arc.experiment import runner, session
-    from pneumatic_arc.rig.relay import Faults, FaultyRelay
+    from pneumatic_arc.rig.link.relay import Faults, FaultyRelay
 
     sc = _session_scenario(tmp_path)
     faults = Faults(loss=0.03, corrupt=0.02, duplicate=0.03, reorder=0.03, delay=0.02)
@@ -232,7 +232,7 @@ def test_real_time_over_a_faulty_link_drops_what_is_bad_and_never_trips_the_watc
 
     from pneumatic_arc.bag import reader as bag_reader
     from pneumatic_arc.experiment import session
-    from pneumatic_arc.rig.relay import Faults, FaultyRelay
+    from pneumatic_arc.rig.link.relay import Faults, FaultyRelay
 
     sc = _session_scenario(tmp_path, duration_s=5.0)
     faults = Faults(loss=0.02, corrupt=0.01, duplicate=0.02, reorder=0.02, delay=0.01, delay_s=0.003)
@@ -364,7 +364,7 @@ def test_a_lockstep_bridge_deactivated_holds_the_safe_state_for_a_period_and_cou
     from pneumatic_arc_msgs.msg import RigSample, ValveCommand
 
     from pneumatic_arc.nodes.qos import COMMAND_QOS, SENSOR_QOS
-    from pneumatic_arc.rig.bridge_params import BridgeParams
+    from pneumatic_arc.rig.bridge.params import BridgeParams
 
     stats_file = tmp_path / 'plant.json'
     args = ['-p', f'scenario_file:={short_file(tmp_path, 2.0)}', '-p', 'autostart:=false', '-p',

@@ -15,7 +15,7 @@ from typing import Any
 
 import pytest
 
-from pneumatic_arc.rig import protocol as p
+from pneumatic_arc.rig.link import protocol as p
 
 ROOT = Path(__file__).resolve().parents[1]
 VECTORS = json.loads((ROOT / 'test' / 'data' / 'rig_protocol_vectors.json').read_text())

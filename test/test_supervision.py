@@ -19,8 +19,8 @@ import pytest
 from graph_support import ROOT, SHORT, needs_install, start_cli, wait_for_progress
 
 from pneumatic_arc.bag import reader as bag_reader
-from pneumatic_arc.rig.bridge_params import BridgeParams
-from pneumatic_arc.rig.protocol import STATUS_SAFE_STATE
+from pneumatic_arc.rig.bridge.params import BridgeParams
+from pneumatic_arc.rig.link.protocol import STATUS_SAFE_STATE
 
 pytestmark = [needs_install, pytest.mark.slow]
 

@@ -3,7 +3,7 @@
 One datagram of each type (its fields by name with their offset and type, its bytes as hex, its
 CRC-32), and datagrams a receiver rejects, each with the first check it fails (docs/rig_protocol.md,
 "What a receiver checks"). The Python tests (test/test_rig_protocol.py) and a target's own tests read
-the same file, so the byte layout is kept once, in pneumatic_arc/rig/protocol.py. Run it again after a
+the same file, so the byte layout is kept once, in pneumatic_arc/rig/link/protocol.py. Run it again after a
 change of the protocol and commit the file: ``python tools/rig_protocol_vectors.py``.
 """
 
@@ -19,7 +19,7 @@ import zlib
 from pathlib import Path
 from typing import Any
 
-from pneumatic_arc.rig import protocol as p
+from pneumatic_arc.rig.link import protocol as p
 
 OUT = Path(__file__).resolve().parents[1] / 'test' / 'data' / 'rig_protocol_vectors.json'
 TYPE_NAMES = {'B': 'u8', 'H': 'u16', 'I': 'u32', 'i': 'i32', 'Q': 'u64', 'd': 'f64'}
@@ -134,7 +134,7 @@ def rejected() -> list[dict[str, Any]]:
 def vectors() -> dict[str, Any]:
     return {
         'about': 'Rig protocol test vectors, written by tools/rig_protocol_vectors.py from '
-                 'pneumatic_arc/rig/protocol.py; docs/rig_protocol.md is the specification.',
+                 'pneumatic_arc/rig/link/protocol.py; docs/rig_protocol.md is the specification.',
         'protocol_version': p.VERSION,
         'byte_order': 'little-endian; f64 is IEEE 754 binary64; a null value is a NaN, sent as 0x7FF8000000000000',
         'crc32': {'polynomial_reflected': '0xEDB88320', 'register_initial': '0xFFFFFFFF', 'final_xor': '0xFFFFFFFF',

@@ -1,4 +1,4 @@
-"""Commands on the node graph and its bags: experiment, evaluate, replay, bag repair, rig-target."""
+"""Commands on the node graph and its bags: experiment, evaluate, replay, bag repair."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from plant_sim.param_spec import ParameterError, check_value, with_overrides
+from plant_sim.param_spec import check_value, with_overrides
 from pneumatic_arc import strict_json
 from pneumatic_arc.assignments import read_assignment
 from pneumatic_arc.bag import reader as bag_reader
@@ -23,7 +23,7 @@ from pneumatic_arc.evaluation.report import comparison_table, noise_floor_kpa
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import footprint, scenario
 from pneumatic_arc.experiment.live_changes import live_changes
-from pneumatic_arc.rig.bridge_params import FIELDS, BridgeParams
+from pneumatic_arc.rig.bridge.params import FIELDS, BridgeParams
 from pneumatic_arc.tables import write_columns_csv
 
 SESSION_SETS = ('backend', 'rig_address', 'mode', 'expected_subscribers', 'wait_for_recorder', 'autostart')
@@ -57,6 +57,32 @@ def bridge_params(pairs: list[str]) -> dict[str, str]:
             for name, v in values.items()}
 
 
+def _rig(backend: str | None, address: str | None) -> dict[str, str]:
+    """The bridge's ``backend`` and ``rig_address`` from ``--backend`` and ``--rig``, checked by the backend's
+    own rule before any node starts: ``--rig`` alone is an I/O target (``udp``); another backend takes
+    ``--rig`` as its ``rig_address``, in whatever form it reads."""
+    if backend is None and address is None:
+        return {}
+    from pneumatic_arc.rig.bridge import registry
+    name = backend or 'udp'
+    if name not in registry.names():
+        raise UserError(f'--backend: {name!r} is not an installed rig backend: give {registry.choices()} '
+                        '(`pneumatic-arc rig-check --backends` lists them).')
+    if name == 'udp':
+        from pneumatic_arc.rig.link.address import parse_address, resolve_address
+        try:
+            resolve_address(address or '')  # the bridge's own rule, before any node starts
+            host, port = parse_address(address or '')
+        except ValueError as exc:
+            raise UserError(f'--rig: {exc}.') from None
+        address = f'udp://{host}:{port}'
+    try:
+        registry.load(name).check(BridgeParams(backend=name, rig_address=address or ''))
+    except ValueError as exc:
+        raise UserError(str(exc).replace('plant_node: rig_address', '--rig')) from None
+    return {'backend': name, 'rig_address': address or ''}
+
+
 def cmd_experiment(args: argparse.Namespace) -> int:
     from pneumatic_arc.experiment import session
     from pneumatic_arc.realtime import RealtimeRequest
@@ -66,15 +92,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise UserError(str(exc).replace('realtime_priority =', '--realtime-priority')) from None
 
-    rig: dict[str, str] = {}
-    if args.rig is not None:
-        from pneumatic_arc.rig.udp import parse_address, resolve_address
-        try:
-            resolve_address(args.rig)  # the bridge's own rule, before any node starts
-            host, port = parse_address(args.rig)
-        except ValueError as exc:
-            raise UserError(f'--rig: {exc}.') from None
-        rig = {'backend': 'udp', 'rig_address': f'udp://{host}:{port}'}
+    rig = _rig(args.backend, args.rig)
     rig.update(bridge_params(args.bridge_param))
     if args.no_intra_process and not args.compose:
         raise UserError('--no-intra-process is for --compose: a process a node has nothing to hand over in a process.')
@@ -288,67 +306,3 @@ def cmd_bag_repair(args: argparse.Namespace) -> int:
     print(f'{result.bag}: rebuilt from {result.messages} messages up to bag time {result.last_stamp_ns / 1e9:.3f} s '
           f'({result.reason}); the originals are kept beside it: {kept}')
     return 0
-
-
-def cmd_rig_target(args: argparse.Namespace) -> int:
-    import socket
-
-    from pneumatic_arc.rig.protocol import MAX_PERIODS
-    from pneumatic_arc.rig.target import ReferenceTarget, TargetConfig, write_stats
-    from pneumatic_arc.rig.udp import resolve_address
-
-    try:
-        host, port = resolve_address(args.listen, any_port=True)
-    except ValueError as exc:
-        raise UserError(f'--listen: {exc}.') from None
-    sc = scenario.load(args.scenario)
-    try:  # the bridge's rules for the same limits (pneumatic_arc.rig.bridge_params), before the socket opens
-        config = TargetConfig(mode=args.mode, watchdog_ms=args.watchdog_ms, max_pressure_pa=args.max_pressure_pa,
-                              until_bye=args.until_bye, seed=args.seed)
-        config.check_against(sc)
-    except ParameterError as exc:
-        text = str(exc)
-        for option in ('watchdog_ms', 'max_pressure_pa', 'seed'):
-            text = text.replace(f'rig-target: {option}', f'--{option.replace("_", "-")}')
-        raise UserError(text) from None
-    if sc.steps > MAX_PERIODS:
-        raise UserError(f'{sc.path}: {sc.steps} periods are more than the rig protocol counts ({MAX_PERIODS}, '
-                        'a 32-bit sample index): shorten duration or lower control_rate.')
-    stats_path = Path(args.stats) if args.stats else None
-    if stats_path is not None and not stats_path.parent.is_dir():
-        raise UserError(f'--stats: the directory {stats_path.parent} does not exist.')
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
-    try:
-        sock.bind((host, port))
-    except OSError as exc:
-        raise UserError(f'cannot listen on {host}:{port}: {exc.strerror}.') from None
-    if args.realtime_priority:
-        from pneumatic_arc.realtime import RealtimeRequest, set_up
-        try:
-            report = set_up(RealtimeRequest(priority=args.realtime_priority, lock_memory=True))
-        except ValueError as exc:
-            raise UserError(str(exc).replace('realtime_priority =', '--realtime-priority')) from None
-        for what in report.refused:
-            print(f'rig-target: real-time set-up refused, carrying on without it: {what}', file=sys.stderr)
-    bound_host, bound_port = sock.getsockname()[:2]
-    # the simulator first (its compiled kernels load, or compile in a clone whose cache is cold: 30 s here),
-    # then "listening": a bridge that reads that line must get its WELCOME within its 5 s
-    target = ReferenceTarget(sc, sock, config)
-    periods = (f'periods of {sc.period_s * 1e3:g} ms until the bridge ends the session' if args.until_bye
-               else f'{sc.steps} periods of {sc.period_s * 1e3:g} ms')
-    print(f'rig-target: listening on udp://{bound_host}:{bound_port} ({sc.name}, {periods}, {args.mode}, '
-          f'watchdog up to {args.watchdog_ms} ms)', flush=True)
-    try:
-        stats = target.serve()
-    except KeyboardInterrupt:
-        stats = target.finish()
-        stats['end'] = 'interrupted'
-    finally:
-        sock.close()
-    if stats_path is not None:
-        write_stats(stats, stats_path)
-    print(f"rig-target: session {stats['end']}: {stats['periods']} periods, {stats['commands_applied']} commands "
-          f"applied, {stats['missed_periods']} missed, {stats['safe_state_periods']} in the safe state, "
-          f"{stats['watchdog_trips']} watchdog trips, {stats['bad_datagrams']} bad datagrams", flush=True)
-    return {'finished': 0, 'stopped': 0, 'interrupted': 130}.get(stats['end'], 1)

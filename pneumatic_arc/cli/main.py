@@ -9,9 +9,10 @@ import sys
 
 from pneumatic_arc import __version__
 from pneumatic_arc.cli.common import USER_ERRORS, UserError
-from pneumatic_arc.cli.graph import cmd_bag_repair, cmd_evaluate, cmd_experiment, cmd_replay, cmd_rig_target
+from pneumatic_arc.cli.graph import cmd_bag_repair, cmd_evaluate, cmd_experiment, cmd_replay
 from pneumatic_arc.cli.identify import cmd_identify, cmd_identify_thermal
 from pneumatic_arc.cli.in_process import cmd_demo, cmd_simulate, cmd_sweep, cmd_tune
+from pneumatic_arc.cli.rig import add_rig_commands
 
 CLUSTER_HELP = ('run on Dask instead of --jobs: local:N starts N worker processes here; tcp://HOST:PORT '
                 'uses a running `dask scheduler` whose workers were started from this project (same results)')
@@ -125,7 +126,11 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument('--bridge-param', action='append', default=[], metavar='NAME=VALUE',
                      help='a parameter of the bridge (plant_node), e.g. max_pressure_b_pa=500000; repeatable')
     exp.add_argument('--rig', metavar='udp://HOST:PORT',
-                     help='run a rig through its I/O target (docs/rig_protocol.md) instead of the simulator')
+                     help='run a rig through its I/O target (docs/rig_protocol.md) instead of the simulator; with '
+                          '--backend, where that backend\'s rig is (its rig_address)')
+    exp.add_argument('--backend', metavar='NAME',
+                     help='the bridge\'s rig backend, one installed as a plug-in (rig-check --backends); default: '
+                          'udp with --rig, else sim')
     exp.set_defaults(func=cmd_experiment)
 
     ev = sub.add_parser('evaluate', help='metrics of recorded session bags (no ROS needed)')
@@ -161,22 +166,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep_bag.add_argument('bag', help='bag directory, or a file in it')
     rep_bag.set_defaults(func=cmd_bag_repair)
 
-    tgt = sub.add_parser('rig-target', help='serve the simulator behind the rig protocol (a reference I/O target)')
-    tgt.add_argument('scenario', help='scenario YAML file: the plant, the period and the number of periods')
-    tgt.add_argument('--listen', default='127.0.0.1:5800', metavar='HOST:PORT',
-                     help='UDP address to serve (port 0: any free port; the address is printed)')
-    tgt.add_argument('--mode', choices=('lockstep', 'realtime'), default='realtime')
-    tgt.add_argument('--watchdog-ms', type=int, default=50, metavar='MS',
-                     help='longest watchdog accepted from the bridge: no valid command for this long, safe state')
-    tgt.add_argument('--max-pressure-pa', type=float, default=9.0e5,
-                     help='the target\'s own hard limit on either chamber [Pa abs]: above it the valve vents')
-    tgt.add_argument('--until-bye', action='store_true',
-                     help='run until the bridge ends the session (WELCOME periods 0), not the scenario\'s periods')
-    tgt.add_argument('--seed', type=int, default=-1, help='noise seed (default: the scenario\'s)')
-    tgt.add_argument('--stats', metavar='FILE', help='write the session\'s statistics here (JSON)')
-    tgt.add_argument('--realtime-priority', type=int, default=0, metavar='P',
-                     help='SCHED_FIFO priority of the target\'s loop (1-98, needs root), memory locked; 0: off')
-    tgt.set_defaults(func=cmd_rig_target)
+    add_rig_commands(sub)
 
     demo = sub.add_parser('demo', help='the reference scenarios with ARC and PID, beside the seed\'s results')
     demo.add_argument('--bags', default='bags', help='where the four bags go (default: bags/)')

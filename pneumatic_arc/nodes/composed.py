@@ -31,7 +31,7 @@ from pneumatic_arc.nodes.pid_node import PidNode
 from pneumatic_arc.nodes.plant_node import PlantNode
 from pneumatic_arc.nodes.recorder_node import RecorderNode
 from pneumatic_arc.nodes.trajectory_node import TrajectoryNode
-from pneumatic_arc.rig.backend import RigError
+from pneumatic_arc.rig.bridge.backend import RigError
 from pneumatic_arc.undeclared import SWITCH, NodeNames
 
 

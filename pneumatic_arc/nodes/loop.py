@@ -24,7 +24,7 @@ from pneumatic_arc.nodes.parameters import check_declared, names_of
 from pneumatic_arc.nodes.rclpy_compat import RCLError
 from pneumatic_arc.nodes.runtime import Runtime
 from pneumatic_arc.realtime import leave_background
-from pneumatic_arc.rig.backend import RigError
+from pneumatic_arc.rig.bridge.backend import RigError
 
 if TYPE_CHECKING:
     from pneumatic_arc.nodes.intra_process import IntraProcess

@@ -9,7 +9,7 @@ It acts on the measured pressure, before a command goes to the rig:
 
 from __future__ import annotations
 
-from pneumatic_arc.rig.bridge_params import VALVE_CLOSED_CENTRE_V
+from pneumatic_arc.rig.link.limits import VALVE_CLOSED_CENTRE_V
 
 VENT_RELEASE_PA = 20e3
 """The venting interlock releases this far below the limit [Pa]."""

@@ -12,57 +12,27 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any
 
 from plant_sim.param_spec import ParameterError, param, validate
-
-VALVE_MIN_V, VALVE_MAX_V = 0.0, 10.0
-"""The proportional valves' command range."""
-VALVE_CLOSED_CENTRE_V = 5.0
-"""A valve commanded here closes both its paths (seed Fig. 2): the safe state of a rig's valves."""
-BACKENDS = ('sim', 'udp')
-MODES = ('lockstep', 'realtime')
-PRESSURE_LIMIT_MIN_PA, PRESSURE_LIMIT_MAX_PA = 1.2e5, 1e8
-"""An over-pressure limit [Pa abs] lies above ambient (a limit below it would vent a chamber at rest)
-and far below any pneumatic rating (1000 bar); the rig's pressure sensor bounds it further
-(:func:`check_pressure_limit`)."""
-WATCHDOG_MAX_S = 1.0
-"""The longest watchdog a bridge asks of a rig and a target accepts: a second of valves holding a
-stale command is already far beyond what a pressure loop survives."""
-
-
-def pressure_limit(default: float, doc: str) -> Any:
-    """A field for an over-pressure limit [Pa abs], finite and within :data:`PRESSURE_LIMIT_MIN_PA`..
-    :data:`PRESSURE_LIMIT_MAX_PA`: the bridge's ``max_pressure_b_pa`` and the reference target's
-    ``max_pressure_pa`` follow this one rule."""
-    return param(default, unit='Pa abs', lo=PRESSURE_LIMIT_MIN_PA, hi=PRESSURE_LIMIT_MAX_PA, doc=doc)
-
-
-def check_pressure_limit(label: str, limit_pa: float, *, ambient_pa: float, sensor_range_pa: float) -> None:
-    """An over-pressure limit must lie below what the pressure sensor can read (ambient plus its gauge
-    full scale): above that the sensor reads full scale and the limit would never be seen."""
-    top = ambient_pa + sensor_range_pa
-    if limit_pa >= top:
-        msg = (f'{label} = {limit_pa:g} Pa is at or above what the pressure sensor can read ({top:g} Pa abs: '
-               f'ambient plus its {sensor_range_pa:g} Pa full scale); the limit would never be seen.')
-        raise ParameterError(msg)
-
-
-def check_watchdog(label: str, watchdog_s: float, *, period_s: float, in_ms: bool = False) -> None:
-    """A watchdog (stale commands put the valves in the safe state) of at least one control period: a
-    shorter one trips between any two commands. ``in_ms``: ``label`` is given in ms, not s."""
-    if watchdog_s < period_s:
-        scale, unit = (1e3, 'ms') if in_ms else (1.0, 's')
-        msg = (f'{label} = {watchdog_s * scale:g} {unit} must be at least one period ({period_s * scale:g} {unit}) '
-               'of the scenario.')
-        raise ParameterError(msg)
+from pneumatic_arc.rig.bridge import registry
+from pneumatic_arc.rig.link.limits import (
+    MODES,
+    VALVE_CLOSED_CENTRE_V,
+    VALVE_MAX_V,
+    VALVE_MIN_V,
+    WATCHDOG_MAX_S,
+    check_pressure_limit,
+    check_watchdog,
+    pressure_limit,
+)
 
 
 @dataclass(frozen=True)
 class BridgeParams:
     """What ``plant_node`` is asked to do, and how it keeps the rig safe."""
 
-    backend: str = param('sim', unit='', doc='sim (simulator in this process) | udp (an I/O target)')
+    backend: str = param('sim', unit='', doc='sim (simulator in this process) | udp (an I/O target) | a plug-in '
+                                            '(pneumatic-arc rig-check --backends)')
     rig_address: str = param('', unit='', doc='udp: the target, udp://HOST:PORT')
     rig_silence_timeout_s: float = param(1.0, unit='s', lo=0.0, lo_open=True, hi=60.0,
                                          doc='udp: a target silent this long ends the session (ERROR)')
@@ -89,8 +59,8 @@ class BridgeParams:
 
     def __post_init__(self) -> None:
         validate(self, 'plant_node')
-        if self.backend not in BACKENDS:
-            msg = f"plant_node: backend must be 'sim' or 'udp', not {self.backend!r}."
+        if self.backend not in registry.names():
+            msg = f'plant_node: backend must be {registry.choices()}, not {self.backend!r}.'
             raise ParameterError(msg)
         if self.mode not in MODES:
             msg = f"plant_node: mode must be 'lockstep' or 'realtime', not {self.mode!r}."

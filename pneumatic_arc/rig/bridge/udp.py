@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import ipaddress
 import math
 import random
 import select
@@ -27,8 +26,11 @@ import struct
 import time
 from collections import deque
 
-from pneumatic_arc.rig import protocol as p
-from pneumatic_arc.rig.backend import Backend, LinkSetup, Reading, RigError, TargetInfo
+from pneumatic_arc.experiment.scenario import Scenario
+from pneumatic_arc.rig.bridge.backend import Backend, LinkSetup, Reading, RigError, TargetInfo
+from pneumatic_arc.rig.bridge.params import BridgeParams
+from pneumatic_arc.rig.link import protocol as p
+from pneumatic_arc.rig.link.address import resolve_address
 
 SO_TIMESTAMPNS = 35
 """Linux: the kernel stamps each datagram it receives (``SCM_TIMESTAMPNS``, a wall-clock timespec)."""
@@ -50,43 +52,24 @@ END_WAIT_S = 0.2
 """After its own BYE the bridge waits this long at most for the target's STATS and BYE (B8)."""
 
 
-def parse_address(text: str, *, any_port: bool = False) -> tuple[str, int]:
-    """(host, port) of 'udp://HOST:PORT' or 'HOST:PORT' (port 0 too where ``any_port``); ValueError otherwise."""
-    rest = text[len('udp://'):] if text.startswith('udp://') else text
-    host, sep, port = rest.rpartition(':')
-    if not sep or not host or '/' in host or not port.isdigit() or not (0 if any_port else 1) <= int(port) < 65536:
-        msg = f'{text!r} is not a rig address of the form udp://HOST:PORT'
-        raise ValueError(msg)
-    return host, int(port)
-
-
-def resolve_address(text: str, *, any_port: bool = False) -> tuple[str, int]:
-    """(IPv4 address, port) of a rig address (:func:`parse_address`) whose host is an IPv4 address or
-    a name that resolves to one; otherwise a ValueError that names the address and says why. The
-    link is IPv4 (the socket is ``AF_INET``): an IPv6 address is refused, not tried."""
-    host, port = parse_address(text, any_port=any_port)
-    bare = host.removeprefix('[').removesuffix(']')
-    if ':' in bare:
-        msg = f'{text!r}: {bare} is an IPv6 address; the rig link is IPv4 (udp://A.B.C.D:PORT, or a host name with one)'
-        raise ValueError(msg)
-    if all(part.isdigit() for part in host.split('.')):  # meant as a dotted quad: never looked up as a name
-        try:
-            ipaddress.IPv4Address(host)
-        except ValueError:
-            msg = f'{text!r}: {host} is not an IPv4 address (four numbers 0..255, as in 192.168.1.50)'
-            raise ValueError(msg) from None
-        return host, port
-    try:
-        found = socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_DGRAM)
-    except (socket.gaierror, UnicodeError) as exc:
-        why = exc.strerror if isinstance(exc, socket.gaierror) else 'not a valid host name'
-        msg = f'{text!r}: the host name {host} does not resolve to an IPv4 address ({why})'
-        raise ValueError(msg) from None
-    return str(found[0][4][0]), port
-
-
 class UdpBackend(Backend):
     """An I/O target at ``address`` that speaks docs/rig_protocol.md."""
+
+    waits = True
+    rig_ends_session = True
+
+    @classmethod
+    def check(cls, params: BridgeParams) -> None:
+        """``rig_address``: udp://HOST:PORT with an IPv4 address or a name that resolves to one."""
+        try:
+            resolve_address(params.rig_address)
+        except ValueError as exc:
+            raise ValueError(f'plant_node: rig_address {exc}.') from None
+
+    @classmethod
+    def create(cls, params: BridgeParams, scenario: Scenario) -> UdpBackend:
+        del scenario
+        return cls(resolve_address(params.rig_address), silence_timeout_s=params.rig_silence_timeout_s)
 
     def __init__(self, address: tuple[str, int], *, open_timeout_s: float = 5.0,
                  silence_timeout_s: float = 1.0) -> None:
@@ -199,8 +182,6 @@ class UdpBackend(Backend):
         self._started = True
         self.last_heard = self._probed_at = time.monotonic()
         self._send(p.Start(self.session))
-
-    waits = True
 
     def wait(self, until_s: float) -> None:
         """Block until a datagram is there, the monotonic time ``until_s`` or the next BYE copy or end; then take

@@ -27,7 +27,11 @@ import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from pneumatic_arc.experiment.scenario import Scenario
+    from pneumatic_arc.rig.bridge.params import BridgeParams
 
 
 class RigError(RuntimeError):
@@ -92,7 +96,7 @@ class Reading:
     position_m: float
     velocity_m_per_s: float
     status: int = 0
-    """STATUS_* bits of :mod:`pneumatic_arc.rig.protocol` the rig set (safe state, watchdog, overrun ...)."""
+    """STATUS_* bits of :mod:`pneumatic_arc.rig.link.protocol` the rig set (safe state, watchdog, overrun ...)."""
     valve_a_applied_v: float = math.nan
     valve_b_applied_v: float = math.nan
     """The voltages the rig applied over the period that ended at this sample [V]; NaN: none yet."""
@@ -123,12 +127,25 @@ class LinkStats:
 
 
 class Backend(ABC):
-    """The rig as the bridge sees it (see the module docstring)."""
+    """The rig as the bridge sees it (see the module docstring).
+
+    A backend is a plug-in: an entry point of the group ``pneumatic_arc.rig_backends`` names its class
+    (:mod:`pneumatic_arc.rig.bridge.registry`), the bridge builds it with :meth:`create` at configure
+    and reads what it can do from its class attributes (:attr:`waits`, :attr:`samples_at_deadlines`,
+    :attr:`rig_ends_session`)."""
 
     notify: Callable[[], None] | None = None
     """Set by the node: called from the backend's own thread when a sample has arrived."""
     waits = False
-    """True: the node's loop blocks in :meth:`wait` for the next sample when it has nothing else to do."""
+    """True: the node's loop blocks in :meth:`wait` for the next sample when it has nothing else to do (a
+    socket); its /diagnostics then go out once a sample is answered, not on the node's timer."""
+    samples_at_deadlines = False
+    """True: in real time its samples fall due at times it knows (:meth:`next_due`, a simulator in the
+    bridge's process), and the node takes the commands at those deadlines instead of on their arrival."""
+    rig_ends_session = False
+    """True: the rig ends a session of N periods itself and the backend sets :attr:`finished` once it has
+    (``udp``: the target's BYE); the bridge gives it 0.5 s after answering the last step. False: the
+    session is over once the last step is answered."""
     finished = False
     """The rig ended the session (its periods are done)."""
     failure: str | None = None
@@ -136,6 +153,20 @@ class Backend(ABC):
 
     def __init__(self) -> None:
         self.link = LinkStats()
+
+    @classmethod
+    def check(cls, params: BridgeParams) -> None:
+        """Refuse, when the node starts, parameters this backend cannot use: a ValueError of one sentence that
+        names the parameter (``udp``: a ``rig_address`` that is no IPv4 address)."""
+        del params
+
+    @classmethod
+    def create(cls, params: BridgeParams, scenario: Scenario) -> Backend:
+        """The backend for a session of ``scenario`` (configure); the bridge then calls :meth:`open`. The
+        default takes no arguments; a backend that needs the parameters (``rig_address`` for where the rig
+        is) or the scenario overrides this."""
+        del params, scenario
+        return cls()
 
     @abstractmethod
     def open(self, setup: LinkSetup) -> TargetInfo:
