@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 from graph_support import SHORT
+from rig_targets import C_TARGET, KINDS, RigTarget
 
 from pneumatic_arc.experiment import scenario
 
@@ -46,3 +47,12 @@ def ros_domain(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
         yield
     finally:
         rclpy.shutdown()
+
+
+@pytest.fixture(params=KINDS)
+def rig_target(request: pytest.FixtureRequest) -> RigTarget:
+    """The rig target an end-to-end rig test runs against (test/rig_targets.py): the Python reference target,
+    and the C target of firmware/ where ``make firmware`` has built it."""
+    if request.param == 'c' and not C_TARGET.exists():
+        pytest.skip(f'no C target: {C_TARGET.relative_to(ROOT)} is not built (make firmware)')
+    return RigTarget(str(request.param))

@@ -256,7 +256,7 @@ def test_what_a_backend_can_do_is_read_from_its_class(short: scenario.Scenario) 
 def test_the_bridge_needs_no_ros() -> None:
     import subprocess
 
-    code = ('import sys, pneumatic_arc.rig.bridge.session; '
+    code = ('import sys, pneumatic_arc.rig.bridge.session, pneumatic_arc.rig.check; '
             'print(sorted(m for m in sys.modules if m.startswith("rclpy")))')
     done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, check=True, timeout=60)
     assert done.stdout.strip() == '[]'
