@@ -1,5 +1,6 @@
-"""Sessions through the bridge against the reference target: real sockets, a faulty relay
-between, the bridge's lifecycle, a target that dies, restarts or goes silent."""
+"""Sessions through the bridge against a rig target (the ``rig_target`` fixture: the Python reference target,
+and the C target where it is built): real sockets, a faulty relay between, the bridge's lifecycle, a target
+that dies, restarts or goes silent."""
 
 from __future__ import annotations
 
@@ -13,11 +14,11 @@ import pytest
 import strict
 from graph_support import SHORT as SESSION  # the graph tests' short step scenario
 from graph_support import needs_install, wait_for_progress
-from test_rig_protocol import SHORT, _target
+from rig_targets import RigTarget
+from test_rig_protocol import SHORT
 
 from pneumatic_arc.experiment import scenario
 from pneumatic_arc.rig.link import protocol as p
-from pneumatic_arc.rig.target import target_process
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -34,7 +35,7 @@ def _session_scenario(tmp_path: Path, duration_s: float = 1.2) -> scenario.Scena
 
 
 @needs_install
-def test_lockstep_over_a_faulty_link_equals_the_in_process_run(tmp_path: Path) -> None:
+def test_lockstep_over_a_faulty_link_equals_the_in_process_run(tmp_path: Path, rig_target: RigTarget) -> None:
     import numpy as np
 
     from pneumatic_arc.bag import reader as bag_reader
@@ -43,7 +44,7 @@ def test_lockstep_over_a_faulty_link_equals_the_in_process_run(tmp_path: Path) -
 
     sc = _session_scenario(tmp_path)
     faults = Faults(loss=0.03, corrupt=0.02, duplicate=0.03, reorder=0.03, delay=0.02)
-    with target_process(sc.path, mode='lockstep', stats=tmp_path / 'target.json') as (proc, address), \
+    with rig_target.start(sc.path, mode='lockstep', stats=tmp_path / 'target.json') as (proc, address), \
             FaultyRelay(address, faults, seed=4) as relay:
         host, port = relay.address
         result = session.run_session(sc, 'arc', tmp_path / 'bag', compose=True, quiet=True,
@@ -61,7 +62,8 @@ def test_lockstep_over_a_faulty_link_equals_the_in_process_run(tmp_path: Path) -
     target = strict.loads((tmp_path / 'target.json').read_text())
     assert target['periods'] == sc.steps and target['commands_applied'] == sc.steps
     assert target['bad_datagrams'] > 0 and result.stats['link']['bad_datagrams'] > 0
-    assert result.stats['rig']['identity'].startswith('pneumatic_arc rig-target')
+    if rig_target.reference:
+        assert result.stats['rig']['identity'].startswith('pneumatic_arc rig-target')
     # the bag says which rig it came from and what the link did
     assert recorded.custom_data['composed'] == 'true'  # how the session ran: composed, lockstep, over udp
     rig = strict.loads(recorded.custom_data['rig'])
@@ -84,14 +86,18 @@ def test_lockstep_over_a_faulty_link_equals_the_in_process_run(tmp_path: Path) -
 
 @needs_install
 @pytest.mark.slow
-def test_bridge_killed_in_real_time_leaves_the_rig_safe_within_the_watchdog(tmp_path: Path) -> None:
+def test_bridge_killed_in_real_time_leaves_the_rig_safe_within_the_watchdog(tmp_path: Path,
+                                                                             rig_target: RigTarget) -> None:
     import signal
     import subprocess
 
     from pneumatic_arc.experiment import session
 
+    if not rig_target.reference:
+        pytest.skip('the reaction to the kill is read from the reference target\'s watchdog_trip_at (rig-check\'s '
+                    'W1 watchdog measures it for any target)')
     sc = _session_scenario(tmp_path, duration_s=6.0)
-    with target_process(sc.path, mode='realtime', stats=tmp_path / 'target.json') as (proc, address):
+    with rig_target.start(sc.path, mode='realtime', stats=tmp_path / 'target.json') as (proc, address):
         env = session.session_environment()
         bridge = subprocess.Popen(
             [str(session.executable('composed_session')), '--ros-args', '-p', f'scenario_file:={sc.path}',
@@ -124,16 +130,16 @@ def test_bridge_killed_in_real_time_leaves_the_rig_safe_within_the_watchdog(tmp_
 @needs_install
 @pytest.mark.slow
 @pytest.mark.parametrize('what', ['killed', 'restarted'])
-def test_a_target_that_dies_or_restarts_ends_the_session_with_a_reason_and_the_bag(tmp_path: Path, what: str) -> None:
+def test_a_target_that_dies_or_restarts_ends_the_session_with_a_reason_and_the_bag(tmp_path: Path, what: str,
+                                                                                   rig_target: RigTarget) -> None:
     import subprocess
-    import sys
 
     from pneumatic_arc.bag import reader as bag_reader
     from pneumatic_arc.experiment import session
 
     sc = _session_scenario(tmp_path, duration_s=30.0)
     errors: list[str] = []
-    with target_process(sc.path, mode='realtime', stats=tmp_path / 'target.json') as (proc, address):
+    with rig_target.start(sc.path, mode='realtime', stats=tmp_path / 'target.json') as (proc, address):
         def run() -> None:
             try:
                 session.run_session(sc, 'arc', tmp_path / 'bag', compose=True, quiet=True, mode='realtime',
@@ -149,8 +155,8 @@ def test_a_target_that_dies_or_restarts_ends_the_session_with_a_reason_and_the_b
         proc.wait()
         again = None
         if what == 'restarted':
-            again = subprocess.Popen([sys.executable, '-m', 'pneumatic_arc.cli', 'rig-target', str(sc.path),
-                                      '--listen', f'{address[0]}:{address[1]}'], stdout=subprocess.DEVNULL)
+            again = subprocess.Popen(rig_target.command(sc.path, mode='realtime', listen=f'{address[0]}:{address[1]}'),
+                                     stdout=subprocess.DEVNULL)
         thread.join(timeout=60)
         if again is not None:
             again.kill()
@@ -163,7 +169,8 @@ def test_a_target_that_dies_or_restarts_ends_the_session_with_a_reason_and_the_b
 
 @needs_install
 @pytest.mark.slow
-def test_lifecycle_drives_the_bridge_configure_activate_deactivate_cleanup(tmp_path: Path) -> None:
+def test_lifecycle_drives_the_bridge_configure_activate_deactivate_cleanup(tmp_path: Path,
+                                                                          rig_target: RigTarget) -> None:
     import rclpy
     from graph_support import call_service, node_and_client
     from lifecycle_msgs.msg import Transition
@@ -174,8 +181,10 @@ def test_lifecycle_drives_the_bridge_configure_activate_deactivate_cleanup(tmp_p
 
     # a watchdog of 200 ms: this test's Python client answers the samples and may stall for tens of ms
     # the target runs 3 s (it outlives the transitions, which cleanup ends: 'stopped'), the bridge 20 s
-    with _target(tmp_path, 'realtime', watchdog_ms=200, duration_s=3.0) as (address, stats):
-        sc_path = tmp_path / 'short.yaml'
+    sc_path = tmp_path / 'short.yaml'
+    sc_path.write_text(SHORT.replace('duration: 0.6', 'duration: 3.0'))
+    with rig_target.start(sc_path, mode='realtime', stats=tmp_path / 'target.json',
+                          extra=('--watchdog-ms', '200')) as (target, address):
         short = sc_path.read_text().replace('duration: 3.0', 'duration: 20.0').replace('end_s: 0.5', 'end_s: 19.0')
         sc_path.write_text(short)
         # the target read the 3 s scenario already: it runs 3000 periods; the bridge follows the target
@@ -217,6 +226,8 @@ def test_lifecycle_drives_the_bridge_configure_activate_deactivate_cleanup(tmp_p
             assert transition(Transition.TRANSITION_CLEANUP) and state() == 'unconfigured'
             proc.terminate()
             proc.wait(timeout=10)
+        assert target.wait(timeout=10) == 0
+    stats = strict.loads((tmp_path / 'target.json').read_text())
     # the target heard the bridge all along (no watchdog trip): commands while active, the safe state
     # from the bridge after deactivate, and the end at cleanup
     assert stats['end'] == 'stopped' and stats['watchdog_trips'] == 0
@@ -228,7 +239,8 @@ def test_lifecycle_drives_the_bridge_configure_activate_deactivate_cleanup(tmp_p
 
 @needs_install
 @pytest.mark.slow
-def test_real_time_over_a_faulty_link_drops_what_is_bad_and_never_trips_the_watchdog(tmp_path: Path) -> None:
+def test_real_time_over_a_faulty_link_drops_what_is_bad_and_never_trips_the_watchdog(tmp_path: Path,
+                                                                                      rig_target: RigTarget) -> None:
 
     from pneumatic_arc.bag import reader as bag_reader
     from pneumatic_arc.experiment import session
@@ -238,8 +250,8 @@ def test_real_time_over_a_faulty_link_drops_what_is_bad_and_never_trips_the_watc
     faults = Faults(loss=0.02, corrupt=0.01, duplicate=0.02, reorder=0.02, delay=0.01, delay_s=0.003)
     # a 200 ms watchdog: these faults leave gaps of a few ms, so any trip would be theirs; at 50 ms a
     # Python bridge stalled by this shared 2-core machine (a relay in Python beside it) trips it alone
-    with target_process(sc.path, mode='realtime', stats=tmp_path / 'target.json',
-                        extra=('--watchdog-ms', '200')) as (proc, address), \
+    with rig_target.start(sc.path, mode='realtime', stats=tmp_path / 'target.json',
+                          extra=('--watchdog-ms', '200')) as (proc, address), \
             FaultyRelay(address, faults, seed=11) as relay:
         host, port = relay.address
         result = session.run_session(sc, 'arc', tmp_path / 'bag', mode='realtime', compose=True, quiet=True,
@@ -255,7 +267,11 @@ def test_real_time_over_a_faulty_link_drops_what_is_bad_and_never_trips_the_watc
     assert target['end'] == 'finished' and target['periods'] == sc.steps
     # a flipped bit never passes the CRC-32: every corrupted datagram is counted bad, on the side it reached (at the
     # target, a corrupted HELLO before the session is in no session's count, N6)
-    assert target['bad_datagrams'] + target['bad_datagrams_outside_session'] == to_target['corrupted']
+    outside = target['bad_datagrams_outside_session'] if rig_target.reference else 0
+    if rig_target.reference:
+        assert target['bad_datagrams'] + outside == to_target['corrupted']
+    else:  # another target's count of bad datagrams outside a session is its own (N6): not in the file
+        assert target['bad_datagrams'] <= to_target['corrupted']
     assert link['bad_datagrams'] == to_bridge['corrupted']
     # isolated losses never leave the rig without a valid command for its 50 ms watchdog
     assert target['watchdog_trips'] == 0 and target['safe_state_periods'] == 0
@@ -408,7 +424,8 @@ def test_a_lockstep_bridge_deactivated_holds_the_safe_state_for_a_period_and_cou
 
 
 @needs_install
-def test_a_target_that_runs_until_bye_puts_its_stats_in_the_session_and_the_bag(tmp_path: Path) -> None:
+def test_a_target_that_runs_until_bye_puts_its_stats_in_the_session_and_the_bag(tmp_path: Path,
+                                                                               rig_target: RigTarget) -> None:
     """R6, B3, B8, B10: a target whose WELCOME says 0 periods (``rig-target --until-bye``) runs until the bridge
     ends the session; the bridge publishes the scenario's steps only, ends the session with BYE once it has
     answered the last, and the target's STATS reach the session's JSON (``link``) and the bag."""
@@ -416,7 +433,7 @@ def test_a_target_that_runs_until_bye_puts_its_stats_in_the_session_and_the_bag(
     from pneumatic_arc.experiment import session
 
     sc = _session_scenario(tmp_path, duration_s=0.8)
-    with target_process(sc.path, mode='lockstep', stats=tmp_path / 'target.json', extra=('--until-bye',)) as (
+    with rig_target.start(sc.path, mode='lockstep', stats=tmp_path / 'target.json', extra=('--until-bye',)) as (
             proc, address):
         result = session.run_session(sc, 'arc', tmp_path / 'bag', compose=True, quiet=True,
                                      plant_overrides={'backend': 'udp', 'rig_address': f'udp://{address[0]}:{address[1]}'})
