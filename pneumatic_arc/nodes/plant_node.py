@@ -185,7 +185,10 @@ class PlantNode(LifecycleNode):
                                       self.variance_pa2, r.position_m, r.velocity_m_per_s, status, r.valve_a_applied_v,
                                       r.valve_b_applied_v)
         self.runtime.cpu.tick(r.index)
-        self.resend()
+        self.outbox.append((self.pub_sample, self.sample_cdr))
+        if self._clock_wanted and r.index % self.clock_every == 0:
+            self.outbox.append((self.pub_clock, Clock(clock=stamp(stamp_ns))))
+            self.clock_messages += 1
         t = r.truth
         if t is not None:  # after the sample: the control chain's message goes first
             self.truth.add(stamp_ns, (t.pressure_a_pa, t.pressure_b_pa, t.supply_pressure_pa, t.position_m,

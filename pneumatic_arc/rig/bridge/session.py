@@ -103,6 +103,8 @@ class Bridge:
         self.backend_class.check(params)
         self.setup = LinkSetup(params.mode, scenario.period_s, params.command_timeout_s, params.safe_voltage_v)
         self.realtime = params.mode == 'realtime'
+        self.takes_commands_at_deadlines = self.realtime and self.backend_class.samples_at_deadlines
+        """Real time with a rig whose samples fall due at deadlines it knows: the commands are taken there."""
         self.period_ns = round(1e9 / scenario.control_rate_hz)
         self.steps = scenario.steps
         self.backend: Backend | None = None
@@ -140,10 +142,6 @@ class Bridge:
         self._measured_b_pa = 0.0
         self._reported_episodes = 0
 
-    @property
-    def takes_commands_at_deadlines(self) -> bool:
-        """Real time with a rig whose samples fall due at deadlines it knows: commands are taken there."""
-        return self.realtime and self.backend_class.samples_at_deadlines
 
     # --- the lifecycle -----------------------------------------------------------------------
     def configure(self, notify: Callable[[], None]) -> None:
@@ -208,8 +206,15 @@ class Bridge:
         if self.k >= 0:
             self.counts.sample(skipped)
         self._measured_b_pa = r.pressure_b_pa
-        if self.realtime and self.pairs.answered >= 0:
-            self._realtime_sample(r.index, skipped)
+        if self.realtime and self.pairs.answered >= 0:  # the rig's clock runs
+            if not self.fresh:  # no new command since the last sample: the rig holds the old
+                self.counts.missed(r.index, 1 + max(skipped, 0))
+            self.fresh = False
+            if not self.active or time.monotonic() - self.times.commanded_at > self.params.command_timeout_s:
+                self.write_safe(r.index)  # never hold a stale command: both valves to the safe state until they return
+                self.counts.safe_periods += 1 + max(skipped, 0)
+                if self.stopping and self.safe_from < 0:
+                    self.safe_from = r.index
         self.k = r.index
         if r.received_s is not None:
             self.timing.received(r.index, r.received_s, r.arrived_s)
@@ -224,17 +229,6 @@ class Bridge:
         self.times.published_at = time.monotonic()
         if self.stopping and 0 <= self.safe_from < r.index:
             self.end()  # this sample reports the safe state held over the period before it: the last one
-
-    def _realtime_sample(self, index: int, skipped: int) -> None:
-        """Real time, the rig's clock running: count a period without a fresh command; never hold a stale one."""
-        if not self.fresh:  # no new command since the last sample: the rig holds the old
-            self.counts.missed(index, 1 + max(skipped, 0))
-        self.fresh = False
-        if not self.active or time.monotonic() - self.times.commanded_at > self.params.command_timeout_s:
-            self.write_safe(index)  # both valves to the safe state until commands return
-            self.counts.safe_periods += 1 + max(skipped, 0)
-            if self.stopping and self.safe_from < 0:
-                self.safe_from = index
 
     # --- commands out ------------------------------------------------------------------------
     def command(self, valve: str, stamp_ns: int, voltage_v: float, received_ns: int) -> None:
@@ -340,7 +334,7 @@ class Bridge:
         """Monotonic time of the next thing the loop must do (the spin loop sleeps until then)."""
         backend = self.backend
         due = backend.next_due() if backend is not None else math.inf
-        if self.takes_commands_at_deadlines and self.started and self.pairs.answered < 0:
+        if self.pairs.answered < 0 and self.started and self.takes_commands_at_deadlines:
             # the rig's clock runs from the first answer, which no callback announces: look each period
             due = self.times.first_answer_look
         if backend is not None and backend.waits and self.active and 0 <= self.pairs.answered < self.k:
