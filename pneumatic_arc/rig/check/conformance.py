@@ -12,8 +12,9 @@ from pneumatic_arc.rig.check.report import Report
 from pneumatic_arc.rig.check.running import Run
 from pneumatic_arc.rig.link import protocol as p
 
-RESTART_WAIT_S = 20.0
-"""After the restart command, how long the checker probes the session for the REFUSE 5 (B2: a START every 0.2 s)."""
+RESTART_WAIT_S = 60.0
+"""After the restart command, how long the checker probes the session for the REFUSE 5 (B2: a START every 0.2 s):
+a board restarts in seconds, a simulator that compiles its plant on start in tens of seconds."""
 
 
 def run_checks(options: CheckOptions, progress: Callable[[str], None] = lambda line: None) -> Report:

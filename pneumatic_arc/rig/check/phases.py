@@ -203,9 +203,15 @@ def newest(run: Run) -> None:
 def safe_flag(run: Run) -> None:
     """C5: valid commands with the safe flag, for longer than the watchdog (real time) or 20 samples."""
     samples = 20 if run.lockstep else round(run.options.watchdog_s * 1e9 / run.period_ns) + 20
-    first = run.newest + 1
-    run.drive(lambda got: run.command(got.datagram.index, safe=True), samples=samples)  # type: ignore[union-attr]
-    run.windows['safe flag'] = (first, run.newest)
+    answered: list[int] = []
+
+    def each(got: Got) -> None:
+        answered.append(got.datagram.index)  # type: ignore[union-attr]
+        run.command(answered[-1], safe=True)
+
+    run.drive(each, samples=samples)
+    if answered:
+        run.windows['safe flag'] = (answered[0], answered[-1])
     run.answered(5)
 
 

@@ -60,14 +60,16 @@ class Probe:
         """What the target's datagrams broke (E, F): for the check 'E datagrams'."""
         self.received = 0
         self._last_sequence: int | None = None
+        self._restarted = False
         self._buffer = bytearray(4096)
 
     def close(self) -> None:
         self.sock.close()
 
     def restarted(self) -> None:
-        """The target was restarted: its sequence numbers begin again from 0 (E7)."""
-        self._last_sequence = None
+        """The target was restarted: its sequence numbers begin again from 0 (E7), once, whatever the old
+        target still sent on its way down."""
+        self._restarted = True
 
     def next_sequence(self) -> int:
         sequence, self.sequence = self.sequence, self.sequence + 1
@@ -129,7 +131,10 @@ class Probe:
             for offset in (76, 84):
                 self._nan_bits(data, offset, kind)
         if self._last_sequence is not None and not 0 < (sequence - self._last_sequence) % 2**32 < 2**31:
-            self.problems.append(f'E7: {kind.name} with sequence {sequence} after {self._last_sequence}')
+            if self._restarted:
+                self._restarted = False  # the restarted target's first datagram
+            else:
+                self.problems.append(f'E7: {kind.name} with sequence {sequence} after {self._last_sequence}')
         self._last_sequence = sequence
         return Got(at, sequence, datagram, data)
 
