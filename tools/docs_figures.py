@@ -133,8 +133,15 @@ def bag_columns() -> str:
     return '\n'.join(rows)
 
 
+def rig_checks() -> str:
+    """Every check of ``rig-check``, from its catalogue."""
+    from pneumatic_arc.rig.check.catalogue import markdown_table
+
+    return markdown_table()
+
+
 GENERATED: dict[str, Callable[[], str]] = {'plant-params': plant_parameters, 'cli': cli_options,
-                                           'bag-columns': bag_columns}
+                                           'bag-columns': bag_columns, 'rigcheck': rig_checks}
 
 
 def tables_of(text: str) -> list[str]:
