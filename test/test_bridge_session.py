@@ -260,3 +260,21 @@ def test_the_bridge_needs_no_ros() -> None:
             'print(sorted(m for m in sys.modules if m.startswith("rclpy")))')
     done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, check=True, timeout=60)
     assert done.stdout.strip() == '[]'
+
+
+def test_real_time_with_n_0_a_sample_past_the_last_step_ends_the_session(short: scenario.Scenario) -> None:
+    """B8: an overrun that skips the last step's sample (R4) ends the session at the first sample past it; the
+    rig, which runs until BYE, would otherwise send samples for ever to a bridge waiting for that step."""
+    class UntilBye(Recording):
+        periods = 0
+
+    bridge, out, backend = bridge_for(short, UntilBye, mode='realtime')
+    for k in range(PERIODS - 1):
+        backend.give(k)
+        bridge.pump()
+        answer(bridge, k)
+    assert not backend.ended
+    backend.give(PERIODS)  # sample PERIODS - 1 never came
+    bridge.pump()
+    assert backend.ended and bridge.finished
+    assert [index for index, _ in out.samples] == list(range(PERIODS - 1))  # nothing past the session published

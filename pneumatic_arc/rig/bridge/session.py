@@ -201,7 +201,10 @@ class Bridge:
     def on_reading(self, r: Reading) -> None:
         """A sample: the counts, the safe state for stale commands (real time), then its publication."""
         if r.index >= self.steps or self.ending:
-            return  # past the session's length (a rig that runs until BYE), or the session is ending: not published
+            # past the session's length (a rig that runs until BYE), or the session is ending: not published
+            if r.index >= self.steps and not self.ending and self.pairs.answered >= 0:
+                self.last_step_behind()  # an overrun (R4) or the link skipped the last step's sample: it never comes
+            return
         skipped = r.index - self.k - 1
         if self.k >= 0:
             self.counts.sample(skipped)
@@ -252,14 +255,20 @@ class Bridge:
         self.backend.write(k, u_a, self._interlock(u_b), safe=safe)
         self.timing.sent(k, time.monotonic())
         self.pump()
-        if k >= self.steps - 1 and not safe and not self.finished:
-            if self.info is not None and self.info.periods == 0:
-                self.end()  # a rig that runs until BYE: the bridge ends the session and takes the rig's account
-            elif not self.backend_class.rig_ends_session:
-                self.finish()
-            elif self.times.last_step_answered_at is None:
-                # the rig ends the session itself (its statistics, then BYE); wait a moment for it
-                self.times.last_step_answered_at = time.monotonic()
+        if k >= self.steps - 1 and not safe:
+            self.last_step_behind()
+
+    def last_step_behind(self) -> None:
+        """The session's last step is answered, or a sample past it came (B8): end the session."""
+        if self.finished:
+            return
+        if self.info is not None and self.info.periods == 0:
+            self.end()  # a rig that runs until BYE: the bridge ends the session and takes the rig's account
+        elif not self.backend_class.rig_ends_session:
+            self.finish()
+        elif self.times.last_step_answered_at is None:
+            # the rig ends the session itself (its statistics, then BYE); wait a moment for it
+            self.times.last_step_answered_at = time.monotonic()
 
     def write_safe(self, k: int | None = None, backend: Backend | None = None) -> None:
         """Both valves to the safe state (through the interlock), answering sample k (default: the last)."""
