@@ -348,13 +348,13 @@ class Checker:
         if got is None or not isinstance(got.datagram, p.Welcome):
             self.report.failed('S6 session timeout', 'the session did not open')
             return
-        opened = got.at
+        heard = self.probe.sent_at  # the target heard the HELLO's last copy no sooner than this (S6 counts from it)
         bye, others = self.probe.first(p.Bye, session, wait + 1.0)
         if bye is None:
             self.report.failed('S6 session timeout', f'no BYE within {wait + 1.0:g} s of silence')
             return
         closing = [g for g in others if g.datagram.session == session] + [bye, *self.quiet(0.05)]
-        after = bye.at - opened
+        after = bye.at - heard
         assert isinstance(bye.datagram, p.Bye)
         problems = [] if after >= 2.0 else [f'ended after {after:.2f} s, sooner than 2 s']
         if bye.datagram.reason != p.ByeReason.ERROR:

@@ -59,6 +59,8 @@ class Probe:
         self.problems: list[str] = []
         """What the target's datagrams broke (E, F): for the check 'E datagrams'."""
         self.received = 0
+        self.sent_at = 0.0
+        """Monotonic time the newest datagram was sent: on a clean link the target heard it after this."""
         self._last_sequence: int | None = None
         self._restarted = False
         self._buffer = bytearray(4096)
@@ -81,6 +83,7 @@ class Probe:
         return data
 
     def send_raw(self, data: bytes) -> None:
+        self.sent_at = time.monotonic()
         with contextlib.suppress(OSError):  # nothing listens (ICMP): the target's silence says the rest
             self.sock.send(data)
 
