@@ -68,8 +68,8 @@ class FakeTarget:
             return self.got[-1]
         return None
 
-    def send(self, datagram: p.Datagram, version: int | None = None) -> None:
-        data = p.encode(datagram, 0)
+    def send(self, datagram: p.Datagram, version: int | None = None, sequence: int = 0) -> None:
+        data = p.encode(datagram, sequence)
         if version is not None:
             body = data[:4] + struct.pack('<H', version) + data[6:-4]
             data = body + struct.pack('<I', zlib.crc32(body))
@@ -184,6 +184,38 @@ def test_after_a_silent_target_the_bridge_sends_bye_and_no_command_a_target_woul
     after = fake.got[max(i for i, d in enumerate(fake.got) if isinstance(d, p.Command)) + 1:]
     assert sum(isinstance(d, p.Start) for d in after) >= 2  # the probes while silent (every 0.2 s)
     assert [type(d) for d in after[-3:]] == [p.Bye] * 3
+
+
+def test_the_bridge_answers_again_a_targets_re_send_and_not_a_copy_the_link_made() -> None:
+    """B3: sample 0 heard again with a new sequence number is the target's re-send (R1): the bridge's answer was
+    lost, and it sends it again; a copy with a sequence number heard is the link's duplicate, which the target
+    never sent twice: answering it again would only reach the target as a stale command (C3, N7)."""
+    def serve(fake: FakeTarget, hello: p.Hello) -> None:
+        while not isinstance(fake.receive(time.monotonic() + 5.0), p.Start):
+            pass
+        sample = p.Sample(hello.session, 0, 0, 2e5, 3e5, 5.5e5, 0.0, 0.0, 0, -1, 5.0, 5.0)
+        fake.send(sample, sequence=7)
+        while not isinstance(fake.receive(time.monotonic() + 1.0), p.Command):
+            pass
+        fake.send(sample, sequence=7)  # the link's duplicate
+        time.sleep(0.2)
+        fake.send(sample, sequence=8)  # the target's re-send, 50 ms after the one before
+        time.sleep(0.2)
+        fake.send(sample, sequence=8)  # the link's copy of it
+        time.sleep(0.2)
+        fake.send(p.Bye(hello.session, p.ByeReason.FINISHED))
+
+    fake = FakeTarget(_welcome(), serve)
+    backend = UdpBackend(fake.address, silence_timeout_s=2.0)
+    backend.open(LinkSetup('realtime', 0.001, 0.05, 5.0))
+    backend.start()
+    _drive(backend, time.monotonic() + 3.0)
+    resends = backend.link.command_resends
+    backend.close()
+    fake.close()
+    commands = [d for d in fake.got if isinstance(d, p.Command)]
+    assert [c.answers for c in commands] == [0, 0] and commands[0] == commands[1]
+    assert resends == 1 and backend.link.stale_samples == 3
 
 
 def test_a_configured_bridge_keeps_its_session_past_the_targets_session_timeout(tmp_path: Path) -> None:

@@ -87,6 +87,8 @@ class UdpBackend(Backend):
         self._hello: p.Hello | None = None
         self._samples: deque[Reading] = deque(maxlen=1)
         self._last_index = -1
+        self._copies_heard: set[int] = set()
+        """The sequence numbers of the copies of the newest sample heard: one heard again is a copy the link made."""
         self._answered: tuple[int, p.Command] | None = None
         """The newest sample answered and the COMMAND that answered it (B3, B4)."""
         self._started = False
@@ -211,7 +213,7 @@ class UdpBackend(Backend):
             except OSError:
                 return  # closed
             try:
-                _, datagram = p.decode(bytes(buffer[:n]), p.TO_BRIDGE)
+                sequence, datagram = p.decode(bytes(buffer[:n]), p.TO_BRIDGE)
             except p.VersionError as exc:
                 self.link.bad_datagrams += 1
                 self._fail(f'{self._version_sentence(exc.version)[:-1]} (the target was restarted with other '
@@ -225,7 +227,7 @@ class UdpBackend(Backend):
                 if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(data) >= TIMESPEC.size:
                     sec, nsec = TIMESPEC.unpack_from(data)
                     arrived_s = received_s - (now_ns - sec * 1_000_000_000 - nsec) * 1e-9
-            self._on_datagram(datagram, received_s, arrived_s)
+            self._on_datagram(datagram, sequence, received_s, arrived_s)
         self._housekeeping(time.monotonic())
 
     def _fail(self, sentence: str) -> None:
@@ -255,7 +257,7 @@ class UdpBackend(Backend):
         if self._bye_at is not None and not self.finished and now - self._bye_at >= END_LINGER_S:
             self.finished = True
 
-    def _on_datagram(self, d: p.Datagram, received_s: float, arrived_s: float | None) -> None:
+    def _on_datagram(self, d: p.Datagram, sequence: int, received_s: float, arrived_s: float | None) -> None:
         if d.session != self.session:
             self.link.stale_samples += isinstance(d, p.Sample)
             return
@@ -273,7 +275,7 @@ class UdpBackend(Backend):
         elif isinstance(d, p.Bye):
             self._on_bye(d)
         elif isinstance(d, p.Sample):
-            self._on_sample(d, received_s, arrived_s)
+            self._on_sample(d, sequence, received_s, arrived_s)
 
     def _on_bye(self, d: p.Bye) -> None:
         if d.reason == p.ByeReason.FINISHED or self._ending_at is not None or self._bye_at is not None:
@@ -284,19 +286,23 @@ class UdpBackend(Backend):
         self._fail(f'the rig target at {self.name} ended the session ({d.reason.name.lower()}, BYE {int(d.reason)}) '
                    'and holds its valves in the safe state')
 
-    def _on_sample(self, d: p.Sample, received_s: float, arrived_s: float | None) -> None:
+    def _on_sample(self, d: p.Sample, sequence: int, received_s: float, arrived_s: float | None) -> None:
         if d.index <= self._last_index:
             self.link.stale_samples += 1
+            if d.index != self._last_index or sequence in self._copies_heard:
+                return  # an older sample, or a copy the link made of one heard
+            self._copies_heard.add(sequence)
             answered = self._answered
-            if d.index == self._last_index and answered is not None and answered[0] == d.index \
-                    and self._ending_at is None:
-                # the target did not get our answer (B3): say it again, a new datagram of the same payload
+            if answered is not None and answered[0] == d.index and self._ending_at is None:
+                # the target re-sent it (R1, L3: a new sequence number), so it did not get our answer (B3): say it
+                # again, a new datagram of the same payload
                 self.link.command_resends += 1
                 self._send(answered[1])
             return
         if self._last_index >= 0:
             self.link.lost_samples += d.index - self._last_index - 1
         self._last_index = d.index
+        self._copies_heard = {sequence}
         self.link.samples += 1
         self.link.superseded_samples += len(self._samples)
         self._samples.append(Reading(d.index, d.target_time_ns, d.pressure_a_pa, d.pressure_b_pa,
