@@ -1,14 +1,15 @@
 """The rig targets the end-to-end rig tests run against, one command line for each.
 
 - ``python``: ``pneumatic-arc rig-target SCENARIO`` (the reference target, the scenario's simulator);
-- ``c``: the C target of firmware/, built by ``make firmware`` into build/firmware/rig_target, where
-  that binary exists (the tests are skipped for it otherwise). It cannot read a scenario: it is given
-  the scenario's period and length (``--period-ns``, ``--periods``) instead.
+- ``c``: the C target of firmware/ (``parc-target``, firmware/README.md), built by ``make firmware`` into
+  build/firmware/parc-target, where that binary exists (the tests are skipped for it otherwise). It
+  cannot read a scenario and simulates a rig of its own: it is given the scenario's period and length
+  (``--period-ns``, ``--periods``) instead, and ``--until-bye`` becomes ``--periods 0``.
 
 Both take the options of ``pneumatic-arc rig-target --help`` that a target of any make has: ``--listen
 HOST:PORT`` (port 0: any; the first line on stdout says ``listening on udp://HOST:PORT``), ``--mode
 lockstep|realtime``, ``--watchdog-ms MS`` (the longest it accepts), ``--max-pressure-pa PA``,
-``--until-bye``, ``--sessions N`` (0: until stopped), ``--session-timeout-s S`` and ``--stats FILE``
+``--until-bye`` (WELCOME periods 0), ``--sessions N`` (0: until stopped), ``--session-timeout-s S`` and ``--stats FILE``
 (JSON written when a session ends: the STATS counts by their names in docs/rig_protocol.md, ``end``
 'finished' | 'stopped' | 'timeout', ``identity``, ``latency_p50_ms`` and ``latency_p99_ms``). The
 reference target's file says more (``watchdog_trip_at``, ``bad_datagrams_outside_session``): tests
@@ -29,7 +30,7 @@ from pneumatic_arc.experiment import scenario
 from pneumatic_arc.rig.link.address import parse_address
 
 ROOT = Path(__file__).resolve().parents[1]
-C_TARGET = ROOT / 'build' / 'firmware' / 'rig_target'
+C_TARGET = ROOT / 'build' / 'firmware' / 'parc-target'
 KINDS = ('python', 'c')
 
 
@@ -51,7 +52,9 @@ class RigTarget:
         if self.kind == 'python':
             return [sys.executable, '-m', 'pneumatic_arc.cli', 'rig-target', str(scenario_path), *common]
         sc = scenario.load(scenario_path)
-        return [str(C_TARGET), '--period-ns', str(round(sc.period_s * 1e9)), '--periods', str(sc.steps), *common]
+        periods = 0 if '--until-bye' in extra else sc.steps
+        common = [a for a in common if a != '--until-bye']
+        return [str(C_TARGET), '--period-ns', str(round(sc.period_s * 1e9)), '--periods', str(periods), *common]
 
     @contextmanager
     def start(self, scenario_path: Path, *, mode: str, stats: Path | None = None, listen: str = '127.0.0.1:0',

@@ -55,8 +55,11 @@ def test_lockstep_over_a_faulty_link_equals_the_in_process_run(tmp_path: Path, r
     # every fault of the link was met, and none reached the control loop
     print(f'lockstep through the faulty relay: {relay.counts}')
     assert min(relay.counts.values()) > 0
-    np.testing.assert_array_equal(recorded.data['p_b_measured_pa'], reference.data['p_b_measured_pa'])
-    np.testing.assert_allclose(recorded.data['u_b_v'], reference.data['u_b_v'], rtol=0, atol=1e-9)
+    if rig_target.reference:  # the same simulator as the in-process run (the C target simulates a rig of its own)
+        np.testing.assert_array_equal(recorded.data['p_b_measured_pa'], reference.data['p_b_measured_pa'])
+        np.testing.assert_allclose(recorded.data['u_b_v'], reference.data['u_b_v'], rtol=0, atol=1e-9)
+    else:
+        assert len(recorded.data['time_s']) == sc.steps and np.all(np.isfinite(recorded.data['p_b_measured_pa']))
     assert np.all(np.isnan(recorded.data['p_b_true_pa']))  # a rig records what it measures, nothing else
     import json
     target = strict.loads((tmp_path / 'target.json').read_text())
