@@ -464,3 +464,19 @@ def test_real_time_sample_times_are_the_targets_clock_since_the_epoch(tmp_path: 
     assert sum(time_ns - index * 1_000_000 for index, time_ns, _, _, _ in later) > 0  # a clock, not j x P
     assert all(0 <= applied < index for index, _, _, applied, _ in later)
     assert stats['end'] == 'stopped'
+
+
+def test_the_reference_target_drops_a_datagram_of_session_0_unanswered_and_uncounted() -> None:
+    """S1: only a version refusal carries session 0; a HELLO, START or COMMAND of session 0 opens nothing, is
+    answered by nothing (a REFUSE of session 0 would read as a version refusal, H5) and is counted nowhere."""
+    from pneumatic_arc.rig.target import TargetRules
+
+    sent: list[p.Datagram] = []
+    rules = TargetRules(TargetConfig(), period_ns=1_000_000, periods=100, send=lambda d, to: sent.append(d))
+    bridge = ('127.0.0.1', 40000)
+    for datagram in (p.Hello(0, p.Mode.REALTIME, 1_000_000, 50, 5.0, 5.0), p.Start(0), p.Command(0, 0, 5.0, 5.0, 0),
+                     p.Bye(0, p.ByeReason.STOPPED)):
+        assert rules.take(p.encode(datagram, 1), bridge, 1.0) is None
+    assert sent == [] and rules.peer is None
+    assert rules.stats['stale_commands'] == rules.stats['bad_datagrams'] == 0
+    assert rules.stats['bad_datagrams_outside_session'] == 0

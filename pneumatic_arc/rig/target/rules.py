@@ -117,6 +117,8 @@ class TargetRules:
     def handle(self, datagram: p.Datagram, addr: Any, now: float) -> str | None:
         """A well-formed datagram (the target table of the document); 'stopped' on the session's BYE."""
         session = datagram.session
+        if not session:
+            return None  # S1: no session is 0 (only a version refusal carries it): dropped, not counted
         ours = self.peer is not None and session == self.session and addr == self.peer
         if not ours and self.last_closed and session == self.last_closed:
             return None  # S3: a late copy of the session closed last, dropped and not counted
@@ -213,10 +215,11 @@ class TargetRules:
         """W1 at a tick: W has passed since the newest valid command was accepted."""
         return now - self.last_valid_at >= self.watchdog_s
 
-    def count_tick(self, periods: int) -> None:
-        """N3 and N8 at a tick that ends ``periods`` periods (more than one: it overran, R4)."""
+    def count_tick(self, periods: int, *, ends: bool = False) -> None:
+        """N3 and N8 at a tick that ends ``periods`` periods (more than one: it overran, R4); the tick that ``ends``
+        the session (tick N) begins no period and misses none of its own."""
         self.stats['overruns'] += periods - 1
-        self.stats['missed_periods'] += (0 if self.fresh else 1) + periods - 1
+        self.stats['missed_periods'] += (0 if self.fresh or ends else 1) + periods - 1
         self.fresh = False
 
     def period_command(self, safe_by_watchdog: bool, periods: int, pressures_pa: tuple[float, float]

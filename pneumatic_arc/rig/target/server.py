@@ -217,7 +217,7 @@ class ReferenceTarget:
         now = time.monotonic()
         period = self.rig.period_s
         periods = min(max(1, int((now - self.t0) / period) - k), self.periods - k)
-        rules.count_tick(periods)
+        rules.count_tick(periods, ends=k + periods >= self.periods)
         stale = rules.watchdog(now)
         if stale and not rules.in_watchdog:
             rules.trip(k, now, deadline)
