@@ -62,8 +62,8 @@ CHECKS: tuple[CheckSpec, ...] = (
     CheckSpec('H2 safe voltage', 'H2', "a HELLO whose safe voltage lies 1 V below the target's range: REFUSE 7"),
     CheckSpec('H2 order', 'H2', 'HELLOs failing two of the checks at once: refused for the first, in the order '
               'mode, period, watchdog, safe voltage'),
-    CheckSpec('R1 sample 0', 'R1, L1, S7', 'START: sample 0 with time 0, status 0, applied -1 and the safe '
-              'voltages, re-sent every 50 ms with the same payload while unanswered'),
+    CheckSpec('R1 sample 0', 'R1, L1, S7', 'START: sample 0 with time 0, status 0 (bit 3 aside), applied -1 and the '
+              'safe voltages, re-sent every 50 ms with the same payload while unanswered'),
     CheckSpec('S7 start again', 'S7', 'START while running: ignored (no REFUSE, no sample 0, indices go on)'),
     CheckSpec('R5 timing', 'R4, R5', '--timing-s of samples answered at once: times at least j periods, a skipped '
               "index flagged overrun, the median period the HELLO's; period, lateness and overruns measured",

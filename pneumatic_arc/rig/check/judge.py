@@ -40,8 +40,9 @@ def sample_0(run: Run, report: Report) -> None:
     s0 = copies[0].datagram
     assert isinstance(s0, p.Sample)
     problems = []
-    if (s0.target_time_ns, s0.status, s0.applied_index) != (0, 0, -1):
-        problems.append(f'time {s0.target_time_ns} ns, status {s0.status}, applied {s0.applied_index}: not 0, 0, -1')
+    if (s0.target_time_ns, s0.status & ~p.STATUS_SENSOR_FAULT, s0.applied_index) != (0, 0, -1):
+        problems.append(f'time {s0.target_time_ns} ns, status {s0.status}, applied {s0.applied_index}: not 0, 0 (or '
+                        'the sensor fault alone), -1')
     if (s0.applied_valve_a_v, s0.applied_valve_b_v) != (run.safe, run.safe):
         problems.append(f'applied {s0.applied_valve_a_v:g} / {s0.applied_valve_b_v:g} V, not the safe voltages')
     problems += resends(copies, 'sample 0')
@@ -138,8 +139,8 @@ def status(run: Run, report: Report) -> None:
         s = run.sample(i)
         if s.status & ~KNOWN_BITS:
             problems.append(f'sample {i}: status {s.status:#x} sets bits a target does not send')
-        if i == 0 and s.status:
-            problems.append(f'sample 0: status {s.status:#x}, not 0')
+        if i == 0 and s.status & ~p.STATUS_SENSOR_FAULT:
+            problems.append(f'sample 0: status {s.status:#x}, not 0 (or the sensor fault alone, R1)')
         if s.status & p.STATUS_WATCHDOG and not s.status & p.STATUS_SAFE_STATE:
             problems.append(f'sample {i}: the watchdog bit without the safe-state bit')
         if previous is not None and i > 0:
