@@ -13,6 +13,7 @@ import time
 import zlib
 from dataclasses import dataclass
 
+from pneumatic_arc.rig.bridge.udp import ANCILLARY, SO_TIMESTAMPNS, TIMESPEC
 from pneumatic_arc.rig.link import protocol as p
 
 PADS: dict[p.Kind, tuple[int, int]] = {p.Kind.REFUSE: (17, 18), p.Kind.BYE: (17, 20)}
@@ -26,12 +27,15 @@ U64 = struct.Struct('<Q')
 
 @dataclass(frozen=True)
 class Got:
-    """A well-formed datagram from the target, when it came (monotonic [s]) and its sequence number."""
+    """A well-formed datagram from the target: when the checker read it (monotonic [s]), its sequence number,
+    and when it reached the host (the kernel's receive time on the monotonic clock: earlier than ``at`` when
+    it waited in the socket while the checker was busy)."""
 
     at: float
     sequence: int
     datagram: p.Datagram
     data: bytes
+    arrived: float = math.nan
 
 
 def raw(kind: int, payload: bytes, *, sequence: int, version: int = p.VERSION, flags: int = 0,
@@ -39,6 +43,16 @@ def raw(kind: int, payload: bytes, *, sequence: int, version: int = p.VERSION, f
     """A datagram assembled field by field (for the malformed ones): header, payload, CRC-32 XOR ``crc_xor``."""
     body = p.HEADER.pack(magic, version, kind, flags, sequence & 0xFFFFFFFF) + payload
     return body + p.CRC.pack(zlib.crc32(body) ^ crc_xor)
+
+
+def _arrived(ancillary: list[tuple[int, int, bytes]], read_s: float, read_ns: int) -> float:
+    """Monotonic time a datagram reached the host: its kernel timestamp (wall clock) moved onto the monotonic
+    clock by the two clocks read together, else ``read_s``."""
+    for level, kind, data in ancillary:
+        if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(data) >= TIMESPEC.size:
+            sec, nsec = TIMESPEC.unpack_from(data)
+            return min(read_s, read_s - (read_ns - sec * 1_000_000_000 - nsec) * 1e-9)
+    return read_s
 
 
 def with_crc(body: bytes) -> bytes:
@@ -53,6 +67,8 @@ class Probe:
         self.address = address
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        with contextlib.suppress(OSError):  # Linux: the kernel's receive time of each datagram
+            self.sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
         self.sock.connect(address)
         self.sock.setblocking(False)
         self.sequence = 0
@@ -93,7 +109,7 @@ class Probe:
         while True:
             remaining = end - time.monotonic()
             try:
-                n = self.sock.recv_into(self._buffer)
+                n, ancillary, _, _ = self.sock.recvmsg_into([self._buffer], ANCILLARY)
             except (BlockingIOError, InterruptedError):
                 if remaining <= 0 or not select.select((self.sock,), (), (), remaining)[0]:
                     return None
@@ -103,13 +119,13 @@ class Probe:
                     return None
                 time.sleep(min(remaining, 0.01))
                 continue
-            at = time.monotonic()
+            at, now_ns = time.monotonic(), time.time_ns()
             data = bytes(self._buffer[:n])
-            got = self._look_at(data, at)
+            got = self._look_at(data, at, _arrived(ancillary, at, now_ns))
             if got is not None:
                 return got
 
-    def _look_at(self, data: bytes, at: float) -> Got | None:
+    def _look_at(self, data: bytes, at: float, arrived: float) -> Got | None:
         """Decode as a bridge does (F1-F9) and look at what the bridge does not (E3-E5, E7)."""
         self.received += 1
         try:
@@ -139,7 +155,7 @@ class Probe:
             else:
                 self.problems.append(f'E7: {kind.name} with sequence {sequence} after {self._last_sequence}')
         self._last_sequence = sequence
-        return Got(at, sequence, datagram, data)
+        return Got(at, sequence, datagram, data, arrived)
 
     def _nan_bits(self, data: bytes, offset: int, kind: p.Kind) -> None:
         (value,) = F64.unpack_from(data, offset)

@@ -114,6 +114,17 @@ class Run:
     def over(self) -> bool:
         return self.ended is not None or bool(self.failure)
 
+    def behind(self, answers: int) -> int:
+        """The newest sample that had reached the checker's host when it sent the valid command answering
+        ``answers`` (``answers`` itself when the checker answered at once): the command can first be the
+        period's at the tick after that sample's."""
+        sent = next((c.at for c in self.sent if c.valid and c.answers == answers), None)
+        return answers if sent is None else max(answers, self.arrived_before(sent))
+
+    def arrived_before(self, at: float) -> int:
+        """The newest sample that had reached the checker's host by ``at`` (monotonic), -1 for none."""
+        return max((i for i, got in self.samples.items() if got.arrived < at), default=-1)
+
     def sample(self, index: int) -> p.Sample:
         d = self.samples[index].datagram
         assert isinstance(d, p.Sample)
@@ -227,7 +238,8 @@ class Run:
         next trial (at most :data:`ANSWER_WINDOW_S`)."""
         later = [t.sent_at for t in self.trials if t.sent_at > trial.sent_at]
         until = min([trial.sent_at + ANSWER_WINDOW_S, *later])
-        return [g for g in self.events if trial.sent_at <= g.at < until and g.datagram.session in (self.session, 0)]
+        return [g for g in self.events
+                if trial.sent_at <= g.arrived < until and g.datagram.session in (self.session, 0)]
 
     # --- the end -------------------------------------------------------------------------------
     def rate_per_s(self) -> float:

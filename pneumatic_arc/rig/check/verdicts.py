@@ -82,15 +82,16 @@ def trials(run: Run, report: Report) -> None:
 
 def taken(run: Run, t: Trial) -> bool:
     """Whether the target acted on the trial's COMMAND: lockstep, it moved on it; real time, one of the next five
-    samples reports it applied (no valid command answers that sample before then), or, where it carried the safe
-    flag, the safe state without the watchdog bit."""
+    samples (counted from the newest that had come when it was sent) reports it applied (no valid command answers
+    that sample before then), or, where it carried the safe flag, the safe state without the watchdog bit."""
     if run.lockstep:
         return t.taken
-    for i in indices(run, t.index + 1, t.index + 5):
+    base = max(t.index, run.arrived_before(t.sent_at))  # the checker sent it late: samples had come meanwhile
+    for i in indices(run, t.index + 1, base + 5):
         s = run.sample(i)
         if s.applied_index == t.command:
             return True
-        if t.safe_flag and i <= t.index + 3 and s.status & p.STATUS_SAFE_STATE and not s.status & p.STATUS_WATCHDOG:
+        if t.safe_flag and i <= base + 3 and s.status & p.STATUS_SAFE_STATE and not s.status & p.STATUS_WATCHDOG:
             return True
     return False
 
@@ -104,13 +105,15 @@ def newest(run: Run, report: Report) -> None:
         return
     problems, races, judged = [], 0, 0
     for older, newer in pairs:
-        window = indices(run, newer + 1, newer + 3)
-        if window != list(range(newer + 1, newer + 4)):
+        base = run.behind(newer)  # a checker that sent them late: samples after ``newer`` had come meanwhile
+        window = indices(run, base + 1, base + 3)
+        if window != list(range(base + 1, base + 4)):
             continue  # an overrun skipped a sample that would have shown it
         judged += 1
         if newer not in [run.sample(i).applied_index for i in window]:
-            problems.append(f'commands answering {older} and {newer}: {newer} not applied within 3 samples')
-        if older in [run.sample(i).applied_index for i in indices(run, older + 1, newer + 3)]:
+            problems.append(f'commands answering {older} and {newer}: {newer} not applied within 3 samples of '
+                            f'sample {base}')
+        if older in [run.sample(i).applied_index for i in indices(run, older + 1, base + 3)]:
             races += 1
     if races > NEWEST_RACES:
         problems.append(f'the older command was applied in {races} of {judged} trials')
@@ -126,7 +129,7 @@ def safe_flag(run: Run, report: Report) -> None:
     first, last = run.windows['safe flag']
     lag = 1 if run.lockstep else 3
     problems = []
-    for i in indices(run, first + lag, last + (1 if run.lockstep else 0)):
+    for i in indices(run, run.behind(first) + lag, last + (1 if run.lockstep else 0)):
         s = run.sample(i)
         if s.status & p.STATUS_VENTING:
             continue
@@ -175,10 +178,11 @@ def watchdog(run: Run, report: Report) -> None:
                         f'(the command was taken before it): later than W + P = {ms(w_ns + period):g} ms')
     report.judge('W1 watchdog', problems, f'safe from period {j - 1}, {ms(reaction):.2f} ms after sample {k} '
                                           f'(W + P = {ms(w_ns + period):g} ms, tick {ms(lateness):.3f} ms late)')
-    recovered = [i for i in indices(run, m + 1, m + 3) if not run.sample(i).status & WATCHDOG_BITS
+    base = run.behind(m)
+    recovered = [i for i in indices(run, base + 1, base + 3) if not run.sample(i).status & WATCHDOG_BITS
                  and run.sample(i).applied_index >= m]
-    report.judge('W3 recovery', [] if recovered else [f'samples {m + 1}..{m + 3} after the command answering {m} '
-                                                       'still show the safe state'],
+    report.judge('W3 recovery', [] if recovered else [f'samples {base + 1}..{base + 3} after the command answering '
+                                                       f'{m} still show the safe state'],
                  f'command answering {m}, applied from sample {recovered[0]}' if recovered else '')
 
 
