@@ -161,6 +161,16 @@ class ClosedAnswered(TargetRules):
         return super().handle(datagram, addr, now)
 
 
+class SessionZeroWelcomed(TargetRules):
+    """S1 broken: a HELLO of session 0 opens a session 0."""
+
+    def handle(self, datagram: p.Datagram, addr: Any, now: float) -> str | None:
+        if datagram.session == 0 and isinstance(datagram, p.Hello):
+            self._hello(datagram, addr, now)
+            return None
+        return super().handle(datagram, addr, now)
+
+
 class StaleApplied(TargetRules):
     """C3: takes a command answering an older sample than the newest valid one (and a duplicate)."""
 
@@ -245,7 +255,8 @@ def broken_target(tmp_path: Path, rules: type[TargetRules], target: type[Referen
     (NoWatchdog, ReferenceTarget, 'realtime', {'W1 watchdog'}),
     (OneCopy, ReferenceTarget, 'lockstep', {'X3 closing'}),
     (BadNotCounted, ReferenceTarget, 'lockstep', {'N counts'}),
-], ids=['F3', 'H3', 'S2', 'S3', 'R1', 'L3', 'C3', 'C4', 'W1', 'X3', 'N6'])
+    (SessionZeroWelcomed, ReferenceTarget, 'lockstep', {'S1 session 0'}),
+], ids=['F3', 'H3', 'S2', 'S3', 'R1', 'L3', 'C3', 'C4', 'W1', 'X3', 'N6', 'S1'])
 def test_a_target_that_breaks_a_rule_fails_its_check(tmp_path: Path, rules: type[TargetRules],
                                                      target: type[ReferenceTarget], mode: str, fails: set[str]) -> None:
     with broken_target(tmp_path, rules, target, mode) as address:

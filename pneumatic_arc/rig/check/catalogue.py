@@ -110,6 +110,8 @@ CHECKS: tuple[CheckSpec, ...] = (
     CheckSpec('N counts', 'N1-N8', "the target's STATS against what its samples and the checker's datagrams show: "
               'periods, commands, missed, safe-state periods, trips, bad datagrams, stale commands, overruns'),
     CheckSpec('N9 latency', 'N9', 'latency p50 and p99 given and ordered, not below the checker\'s own answer time'),
+    CheckSpec('S1 session 0', 'S1', 'HELLO, START, COMMAND and BYE of session 0 (no session is 0): dropped, none '
+              'answered'),
     CheckSpec('R7 voltages', 'R7', 'commands within --valve-range: each reported back as the applied voltages',
               needs='valve-range'),
     CheckSpec('S6 session timeout', 'S6, X1', 'a session the bridge goes silent in: ended by the target with STATS '

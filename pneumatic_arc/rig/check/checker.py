@@ -247,6 +247,16 @@ class Checker:
             problems.append(f'BYE of an unknown session answered with {heard[0].datagram.KIND.name}')
         self.report.judge('S4 no such session', problems, 'REFUSE 5 to START and COMMAND, BYE dropped')
 
+    def session_zero(self) -> None:
+        """S1: HELLO, START, COMMAND and BYE of session 0, which no session is: dropped, none answered."""
+        safe = self.options.safe_voltage_v
+        for datagram in (self.hello(0), p.Start(0), p.Command(0, 0, safe, safe, p.COMMAND_SAFE_STATE),
+                         p.Bye(0, p.ByeReason.STOPPED)):
+            self.probe.send(datagram)
+        heard = self.quiet()
+        problems = [f'answered with {g.datagram.KIND.name} of session {g.datagram.session}' for g in heard[:1]]
+        self.report.judge('S1 session 0', problems, 'HELLO, START, COMMAND and BYE of session 0 dropped')
+
     def closing(self, name: str, got: list[Got], session: int, reason: p.ByeReason) -> p.Stats | None:
         """X3: STATS and BYE of ``reason``, three times, 10 ms apart, the same payloads; the STATS."""
         stats = [g for g in got if isinstance(g.datagram, p.Stats)]

@@ -29,6 +29,7 @@ def run_checks(options: CheckOptions, progress: Callable[[str], None] = lambda l
             run = phases.main_session(checker)
             if run is not None:
                 judged(run, report, first_stats)
+            checker.session_zero()
             checker.session_timeout()
             restart(checker)
         heard = checker.probe.received
