@@ -118,8 +118,12 @@ class Run:
         """The newest sample that had reached the checker's host when it sent the valid command answering
         ``answers`` (``answers`` itself when the checker answered at once): the command can first be the
         period's at the tick after that sample's."""
-        sent = next((c.at for c in self.sent if c.valid and c.answers == answers), None)
+        sent = self.sent_at(answers)
         return answers if sent is None else max(answers, self.arrived_before(sent))
+
+    def sent_at(self, answers: int) -> float | None:
+        """When the checker sent the valid command answering ``answers`` (None: it sent none)."""
+        return next((c.at for c in self.sent if c.valid and c.answers == answers), None)
 
     def arrived_before(self, at: float) -> int:
         """The newest sample that had reached the checker's host by ``at`` (monotonic), -1 for none."""

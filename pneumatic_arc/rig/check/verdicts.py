@@ -14,6 +14,9 @@ from pneumatic_arc.rig.link import protocol as p
 
 NEWEST_RACES = 1
 """Of the newest-command trials, this many may show the older command applied (a tick fell between the two)."""
+HELD_BETWEEN = 0.1
+"""A newest-command trial whose two commands went out more than this many periods apart (the host held the
+checker between them) may show the older applied without counting as a race."""
 
 
 def lockstep(run: Run, report: Report) -> None:
@@ -98,8 +101,8 @@ def taken(run: Run, t: Trial) -> bool:
 
 def newest(run: Run, report: Report) -> None:
     """C3 with R3: of two valid commands before a tick the newer is the period's; the older never (a tick
-    between the two excepted, :data:`NEWEST_RACES`). A trial whose next samples an overrun skipped is not
-    judged."""
+    between the two excepted, :data:`NEWEST_RACES`, and any trial whose two commands the host held apart,
+    :data:`HELD_BETWEEN`). A trial whose next samples an overrun skipped is not judged."""
     pairs = [w for name, w in run.windows.items() if name.startswith('newest ')]
     if not pairs:
         return
@@ -113,8 +116,10 @@ def newest(run: Run, report: Report) -> None:
         if newer not in [run.sample(i).applied_index for i in window]:
             problems.append(f'commands answering {older} and {newer}: {newer} not applied within 3 samples of '
                             f'sample {base}')
-        if older in [run.sample(i).applied_index for i in indices(run, older + 1, base + 3)]:
-            races += 1
+        first, second = run.sent_at(older), run.sent_at(newer)
+        held = first is not None and second is not None and second - first > HELD_BETWEEN * run.period_ns * 1e-9
+        if older in [run.sample(i).applied_index for i in indices(run, older + 1, base + 3)] and not held:
+            races += 1  # a tick between two commands sent back to back
     if races > NEWEST_RACES:
         problems.append(f'the older command was applied in {races} of {judged} trials')
     if not judged:
