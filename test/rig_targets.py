@@ -9,11 +9,12 @@
 Both take the options of ``pneumatic-arc rig-target --help`` that a target of any make has: ``--listen
 HOST:PORT`` (port 0: any; the first line on stdout says ``listening on udp://HOST:PORT``), ``--mode
 lockstep|realtime``, ``--watchdog-ms MS`` (the longest it accepts), ``--max-pressure-pa PA``,
-``--until-bye`` (WELCOME periods 0), ``--sessions N`` (0: until stopped), ``--session-timeout-s S`` and ``--stats FILE``
-(JSON written when a session ends: the STATS counts by their names in docs/rig_protocol.md, ``end``
-'finished' | 'stopped' | 'timeout', ``identity``, ``latency_p50_ms`` and ``latency_p99_ms``). The
-reference target's file says more (``watchdog_trip_at``, ``bad_datagrams_outside_session``): tests
-that read those ask :attr:`RigTarget.reference`.
+``--until-bye`` (WELCOME periods 0), ``--sessions N`` (0: until stopped), ``--session-timeout-s S``
+and ``--stats FILE`` (JSON written when a session ends: the STATS counts by their names in
+docs/rig_protocol.md, ``end`` 'finished' | 'stopped' | 'timeout', ``identity``, ``latency_p50_ms`` and
+``latency_p99_ms``, ``watchdog_trip_at`` with each trip's ``period`` and ``reaction_ms``). What a target
+counts outside a session (``bad_datagrams_outside_session``) is its own (N6): tests that compare it
+ask :attr:`RigTarget.reference`.
 """
 
 from __future__ import annotations

@@ -96,9 +96,6 @@ def test_bridge_killed_in_real_time_leaves_the_rig_safe_within_the_watchdog(tmp_
 
     from pneumatic_arc.experiment import session
 
-    if not rig_target.reference:
-        pytest.skip('the reaction to the kill is read from the reference target\'s watchdog_trip_at (rig-check\'s '
-                    'W1 watchdog measures it for any target)')
     sc = _session_scenario(tmp_path, duration_s=6.0)
     with rig_target.start(sc.path, mode='realtime', stats=tmp_path / 'target.json') as (proc, address):
         env = session.session_environment()
