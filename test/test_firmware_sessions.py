@@ -135,7 +135,7 @@ def test_the_bridge_sigkilled_leaves_the_valves_safe_within_the_watchdog_and_a_p
 
 @needs_install
 def test_lockstep_over_a_faulty_link_runs_every_period_once_and_counts_what_was_bad(tmp_path: Path) -> None:
-    from pneumatic_arc.rig.relay import Faults, FaultyRelay
+    from pneumatic_arc.rig.link.relay import Faults, FaultyRelay
 
     scenario = short_file(tmp_path, 1.2)
     steps = int(1.2 * STEPS_PER_S)
@@ -161,7 +161,7 @@ def test_lockstep_over_a_faulty_link_runs_every_period_once_and_counts_what_was_
 @needs_install
 @pytest.mark.slow
 def test_real_time_over_a_faulty_link_drops_what_is_bad_and_never_trips_the_watchdog(tmp_path: Path) -> None:
-    from pneumatic_arc.rig.relay import Faults, FaultyRelay
+    from pneumatic_arc.rig.link.relay import Faults, FaultyRelay
 
     scenario = short_file(tmp_path, 3.0, motion_end_s=2.5)
     steps = int(3.0 * STEPS_PER_S)
