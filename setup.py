@@ -30,6 +30,7 @@ setup(
             'plant_node = pneumatic_arc.nodes.plant_node:main',
             'kalman_node = pneumatic_arc.nodes.kalman_node:main',
             'trajectory_node = pneumatic_arc.nodes.trajectory_node:main',
+            'open_loop_node = pneumatic_arc.nodes.open_loop_node:main',
             'arc_node = pneumatic_arc.nodes.arc_node:main',
             'pid_node = pneumatic_arc.nodes.pid_node:main',
             'recorder_node = pneumatic_arc.nodes.recorder_node:main',

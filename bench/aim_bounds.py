@@ -50,7 +50,7 @@ PERFECT_SENSORS = {'sensor_noise_enabled': False, 'sensor_quantisation_enabled':
 
 def figures(sc: Scenario, kind: str, cfg: config_file.ControllerConfig) -> TrueFigures:
     """True mean and peak [Pa] and TV(u) of ``sc`` at its own seed (the quoted run)."""
-    return true_figures(runner.run(sc, kind, config=cfg).data, sc)  # type: ignore[arg-type]
+    return true_figures(runner.run(sc, kind, config=cfg).data, sc)
 
 
 def limits(pid: TrueFigures) -> tuple[float, float, float]:

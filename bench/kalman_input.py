@@ -44,7 +44,7 @@ def model_rates(sc: scenario_file.Scenario, data: dict[str, np.ndarray]) -> np.n
 
 def measure(sc: scenario_file.Scenario, kind: str, cfg: config_file.ControllerConfig) -> dict[str, float]:
     """The true errors and TV of one run, and the model's rate error over it."""
-    r = runner.run(sc, kind, config=cfg)  # type: ignore[arg-type]
+    r = runner.run(sc, kind, config=cfg)
     d = r.data
     m = error_metrics(d['time_s'], d['p_b_true_pa'] - d['p_b_desired_pa'], start_s=sc.metrics_start_s, steady=False)
     true_rate = np.diff(d['p_b_true_pa']) / sc.period_s

@@ -59,13 +59,13 @@ def no_inverse(cfg: config_file.ControllerConfig, kind: str) -> config_file.Cont
 
 def cell(kind: str, cfg: config_file.ControllerConfig, sc: Scenario) -> tuple[str, float]:
     """('max / mean, TV' of one run, its true mean [Pa])."""
-    figures = true_figures(runner.run(sc, kind, config=cfg).data, sc)  # type: ignore[arg-type]
+    figures = true_figures(runner.run(sc, kind, config=cfg).data, sc)
     return figures.cell(), figures.mean_pa
 
 
 def held_spectrum(kind: str, cfg: config_file.ControllerConfig, sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
     """(frequency [Hz], one-sided power density [Pa^2/Hz]) of the true error while the step is held."""
-    data = runner.run(sc, kind, config=cfg).data  # type: ignore[arg-type]
+    data = runner.run(sc, kind, config=cfg).data
     t = data['time_s']
     e = (data['p_b_true_pa'] - data['p_b_desired_pa'])[(t >= HELD_S[0]) & (t < HELD_S[1])]
     e = e - e.mean()

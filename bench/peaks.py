@@ -139,7 +139,7 @@ def main() -> int:
     print('|---|---|---|---|')
     for (name, kind), (sc, d) in runs.items():
         bare = dataclasses.replace(sc, plant=with_overrides(sc.plant, {'tube_enabled': False}, 'peaks plant'))
-        without = true_figures(runner.run(bare, kind).data, bare)  # type: ignore[arg-type]
+        without = true_figures(runner.run(bare, kind).data, bare)
         print(f'| {name} | {kind.upper()} | {true_figures(d, sc).cell()} | {without.cell()} |')
     if args.plot:
         plot(runs, found, args.plot)

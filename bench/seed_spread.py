@@ -36,7 +36,7 @@ def one_run(work: Work) -> tuple[float, float, float]:
     name, kind, seed, changes = work
     sc = scenario_file.load(ROOT / 'config' / 'scenarios' / f'{name}.yaml')
     cfg = tuning.apply(config_file.load(ROOT / 'config' / f'{kind}.yaml'), kind, changes)
-    figures = true_figures(runner.run(sc, kind, seed=seed, config=cfg).data, sc)  # type: ignore[arg-type]
+    figures = true_figures(runner.run(sc, kind, seed=seed, config=cfg).data, sc)
     return figures.mean_pa, figures.peak_pa, figures.tv_v_per_s
 
 

@@ -42,12 +42,12 @@ def with_play(cfg: config_file.ControllerConfig, kind: str, width_v: float,
 
 def reference_cells(kind: str, cfg: config_file.ControllerConfig, references: list[Scenario]) -> list[str]:
     """True max / mean [kPa] and TV(u) [V/s] on each reference scenario, its own seed."""
-    return [true_figures(runner.run(sc, kind, config=cfg).data, sc).cell() for sc in references]  # type: ignore[arg-type]
+    return [true_figures(runner.run(sc, kind, config=cfg).data, sc).cell() for sc in references]
 
 
 def held_error_pa(kind: str, cfg: config_file.ControllerConfig, sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
     """(time [s], true error [Pa]) while the step is held, 2-4 s."""
-    data = runner.run(sc, kind, config=cfg).data  # type: ignore[arg-type]
+    data = runner.run(sc, kind, config=cfg).data
     held = (data['time_s'] >= 2.0) & (data['time_s'] < 4.0)
     return data['time_s'][held], (data['p_b_true_pa'] - data['p_b_desired_pa'])[held]
 

@@ -1,7 +1,7 @@
 <?xml version="1.0"?>
 <!--
-  One session of pneumatic_arc: the bridge, the Kalman filter, the trajectory generator, the controller
-  and the recorder, with the parameters `pneumatic-arc experiment` gives them.
+  One session of pneumatic_arc: the bridge, the Kalman filter, the trajectory generator, a controller
+  per valve and the recorder, with the parameters `pneumatic-arc experiment` gives them.
 
     ros2 launch pneumatic_arc session.launch.xml scenario:=/abs/path/sine_moving.yaml bag:=/abs/path/bag
     ros2 launch pneumatic_arc session.launch.xml scenario:=... bag:=... controller:=pid mode:=realtime \
@@ -20,7 +20,8 @@
 <launch>
   <arg name="scenario" description="scenario YAML file (absolute path)"/>
   <arg name="bag" description="bag directory to create (absolute path; must not exist)"/>
-  <arg name="controller" default="arc" description="arc | pid"/>
+  <arg name="controller" default="arc" description="valve B's controller: arc | pid"/>
+  <arg name="motion" default="open_loop" description="valve A's controller: open_loop"/>
   <arg name="mode" default="lockstep" description="lockstep | realtime"/>
   <arg name="backend" default="sim" description="sim (the simulator in the bridge) | udp (an I/O target)"/>
   <arg name="rig_address" default="" description="backend udp: the target, udp://HOST:PORT"/>
@@ -38,6 +39,7 @@
     <param name="command_qos" value="$(var stream_qos)"/>
     <param name="bag_path" value="$(var bag)"/>
     <param name="controller" value="$(var controller)"/>
+    <param name="motion_controller" value="$(var motion)"/>
     <param name="params_files" value="[$(var params_file)]"/>
     <param name="mode" value="$(var mode)"/>
     <param name="backend" value="$(var backend)"/>
@@ -54,6 +56,7 @@
       <param name="command_qos" value="$(var stream_qos)"/>
       <param name="bag_path" value="$(var bag)"/>
       <param name="controller" value="$(var controller)"/>
+      <param name="motion_controller" value="$(var motion)"/>
       <param name="params_files" value="[$(var params_file)]"/>
       <param name="background" value="$(eval &quot;'$(var mode)' == 'realtime'&quot;)"/>
     </node>
@@ -64,6 +67,11 @@
       <param name="stop_with_parent" value="true"/>
     </node>
     <node pkg="pneumatic_arc" exec="trajectory_node" name="trajectory_node" output="screen">
+      <param name="scenario_file" value="$(var scenario)"/>
+      <param name="sensor_qos" value="$(var stream_qos)"/>
+      <param name="stop_with_parent" value="true"/>
+    </node>
+    <node pkg="pneumatic_arc" exec="$(var motion)_node" name="$(var motion)_node" output="screen">
       <param name="scenario_file" value="$(var scenario)"/>
       <param name="sensor_qos" value="$(var stream_qos)"/>
       <param name="stop_with_parent" value="true"/>

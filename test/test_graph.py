@@ -54,7 +54,7 @@ def test_lockstep_session_equals_the_in_process_run(short_scenario: scenario.Sce
                                  params_file=params_file)
     recorded = bag_reader.read(result.bag)
     assert not recorded.partial
-    reference = runner.run(short_scenario, controller, config=cfg)  # type: ignore[arg-type]
+    reference = runner.run(short_scenario, controller, config=cfg)
     assert len(recorded.data['u_b_v']) == short_scenario.steps
     np.testing.assert_allclose(recorded.data['u_b_v'], reference.data['u_b_v'], rtol=0, atol=1e-9)
     np.testing.assert_allclose(recorded.data['u_a_v'], reference.data['u_a_v'], rtol=0, atol=1e-9)
@@ -117,7 +117,7 @@ def test_real_time_sends_the_commands_best_effort_and_still_records_them(short_s
         'test_qos', lambda node: node.create_timer(0.2, lambda: look(node)))
     assert isinstance(result, session.SessionResult)
     best_effort = ReliabilityPolicy.BEST_EFFORT.name
-    for topic, publisher in (('/valve_a/command', 'trajectory_node'), ('/valve_b/command', 'arc_node')):
+    for topic, publisher in (('/valve_a/command', 'open_loop_node'), ('/valve_b/command', 'arc_node')):
         assert seen[topic] == {('pub', publisher, best_effort), ('sub', 'plant_node', best_effort),
                                ('sub', 'recorder_node', best_effort)}, seen[topic]
     assert {r for _kind, _node, r in seen['/arc/state']} == {ReliabilityPolicy.RELIABLE.name}
@@ -134,7 +134,7 @@ def test_real_time_sends_the_commands_best_effort_and_still_records_them(short_s
     assert 0.0 < stages['receipt_to_publication']['p50_ms'] < period_ms
     lap_ms = stages['receipt_to_publication']['p50_ms'] + stages['publication_to_commands']['p50_ms']
     assert 0.9 * period_ms < lap_ms < 2.0 * period_ms, stages
-    with node_and_client('trajectory_node', ['-p', f'scenario_file:={short_scenario.path}'], 'test_qos') as (_p, c):
+    with node_and_client('open_loop_node', ['-p', f'scenario_file:={short_scenario.path}'], 'test_qos') as (_p, c):
         end = time.monotonic() + 20
         while not (infos := c.get_publishers_info_by_topic('/valve_a/command')) and time.monotonic() < end:
             time.sleep(0.1)

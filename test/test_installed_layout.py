@@ -22,8 +22,8 @@ def test_ros2_run_layout() -> None:
     assert (share / 'pneumatic_arc' / 'config' / 'arc.yaml').exists()
     assert (share / 'pneumatic_arc' / 'config' / 'pid.yaml').exists()
     assert (share / 'pneumatic_arc' / 'config' / 'scenarios' / 'step_moving.yaml').exists()
-    for name in ('pneumatic-arc', 'plant_node', 'kalman_node', 'trajectory_node', 'arc_node', 'pid_node',
-                 'recorder_node', 'composed_session'):
+    for name in ('pneumatic-arc', 'plant_node', 'kalman_node', 'trajectory_node', 'open_loop_node', 'arc_node',
+                 'pid_node', 'recorder_node', 'composed_session'):
         exe = INSTALL / 'pneumatic_arc' / 'lib' / 'pneumatic_arc' / name
         assert exe.exists() and os.access(exe, os.X_OK), name
     msgs = INSTALL / 'pneumatic_arc_msgs' / 'share' / 'pneumatic_arc_msgs' / 'msg'

@@ -59,7 +59,7 @@ def test_replay_with_the_recorded_parameters_reproduces_the_recording(controller
     path = tmp_path / 'short.yaml'
     path.write_text(text.replace('duration: 10.0', 'duration: 2.0').replace('start_s: 4.0', 'start_s: 1.2')
                     .replace('end_s: 7.0', 'end_s: 1.9'))
-    rec = as_recording(runner.run(scenario.load(path), controller), tmp_path)  # type: ignore[arg-type]
+    rec = as_recording(runner.run(scenario.load(path), controller), tmp_path)
     same = replay.replay(rec)
     assert same.max_abs_difference
     assert all(v == 0.0 for v in same.max_abs_difference.values()), same.max_abs_difference
@@ -73,7 +73,7 @@ def test_replay_with_the_recorded_parameters_reproduces_the_recording(controller
     cfg = config_file.load(config_file.session_file(controller))
     cfg = dataclasses.replace(cfg, kalman=dataclasses.replace(cfg.kalman, model_input=not cfg.kalman.model_input))
     config_file.write(tmp_path / 'other.yaml', cfg, controller, 'test')
-    rec = as_recording(runner.run(scenario.load(path), controller, config=cfg), tmp_path)  # type: ignore[arg-type]
+    rec = as_recording(runner.run(scenario.load(path), controller, config=cfg), tmp_path)
     rec.custom_data['parameters_0'] = (tmp_path / 'other.yaml').read_text()
     same = replay.replay(rec)
     assert all(v == 0.0 for v in same.max_abs_difference.values()), same.max_abs_difference

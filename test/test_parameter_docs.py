@@ -24,7 +24,7 @@ from pneumatic_arc.rig.bridge_params import FIELDS
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / 'docs' / 'reference' / 'parameters.md'
-COMPOSED_OWN = {'controller', 'use_intra_process_comms'}
+COMPOSED_OWN = {'controller', 'motion_controller', 'use_intra_process_comms'}
 """composed_session's own node declares these (and the switch) beside its nodes'."""
 
 
@@ -81,7 +81,7 @@ def test_the_launch_file_and_the_shipped_parameter_files_name_declared_parameter
     names = _names(declared)
     union = set().union(*names.values()) | COMPOSED_OWN
     for element in ET.parse(ROOT / 'launch' / 'session.launch.xml').getroot().iter('node'):
-        node = re.sub(r'\$\(var controller\)', 'arc', element.get('exec', ''))
+        node = re.sub(r'\$\(var controller\)', 'arc', element.get('exec', '')).replace('$(var motion)', 'open_loop')
         given = {p.get('name', '') for p in element.iter('param') if p.get('name')}
         assert given <= (union if node == 'composed_session' else names[node]), (node, given)
     for path in sorted((ROOT / 'config').rglob('*.yaml')):

@@ -11,8 +11,8 @@ import pytest
 
 from pneumatic_arc.cdr import Codec
 from pneumatic_arc.experiment import scenario
+from pneumatic_arc.experiment.motion import make_motion
 from pneumatic_arc.experiment.preview import Preview, PreviewBuffer, make_preview
-from pneumatic_arc.experiment.runner import make_motion
 from pneumatic_arc.nodes.batches import PointBatch
 from pneumatic_arc.realtime import CpuMeter, RealtimeRequest
 
@@ -72,14 +72,9 @@ def test_preview_points_are_the_runners_reference_samples(name: str, first: int)
     (the preview's compiled loops against the point-by-point calls; across the step's start and the motion's)."""
     from pathlib import Path
 
-    from pneumatic_arc.control.area_map import AreaMap
-    from pneumatic_arc.control.chamber_model import ChamberModel
-    from pneumatic_arc.experiment import config as config_file
-
     sc = scenario.load(Path(__file__).resolve().parents[1] / 'config' / 'scenarios' / f'{name}.yaml')
     ref = sc.reference()
-    motion = make_motion(sc, ChamberModel.from_plant(sc.plant), AreaMap.load(config_file.DEFAULT_AREA_MAP),
-                         config_file.flow_model())
+    motion = make_motion(sc)
     p = make_preview(ref, motion, first, 50, sc.period_s, 1_000_000)
     for i in range(50):
         t = (first + i) * sc.period_s

@@ -65,8 +65,8 @@ def test_compiled_loop_equals_the_interpreted_loop_bit_for_bit(kind: str, tmp_pa
     overrides.append({'use_estimate': False} if kind == 'pid' else {'adapt_cq': False})
     for sc, extra in zip(cases, overrides, strict=True):
         seen: list[float] = []
-        compiled = runner.run(sc, kind, overrides=extra, progress=seen.append)  # type: ignore[arg-type]
-        interpreted = runner.run(sc, kind, overrides=extra, compiled=False)  # type: ignore[arg-type]
+        compiled = runner.run(sc, kind, overrides=extra, progress=seen.append)
+        interpreted = runner.run(sc, kind, overrides=extra, compiled=False)
         assert seen[-1] == 1.0 and len(seen) >= 10  # progress in chunks of the compiled loop
         for name in runner.COLUMNS:
             np.testing.assert_array_equal(compiled.data[name], interpreted.data[name], err_msg=f'{sc.name} {name}')
@@ -75,9 +75,9 @@ def test_compiled_loop_equals_the_interpreted_loop_bit_for_bit(kind: str, tmp_pa
     cfg = config_file.load(config_file.session_file(kind))
     cfg = dataclasses.replace(cfg, kalman=dataclasses.replace(cfg.kalman, model_input=not cfg.kalman.model_input))
     sc = cases[0]
-    compiled = runner.run(sc, kind, config=cfg, progress=seen.append)  # type: ignore[arg-type]
-    interpreted = runner.run(sc, kind, config=cfg, compiled=False)  # type: ignore[arg-type]
-    plain = runner.run(sc, kind)  # type: ignore[arg-type]
+    compiled = runner.run(sc, kind, config=cfg, progress=seen.append)
+    interpreted = runner.run(sc, kind, config=cfg, compiled=False)
+    plain = runner.run(sc, kind)
     for name in runner.COLUMNS:
         np.testing.assert_array_equal(compiled.data[name], interpreted.data[name], err_msg=f'filter flipped {name}')
     assert not np.array_equal(compiled.data['p_b_estimate_pa'], plain.data['p_b_estimate_pa'])

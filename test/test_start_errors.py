@@ -27,7 +27,8 @@ BAD = [
     ('kalman_node', ['process_noise_pa_per_s2:=abc'], "process_noise_pa_per_s2 = 'abc' must be a float"),
     ('kalman_node', ['realtime_priority:=-3'], 'realtime_priority = -3 is impossible'),
     ('trajectory_node', ['preview_horizon_s:=0.001'], 'preview_horizon_s = 0.001 s is impossible'),
-    ('trajectory_node', ['flow_model_file:=/nope.yaml'], 'flow model /nope.yaml does not exist'),
+    ('open_loop_node', ['flow_model_file:=/nope.yaml'], 'flow model /nope.yaml does not exist'),
+    ('open_loop_node', ['pressure_pull_per_s:=-1.0'], 'parameter pressure_pull_per_s = -1.0 is refused'),
     ('recorder_node', ['bag_path:=/tmp'], '/tmp exists already, not overwriting'),
     ('recorder_node', ['bag_path:='], '-p bag_path:= gives bag_path no value'),
     # the bridge: the settings that keep a rig safe get physical checks
@@ -43,14 +44,15 @@ BAD = [
     ('plant_node', ['mode:=fast'], "mode must be 'lockstep' or 'realtime', not 'fast'"),
     ('plant_node', ['backend:=can'], "backend must be 'sim' or 'udp', not 'can'"),
     ('plant_node', ['sensor_qos:=fast'], "sensor_qos must be 'reliable' or 'best_effort'"),
-    ('trajectory_node', ['command_qos:=fast'], "command_qos must be 'reliable' or 'best_effort'"),
+    ('open_loop_node', ['command_qos:=fast'], "command_qos must be 'reliable' or 'best_effort'"),
     ('plant_node', ['cpu_affinity:=x'], "cpu_affinity = 'x' is not a comma-separated list of CPU numbers"),
     ('plant_node', ['cpu_affinity:=1'], 'cpu_affinity = 1 must be a str like the default \'\' (a number or a boolean '
                                         'is read as one: quote it, cpu_affinity:="\'1\'")'),
     ('plant_node', ['backend:=udp', 'rig_address:=udp://nowhere'], 'is not a rig address of the form udp://HOST:PORT'),
     ('plant_node', ['backend:=udp', 'rig_address:=udp://127.0.0.1:9'], 'no answer from a rig target at udp://127.0.0.1:9'),
     *[(node, ['scenario_file:=/nonexistent.yaml'], '/nonexistent.yaml: no such scenario file')
-      for node in ('arc_node', 'pid_node', 'kalman_node', 'trajectory_node', 'recorder_node', 'plant_node')],
+      for node in ('arc_node', 'pid_node', 'kalman_node', 'trajectory_node', 'open_loop_node', 'recorder_node',
+                   'plant_node')],
     ('composed_session', ['k_p_per_s:=-5.0'], 'error: arc_node: parameter k_p_per_s = -5.0'),
     # a name the node does not declare: refused with the nearest it does, not run on the default
     ('plant_node', ['max_pressure_b:=300000.0'], 'max_pressure_b (nearest: max_pressure_b_pa) is not a parameter of '
@@ -61,7 +63,7 @@ BAD = [
      'k_p_per_sec (nearest: k_p_per_s, k_s1_pa_per_s) is not a parameter of arc_node'),
     ('kalman_node', ['kalman_node:measurement_noise:=500.0'], 'measurement_noise (nearest: measurement_noise_pa)'),
     ('kalman_node', ['area_map_file:=/x.yaml'], 'area_map_file (no declared name is near it) is not a parameter'),
-    ('recorder_node', ['bag_path:=/nonexistent/bag', 'controler:=arc'], 'controler (nearest: controller)'),
+    ('recorder_node', ['bag_path:=/nonexistent/bag', 'controler:=arc'], 'controler (nearest: controller'),
     ('plant_node', ['backend:=udp', 'rig_address:=udp://127.0.0.1:9', 'rig_adress:=udp://127.0.0.1:9'],
      'rig_adress (nearest: rig_address)'),  # refused before the bridge looks for the rig
     # a rig address that cannot be one: said from the node with the address and why
@@ -110,8 +112,8 @@ def test_a_session_that_ends_in_an_error_leaves_no_temporary_files(tmp_path: Pat
 
 
 @pytest.mark.skipif(not INSTALLED, reason='no colcon install/ (run make setup)')
-@pytest.mark.parametrize('node', ['arc_node', 'pid_node', 'kalman_node', 'trajectory_node', 'recorder_node',
-                                  'plant_node'])
+@pytest.mark.parametrize('node', ['arc_node', 'pid_node', 'kalman_node', 'trajectory_node', 'open_loop_node',
+                                  'recorder_node', 'plant_node'])
 def test_a_node_started_without_its_scenario_names_the_parameter(node: str, tmp_path: Path) -> None:
     args = ['-p', f'bag_path:={tmp_path / "bag"}'] if node == 'recorder_node' else []
     done = _started(node, [*args, '-p', f'scenario_flie:={SINE}'])

@@ -89,7 +89,7 @@ def two_hosts() -> Iterator[tuple[str, str, str]]:
 
 
 def _wrappers(rig: str, lab: str) -> dict[str, list[str]]:
-    nodes = ('recorder_node', 'kalman_node', 'trajectory_node', 'arc_node', 'pid_node')
+    nodes = ('recorder_node', 'kalman_node', 'trajectory_node', 'open_loop_node', 'arc_node', 'pid_node')
     return {'plant_node': ['ip', 'netns', 'exec', rig], **{n: ['ip', 'netns', 'exec', lab] for n in nodes}}
 
 

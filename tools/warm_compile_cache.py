@@ -3,7 +3,7 @@
 Run once for the installed copy (what the nodes and `pneumatic-arc` import) and once for the
 checkout (what the tests import): numba keeps a cache per source file path. Both loops run (the
 compiled one, and the interpreted one, which calls each class's compiled step as the nodes do),
-for both controllers, over 10 ms. With the cache warm it takes a second or two. Caches of older
+for every controller of valve B, over 10 ms. With the cache warm it takes a second or two. Caches of older
 sources beyond the newest few are removed (``plant_sim.compile_cache.prune``).
 """
 
@@ -19,12 +19,13 @@ def main() -> None:
 
     import pneumatic_arc
     from plant_sim import compile_cache
+    from pneumatic_arc.control import registry
     from pneumatic_arc.experiment import runner, scenario
 
     root = Path(__file__).resolve().parents[1]
     short = dataclasses.replace(scenario.load(root / 'config' / 'scenarios' / 'sine_moving.yaml'), duration_s=0.01)
     started = time.perf_counter()
-    for kind in ('arc', 'pid'):
+    for kind in registry.names('b'):
         for compiled in (True, False):
             runner.run(short, kind, compiled=compiled)
     print(f'setup: compiled kernels of {Path(pneumatic_arc.__file__).parent} cached '

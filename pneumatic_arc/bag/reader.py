@@ -22,6 +22,7 @@ from pneumatic_arc.bag.parameter_events import ParameterUpdate
 from pneumatic_arc.bag.topics import PARAMETER_EVENTS
 from pneumatic_arc.bag.writer import BagError
 from pneumatic_arc.cdr import batch_points, cdr_offsets, msg_fields
+from pneumatic_arc.control import registry
 
 # (topic, field path, column): the layout of rig/sample, one message per period for each stream
 FIELDS: tuple[tuple[str, str, str], ...] = (
@@ -46,15 +47,8 @@ FIELDS: tuple[tuple[str, str, str], ...] = (
     ('/valve_a/command', 'voltage_v', 'u_a_v'),
     ('/valve_b/command', 'voltage_v', 'u_b_v'),
     ('/valve_b/command', 'saturated', 'saturated'),
-    ('/arc/state', 'q_md_kg_per_s', 'q_md_kg_per_s'),
-    ('/arc/state', 'q_mda_kg_per_s', 'q_mda_kg_per_s'),
-    ('/arc/state', 'q_mds1_kg_per_s', 'q_mds1_kg_per_s'),
-    ('/arc/state', 'q_mds2_kg_per_s', 'q_mds2_kg_per_s'),
-    ('/arc/state', 'd_p0_hat_pa_per_s', 'd_p0_hat_pa_per_s'),
-    ('/arc/state', 'cq_charging.0', 'cq_in_a0'), ('/arc/state', 'cq_charging.1', 'cq_in_a1'),
-    ('/arc/state', 'cq_charging.2', 'cq_in_a2'), ('/arc/state', 'cq_discharging.0', 'cq_out_a0'),
-    ('/arc/state', 'cq_discharging.1', 'cq_out_a1'), ('/arc/state', 'cq_discharging.2', 'cq_out_a2'),
-    ('/pid/state', 'p_term_v', 'pid_p_v'), ('/pid/state', 'i_term_v', 'pid_i_v'), ('/pid/state', 'd_term_v', 'pid_d_v'),
+    # every controller's state, as the registry lays it out
+    *((spec.state_topic, field, column) for spec in registry.REGISTRY.values() for field, column in spec.state_columns),
 )
 PREVIEW_TOPIC = '/reference/preview'
 PREVIEW_COLUMNS = (('pressure_pa', 'p_b_desired_pa'), ('rate_pa_per_s', 'dp_b_desired_pa_per_s'),

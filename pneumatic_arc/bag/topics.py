@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from typing import Final
 
+from pneumatic_arc.control import registry
+
 SAMPLE = 'pneumatic_arc_msgs/msg/RigSample'
 TRUTH = 'pneumatic_arc_msgs/msg/RigTruth'
 ESTIMATES = 'pneumatic_arc_msgs/msg/PressureEstimates'
@@ -24,10 +26,10 @@ TOPICS: Final[dict[str, str]] = {
     '/reference/preview': PREVIEW,
     '/valve_a/command': VALVE,
     '/valve_b/command': VALVE,
-    '/arc/state': 'pneumatic_arc_msgs/msg/ArcState',
-    '/pid/state': 'pneumatic_arc_msgs/msg/PidState',
+    **registry.state_topics(),
 }
-"""Recorded topics. ``/clock`` is published in sim time but not recorded (the stamps carry it)."""
+"""Recorded topics: the graph's, and every controller's state (:mod:`pneumatic_arc.control.registry`).
+``/clock`` is published in sim time but not recorded (the stamps carry it)."""
 
 PARAMETER_EVENTS = '/parameter_events'
 EVENT_TOPICS: Final[dict[str, str]] = {PARAMETER_EVENTS: 'rcl_interfaces/msg/ParameterEvent'}
@@ -38,5 +40,6 @@ TIMING_TOPICS: Final[tuple[str, ...]] = ('/rig/sample', '/estimator/pressures', 
 node's parameter events on the session's time axis (:mod:`pneumatic_arc.bag.event_time`)."""
 
 CUSTOM_TYPES: Final[tuple[str, ...]] = ('RigSample', 'RigTruth', 'ChannelEstimate', 'PressureEstimates',
-                                        'ReferencePreview', 'ValveCommand', 'ArcState', 'PidState')
+                                        'ReferencePreview', 'ValveCommand',
+                                        *(s.state_type for s in registry.REGISTRY.values() if s.state_type))
 """pneumatic_arc_msgs types, in an order where each type's members come before it."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -13,6 +14,7 @@ from pneumatic_arc.assignments import read_assignment
 from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.bag.provenance import provenance
 from pneumatic_arc.bag.writer import BagError
+from pneumatic_arc.control import registry
 from pneumatic_arc.control.area_map import AreaMap, AreaMapError
 from pneumatic_arc.evaluation.metrics import summarize_scenario
 from pneumatic_arc.experiment import config as config_file
@@ -22,7 +24,7 @@ from pneumatic_arc.experiment.trajectories import TrajectoryError
 from pneumatic_arc.tables import TableError, write_columns_csv
 
 USER_ERRORS = (engine.ClusterError, BagError, TableError, scenario.ScenarioError, config_file.ConfigError,
-               AreaMapError, ParameterError, TrajectoryError)
+               AreaMapError, ParameterError, TrajectoryError, registry.ControllerError)
 
 
 REFERENCE_SCENARIOS = ('step_moving', 'sine_moving')
@@ -30,6 +32,16 @@ REFERENCE_SCENARIOS = ('step_moving', 'sine_moving')
 
 class UserError(Exception):
     """A mistake in the command line; printed without a traceback."""
+
+
+def add_controller_options(parser: argparse.ArgumentParser, *, motion: bool = True) -> None:
+    """``--controller`` (valve B's, required) and, with ``motion``, ``--motion`` (valve A's): names of the
+    registry (:mod:`pneumatic_arc.control.registry`)."""
+    parser.add_argument('--controller', choices=registry.names('b'), required=True,
+                        help="valve B's controller: chamber B's pressure")
+    if motion:
+        parser.add_argument('--motion', choices=registry.names('a'), default=runner.DEFAULT_MOTION,
+                            help="valve A's controller: the carriage's motion (default: %(default)s)")
 
 
 def output_file(given: str | None, shipped: Path, flag: str, *, hint: str = '') -> Path:
@@ -61,7 +73,8 @@ def _parse_sets(pairs: list[str]) -> dict[str, Any]:
 def _summary(result: runner.RunResult) -> dict[str, Any]:
     sc = result.scenario
     m = summarize_scenario(result.data, sc)
-    return {'scenario': sc.name, 'controller': result.controller, 'seed': result.seed, **m,
+    return {'scenario': sc.name, 'controller': result.controller, 'motion_controller': result.motion_controller,
+            'seed': result.seed, **m,
             'sim_time_s': result.sim_time_s, 'wall_time_s': result.wall_time_s}
 
 
@@ -108,7 +121,8 @@ def _bag_summary(path: Path, rec: bag_reader.Recording | None = None
     controller = rec.custom_data.get('controller', '?')
     m = summarize_scenario(rec.data, sc)
     changes = live_changes(rec.custom_data, rec.parameter_updates)
-    summary = {'scenario': sc.name, 'controller': controller, 'seed': sc.seed, **m,
+    motion = rec.custom_data.get('motion_controller', runner.DEFAULT_MOTION)
+    summary = {'scenario': sc.name, 'controller': controller, 'motion_controller': motion, 'seed': sc.seed, **m,
                'sim_time_s': float(len(rec.data['time_s']) * sc.period_s), 'bag': str(path), 'partial': rec.partial,
                'missing_periods': rec.missing_periods, 'made': provenance(rec.custom_data).as_dict(),
                'parameter_changes': [c.as_dict() for c in changes]}

@@ -90,7 +90,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
           f'{"one process" if args.compose else "a process per node"}, '
           f'rig {rig.get("rig_address", "simulated in the bridge")}, bag {bag}', file=sys.stderr, flush=True)
     try:
-        result = session.run_session(sc, args.controller, bag, params_file=params, mode=args.mode,
+        result = session.run_session(sc, args.controller, bag, params_file=params, mode=args.mode, motion=args.motion,
                                      compose=args.compose, intra_process=not args.no_intra_process,
                                      quiet=args.quiet, plant_overrides=rig,
                                      respawn=(f'{args.controller}_node',) if args.respawn_controller else (),

@@ -25,6 +25,7 @@ from pneumatic_arc.cli.common import (
     _summary,
     output_file,
 )
+from pneumatic_arc.control import registry
 from pneumatic_arc.evaluation.report import comparison_table
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import engine, footprint, runner, scenario, tuning
@@ -36,7 +37,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     footprint.check(sc, footprint.runner_need('simulate', out=Path(args.out) if args.out else None))
     cfg = config_file.load(Path(args.config) if args.config else config_file.session_file(args.controller))
     result = runner.run(sc, args.controller, seed=args.seed, config=cfg, area_map=_load_area_map(args.area_map),
-                        overrides=_parse_sets(args.set), progress=None if args.json else _progress(sc.name))
+                        overrides=_parse_sets(args.set), progress=None if args.json else _progress(sc.name),
+                        motion=args.motion)
     summary = _summary(result)
     if args.out:
         _save_series(result, Path(args.out), summary)
@@ -174,7 +176,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(f"{'controller':<11}{'stable':>8}{'unstable':>10}{'max: median':>13}{'p90':>8}{'worst':>8}"
               f"{'mean: median':>14}{'p90':>8}{'worst':>8}   [kPa, true pressure]", file=table)
         statistics[sc.name] = {}
-        for kind in ('arc', 'pid'):
+        for kind in registry.names('b'):
             st = sweep.statistics(outcomes, kind, sc.name)
             statistics[sc.name][kind] = st
             cells = [f"{st.get(f'true_{m}_pa_{q}', float('nan')) / 1e3:8.2f}" for m in ('max', 'mean')
@@ -238,7 +240,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     rows = []
     for name in REFERENCE_SCENARIOS:
         sc = scenario.load(root / f'{name}.yaml')
-        for kind in ('arc', 'pid'):
+        for kind in registry.names('b'):
             if args.in_process:
                 result = runner.run(sc, kind, progress=_progress(f'{name} {kind}'))
                 summary = _summary(result)

@@ -8,7 +8,7 @@ import argparse
 import sys
 
 from pneumatic_arc import __version__
-from pneumatic_arc.cli.common import USER_ERRORS, UserError
+from pneumatic_arc.cli.common import USER_ERRORS, UserError, add_controller_options
 from pneumatic_arc.cli.graph import cmd_bag_repair, cmd_evaluate, cmd_experiment, cmd_replay, cmd_rig_target
 from pneumatic_arc.cli.identify import cmd_identify, cmd_identify_thermal
 from pneumatic_arc.cli.in_process import cmd_demo, cmd_simulate, cmd_sweep, cmd_tune
@@ -27,7 +27,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sim = sub.add_parser('simulate', help='run one scenario in process and print its metrics')
     sim.add_argument('scenario', help='scenario YAML file')
-    sim.add_argument('--controller', choices=('arc', 'pid'), required=True)
+    add_controller_options(sim)
     sim.add_argument('--seed', type=int, help='noise seed (default: the scenario\'s)')
     sim.add_argument('--out', help='directory for the time series (CSV) and metrics (JSON)')
     sim.add_argument('--json', action='store_true', help='print the metrics as one JSON object')
@@ -39,7 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     tune = sub.add_parser('tune', help='search controller gains (same procedure for ARC and PID)')
     tune.add_argument('scenario', nargs='+', help='scenario YAML files to tune on')
-    tune.add_argument('--controller', choices=('arc', 'pid'), required=True)
+    add_controller_options(tune, motion=False)
     tune.add_argument('--budget', type=int, required=True, help='number of candidates evaluated')
     tune.add_argument('--seed', type=int, default=0, help='seed of the search')
     tune.add_argument('--jobs', type=int, default=2, help='parallel worker processes')
@@ -106,7 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     exp = sub.add_parser('experiment', help='run a session through the node graph, record it, evaluate the bag')
     exp.add_argument('scenario', help='scenario YAML file')
-    exp.add_argument('--controller', choices=('arc', 'pid'), required=True)
+    add_controller_options(exp)
     exp.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
     exp.add_argument('--compose', action='store_true', help='all nodes in one process (faster, same result)')
     exp.add_argument('--no-intra-process', action='store_true',

@@ -333,6 +333,10 @@ class ArcController:
         self.rls.gain_limit = params.rls_gain_limit
         self.constants = constants(params, self.chamber, self.model, self.period_s)
 
+    def lead_step(self, step: int, period_s: float, last_step: int) -> int:
+        """The period whose dp_bd/dt the model compensation of ``step`` takes (:meth:`ArcParams.lead_step`)."""
+        return self.params.lead_step(step, period_s, last_step)
+
     @property
     def d_p0_hat(self) -> float:
         """The lumped disturbance estimate d_p0_hat of Eq. (16) [Pa/s]."""

@@ -85,8 +85,10 @@ class PidOutput:
 
 # --- the compiled step: packed constants and state -----------------------------------------
 (P_P, P_I, P_D, P_FILTER_W, P_I_MAX, P_I_MIN, P_U_MAX, P_U_MIN, P_BIAS, P_STRATEGY, P_TRACKING,
- P_PERIOD, P_PLAY, P_REVERSAL, P_RATIO, P_SCALE, P_DECISION, P_NOISE_RATIO, P_NOISE_W) = range(19)
-N_CONSTANTS = 19
+ P_PERIOD, P_PLAY, P_REVERSAL, P_RATIO, P_SCALE, P_DECISION, P_NOISE_RATIO, P_NOISE_W, P_USE_ESTIMATE) = range(20)
+N_CONSTANTS = 20
+"""P_USE_ESTIMATE: the pressure the step acts on is the Kalman estimate (1) or the raw reading (0);
+the caller chooses which it hands :func:`pid_step` (the registry's step reads it)."""
 X_INTEGRAL, X_FILTERED, X_SPOOL, X_SIDE, X_DECIDED, X_NOISE = range(6)
 """X_SPOOL: where the spool is (the last command behind the model of its play), X_SIDE the side
 of the play the command sits on, X_DECIDED the low-passed voltage the side is decided on, X_NOISE
@@ -110,6 +112,7 @@ def constants(params: PidParams, period_s: float) -> np.ndarray:
     c[P_NOISE_RATIO] = params.valve_play_reversal_noise_ratio
     c[P_NOISE_W] = low_pass.weight(params.valve_play_noise_time_constant_s, period_s)
     c[P_RATIO], c[P_SCALE] = params.i_small_error_ratio, params.i_error_scale_pa / 1000.0  # kPa, as e
+    c[P_USE_ESTIMATE] = float(params.use_estimate)
     return c
 
 
@@ -169,6 +172,10 @@ class PidController:
         self.params = params
         self.constants = constants(params, self.period_s)
         self.state[X_INTEGRAL] = min(max(self.state[X_INTEGRAL], params.i_clamp_min), params.i_clamp_max)
+
+    def lead_step(self, step: int, period_s: float, last_step: int) -> int:
+        """The PID reads no reference ahead."""
+        return step
 
     @property
     def integral_v(self) -> float:

@@ -3,8 +3,9 @@
 One file per controller, each serving a node started alone (``--params-file``), a session and
 the in-process runner: ``<node>: ros__parameters: {name: value}`` for the controller's node and
 ``kalman_node`` (the estimator is tuned with its controller: a faster filter suits ARC, a
-quieter one the PID). Values are read into the typed dataclasses, whose defaults are the only
-defaults in the code; a missing section or key keeps them.
+quieter one the PID). The sections are the controllers' of the registry
+(:mod:`pneumatic_arc.control.registry`) and the estimator's. Values are read into the typed
+dataclasses, whose defaults are the only defaults in the code; a missing section or key keeps them.
 """
 
 from __future__ import annotations
@@ -21,9 +22,10 @@ from ruamel.yaml.error import YAMLError
 from plant_sim.param_spec import ParameterError, with_overrides
 from pneumatic_arc import paths
 from pneumatic_arc.bounds import MAX_YAML_BYTES, InputBoundError, load_yaml, read_text
-from pneumatic_arc.control import thermal_identification
+from pneumatic_arc.control import registry, thermal_identification
 from pneumatic_arc.control.arc import ArcParams
 from pneumatic_arc.control.flow_model import FlowModelParams
+from pneumatic_arc.control.open_loop import OpenLoopParams
 from pneumatic_arc.control.pid import PidParams
 from pneumatic_arc.estimation.kalman import KalmanParams
 
@@ -34,9 +36,13 @@ SCENARIO_DIR = CONFIG_DIR / 'scenarios'
 
 
 def session_file(controller: str) -> Path:
-    """The shipped parameter file of a controller's session: config/arc.yaml or config/pid.yaml."""
+    """The shipped parameter file of a controller's session: config/<controller>.yaml (config/arc.yaml)."""
     return CONFIG_DIR / f'{controller}.yaml'
-NODE_SECTIONS = {'arc_node': ArcParams, 'pid_node': PidParams, 'kalman_node': KalmanParams}
+
+
+ESTIMATOR = 'kalman_node'
+NODE_SECTIONS: dict[str, type] = {**{s.section: s.params for s in registry.REGISTRY.values()}, ESTIMATOR: KalmanParams}
+"""The sections a session's parameter file may hold: every controller's and the estimator's."""
 
 
 class ConfigError(ValueError):
@@ -45,11 +51,20 @@ class ConfigError(ValueError):
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    """Parameters of both controllers and the Kalman filter."""
+    """Parameters of every controller of the registry (a field each, by its name) and the Kalman filter."""
 
     arc: ArcParams = field(default_factory=ArcParams)
     pid: PidParams = field(default_factory=PidParams)
     kalman: KalmanParams = field(default_factory=KalmanParams)
+    open_loop: OpenLoopParams = field(default_factory=OpenLoopParams)
+
+    def controller(self, name: str) -> Any:
+        """The parameters of the controller ``name`` (:func:`registry.spec`)."""
+        return getattr(self, registry.spec(name).name)
+
+    def with_controller(self, name: str, params: Any) -> ControllerConfig:
+        """This configuration with the parameters of the controller ``name`` replaced."""
+        return dataclasses.replace(self, **{registry.spec(name).name: params})
 
 
 def read_sections(path: Path) -> dict[str, dict[str, Any]]:
@@ -122,7 +137,8 @@ def from_sections(sections: dict[str, dict[str, Any]], path: Path | str) -> Cont
             values[node] = with_overrides(cls(), overrides, f'{path}: {node}')
         except ParameterError as exc:
             raise ConfigError(str(exc)) from None
-    return ControllerConfig(values['arc_node'], values['pid_node'], values['kalman_node'])
+    controllers = {s.name: values[s.section] for s in registry.REGISTRY.values()}
+    return ControllerConfig(kalman=values[ESTIMATOR], **controllers)
 
 
 def check_session_file(path: Path) -> ControllerConfig:
@@ -154,8 +170,8 @@ def _yaml_scalar(value: object) -> str:
 def write(path: Path, config: ControllerConfig, controller: str, header: str) -> None:
     """Write the controller's and the Kalman filter's sections, every field, under a comment header."""
     lines = [f'# {line}' if line else '#' for line in header.splitlines()]
-    own = ('arc_node', config.arc) if controller == 'arc' else ('pid_node', config.pid)
-    for node, obj in (own, ('kalman_node', config.kalman)):
+    own = (registry.spec(controller).section, config.controller(controller))
+    for node, obj in (own, (ESTIMATOR, config.kalman)):
         lines += [f'{node}:', '  ros__parameters:']
         for f in dataclasses.fields(obj):
             text = _yaml_scalar(getattr(obj, f.name))

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pneumatic_arc.experiment.motion import Motion
+from pneumatic_arc.experiment.motion import MotionReference
 from pneumatic_arc.experiment.trajectories import Reference, sample_reference
 
 
@@ -37,7 +37,7 @@ class Preview:
         return self.start_ns + len(self.pressure_pa) * self.period_ns
 
 
-def make_preview(reference: Reference, motion: Motion, first_step: int, points: int, period_s: float,
+def make_preview(reference: Reference, motion: MotionReference, first_step: int, points: int, period_s: float,
                  period_ns: int) -> Preview:
     """Points ``first_step`` .. ``first_step + points - 1`` of the reference and the motion's position
     (compiled loops: the trajectory node builds one every half horizon in the control loop's thread)."""

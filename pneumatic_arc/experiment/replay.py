@@ -25,7 +25,7 @@ import numpy as np
 
 from plant_sim.param_spec import ParameterError, with_overrides
 from pneumatic_arc.bag.reader import Recording
-from pneumatic_arc.control import thermal_identification
+from pneumatic_arc.control import registry, thermal_identification
 from pneumatic_arc.control.arc import ArcController, ArcParams
 from pneumatic_arc.control.area_map import AreaMap, AreaMapError
 from pneumatic_arc.control.chamber_model import ChamberModel
@@ -75,9 +75,9 @@ class _Schedule:
 
 def _schedule(rec: Recording, controller: str, held: set[str], period_s: float) -> _Schedule:
     """Sort the bag's live changes into the ones to apply (by step) and the others (with why)."""
-    own_node = f'{controller}_node'
-    fields_of = {'kalman_node': {f.name for f in dataclasses.fields(KalmanParams)},
-                 own_node: {f.name for f in dataclasses.fields(config_file.NODE_SECTIONS[own_node])}}
+    spec = registry.spec(controller)
+    fields_of = {config_file.ESTIMATOR: {f.name for f in dataclasses.fields(KalmanParams)},
+                 spec.node: {f.name for f in dataclasses.fields(spec.params)}}
     schedule = _Schedule()
     for change in live_changes(rec.custom_data, rec.parameter_updates):
         node = change.node_name
@@ -97,11 +97,11 @@ def _schedule(rec: Recording, controller: str, held: set[str], period_s: float) 
 
 def _split_overrides(overrides: dict[str, Any], controller: str) -> tuple[dict[str, Any], dict[str, Any]]:
     kalman_names = {f.name for f in dataclasses.fields(KalmanParams)}
-    own_cls = config_file.NODE_SECTIONS['arc_node' if controller == 'arc' else 'pid_node']
-    own_names = {f.name for f in dataclasses.fields(own_cls)}
+    spec = registry.spec(controller)
+    own_names = {f.name for f in dataclasses.fields(spec.params)}
     unknown = [k for k in overrides if k not in kalman_names | own_names]
     if unknown:
-        msg = (f'--set {", ".join(unknown)}: not a parameter of kalman_node or {controller}_node '
+        msg = (f'--set {", ".join(unknown)}: not a parameter of {config_file.ESTIMATOR} or {spec.node} '
                f'(known: {", ".join(sorted(kalman_names | own_names))}).')
         raise ReplayError(msg)
     return ({k: v for k, v in overrides.items() if k in kalman_names},
@@ -137,7 +137,7 @@ class _Chain:
         self.arc = ArcController(own, chamber, amap, flow, sc.period_s) if isinstance(own, ArcParams) else None
         self.pid = PidController(own, sc.period_s) if isinstance(own, PidParams) else None
         self.rate = ChamberRate(chamber, amap, flow) if kalman.model_input else None
-        self.node = 'arc_node' if self.arc is not None else 'pid_node'
+        self.node = registry.spec('arc' if self.arc is not None else 'pid').node
 
     def apply(self, due: dict[str, dict[str, Any]], time_s: float) -> None:
         """The live changes in effect from this step on (set_params, as the nodes' callbacks do)."""
@@ -176,7 +176,7 @@ def replay(rec: Recording, overrides: dict[str, Any] | None = None, area_map: Ar
     """Replay ``rec`` with its recorded parameters changed by ``overrides`` (see module docstring)."""
     custom = rec.custom_data
     controller = custom.get('controller', '')
-    if controller not in ('arc', 'pid') or 'scenario' not in custom or 'parameters_0' not in custom:
+    if controller not in registry.names('b') or 'scenario' not in custom or 'parameters_0' not in custom:
         msg = f'{rec.path}: the bag does not say which controller, scenario and parameters it ran; cannot replay.'
         raise ReplayError(msg)
     sc = scenario_file.parse_text(custom['scenario'], rec.path / 'scenario (custom data)')
@@ -185,14 +185,14 @@ def replay(rec: Recording, overrides: dict[str, Any] | None = None, area_map: Ar
     kalman_over, own_over = _split_overrides(overrides or {}, controller)
     try:
         kalman = with_overrides(cfg.kalman, kalman_over, '--set')
-        own = with_overrides(cfg.arc if controller == 'arc' else cfg.pid, own_over, '--set')
+        own = with_overrides(cfg.controller(controller), own_over, '--set')
     except ParameterError as exc:
         raise ReplayError(str(exc)) from None
     schedule = _schedule(rec, controller, set(overrides or {}), sc.period_s)
     # a change before the first sample: the filters and the controller start with it, as the nodes' do
     first = schedule.due(0)
     kalman = _changed(kalman, first['kalman'], 'kalman_node', 0.0) if 'kalman' in first else kalman
-    own = _changed(own, first['controller'], f'{controller}_node', 0.0) if 'controller' in first else own
+    own = _changed(own, first['controller'], registry.spec(controller).node, 0.0) if 'controller' in first else own
     chain = _Chain(rec, sc, kalman, own, area_map)
     d = rec.data
     n = len(d['time_s'])

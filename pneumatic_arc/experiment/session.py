@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from pneumatic_arc.control import registry
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment.scenario import Scenario
 from pneumatic_arc.experiment.supervisor import SignalWatch, Supervisor
@@ -105,8 +106,10 @@ def resident_memory_mb(pid: int) -> float | None:
     return None
 
 
-CHAIN = ('plant_node', 'kalman_node', 'trajectory_node', 'arc_node', 'pid_node')
+CHAIN = ('plant_node', 'kalman_node', 'trajectory_node', *dict.fromkeys(s.node for s in registry.REGISTRY.values()))
 """The rig side and the control chain: what gets a real-time priority; the recorder stays below."""
+DEFAULT_MOTION = 'open_loop'
+"""Valve A's controller of a session that names none."""
 
 
 def realtime_setup(priority: int, lock_memory: bool) -> dict[str, dict[str, str]]:
@@ -121,25 +124,32 @@ def realtime_setup(priority: int, lock_memory: bool) -> dict[str, dict[str, str]
 
 
 def session_plan(scenario_path: str, controller: str, bag: Path, params: Path, mode: str,
-                 plant_overrides: dict[str, str]) -> tuple[list[str], list[tuple[str, list[str]]]]:
+                 plant_overrides: dict[str, str], *, motion: str = DEFAULT_MOTION,
+                 motion_params: Path | None = None) -> tuple[list[str], list[tuple[str, list[str]]]]:
     """The arguments every node gets, and per node (in start order) its own: what
-    launch/session.launch.xml gives the same nodes (a test holds the two together)."""
+    launch/session.launch.xml gives the same nodes (a test holds the two together). ``controller``
+    drives valve B and ``motion`` valve A (registry names); ``params`` holds the estimator's and valve
+    B's controller's sections, ``motion_params`` (if any) valve A's controller's."""
+    spec_b, spec_a = registry.spec(controller, 'b'), registry.spec(motion, 'a')
     qos = 'best_effort' if mode == 'realtime' else 'reliable'
     # stop_with_parent: what a launcher other than the session relies on (the session's children have it from
     # fork already, pneumatic_arc.process); given here too, so the launch file and the plan stay one
     common = ['-p', f'scenario_file:={scenario_path}', '-p', f'sensor_qos:={qos}', '-p', 'stop_with_parent:=true']
     commands = ['-p', f'command_qos:={qos}']  # the nodes that publish or take valve commands
-    controller_node = 'arc_node' if controller == 'arc' else 'pid_node'
     subscribers = 2  # of rig/sample: kalman and recorder (a PID on raw pressure is a third): at least these
     # real time: the recorder on CPU time the chain does not want (SCHED_IDLE; docs/explanation/realtime.md)
     background = str(mode == 'realtime').lower()
+    files = [params] + ([motion_params] if motion_params is not None else [])
+    motion_files = ['--params-file', str(motion_params)] if motion_params is not None else []
     plan = [
         ('recorder_node', [*commands, '-p', f'bag_path:={bag.resolve()}', '-p', f'controller:={controller}',
-                           '-p', f'background:={background}',
-                           '-p', f'params_files:=[{params.resolve()}]', '-p', f"git_revision:='{git_revision()}'"]),
-        ('kalman_node', ['--params-file', str(params)]),
-        ('trajectory_node', commands),
-        (controller_node, [*commands, '--params-file', str(params)]),
+                           '-p', f'motion_controller:={motion}', '-p', f'background:={background}',
+                           '-p', f"params_files:=[{','.join(str(f.resolve()) for f in files)}]",
+                           '-p', f"git_revision:='{git_revision()}'"]),
+        ('kalman_node', ['--params-file', str(params), *motion_files]),
+        ('trajectory_node', []),
+        (spec_a.node, [*commands, *motion_files]),
+        (spec_b.node, [*commands, '--params-file', str(params)]),
         ('plant_node', [*commands, '-p', f'mode:={mode}', '-p', f'expected_subscribers:={subscribers}',
                         '-p', 'wait_for_recorder:=true',
                         *[arg for k, v in plant_overrides.items() for arg in ('-p', f'{k}:={v}')]]),
@@ -148,7 +158,7 @@ def session_plan(scenario_path: str, controller: str, bag: Path, params: Path, m
 
 
 def composed_plan(plan: list[tuple[str, list[str]]], params: Path, stats_path: Path, *,
-                  intra_process: bool = True) -> list[tuple[str, list[str]]]:
+                  intra_process: bool = True, motion_params: Path | None = None) -> list[tuple[str, list[str]]]:
     """``plan`` as one process (``composed_session``): the nodes' parameters as global arguments,
     one parameter file, one statistics file; what the launch file's ``composed:=true`` gives it."""
     # a parameter several nodes get (command_qos) once
@@ -157,6 +167,7 @@ def composed_plan(plan: list[tuple[str, list[str]]], params: Path, stats_path: P
     own = ('stats_file:=', 'background:=')
     merged = [arg for flag, value in pairs if flag == '-p' and not value.startswith(own) for arg in (flag, value)]
     merged += ['--params-file', str(params), '-p', f'stats_file:={stats_path}', '-p', 'composed:=true']
+    merged += [] if motion_params is None else ['--params-file', str(motion_params)]
     merged += [] if intra_process else ['-p', 'use_intra_process_comms:=false']
     return [('composed_session', merged)]
 
@@ -167,6 +178,10 @@ class SessionOptions:
 
     params_file: Path | None = None
     """The Kalman filter's and the controller's parameter file (default: config/<controller>.yaml)."""
+    motion: str = DEFAULT_MOTION
+    """Valve A's controller (a registry name)."""
+    motion_params_file: Path | None = None
+    """Valve A's controller's parameter file (default: config/<motion>.yaml where it exists)."""
     mode: str = 'lockstep'
     """lockstep | realtime."""
     compose: bool = False
@@ -234,13 +249,17 @@ class Session:
         """Per node (in start order), its whole command line."""
         o = self.options
         params = o.params_file if o.params_file is not None else config_file.session_file(self.controller)
+        motion_params = o.motion_params_file
+        if motion_params is None and config_file.session_file(o.motion).exists():
+            motion_params = config_file.session_file(o.motion)
         common, plan = session_plan(str(self.scenario.path.resolve()), self.controller, self.bag, params, o.mode,
-                                    o.plant_overrides)
+                                    o.plant_overrides, motion=o.motion, motion_params=motion_params)
         for node, extra in plan:
             extra += ['-p', f'stats_file:={stats_dir / node}.json']
             extra += [arg for k, v in o.realtime.get(node, {}).items() for arg in ('-p', f'{k}:={v}')]
         if o.compose:
-            plan = composed_plan(plan, params, stats_dir / 'plant_node.json', intra_process=o.intra_process)
+            plan = composed_plan(plan, params, stats_dir / 'plant_node.json', intra_process=o.intra_process,
+                                 motion_params=motion_params)
         return [(node, [*o.wrappers.get(node, []), str(executable(node)), '--ros-args', *common, *extra])
                 for node, extra in plan]
 

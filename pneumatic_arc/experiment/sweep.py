@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from plant_sim.params import PlantParams
+from pneumatic_arc.control import registry
 from pneumatic_arc.evaluation.metrics import summarize_scenario
 from pneumatic_arc.experiment import engine, runner
 from pneumatic_arc.experiment.scenario import Scenario, load
@@ -71,7 +72,7 @@ def draw_plants(base: PlantParams, count: int, seed: int) -> list[dict[str, floa
 def _run(args: tuple[Scenario, int, str, dict[str, float]]) -> Outcome:
     sc, index, kind, overrides = args
     variant = dataclasses.replace(sc, plant=dataclasses.replace(sc.plant, **overrides))  # type: ignore[arg-type]
-    result = runner.run(variant, kind)  # type: ignore[arg-type]
+    result = runner.run(variant, kind)
     m = summarize_scenario(result.data, sc)
     true = m['true']
     assert isinstance(true, dict)
@@ -87,7 +88,7 @@ def sweep(sc: Scenario | Sequence[Scenario], count: int, *, seed: int = 0, jobs:
     the same outcomes either way); ``progress(runs done)`` after each, in order."""
     scenarios = [sc] if isinstance(sc, Scenario) else list(sc)
     plants = draw_plants(scenarios[0].plant, count, seed)
-    work = [(s, i, kind, plant) for s in scenarios for i, plant in enumerate(plants) for kind in ('arc', 'pid')]
+    work = [(s, i, kind, plant) for s in scenarios for i, plant in enumerate(plants) for kind in registry.names('b')]
     outcomes: list[Outcome] = []
     with engine.executor(jobs, cluster) as run:
         for outcome in run(_run, work):

@@ -31,8 +31,7 @@ from typing import Any, Literal
 import numpy as np
 
 from plant_sim.param_spec import ParameterError, with_overrides
-from pneumatic_arc.control.arc import ArcParams
-from pneumatic_arc.control.pid import PidParams
+from pneumatic_arc.control import registry
 from pneumatic_arc.estimation.kalman import KalmanParams
 from pneumatic_arc.evaluation.metrics import summarize_scenario
 from pneumatic_arc.experiment import config as config_file
@@ -176,7 +175,7 @@ def evaluate(args: Work, goal: Goal = COST) -> float:
     costs = []
     for i, sc in enumerate(scenarios):
         try:
-            result = runner.run(sc, kind, seed=sc.seed + goal.seed_offset, config=cfg)  # type: ignore[arg-type]
+            result = runner.run(sc, kind, seed=sc.seed + goal.seed_offset, config=cfg)
         except (ValueError, FloatingPointError):
             return math.inf
         costs.append(cost_of(result, goal.figure, goal.limits[i] if goal.limits else None))
@@ -220,7 +219,7 @@ def search_space(kind: str, cfg: config_file.ControllerConfig) -> dict[str, tupl
     (``valve_hysteresis_v`` = 0), so a file without it is searched exactly as before the inverse
     existed."""
     space = dict(SEARCH_SPACE[kind])
-    if (cfg.arc if kind == 'arc' else cfg.pid).valve_hysteresis_v <= 0.0:
+    if getattr(cfg.controller(kind), 'valve_hysteresis_v', 0.0) <= 0.0:
         for key in PLAY_KEYS:
             del space[key]
     return space
@@ -229,13 +228,13 @@ def search_space(kind: str, cfg: config_file.ControllerConfig) -> dict[str, tupl
 def config_in_box(kind: str, cfg: config_file.ControllerConfig) -> dict[str, float]:
     """The searched parameters as ``cfg`` has them, clipped into the box: the start of a search that
     goes on from a parameter file's gains (``tune --from-config``)."""
-    return _in_box(search_space(kind, cfg), cfg.arc if kind == 'arc' else cfg.pid, cfg.kalman)
+    return _in_box(search_space(kind, cfg), cfg.controller(kind), cfg.kalman)
 
 
 def defaults_in_box(kind: str, cfg: config_file.ControllerConfig) -> dict[str, float]:
     """The code's defaults of the parameters searched from ``cfg``, clipped into the box: every
     search's first candidate (it never depends on the gains of the file it will overwrite)."""
-    return _in_box(search_space(kind, cfg), ArcParams() if kind == 'arc' else PidParams(), KalmanParams())
+    return _in_box(search_space(kind, cfg), registry.spec(kind).params(), KalmanParams())
 
 
 def _in_box(space: dict[str, tuple[float, float]], controller: Any, kalman: KalmanParams) -> dict[str, float]:
@@ -307,6 +306,4 @@ def apply(cfg: config_file.ControllerConfig, kind: str, values: dict[str, float]
     own: dict[str, Any] = {k: v for k, v in values.items() if k not in KALMAN_KEYS}
     kalman: dict[str, Any] = {k: v for k, v in values.items() if k in KALMAN_KEYS}
     cfg = dataclasses.replace(cfg, kalman=dataclasses.replace(cfg.kalman, **kalman))
-    if kind == 'arc':
-        return dataclasses.replace(cfg, arc=dataclasses.replace(cfg.arc, **own))
-    return dataclasses.replace(cfg, pid=dataclasses.replace(cfg.pid, **own))
+    return cfg.with_controller(kind, dataclasses.replace(cfg.controller(kind), **own))

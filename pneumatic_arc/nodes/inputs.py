@@ -16,6 +16,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
 from pneumatic_arc.cdr import Codec
+from pneumatic_arc.control import period_inputs as pi
 from pneumatic_arc.experiment.preview import Preview, PreviewBuffer
 from pneumatic_arc.nodes.messages import NANOSECONDS, stamp_ns
 from pneumatic_arc.nodes.rclpy_compat import detach_subscription, reattach_subscriptions
@@ -161,6 +162,15 @@ def take_raw(subscription: Any) -> Iterator[bytes]:
     """Every message waiting in a raw subscription's queue, oldest first, as CDR bytes."""
     for data, _ in take_raw_received(subscription):
         yield data
+
+
+def estimates_into(inputs: Any, est: Any) -> None:
+    """One estimator/pressures message (its codec's view) into a period's input vector
+    (:mod:`pneumatic_arc.control.period_inputs`): the readings it passes on and the estimates."""
+    inputs[pi.P_A_M], inputs[pi.P_B_M] = est.measured_pressure_a_pa, est.measured_pressure_b_pa
+    inputs[pi.X_M], inputs[pi.V_M] = est.position_m, est.velocity_m_per_s
+    inputs[pi.P_B], inputs[pi.DP_B] = est.chamber_b_pressure_pa, est.chamber_b_rate_pa_per_s
+    inputs[pi.P_S] = est.supply_pressure_pa
 
 
 class PreviewInput:

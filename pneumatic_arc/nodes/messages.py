@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import struct
+
 from builtin_interfaces.msg import Time
 
 from pneumatic_arc.cdr import Codec
@@ -21,3 +23,12 @@ def stamp_ns(t: Time) -> int:
     return int(t.sec) * NANOSECONDS + int(t.nanosec)
 
 
+
+
+def header_stamp_ns(cdr: bytes) -> int:
+    """The header stamp of a serialized message that starts with std_msgs/Header.
+
+    After the 4-byte encapsulation header (little-endian CDR) come int32 sec, uint32 nanosec.
+    """
+    sec, nanosec = struct.unpack_from('<iI', cdr, 4)
+    return sec * NANOSECONDS + nanosec

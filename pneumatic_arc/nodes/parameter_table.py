@@ -19,7 +19,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-NODES = ('plant_node', 'kalman_node', 'trajectory_node', 'arc_node', 'pid_node', 'recorder_node')
+from pneumatic_arc.control import registry
+
+NODES = ('plant_node', 'kalman_node', 'trajectory_node', *dict.fromkeys(s.node for s in registry.REGISTRY.values()),
+         'recorder_node')
 REQUIRED = ('scenario_file', 'bag_path')
 """Given to build the nodes; in the tables, required (:func:`pneumatic_arc.nodes.parameters.declare_required`)."""
 BEGIN = '<!-- BEGIN parameter tables: written by `python -m pneumatic_arc.nodes.parameter_table` -->'
@@ -87,17 +90,16 @@ def collect() -> dict[str, list[Declared]]:
     """Each node's declared parameters, in declaration order (module docstring). The caller's
     environment should keep the nodes to themselves (a ROS_DOMAIN_ID of their own, localhost)."""
     from pneumatic_arc.experiment import config as config_file
-    from pneumatic_arc.nodes.arc_node import ArcNode
+    from pneumatic_arc.nodes.controller_nodes import NODE_CLASSES
     from pneumatic_arc.nodes.kalman_node import KalmanNode
-    from pneumatic_arc.nodes.pid_node import PidNode
     from pneumatic_arc.nodes.plant_node import PlantNode
     from pneumatic_arc.nodes.recorder_node import RecorderNode
     from pneumatic_arc.nodes.trajectory_node import TrajectoryNode
 
     config_dir = config_file.CONFIG_DIR
     factories: dict[str, Callable[[], Any]] = {
-        'plant_node': PlantNode, 'kalman_node': KalmanNode, 'trajectory_node': TrajectoryNode, 'arc_node': ArcNode,
-        'pid_node': PidNode, 'recorder_node': RecorderNode}
+        'plant_node': PlantNode, 'kalman_node': KalmanNode, 'trajectory_node': TrajectoryNode, **NODE_CLASSES,
+        'recorder_node': RecorderNode}
     with tempfile.TemporaryDirectory(prefix='pneumatic_arc_parameters_') as tmp:
         given = ['-p', f'scenario_file:={config_file.SCENARIO_DIR / "sine_moving.yaml"}',
                  '-p', f'bag_path:={Path(tmp) / "bag"}']

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import importlib
 import json
-import struct
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -39,11 +38,13 @@ from pneumatic_arc.bag.event_time import EventTimes, event_origin
 from pneumatic_arc.bag.topics import PARAMETER_EVENTS, TIMING_TOPICS, TOPICS
 from pneumatic_arc.bag.writer import BagWriter
 from pneumatic_arc.bounds import MAX_YAML_BYTES, read_text
+from pneumatic_arc.control import registry
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import footprint
 from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.nodes.inputs import give_back, take_raw_sent, taken_subscription
 from pneumatic_arc.nodes.loop import run_node
+from pneumatic_arc.nodes.messages import header_stamp_ns
 from pneumatic_arc.nodes.parameters import declare, declare_required
 from pneumatic_arc.nodes.qos import (
     COMMAND_TOPICS,
@@ -63,15 +64,6 @@ def message_class(msgtype: str) -> Any:
     """The rclpy message class of 'pkg/msg/Name'."""
     package, _, name = msgtype.split('/')
     return getattr(importlib.import_module(f'{package}.msg'), name)
-
-
-def header_stamp_ns(cdr: bytes) -> int:
-    """The header stamp of a serialized message that starts with std_msgs/Header.
-
-    After the 4-byte encapsulation header (little-endian CDR) come int32 sec, uint32 nanosec.
-    """
-    sec, nanosec = struct.unpack_from('<iI', cdr, 4)
-    return sec * 1_000_000_000 + nanosec
 
 
 def stored_text(path: str) -> str:
@@ -100,7 +92,8 @@ class RecorderNode(Node):
         bag = declare_required(self, 'bag_path', 'bag directory to create (must not exist)', example='DIR')
         path = declare_required(self, 'scenario_file', 'scenario YAML, stored in the bag', example='FILE.yaml')
         params_files = declare(self, 'params_files', [''], 'parameter files of the session, stored in the bag')
-        controller = declare(self, 'controller', '', 'arc | pid, stored in the bag')
+        controller = declare(self, 'controller', '', "valve B's controller (arc | pid), stored in the bag")
+        motion = declare(self, 'motion_controller', 'open_loop', "valve A's controller, stored in the bag")
         revision = declare(self, 'git_revision', 'unknown', 'git revision of the code, stored in the bag')
         composed = declare(self, 'composed', False, 'every node in one process (composed_session), stored in the bag')
         intra = declare(self, 'use_intra_process_comms', True,
@@ -114,6 +107,7 @@ class RecorderNode(Node):
         self.steps = sc.steps
         self.period_ns = round(1e9 / sc.control_rate_hz)
         custom = {'scenario': Path(path).read_text(), 'scenario_file': path, 'controller': controller,
+                  'motion_controller': motion,
                   'control_rate_hz': repr(sc.control_rate_hz), 'steps': str(sc.steps),
                   'package_version': __version__, 'git_revision': revision, 'composed': str(composed).lower(),
                   'intra_process': str(bool(composed and intra)).lower()}
@@ -140,9 +134,10 @@ class RecorderNode(Node):
         # the per-period streams but the pacer are taken, not called back: no executor sees their
         # subscriptions, so a message there wakes nobody (module docstring)
         self.polled: list[tuple[str, Any]] = []
-        # the session's topics: every one but the state of the controller that is not running
-        other = '/pid/state' if controller == 'arc' else '/arc/state' if controller == 'pid' else ''
-        self.expected = [t for t in TOPICS if t != other]
+        # the session's topics: every one but the states of the controllers that are not running
+        running = {registry.spec(name).state_topic for name in (controller, motion) if name in registry.REGISTRY}
+        idle = set(registry.state_topics()) - running if controller in registry.REGISTRY else set()
+        self.expected = [t for t in TOPICS if t not in idle]
         for topic in self.expected:
             msgtype = TOPICS[topic]
             name = topic.lstrip('/')

@@ -1,49 +1,46 @@
-"""trajectory_node: chamber B's desired pressure (as a preview) and chamber A's open-loop motion.
+"""trajectory_node: the references, handed ahead as previews: chamber B's pressure and the motion's position.
 
-Per period: estimator/pressures stamped k in (the motion's flow-model feedforward reads the
-measured chamber pressures and position it carries, and the supply estimate), valve_a/command stamped k
-out. The reference is not sent per period: every half ``preview_horizon_s`` the next horizon of
-p_bd, dp_bd/dt and the desired position goes out as one reference/preview (transient local, so
-a controller that joins late gets the newest), the first at start-up.
+It commands no valve (valve A's controller is a node of its own, :mod:`pneumatic_arc.control.registry`)
+and answers no period. Every half ``preview_horizon_s`` the next horizon of p_bd, dp_bd/dt and the
+desired position goes out as one reference/preview (transient local, so a controller that joins
+late gets the newest), the first at start-up. How far the session has come it reads from the
+estimator's stamps without being woken by them: estimator/pressures is a taken subscription
+(:func:`~pneumatic_arc.nodes.inputs.taken_subscription`), looked at every :data:`LOOK_S`, and
+the next preview goes out once half a horizon or less is left ahead of the newest stamp. A
+period then costs this node nothing but a take.
 """
 
 from __future__ import annotations
 
 import array
-from pathlib import Path
-from typing import Any
 
-import numpy as np
 from builtin_interfaces.msg import Duration
-from pneumatic_arc_msgs.msg import PressureEstimates, ReferencePreview, ValveCommand
+from pneumatic_arc_msgs.msg import PressureEstimates, ReferencePreview
 from rclpy.node import Node
 
-from pneumatic_arc.control.area_map import AreaMap
-from pneumatic_arc.control.chamber_model import ChamberModel
-from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import scenario as scenario_file
+from pneumatic_arc.experiment.motion import make_motion
 from pneumatic_arc.experiment.preview import make_preview
-from pneumatic_arc.experiment.runner import make_motion
 from pneumatic_arc.nodes.diagnostics import watch_inputs
-from pneumatic_arc.nodes.inputs import StampedAnswers
+from pneumatic_arc.nodes.inputs import give_back, take_raw, taken_subscription
 from pneumatic_arc.nodes.loop import run_node
-from pneumatic_arc.nodes.messages import ESTIMATES, VALVE, stamp
+from pneumatic_arc.nodes.messages import header_stamp_ns, stamp
 from pneumatic_arc.nodes.parameters import declare, declare_required
-from pneumatic_arc.nodes.qos import PREVIEW_QOS, command_qos, sensor_qos
+from pneumatic_arc.nodes.qos import PREVIEW_QOS, sensor_qos
 from pneumatic_arc.nodes.runtime import Runtime
+
+LOOK_S = 0.01
+"""How often the node looks at how far the session has come [s] (a half horizon is 0.25 s by default)."""
 
 
 class TrajectoryNode(Node):
-    """Reference preview and open-loop motion for one scenario."""
+    """Reference previews for one scenario."""
 
     def __init__(self) -> None:
         super().__init__('trajectory_node')
         self.runtime = Runtime(self)
         qos = sensor_qos(self)
         path = declare_required(self, 'scenario_file', 'scenario YAML with reference and motion', example='FILE.yaml')
-        area_map = declare(self, 'area_map_file', str(config_file.DEFAULT_AREA_MAP), 'valve A_e(u) map')
-        flow_model = declare(self, 'flow_model_file', str(config_file.DEFAULT_FLOW_MODEL),
-                             'polytropic factors a_in, a_out of Eq. (1)')
         horizon_s = declare(self, 'preview_horizon_s', 0.5, 'reference handed ahead per preview [s]')
         sc = scenario_file.load(path)
         if not 0.01 <= horizon_s <= 10.0:
@@ -54,21 +51,14 @@ class TrajectoryNode(Node):
         self.steps = sc.steps
         self.points = max(2, round(horizon_s / sc.period_s))
         self.reference = sc.reference()
-        self.motion = make_motion(sc, ChamberModel.from_plant(sc.plant), AreaMap.load(Path(area_map)),
-                                  config_file.flow_model(Path(flow_model)))
-        # every branch the motion takes in the session called once now, not first in the loop: the motion's
-        # compiled flow model, first called when the carriage starts, took several periods' fresh commands
-        for t in np.arange(0.0, sc.duration_s, 0.05):
-            self.motion.command(float(t), sc.plant.supply_pressure_pa / 2.0, sc.plant.supply_pressure_pa / 2.0,
-                                sc.plant.supply_pressure_pa, sc.plant.initial_position_m)
+        self.motion = make_motion(sc)
         self.pub_preview = self.create_publisher(ReferencePreview, 'reference/preview', PREVIEW_QOS)
-        self.pub_valve = self.create_publisher(ValveCommand, 'valve_a/command', command_qos(self))
-        self.io = StampedAnswers(('est',), self._on_step, after=self._after_step)
         self.rate = watch_inputs(self)
-        self.create_subscription(PressureEstimates, 'estimator/pressures', self.io.callback('est', ESTIMATES), qos,
-                                 raw=True)
+        self.last_ns = -1
+        self.estimates = taken_subscription(self, PressureEstimates, 'estimator/pressures', qos)
         self.next_preview_step = 0
         self._publish_preview(0)
+        self.create_timer(LOOK_S, self._look)
 
     def _publish_preview(self, first_step: int) -> None:
         """The reference from ``first_step`` on, one horizon long (the scenario's end at most)."""
@@ -85,23 +75,27 @@ class TrajectoryNode(Node):
         self.pub_preview.publish(msg)
         self.next_preview_step = first_step + max(1, points // 2)
 
-    def _after_step(self, ns: int) -> None:
-        """Once valve A's command for stamp ``ns`` is out: the next preview and /diagnostics, when due."""
-        k = ns // self.period_ns
-        if k >= self.next_preview_step:
-            # half a horizon is still ahead of the controller: hand it the next one (after the command,
-            # which the rig waits for: the preview is not needed for another half horizon)
-            self._publish_preview(k + self.points // 2)
+    def _look(self) -> None:
+        """How far the session has come (the newest estimate's stamp): the next preview, and /diagnostics, when due."""
+        for data in take_raw(self.estimates):
+            ns = header_stamp_ns(data)
+            if ns > self.last_ns:  # not a re-sent step
+                self.last_ns = ns
+                self.rate.tick(False)
+                self.runtime.cpu.tick(ns // self.period_ns)
+        k = self.last_ns // self.period_ns
+        while k >= self.next_preview_step:
+            # half a horizon or less is ahead of the controllers: the next one, where the last one ends
+            first = self.next_preview_step + self.points // 2
+            if first >= self.steps:
+                self.next_preview_step = self.steps  # the scenario's end is covered
+                break
+            self._publish_preview(first)
         self.rate.answered()
 
-    def _on_step(self, ns: int, inputs: dict[str, Any]) -> list[tuple[Any, bytes]]:
-        k = ns // self.period_ns
-        est = inputs['est']
-        u_a = self.motion.command(k * self.period_s, est.measured_pressure_a_pa, est.measured_pressure_b_pa,
-                                  est.supply_pressure_pa, est.position_m)
-        self.rate.tick(False)
-        self.runtime.cpu.tick(k)
-        return [(self.pub_valve, VALVE.pack(ns, u_a, False))]
+    def destroy_node(self) -> None:
+        give_back(self, [self.estimates])
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:
