@@ -20,7 +20,8 @@ def test_every_controller_names_what_the_table_the_bag_and_a_session_need() -> N
     for spec in registry.REGISTRY.values():
         assert spec.valve in ('a', 'b')
         spec.params()  # its defaults validate
-        assert f"'{spec.node} = pneumatic_arc.nodes." in entry_points, spec.node
+        if not spec.closed_loop_motion:  # the closed-loop motion controllers run in process only, so far
+            assert f"'{spec.node} = pneumatic_arc.nodes." in entry_points, spec.node
         assert set(spec.columns) <= set(closed_loop.COLUMNS), spec.name
         assert spec.section in config.NODE_SECTIONS and config.NODE_SECTIONS[spec.section] is spec.params
         if spec.state_topic:
@@ -32,7 +33,7 @@ def test_every_controller_names_what_the_table_the_bag_and_a_session_need() -> N
 
 
 def test_a_name_that_is_not_the_valves_controller_is_one_sentence() -> None:
-    with pytest.raises(registry.ControllerError, match=r"'open_loop' is not one of the valve B's controllers \(arc, pid"):
+    with pytest.raises(registry.ControllerError, match=r"'open_loop' is not one of the valve B's controllers \(arc"):
         registry.spec('open_loop', 'b')
     with pytest.raises(registry.ControllerError, match=r"'pid' is not one of the valve A's controllers"):
         registry.spec('pid', 'a')

@@ -17,6 +17,7 @@ from pneumatic_arc.bag.writer import BagError
 from pneumatic_arc.control import registry
 from pneumatic_arc.control.area_map import AreaMap, AreaMapError
 from pneumatic_arc.evaluation.metrics import summarize_scenario
+from pneumatic_arc.evaluation.motion_metrics import summarize_motion
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import engine, runner, scenario
 from pneumatic_arc.experiment.live_changes import live_changes
@@ -42,6 +43,19 @@ def add_controller_options(parser: argparse.ArgumentParser, *, motion: bool = Tr
     if motion:
         parser.add_argument('--motion', choices=registry.names('a'), default=runner.DEFAULT_MOTION,
                             help="valve A's controller: the carriage's motion (default: %(default)s)")
+        parser.add_argument('--motion-config', metavar='FILE',
+                            help="valve A's controller's parameter file (default: config/<motion>.yaml where it "
+                                 'exists)')
+
+
+def session_config(args: argparse.Namespace) -> config_file.ControllerConfig:
+    """The parameters a command's run takes: ``--config`` (or valve B's controller's shipped file), then
+    ``--motion-config`` (or valve A's controller's shipped file, where there is one)."""
+    files = [Path(args.config) if args.config else config_file.session_file(args.controller)]
+    motion = Path(args.motion_config) if args.motion_config else config_file.session_file(args.motion)
+    if args.motion_config or motion.exists():
+        files.append(motion)
+    return config_file.load_files(files)
 
 
 def output_file(given: str | None, shipped: Path, flag: str, *, hint: str = '') -> Path:
@@ -74,7 +88,7 @@ def _summary(result: runner.RunResult) -> dict[str, Any]:
     sc = result.scenario
     m = summarize_scenario(result.data, sc)
     return {'scenario': sc.name, 'controller': result.controller, 'motion_controller': result.motion_controller,
-            'seed': result.seed, **m,
+            'seed': result.seed, **m, **summarize_motion(result.data, sc),
             'sim_time_s': result.sim_time_s, 'wall_time_s': result.wall_time_s}
 
 
@@ -96,6 +110,38 @@ def _print_summary(s: dict[str, Any]) -> None:
     travel = s.get('travel_achieved_m')
     print(f"control TV {s['control_tv_v_per_s']:.2f} V/s, saturated {s['saturated_fraction']:.1%}"
           + (f', travel achieved {travel * 1000:.0f} mm' if travel is not None else ''))
+    _print_motion(s)
+
+
+def _print_motion(s: dict[str, Any]) -> None:
+    """The position and stiffness blocks of a summary, where it has them."""
+    position, stiffness = s.get('position'), s.get('stiffness')
+    if position is not None:
+        print(f"{'position':<10}{'max [mm]':>11}{'mean [mm]':>12}{'rms [mm]':>11}   valve A "
+              f"({s.get('motion_controller', '?')}): TV {position['control_tv_v_per_s']:.2f} V/s, saturated "
+              f"{position['saturated_fraction']:.1%}")
+        for key in ('measured', 'true'):
+            w = position[key]
+            if w is not None:
+                print(f"{key:<10}{w['max_abs_error_m'] * 1e3:>11.3f}{w['mean_abs_error_m'] * 1e3:>12.4f}"
+                      f"{w['rms_error_m'] * 1e3:>11.4f}")
+        if position['clamped_periods']:
+            print(f"warning: the motion reference was clamped to the software end positions in "
+                  f"{position['clamped_periods']} periods")
+        for i, mv in enumerate(position['moves']):
+            def um(v: float | None) -> str:
+                return '-' if v is None else f'{v * 1e6:.1f} µm'
+
+            def sec(v: float | None) -> str:
+                return '-' if v is None else f'{v:.3f} s'
+
+            print(f"move {i + 1} to {mv['target_m']:.3f} m: overshoot {um(mv['overshoot_m'])}, settling "
+                  f"{sec(mv['settling_time_s'])}, final error {um(mv['final_error_m'])}, peak to peak at rest "
+                  f"{um(mv['peak_to_peak_m'])}, motion complete after {sec(mv['motion_complete_s'])}")
+    if stiffness is not None and stiffness.get('true') is not None:
+        k = stiffness['true']
+        print(f"stiffness (true): max |k - k_d| {k['max_abs_error_n_per_m']:.0f} N/m, mean "
+              f"{k['mean_abs_error_n_per_m']:.0f} N/m ({k['mean_relative_error']:.1%} of k_d)")
 
 
 def _save_series(result: runner.RunResult, out: Path, summary: dict[str, Any]) -> None:
@@ -119,7 +165,7 @@ def _bag_summary(path: Path, rec: bag_reader.Recording | None = None
         raise UserError(msg)
     sc = scenario.parse_text(text, Path(rec.custom_data.get('scenario_file', str(path))))
     controller = rec.custom_data.get('controller', '?')
-    m = summarize_scenario(rec.data, sc)
+    m = {**summarize_scenario(rec.data, sc), **summarize_motion(rec.data, sc)}
     changes = live_changes(rec.custom_data, rec.parameter_updates)
     motion = rec.custom_data.get('motion_controller', runner.DEFAULT_MOTION)
     summary = {'scenario': sc.name, 'controller': controller, 'motion_controller': motion, 'seed': sc.seed, **m,

@@ -24,6 +24,7 @@ from pneumatic_arc.cli.common import (
     _save_series,
     _summary,
     output_file,
+    session_config,
 )
 from pneumatic_arc.control import registry
 from pneumatic_arc.evaluation.report import comparison_table
@@ -35,7 +36,7 @@ from pneumatic_arc.progress import Progress
 def cmd_simulate(args: argparse.Namespace) -> int:
     sc = scenario.load(args.scenario)
     footprint.check(sc, footprint.runner_need('simulate', out=Path(args.out) if args.out else None))
-    cfg = config_file.load(Path(args.config) if args.config else config_file.session_file(args.controller))
+    cfg = session_config(args)
     result = runner.run(sc, args.controller, seed=args.seed, config=cfg, area_map=_load_area_map(args.area_map),
                         overrides=_parse_sets(args.set), progress=None if args.json else _progress(sc.name),
                         motion=args.motion)

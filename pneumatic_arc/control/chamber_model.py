@@ -27,12 +27,14 @@ class ChamberModel:
     moving_mass_kg: float
     coulomb_friction_n: float
     viscous_friction_ns_per_m: float
+    static_friction_n: float
+    """The breakaway force a catalogue gives for the cylinder (at least the Coulomb friction)."""
 
     @classmethod
     def from_plant(cls, p: PlantParams) -> ChamberModel:
         """The catalogue values of a rig described by PlantParams (no hidden effects)."""
         return cls(p.bore_m, p.stroke_m, p.dead_volume_m3, p.ambient_temperature_k, p.ambient_pressure_pa,
-                   p.moving_mass_kg, p.coulomb_friction_n, p.viscous_friction_ns_per_m)
+                   p.moving_mass_kg, p.coulomb_friction_n, p.viscous_friction_ns_per_m, p.static_friction_n)
 
     @property
     def piston_area_m2(self) -> float:

@@ -1,9 +1,10 @@
 """One registry of controllers: what a session, a run, the recorder and the bag need of each.
 
-A controller drives one valve: chamber B's pressure (``arc``, ``pid``) or valve A, which moves
-the carriage (``open_loop``). Each entry names its parameter class (the one source of its
-defaults), its node and the parameter-file section it reads, the state topic it publishes and
-that topic's bag columns, the run table's columns its outputs fill, and the code of its compiled
+A controller drives one valve: chamber B's pressure (``arc``, ``pid``) or valve A, which moves the
+carriage (``open_loop``, or in closed loop ``motion_arc`` and its comparator ``motion_pid``). Each
+entry names its parameter class (the one source of its defaults), its node and the parameter-file
+section it reads, the state topic it publishes and that topic's bag columns, the run table's
+columns its outputs fill, and the code of its compiled
 step. Everything that chose by the string ``'arc'`` or ``'pid'`` asks here instead, and a session
 picks one controller per valve.
 
@@ -25,7 +26,7 @@ import numpy as np
 from numba import njit
 
 from pneumatic_arc.control import arc as arc_law
-from pneumatic_arc.control import open_loop
+from pneumatic_arc.control import motion_arc, motion_pid, open_loop
 from pneumatic_arc.control import period_inputs as pi
 from pneumatic_arc.control import pid as pid_law
 from pneumatic_arc.control.area_map import AreaMap
@@ -33,7 +34,7 @@ from pneumatic_arc.control.chamber_model import ChamberModel
 from pneumatic_arc.control.flow_model import FlowModelParams
 
 Valve = Literal['a', 'b']
-CODE_ARC, CODE_PID, CODE_OPEN_LOOP = 0, 1, 2
+CODE_ARC, CODE_PID, CODE_OPEN_LOOP, CODE_MOTION_ARC, CODE_MOTION_PID = 0, 1, 2, 3, 4
 N_OUTPUT_MAX = 32
 """Slots of the output vector the loop hands every step (the longest controller's output fits)."""
 _EMPTY = np.zeros(1)
@@ -42,12 +43,14 @@ _EMPTY_GAMMA = np.zeros((1, 1))
 
 @dataclass(frozen=True)
 class ControlContext:
-    """What every controller may be built from: the chamber model, the area map, the flow model, the period."""
+    """What every controller may be built from: the chamber model, the area map, the flow model, the
+    period, and the motion reference's software end positions [m]."""
 
     chamber: ChamberModel
     area_map: AreaMap
     model: FlowModelParams
     period_s: float
+    position_limits_m: tuple[float, float] = (-math.inf, math.inf)
 
 
 @dataclass(frozen=True)
@@ -80,6 +83,11 @@ class ControllerSpec:
         """The run-table columns its outputs fill, beyond the valve's command."""
         return tuple(c for c in self.outputs[1:] if c)
 
+    @property
+    def closed_loop_motion(self) -> bool:
+        """A controller of valve A that tracks a position reference."""
+        return self.valve == 'a' and self.code != CODE_OPEN_LOOP
+
 
 _ARC_STATE = (('q_md_kg_per_s', 'q_md_kg_per_s'), ('q_mda_kg_per_s', 'q_mda_kg_per_s'),
               ('q_mds1_kg_per_s', 'q_mds1_kg_per_s'), ('q_mds2_kg_per_s', 'q_mds2_kg_per_s'),
@@ -88,6 +96,16 @@ _ARC_STATE = (('q_md_kg_per_s', 'q_md_kg_per_s'), ('q_mda_kg_per_s', 'q_mda_kg_p
               ('cq_discharging.0', 'cq_out_a0'), ('cq_discharging.1', 'cq_out_a1'),
               ('cq_discharging.2', 'cq_out_a2'))
 _PID_STATE = (('p_term_v', 'pid_p_v'), ('i_term_v', 'pid_i_v'), ('d_term_v', 'pid_d_v'))
+_MOTION = ('u_a_v', 'saturated_a', 'x_error_m')
+_MOTION_ARC_OUTPUTS = (*_MOTION, 'force_desired_n', 'p_a_desired_pa', 'dp_a_desired_pa_per_s', 'sliding_m_per_s',
+                       'mass_hat_kg', 'viscous_hat_ns_per_m', 'coulomb_hat_n', 'static_hat_n', 'load_hat_n',
+                       'motion_complete', 'x_desired_clamped', '', '',
+                       # chamber A's ARC (control/arc.py's outputs, from motion_arc.O_ARC on)
+                       '', '', 'p_a_error_pa', 'q_md_a_kg_per_s', 'q_mda_a_kg_per_s', 'q_mds1_a_kg_per_s',
+                       'q_mds2_a_kg_per_s', 'd_p0_hat_a_pa_per_s', 'cq_a_in_a0', 'cq_a_in_a1', 'cq_a_in_a2',
+                       'cq_a_out_a0', 'cq_a_out_a1', 'cq_a_out_a2', '')
+_MOTION_PID_OUTPUTS = (*_MOTION, 'motion_pid_p_v', 'motion_pid_i_v', 'motion_pid_d_v', 'motion_pid_a_v',
+                       'motion_pid_ff_v', 'motion_complete', 'x_desired_clamped')
 
 REGISTRY: dict[str, ControllerSpec] = {spec.name: spec for spec in (
     ControllerSpec('arc', 'b', arc_law.ArcParams, 'arc_node', 'arc_node', '/arc/state', 'ArcState', _ARC_STATE,
@@ -99,6 +117,13 @@ REGISTRY: dict[str, ControllerSpec] = {spec.name: spec for spec in (
     ControllerSpec('open_loop', 'a', open_loop.OpenLoopParams, 'open_loop_node', 'open_loop_node', '', '', (),
                    ('u_a_v',), CODE_OPEN_LOOP,
                    lambda p, ctx: open_loop.OpenLoopController(p, ctx.chamber, ctx.area_map, ctx.model)),
+    ControllerSpec('motion_arc', 'a', motion_arc.MotionArcParams, 'motion_arc_node', 'motion_arc_node', '', '', (),
+                   _MOTION_ARC_OUTPUTS, CODE_MOTION_ARC,
+                   lambda p, ctx: motion_arc.MotionArcController(p, ctx.chamber, ctx.area_map, ctx.model, ctx.period_s,
+                                                                 ctx.position_limits_m)),
+    ControllerSpec('motion_pid', 'a', motion_pid.MotionPidParams, 'motion_pid_node', 'motion_pid_node', '', '', (),
+                   _MOTION_PID_OUTPUTS, CODE_MOTION_PID,
+                   lambda p, ctx: motion_pid.MotionPidController(p, ctx.period_s, ctx.position_limits_m)),
 )}
 """Every controller, chamber B's first (the run table's columns follow this order)."""
 
@@ -158,6 +183,10 @@ def step(code: int, c: np.ndarray, x: np.ndarray, beta: np.ndarray, gamma: np.nd
         pid_law.pid_step(c, x, pressure, inp[pi.P_D], out)
     elif code == CODE_OPEN_LOOP:
         open_loop.open_loop_step(c, grid, inp, out)
+    elif code == CODE_MOTION_ARC:
+        motion_arc.motion_arc_step(c, x, beta, gamma, lower, upper, grid, inp, out)
+    elif code == CODE_MOTION_PID:
+        motion_pid.motion_pid_step(c, x, inp, out)
     else:
         out[0] = math.nan
 

@@ -61,6 +61,14 @@ def chamber_b_rate(c: np.ndarray, grid: np.ndarray, voltage_v: float, pressure_b
     return c[C_RT] / volume * q + c[C_ALPHA] * pressure_b_pa * area * velocity_m_per_s / volume
 
 
+@njit(cache=True, error_model='numpy')
+def chamber_a_rate(c: np.ndarray, grid: np.ndarray, voltage_v: float, pressure_a_pa: float, supply_pa: float,
+                   position_m: float, velocity_m_per_s: float) -> float:
+    """dp_a/dt [Pa/s] of the model for valve A held at ``voltage_v``: chamber B's rate at the mirrored
+    position L - x and velocity -x' (V_a = V_0 + A x is V_b there, and so is the volume-change term)."""
+    return chamber_b_rate(c, grid, voltage_v, pressure_a_pa, supply_pa, c[C_STROKE] - position_m, -velocity_m_per_s)
+
+
 class ChamberRate:
     """:func:`chamber_b_rate` for one chamber model, area map and flow model."""
 
@@ -72,4 +80,10 @@ class ChamberRate:
                  velocity_m_per_s: float) -> float:
         """dp_b/dt [Pa/s] for valve B held at ``voltage_v`` from this state."""
         return chamber_b_rate(self.constants, self.grid, float(voltage_v), float(pressure_b_pa), float(supply_pa),
+                              float(position_m), float(velocity_m_per_s))
+
+    def chamber_a(self, voltage_v: float, pressure_a_pa: float, supply_pa: float, position_m: float,
+                  velocity_m_per_s: float) -> float:
+        """dp_a/dt [Pa/s] for valve A held at ``voltage_v`` from this state (:func:`chamber_a_rate`)."""
+        return chamber_a_rate(self.constants, self.grid, float(voltage_v), float(pressure_a_pa), float(supply_pa),
                               float(position_m), float(velocity_m_per_s))

@@ -30,6 +30,7 @@ and the compiled closed loop); the tests check it against filterpy's
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,7 +42,8 @@ from plant_sim.param_spec import ParameterError, param, validate
 
 @dataclass(frozen=True)
 class KalmanParams:
-    """Noise model of one pressure channel."""
+    """The estimator's noise models: chamber B's and the supply's pressure (Eq. 23-25), chamber A's
+    pressure and the carriage (:mod:`pneumatic_arc.estimation.carriage_kalman`)."""
 
     process_noise_pa_per_s2: float = param(3.0e6, unit='Pa/s^2', lo=0.0, lo_open=True, hi=1e12,
                                            doc='std of the white second derivative w (Q = std^2); with '
@@ -60,12 +62,33 @@ class KalmanParams:
     model_input: bool = param(False, unit='', doc="chamber B's filter predicts with the model's rate for the valve "
                                                  "voltage the rig applied (Eq. 1-2, C_q = 1); w then drives the "
                                                  "model's rate error")
+    chamber_a_process_noise_pa_per_s2: float = param(3.0e6, unit='Pa/s^2', lo=0.0, lo_open=True, hi=1e12,
+                                                     doc="chamber A's filter: std of its white second derivative "
+                                                         "(with chamber_a_model_input, of the model's rate error)")
+    chamber_a_model_input: bool = param(False, unit='', doc="chamber A's filter predicts with the model's rate for "
+                                                           "valve A's applied voltage, as chamber B's with model_input")
+    position_noise_m: float = param(5.0e-6, unit='m', lo=0.0, lo_open=True, hi=0.01,
+                                    doc="the carriage's filter: std of the position sensor's noise")
+    velocity_noise_m_per_s: float = param(1.0e-3, unit='m/s', lo=0.0, lo_open=True, hi=1.0,
+                                          doc="the carriage's filter: std of the reported velocity's noise")
+    jerk_noise_m_per_s3: float = param(100.0, unit='m/s^3', lo=0.0, lo_open=True, hi=1e6,
+                                       doc="the carriage's filter: std of its white jerk (how fast it lets the "
+                                           "acceleration change)")
+
+    VALVE_A_FIELDS = ('chamber_a_process_noise_pa_per_s2', 'chamber_a_model_input', 'position_noise_m',
+                      'velocity_noise_m_per_s', 'jerk_noise_m_per_s3')
+    """The fields valve A's controllers use (their session files hold them; chamber B's the others)."""
 
     def __post_init__(self) -> None:
         validate(self, 'KalmanParams')
         if self.plausible_min_pa >= self.plausible_max_pa:
             msg = 'KalmanParams: plausible_min_pa must be below plausible_max_pa.'
             raise ParameterError(msg)
+
+    def chamber_a(self) -> KalmanParams:
+        """The noise model of chamber A's filter: chamber B's with chamber A's process noise and model input."""
+        return dataclasses.replace(self, process_noise_pa_per_s2=self.chamber_a_process_noise_pa_per_s2,
+                                   model_input=self.chamber_a_model_input)
 
 
 def model_matrices(period_s: float, params: KalmanParams) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -25,6 +25,8 @@ from pneumatic_arc.bounds import MAX_YAML_BYTES, InputBoundError, load_yaml, rea
 from pneumatic_arc.control import registry, thermal_identification
 from pneumatic_arc.control.arc import ArcParams
 from pneumatic_arc.control.flow_model import FlowModelParams
+from pneumatic_arc.control.motion_arc import MotionArcParams
+from pneumatic_arc.control.motion_pid import MotionPidParams
 from pneumatic_arc.control.open_loop import OpenLoopParams
 from pneumatic_arc.control.pid import PidParams
 from pneumatic_arc.estimation.kalman import KalmanParams
@@ -57,6 +59,8 @@ class ControllerConfig:
     pid: PidParams = field(default_factory=PidParams)
     kalman: KalmanParams = field(default_factory=KalmanParams)
     open_loop: OpenLoopParams = field(default_factory=OpenLoopParams)
+    motion_arc: MotionArcParams = field(default_factory=MotionArcParams)
+    motion_pid: MotionPidParams = field(default_factory=MotionPidParams)
 
     def controller(self, name: str) -> Any:
         """The parameters of the controller ``name`` (:func:`registry.spec`)."""
@@ -128,6 +132,25 @@ def _load(path: Path, _mtime_ns: int, _size: int) -> ControllerConfig:
     return from_sections(read_sections(path), path)
 
 
+def load_session(controller: str, motion: str) -> ControllerConfig:
+    """The shipped parameters of a session with ``controller`` on valve B and ``motion`` on valve A:
+    config/<controller>.yaml, then config/<motion>.yaml where it exists, as a session gives both to
+    the nodes (a later file's keys override an earlier one's, as two ``--params-file`` do)."""
+    return load_files([session_file(name) for name in (controller, motion)
+                       if name == controller or session_file(name).exists()])
+
+
+def load_files(paths: list[Path]) -> ControllerConfig:
+    """The controller parameters of several files read as one (a later file's keys win)."""
+    if len(paths) == 1:
+        return load(paths[0])
+    merged: dict[str, dict[str, Any]] = {}
+    for path in paths:
+        for node, values in read_sections(path).items():
+            merged.setdefault(node, {}).update(values)
+    return from_sections(merged, ' + '.join(map(str, paths)))
+
+
 def from_sections(sections: dict[str, dict[str, Any]], path: Path | str) -> ControllerConfig:
     """ControllerConfig from parsed sections (see :func:`load`)."""
     values: dict[str, Any] = {}
@@ -168,12 +191,17 @@ def _yaml_scalar(value: object) -> str:
 
 
 def write(path: Path, config: ControllerConfig, controller: str, header: str) -> None:
-    """Write the controller's and the Kalman filter's sections, every field, under a comment header."""
+    """Write the controller's section, every field, and the estimator's, every field the controller's
+    valve uses (:attr:`KalmanParams.VALVE_A_FIELDS` for valve A, the others for valve B), under a
+    comment header."""
     lines = [f'# {line}' if line else '#' for line in header.splitlines()]
-    own = (registry.spec(controller).section, config.controller(controller))
+    spec = registry.spec(controller)
+    own = (spec.section, config.controller(controller))
     for node, obj in (own, (ESTIMATOR, config.kalman)):
         lines += [f'{node}:', '  ros__parameters:']
         for f in dataclasses.fields(obj):
+            if obj is config.kalman and (f.name in KalmanParams.VALVE_A_FIELDS) != (spec.valve == 'a'):
+                continue
             text = _yaml_scalar(getattr(obj, f.name))
             lines.append(f'    {f.name}: {text}  # [{f.metadata["unit"]}] {f.metadata["doc"]}')
     path.write_text('\n'.join(lines) + '\n')

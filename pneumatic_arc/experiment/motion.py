@@ -3,12 +3,25 @@
 - ``none``: no motion; the carriage rests where it starts (an open loop vents chamber A);
 - ``back_and_forth``: out by ``travel_m`` and back between start_s and end_s along
   x_d = x0 + travel (1 - cos(2 pi (t - start_s)/(end_s - start_s))) / 2, active in [start_s, end_s);
+- ``points``: from rest at the start position, one move after the other from ``start_s``, each to
+  its target with its speed and acceleration limits and the scenario's jerk limit, then its dwell
+  (:mod:`pneumatic_arc.experiment.motion_profiles`); active from ``start_s`` on;
+- ``sine``: x_d = offset + w(t) amplitude sin(2 pi f (t - start_s)) from ``start_s``, its envelope w
+  rising from 0 to 1 over ``ramp_s`` as the quintic 10 u^3 - 15 u^4 + 6 u^5 (u = (t - start_s)/ramp_s),
+  so position, velocity, acceleration and jerk start from rest without a step; active from ``start_s``;
+- ``position_csv``: a table of positions (``time_s,position_m``) through a clamped cubic spline;
+  active from its first row on;
 - ``csv``: a table of valve A voltages (``time_s,voltage_v``), played as it is (linear
   interpolation, held at the ends): a reference for the open loop only.
 
 A reference gives (x_d, v_d, a_d, jerk, active) at a time (:func:`sample`, compiled: the nodes,
 the in-process loop and the preview call the same function) and, for a voltage table, the
 voltage. The laws that turn it into valve A's command are in :mod:`pneumatic_arc.control`.
+
+Software end positions: a position reference has ``min_position_m`` and ``max_position_m``
+(optional; the stroke's ends by default) that no point of it may pass: the loader samples the
+reference at every control period and refuses one that does (:func:`check_limits`), and valve A's
+closed-loop controllers clamp what they are handed to them at run time and say so.
 """
 
 from __future__ import annotations
@@ -21,12 +34,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numba import njit
 
+from pneumatic_arc.experiment import motion_profiles
 from pneumatic_arc.experiment.trajectories import TrajectoryError, read_table
+from pneumatic_arc.interpolation import segment
 
 if TYPE_CHECKING:
     from pneumatic_arc.experiment.scenario import Scenario
 
-KIND_NONE, KIND_BACK_AND_FORTH, KIND_VOLTAGES = 0, 1, 2
+KIND_NONE, KIND_BACK_AND_FORTH, KIND_VOLTAGES, KIND_SEGMENTS, KIND_SINE = 0, 1, 2, 3, 4
 _NO_TABLE = np.zeros(0)
 
 
@@ -44,10 +59,55 @@ def kinematics(start_s: float, end_s: float, travel_m: float, initial_position_m
 
 
 @njit(cache=True, error_model='numpy')
+def _segment_sample(times_s: np.ndarray, rows: np.ndarray, t: float) -> tuple[float, float, float, float]:
+    """(x, v, a, jerk) of the cubic segments (``rows``: t0, x0, v0, a0, j a segment) at ``t``."""
+    n = times_s.shape[0]
+    i = n - 1 if t >= times_s[n - 1] else segment(times_s, t)
+    j = 5 * i
+    x0, v0, a0, jerk = rows[j + 1], rows[j + 2], rows[j + 3], rows[j + 4]
+    if v0 == 0.0 and a0 == 0.0 and jerk == 0.0:
+        return x0, 0.0, 0.0, 0.0  # at rest (the first segment starts at -inf)
+    tau = t - rows[j]
+    return (x0 + tau * (v0 + tau * (0.5 * a0 + tau * jerk / 6.0)), v0 + tau * (a0 + 0.5 * jerk * tau),
+            a0 + jerk * tau, jerk)
+
+
+@njit(cache=True, error_model='numpy')
+def _sine_sample(c: np.ndarray, t: float) -> tuple[float, float, float, float]:
+    """(x, v, a, jerk) of the sine with its quintic envelope (module docstring): c = offset,
+    amplitude, frequency, start, ramp."""
+    offset, amplitude, frequency, start, ramp = c[0], c[1], c[2], c[3], c[4]
+    if t <= start:
+        return offset, 0.0, 0.0, 0.0
+    w = 2.0 * math.pi * frequency
+    phase = w * (t - start)
+    sn, cs = math.sin(phase), math.cos(phase)
+    # s and its derivatives: A sin, A w cos, -A w^2 sin, -A w^3 cos
+    s0, s1, s2, s3 = amplitude * sn, amplitude * w * cs, -amplitude * w * w * sn, -amplitude * w * w * w * cs
+    if ramp > 0.0 and t - start < ramp:
+        u = (t - start) / ramp
+        e0 = u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
+        e1 = 30.0 * u * u * (1.0 - u) * (1.0 - u) / ramp
+        e2 = 60.0 * u * (1.0 - 3.0 * u + 2.0 * u * u) / (ramp * ramp)
+        e3 = (60.0 - 360.0 * u + 360.0 * u * u) / (ramp * ramp * ramp)
+    else:
+        e0, e1, e2, e3 = 1.0, 0.0, 0.0, 0.0
+    # the product's derivatives (Leibniz)
+    return (offset + e0 * s0, e1 * s0 + e0 * s1, e2 * s0 + 2.0 * e1 * s1 + e0 * s2,
+            e3 * s0 + 3.0 * e2 * s1 + 3.0 * e1 * s2 + e0 * s3)
+
+
+@njit(cache=True, error_model='numpy')
 def sample(kind: int, c: np.ndarray, times_s: np.ndarray, values: np.ndarray,
            t: float) -> tuple[float, float, float, float, bool]:
     """(x_d [m], v_d [m/s], a_d [m/s^2], jerk [m/s^3], active) at time t (module docstring): NaN
     where the reference defines no position (``none``, a voltage table), inactive there."""
+    if kind == KIND_SEGMENTS:
+        x_d, v_d, a_d, j_d = _segment_sample(times_s, values, t)
+        return x_d, v_d, a_d, j_d, t >= c[0]
+    if kind == KIND_SINE:
+        x_d, v_d, a_d, j_d = _sine_sample(c, t)
+        return x_d, v_d, a_d, j_d, t >= c[3]
     if kind == KIND_BACK_AND_FORTH:
         start, end = c[0], c[1]
         x_d, v_d, a_d = kinematics(start, end, c[2], c[3], t)
@@ -70,12 +130,16 @@ def sample_positions(kind: int, c: np.ndarray, times_s: np.ndarray, values: np.n
 
 @dataclass(frozen=True)
 class MotionReference:
-    """One scenario's motion reference: its kind, its numbers and, for a table, the table."""
+    """One scenario's motion reference: its kind, its numbers and, for a table, the table; the
+    software end positions [m] and, for moves, when each starts and stops."""
 
     kind: int
     constants: np.ndarray
     times_s: np.ndarray = field(default_factory=lambda: _NO_TABLE)
     values: np.ndarray = field(default_factory=lambda: _NO_TABLE)
+    limits_m: tuple[float, float] = (-math.inf, math.inf)
+    moves: tuple[tuple[float, float], ...] = ()
+    """(start, stop) [s] of each point-to-point move: where it leaves rest and where it comes to rest."""
 
     def sample(self, t: float) -> tuple[float, float, float, float, bool]:
         """(x_d, v_d, a_d, jerk, active) at time ``t`` (:func:`sample`)."""
@@ -101,6 +165,20 @@ class MotionReference:
         return sample_positions(self.kind, self.constants, self.times_s, self.values, first_step, points, period_s)
 
 
+def segments_reference(rows: np.ndarray, active_from_s: float, limits_m: tuple[float, float],
+                       moves: tuple[tuple[float, float], ...] = ()) -> MotionReference:
+    """Cubic segments (:mod:`~pneumatic_arc.experiment.motion_profiles`), active from ``active_from_s``."""
+    return MotionReference(KIND_SEGMENTS, np.array([active_from_s, 0.0, 0.0, 0.0]), np.ascontiguousarray(rows[:, 0]),
+                           np.ascontiguousarray(rows.ravel()), limits_m, moves)
+
+
+def sine(offset_m: float, amplitude_m: float, frequency_hz: float, start_s: float, ramp_s: float,
+         limits_m: tuple[float, float] = (-math.inf, math.inf)) -> MotionReference:
+    """The sine of the module docstring."""
+    return MotionReference(KIND_SINE, np.array([offset_m, amplitude_m, frequency_hz, start_s, ramp_s]),
+                           limits_m=limits_m)
+
+
 def no_motion() -> MotionReference:
     """The ``none`` reference."""
     return MotionReference(KIND_NONE, np.zeros(4))
@@ -122,14 +200,58 @@ def make_motion(scenario: Scenario) -> MotionReference:
     from pneumatic_arc.experiment.scenario import ScenarioError
 
     spec = scenario.motion_spec
-    if spec['type'] == 'none':
+    kind = spec['type']
+    limits = (float(spec.get('min_position_m', 0.0)), float(spec.get('max_position_m', scenario.plant.stroke_m)))
+    x0 = scenario.plant.initial_position_m
+    if kind == 'none':
         return no_motion()
-    if spec['type'] == 'back_and_forth':
-        return back_and_forth(float(spec['start_s']), float(spec['end_s']), float(spec['travel_m']),
-                              scenario.plant.initial_position_m)
+    if kind == 'back_and_forth':
+        m = back_and_forth(float(spec['start_s']), float(spec['end_s']), float(spec['travel_m']), x0)
+        return MotionReference(m.kind, m.constants, limits_m=limits)
+    if kind == 'points':
+        moves = [motion_profiles.Move(**{k: float(v) for k, v in move.items()}) for move in spec['moves']]
+        start, jerk = float(spec['start_s']), float(spec['jerk_m_per_s3'])
+        rows = motion_profiles.points_segments(start, x0, moves, jerk)
+        return segments_reference(rows, start, limits, tuple(motion_profiles.move_times(start, x0, moves, jerk)))
+    if kind == 'sine':
+        return sine(float(spec['offset_m']), float(spec['amplitude_m']), float(spec['frequency_hz']),
+                    float(spec['start_s']), float(spec['ramp_s']), limits)
+    if kind == 'position_csv':
+        try:
+            times, positions = read_table(Path(scenario.path).parent / spec['path'], ('time_s', 'position_m'),
+                                          lo=limits[0], hi=limits[1])
+        except TrajectoryError as exc:
+            msg = f'{scenario.path}: motion.path: {exc}'
+            raise ScenarioError(msg) from None
+        return segments_reference(motion_profiles.table_segments(times, positions), float(times[0]), limits)
     try:
         times, volts = read_table(Path(scenario.path).parent / spec['path'], ('time_s', 'voltage_v'), lo=0.0, hi=10.0)
     except TrajectoryError as exc:
         msg = f'{scenario.path}: motion.path: {exc}'
         raise ScenarioError(msg) from None
     return voltage_table(times, volts)
+
+
+def check_limits(reference: MotionReference, steps: int, period_s: float) -> tuple[int, float] | None:
+    """The first period whose x_d passes the software end positions and that x_d, or None: the
+    reference sampled at every control period, as the controllers will see it."""
+    if reference.kind in (KIND_NONE, KIND_VOLTAGES):
+        return None
+    x = reference.desired_positions(0, steps, period_s)
+    lo, hi = reference.limits_m
+    outside = np.nonzero((x < lo) | (x > hi))[0]
+    return (int(outside[0]), float(x[outside[0]])) if len(outside) else None
+
+
+def motion_window(reference: MotionReference, duration_s: float) -> tuple[float, float] | None:
+    """(start, end) [s] of the motion: the moves' first start to the last one's stop; a sine or a
+    table from where it starts to the run's end; out and back its interval."""
+    if reference.moves:
+        return reference.moves[0][0], reference.moves[-1][1]
+    if reference.kind == KIND_SINE:
+        return float(reference.constants[3]), duration_s
+    if reference.kind == KIND_SEGMENTS:
+        return float(reference.constants[0]), min(duration_s, float(reference.times_s[-1]))
+    if reference.kind == KIND_BACK_AND_FORTH:
+        return float(reference.constants[0]), float(reference.constants[1])
+    return None

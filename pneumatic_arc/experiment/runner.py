@@ -1,7 +1,7 @@
 """The in-process runner: plant, Kalman filters, references and a controller per valve in a loop.
 
 Each control period k, in this order (the nodes follow the same order through their topics):
-sample the sensors; update the Kalman filters (chamber B, supply); sample the references
+sample the sensors; update the Kalman filters (chamber B, supply, chamber A, the carriage); sample the references
 (chamber B's pressure, the motion); compute valve A's command; compute valve B's command;
 integrate the plant over the period. Which controller drives each valve is a name of the
 registry (:mod:`pneumatic_arc.control.registry`): ``arc`` or ``pid`` for valve B, ``open_loop``
@@ -25,14 +25,17 @@ from pneumatic_arc.control import registry
 from pneumatic_arc.control.area_map import AreaMap
 from pneumatic_arc.control.chamber_model import ChamberModel
 from pneumatic_arc.control.flow_model import FlowModelParams
+from pneumatic_arc.control.low_pass import weight as low_pass_weight
+from pneumatic_arc.control.stiffness import filtered_difference, stiffness_reference
+from pneumatic_arc.estimation.carriage_kalman import CarriageKalman
 from pneumatic_arc.estimation.chamber_rate import ChamberRate
-from pneumatic_arc.estimation.kalman import PressureKalman
+from pneumatic_arc.estimation.kalman import KalmanParams, PressureKalman
 from pneumatic_arc.experiment import closed_loop, footprint
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment.closed_loop import COLUMNS
 from pneumatic_arc.experiment.motion import MotionReference, make_motion
 from pneumatic_arc.experiment.scenario import Scenario, ScenarioError
-from pneumatic_arc.experiment.trajectories import Reference, kind_of, tables
+from pneumatic_arc.experiment.trajectories import Reference, StiffnessReference, kind_of, tables
 
 DEFAULT_MOTION = 'open_loop'
 """Valve A's controller when none is named: today's open loop."""
@@ -76,9 +79,16 @@ class _Chain:
 
     kal_b: PressureKalman
     kal_s: PressureKalman
-    rate: ChamberRate | None
+    kal_a: PressureKalman
+    carriage: CarriageKalman
+    kalman: KalmanParams
+    rate: ChamberRate
+    """The model's rates (where the filters are driven by the model) and the chamber's geometry."""
     reference: Reference
     motion: MotionReference
+    reference_state: np.ndarray
+    """A stiffness reference's low-passed pressure difference
+    (:func:`~pneumatic_arc.control.stiffness.filtered_difference`)."""
     valves: tuple[tuple[registry.ControllerSpec, Any], tuple[registry.ControllerSpec, Any]]
     """(entry, core controller) of valve A, then valve B."""
 
@@ -94,22 +104,30 @@ def run(scenario: Scenario, controller: str, *, seed: int | None = None,
     bit for bit. A run that would not fit in the memory free now is refused before it starts
     (:class:`footprint.FootprintError`)."""
     spec_b, spec_a = registry.spec(controller, 'b'), registry.spec(motion, 'a')
+    if spec_a.closed_loop_motion and scenario.motion_spec['type'] == 'csv':
+        msg = (f"{scenario.path}: motion type csv is a table of valve A voltages, which only the open loop plays; "
+               f"{motion} tracks a position (motion type points, sine, position_csv, back_and_forth or none).")
+        raise ScenarioError(msg)
     footprint.check(scenario, footprint.runner_need('the in-process run'))
-    cfg = config if config is not None else config_file.load(config_file.session_file(controller))
+    cfg = config if config is not None else config_file.load_session(controller, motion)
     amap = area_map if area_map is not None else AreaMap.load(config_file.DEFAULT_AREA_MAP)
     flow = model if model is not None else config_file.flow_model()
     seed = scenario.seed if seed is None else seed
     params = controller_params(controller, scenario, cfg, overrides)
     period = scenario.period_s
     reference = scenario.reference()
-    p_d0, _ = reference.sample(0.0)
-    plant = plant_factory(scenario.plant, seed=seed, initial_pressure_b_pa=p_d0)
-    context = registry.ControlContext(ChamberModel.from_plant(scenario.plant), amap, flow, period)
+    plant = plant_factory(scenario.plant, seed=seed, initial_pressure_b_pa=initial_pressure_b(scenario, reference))
+    motion_reference = make_motion(scenario)
+    context = registry.ControlContext(ChamberModel.from_plant(scenario.plant), amap, flow, period,
+                                      motion_reference.limits_m)
     first = plant.measure()
-    chain = _Chain(PressureKalman(period, cfg.kalman, first.pressure_b_pa),
-                   PressureKalman(period, cfg.kalman, first.supply_pressure_pa),
-                   ChamberRate(context.chamber, amap, flow) if cfg.kalman.model_input else None,
-                   reference, make_motion(scenario),
+    k = cfg.kalman
+    chain = _Chain(PressureKalman(period, k, first.pressure_b_pa), PressureKalman(period, k, first.supply_pressure_pa),
+                   PressureKalman(period, k.chamber_a(), first.pressure_a_pa),
+                   CarriageKalman(period, k.position_noise_m, k.velocity_noise_m_per_s, k.jerk_noise_m_per_s3,
+                                  first.position_m, first.velocity_m_per_s), k,
+                   ChamberRate(context.chamber, amap, flow),
+                   reference, motion_reference, np.full(1, np.nan),
                    ((spec_a, spec_a.build(cfg.controller(motion), context)), (spec_b, spec_b.build(params, context))))
     n = scenario.steps
     table = closed_loop.empty_table(n)
@@ -133,6 +151,20 @@ def run(scenario: Scenario, controller: str, *, seed: int | None = None,
                      motion_controller=motion)
 
 
+def initial_pressure_b(scenario: Scenario, reference: Reference) -> float:
+    """Chamber B's pressure at the start where the plant gives none: the reference at t = 0, or, for a
+    stiffness, the pressure that gives its first value with chamber A and the carriage as they start."""
+    value, _ = reference.sample(0.0)
+    if not isinstance(reference, StiffnessReference):
+        return value
+    p, chamber = scenario.plant, ChamberModel.from_plant(scenario.plant)
+    # chamber A's start against chamber B's: the difference is the unknown, k_d = n A^2 (p_a/V_a + p_b/V_b) for p_b
+    area, x = chamber.piston_area_m2, p.initial_position_m
+    v_a, v_b = chamber.volume_a_m3(x), chamber.volume_b_m3(x)
+    p_b = v_b * (value / (reference.polytropic_index * area * area) - p.initial_pressure_a_pa / v_a)
+    return float(min(max(p_b, 0.5 * p.ambient_pressure_pa), p.supply_pressure_pa))
+
+
 def _loop_state(scenario: Scenario, plant: Plant, first: PlantMeasurement, chain: _Chain) -> closed_loop.LoopState:
     """The compiled loop's arrays: the objects' own state, and what depends on time alone worked
     out by the same objects the interpreted loop asks period by period."""
@@ -148,10 +180,13 @@ def _loop_state(scenario: Scenario, plant: Plant, first: PlantMeasurement, chain
     return closed_loop.LoopState(
         plant.state, plant.held, plant.packed, plant.segments, p.valve_hysteresis_enabled, p.valve_hysteresis_v,
         period / steps, steps, p.integrator == 'exponential', plant.sensors, first_sample, noise, chain.kal_b.state,
-        chain.kal_s.state, chain.kal_b.constants, chain.kal_s.constants, rate is not None,
-        rate.constants if rate is not None else np.zeros(1), rate.grid if rate is not None else np.zeros((3, 2)),
-        np.full(3, np.nan), kind_of(chain.reference), chain.reference.constants(), ref_times,
-        ref_pressures, ctrl_b.lead_step(0, period, 10**9), chain.motion, chain.motion.voltages(np.arange(n) * period),
+        chain.kal_s.state, chain.kal_b.constants, chain.kal_s.constants, chain.kalman.model_input,
+        chain.kal_a.state, chain.kal_a.constants, chain.kalman.chamber_a_model_input, chain.carriage.state,
+        chain.carriage.constants,
+        rate.constants, rate.grid,
+        np.full(4, np.nan), kind_of(chain.reference), chain.reference.constants(), ref_times,
+        ref_pressures, chain.reference_state, ctrl_b.lead_step(0, period, 10**9), chain.motion,
+        chain.motion.voltages(np.arange(n) * period),
         closed_loop.valve_loop(spec_a, ctrl_a), closed_loop.valve_loop(spec_b, ctrl_b), n)
 
 
@@ -162,8 +197,8 @@ def _interpreted_loop(table: np.ndarray, scenario: Scenario, plant: Plant, first
     n, period = scenario.steps, scenario.period_s
     meas = first
     report_every = max(1, n // 20)
-    last = (np.nan, np.nan, np.nan)  # valve B's voltage, x and x' measured at the last period
-    kal_b, kal_s, rate = chain.kal_b, chain.kal_s, chain.rate
+    last = (np.nan, np.nan, np.nan, np.nan)  # valve B's voltage, x and x' measured, valve A's voltage, last period
+    kal_b, kal_s, rate, kal_a = chain.kal_b, chain.kal_s, chain.rate, chain.kal_a
     _, (_, ctrl_b) = chain.valves
     columns = {spec.name: registry.output_columns(spec, COLUMNS) for spec, _ in chain.valves}
     out = np.empty(registry.N_OUTPUT_MAX)
@@ -174,20 +209,35 @@ def _interpreted_loop(table: np.ndarray, scenario: Scenario, plant: Plant, first
             meas = plant.measure()
         truth = plant.truth()
         # the model's rate over the period that just ended, from the estimates at its start
-        f = rate(last[0], kal_b.pressure_pa, kal_s.pressure_pa, last[1], last[2]) if rate is not None and k else 0.0
+        f = rate(last[0], kal_b.pressure_pa, kal_s.pressure_pa, last[1], last[2]) if k and chain.kalman.model_input \
+            else 0.0
+        f_a = rate.chamber_a(last[3], kal_a.pressure_pa, kal_s.pressure_pa, last[1], last[2]) \
+            if k and chain.kalman.chamber_a_model_input else 0.0
         p_b, dp_b = kal_b.update(meas.pressure_b_pa, f)
         p_s, _ = kal_s.update(meas.supply_pressure_pa)
+        p_a, dp_a = kal_a.update(meas.pressure_a_pa, f_a)
+        x_e, v_e, a_e = chain.carriage.update(meas.position_m, meas.velocity_m_per_s)
         p_d, dp_d = chain.reference.sample(t)
         lead = ctrl_b.lead_step(k, period, n - 1)
         dp_ff = dp_d if lead == k else chain.reference.sample(lead * period)[1]
+        k_d = np.nan
+        if isinstance(chain.reference, StiffnessReference):
+            k_d, dk_d, dk_ff = p_d, dp_d, dp_ff
+            n_index, lowest = chain.reference.polytropic_index, 0.5 * scenario.plant.ambient_pressure_pa
+            d, dd = filtered_difference(chain.reference_state, p_a - p_b,
+                                        low_pass_weight(chain.reference.difference_time_constant_s, period), period)
+            p_d, dp_d = stiffness_reference(n_index, rate.constants, k_d, dk_d, d, dd, x_e, v_e, lowest, p_s)
+            dp_ff = dp_d if lead == k else stiffness_reference(n_index, rate.constants, k_d, dk_ff, d, dd, x_e,
+                                                               v_e, lowest, p_s)[1]
         x_d, v_d, a_d, j_d, active = chain.motion.sample(t)
         inp[:pi.P_B] = (meas.pressure_a_pa, meas.pressure_b_pa, meas.supply_pressure_pa, meas.position_m,
                         meas.velocity_m_per_s)
-        inp[pi.P_B], inp[pi.DP_B], inp[pi.P_S] = p_b, dp_b, p_s
+        inp[pi.P_B], inp[pi.DP_B], inp[pi.P_S], inp[pi.P_A], inp[pi.DP_A] = p_b, dp_b, p_s, p_a, dp_a
+        inp[pi.X], inp[pi.V], inp[pi.A] = x_e, v_e, a_e
         inp[pi.P_D], inp[pi.DP_D], inp[pi.DP_FF] = p_d, dp_d, dp_ff
         inp[pi.X_D:pi.MOTION_ACTIVE + 1] = (x_d, v_d, a_d, j_d, chain.motion.voltage(t), float(active))
         row = table[k]
-        row[:len(closed_loop.BASE_COLUMNS) - 5] = (
+        row[:closed_loop.BASE_COLUMNS.index('u_a_v')] = (
             t, meas.pressure_b_pa, truth.pressure_b_pa, p_b, dp_b, p_d, dp_d, meas.pressure_a_pa, truth.pressure_a_pa,
             meas.supply_pressure_pa, truth.supply_pressure_pa, p_s, truth.position_m, meas.position_m,
             truth.velocity_m_per_s, meas.velocity_m_per_s, x_d)
@@ -199,7 +249,8 @@ def _interpreted_loop(table: np.ndarray, scenario: Scenario, plant: Plant, first
                 if j >= 0:
                     row[j] = out[i]
         row[closed_loop.TEMPERATURE_B:closed_loop.TEMPERATURE_B + 2] = truth.temperature_b_k, kal_b.innovation_pa
-        last = (u[1], meas.position_m, meas.velocity_m_per_s)
+        row[closed_loop.P_A_ESTIMATE:closed_loop.P_A_ESTIMATE + 6] = p_a, dp_a, x_e, v_e, a_e, k_d
+        last = (u[1], meas.position_m, meas.velocity_m_per_s, u[0])
         plant.step(u[0], u[1], period)
         if progress is not None and (k + 1) % report_every == 0:
             progress((k + 1) / n)

@@ -4,7 +4,12 @@
   second-order system of natural frequency w = 2 pi bandwidth_hz, in closed form
   p = p0 + dp (1 - (1 + w t') e^{-w t'}), dp/dt = dp w^2 t' e^{-w t'}, t' = t - time_s >= 0;
 - sine: offset + amplitude sin(2 pi f (t - start_s)) from start_s, the offset before;
-- csv: linear interpolation of (time_s, pressure_pa), the rate the slope of each segment.
+- csv: linear interpolation of (time_s, pressure_pa), the rate the slope of each segment;
+- constant: pressure_pa throughout;
+- stiffness: not a pressure but the cylinder's pneumatic stiffness k_d(t), a smooth step from
+  ``initial_n_per_m`` to ``final_n_per_m`` as the pressure step above; chamber B's pressure that
+  gives it is worked out each period from chamber A's pressure and the carriage's position
+  (:mod:`pneumatic_arc.control.stiffness`), so :func:`sample` returns (k_d, dk_d/dt) for it.
 """
 
 from __future__ import annotations
@@ -76,22 +81,67 @@ class CsvReference:
         return _NO_TABLE
 
 
-Reference = StepReference | SineReference | CsvReference
-KIND_STEP, KIND_SINE, KIND_CSV = 0, 1, 2
+@dataclass(frozen=True)
+class ConstantReference:
+    """One pressure throughout."""
+
+    pressure_pa: float
+
+    def sample(self, t: float) -> tuple[float, float]:
+        """(p_bd [Pa], dp_bd/dt [Pa/s]) at time t."""
+        return sample(KIND_CONSTANT, self.constants(), _NO_TABLE, _NO_TABLE, float(t))
+
+    def constants(self) -> np.ndarray:
+        """The one number of :func:`sample`."""
+        return np.array([self.pressure_pa])
+
+
+@dataclass(frozen=True)
+class StiffnessReference:
+    """A smooth step of the pneumatic stiffness (module docstring), with its polytropic index n."""
+
+    initial_n_per_m: float
+    final_n_per_m: float
+    time_s: float
+    bandwidth_hz: float
+    polytropic_index: float
+    difference_time_constant_s: float
+    """tau_d of the pressure difference the stiffness's pressure is worked out from
+    (:mod:`pneumatic_arc.control.stiffness`)."""
+
+    def sample(self, t: float) -> tuple[float, float]:
+        """(k_d [N/m], dk_d/dt [N/(m s)]) at time t."""
+        return sample(KIND_STIFFNESS, self.constants(), _NO_TABLE, _NO_TABLE, float(t))
+
+    def constants(self) -> np.ndarray:
+        """The step's four numbers, n and tau_d."""
+        return np.array([self.initial_n_per_m, self.final_n_per_m, self.time_s, self.bandwidth_hz,
+                         self.polytropic_index, self.difference_time_constant_s])
+
+
+Reference = StepReference | SineReference | CsvReference | ConstantReference | StiffnessReference
+KIND_STEP, KIND_SINE, KIND_CSV, KIND_CONSTANT, KIND_STIFFNESS = 0, 1, 2, 3, 4
 _NO_TABLE = np.zeros(0)
 
 
 def kind_of(reference: Reference) -> int:
     """The code :func:`sample` takes for ``reference``'s type."""
-    return KIND_STEP if isinstance(reference, StepReference) else KIND_SINE if isinstance(
-        reference, SineReference) else KIND_CSV
+    if isinstance(reference, StepReference):
+        return KIND_STEP
+    if isinstance(reference, StiffnessReference):
+        return KIND_STIFFNESS
+    if isinstance(reference, SineReference):
+        return KIND_SINE
+    return KIND_CONSTANT if isinstance(reference, ConstantReference) else KIND_CSV
 
 
 @njit(cache=True, error_model='numpy')
 def sample(kind: int, c: np.ndarray, times_s: np.ndarray, pressures_pa: np.ndarray, t: float) -> tuple[float, float]:
     """(p_bd [Pa], dp_bd/dt [Pa/s]) at time t of a step (c: initial, final, time, bandwidth), a
-    sine (c: offset, amplitude, frequency, start) or a table (module docstring)."""
-    if kind == KIND_STEP:
+    sine (c: offset, amplitude, frequency, start), a constant (c: the pressure) or a table (module docstring)."""
+    if kind == KIND_CONSTANT:
+        return c[0], 0.0
+    if kind in (KIND_STEP, KIND_STIFFNESS):
         initial, final, time_s, bandwidth = c[0], c[1], c[2], c[3]
         tau = t - time_s
         if tau <= 0.0:

@@ -7,7 +7,13 @@ whose width shrinks from 0.5 to 0.05 decades. Seeded, so a budget and a seed giv
 Cost of a candidate, averaged over the scenarios, on the *true* chamber B pressure (what a
 controller can improve; the measured error has the sensor-noise floor on top):
 ``J = mean|e| + 0.2 max|e| [kPa] + 0.01 TV(u) [V/s]``, the last term a mild price on chattering.
-A run that saturates more than half the time, or yields a non-finite error, costs infinity.
+A controller of valve A (``motion_arc``, ``motion_pid``: chamber B then runs the shipped ARC) is
+scored the same way on the carriage's true position, ``J = mean|e_x| + 0.2 max|e_x| [mm] + 0.01
+TV(u_a) [V/s]``, and where the scenario has point-to-point moves also on how each ends, ``+ 5
+mean(final error) + mean(overshoot) [mm]`` over the moves (final error from 0.3 s after the
+reference stops, :mod:`pneumatic_arc.evaluation.motion_metrics`): a positioning axis is judged
+on where it stops. A run that saturates more than half the time, or yields a non-finite error,
+costs infinity.
 The candidate's cost is the weighted mean of its runs' J, each run's weight 1 unless the command
 weighs a scenario's run on its own plant otherwise (``tune --weight FILE=W``).
 Tuning runs use seed ``scenario.seed + 1000`` so the reported runs (the scenario's own seed) see
@@ -52,6 +58,25 @@ SEARCH_SPACE: dict[str, dict[str, tuple[float, float]]] = {
             'derivative_filter_time_constant_s': (5e-4, 0.2), 'valve_play_reversal_v': (1e-3, 0.2),
             'valve_play_decision_time_constant_s': (1e-4, 1e-2), 'valve_play_reversal_noise_ratio': (0.01, 10.0),
             'process_noise_pa_per_s2': (1e5, 1e8)},
+    'motion_arc': {'position_gain_per_s': (3.0, 300.0), 'sliding_gain_n_s_per_m': (3.0, 3000.0),
+                   'robust_gain_n': (0.1, 100.0), 'boundary_layer_m_per_s': (1e-4, 0.1),
+                   'coupling_pa_per_m': (1e2, 1e8), 'coulomb_adaptation_n_per_m': (1.0, 1e5),
+                   'static_adaptation_n_per_m': (1.0, 1e5), 'friction_lead_s': (1e-4, 0.03),
+                   'load_adaptation_n_per_m': (10.0, 1e6), 'pressure_k_p_per_s': (1.0, 1000.0),
+                   'pressure_k_s1_pa_per_s': (1e2, 1e6), 'pressure_eta_pa': (200.0, 1e5),
+                   'pressure_gamma_d_per_s': (1.0, 1e4), 'pressure_flow_error_bound': (0.01, 0.85),
+                   'valve_play_reversal_v': (1e-3, 0.2), 'valve_play_decision_time_constant_s': (1e-4, 1e-2),
+                   'valve_play_reversal_noise_ratio': (0.01, 10.0), 'chamber_a_process_noise_pa_per_s2': (1e5, 1e8),
+                   'jerk_noise_m_per_s3': (1.0, 1e4), 'pressure_lead_s': (1e-4, 1e-2),
+                   'rest_dead_zone_m': (1e-6, 1e-4), 'rest_friction_band_m': (1e-6, 1e-3)},
+    'motion_pid': {'p_v_per_mm': (0.01, 10.0), 'i_v_per_mm_s': (0.01, 300.0), 'd_v_s_per_mm': (1e-4, 1.0),
+                   'a_v_s2_per_mm': (1e-6, 1e-2), 'velocity_feedforward_v_s_per_m': (0.1, 100.0),
+                   'acceleration_feedforward_v_s2_per_m': (1e-3, 10.0), 'friction_feedforward_v': (1e-3, 2.0),
+                   'static_feedforward_v': (1e-3, 2.0), 'friction_lead_s': (1e-4, 0.03),
+                   'derivative_filter_time_constant_s': (1e-4, 0.05), 'dead_band_v': (1e-3, 0.5),
+                   'valve_play_reversal_v': (1e-3, 0.2), 'valve_play_decision_time_constant_s': (1e-4, 1e-2),
+                   'valve_play_reversal_noise_ratio': (0.01, 10.0), 'jerk_noise_m_per_s3': (1.0, 1e4),
+                   'rest_dead_zone_m': (1e-6, 1e-4), 'rest_friction_band_m': (1e-6, 1e-3)},
 }
 SHIPPED_FAMILY = ('step_moving', 'sine_moving', 'family/fast_sine', 'family/fast_rising_step',
                   'family/fast_falling_step')
@@ -67,8 +92,10 @@ SHIPPED_WEIGHTS = {'step_moving': 6.5, 'sine_moving': 6.5}
 weigh together as much as the other 13 runs (2 x 6.5 = 13)."""
 PLAY_KEYS = ('valve_play_reversal_v', 'valve_play_decision_time_constant_s', 'valve_play_reversal_noise_ratio')
 """The play inverse's searched parameters: searched only where the file inverts a play."""
-KALMAN_KEYS = ('process_noise_pa_per_s2',)
-"""Searched for both controllers alike: each gets the Kalman filter that suits it. So is
+KALMAN_KEYS = ('process_noise_pa_per_s2', 'chamber_a_process_noise_pa_per_s2', 'jerk_noise_m_per_s3')
+"""The estimator's parameters a search may hold (chamber B's filter for valve B's controllers, chamber A's
+and the carriage's for valve A's): searched for both controllers of a valve alike, each gets the
+Kalman filter that suits it. So is
 ``valve_play_reversal_v``, where the inverse of the spool's play trades the command's chatter
 (TV) against the error (the play itself, ``valve_hysteresis_v``, is measured, not searched)."""
 
@@ -137,10 +164,51 @@ COST = Goal()
 """The tuner's goal: J on the tuning seeds."""
 
 
+FINAL_ERROR_WEIGHT = 5.0
+"""The weight of a move's final error [mm] in a valve A controller's cost (its overshoot weighs 1)."""
+VALVE_B_PARTNER = 'arc'
+"""Chamber B's controller while a controller of valve A is tuned (its shipped file, config/arc.yaml)."""
+
+
+def session_of(kind: str) -> tuple[str, str]:
+    """(valve B's controller, valve A's) of a run that scores ``kind``."""
+    spec = registry.spec(kind)
+    return (kind, runner.DEFAULT_MOTION) if spec.valve == 'b' else (VALVE_B_PARTNER, kind)
+
+
+def base_config(kind: str, path: Path) -> config_file.ControllerConfig:
+    """What a search of ``kind`` reads from its file ``path``: for a controller of valve A, chamber B's
+    partner's shipped file first, then ``path`` (as a session gives the nodes both)."""
+    if registry.spec(kind).valve == 'b':
+        return config_file.load(path)
+    return config_file.load_files([config_file.session_file(VALVE_B_PARTNER), path])
+
+
+def _position_cost(result: runner.RunResult) -> float:
+    """J of a run of a controller of valve A on the true position (module docstring)."""
+    from pneumatic_arc.evaluation.motion_metrics import position_summary
+
+    m = position_summary(result.data, result.scenario)
+    true = m['true']
+    mean, peak, tv, saturated = true['mean_abs_error_m'], true['max_abs_error_m'], m['control_tv_v_per_s'], \
+        m['saturated_fraction']
+    ends = [(mv['final_error_m'], mv['overshoot_m']) for mv in m['moves']]
+    figures = [mean, peak, tv, *(v for pair in ends for v in pair)]
+    if not all(isinstance(v, float) and math.isfinite(v) for v in figures) or saturated > 0.5:
+        return math.inf
+    cost = mean * 1000.0 + 0.2 * peak * 1000.0 + 0.01 * tv
+    if ends:
+        finals, overshoots = zip(*ends, strict=True)
+        cost += 1000.0 * (FINAL_ERROR_WEIGHT * float(np.mean(finals)) + float(np.mean(overshoots)))
+    return cost
+
+
 def cost_of(result: runner.RunResult, figure: str = 'cost', limits: tuple[float, float, float] | None = None) -> float:
     """J of one run (see module docstring), or the figure ``figure`` of :class:`Goal` (``limits``
     for ``'aims'``); infinity for a run that saturates more than half the time or yields a
     non-finite figure."""
+    if registry.spec(result.motion_controller).closed_loop_motion and figure == 'cost':
+        return _position_cost(result)
     sc = result.scenario
     m = summarize_scenario(result.data, sc)
     true = m['true']
@@ -172,10 +240,11 @@ def evaluate(args: Work, goal: Goal = COST) -> float:
         msg = f"Goal 'aims' needs one limit triple a run: {len(goal.limits)} for {len(scenarios)} runs."
         raise ValueError(msg)
     cfg = apply(base, kind, values)
+    valve_b, valve_a = session_of(kind)
     costs = []
     for i, sc in enumerate(scenarios):
         try:
-            result = runner.run(sc, kind, seed=sc.seed + goal.seed_offset, config=cfg)
+            result = runner.run(sc, valve_b, seed=sc.seed + goal.seed_offset, config=cfg, motion=valve_a)
         except (ValueError, FloatingPointError):
             return math.inf
         costs.append(cost_of(result, goal.figure, goal.limits[i] if goal.limits else None))

@@ -1,0 +1,40 @@
+# Closed-loop motion and stiffness: the carriage follows the motion of motion_sine while chamber B sets
+# the cylinder's pneumatic stiffness k = n A^2 (p_a/V_a + p_b/V_b): 1300 N/m, then a smooth step to
+# 1800 N/m at 5 s. The reference plant of Section 4 (1.5 kg), both chambers at 270 kPa at rest. SI units.
+name: motion_stiffness
+duration: 10.0
+control_rate: 1000.0
+seed: 1
+plant:
+  supply_pressure_pa: 551325.0
+  ambient_temperature_k: 293.15
+  bore_m: 0.025
+  stroke_m: 0.5
+  dead_volume_m3: 1.5e-5
+  moving_mass_kg: 1.5
+  coulomb_friction_n: 20.0
+  viscous_friction_ns_per_m: 60.0
+  valve_area_scale: 1.0
+  valve_bandwidth_hz: 100.0
+  pressure_noise_std_pa: 500.0
+  position_noise_std_m: 5.0e-6
+  initial_position_m: 0.15
+  initial_pressure_a_pa: 270000.0
+reference:
+  type: stiffness
+  initial_n_per_m: 1300.0
+  final_n_per_m: 1800.0
+  time_s: 5.0
+  bandwidth_hz: 1.0
+  polytropic_index: 1.2
+motion:
+  type: sine
+  offset_m: 0.15
+  amplitude_m: 0.1
+  frequency_hz: 0.5
+  start_s: 1.0
+  ramp_s: 1.0
+  min_position_m: 0.01
+  max_position_m: 0.49
+metrics:
+  start_s: 0.5
