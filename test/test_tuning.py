@@ -354,3 +354,31 @@ def test_a_storage_or_a_parameter_file_that_cannot_be_one_is_one_sentence_before
         assert not done.stdout, (args, done.stdout)  # no trial reported, no metrics printed
     assert text.read_text() == 'a note, not a journal\n' and not (tmp_path / 'missing').exists()
     assert noise.read_bytes() == bytes(range(128, 256)) * 4  # Optuna appended nothing to a file not its own
+
+
+def test_tune_searches_a_motion_controller_and_writes_only_its_file(tmp_path: Path) -> None:
+    """``tune --controller motion_pid``: valve A's controller is searched with chamber B on the shipped ARC,
+    its trial 0 is the code's defaults clipped into the box, and the file written holds its section with
+    those values and the estimator's valve A fields, not chamber B's controller."""
+    from pneumatic_arc.experiment import runner
+
+    text = (ROOT / 'config' / 'scenarios' / 'motion_sine.yaml').read_text().replace('duration: 10.0', 'duration: 1.6')
+    sc_path = tmp_path / 'motion_short.yaml'
+    sc_path.write_text(text)
+    target = tmp_path / 'motion_pid.yaml'
+    target.write_text((ROOT / 'config' / 'motion_pid.yaml').read_text())
+    done = subprocess.run([sys.executable, '-m', 'pneumatic_arc.cli', 'tune', str(sc_path), '--controller',
+                           'motion_pid', '--budget', '1', '--jobs', '1', '--config', str(target)],
+                          cwd=ROOT, capture_output=True, text=True, check=False)
+    assert done.returncode == 0, done.stderr
+    written = config_file.load_files([config_file.session_file('arc'), target])
+    base = tuning.base_config('motion_pid', ROOT / 'config' / 'motion_pid.yaml')
+    start = tuning.defaults_in_box('motion_pid', base)
+    own = {k: v for k, v in start.items() if k not in tuning.KALMAN_KEYS}
+    assert {k: getattr(written.motion_pid, k) for k in own} == pytest.approx(own, rel=1e-5)
+    assert written.kalman.jerk_noise_m_per_s3 == pytest.approx(start['jerk_noise_m_per_s3'], rel=1e-5)
+    assert 'arc_node:' not in target.read_text() and 'motion_pid_node:' in target.read_text()
+    sc = scenario.load(sc_path)
+    expected = tuning.cost_of(runner.run(sc, 'arc', seed=sc.seed + tuning.TUNING_SEED_OFFSET,
+                                         config=tuning.apply(base, 'motion_pid', start), motion='motion_pid'))
+    assert f'best cost {expected:.4f}' in done.stdout

@@ -19,7 +19,7 @@ from pneumatic_arc.control.area_map import AreaMap, AreaMapError
 from pneumatic_arc.evaluation.metrics import summarize_scenario
 from pneumatic_arc.evaluation.motion_metrics import summarize_motion
 from pneumatic_arc.experiment import config as config_file
-from pneumatic_arc.experiment import engine, runner, scenario
+from pneumatic_arc.experiment import engine, runner, scenario, tuning
 from pneumatic_arc.experiment.live_changes import live_changes
 from pneumatic_arc.experiment.trajectories import TrajectoryError
 from pneumatic_arc.tables import TableError, write_columns_csv
@@ -37,15 +37,20 @@ class UserError(Exception):
 
 def add_controller_options(parser: argparse.ArgumentParser, *, motion: bool = True) -> None:
     """``--controller`` (valve B's, required) and, with ``motion``, ``--motion`` (valve A's): names of the
-    registry (:mod:`pneumatic_arc.control.registry`)."""
+    registry (:mod:`pneumatic_arc.control.registry`). Without ``motion``, ``--controller`` names the one
+    controller a command works on, one :data:`tuning.SEARCH_SPACE` searches (``tune``)."""
+    if not motion:
+        parser.add_argument('--controller', choices=tuple(tuning.SEARCH_SPACE),
+                            required=True, help="the controller: chamber B's pressure (valve B) or the carriage's "
+                                                'motion (valve A; chamber B then runs its shipped ARC)')
+        return
     parser.add_argument('--controller', choices=registry.names('b'), required=True,
                         help="valve B's controller: chamber B's pressure")
-    if motion:
-        parser.add_argument('--motion', choices=registry.names('a'), default=runner.DEFAULT_MOTION,
-                            help="valve A's controller: the carriage's motion (default: %(default)s)")
-        parser.add_argument('--motion-config', metavar='FILE',
-                            help="valve A's controller's parameter file (default: config/<motion>.yaml where it "
-                                 'exists)')
+    parser.add_argument('--motion', choices=registry.names('a'), default=runner.DEFAULT_MOTION,
+                        help="valve A's controller: the carriage's motion (default: %(default)s)")
+    parser.add_argument('--motion-config', metavar='FILE',
+                        help="valve A's controller's parameter file (default: config/<motion>.yaml where it "
+                             'exists)')
 
 
 def session_config(args: argparse.Namespace) -> config_file.ControllerConfig:

@@ -84,7 +84,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         cfg_path = Path(args.config) if args.config else shipped
     else:
         cfg_path = output_file(args.config, shipped, '--config', hint=', or --dry-run')
-    cfg = config_file.load(cfg_path)
+    cfg = tuning.base_config(args.controller, cfg_path)
     bar = Progress(args.budget, f'tune {args.controller} ({args.sampler})')
 
     def report(n: int, trial: tuning.Trial, best: tuning.Trial) -> None:
