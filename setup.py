@@ -31,6 +31,8 @@ setup(
             'kalman_node = pneumatic_arc.nodes.kalman_node:main',
             'trajectory_node = pneumatic_arc.nodes.trajectory_node:main',
             'open_loop_node = pneumatic_arc.nodes.open_loop_node:main',
+            'motion_arc_node = pneumatic_arc.nodes.motion_node:main_arc',
+            'motion_pid_node = pneumatic_arc.nodes.motion_node:main_pid',
             'arc_node = pneumatic_arc.nodes.arc_node:main',
             'pid_node = pneumatic_arc.nodes.pid_node:main',
             'recorder_node = pneumatic_arc.nodes.recorder_node:main',

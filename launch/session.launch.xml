@@ -21,18 +21,21 @@
   <arg name="scenario" description="scenario YAML file (absolute path)"/>
   <arg name="bag" description="bag directory to create (absolute path; must not exist)"/>
   <arg name="controller" default="arc" description="valve B's controller: arc | pid"/>
-  <arg name="motion" default="open_loop" description="valve A's controller: open_loop"/>
+  <arg name="motion" default="open_loop" description="valve A's controller: open_loop | motion_arc | motion_pid"/>
   <arg name="mode" default="lockstep" description="lockstep | realtime"/>
   <arg name="backend" default="sim" description="sim (the simulator in the bridge) | udp (an I/O target)"/>
   <arg name="rig_address" default="" description="backend udp: the target, udp://HOST:PORT"/>
   <arg name="params_file" default="$(find-pkg-share pneumatic_arc)/config/$(var controller).yaml"
-       description="parameter file of the Kalman filter and the controller"/>
+       description="parameter file of the Kalman filter and valve B's controller"/>
+  <arg name="motion_params_file" default="$(find-pkg-share pneumatic_arc)/config/$(var motion).yaml"
+       description="parameter file of valve A's controller (and the Kalman filter's chamber A and carriage)"/>
   <arg name="composed" default="false" description="true: every node in one process (composed_session)"/>
   <!-- the per-period streams (sensors and valve commands): best effort in real time, where a late message is worthless -->
   <let name="stream_qos" value="$(eval &quot;'best_effort' if '$(var mode)' == 'realtime' else 'reliable'&quot;)"/>
 
   <node pkg="pneumatic_arc" exec="composed_session" output="screen" on_exit="shutdown" if="$(var composed)">
     <param from="$(var params_file)"/>
+    <param from="$(var motion_params_file)"/>
     <param name="scenario_file" value="$(var scenario)"/>
     <param name="sensor_qos" value="$(var stream_qos)"/>
     <param name="stop_with_parent" value="true"/>
@@ -40,7 +43,7 @@
     <param name="bag_path" value="$(var bag)"/>
     <param name="controller" value="$(var controller)"/>
     <param name="motion_controller" value="$(var motion)"/>
-    <param name="params_files" value="[$(var params_file)]"/>
+    <param name="params_files" value="[$(var params_file),$(var motion_params_file)]"/>
     <param name="mode" value="$(var mode)"/>
     <param name="backend" value="$(var backend)"/>
     <param name="rig_address" value="$(var rig_address)"/>
@@ -57,11 +60,12 @@
       <param name="bag_path" value="$(var bag)"/>
       <param name="controller" value="$(var controller)"/>
       <param name="motion_controller" value="$(var motion)"/>
-      <param name="params_files" value="[$(var params_file)]"/>
+      <param name="params_files" value="[$(var params_file),$(var motion_params_file)]"/>
       <param name="background" value="$(eval &quot;'$(var mode)' == 'realtime'&quot;)"/>
     </node>
     <node pkg="pneumatic_arc" exec="kalman_node" name="kalman_node" output="screen">
       <param from="$(var params_file)"/>
+      <param from="$(var motion_params_file)"/>
       <param name="scenario_file" value="$(var scenario)"/>
       <param name="sensor_qos" value="$(var stream_qos)"/>
       <param name="stop_with_parent" value="true"/>
@@ -72,6 +76,7 @@
       <param name="stop_with_parent" value="true"/>
     </node>
     <node pkg="pneumatic_arc" exec="$(var motion)_node" name="$(var motion)_node" output="screen">
+      <param from="$(var motion_params_file)"/>
       <param name="scenario_file" value="$(var scenario)"/>
       <param name="sensor_qos" value="$(var stream_qos)"/>
       <param name="stop_with_parent" value="true"/>

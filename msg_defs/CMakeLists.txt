@@ -15,6 +15,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ValveCommand.msg"
   "msg/ArcState.msg"
   "msg/PidState.msg"
+  "msg/MotionArcState.msg"
+  "msg/MotionPidState.msg"
   DEPENDENCIES std_msgs builtin_interfaces
 )
 

@@ -39,8 +39,10 @@ OLD = {  # pneumatic_arc_msgs 0.2.0, as recorded into the bags of that version (
 BATCHED = {'/rig/truth': 'RigTruth', '/pid/state': 'PidState'}
 RESHAPED = {'/estimator/pressures': 'PressureEstimates', '/rig/sample': 'RigSample'}
 """Topics whose old type has fewer fields: the old message takes the fields it has."""
-ADDED_SINCE = ('u_a_applied_v', 'u_b_applied_v')
-"""Columns of fields the old layout does not have (the voltages the rig applied, 0.5)."""
+ADDED_SINCE = ('u_a_applied_v', 'u_b_applied_v', 'p_a_estimate_pa', 'dp_a_estimate_pa_per_s', 'x_estimate_m',
+               'v_estimate_m_per_s', 'a_estimate_m_per_s2')
+"""Columns of fields the old layout does not have (the voltages the rig applied, 0.5; the estimates of chamber A
+and the carriage)."""
 
 
 def _rewrite_in_the_old_layout(new: Path, old: Path) -> None:

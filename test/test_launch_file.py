@@ -63,13 +63,17 @@ def _launch_nodes(args: dict[str, str]) -> dict[str, tuple[set[str], list[str]]]
 
 
 @needs_install
-@pytest.mark.parametrize('controller', ['arc', 'pid'])
-def test_launch_file_starts_the_session_nodes_with_the_session_parameters(controller: str, tmp_path: Path) -> None:
+@pytest.mark.parametrize(('controller', 'motion'), [('arc', 'open_loop'), ('pid', 'open_loop'), ('arc', 'motion_arc'),
+                                                    ('pid', 'motion_pid')])
+def test_launch_file_starts_the_session_nodes_with_the_session_parameters(controller: str, motion: str,
+                                                                          tmp_path: Path) -> None:
     assert (INSTALL / 'share' / 'pneumatic_arc' / 'launch' / 'session.launch.xml').read_text() == LAUNCH.read_text()
-    launched = _launch_nodes({'scenario': '/s.yaml', 'bag': '/b', 'controller': controller})
+    launched = _launch_nodes({'scenario': '/s.yaml', 'bag': '/b', 'controller': controller, 'motion': motion})
     params = INSTALL / 'share' / 'pneumatic_arc' / 'config' / f'{controller}.yaml'
+    motion_params = INSTALL / 'share' / 'pneumatic_arc' / 'config' / f'{motion}.yaml'
     common, plan = session.session_plan('/s.yaml', controller, tmp_path / 'bag', params, 'realtime',
-                                        {'backend': 'udp', 'rig_address': 'udp://h:1'})
+                                        {'backend': 'udp', 'rig_address': 'udp://h:1'}, motion=motion,
+                                        motion_params=motion_params)
     assert list(launched) == [node for node, _ in plan]
     for node, extra in plan:
         assert (INSTALL / 'lib' / 'pneumatic_arc' / node).exists()
@@ -94,9 +98,10 @@ def test_launch_file_chooses_best_effort_sensors_and_commands_in_real_time_only(
 def test_launch_file_composed_starts_one_process_with_what_experiment_compose_gives_it(tmp_path: Path) -> None:
     launched = _launch_nodes({'scenario': '/s.yaml', 'bag': '/b', 'controller': 'pid', 'composed': 'true'})
     params = INSTALL / 'share' / 'pneumatic_arc' / 'config' / 'pid.yaml'
+    motion_params = INSTALL / 'share' / 'pneumatic_arc' / 'config' / 'open_loop.yaml'
     common, plan = session.session_plan('/s.yaml', 'pid', tmp_path / 'bag', params, 'realtime',
-                                        {'backend': 'udp', 'rig_address': 'udp://h:1'})
-    [(node, extra)] = session.composed_plan(plan, params, tmp_path / 'stats.json')
+                                        {'backend': 'udp', 'rig_address': 'udp://h:1'}, motion_params=motion_params)
+    [(node, extra)] = session.composed_plan(plan, params, tmp_path / 'stats.json', motion_params=motion_params)
     assert list(launched) == [node] and (INSTALL / 'lib' / 'pneumatic_arc' / node).exists()
     args = common + extra
     names = {args[i + 1].split(':=')[0] for i in range(0, len(args), 2) if args[i] == '-p'}

@@ -16,7 +16,8 @@ from pneumatic_arc.experiment.preview import Preview, PreviewBuffer, make_previe
 from pneumatic_arc.nodes.batches import PointBatch
 from pneumatic_arc.realtime import CpuMeter, RealtimeRequest
 
-MESSAGES = ('RigSample', 'RigTruth', 'PressureEstimates', 'ValveCommand', 'ArcState', 'PidState')
+MESSAGES = ('RigSample', 'RigTruth', 'PressureEstimates', 'ValveCommand', 'ArcState', 'PidState', 'MotionArcState',
+            'MotionPidState')
 
 
 @pytest.mark.parametrize('name', MESSAGES)
@@ -54,14 +55,27 @@ def _preview(start_k: int, values: list[float]) -> Preview:
     return Preview(start_k * 1_000_000, 1_000_000, arr, arr / 10.0, arr * 0.0)
 
 
+def test_a_preview_whose_message_left_the_motion_empty_samples_nan_for_it() -> None:
+    """A ReferencePreview whose publisher fills only the pressure (the motion's arrays empty, as a message
+    left at its defaults has them) still gives the pressure, and NaN for the motion's derivatives."""
+    arr = np.array([3e5, 3.1e5])
+    buf = PreviewBuffer()
+    buf.add(Preview(0, 1_000_000, arr, arr / 10.0, np.array([0.1, 0.1]), np.zeros(0), np.zeros(0), np.zeros(0)))
+    sampled = buf.sample(1_000_000)
+    assert sampled is not None and sampled[:3] == (3.1e5, 3.1e4, 0.1)
+    assert all(math.isnan(v) for v in sampled[3:])
+
+
 def test_preview_buffer_newer_replaces_older_from_its_first_point() -> None:
     buf = PreviewBuffer()
     assert buf.sample(0) is None
     buf.add(_preview(0, [1.0, 2.0, 3.0, 4.0, 5.0]))
-    assert buf.sample(1_000_000) == (2.0, 0.2, 0.0)
+    assert (buf.sample(1_000_000) or ())[:3] == (2.0, 0.2, 0.0)
     buf.add(_preview(3, [30.0]))  # shorter and newer: points 3.. of the older one are gone
-    assert buf.sample(2_000_000) == (3.0, 0.3, 0.0)
-    assert buf.sample(3_000_000) == (30.0, 3.0, 0.0)
+    assert (buf.sample(2_000_000) or ())[:3] == (3.0, 0.3, 0.0)
+    sampled = buf.sample(3_000_000)
+    assert sampled is not None and sampled[:3] == (30.0, 3.0, 0.0)
+    assert all(math.isnan(v) for v in sampled[3:])  # a preview that carries no motion derivatives
     assert buf.sample(4_000_000) is None  # the older preview's point 4 was replaced, and nothing covers it
     assert buf.sample(5_000_000) is None
 

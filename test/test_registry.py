@@ -20,8 +20,7 @@ def test_every_controller_names_what_the_table_the_bag_and_a_session_need() -> N
     for spec in registry.REGISTRY.values():
         assert spec.valve in ('a', 'b')
         spec.params()  # its defaults validate
-        if not spec.closed_loop_motion:  # the closed-loop motion controllers run in process only, so far
-            assert f"'{spec.node} = pneumatic_arc.nodes." in entry_points, spec.node
+        assert f"'{spec.node} = pneumatic_arc.nodes." in entry_points, spec.node
         assert set(spec.columns) <= set(closed_loop.COLUMNS), spec.name
         assert spec.section in config.NODE_SECTIONS and config.NODE_SECTIONS[spec.section] is spec.params
         if spec.state_topic:

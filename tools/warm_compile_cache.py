@@ -3,8 +3,9 @@
 Run once for the installed copy (what the nodes and `pneumatic-arc` import) and once for the
 checkout (what the tests import): numba keeps a cache per source file path. Both loops run (the
 compiled one, and the interpreted one, which calls each class's compiled step as the nodes do),
-for every controller of valve B, over 10 ms. With the cache warm it takes a second or two. Caches of older
-sources beyond the newest few are removed (``plant_sim.compile_cache.prune``).
+for every controller of valve B, over 10 ms; the interpreted one also with every controller of
+valve A (the compiled loop is one kernel for all of them). With the cache warm it takes a second or
+two. Caches of older sources beyond the newest few are removed (``plant_sim.compile_cache.prune``).
 """
 
 from __future__ import annotations
@@ -28,6 +29,9 @@ def main() -> None:
     for kind in registry.names('b'):
         for compiled in (True, False):
             runner.run(short, kind, compiled=compiled)
+    motion = dataclasses.replace(scenario.load(root / 'config' / 'scenarios' / 'motion_sine.yaml'), duration_s=0.01)
+    for kind in registry.names('a'):
+        runner.run(motion, 'arc', motion=kind, compiled=False)
     print(f'setup: compiled kernels of {Path(pneumatic_arc.__file__).parent} cached '
           f'({time.perf_counter() - started:.1f} s)')
     if not os.environ.get('NUMBA_CACHE_DIR'):

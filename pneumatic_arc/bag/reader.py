@@ -44,7 +44,13 @@ FIELDS: tuple[tuple[str, str, str], ...] = (
     ('/estimator/pressures', 'chamber_b.rate_pa_per_s', 'dp_b_estimate_pa_per_s'),
     ('/estimator/pressures', 'chamber_b.innovation_pa', 'innovation_b_pa'),
     ('/estimator/pressures', 'supply.pressure_pa', 'p_s_estimate_pa'),
+    ('/estimator/pressures', 'chamber_a.pressure_pa', 'p_a_estimate_pa'),
+    ('/estimator/pressures', 'chamber_a.rate_pa_per_s', 'dp_a_estimate_pa_per_s'),
+    ('/estimator/pressures', 'position_estimate_m', 'x_estimate_m'),
+    ('/estimator/pressures', 'velocity_estimate_m_per_s', 'v_estimate_m_per_s'),
+    ('/estimator/pressures', 'acceleration_estimate_m_per_s2', 'a_estimate_m_per_s2'),
     ('/valve_a/command', 'voltage_v', 'u_a_v'),
+    ('/valve_a/command', 'saturated', 'saturated_a'),
     ('/valve_b/command', 'voltage_v', 'u_b_v'),
     ('/valve_b/command', 'saturated', 'saturated'),
     # every controller's state, as the registry lays it out
@@ -249,6 +255,8 @@ def read(path: Path, *, period_s: float | None = None, fast: bool = True) -> Rec
             columns: dict[str, tuple[np.ndarray, np.ndarray]] = {}
             inconsistent = 0
             for topic, messages in raws.items():
+                if not messages:  # a topic that is there but empty fills no column (two states share some)
+                    continue
                 got, damaged = _decode_topic(reader, types[topic], messages, log_times[topic], by_topic[topic], fast)
                 columns.update(got)
                 inconsistent += damaged

@@ -81,16 +81,24 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     if args.bag:
         outputs.new_bag_directory(args.bag, '--bag')
     sc = scenario.load(args.scenario)
+    if sc.reference_spec['type'] == 'stiffness':
+        msg = (f'{args.scenario}: a stiffness reference is worked out from the estimates each period, which the '
+               'in-process runner does: run it with `pneumatic-arc simulate`; a session tracks a pressure reference.')
+        raise UserError(msg)
     stamp = time.strftime('%Y%m%d-%H%M%S')
     bag = Path(args.bag) if args.bag else Path('bags') / f'{sc.name}_{args.controller}_{stamp}'
     footprint.check(sc, *footprint.session_needs(bag))  # before any node starts
     params = Path(args.config) if args.config else None
     config_file.check_session_file(params if params is not None else config_file.session_file(args.controller))
+    motion_params = Path(args.motion_config) if args.motion_config else None
+    if motion_params is not None or config_file.session_file(args.motion).exists():
+        config_file.check_session_file(motion_params or config_file.session_file(args.motion))
     print(f'session {sc.name} / {args.controller.upper()}: {args.mode}, '
           f'{"one process" if args.compose else "a process per node"}, '
           f'rig {rig.get("rig_address", "simulated in the bridge")}, bag {bag}', file=sys.stderr, flush=True)
     try:
         result = session.run_session(sc, args.controller, bag, params_file=params, mode=args.mode, motion=args.motion,
+                                     motion_params_file=motion_params,
                                      compose=args.compose, intra_process=not args.no_intra_process,
                                      quiet=args.quiet, plant_overrides=rig,
                                      respawn=(f'{args.controller}_node',) if args.respawn_controller else (),

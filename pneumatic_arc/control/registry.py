@@ -77,6 +77,9 @@ class ControllerSpec:
     """Its branch of :func:`step`."""
     build: Callable[[Any, ControlContext], Any]
     """The core controller for parameters and a context."""
+    state_slots: tuple[int, ...] = ()
+    """The output slot of each value of one point of its state message, in the message's order (what its node
+    batches; empty where the node writes its state itself)."""
 
     @property
     def columns(self) -> tuple[str, ...]:
@@ -106,6 +109,28 @@ _MOTION_ARC_OUTPUTS = (*_MOTION, 'force_desired_n', 'p_a_desired_pa', 'dp_a_desi
                        'cq_a_out_a0', 'cq_a_out_a1', 'cq_a_out_a2', '')
 _MOTION_PID_OUTPUTS = (*_MOTION, 'motion_pid_p_v', 'motion_pid_i_v', 'motion_pid_d_v', 'motion_pid_a_v',
                        'motion_pid_ff_v', 'motion_complete', 'x_desired_clamped')
+_MOTION_ARC_STATE = (('x_error_m', 'x_error_m'), ('force_desired_n', 'force_desired_n'),
+                     ('p_a_desired_pa', 'p_a_desired_pa'), ('dp_a_desired_pa_per_s', 'dp_a_desired_pa_per_s'),
+                     ('sliding_m_per_s', 'sliding_m_per_s'), ('mass_hat_kg', 'mass_hat_kg'),
+                     ('viscous_hat_ns_per_m', 'viscous_hat_ns_per_m'), ('coulomb_hat_n', 'coulomb_hat_n'),
+                     ('static_hat_n', 'static_hat_n'), ('load_hat_n', 'load_hat_n'), ('p_a_error_pa', 'p_a_error_pa'),
+                     ('q_md_a_kg_per_s', 'q_md_a_kg_per_s'), ('d_p0_hat_a_pa_per_s', 'd_p0_hat_a_pa_per_s'),
+                     ('cq_a_charging.0', 'cq_a_in_a0'), ('cq_a_charging.1', 'cq_a_in_a1'),
+                     ('cq_a_charging.2', 'cq_a_in_a2'), ('cq_a_discharging.0', 'cq_a_out_a0'),
+                     ('cq_a_discharging.1', 'cq_a_out_a1'), ('cq_a_discharging.2', 'cq_a_out_a2'),
+                     ('voltage_v', ''), ('saturated', ''), ('motion_complete', 'motion_complete'),
+                     ('reference_clamped', 'x_desired_clamped'))
+"""MotionArcState's fields, in its order, and the run-table column each lands in ('' for one the command has)."""
+_MOTION_PID_STATE = (('x_error_m', 'x_error_m'), ('p_term_v', 'motion_pid_p_v'), ('i_term_v', 'motion_pid_i_v'),
+                     ('d_term_v', 'motion_pid_d_v'), ('a_term_v', 'motion_pid_a_v'),
+                     ('feedforward_v', 'motion_pid_ff_v'), ('voltage_v', ''), ('saturated', ''),
+                     ('motion_complete', 'motion_complete'), ('reference_clamped', 'x_desired_clamped'))
+
+
+def _slots(outputs: tuple[str, ...], state: tuple[tuple[str, str], ...]) -> tuple[int, ...]:
+    """The output slot of each field of a state message: its column's slot, the command's two for the rest."""
+    command = {'voltage_v': 0, 'saturated': 1}
+    return tuple(command[f] if not c else outputs.index(c) for f, c in state)
 
 REGISTRY: dict[str, ControllerSpec] = {spec.name: spec for spec in (
     ControllerSpec('arc', 'b', arc_law.ArcParams, 'arc_node', 'arc_node', '/arc/state', 'ArcState', _ARC_STATE,
@@ -117,13 +142,17 @@ REGISTRY: dict[str, ControllerSpec] = {spec.name: spec for spec in (
     ControllerSpec('open_loop', 'a', open_loop.OpenLoopParams, 'open_loop_node', 'open_loop_node', '', '', (),
                    ('u_a_v',), CODE_OPEN_LOOP,
                    lambda p, ctx: open_loop.OpenLoopController(p, ctx.chamber, ctx.area_map, ctx.model)),
-    ControllerSpec('motion_arc', 'a', motion_arc.MotionArcParams, 'motion_arc_node', 'motion_arc_node', '', '', (),
+    ControllerSpec('motion_arc', 'a', motion_arc.MotionArcParams, 'motion_arc_node', 'motion_arc_node',
+                   '/motion_arc/state', 'MotionArcState', tuple(s for s in _MOTION_ARC_STATE if s[1]),
                    _MOTION_ARC_OUTPUTS, CODE_MOTION_ARC,
                    lambda p, ctx: motion_arc.MotionArcController(p, ctx.chamber, ctx.area_map, ctx.model, ctx.period_s,
-                                                                 ctx.position_limits_m)),
-    ControllerSpec('motion_pid', 'a', motion_pid.MotionPidParams, 'motion_pid_node', 'motion_pid_node', '', '', (),
+                                                                 ctx.position_limits_m),
+                   _slots(_MOTION_ARC_OUTPUTS, _MOTION_ARC_STATE)),
+    ControllerSpec('motion_pid', 'a', motion_pid.MotionPidParams, 'motion_pid_node', 'motion_pid_node',
+                   '/motion_pid/state', 'MotionPidState', tuple(s for s in _MOTION_PID_STATE if s[1]),
                    _MOTION_PID_OUTPUTS, CODE_MOTION_PID,
-                   lambda p, ctx: motion_pid.MotionPidController(p, ctx.period_s, ctx.position_limits_m)),
+                   lambda p, ctx: motion_pid.MotionPidController(p, ctx.period_s, ctx.position_limits_m),
+                   _slots(_MOTION_PID_OUTPUTS, _MOTION_PID_STATE)),
 )}
 """Every controller, chamber B's first (the run table's columns follow this order)."""
 

@@ -119,6 +119,17 @@ def sample(kind: int, c: np.ndarray, times_s: np.ndarray, values: np.ndarray,
 
 
 @njit(cache=True, error_model='numpy')
+def sample_motion(kind: int, c: np.ndarray, times_s: np.ndarray, values: np.ndarray, first_step: int, points: int,
+                  period_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(x_d, v_d, a_d, jerk) of :func:`sample` at t = (first_step + i) period_s for i < points."""
+    out = np.empty((4, points))
+    for i in range(points):
+        x, v, a, j, _ = sample(kind, c, times_s, values, (first_step + i) * period_s)
+        out[0, i], out[1, i], out[2, i], out[3, i] = x, v, a, j
+    return out[0], out[1], out[2], out[3]
+
+
+@njit(cache=True, error_model='numpy')
 def sample_positions(kind: int, c: np.ndarray, times_s: np.ndarray, values: np.ndarray, first_step: int,
                      points: int, period_s: float) -> np.ndarray:
     """x_d [m] of :func:`sample` at t = (first_step + i) period_s for i < points (one compiled loop)."""
@@ -163,6 +174,11 @@ class MotionReference:
     def desired_positions(self, first_step: int, points: int, period_s: float) -> np.ndarray:
         """x_d [m] at t = (first_step + i) period_s for i < points; NaN where the reference defines none."""
         return sample_positions(self.kind, self.constants, self.times_s, self.values, first_step, points, period_s)
+
+    def desired_motion(self, first_step: int, points: int,
+                       period_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(x_d, v_d, a_d, jerk) at t = (first_step + i) period_s for i < points (one compiled loop)."""
+        return sample_motion(self.kind, self.constants, self.times_s, self.values, first_step, points, period_s)
 
 
 def segments_reference(rows: np.ndarray, active_from_s: float, limits_m: tuple[float, float],

@@ -1,4 +1,4 @@
-"""The reference handed ahead of time: a preview of p_bd, dp_bd/dt and the desired position.
+"""The reference handed ahead of time: a preview of p_bd, dp_bd/dt and the desired motion (x_d, v_d, a_d, jerk).
 
 The trajectory generator publishes the next ``horizon`` control periods of the reference every
 half horizon instead of one message per period (the way trajectory_msgs hands a joint trajectory
@@ -13,6 +13,7 @@ float the in-process runner computes, so the graph stays equal to the runner bit
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,6 +31,11 @@ class Preview:
     pressure_pa: np.ndarray
     rate_pa_per_s: np.ndarray
     position_m: np.ndarray
+    velocity_m_per_s: np.ndarray | None = None
+    acceleration_m_per_s2: np.ndarray | None = None
+    jerk_m_per_s3: np.ndarray | None = None
+    """The motion's derivatives (None or shorter than the pressure's: a preview that carries none; NaN where the
+    motion defines none)."""
 
     @property
     def end_ns(self) -> int:
@@ -39,10 +45,11 @@ class Preview:
 
 def make_preview(reference: Reference, motion: MotionReference, first_step: int, points: int, period_s: float,
                  period_ns: int) -> Preview:
-    """Points ``first_step`` .. ``first_step + points - 1`` of the reference and the motion's position
-    (compiled loops: the trajectory node builds one every half horizon in the control loop's thread)."""
+    """Points ``first_step`` .. ``first_step + points - 1`` of the reference and the motion
+    (compiled loops: the trajectory node builds one every half horizon in its thread)."""
     p, dp = sample_reference(reference, first_step, points, period_s)
-    return Preview(first_step * period_ns, period_ns, p, dp, motion.desired_positions(first_step, points, period_s))
+    x, v, a, j = motion.desired_motion(first_step, points, period_s)
+    return Preview(first_step * period_ns, period_ns, p, dp, x, v, a, j)
 
 
 class PreviewBuffer:
@@ -56,8 +63,9 @@ class PreviewBuffer:
         kept = [p for p in self._previews if p.start_ns < preview.start_ns]
         self._previews = [*kept, preview]
 
-    def sample(self, ns: int, *, ahead: bool = False) -> tuple[float, float, float] | None:
-        """(p_bd [Pa], dp_bd/dt [Pa/s], x_d [m]) at stamp ``ns``, or None where no preview covers it.
+    def sample(self, ns: int, *, ahead: bool = False) -> tuple[float, float, float, float, float, float] | None:
+        """(p_bd [Pa], dp_bd/dt [Pa/s], x_d [m], v_d [m/s], a_d [m/s^2], jerk [m/s^3]) at stamp ``ns``, or
+        None where no preview covers it (NaN for the motion's derivatives where a preview carries none).
         A look ``ahead`` of the period being answered keeps what lies before it."""
         previews = self._previews
         for j in range(len(previews) - 1, -1, -1):
@@ -71,5 +79,7 @@ class PreviewBuffer:
             i = (ns - p.start_ns) // p.period_ns
             if j > 0 and not ahead:
                 del previews[:j]  # stamps only move forward: what lies before p is done with
-            return float(p.pressure_pa[i]), float(p.rate_pa_per_s[i]), float(p.position_m[i])
+            v_d, a_d, jerk = (math.nan if d is None or i >= len(d) else float(d[i])
+                              for d in (p.velocity_m_per_s, p.acceleration_m_per_s2, p.jerk_m_per_s3))
+            return float(p.pressure_pa[i]), float(p.rate_pa_per_s[i]), float(p.position_m[i]), v_d, a_d, jerk
         return None

@@ -62,7 +62,7 @@ class ArcNode(Node):
 
     def _on_step(self, ns: int, inputs: dict[str, Any]) -> list[tuple[Any, bytes]]:
         est = inputs['est']
-        p_d, dp_d, _ = self.preview.sample(ns)
+        p_d, dp_d = self.preview.sample(ns)[:2]
         step = ns // self.period_ns
         lead = self.arc.params.lead_step(step, self.period_s, self.last_step)
         dp_ff = dp_d if lead == step else self.preview.rate_ahead(lead * self.period_ns, dp_d)

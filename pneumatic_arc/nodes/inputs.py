@@ -171,6 +171,9 @@ def estimates_into(inputs: Any, est: Any) -> None:
     inputs[pi.X_M], inputs[pi.V_M] = est.position_m, est.velocity_m_per_s
     inputs[pi.P_B], inputs[pi.DP_B] = est.chamber_b_pressure_pa, est.chamber_b_rate_pa_per_s
     inputs[pi.P_S] = est.supply_pressure_pa
+    inputs[pi.P_A], inputs[pi.DP_A] = est.chamber_a_pressure_pa, est.chamber_a_rate_pa_per_s
+    inputs[pi.X], inputs[pi.V] = est.position_estimate_m, est.velocity_estimate_m_per_s
+    inputs[pi.A] = est.acceleration_estimate_m_per_s2
 
 
 class PreviewInput:
@@ -184,7 +187,8 @@ class PreviewInput:
         def on_preview(msg: Any) -> None:
             period_ns = int(msg.sample_period.sec) * NANOSECONDS + int(msg.sample_period.nanosec)
             self.buffer.add(Preview(stamp_ns(msg.header.stamp), period_ns, msg.pressure_pa, msg.rate_pa_per_s,
-                                    msg.position_m))
+                                    msg.position_m, msg.velocity_m_per_s, msg.acceleration_m_per_s2,
+                                    msg.jerk_m_per_s3))
             io.sync.retry()
 
         return on_preview
@@ -193,8 +197,8 @@ class PreviewInput:
         """True when a preview holds the reference at stamp ``ns``."""
         return self.buffer.sample(ns) is not None
 
-    def sample(self, ns: int) -> tuple[float, float, float]:
-        """(p_bd, dp_bd/dt, x_d) at ``ns``; only for a stamp ``covers`` accepted."""
+    def sample(self, ns: int) -> tuple[float, float, float, float, float, float]:
+        """(p_bd, dp_bd/dt, x_d, v_d, a_d, jerk) at ``ns``; only for a stamp ``covers`` accepted."""
         value = self.buffer.sample(ns)
         assert value is not None
         return value

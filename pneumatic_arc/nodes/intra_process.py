@@ -42,8 +42,10 @@ from typing import Any
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
 
+from pneumatic_arc.control import registry
+
 WIRED = ('/rig/sample', '/rig/truth', '/clock', '/estimator/pressures', '/valve_a/command', '/valve_b/command',
-         '/arc/state', '/pid/state')
+         *registry.state_topics())
 """The per-period topics (as the nodes of a session name them, resolved): handed over in the process."""
 CHECK_S = 0.1
 """How often a publisher looks for a subscriber outside the process [s]."""

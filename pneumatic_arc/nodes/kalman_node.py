@@ -1,10 +1,12 @@
-"""kalman_node: the seed's Kalman filter (Eq. 23-25) on chamber B and supply pressure.
+"""kalman_node: the seed's Kalman filter (Eq. 23-25) on chamber B and supply pressure, chamber A's, the carriage's.
 
-Per period: one rig/sample in, one estimator/pressures out (both channels, and the sample's other
-readings as measured, with the sample's stamp), both as raw CDR through their codecs (the cheap
-per-period path, see pneumatic_arc.cdr). With ``model_input`` chamber B's filter predicts with
-the model's rate for the valve B voltage the sample says the rig applied
-(pneumatic_arc.estimation.chamber_rate): no message more a period.
+Per period: one rig/sample in, one estimator/pressures out (chamber B, the supply and chamber A,
+the carriage's position, velocity and acceleration, and the sample's other readings as measured,
+with the sample's stamp), both as raw CDR through their codecs (the cheap per-period path, see
+pneumatic_arc.cdr). With ``model_input`` chamber B's filter predicts with the model's rate for the
+valve B voltage the sample says the rig applied, with ``chamber_a_model_input`` chamber A's with
+valve A's (pneumatic_arc.estimation.chamber_rate): no message more a period. The carriage's filter
+is pneumatic_arc.estimation.carriage_kalman.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from rclpy.node import Node
 
 from pneumatic_arc.control.area_map import AreaMap
 from pneumatic_arc.control.chamber_model import ChamberModel
+from pneumatic_arc.estimation.carriage_kalman import CarriageKalman
 from pneumatic_arc.estimation.chamber_rate import ChamberRate
 from pneumatic_arc.estimation.kalman import KalmanParams, PressureKalman
 from pneumatic_arc.experiment import config as config_file
@@ -48,21 +51,24 @@ class KalmanNode(Node):
         self.period_ns = round(1e9 / sc.control_rate_hz)
         self.params = DataclassParameters(self, KalmanParams(), read_only=('model_input',), on_change=self._on_params)
         self.rate_model: ChamberRate | None = None
-        if self.params.value.model_input:
+        if self.params.value.model_input or self.params.value.chamber_a_model_input:
             area_map = declare(self, 'area_map_file', str(config_file.DEFAULT_AREA_MAP), 'valve A_e(u) map')
             flow_model = declare(self, 'flow_model_file', str(config_file.DEFAULT_FLOW_MODEL),
                                  'polytropic factors a_in, a_out of Eq. (1)')
             self.rate_model = ChamberRate(ChamberModel.from_plant(sc.plant), AreaMap.load(Path(area_map)),
                                           config_file.flow_model(Path(flow_model)))
-            # load the compiled rate now: its first call, in the first period after the clock starts, took
+            # load the compiled rates now: their first call, in the first period after the clock starts, took
             # several periods' fresh commands (docs/explanation/realtime.md)
             self.rate_model(5.0, sc.plant.supply_pressure_pa / 2.0, sc.plant.supply_pressure_pa, 0.0, 0.0)
+            self.rate_model.chamber_a(5.0, sc.plant.supply_pressure_pa / 2.0, sc.plant.supply_pressure_pa, 0.0, 0.0)
         self._last_motion = (0.0, 0.0)
         """The last sample's position and velocity: the model's rate over the period after it needs them."""
         self.unmodelled_samples = 0
         """Samples that said no applied voltage while the filter is driven by the model (predicted without it)."""
         self._unmodelled_reported = 0
-        self.filters: tuple[PressureKalman, PressureKalman] | None = None
+        self.filters: tuple[PressureKalman, PressureKalman, PressureKalman] | None = None
+        """Chamber B's, the supply's and chamber A's, from the first sample on."""
+        self.carriage: CarriageKalman | None = None
         self._innovation_sq = 0.0
         self.rejected_readings = [0, 0]
         """Readings skipped as implausible (chamber B, supply) since start."""
@@ -79,8 +85,8 @@ class KalmanNode(Node):
         values['rejected_readings_b'], values['rejected_readings_supply'] = map(str, self.rejected_readings)
         values['model_input'] = str(self.rate_model is not None).lower()
         if self.unmodelled_samples > self._unmodelled_reported:
-            said = (f'{self.unmodelled_samples - self._unmodelled_reported} samples without the valve B voltage '
-                    'applied: the filter driven by the model predicted without it (does the rig report it?)')
+            said = (f'{self.unmodelled_samples - self._unmodelled_reported} samples without a valve voltage applied: '
+                    'the filter driven by the model predicted without it (does the rig report it?)')
             level, message = _warn(level, message, said)
             self._unmodelled_reported = self.unmodelled_samples
         values['unmodelled_samples'] = str(self.unmodelled_samples)
@@ -100,8 +106,12 @@ class KalmanNode(Node):
         return level, message, values
 
     def _on_params(self, params: KalmanParams) -> None:
-        for f in self.filters or ():
-            f.set_params(params)
+        if self.filters is not None:
+            self.filters[0].set_params(params)
+            self.filters[1].set_params(params)
+            self.filters[2].set_params(params.chamber_a())
+        if self.carriage is not None:
+            self.carriage.set_noise(params.position_noise_m, params.velocity_noise_m_per_s, params.jerk_noise_m_per_s3)
 
     def _on_sample(self, data: bytes) -> None:
         ns, sample = SAMPLE.unpack(data)
@@ -109,18 +119,28 @@ class KalmanNode(Node):
             if ns == self.last_ns:
                 self.pub.publish(self.out)
             return
-        model_rate = 0.0
+        model_rate = model_rate_a = 0.0
+        p = self.params.value
         if self.filters is None:
-            self.filters = (PressureKalman(self.period_s, self.params.value, sample.pressure_b_pa),
-                            PressureKalman(self.period_s, self.params.value, sample.supply_pressure_pa))
+            self.filters = (PressureKalman(self.period_s, p, sample.pressure_b_pa),
+                            PressureKalman(self.period_s, p, sample.supply_pressure_pa),
+                            PressureKalman(self.period_s, p.chamber_a(), sample.pressure_a_pa))
+            self.carriage = CarriageKalman(self.period_s, p.position_noise_m, p.velocity_noise_m_per_s,
+                                           p.jerk_noise_m_per_s3, sample.position_m, sample.velocity_m_per_s)
         elif self.rate_model is not None:  # over the period that just ended, from the estimates at its start
-            if not math.isfinite(sample.valve_b_applied_v):
+            applied = (sample.valve_b_applied_v if p.model_input else 0.0,
+                       sample.valve_a_applied_v if p.chamber_a_model_input else 0.0)
+            if not all(math.isfinite(v) for v in applied):
                 if not self.unmodelled_samples:
-                    self.get_logger().warning('model_input is on, but the rig reports no valve B voltage applied: '
-                                              'chamber B\'s filter predicts without the model while it does not')
+                    self.get_logger().warning('a filter is driven by the model, but the rig reports no valve voltage '
+                                              'applied: it predicts without the model while it does not')
                 self.unmodelled_samples += 1
-            model_rate = self.rate_model(sample.valve_b_applied_v, self.filters[0].pressure_pa,
-                                         self.filters[1].pressure_pa, *self._last_motion)
+            if p.model_input:
+                model_rate = self.rate_model(sample.valve_b_applied_v, self.filters[0].pressure_pa,
+                                             self.filters[1].pressure_pa, *self._last_motion)
+            if p.chamber_a_model_input:
+                model_rate_a = self.rate_model.chamber_a(sample.valve_a_applied_v, self.filters[2].pressure_pa,
+                                                         self.filters[1].pressure_pa, *self._last_motion)
         self._last_motion = (sample.position_m, sample.velocity_m_per_s)
         values: list[Any] = []
         rejected = 0
@@ -130,10 +150,15 @@ class KalmanNode(Node):
             if kf.rejected:
                 rejected |= 1 << bit
                 self.rejected_readings[bit] += 1
-        # the sample's other readings go on with the estimates: the trajectory node and the controller
-        # then answer one message a period (docs/graph.md, "What one period costs")
+        kf_a = self.filters[2]
+        chamber_a = (*kf_a.update(sample.pressure_a_pa, model_rate_a), kf_a.p00, kf_a.p01, kf_a.p01, kf_a.p11,
+                     kf_a.innovation_pa)
+        assert self.carriage is not None
+        carriage = self.carriage.update(sample.position_m, sample.velocity_m_per_s)
+        # the sample's other readings go on with the estimates: the controllers then answer one message a period
+        # (docs/graph.md, "What one period costs")
         self.out = ESTIMATES.pack(ns, *values, rejected, sample.pressure_a_pa, sample.pressure_b_pa, sample.position_m,
-                                  sample.velocity_m_per_s)
+                                  sample.velocity_m_per_s, *chamber_a, *carriage)
         self.last_ns = ns
         self.rate.tick()
         self._innovation_sq += self.filters[0].innovation_pa ** 2

@@ -56,7 +56,7 @@ class PidNode(Node):
     def _on_step(self, ns: int, inputs: dict[str, Any]) -> list[tuple[Any, bytes]]:
         p = inputs['p']
         pressure = p.chamber_b_pressure_pa if self.params.value.use_estimate else p.pressure_b_pa
-        p_d, _, _ = self.preview.sample(ns)
+        p_d = self.preview.sample(ns)[0]
         o = self.pid.step(pressure, p_d)
         self.rate.tick(o.saturated)
         self.runtime.cpu.tick(ns // self.period_ns)

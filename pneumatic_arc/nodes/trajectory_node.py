@@ -43,6 +43,10 @@ class TrajectoryNode(Node):
         path = declare_required(self, 'scenario_file', 'scenario YAML with reference and motion', example='FILE.yaml')
         horizon_s = declare(self, 'preview_horizon_s', 0.5, 'reference handed ahead per preview [s]')
         sc = scenario_file.load(path)
+        if sc.reference_spec['type'] == 'stiffness':
+            msg = (f'trajectory_node: {path}: a stiffness reference is worked out from the estimates each period, '
+                   'which the in-process runner does (pneumatic-arc simulate); a session tracks a pressure reference.')
+            raise ValueError(msg)
         if not 0.01 <= horizon_s <= 10.0:
             msg = f'trajectory_node: preview_horizon_s = {horizon_s} s is impossible: it must be in 0.01..10 s.'
             raise ValueError(msg)
@@ -70,8 +74,11 @@ class TrajectoryNode(Node):
         msg.header.stamp = stamp(p.start_ns)
         # array.array from the bytes: rclpy's setter and serialiser check and convert a numpy array element by
         # element (1.3 ms for a preview of 500 points here, against 0.07 ms)
-        msg.pressure_pa, msg.rate_pa_per_s, msg.position_m = (
-            array.array('d', a.tobytes()) for a in (p.pressure_pa, p.rate_pa_per_s, p.position_m))
+        motion = (p.velocity_m_per_s, p.acceleration_m_per_s2, p.jerk_m_per_s3)
+        assert all(a is not None for a in motion)
+        (msg.pressure_pa, msg.rate_pa_per_s, msg.position_m, msg.velocity_m_per_s, msg.acceleration_m_per_s2,
+         msg.jerk_m_per_s3) = (array.array('d', a.tobytes()) for a in (p.pressure_pa, p.rate_pa_per_s, p.position_m,
+                                                                      *motion) if a is not None)
         self.pub_preview.publish(msg)
         self.next_preview_step = first_step + max(1, points // 2)
 
