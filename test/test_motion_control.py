@@ -145,3 +145,49 @@ def test_compiled_loop_equals_the_interpreted_loop_with_closed_loop_motion(kind:
             np.testing.assert_array_equal(compiled.data[column], interpreted.data[column], err_msg=f'{name} {column}')
         assert np.all((compiled.data['u_a_v'] >= 0.0) & (compiled.data['u_a_v'] <= 10.0))
         assert np.isfinite(compiled.data['x_error_m']).all()
+
+
+def _true_errors(name: str, motion: str) -> tuple[np.ndarray, np.ndarray, runner.RunResult]:
+    """|x - x_d| and |p_b - p_bd| on the simulator's truth and the sensor, from metrics.start_s, of a shipped run."""
+    sc = scenario.load(ROOT / 'config' / 'scenarios' / f'{name}.yaml')
+    result = runner.run(sc, 'arc', config=config.load_session('arc', motion), motion=motion)
+    d = result.data
+    window = d['time_s'] >= sc.metrics_start_s
+    x_error = np.abs(d['x_true_m'] - d['x_desired_m'])[window]
+    return x_error, np.abs(d['p_b_measured_pa'] - d['p_b_desired_pa'])[window], result
+
+
+def test_the_shipped_motion_gains_meet_the_sine_aims_and_keep_chamber_bs() -> None:
+    """motion_sine, seed 1, true position: the motion ARC's max |e_x| <= 1.0 mm and mean <= 0.3 mm, the comparator's
+    max at least twice the ARC's; chamber B's measured error within its aims (max 3.0 kPa, mean 0.5 kPa) while the
+    carriage moves in closed loop, on both scenarios. Read off the run's arrays, not the metrics module."""
+    arc_x, arc_p, _ = _true_errors('motion_sine', 'motion_arc')
+    pid_x, _, _ = _true_errors('motion_sine', 'motion_pid')
+    assert arc_x.max() <= 1.0e-3 and arc_x.mean() <= 0.3e-3
+    assert pid_x.max() >= 2.0 * arc_x.max()
+    _, points_p, _ = _true_errors('motion_points', 'motion_arc')
+    for p in (arc_p, points_p):
+        assert p.max() <= 3.0e3 and p.mean() <= 0.5e3
+
+
+def test_the_shipped_motion_arc_stops_each_move_without_overshoot_or_hunting() -> None:
+    """motion_points, seed 1, true position: after each move's reference stops, the carriage passes the target by at
+    most 0.5 mm, and from 0.3 s after the stop to the dwell's end it moves by at most 20 µm peak to peak."""
+    sc = scenario.load(ROOT / 'config' / 'scenarios' / 'motion_points.yaml')
+    _, _, result = _true_errors('motion_points', 'motion_arc')
+    d = result.data
+    t, x, x_d = d['time_s'], d['x_true_m'], d['x_desired_m']
+    position, after = sc.plant.initial_position_m, sc.motion_spec['start_s']
+    at_rest = np.abs(np.diff(x_d, prepend=x_d[0])) == 0.0
+    for move in sc.motion_spec['moves']:
+        target = move['target_m']
+        # the stretch, after the previous one, where the reference rests on this target
+        resting = at_rest & (x_d == target) & (t > after)
+        first = int(np.argmax(resting))
+        last = first + int(np.argmin(resting[first:])) - 1 if not resting[first:].all() else len(t) - 1
+        stop, end = t[first], t[last]
+        dwell = (t >= stop) & (t <= end)
+        assert max(0.0, float(np.max(np.sign(target - position) * (x[dwell] - target)))) <= 0.5e-3, target
+        late = (t >= stop + 0.3) & (t <= end)
+        assert end - stop >= 0.9 * move['dwell_s'] and np.ptp(x[late]) <= 20e-6, target
+        position, after = target, end
