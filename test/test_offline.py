@@ -93,6 +93,28 @@ def test_figures_are_drawn_for_arc_and_pid_on_shared_axes(tmp_path: Path) -> Non
     assert '](figs/step_moving_fig5_tracking.png)' in report.read_text()
 
 
+def test_a_closed_loop_motion_run_gets_its_tracking_figure_with_both_valves(tmp_path: Path) -> None:
+    """Where valve A tracks a position reference: a figure of the position and x_d, the error on the true and the
+    measured position, and both valves' commands, the lines being the run's own columns; none for an open loop."""
+    import dataclasses
+
+    from pneumatic_arc.experiment import config as config_file
+
+    sc = dataclasses.replace(scenario.load(ROOT / 'config' / 'scenarios' / 'motion_sine.yaml'), duration_s=1.5)
+    data = runner.run(sc, 'arc', config=config_file.load_session('arc', 'motion_arc'), motion='motion_arc').data
+    fig = figures.motion_figure(sc.name, [figures.Series('ARC + motion_arc', sc.name, 'arc', data)])
+    ax_x, ax_e, ax_u = fig.axes
+    np.testing.assert_array_equal(xy(ax_x.lines[1])[:, 1], 1e3 * data['x_true_m'])
+    np.testing.assert_array_equal(xy(ax_e.lines[0])[:, 1], 1e3 * (data['x_true_m'] - data['x_desired_m']))
+    np.testing.assert_array_equal(xy(ax_u.lines[0])[:, 1], data['u_a_v'])
+    np.testing.assert_array_equal(xy(ax_u.lines[1])[:, 1], data['u_b_v'])
+    files = {f.name for f in figures.draw([figures.Series('ARC', sc.name, 'arc', data)], tmp_path / 'figs')}
+    assert 'motion_sine_motion_tracking.png' in files
+    open_loop = runner.run(short('step_moving', 1.0), 'arc').data
+    assert not any('motion_tracking' in f.name for f in figures.draw(
+        [figures.Series('ARC', 'step_moving', 'arc', open_loop)], tmp_path / 'open'))
+
+
 def xy(line: Any) -> np.ndarray:
     """A drawn line's points, (n, 2)."""
     return np.asarray(line.get_xydata(), dtype=float)

@@ -19,6 +19,7 @@ from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.bag.provenance import Provenance, mixed_modes, provenance
 from pneumatic_arc.cli import outputs
 from pneumatic_arc.cli.common import UserError, _bag_summary, _parse_sets, _print_summary
+from pneumatic_arc.control import registry
 from pneumatic_arc.evaluation.report import comparison_table, noise_floor_kpa
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import footprint, scenario
@@ -224,7 +225,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         has_truth = bool(np.any(np.isfinite(rec.data['p_b_true_pa'])))
         floor = noise_floor_kpa(sc) if (args.plots or args.report) and has_truth else None
         changes = live_changes(rec.custom_data, rec.parameter_updates)
-        series.append(figures.Series(f'{controller.upper()}', sc.name, controller, rec.data,
+        motion = summary['motion_controller']
+        label = controller.upper() + (f' + {motion}' if registry.spec(motion).closed_loop_motion else '')
+        series.append(figures.Series(label, sc.name, controller, rec.data,
                                      tuple((c.time_s, c.setting()) for c in changes),
                                      metrics_start_s=sc.metrics_start_s, noise_floor_kpa=floor))
         made = provenance(rec.custom_data)

@@ -1,7 +1,8 @@
 """The seed's figures (and a few it does not show) from recorded series, as PNG files.
 
 Fig. 4 open-loop motion, Fig. 5/7 pressure tracking, Fig. 6/8 tracking errors, Fig. 9 control
-inputs; beyond the seed: ARC's estimates (d_p0_hat, C_q coefficients) and the Kalman innovation.
+inputs; beyond the seed: ARC's estimates (d_p0_hat, C_q coefficients), the Kalman innovation and,
+where valve A tracks a position reference, the closed-loop motion (position, error, both valves).
 Runs of one scenario share their axes, so ARC and PID are compared on one figure. Units: kPa, s,
 V, mm. A parameter changed during a run (``ros2 param set``) is a dotted vertical line at its
 time on every time axis, in the run's colour, named on the top one.
@@ -134,6 +135,9 @@ def _scenario_figures(name: str, group: list[Series], out: Path) -> list[Path]:
         axs[1].set_ylabel('C_q coefficients [1]')
         axs[1].legend(ncol=3, fontsize=8)
         files.append(_save(fig, out / f'{name}_arc_estimates.png', arc_runs))
+    motion_runs = [r for r in group if np.any(np.isfinite(r.data['x_error_m']))]
+    if motion_runs:
+        files.append(_save(motion_figure(name, motion_runs), out / f'{name}_motion_tracking.png', motion_runs))
     fig, (ax,) = _axes(f'{name}: Kalman innovation of chamber B', 'innovation [kPa]')
     for r in group:
         ax.plot(r.data['time_s'], r.data['innovation_b_pa'] / 1e3, color=COLOURS.get(r.controller), lw=0.5,
@@ -141,6 +145,28 @@ def _scenario_figures(name: str, group: list[Series], out: Path) -> list[Path]:
     ax.legend()
     files.append(_save(fig, out / f'{name}_kalman_innovation.png', group))
     return files
+
+
+def motion_figure(name: str, runs: Sequence[Series]) -> plt.Figure:
+    """Closed-loop motion: the position and its reference, the error e_x = x - x_d (the true position, the
+    measured one dotted beside it) [mm], and both valves' commands [V]; one colour a run."""
+    fig, (ax_x, ax_e, ax_u) = _axes(f'{name}: closed-loop motion of the carriage', 'position [mm]', rows=3)
+    first = runs[0].data
+    ax_x.plot(first['time_s'], 1e3 * first['x_desired_m'], 'k--', lw=1, label='desired x_d')
+    for i, r in enumerate(runs):
+        d, colour = r.data, f'C{i}'
+        x = d['x_true_m'] if _has_truth(r) else d['x_measured_m']
+        ax_x.plot(d['time_s'], 1e3 * x, color=colour, lw=1.0, label=r.label)
+        ax_e.plot(d['time_s'], 1e3 * (x - d['x_desired_m']), color=colour, lw=0.8, label=f'{r.label} e_x')
+        ax_e.plot(d['time_s'], 1e3 * (d['x_measured_m'] - d['x_desired_m']), color=colour, lw=0.5, ls=':',
+                  label=f'{r.label} measured')
+        ax_u.plot(d['time_s'], d['u_a_v'], color=colour, lw=0.7, label=f'{r.label} valve A')
+        ax_u.plot(d['time_s'], d['u_b_v'], color=colour, lw=0.7, ls='--', label=f'{r.label} valve B')
+    ax_e.set_ylabel('error x - x_d [mm]')
+    ax_u.set_ylabel('command [V]')
+    for ax in (ax_x, ax_e, ax_u):
+        ax.legend(fontsize=8, ncol=2)
+    return fig
 
 
 def error_figure(name: str, group: Sequence[Series]) -> plt.Figure:
