@@ -10,7 +10,7 @@ SOURCES := $(shell find msg_defs pneumatic_arc plant_sim config launch resource 
              -not -path '*/__pycache__/*' -not -name '*.pyc' 2>/dev/null) package.xml setup.py setup.cfg
 RUN := source ./env.sh >/dev/null &&
 
-.PHONY: setup demo test lint unit docs docs-figures bench robustness kalman-input tuning-procedure spool-play noise-floor peaks seed-spread play-decision aim-bounds footprint soak clean
+.PHONY: setup demo test lint unit docs docs-figures bench robustness motion-plants kalman-input tuning-procedure spool-play noise-floor peaks seed-spread play-decision aim-bounds footprint soak clean
 setup: $(BUILD_STAMP)
 	@echo "setup: up to date (.venv and install/ match requirements.txt and the sources)"
 
@@ -56,6 +56,9 @@ bench: setup
 
 robustness: setup
 	$(RUN) python bench/robustness.py
+
+motion-plants: setup
+	$(RUN) python bench/motion_plants.py
 
 kalman-input: setup
 	$(RUN) python bench/kalman_input.py

@@ -108,6 +108,12 @@ def main() -> None:
         speeds[kind], walls = best_of_three(sine, kind)
         print(f'  {kind.upper():<4} {speeds[kind]:6.1f}x real time, compiled loop ({min(walls):.3f} s wall; '
               f'slowest {max(walls):.3f} s)')
+    motion_sine = scenario.load(ROOT / 'config' / 'scenarios' / 'motion_sine.yaml')
+    for motion in ('motion_arc', 'motion_pid'):
+        motion_cfg = config_file.load_session('arc', motion)
+        motion_walls = [runner.run(motion_sine, 'arc', config=motion_cfg, motion=motion).wall_time_s for _ in range(4)]
+        speed = motion_sine.duration_s / min(motion_walls[1:])  # the first run loads the compiled loop
+        print(f'  ARC + {motion} on motion_sine (closed-loop motion): {speed:6.1f}x real time, compiled loop')
     interpreted, _ = best_of_three(sine, 'arc', compiled=False)
     rk4_sine = dataclasses.replace(sine, plant=dataclasses.replace(sine.plant, integrator='rk4'))
     rk4, _ = best_of_three(rk4_sine, 'arc')
@@ -247,6 +253,17 @@ def bench_sessions(sine: scenario.Scenario, in_process: float) -> None:
               f'{s.get("latency_p99_ms", 0):.2f} ms, loop {s.get("real_time_factor", 0):.3f}x the wall clock, '
               f'{s.get("overruns", 0)} overruns; CPU {_cpu(s)}; {_recorded(out / f"realtime_{i}", steps)}')
         print(_stages(s, simulated=True))
+    motion_long = out / 'motion_sine_60s.yaml'
+    motion_long.write_text((ROOT / 'config' / 'scenarios' / 'motion_sine.yaml').read_text()
+                           .replace('duration: 10.0', 'duration: 60.0'))
+    r = session.run_session(scenario.load(motion_long), 'arc', out / 'realtime_motion', mode='realtime', compose=True,
+                            quiet=True, motion='motion_arc')
+    s = r.stats
+    steps = max(1, int(s.get('steps', 1)))
+    print(f'  real time, composed, motion_sine with motion_arc on valve A, 60 s at 1 kHz: '
+          f'{100.0 * s.get("missing_commands", 0) / steps:5.2f} % of periods without a fresh command, latency p50 '
+          f'{s.get("latency_p50_ms", 0):.2f} / p99 {s.get("latency_p99_ms", 0):.2f} ms, '
+          f'{s.get("overruns", 0)} overruns; CPU {_cpu(s)}')
     bench_rig_link(long, out)
     from pneumatic_arc.bag import reader
     from pneumatic_arc.evaluation.metrics import summarize
