@@ -71,3 +71,90 @@ def test_a_stiffness_reference_is_refused_by_a_session_before_any_node_starts(tm
     assert done.returncode == 2 and 'a stiffness reference is worked out from the estimates' in done.stderr
     assert 'Traceback' not in done.stderr and not bag.exists()
 
+
+
+@needs_install
+def test_motion_pid_node_takes_a_valid_gain_live_and_refuses_an_invalid_one(tmp_path: Path) -> None:
+    """motion_pid_node's set-parameters callback: a negative gain is refused with a reason naming it, a valid one is
+    taken from the next period on, and each command is the core law's for the same inputs (estimates, preview)."""
+    import time
+    from types import SimpleNamespace
+
+    import rclpy
+    from builtin_interfaces.msg import Duration
+    from graph_support import call_service, node_and_client
+    from pneumatic_arc_msgs.msg import PressureEstimates, ReferencePreview, ValveCommand
+    from rcl_interfaces.msg import Parameter as ParameterMsg
+    from rcl_interfaces.msg import ParameterType, ParameterValue, SetParametersResult
+    from rcl_interfaces.srv import SetParameters
+
+    from pneumatic_arc.control import motion_pid
+    from pneumatic_arc.control import period_inputs as pi
+    from pneumatic_arc.experiment.motion import make_motion
+    from pneumatic_arc.nodes.inputs import estimates_into
+    from pneumatic_arc.nodes.messages import stamp
+    from pneumatic_arc.nodes.qos import COMMAND_QOS, PREVIEW_QOS, SENSOR_QOS
+
+    sc = short_motion(tmp_path, 'motion_sine', 1.6)
+    readings = SimpleNamespace(measured_pressure_a_pa=3.0e5, measured_pressure_b_pa=3.0e5, position_m=0.1502,
+                               velocity_m_per_s=0.0, chamber_b_pressure_pa=3.0e5, chamber_b_rate_pa_per_s=0.0,
+                               supply_pressure_pa=5.5e5, chamber_a_pressure_pa=3.01e5, chamber_a_rate_pa_per_s=10.0,
+                               position_estimate_m=0.1502, velocity_estimate_m_per_s=0.001,
+                               acceleration_estimate_m_per_s2=0.0)
+    with node_and_client('motion_pid_node', ['-p', f'scenario_file:={sc.path}'], 'test_client') as (_, node):
+        commands: dict[int, float] = {}
+
+        def on_command(m: ValveCommand) -> None:
+            commands[m.header.stamp.nanosec // 1_000_000] = m.voltage_v
+
+        node.create_subscription(ValveCommand, 'valve_a/command', on_command, COMMAND_QOS)
+        pubs = {t: node.create_publisher(m, t, PREVIEW_QOS if t == 'reference/preview' else SENSOR_QOS)
+                for t, m in (('estimator/pressures', PressureEstimates), ('reference/preview', ReferencePreview))}
+        client = node.create_client(SetParameters, '/motion_pid_node/set_parameters')
+        assert client.wait_for_service(timeout_sec=20.0)
+        deadline = time.monotonic() + 20.0
+        while any(p.get_subscription_count() == 0 for p in pubs.values()) and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        preview = ReferencePreview(sample_period=Duration(sec=0, nanosec=1_000_000))
+        preview.header.stamp = stamp(0)
+        preview.pressure_pa, preview.rate_pa_per_s = [3e5] * 100, [0.0] * 100
+        preview.position_m, preview.velocity_m_per_s = [0.15] * 100, [0.002] * 100
+        preview.acceleration_m_per_s2, preview.jerk_m_per_s3 = [0.0] * 100, [0.0] * 100
+        pubs['reference/preview'].publish(preview)
+
+        def send(k: int) -> float:
+            estimates = PressureEstimates(position_m=readings.position_m, velocity_m_per_s=0.0,
+                                          measured_pressure_a_pa=3.0e5, measured_pressure_b_pa=3.0e5,
+                                          position_estimate_m=readings.position_estimate_m,
+                                          velocity_estimate_m_per_s=readings.velocity_estimate_m_per_s,
+                                          acceleration_estimate_m_per_s2=0.0)
+            estimates.chamber_b.pressure_pa, estimates.supply.pressure_pa = 3.0e5, 5.5e5
+            estimates.chamber_a.pressure_pa, estimates.chamber_a.rate_pa_per_s = 3.01e5, 10.0
+            estimates.header.stamp = stamp(k * 1_000_000)
+            pubs['estimator/pressures'].publish(estimates)
+            end = time.monotonic() + 10.0
+            while k not in commands and time.monotonic() < end:
+                rclpy.spin_once(node, timeout_sec=0.05)
+            return commands[k]
+
+        def set_gain(value: float) -> SetParametersResult:
+            request = SetParameters.Request(parameters=[ParameterMsg(name='p_v_per_mm', value=ParameterValue(
+                type=ParameterType.PARAMETER_DOUBLE, double_value=value))])
+            return call_service(node, client, request).results[0]
+
+        first = send(0)
+        refused = set_gain(-1.0)
+        assert not refused.successful and 'p_v_per_mm' in refused.reason
+        assert set_gain(2.0).successful
+        second = send(1)
+    # the same two periods through the core (the node was started without a parameter file: the defaults)
+    law = motion_pid.MotionPidController(motion_pid.MotionPidParams(), sc.period_s, make_motion(sc).limits_m)
+    inputs = pi.empty()
+    estimates_into(inputs, readings)
+    inputs[pi.X_D:pi.MOTION_ACTIVE + 1] = 0.15, 0.002, 0.0, 0.0, np.nan, 1.0
+    expected_first = float(law.step(inputs.copy())[0])
+    law.set_params(motion_pid.MotionPidParams(p_v_per_mm=2.0))
+    expected_second = float(law.step(inputs.copy())[0])
+    assert first == pytest.approx(expected_first, abs=1e-12)
+    assert second == pytest.approx(expected_second, abs=1e-12)
+    assert second != pytest.approx(first, abs=1e-6)
