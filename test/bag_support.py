@@ -27,7 +27,8 @@ def preview_cdr(points: int) -> bytes:
     msg = store.types[names](header=Header(stamp=Time(sec=0, nanosec=0), frame_id=''),
                              sample_period=Duration(sec=0, nanosec=PERIOD_NS),
                              pressure_pa=np.full(points, 3e5), rate_pa_per_s=np.zeros(points),
-                             position_m=np.full(points, 0.1))
+                             position_m=np.full(points, 0.1), velocity_m_per_s=np.zeros(points),
+                             acceleration_m_per_s2=np.zeros(points), jerk_m_per_s3=np.zeros(points))
     return bytes(store.serialize_cdr(msg, names))
 
 

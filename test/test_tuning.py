@@ -49,7 +49,12 @@ def test_search_is_seeded_starts_at_the_defaults_and_stays_in_its_box(kind: str,
     # both controllers search the Kalman noise the same way, and where their file inverts the
     # spool's play, how far a reversal must go before the inverse turns, its part that follows the
     # noise, and the low-pass it decides on (all absent without a play)
-    assert all(n in tuning.SEARCH_SPACE['arc'] and n in tuning.SEARCH_SPACE['pid'] for n in tuning.KALMAN_KEYS)
+    # (chamber B's filter for valve B's controllers; the carriage's for both of valve A's, chamber A's for the one
+    # that reads chamber A's estimate)
+    valve_b = [n for n in tuning.KALMAN_KEYS if n not in KalmanParams.VALVE_A_FIELDS]
+    assert valve_b and all(n in tuning.SEARCH_SPACE[k] for n in valve_b for k in ('arc', 'pid'))
+    assert all('jerk_noise_m_per_s3' in tuning.SEARCH_SPACE[k] for k in ('motion_arc', 'motion_pid'))
+    assert 'chamber_a_process_noise_pa_per_s2' in tuning.SEARCH_SPACE['motion_arc']
     with_play = tuning.apply(cfg, kind, {'valve_hysteresis_v': 0.04})
     own = cfg.arc if kind == 'arc' else cfg.pid
     assert all((key in box) == (own.valve_hysteresis_v > 0) for key in tuning.PLAY_KEYS)
