@@ -57,6 +57,12 @@ def test_lockstep_motion_session_equals_the_in_process_run(tmp_path: Path, motio
     expected = runner.run(sc, 'arc', config=cfg, motion=motion).data
     error = np.abs(expected['x_true_m'] - expected['x_desired_m'])[expected['time_s'] >= sc.metrics_start_s]
     assert position['max_abs_error_m'] == pytest.approx(float(np.max(error)), rel=1e-12)
+    # replay reruns valve A's chain too (both filters, the motion law) and gives the recorded commands again
+    from pneumatic_arc.experiment import replay
+
+    again = replay.replay(recorded)
+    for column in replay.COMPARED_A:
+        np.testing.assert_array_equal(again.data[column], recorded.data[column], err_msg=column)
 
 
 def test_a_stiffness_reference_is_refused_by_a_session_before_any_node_starts(tmp_path: Path) -> None:

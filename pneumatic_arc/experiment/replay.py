@@ -3,7 +3,10 @@
 The Kalman filter runs again on the recorded raw pressures (driven by the model, where its
 parameters say so, with the valve B voltages the samples say the rig applied), and the controller (ARC with its
 d_p0 and C_q estimators, or the PID) on the re-estimated pressures, the recorded cylinder state
-and the recorded reference, open loop: the plant does not answer the replayed commands. With the
+and the recorded reference, open loop: the plant does not answer the replayed commands. Where
+valve A ran in closed loop (``motion_arc``, ``motion_pid``), chamber A's filter and the carriage's
+run again on the recorded chamber A pressure, position and velocity, and valve A's controller on
+their estimates and the scenario's motion reference (what the trajectory node previewed). With the
 bag's own parameters the replay reproduces the recorded estimates and commands exactly; with
 other parameters it shows what they would have estimated on the same data.
 
@@ -18,6 +21,7 @@ which changes were applied and why the others were not.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -25,19 +29,24 @@ import numpy as np
 
 from plant_sim.param_spec import ParameterError, with_overrides
 from pneumatic_arc.bag.reader import Recording
+from pneumatic_arc.control import period_inputs as pi
 from pneumatic_arc.control import registry, thermal_identification
 from pneumatic_arc.control.arc import ArcController, ArcParams
 from pneumatic_arc.control.area_map import AreaMap, AreaMapError
 from pneumatic_arc.control.chamber_model import ChamberModel
 from pneumatic_arc.control.pid import PidController, PidParams
+from pneumatic_arc.estimation.carriage_kalman import CarriageKalman
 from pneumatic_arc.estimation.chamber_rate import ChamberRate
 from pneumatic_arc.estimation.kalman import KalmanParams, PressureKalman
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.experiment.live_changes import LiveChange, live_changes
+from pneumatic_arc.experiment.motion import make_motion
 
 COMPARED = ('p_b_estimate_pa', 'dp_b_estimate_pa_per_s', 'p_s_estimate_pa', 'u_b_v', 'd_p0_hat_pa_per_s',
             'cq_in_a0', 'cq_out_a0', 'pid_i_v')
+COMPARED_A = ('p_a_estimate_pa', 'x_estimate_m', 'v_estimate_m_per_s', 'u_a_v', 'x_error_m')
+"""What a replay of valve A's closed loop adds (bags whose valve A tracked a position reference)."""
 
 
 class ReplayError(ValueError):
@@ -133,6 +142,7 @@ class _Chain:
                     if 'flow_model' in custom else config_file.flow_model())
         except (AreaMapError, ParameterError) as exc:
             raise ReplayError(f'{rec.path}: {exc}') from None
+        self.amap, self.flow = amap, flow
         chamber = ChamberModel.from_plant(sc.plant)
         self.arc = ArcController(own, chamber, amap, flow, sc.period_s) if isinstance(own, ArcParams) else None
         self.pid = PidController(own, sc.period_s) if isinstance(own, PidParams) else None
@@ -180,8 +190,7 @@ def replay(rec: Recording, overrides: dict[str, Any] | None = None, area_map: Ar
         msg = f'{rec.path}: the bag does not say which controller, scenario and parameters it ran; cannot replay.'
         raise ReplayError(msg)
     sc = scenario_file.parse_text(custom['scenario'], rec.path / 'scenario (custom data)')
-    cfg = config_file.from_sections(config_file.parse_sections(custom['parameters_0'], 'bag parameters'),
-                                    'bag parameters')
+    cfg = config_file.from_sections(_bag_sections(custom), 'bag parameters')
     kalman_over, own_over = _split_overrides(overrides or {}, controller)
     try:
         kalman = with_overrides(cfg.kalman, kalman_over, '--set')
@@ -202,11 +211,80 @@ def replay(rec: Recording, overrides: dict[str, Any] | None = None, area_map: Ar
     applied = np.asarray(d.get('u_b_applied_v', np.full(n, np.nan)), dtype=float).copy()
     unknown = ~np.isfinite(applied)
     applied[1:][unknown[1:]] = np.asarray(d['u_b_v'], dtype=float)[:-1][unknown[1:]]
+    motion = custom.get('motion_controller', 'open_loop')
+    valve_a = _ValveA(rec, sc, kalman, cfg.controller(motion), motion, chain.amap, chain.flow, out) \
+        if motion in registry.REGISTRY and registry.spec(motion).closed_loop_motion else None
     for k in range(n):
         if k in schedule.steps:
             chain.apply(schedule.due(k), k * sc.period_s)
+        if valve_a is not None:  # chamber A's filter predicts from the estimates at the period's start
+            valve_a.predict_rate(k, d, chain.kal_s.pressure_pa)
         chain.step(k, d, float(applied[k]), sc.steps - 1, out)
+        if valve_a is not None:
+            valve_a.step(k, d, out)
     return ReplayResult(out, _differences(out, d), controller, schedule.applied, schedule.not_applied)
+
+
+class _ValveA:
+    """Chamber A's filter, the carriage's and valve A's closed-loop controller, stepped as the nodes step them."""
+
+    def __init__(self, rec: Recording, sc: Any, kalman: KalmanParams, own: Any, motion: str, amap: AreaMap,
+                 flow: Any, out: dict[str, np.ndarray]) -> None:
+        d = rec.data
+        n = len(d['time_s'])
+        self.kal_a = PressureKalman(sc.period_s, kalman.chamber_a(), float(d['p_a_measured_pa'][0]))
+        self.carriage = CarriageKalman(sc.period_s, kalman.position_noise_m, kalman.velocity_noise_m_per_s,
+                                       kalman.jerk_noise_m_per_s3, float(d['x_measured_m'][0]),
+                                       float(d['v_measured_m_per_s'][0]))
+        chamber = ChamberModel.from_plant(sc.plant)
+        self.rate = ChamberRate(chamber, amap, flow) if kalman.chamber_a_model_input else None
+        reference = make_motion(sc)
+        self.law = registry.spec(motion).build(own, registry.ControlContext(chamber, amap, flow, sc.period_s,
+                                                                           reference.limits_m))
+        self.desired = reference.desired_motion(0, n, sc.period_s)
+        applied = np.asarray(d.get('u_a_applied_v', np.full(n, np.nan)), dtype=float).copy()
+        unknown = ~np.isfinite(applied)
+        applied[1:][unknown[1:]] = np.asarray(d['u_a_v'], dtype=float)[:-1][unknown[1:]]
+        self.applied = applied
+        self.model_rate = 0.0
+        self.inputs = pi.empty()
+        for name in COMPARED_A:
+            out[name] = np.full(n, np.nan)
+
+    def predict_rate(self, k: int, d: dict[str, np.ndarray], supply_pa: float) -> None:
+        """The model's rate of chamber A over the period that ended at sample ``k`` (with chamber_a_model_input)."""
+        self.model_rate = 0.0
+        if self.rate is not None and k:
+            previous = (float(d['x_measured_m'][k - 1]), float(d['v_measured_m_per_s'][k - 1]))
+            self.model_rate = self.rate.chamber_a(float(self.applied[k]), self.kal_a.pressure_pa, supply_pa, *previous)
+
+    def step(self, k: int, d: dict[str, np.ndarray], out: dict[str, np.ndarray]) -> None:
+        """Step ``k``: the two filters on the recorded readings, the law on the estimates (as estimates_into)."""
+        p_a, dp_a = self.kal_a.update(float(d['p_a_measured_pa'][k]), self.model_rate)
+        x, v, a = self.carriage.update(float(d['x_measured_m'][k]), float(d['v_measured_m_per_s'][k]))
+        inp = self.inputs
+        inp[pi.P_A_M], inp[pi.P_B_M] = d['p_a_measured_pa'][k], d['p_b_measured_pa'][k]
+        inp[pi.X_M], inp[pi.V_M] = d['x_measured_m'][k], d['v_measured_m_per_s'][k]
+        inp[pi.P_B], inp[pi.DP_B] = out['p_b_estimate_pa'][k], out['dp_b_estimate_pa_per_s'][k]
+        inp[pi.P_S] = out['p_s_estimate_pa'][k]
+        inp[pi.P_A], inp[pi.DP_A], inp[pi.X], inp[pi.V], inp[pi.A] = p_a, dp_a, x, v, a
+        inp[pi.X_D:pi.MOTION_ACTIVE + 1] = (self.desired[0][k], self.desired[1][k], self.desired[2][k],
+                                            self.desired[3][k], math.nan, 1.0)
+        o = self.law.step(inp)
+        out['p_a_estimate_pa'][k], out['x_estimate_m'][k], out['v_estimate_m_per_s'][k] = p_a, x, v
+        out['u_a_v'][k], out['x_error_m'][k] = float(o[0]), float(o[2])
+
+
+def _bag_sections(custom: dict[str, str]) -> dict[str, dict[str, Any]]:
+    """The session's parameter files as one (``parameters_0``, ``parameters_1``, ...: a later file's keys win, as
+    the nodes read them): valve B's file, then valve A's."""
+    merged: dict[str, dict[str, Any]] = {}
+    i = 0
+    while f'parameters_{i}' in custom:
+        for node, values in config_file.parse_sections(custom[f'parameters_{i}'], 'bag parameters').items():
+            merged.setdefault(node, {}).update(values)
+        i += 1
+    return merged
 
 
 def _differences(out: dict[str, np.ndarray], recorded_data: dict[str, np.ndarray]) -> dict[str, float]:
