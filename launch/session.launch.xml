@@ -1,7 +1,7 @@
 <?xml version="1.0"?>
 <!--
-  One session of pneumatic_arc: the bridge, the Kalman filter, the trajectory generator, the controller
-  and the recorder, with the parameters `pneumatic-arc experiment` gives them.
+  One session of pneumatic_arc: the bridge, the Kalman filter, the trajectory generator, a controller
+  per valve and the recorder, with the parameters `pneumatic-arc experiment` gives them.
 
     ros2 launch pneumatic_arc session.launch.xml scenario:=/abs/path/sine_moving.yaml bag:=/abs/path/bag
     ros2 launch pneumatic_arc session.launch.xml scenario:=... bag:=... controller:=pid mode:=realtime \
@@ -21,18 +21,22 @@
 <launch>
   <arg name="scenario" description="scenario YAML file (absolute path)"/>
   <arg name="bag" description="bag directory to create (absolute path; must not exist)"/>
-  <arg name="controller" default="arc" description="arc | pid"/>
+  <arg name="controller" default="arc" description="valve B's controller: arc | pid"/>
+  <arg name="motion" default="open_loop" description="valve A's controller: open_loop | motion_arc | motion_pid"/>
   <arg name="mode" default="lockstep" description="lockstep | realtime"/>
   <arg name="backend" default="sim" description="sim (the simulator in the bridge) | udp (an I/O target)"/>
   <arg name="rig_address" default="" description="backend udp: the target, udp://HOST:PORT"/>
   <arg name="params_file" default="$(find-pkg-share pneumatic_arc)/config/$(var controller).yaml"
-       description="parameter file of the Kalman filter and the controller"/>
+       description="parameter file of the Kalman filter and valve B's controller"/>
+  <arg name="motion_params_file" default="$(find-pkg-share pneumatic_arc)/config/$(var motion).yaml"
+       description="parameter file of valve A's controller (and the Kalman filter's chamber A and carriage)"/>
   <arg name="composed" default="false" description="true: every node in one process (composed_session)"/>
   <!-- the per-period streams (sensors and valve commands): best effort in real time, where a late message is worthless -->
   <let name="stream_qos" value="$(eval &quot;'best_effort' if '$(var mode)' == 'realtime' else 'reliable'&quot;)"/>
 
   <node pkg="pneumatic_arc" exec="composed_session" output="screen" on_exit="shutdown" if="$(var composed)">
     <param from="$(var params_file)"/>
+    <param from="$(var motion_params_file)"/>
     <param name="scenario_file" value="$(var scenario)"/>
     <param name="sensor_qos" value="$(var stream_qos)"/>
     <param name="stop_with_parent" value="true"/>
@@ -40,7 +44,8 @@
     <param name="command_qos" value="$(var stream_qos)"/>
     <param name="bag_path" value="$(var bag)"/>
     <param name="controller" value="$(var controller)"/>
-    <param name="params_files" value="[$(var params_file)]"/>
+    <param name="motion_controller" value="$(var motion)"/>
+    <param name="params_files" value="[$(var params_file),$(var motion_params_file)]"/>
     <param name="mode" value="$(var mode)"/>
     <param name="backend" value="$(var backend)"/>
     <param name="rig_address" value="$(var rig_address)"/>
@@ -57,17 +62,26 @@
       <param name="command_qos" value="$(var stream_qos)"/>
       <param name="bag_path" value="$(var bag)"/>
       <param name="controller" value="$(var controller)"/>
-      <param name="params_files" value="[$(var params_file)]"/>
+      <param name="motion_controller" value="$(var motion)"/>
+      <param name="params_files" value="[$(var params_file),$(var motion_params_file)]"/>
       <param name="background" value="$(eval &quot;'$(var mode)' == 'realtime'&quot;)"/>
     </node>
     <node pkg="pneumatic_arc" exec="kalman_node" name="kalman_node" output="screen">
       <param from="$(var params_file)"/>
+      <param from="$(var motion_params_file)"/>
       <param name="scenario_file" value="$(var scenario)"/>
       <param name="sensor_qos" value="$(var stream_qos)"/>
       <param name="stop_with_parent" value="true"/>
       <param name="use_sim_time" value="true"/>
     </node>
     <node pkg="pneumatic_arc" exec="trajectory_node" name="trajectory_node" output="screen">
+      <param name="scenario_file" value="$(var scenario)"/>
+      <param name="sensor_qos" value="$(var stream_qos)"/>
+      <param name="stop_with_parent" value="true"/>
+      <param name="use_sim_time" value="true"/>
+    </node>
+    <node pkg="pneumatic_arc" exec="$(var motion)_node" name="$(var motion)_node" output="screen">
+      <param from="$(var motion_params_file)"/>
       <param name="scenario_file" value="$(var scenario)"/>
       <param name="sensor_qos" value="$(var stream_qos)"/>
       <param name="stop_with_parent" value="true"/>

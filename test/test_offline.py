@@ -59,7 +59,7 @@ def test_replay_with_the_recorded_parameters_reproduces_the_recording(controller
     path = tmp_path / 'short.yaml'
     path.write_text(text.replace('duration: 10.0', 'duration: 2.0').replace('start_s: 4.0', 'start_s: 1.2')
                     .replace('end_s: 7.0', 'end_s: 1.9'))
-    rec = as_recording(runner.run(scenario.load(path), controller), tmp_path)  # type: ignore[arg-type]
+    rec = as_recording(runner.run(scenario.load(path), controller), tmp_path)
     same = replay.replay(rec)
     assert same.max_abs_difference
     assert all(v == 0.0 for v in same.max_abs_difference.values()), same.max_abs_difference
@@ -73,7 +73,7 @@ def test_replay_with_the_recorded_parameters_reproduces_the_recording(controller
     cfg = config_file.load(config_file.session_file(controller))
     cfg = dataclasses.replace(cfg, kalman=dataclasses.replace(cfg.kalman, model_input=not cfg.kalman.model_input))
     config_file.write(tmp_path / 'other.yaml', cfg, controller, 'test')
-    rec = as_recording(runner.run(scenario.load(path), controller, config=cfg), tmp_path)  # type: ignore[arg-type]
+    rec = as_recording(runner.run(scenario.load(path), controller, config=cfg), tmp_path)
     rec.custom_data['parameters_0'] = (tmp_path / 'other.yaml').read_text()
     same = replay.replay(rec)
     assert all(v == 0.0 for v in same.max_abs_difference.values()), same.max_abs_difference
@@ -91,6 +91,28 @@ def test_figures_are_drawn_for_arc_and_pid_on_shared_axes(tmp_path: Path) -> Non
     report = tmp_path / 'report.md'
     figures.markdown_report('| table |', files, report, ['a note'])
     assert '](figs/step_moving_fig5_tracking.png)' in report.read_text()
+
+
+def test_a_closed_loop_motion_run_gets_its_tracking_figure_with_both_valves(tmp_path: Path) -> None:
+    """Where valve A tracks a position reference: a figure of the position and x_d, the error on the true and the
+    measured position, and both valves' commands, the lines being the run's own columns; none for an open loop."""
+    import dataclasses
+
+    from pneumatic_arc.experiment import config as config_file
+
+    sc = dataclasses.replace(scenario.load(ROOT / 'config' / 'scenarios' / 'motion_sine.yaml'), duration_s=1.5)
+    data = runner.run(sc, 'arc', config=config_file.load_session('arc', 'motion_arc'), motion='motion_arc').data
+    fig = figures.motion_figure(sc.name, [figures.Series('ARC + motion_arc', sc.name, 'arc', data)])
+    ax_x, ax_e, ax_u = fig.axes
+    np.testing.assert_array_equal(xy(ax_x.lines[1])[:, 1], 1e3 * data['x_true_m'])
+    np.testing.assert_array_equal(xy(ax_e.lines[0])[:, 1], 1e3 * (data['x_true_m'] - data['x_desired_m']))
+    np.testing.assert_array_equal(xy(ax_u.lines[0])[:, 1], data['u_a_v'])
+    np.testing.assert_array_equal(xy(ax_u.lines[1])[:, 1], data['u_b_v'])
+    files = {f.name for f in figures.draw([figures.Series('ARC', sc.name, 'arc', data)], tmp_path / 'figs')}
+    assert 'motion_sine_motion_tracking.png' in files
+    open_loop = runner.run(short('step_moving', 1.0), 'arc').data
+    assert not any('motion_tracking' in f.name for f in figures.draw(
+        [figures.Series('ARC', 'step_moving', 'arc', open_loop)], tmp_path / 'open'))
 
 
 def xy(line: Any) -> np.ndarray:

@@ -19,6 +19,7 @@ from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.bag.provenance import Provenance, mixed_modes, provenance
 from pneumatic_arc.cli import outputs
 from pneumatic_arc.cli.common import UserError, _bag_summary, _parse_sets, _print_summary
+from pneumatic_arc.control import registry
 from pneumatic_arc.evaluation.report import comparison_table, noise_floor_kpa
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import footprint, scenario
@@ -99,16 +100,24 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     if args.bag:
         outputs.new_bag_directory(args.bag, '--bag')
     sc = scenario.load(args.scenario)
+    if sc.reference_spec['type'] == 'stiffness':
+        msg = (f'{args.scenario}: a stiffness reference is worked out from the estimates each period, which the '
+               'in-process runner does: run it with `pneumatic-arc simulate`; a session tracks a pressure reference.')
+        raise UserError(msg)
     stamp = time.strftime('%Y%m%d-%H%M%S')
     bag = Path(args.bag) if args.bag else Path('bags') / f'{sc.name}_{args.controller}_{stamp}'
     footprint.check(sc, *footprint.session_needs(bag))  # before any node starts
     params = Path(args.config) if args.config else None
     config_file.check_session_file(params if params is not None else config_file.session_file(args.controller))
+    motion_params = Path(args.motion_config) if args.motion_config else None
+    if motion_params is not None or config_file.session_file(args.motion).exists():
+        config_file.check_session_file(motion_params or config_file.session_file(args.motion))
     print(f'session {sc.name} / {args.controller.upper()}: {args.mode}, '
           f'{"one process" if args.compose else "a process per node"}, '
           f'rig {rig.get("rig_address", "simulated in the bridge")}, bag {bag}', file=sys.stderr, flush=True)
     try:
-        result = session.run_session(sc, args.controller, bag, params_file=params, mode=args.mode,
+        result = session.run_session(sc, args.controller, bag, params_file=params, mode=args.mode, motion=args.motion,
+                                     motion_params_file=motion_params,
                                      compose=args.compose, intra_process=not args.no_intra_process,
                                      quiet=args.quiet, plant_overrides=rig,
                                      respawn=(f'{args.controller}_node',) if args.respawn_controller else (),
@@ -250,7 +259,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         has_truth = bool(np.any(np.isfinite(rec.data['p_b_true_pa'])))
         floor = noise_floor_kpa(sc) if (args.plots or args.report) and has_truth else None
         changes = live_changes(rec.custom_data, rec.parameter_updates)
-        series.append(figures.Series(f'{controller.upper()}', sc.name, controller, rec.data,
+        motion = summary['motion_controller']
+        label = controller.upper() + (f' + {motion}' if registry.spec(motion).closed_loop_motion else '')
+        series.append(figures.Series(label, sc.name, controller, rec.data,
                                      tuple((c.time_s, c.setting()) for c in changes),
                                      metrics_start_s=sc.metrics_start_s, noise_floor_kpa=floor))
         made = provenance(rec.custom_data)

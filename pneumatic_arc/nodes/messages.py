@@ -7,6 +7,8 @@ timer, the recorder's look for its publishers) runs on :func:`steady_clock`."""
 
 from __future__ import annotations
 
+import struct
+
 from builtin_interfaces.msg import Time
 from rclpy.clock import Clock, ClockType
 
@@ -27,8 +29,15 @@ def stamp_ns(t: Time) -> int:
     return int(t.sec) * NANOSECONDS + int(t.nanosec)
 
 
-
-
 def steady_clock() -> Clock:
     """A monotonic clock for a node's timers that keep wall time whatever ``use_sim_time`` says."""
     return Clock(clock_type=ClockType.STEADY_TIME)
+
+
+def header_stamp_ns(cdr: bytes) -> int:
+    """The header stamp of a serialized message that starts with std_msgs/Header.
+
+    After the 4-byte encapsulation header (little-endian CDR) come int32 sec, uint32 nanosec.
+    """
+    sec, nanosec = struct.unpack_from('<iI', cdr, 4)
+    return sec * NANOSECONDS + nanosec
