@@ -39,7 +39,7 @@ unit: setup
 	$(RUN) python -m pytest -q -m "not slow"
 
 test: setup firmware
-	$(RUN) ruff check . && mypy && $(SPHINX) && python -m pytest -q
+	$(RUN) ruff check . && mypy && $(SPHINX) && python -m pytest -q --durations=20
 
 # the docs: Sphinx with MyST, warnings (a missing page, a broken link or anchor) as errors
 SPHINX := sphinx-build -W --keep-going -n -q -b html docs build/docs
