@@ -138,9 +138,9 @@ def test_a_day_in_process_is_refused_before_the_run_with_the_size_it_needs(tmp_p
         assert main(argv) == 2, argv
         said = capsys.readouterr().err.strip().splitlines()
         assert said[-1] == (f'pneumatic-arc: error: {path}: {who} would hold {needed} in memory (86 400 000 periods: '
-                            f'86400 s at 1000 Hz, 640 B a period), more than 90% of the 16 GiB free now: shorten '
-                            'duration (at most 24159 s fit at this rate) or lower control_rate.'), said
-    with pytest.raises(footprint.FootprintError, match=r'the in-process run would hold 51.5 GiB'):
+                            f'86400 s at 1000 Hz, 1216 B a period), more than 90% of the 16 GiB free now: shorten '
+                            'duration (at most 12715 s fit at this rate) or lower control_rate.'), said
+    with pytest.raises(footprint.FootprintError, match=r'the in-process run would hold 97.8 GiB'):
         runner.run(scenario.load(path), 'pid')  # the library's callers are refused as well
 
 
@@ -148,7 +148,7 @@ def test_a_day_under_a_memory_limit_is_one_sentence_not_a_memory_error(tmp_path:
     """The limit the process runs under (RLIMIT_DATA here, a cgroup's memory.max, MemAvailable) is
     what is free: without the check, numpy's MemoryError for the table was the answer."""
     said = one_sentence(limited(['simulate', str(write(tmp_path, DAY)), '--controller', 'pid']))
-    assert 'simulate would hold 51.5 GiB in memory' in said and 'free now' in said
+    assert 'simulate would hold 97.8 GiB in memory' in said and 'free now' in said
 
 
 def test_a_session_that_would_not_fit_is_refused_before_any_node_starts(tmp_path: Path,

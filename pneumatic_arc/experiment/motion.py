@@ -253,10 +253,22 @@ def check_limits(reference: MotionReference, steps: int, period_s: float) -> tup
     reference sampled at every control period, as the controllers will see it."""
     if reference.kind in (KIND_NONE, KIND_VOLTAGES):
         return None
-    x = reference.desired_positions(0, steps, period_s)
     lo, hi = reference.limits_m
-    outside = np.nonzero((x < lo) | (x > hi))[0]
-    return (int(outside[0]), float(x[outside[0]])) if len(outside) else None
+    # x_d holds still outside the motion's window: period 0 and the window's periods (and the one after) say it all
+    window = motion_window(reference, steps * period_s)
+    begin, end = (0, steps) if window is None else (int(window[0] / period_s), int(window[1] / period_s) + 2)
+    spans = [(0, 1), (max(begin, 0), min(end, steps)), (steps - 1, steps)]
+    for span_first, span_end in spans:
+        for first in range(span_first, span_end, LIMIT_CHECK_BLOCK):  # in blocks: bounded memory however long
+            x = reference.desired_positions(first, min(LIMIT_CHECK_BLOCK, span_end - first), period_s)
+            outside = np.nonzero((x < lo) | (x > hi))[0]
+            if len(outside):
+                return first + int(outside[0]), float(x[outside[0]])
+    return None
+
+
+LIMIT_CHECK_BLOCK = 1 << 18
+"""Periods of x_d :func:`check_limits` samples at once (2 MiB of float64)."""
 
 
 def motion_window(reference: MotionReference, duration_s: float) -> tuple[float, float] | None:
