@@ -162,7 +162,7 @@ def test_a_session_that_would_not_fit_is_refused_before_any_node_starts(tmp_path
     bag = tmp_path / 'bag'
     assert main(['experiment', str(write(tmp_path, DAY)), '--controller', 'arc', '--bag', str(bag)]) == 2
     said = capsys.readouterr().err.strip().splitlines()
-    assert len(said) == 1 and "the session's evaluation of its bag would hold 165 GiB in memory" in said[0], said
+    assert len(said) == 1 and "the session's evaluation of its bag would hold 206 GiB in memory" in said[0], said
     assert not bag.exists()
 
 
@@ -171,7 +171,7 @@ def test_a_session_whose_bag_would_not_fit_on_its_disk_is_refused(tmp_path: Path
     monkeypatch.setattr(footprint, 'free_memory_bytes', lambda: 1 << 50)
     monkeypatch.setattr(footprint, 'free_disk_bytes', lambda _path: 10 << 30)
     sc = scenario.load(write(tmp_path, DAY))
-    with pytest.raises(footprint.FootprintError, match=rf'the recorder would write 64.4 GiB to {tmp_path} .* more '
+    with pytest.raises(footprint.FootprintError, match=rf'the recorder would write 82.4 GiB to {tmp_path} .* more '
                                                         r'than 90% of the 10 GiB free there'):
         footprint.check(sc, *footprint.session_needs(tmp_path / 'bag'))
 

@@ -40,10 +40,11 @@ CSV_BYTES_PER_PERIOD = len(COLUMNS) * 16
 """A row of the time series CSV: every column at most 15 characters ('%.9g') and a comma."""
 RECORDER_BYTES_PER_PERIOD = 16
 """The recorder's share of the bag's chunk index (measured: 6-9 B a period)."""
-BAG_BYTES_PER_PERIOD = 800
-"""A session's bag on disk (measured: 715 B a period at 1 kHz, four messages a period and the batches)."""
-BAG_READ_BYTES_PER_PERIOD = 2048
-"""Reading a bag back into columns: its raw messages, then the arrays (measured: 1822 B a period)."""
+BAG_BYTES_PER_PERIOD = 1024
+"""A session's bag on disk (measured: 819 B a period at 1 kHz, four messages a period and the batches, the
+estimates with chamber A's and the carriage's; ``make footprint``)."""
+BAG_READ_BYTES_PER_PERIOD = 2560
+"""Reading a bag back into columns: its raw messages, then the arrays (measured: 2159 B a period)."""
 USABLE_SHARE = 0.9
 """The share of the free memory (or disk space) a run may plan to take: the rest stays for the system."""
 
