@@ -544,7 +544,7 @@ def test_a_model_driven_filter_warns_when_the_rig_reports_no_applied_voltage(tmp
             rclpy.spin_once(node, timeout_sec=0.05)
     assert quiet and all(v['model_input'] == 'true' and v['unmodelled_samples'] == '0' for _, _, v in quiet)
     warned = [m for level, m, _ in diagnostics if level == 1]
-    assert warned and all('without the valve B voltage applied' in m for m in warned), diagnostics
+    assert warned and all('without a valve voltage applied' in m for m in warned), diagnostics
     assert diagnostics[-1][2]['unmodelled_samples'] == '30'
 
 
