@@ -120,7 +120,8 @@ def _missed(figures: dict[str, Any]) -> str:
     return (f'{figures["missed_periods"]} of {periods} periods without a fresh command '
             f'({100.0 * figures["missed_periods"] / periods:.2f} %), {figures["watchdog_trips"]} watchdog trips, '
             f'{figures["overruns"]} overruns, round trip p50 {figures["latency_p50_ms"]:.2f} ms, p99 '
-            f'{figures["latency_p99_ms"]:.2f} ms (the bridge: p99 {latency} ms)')
+            f'{figures["latency_p99_ms"]:.2f} ms (the bridge: p99 '
+            + ('n/a' if latency is None else f'{latency:.2f} ms') + ')')
 
 
 def main() -> None:
