@@ -53,18 +53,28 @@ class ArcNode(Node):
         self.state = PointBatch('ArcState', self.period_ns, lambda data: self.pub_state.publish(data),
                                 last_ns=self.last_step * self.period_ns)
         self.preview = PreviewInput()
-        self.io = StampedAnswers(('est',), self._on_step, self.preview.covers, after=self._add_state)
+        self.io = StampedAnswers(('est',), self._on_step, self._covered, after=self._add_state)
         self._point: tuple[float | bool, ...] = ()
         self.rate = watch_inputs(self)
         self.create_subscription(PressureEstimates, 'estimator/pressures', self.io.callback('est', ESTIMATES), qos,
                                  raw=True)
         self.create_subscription(ReferencePreview, 'reference/preview', self.preview.callback(self.io), PREVIEW_QOS)
 
+    def _lead(self, step: int) -> int:
+        """The step whose reference rate the feed-forward of ``step`` takes (the spool lead)."""
+        return self.arc.params.lead_step(step, self.period_s, self.last_step)
+
+    def _covered(self, ns: int) -> bool:
+        """A preview holds the reference at ``ns`` and at its lead: the answer is then the in-process run's,
+        whenever the next preview comes (without the lead's point the feed-forward would fall back)."""
+        return (self.preview.covers(ns)
+                and self.preview.covers(self._lead(ns // self.period_ns) * self.period_ns, ahead=True))
+
     def _on_step(self, ns: int, inputs: dict[str, Any]) -> list[tuple[Any, bytes]]:
         est = inputs['est']
         p_d, dp_d = self.preview.sample(ns)[:2]
         step = ns // self.period_ns
-        lead = self.arc.params.lead_step(step, self.period_s, self.last_step)
+        lead = self._lead(step)
         dp_ff = dp_d if lead == step else self.preview.rate_ahead(lead * self.period_ns, dp_d)
         o = self.arc.step(est.chamber_b_pressure_pa, est.supply_pressure_pa, est.position_m, est.velocity_m_per_s,
                           p_d, dp_ff)

@@ -193,9 +193,10 @@ class PreviewInput:
 
         return on_preview
 
-    def covers(self, ns: int) -> bool:
-        """True when a preview holds the reference at stamp ``ns``."""
-        return self.buffer.sample(ns) is not None
+    def covers(self, ns: int, *, ahead: bool = False) -> bool:
+        """True when a preview holds the reference at stamp ``ns`` (``ahead``: a later stamp than the
+        period being answered, looked at without letting go of what lies before it)."""
+        return self.buffer.sample(ns, ahead=ahead) is not None
 
     def sample(self, ns: int) -> tuple[float, float, float, float, float, float]:
         """(p_bd, dp_bd/dt, x_d, v_d, a_d, jerk) at ``ns``; only for a stamp ``covers`` accepted."""

@@ -24,13 +24,14 @@ from pneumatic_arc.experiment.preview import make_preview
 from pneumatic_arc.nodes.diagnostics import watch_inputs
 from pneumatic_arc.nodes.inputs import give_back, take_raw, taken_subscription
 from pneumatic_arc.nodes.loop import run_node
-from pneumatic_arc.nodes.messages import header_stamp_ns, stamp
+from pneumatic_arc.nodes.messages import header_stamp_ns, stamp, steady_clock
 from pneumatic_arc.nodes.parameters import declare, declare_required
 from pneumatic_arc.nodes.qos import PREVIEW_QOS, sensor_qos
 from pneumatic_arc.nodes.runtime import Runtime
 
 LOOK_S = 0.01
-"""How often the node looks at how far the session has come [s] (a half horizon is 0.25 s by default)."""
+"""How often the node looks at how far the session has come [s of wall time, the steady clock] (a half
+horizon is 0.25 s by default)."""
 
 
 class TrajectoryNode(Node):
@@ -62,7 +63,7 @@ class TrajectoryNode(Node):
         self.estimates = taken_subscription(self, PressureEstimates, 'estimator/pressures', qos)
         self.next_preview_step = 0
         self._publish_preview(0)
-        self.create_timer(LOOK_S, self._look)
+        self.create_timer(LOOK_S, self._look, clock=steady_clock())  # wall time: /clock may lag the estimates
 
     def _publish_preview(self, first_step: int) -> None:
         """The reference from ``first_step`` on, one horizon long (the scenario's end at most)."""
