@@ -16,6 +16,7 @@ keeps. The event itself is written as it came.
   newest period the recorder had when the event arrived.
 - At close, an event still waiting goes one period after its node's last message.
 """
+
 from __future__ import annotations
 
 import struct
