@@ -36,10 +36,15 @@ lint: setup
 	$(RUN) ruff check . && mypy
 
 unit: setup
-	$(RUN) python -m pytest -q -m "not slow"
+	$(RUN) python -m pytest -q -n $(TEST_WORKERS) -m "not slow and not serial" && python -m pytest -q -m "not slow and serial"
 
+# the suite in two parts: what does not time itself against the wall clock on TEST_WORKERS processes, then
+# the tests marked serial (real-time sessions, links, timeouts) alone, so that no other test loads the CPU
+TEST_WORKERS ?= 2
 test: setup firmware
-	$(RUN) ruff check . && mypy && $(SPHINX) && python -m pytest -q --durations=20
+	$(RUN) ruff check . && mypy && $(SPHINX) \
+	    && python -m pytest -q -n $(TEST_WORKERS) -m "not serial" --durations=20 \
+	    && python -m pytest -q -m serial --durations=10
 
 # the docs: Sphinx with MyST, warnings (a missing page, a broken link or anchor) as errors
 SPHINX := sphinx-build -W --keep-going -n -q -b html docs build/docs

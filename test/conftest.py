@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import random
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -11,10 +10,17 @@ import pytest
 from graph_support import SHORT
 from rig_targets import C_TARGET, KINDS, RigTarget
 
-from pneumatic_arc.experiment import scenario
+from pneumatic_arc.experiment import domains, scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / 'config' / 'scenarios'
+
+
+@pytest.fixture(autouse=True)
+def _scratch_domains_released() -> Iterator[None]:
+    """The scratch domains a test leased (domains.scratch) are free again once it ends."""
+    yield
+    domains.release_scratch()
 
 
 @pytest.fixture
@@ -40,7 +46,7 @@ def ros_domain(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
     """rclpy initialised on a domain of its own, localhost only, shut down afterwards."""
     import rclpy
 
-    monkeypatch.setitem(os.environ, 'ROS_DOMAIN_ID', str(random.SystemRandom().randint(100, 200)))
+    monkeypatch.setitem(os.environ, 'ROS_DOMAIN_ID', str(domains.scratch()))
     monkeypatch.setitem(os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     rclpy.init()
     try:

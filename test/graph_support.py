@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import random
 import subprocess
 import threading
 import time
@@ -14,7 +13,7 @@ from typing import Any
 
 import pytest
 
-from pneumatic_arc.experiment import scenario, session
+from pneumatic_arc.experiment import domains, scenario, session
 
 ROOT = Path(__file__).resolve().parents[1]
 INSTALLED = (ROOT / 'install' / 'pneumatic_arc' / 'lib' / 'pneumatic_arc' / 'plant_node').exists()
@@ -62,7 +61,7 @@ def session_heard(run: Callable[[int], object], name: str, listen: Callable[[Any
 
     from pneumatic_arc.nodes.qos import BEST_EFFORT_SENSOR_QOS
 
-    domain = random.SystemRandom().randint(1, 200)
+    domain = domains.scratch()
     node, saved = enter_domain(session.session_environment(domain), name)
     listen(node)
     node.create_subscription(RigSample, 'rig/sample', lambda _m: None, BEST_EFFORT_SENSOR_QOS)

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import os
-import random
 import re
 from pathlib import Path
 from typing import Any
 
 import pytest
 
+from pneumatic_arc.experiment import domains
 from pneumatic_arc.rig.bridge.summary import finished_line
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -36,7 +36,7 @@ def plant(monkeypatch: pytest.MonkeyPatch) -> Any:
 
     from pneumatic_arc.nodes.plant_node import PlantNode
 
-    monkeypatch.setitem(os.environ, 'ROS_DOMAIN_ID', str(random.SystemRandom().randint(1, 200)))
+    monkeypatch.setitem(os.environ, 'ROS_DOMAIN_ID', str(domains.scratch()))
     monkeypatch.setitem(os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     sine = ROOT / 'config' / 'scenarios' / 'sine_moving.yaml'
     rclpy.init(args=['--ros-args', '-p', f'scenario_file:={sine}'])

@@ -3,6 +3,7 @@ held by a running session refused (experiment/domains.py; the lock is a file the
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -12,33 +13,36 @@ from graph_support import ROOT, needs_install, short_file, start_cli, wait_for_p
 
 from pneumatic_arc.experiment import domains
 
+# The users' domains below are above both pools a pick comes from (domains.AUTOMATIC, domains.SCRATCH):
+# no session or test run beside these picks them.
+
 
 def test_the_users_domain_is_taken_and_held_until_released() -> None:
-    first = domains.lease(environ={'ROS_DOMAIN_ID': '97'})
+    first = domains.lease(environ={'ROS_DOMAIN_ID': '223'})
     try:
-        assert (first.domain_id, first.chosen_by_user) == (97, True)
+        assert (first.domain_id, first.chosen_by_user) == (223, True)
         with pytest.raises(domains.DomainError, match=r'another pneumatic_arc session \(PID \d+\) is running on ROS '
-                                                      r'domain 97 \(ROS_DOMAIN_ID\)'):
-            domains.lease(environ={'ROS_DOMAIN_ID': '97'})
+                                                      r'domain 223 \(ROS_DOMAIN_ID\)'):
+            domains.lease(environ={'ROS_DOMAIN_ID': '223'})
     finally:
         first.release()
-    again = domains.lease(environ={'ROS_DOMAIN_ID': '97'})  # released: free again
+    again = domains.lease(environ={'ROS_DOMAIN_ID': '223'})  # released: free again
     again.release()
 
 
 def test_a_domain_held_by_another_process_is_refused_until_that_process_ends() -> None:
     holder = subprocess.Popen([sys.executable, '-c', 'import sys, time\n'
                                'from pneumatic_arc.experiment import domains\n'
-                               'domains.lease(96); print("held", flush=True); time.sleep(600)'],
+                               'domains.lease(222); print("held", flush=True); time.sleep(600)'],
                               stdout=subprocess.PIPE, text=True, cwd=ROOT)
     try:
         assert holder.stdout is not None and holder.stdout.readline().strip() == 'held'
         with pytest.raises(domains.DomainError, match=f'PID {holder.pid}'):
-            domains.lease(96)
+            domains.lease(222)
     finally:
         holder.kill()  # SIGKILL: nobody releases the lock but the kernel
         holder.wait()
-    domains.lease(96).release()
+    domains.lease(222).release()
 
 
 def test_without_a_users_domain_a_free_one_is_picked_and_held() -> None:
@@ -50,6 +54,19 @@ def test_without_a_users_domain_a_free_one_is_picked_and_held() -> None:
     finally:
         for lease in leases:
             lease.release()
+
+
+def test_a_scratch_domain_is_held_for_this_process_and_refused_to_another() -> None:
+    held = domains.scratch()
+    assert held in domains.SCRATCH and held not in domains.AUTOMATIC
+    mine = domains.lease(held)  # a session of the process that holds it runs there
+    assert (mine.domain_id, mine.chosen_by_user) == (held, True)
+    mine.release()
+    code = f'from pneumatic_arc.experiment import domains\ndomains.lease({held})'
+    other = subprocess.run([sys.executable, '-c', code], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert other.returncode != 0 and f'PID {os.getpid()}' in other.stderr
+    domains.release_scratch()
+    domains.lease(held).release()  # given back: free again
 
 
 @pytest.mark.parametrize(('value', 'said'), [('abc', 'is not a number'), ('400', 'outside 0..232'),
@@ -70,18 +87,18 @@ def test_a_session_runs_on_the_users_domain_and_a_second_one_there_is_refused(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from test_supervision import children_of
 
-    monkeypatch.setenv('ROS_DOMAIN_ID', '95')
+    monkeypatch.setenv('ROS_DOMAIN_ID', '221')
     path = short_file(tmp_path, 3.0, motion_end_s=2.5)
     first = start_cli(['experiment', str(path), '--controller', 'pid', '--bag', str(tmp_path / 'first'), '--quiet'])
     try:
         wait_for_progress(tmp_path / 'first', rows=100)
         nodes = children_of(first.pid)
-        assert nodes and all(_environ(pid)['ROS_DOMAIN_ID'] == '95' for pid in nodes)
+        assert nodes and all(_environ(pid)['ROS_DOMAIN_ID'] == '221' for pid in nodes)
         second = subprocess.run([sys.executable, '-m', 'pneumatic_arc.cli', 'experiment', str(path), '--controller',
                                  'pid', '--bag', str(tmp_path / 'second'), '--quiet'], cwd=ROOT,
                                 capture_output=True, text=True, timeout=60)
         assert second.returncode == 2
-        assert f'another pneumatic_arc session (PID {first.pid}) is running on ROS domain 95' in second.stderr
+        assert f'another pneumatic_arc session (PID {first.pid}) is running on ROS domain 221' in second.stderr
         assert not (tmp_path / 'second').exists()  # refused before anything started
         _, err = first.communicate(timeout=120)
     finally:
@@ -89,4 +106,4 @@ def test_a_session_runs_on_the_users_domain_and_a_second_one_there_is_refused(
             first.kill()
             first.wait()
     assert first.returncode == 0
-    assert 'session on ROS domain 95 (your ROS_DOMAIN_ID)' in err
+    assert 'session on ROS domain 221 (your ROS_DOMAIN_ID)' in err

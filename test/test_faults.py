@@ -24,7 +24,7 @@ from graph_support import (
 
 from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.experiment import config as config_file
-from pneumatic_arc.experiment import scenario, session
+from pneumatic_arc.experiment import domains, scenario, session
 from pneumatic_arc.rig.bridge.params import BridgeParams
 
 CHARGE_V = 6.0
@@ -32,6 +32,7 @@ CHARGE_V = 6.0
 
 
 @needs_install
+@pytest.mark.serial
 def test_a_silent_controller_that_was_charging_stops_the_charging_within_the_timeout(tmp_path: Path) -> None:
     """The controller answers 0.1 s with valve B at 6 V, then goes silent. The rig holds 6 V for
     command_timeout_s (50 ms), then both valves go to the closed centre: chamber B's true pressure
@@ -121,6 +122,7 @@ def test_a_silent_controller_that_was_charging_stops_the_charging_within_the_tim
 
 @needs_install
 @pytest.mark.slow
+@pytest.mark.serial
 def test_recorder_killed_at_a_random_moment_loses_at_most_a_second(tmp_path: Path) -> None:
     import random
     import threading
@@ -134,7 +136,7 @@ def test_recorder_killed_at_a_random_moment_loses_at_most_a_second(tmp_path: Pat
     path = short_file(tmp_path, 40.0, 30.0)
     sc = scenario.load(path)
     bag = tmp_path / 'bag'
-    domain = random.SystemRandom().randint(1, 200)
+    domain = domains.scratch()
     failure: dict[str, Exception] = {}
 
     def run() -> None:
@@ -195,6 +197,7 @@ def test_recorder_killed_at_a_random_moment_loses_at_most_a_second(tmp_path: Pat
 
 
 @needs_install
+@pytest.mark.serial
 def test_real_time_statistics_count_what_a_slow_controller_did(tmp_path: Path) -> None:
     """A controller that answers three samples in four, each 0.5 ms late: the bridge's statistics
     must count the fourth as missed, put the latency above the 0.5 ms it waited, and measure a loop
@@ -407,6 +410,7 @@ def test_a_restarted_controller_resumes_without_a_pressure_spike(tmp_path: Path)
 
 @needs_install
 @pytest.mark.slow
+@pytest.mark.serial
 def test_real_time_under_load_counts_misses_and_keeps_commands_in_range(tmp_path: Path) -> None:
     import sys
 
@@ -550,6 +554,7 @@ def test_a_model_driven_filter_warns_when_the_rig_reports_no_applied_voltage(tmp
 
 @needs_install
 @pytest.mark.slow
+@pytest.mark.serial
 def test_real_time_leaves_the_safe_state_once_a_stalled_controller_answers_again(tmp_path: Path) -> None:
     """The controller stops answering for 0.5 s (SIGSTOP, then SIGCONT): the bridge holds both
     valves in the safe state from its command timeout on, and takes the commands again once they

@@ -75,6 +75,7 @@ def test_lockstep_session_runs_to_its_end_and_evaluate_reads_the_bag(tmp_path: P
 
 @needs_install
 @pytest.mark.slow
+@pytest.mark.serial
 def test_real_time_composed_session_runs_its_n_periods(tmp_path: Path) -> None:
     """WELCOME's N is the scenario's steps: an overrun that skips the bridge's last step cannot leave it
     waiting for a sample that never comes (with N = 0 it would wait with no bound)."""
@@ -96,6 +97,7 @@ def test_real_time_composed_session_runs_its_n_periods(tmp_path: Path) -> None:
 
 @needs_install
 @pytest.mark.slow
+@pytest.mark.serial
 def test_the_bridge_sigkilled_leaves_the_valves_safe_within_the_watchdog_and_a_period(tmp_path: Path) -> None:
     from pneumatic_arc.experiment import session
 
@@ -160,6 +162,7 @@ def test_lockstep_over_a_faulty_link_runs_every_period_once_and_counts_what_was_
 
 @needs_install
 @pytest.mark.slow
+@pytest.mark.serial
 def test_real_time_over_a_faulty_link_drops_what_is_bad_and_never_trips_the_watchdog(tmp_path: Path) -> None:
     from pneumatic_arc.rig.link.relay import Faults, FaultyRelay
 
@@ -216,6 +219,7 @@ def test_a_bad_option_is_one_sentence_and_exit_2(args: list[str], says: str) -> 
     assert len(lines) == 1 and lines[0].startswith('parc-target: ') and says in lines[0], done.stderr
 
 
+@pytest.mark.serial
 def test_the_bare_loop_measures_its_lateness_against_absolute_deadlines() -> None:
     build()
     done = subprocess.run([str(BARE_LOOP), '--seconds', '1', '--json'], capture_output=True, text=True, timeout=30)

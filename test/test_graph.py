@@ -27,7 +27,7 @@ from graph_support import (
 
 from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.experiment import config as config_file
-from pneumatic_arc.experiment import runner, scenario, session
+from pneumatic_arc.experiment import domains, runner, scenario, session
 
 
 @needs_install
@@ -70,7 +70,8 @@ def test_lockstep_session_equals_the_in_process_run(short_scenario: scenario.Sce
 
 
 @needs_install
-@pytest.mark.parametrize(('mode', 'compose'), [('lockstep', False), ('realtime', True)])
+@pytest.mark.parametrize(('mode', 'compose'), [('lockstep', False),
+                                              pytest.param('realtime', True, marks=pytest.mark.serial)])
 def test_every_node_keeps_session_time_as_its_clock(tmp_path: Path, mode: str, compose: bool) -> None:
     """Every node of a session runs on /clock (use_sim_time), which the bridge publishes at clock_rate_hz
     (100 Hz of session time): /clock goes out at every tick in order, each node's /diagnostics is stamped
@@ -129,6 +130,7 @@ def test_every_node_keeps_session_time_as_its_clock(tmp_path: Path, mode: str, c
 
 
 @needs_install
+@pytest.mark.serial
 def test_real_time_sends_the_commands_best_effort_and_still_records_them(short_scenario: scenario.Scenario,
                                                                          tmp_path: Path) -> None:
     """In real time the valve commands go best effort (command_qos), publishers and subscribers alike,
@@ -485,12 +487,11 @@ class _Chaos:
 @needs_install
 def test_lockstep_shrugs_off_duplicated_and_out_of_order_messages(short_scenario: scenario.Scenario,
                                                                    tmp_path: Path) -> None:
-    import random
     import threading
 
     import rclpy
 
-    domain = random.SystemRandom().randint(1, 200)
+    domain = domains.scratch()
     outcome: dict[str, object] = {}
 
     def run() -> None:

@@ -11,7 +11,6 @@ equals the in-process run, and the listener hears every command.
 from __future__ import annotations
 
 import os
-import random
 import threading
 import time
 from collections.abc import Callable
@@ -23,7 +22,7 @@ import pytest
 from graph_support import needs_install, session_heard
 
 from pneumatic_arc.bag import reader as bag_reader
-from pneumatic_arc.experiment import runner, scenario, session
+from pneumatic_arc.experiment import domains, runner, scenario, session
 
 
 def _append_data(into: list[int]) -> Callable[[Any], None]:
@@ -47,7 +46,7 @@ def test_a_wired_topic_is_handed_over_once_and_goes_outside_when_listened_to(mon
     from pneumatic_arc.nodes.inputs import give_back, take_raw, taken_subscription
     from pneumatic_arc.nodes.intra_process import IntraProcess
 
-    monkeypatch.setitem(os.environ, 'ROS_DOMAIN_ID', str(random.SystemRandom().randint(100, 200)))
+    monkeypatch.setitem(os.environ, 'ROS_DOMAIN_ID', str(domains.scratch()))
     monkeypatch.setitem(os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     monkeypatch.setattr(intra_process, 'CHECK_S', 0.0)  # look for outside subscribers at every publication
     rclpy.init()

@@ -5,7 +5,6 @@ once and in order, and every command pair reaches the backend answering its own 
 from __future__ import annotations
 
 import os
-import random
 import threading
 import time
 from collections import deque
@@ -14,6 +13,7 @@ from typing import Any
 
 import pytest
 
+from pneumatic_arc.experiment import domains
 from pneumatic_arc.rig.bridge.backend import Backend, LinkSetup, Reading, TargetInfo
 
 PERIODS = 300
@@ -57,6 +57,7 @@ class ThreadedBackend(Backend):
             self.thread.join(timeout=5.0)
 
 
+@pytest.mark.serial
 def test_a_backend_that_notifies_from_its_own_thread(monkeypatch: pytest.MonkeyPatch) -> None:
     import rclpy
     from pneumatic_arc_msgs.msg import RigSample, ValveCommand
@@ -66,7 +67,7 @@ def test_a_backend_that_notifies_from_its_own_thread(monkeypatch: pytest.MonkeyP
     from pneumatic_arc.nodes.qos import BEST_EFFORT_SENSOR_QOS, COMMAND_QOS
     from pneumatic_arc.rig.bridge.session import Bridge
 
-    monkeypatch.setitem(os.environ, 'ROS_DOMAIN_ID', str(random.SystemRandom().randint(100, 200)))
+    monkeypatch.setitem(os.environ, 'ROS_DOMAIN_ID', str(domains.scratch()))
     monkeypatch.setitem(os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     backend = ThreadedBackend()
 

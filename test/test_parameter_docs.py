@@ -9,7 +9,6 @@ node declares (a node refuses any other at start-up, :mod:`pneumatic_arc.undecla
 from __future__ import annotations
 
 import os
-import random
 import re
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator
@@ -18,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from pneumatic_arc.experiment import config as config_file
-from pneumatic_arc.experiment import session
+from pneumatic_arc.experiment import domains, session
 from pneumatic_arc.nodes import parameter_table
 from pneumatic_arc.rig.bridge.params import FIELDS
 
@@ -31,7 +30,7 @@ COMPOSED_OWN = {'controller', 'motion_controller', 'use_intra_process_comms'}
 @pytest.fixture(scope='module')
 def declared() -> Iterator[dict[str, list[parameter_table.Declared]]]:
     saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
-    os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(1, 200))
+    os.environ['ROS_DOMAIN_ID'] = str(domains.scratch())
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     try:
         yield parameter_table.collect()
@@ -114,7 +113,7 @@ def test_the_ros2_param_set_answers_quoted_are_this_rclpys() -> None:
     from pneumatic_arc.nodes.arc_node import ArcNode
 
     saved = os.environ.get('ROS_DOMAIN_ID')
-    os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(1, 200))
+    os.environ['ROS_DOMAIN_ID'] = str(domains.scratch())
     rclpy.init(args=['--ros-args', '-p', f'scenario_file:={config_file.SCENARIO_DIR / "sine_moving.yaml"}'])
     try:
         node = ArcNode()

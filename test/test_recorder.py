@@ -10,6 +10,7 @@ import pytest
 from graph_support import needs_install, node_and_client, short_file
 
 from pneumatic_arc.bag import reader as bag_reader
+from pneumatic_arc.experiment import domains
 
 
 @needs_install
@@ -53,13 +54,12 @@ def test_the_recorder_subscribes_to_the_running_controllers_state_only(
         controller: str, absent: str, present: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A subscriber of the other controller's state has no publisher in a session (``ros2 doctor`` flags it)."""
     import os
-    import random
 
     import rclpy
 
     from pneumatic_arc.nodes.recorder_node import RecorderNode
 
-    monkeypatch.setitem(os.environ, 'ROS_DOMAIN_ID', str(random.SystemRandom().randint(1, 200)))
+    monkeypatch.setitem(os.environ, 'ROS_DOMAIN_ID', str(domains.scratch()))
     monkeypatch.setitem(os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     rclpy.init(args=['--ros-args', '-p', f'scenario_file:={short_file(tmp_path, 1.2)}',
                      '-p', f'bag_path:={tmp_path / "bag"}', '-p', f'controller:={controller}'])

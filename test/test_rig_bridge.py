@@ -19,6 +19,9 @@ from pneumatic_arc.rig.bridge.backend import LinkSetup, RigError
 from pneumatic_arc.rig.bridge.udp import UdpBackend
 from pneumatic_arc.rig.link import protocol as p
 
+pytestmark = pytest.mark.serial
+"""Every test here times a session or the link against the wall clock: `make test` runs them alone."""
+
 
 @pytest.mark.parametrize('version', [1, 3])
 def test_bridge_refuses_a_target_of_another_version(version: int) -> None:

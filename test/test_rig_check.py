@@ -27,6 +27,9 @@ from pneumatic_arc.rig.link import protocol as p
 from pneumatic_arc.rig.target import ReferenceTarget, TargetConfig, TargetRules
 from pneumatic_arc.rig.target.rules import MAX_VOLTAGE_V, MIN_VOLTAGE_V
 
+pytestmark = pytest.mark.serial
+"""Every test here times a session or the link against the wall clock: `make test` runs them alone."""
+
 CLI = [sys.executable, '-m', 'pneumatic_arc.cli', 'rig-check']
 
 

@@ -280,6 +280,7 @@ def test_lockstep_target_runs_every_period_once_and_counts_bad_datagrams(tmp_pat
     assert stats['bad_datagrams'] == 0 and stats['bad_datagrams_outside_session'] == 1
 
 
+@pytest.mark.serial
 def test_real_time_target_goes_safe_within_its_watchdog_when_the_bridge_goes_silent(tmp_path: Path) -> None:
     with _target(tmp_path, 'realtime', watchdog_ms=20) as (address, stats):
         peer = Peer(address)
@@ -375,6 +376,7 @@ def test_a_repeated_hello_gets_the_same_welcome_and_changes_nothing(tmp_path: Pa
     assert stats['end'] == 'finished' and stats['commands_applied'] == 600 and stats['stale_commands'] == 1
 
 
+@pytest.mark.serial
 def test_the_bridges_bye_is_answered_with_stats_and_bye_three_times_10_ms_apart(tmp_path: Path) -> None:
     """S5, X1, X3: BYE from the bridge ends the session; the target sends its STATS and BYE 1 three times."""
     with _target(tmp_path, 'lockstep') as (address, stats):
@@ -394,6 +396,7 @@ def test_the_bridges_bye_is_answered_with_stats_and_bye_three_times_10_ms_apart(
     assert summary.pop()[:3] == (6, 50, 50) and stats['end'] == 'stopped' and stats['periods'] == 50
 
 
+@pytest.mark.serial
 def test_a_session_the_bridge_never_starts_ends_after_the_session_timeout_with_bye_2(tmp_path: Path) -> None:
     """S6: a bridge that goes silent after the WELCOME (it died before START): the target ends the session
     after its session timeout with STATS and BYE 2, the valves never having left the safe state."""
@@ -438,6 +441,7 @@ def test_refusals_carry_the_session_and_the_reason_and_other_sessions_are_not_ba
     assert stats['bad_datagrams'] == 1 and stats['bad_datagrams_outside_session'] == 0
 
 
+@pytest.mark.serial
 def test_real_time_sample_times_are_the_targets_clock_since_the_epoch(tmp_path: Path) -> None:
     """R1, R5, R7: sample 0 reports time 0, no command applied and the safe voltages; sample j its sensors'
     instant on the target's clock since the epoch, at least j periods; the command it reports answered an

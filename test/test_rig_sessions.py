@@ -89,6 +89,7 @@ def test_lockstep_over_a_faulty_link_equals_the_in_process_run(tmp_path: Path, r
 
 @needs_install
 @pytest.mark.slow
+@pytest.mark.serial
 def test_bridge_killed_in_real_time_leaves_the_rig_safe_within_the_watchdog(tmp_path: Path,
                                                                              rig_target: RigTarget) -> None:
     import signal
@@ -130,6 +131,7 @@ def test_bridge_killed_in_real_time_leaves_the_rig_safe_within_the_watchdog(tmp_
 @needs_install
 @pytest.mark.slow
 @pytest.mark.parametrize('what', ['killed', 'restarted'])
+@pytest.mark.serial
 def test_a_target_that_dies_or_restarts_ends_the_session_with_a_reason_and_the_bag(tmp_path: Path, what: str,
                                                                                    rig_target: RigTarget) -> None:
     import subprocess
@@ -169,6 +171,7 @@ def test_a_target_that_dies_or_restarts_ends_the_session_with_a_reason_and_the_b
 
 @needs_install
 @pytest.mark.slow
+@pytest.mark.serial
 def test_lifecycle_drives_the_bridge_configure_activate_deactivate_cleanup(tmp_path: Path,
                                                                           rig_target: RigTarget) -> None:
     import rclpy
@@ -239,6 +242,7 @@ def test_lifecycle_drives_the_bridge_configure_activate_deactivate_cleanup(tmp_p
 
 @needs_install
 @pytest.mark.slow
+@pytest.mark.serial
 def test_real_time_over_a_faulty_link_drops_what_is_bad_and_never_trips_the_watchdog(tmp_path: Path,
                                                                                       rig_target: RigTarget) -> None:
 
@@ -293,6 +297,7 @@ def test_real_time_over_a_faulty_link_drops_what_is_bad_and_never_trips_the_watc
 
 
 @needs_install
+@pytest.mark.serial
 def test_a_silent_target_puts_an_error_on_diagnostics_and_the_bridge_stops_with_the_reason(tmp_path: Path) -> None:
     """B6, B9, B4: a target that goes silent mid-session: ERROR on /diagnostics, exit 1, the reason in the
     statistics; and what the bridge sent the target is what a conforming target acts on: one COMMAND per

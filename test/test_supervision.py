@@ -22,7 +22,8 @@ from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.rig.bridge.params import BridgeParams
 from pneumatic_arc.rig.link.protocol import STATUS_SAFE_STATE
 
-pytestmark = [needs_install, pytest.mark.slow]
+pytestmark = [needs_install, pytest.mark.slow, pytest.mark.serial]
+"""Every test here times a session's end against the wall clock: `make test` runs them alone."""
 
 BOUND_S = 2.5
 """Every node gone this long after the signal: the session kills what is left at STOP_BOUND_S (2 s)."""

@@ -24,6 +24,9 @@ from graph_support import wait_for_progress
 from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.experiment import runner, scenario, session
 
+pytestmark = pytest.mark.serial
+"""Every test here times a session or the link against the wall clock: `make test` runs them alone."""
+
 ROOT = Path(__file__).resolve().parents[1]
 INSTALLED = (ROOT / 'install' / 'pneumatic_arc' / 'lib' / 'pneumatic_arc' / 'plant_node').exists()
 SHORT = """name: two_hosts

@@ -12,6 +12,7 @@ from typing import Any
 
 import pytest
 
+from pneumatic_arc.experiment import domains
 from pneumatic_arc.undeclared import SWITCH, NodeNames, find, sentence
 
 
@@ -58,13 +59,12 @@ def test_the_switch_turns_a_refusal_into_a_warning_for_the_nodes_that_set_it() -
 def context() -> Iterator[Any]:
     """A private rclpy context factory: ``context(args)`` initialised for this test, shut down after."""
     import os
-    import random
 
     import rclpy
 
     made: list[Any] = []
     saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
-    os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(1, 200))
+    os.environ['ROS_DOMAIN_ID'] = str(domains.scratch())
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
     def make(args: list[str]) -> Any:

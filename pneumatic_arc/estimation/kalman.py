@@ -34,7 +34,6 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 from numba import njit
 
 from plant_sim.param_spec import ParameterError, param, validate
@@ -103,6 +102,8 @@ def model_matrices(period_s: float, params: KalmanParams) -> tuple[np.ndarray, n
 
 def steady_state_gain(period_s: float, params: KalmanParams) -> np.ndarray:
     """lim K(k) = [alpha, beta]^T from the discrete algebraic Riccati equation."""
+    import scipy.linalg  # here: a node that never asks for the gain starts without it (0.15 s of CPU)
+
     a, bqb, c, r = model_matrices(period_s, params)
     p_pred = scipy.linalg.solve_discrete_are(a.T, c.T, bqb, r)
     return (p_pred @ c.T / (c @ p_pred @ c.T + r)).ravel()

@@ -24,6 +24,9 @@ LOCK_DIR = Path('/tmp/pneumatic_arc_domains')
 AUTOMATIC = range(1, 102)
 """Domains a session picks from by itself: 0 is everybody's default; 1-101 are the IDs the ROS 2 docs
 call safe on Linux (higher ones can meet the ephemeral port range)."""
+SCRATCH = range(102, 201)
+"""Domains for a node started alone (a test, a tool: :func:`scratch`), leased as a session's are, so that
+tests run side by side never meet each other or a session; a session never picks one by itself."""
 MAX_DOMAIN_ID = 232
 """The largest ROS_DOMAIN_ID rmw accepts."""
 
@@ -44,6 +47,10 @@ class DomainLease:
         if self._fd >= 0:
             os.close(self._fd)  # closing the file releases the lock
             self._fd = -1
+
+
+_scratch_leases: list[DomainLease] = []
+"""What :func:`scratch` leased in this process and :func:`release_scratch` gives back."""
 
 
 def _try_lock(domain_id: int) -> int | None:
@@ -87,6 +94,8 @@ def lease(domain_id: int | None = None, environ: dict[str, str] | None = None) -
     if wanted is None and given.strip():
         wanted = parse_domain_id(given)
         source = 'ROS_DOMAIN_ID'
+    if wanted is not None and any(held.domain_id == wanted for held in _scratch_leases):
+        return DomainLease(wanted, True, -1)  # this process holds it already (scratch): the session runs on it
     if wanted is not None:
         fd = _try_lock(wanted)
         if fd is None:
@@ -94,11 +103,30 @@ def lease(domain_id: int | None = None, environ: dict[str, str] | None = None) -
                    f'({source}); wait for it, or unset ROS_DOMAIN_ID to have a free domain picked.')
             raise DomainError(msg)
         return DomainLease(wanted, True, fd)
-    candidates = list(AUTOMATIC)
-    random.SystemRandom().shuffle(candidates)  # not the lowest: a tool's own random domain meets a session less
+    return _lease_free(AUTOMATIC)
+
+
+def _lease_free(pool: range) -> DomainLease:
+    """A free domain of ``pool``, picked at random (not the lowest: two pickers meet less)."""
+    candidates = list(pool)
+    random.SystemRandom().shuffle(candidates)
     for candidate in candidates:
         fd = _try_lock(candidate)
         if fd is not None:
             return DomainLease(candidate, False, fd)
-    msg = f'every ROS domain {AUTOMATIC.start}..{AUTOMATIC.stop - 1} has a pneumatic_arc session on it; wait for one.'
+    msg = f'every ROS domain {pool.start}..{pool.stop - 1} has a pneumatic_arc session on it; wait for one.'
     raise DomainError(msg)
+
+
+def scratch() -> int:
+    """A free domain of :data:`SCRATCH` for a node started alone, held until :func:`release_scratch` (the
+    test's end) or the end of the process."""
+    lease = _lease_free(SCRATCH)
+    _scratch_leases.append(lease)
+    return lease.domain_id
+
+
+def release_scratch() -> None:
+    """Give back every domain :func:`scratch` leased."""
+    while _scratch_leases:
+        _scratch_leases.pop().release()

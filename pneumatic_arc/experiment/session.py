@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -26,6 +25,7 @@ from typing import Any
 
 from pneumatic_arc.control import registry
 from pneumatic_arc.experiment import config as config_file
+from pneumatic_arc.experiment import domains
 from pneumatic_arc.experiment.scenario import Scenario
 from pneumatic_arc.experiment.supervisor import SignalWatch, Supervisor
 
@@ -85,10 +85,10 @@ def git_revision() -> str:
 
 
 def session_environment(domain_id: int | None = None) -> dict[str, str]:
-    """The environment of a session's nodes: ``domain_id`` (default: a random one, for a node started
-    alone in a test), localhost discovery only."""
+    """The environment of a session's nodes: ``domain_id`` (default: a scratch domain of its own, for a
+    node started alone in a test: :func:`pneumatic_arc.experiment.domains.scratch`), localhost discovery only."""
     env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(domain_id if domain_id is not None else random.SystemRandom().randint(1, 200))
+    env['ROS_DOMAIN_ID'] = str(domain_id if domain_id is not None else domains.scratch())
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env.pop('ROS_LOCALHOST_ONLY', None)
     env['PYTHONUNBUFFERED'] = '1'
@@ -267,8 +267,6 @@ class Session:
 
     def run(self) -> SessionResult:
         """Run the session to its end, or until a stop signal; raises SessionError for a node that failed."""
-        from pneumatic_arc.experiment import domains
-
         self._check()
         try:
             lease = domains.lease(self.options.domain_id)

@@ -11,7 +11,6 @@ and the session's arguments to the names the nodes declare.
 from __future__ import annotations
 
 import os
-import random
 import sys
 import tempfile
 from collections.abc import Callable
@@ -20,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from pneumatic_arc.control import registry
+from pneumatic_arc.experiment import domains
 
 NODES = ('plant_node', 'kalman_node', 'trajectory_node', *dict.fromkeys(s.node for s in registry.REGISTRY.values()),
          'recorder_node')
@@ -141,7 +141,7 @@ def rewrite(doc: Path, tables: dict[str, list[Declared]]) -> str:
 
 
 def main() -> int:
-    os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(1, 200))
+    os.environ['ROS_DOMAIN_ID'] = str(domains.scratch())
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     default = Path(__file__).resolve().parents[2] / 'docs' / 'reference' / 'parameters.md'
     doc = Path(sys.argv[1]) if len(sys.argv) > 1 else default
