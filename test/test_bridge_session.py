@@ -71,8 +71,10 @@ class Recording(Backend):
     def start(self) -> None:
         self.started = True
 
-    def give(self, index: int, pressure_b_pa: float = 3.0e5, status: int = 0) -> None:
-        self.readings.append(Reading(index, index * 1_000_000, 2.0e5, pressure_b_pa, 6.0e5, 0.1, 0.0, status))
+    def give(self, index: int, pressure_b_pa: float = 3.0e5, status: int = 0, *, pressure_a_pa: float = 2.0e5,
+             position_m: float = 0.1) -> None:
+        self.readings.append(Reading(index, index * 1_000_000, pressure_a_pa, pressure_b_pa, 6.0e5, position_m, 0.0,
+                                     status))
 
     def read(self) -> Reading | None:
         return self.readings.pop(0) if self.readings else None
@@ -88,12 +90,17 @@ class Recording(Backend):
         pass
 
 
+def short_text() -> str:
+    """The graph tests' short step scenario cut to PERIODS periods."""
+    return (SHORT.replace('duration: 1.2', f'duration: {PERIODS / 1000}').replace('end_s: 1.1', 'end_s: 0.015')
+            .replace('start_s: 0.5', 'start_s: 0.01').replace('time_s: 0.2', 'time_s: 0.005')
+            .replace('start_s: 0.1', 'start_s: 0.002'))
+
+
 @pytest.fixture
 def short(tmp_path: Path) -> scenario.Scenario:
     path = tmp_path / 'short.yaml'
-    path.write_text(SHORT.replace('duration: 1.2', f'duration: {PERIODS / 1000}').replace('end_s: 1.1', 'end_s: 0.015')
-                    .replace('start_s: 0.5', 'start_s: 0.01').replace('time_s: 0.2', 'time_s: 0.005')
-                    .replace('start_s: 0.1', 'start_s: 0.002'))
+    path.write_text(short_text())
     return scenario.load(path)
 
 
@@ -205,7 +212,7 @@ def test_above_the_limit_valve_b_vents_and_the_sample_says_so(short: scenario.Sc
     bridge.pump()
     answer(bridge, 0, 1.0, 8.0)
     assert backend.written[-1] == (0, 1.0, 0.0, False)  # chamber B to exhaust, whatever was commanded
-    assert bridge.diagnose_now and bridge.interlock.episodes == 1
+    assert bridge.diagnose_now and bridge.guards.b.episodes == 1
     backend.give(1, pressure_b_pa=limit + 1e4)
     bridge.pump()
     assert out.samples[-1][1] & p.STATUS_VENTING

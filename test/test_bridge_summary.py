@@ -25,7 +25,7 @@ def test_the_finished_line_rounds_what_it_shows_and_leaves_the_rest_to_the_stati
     line = finished_line(stats)
     assert line == ('finished: 10000 steps, realtime on udp, 10.45 s (0.96x real time); latency p50 0.45 ms, '
                     'p99 1.23 ms; 41 periods without a fresh command, 2 overruns, 0 safe-state periods, '
-                    '0 over-pressure periods, 1 re-sends')
+                    'over-pressure periods A 0 / B 0, 0 periods past an end position, 1 re-sends')
     assert 'failure: the rig link is lost' in finished_line({**stats, 'failure': 'the rig link is lost'})
 
 

@@ -30,3 +30,11 @@ def test_above_the_limit_it_vents_until_the_release_pressure_and_counts_one_epis
     assert lock.apply(release, 8.0) == ((5.0, HOLD, False) if release > MAX_PA - MARGIN_PA else (8.0, 0, False))
     assert lock.apply(MAX_PA + 1.0, 8.0) == (0.0, VENT, True)
     assert lock.episodes == 2 and lock.periods >= 3
+
+
+def test_each_chamber_has_its_own_instance_named_for_its_chamber() -> None:
+    a = Interlock(MAX_PA, MARGIN_PA, interlock_bit=HOLD, venting_bit=VENT, chamber='A')
+    b = Interlock(MAX_PA, MARGIN_PA, interlock_bit=HOLD, venting_bit=VENT)
+    assert a.apply(MAX_PA + 1.0, 8.0) == (0.0, VENT, True)
+    assert b.apply(MAX_PA - MARGIN_PA - 1.0, 8.0) == (8.0, 0, False)  # chamber B's state is its own
+    assert (a.chamber, b.chamber) == ('A', 'B') and (a.episodes, b.episodes) == (1, 0)

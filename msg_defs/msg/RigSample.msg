@@ -13,7 +13,11 @@ float64 valve_a_applied_v      # valve A voltage the rig applied over the period
 float64 valve_b_applied_v      # the same for valve B (the safe state's voltage when it held the safe state) [V]
 
 uint32 STATUS_SAFE_STATE=1     # commands were stale: both valves held in the safe state this period
-uint32 STATUS_INTERLOCK=2      # the over-pressure interlock limited valve B (no charging)
-uint32 STATUS_VENTING=4        # chamber B above max_pressure_b_pa: valve B venting
+uint32 STATUS_INTERLOCK=2      # the over-pressure interlock limited valve B (no charging of chamber B)
+uint32 STATUS_VENTING=4        # chamber B above max_pressure_b_pa: valve B venting (or the rig vented a chamber)
 uint32 STATUS_SENSOR_FAULT=8   # the rig flagged a sensor reading as invalid
 uint32 STATUS_OVERRUN=16       # the period before this sample ran late (real time)
+uint32 STATUS_WATCHDOG=32      # the safe state of the period before this sample was the rig's watchdog's
+uint32 STATUS_INTERLOCK_A=64   # the over-pressure interlock limited valve A (no charging of chamber A)
+uint32 STATUS_VENTING_A=128    # chamber A above max_pressure_a_pa: valve A venting
+uint32 STATUS_END_POSITION=256 # the carriage past a software end position: commands driving it further out held at the closed centre

@@ -144,9 +144,12 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         cpu = {n: v for n, v in t.get('cpu_ms_per_period', {}).items() if v is not None}
         if cpu:
             print('CPU per period in steady state [ms]: ' + ', '.join(f'{n} {v:.3f}' for n, v in cpu.items()))
-        if t.get('safe_state_periods') or t.get('overpressure_periods'):
+        if any(t.get(k) for k in ('safe_state_periods', 'overpressure_periods', 'overpressure_periods_a',
+                                  'end_position_periods')):
             print(f"safety: {t.get('safe_state_periods', 0)} periods with both valves in the safe state (stale "
-                  f"commands), {t.get('overpressure_periods', 0)} periods held or vented by the over-pressure limit")
+                  f"commands), {t.get('overpressure_periods_a', 0)} / {t.get('overpressure_periods', 0)} periods "
+                  f"held or vented by chamber A's / chamber B's over-pressure limit, "
+                  f"{t.get('end_position_periods', 0)} periods past a software end position")
         if t.get('restarts'):
             print('restarted: ' + ', '.join(f'{n} x{c}' for n, c in t['restarts'].items()))
         print(f'bag: {result.bag}' + (' (partial: the session was interrupted)' if partial or result.interrupted

@@ -4,8 +4,9 @@ The node declares every field as a read-only ROS parameter (its range in the des
 them back through :func:`plant_sim.param_spec.with_overrides`, so a bad value given at start-up is
 refused by the same rules as here, in one sentence. The session's ``--bridge-param`` checks against
 them before any node starts. The safety settings get physical checks: the safe state is the valves'
-closed centre unless asked otherwise, the timeouts are positive, the over-pressure limit is one the
-pressure sensor can see (:meth:`BridgeParams.check_against`).
+closed centre unless asked otherwise, the timeouts are positive, each chamber's over-pressure limit is
+one the pressure sensor can see (:meth:`BridgeParams.check_against`), the position guard's margin leaves
+a stroke to move in (:func:`pneumatic_arc.rig.bridge.position_guard.end_positions`).
 """
 
 from __future__ import annotations
@@ -25,6 +26,9 @@ from pneumatic_arc.rig.link.limits import (
     check_watchdog,
     pressure_limit,
 )
+
+POSITION_GUARDS = ('scenario', 'stroke', 'off')
+"""Where the position guard's end positions come from (``position_guard``)."""
 
 
 @dataclass(frozen=True)
@@ -51,9 +55,16 @@ class BridgeParams:
                                   doc='safe state of both valves (the closed centre)')
     safe_voltage_off_centre: bool = param(False, unit='',
                                           doc="allow a safe_voltage_v other than the valves' closed centre (5 V)")
+    max_pressure_a_pa: float = pressure_limit(8.0e5, doc='over-pressure limit: above it valve A vents chamber A')
     max_pressure_b_pa: float = pressure_limit(8.0e5, doc='over-pressure limit: above it valve B vents chamber B')
     overpressure_margin_pa: float = param(20e3, unit='Pa', lo=0.0, hi=1e7,
-                                          doc='no charging of chamber B closer than this to the limit')
+                                          doc='no charging of a chamber closer than this to its limit')
+    position_guard: str = param('scenario', unit='',
+                                doc="end positions no command drives the carriage past: scenario (the motion "
+                                    "section's min_position_m / max_position_m) | stroke (where it sets none, the "
+                                    "stroke's ends minus stroke_margin_m) | off")
+    stroke_margin_m: float = param(0.005, unit='m', lo=0.0, hi=1.0,
+                                   doc="position_guard stroke: the end positions this far inside the stroke's ends")
     clock_rate_hz: float = param(100.0, unit='Hz', lo=0.0, hi=1e5,
                                  doc='/clock publications per simulated second while a subscriber is matched; 0: none')
 
@@ -70,15 +81,19 @@ class BridgeParams:
                    f'({VALVE_CLOSED_CENTRE_V:g} V), where both paths are shut; set safe_voltage_off_centre:=true '
                    'if your valves are safe elsewhere.')
             raise ParameterError(msg)
-        if self.overpressure_margin_pa >= self.max_pressure_b_pa:
-            msg = (f'plant_node: overpressure_margin_pa = {self.overpressure_margin_pa:g} Pa must be below '
-                   f'max_pressure_b_pa = {self.max_pressure_b_pa:g} Pa.')
+        for name in ('max_pressure_a_pa', 'max_pressure_b_pa'):
+            if self.overpressure_margin_pa >= getattr(self, name):
+                msg = (f'plant_node: overpressure_margin_pa = {self.overpressure_margin_pa:g} Pa must be below '
+                       f'{name} = {getattr(self, name):g} Pa.')
+                raise ParameterError(msg)
+        if self.position_guard not in POSITION_GUARDS:
+            msg = (f"plant_node: position_guard must be {', '.join(POSITION_GUARDS)}, not {self.position_guard!r}.")
             raise ParameterError(msg)
 
     def check_against(self, *, period_s: float, control_rate_hz: float, ambient_pa: float,
                       sensor_range_pa: float) -> None:
         """The rules that need the scenario: a watchdog of at least one period, a /clock rate no
-        higher than the control rate, an over-pressure limit inside the pressure sensor's range
+        higher than the control rate, both over-pressure limits inside the pressure sensor's range
         (ambient plus its gauge full scale: above that the sensor reads full scale and the limit
         would never be seen)."""
         check_watchdog('plant_node: command_timeout_s', self.command_timeout_s, period_s=period_s)
@@ -86,8 +101,9 @@ class BridgeParams:
             msg = (f'plant_node: clock_rate_hz = {self.clock_rate_hz:g} is impossible: it must be in 0..'
                    f'{control_rate_hz:g} (the control rate).')
             raise ParameterError(msg)
-        check_pressure_limit('plant_node: max_pressure_b_pa', self.max_pressure_b_pa, ambient_pa=ambient_pa,
-                             sensor_range_pa=sensor_range_pa)
+        for name in ('max_pressure_a_pa', 'max_pressure_b_pa'):
+            check_pressure_limit(f'plant_node: {name}', getattr(self, name), ambient_pa=ambient_pa,
+                                 sensor_range_pa=sensor_range_pa)
 
 
 FIELDS = tuple(f.name for f in dataclasses.fields(BridgeParams))

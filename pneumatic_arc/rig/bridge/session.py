@@ -2,10 +2,11 @@
 
 :class:`Bridge` takes readings from a backend, both valves' commands from the graph and the time,
 and says what goes out: the sample to publish (through :class:`BridgeOutput`, the node's side),
-the command pair to the rig through the over-pressure interlock, the safe state when the graph's
-commands are stale, deactivated or stopping, and when the session is finished. It keeps the
-command pairs (:class:`~pneumatic_arc.rig.bridge.command_pairs.CommandPairs`), the interlock
-(:class:`~pneumatic_arc.rig.bridge.interlock.Interlock`), the period counts
+the command pair to the rig through the guards (the software end positions, each chamber's
+over-pressure interlock), the safe state when the graph's commands are stale, deactivated or
+stopping, and when the session is finished. It keeps the command pairs
+(:class:`~pneumatic_arc.rig.bridge.command_pairs.CommandPairs`), the guards
+(:class:`~pneumatic_arc.rig.bridge.guards.Guards`), the period counts
 (:class:`~pneumatic_arc.rig.bridge.period_counts.PeriodCounts`) and the stage timing
 (:class:`~pneumatic_arc.rig.bridge.timing.BridgeTiming`). What a backend can do is read from its
 class (:attr:`~pneumatic_arc.rig.bridge.backend.Backend.waits`,
@@ -28,13 +29,13 @@ from typing import Any, Protocol
 from pneumatic_arc.experiment.scenario import Scenario
 from pneumatic_arc.rig.bridge.backend import Backend, LinkSetup, Reading, TargetInfo
 from pneumatic_arc.rig.bridge.command_pairs import CommandPairs
-from pneumatic_arc.rig.bridge.interlock import Interlock
+from pneumatic_arc.rig.bridge.guards import Guards
 from pneumatic_arc.rig.bridge.params import BridgeParams
 from pneumatic_arc.rig.bridge.period_counts import PeriodCounts
 from pneumatic_arc.rig.bridge.registry import load
 from pneumatic_arc.rig.bridge.summary import finished_line
 from pneumatic_arc.rig.bridge.timing import BridgeTiming
-from pneumatic_arc.rig.link.protocol import STATUS_INTERLOCK, STATUS_OVERRUN, STATUS_SAFE_STATE, STATUS_VENTING
+from pneumatic_arc.rig.link.protocol import STATUS_OVERRUN, STATUS_SAFE_STATE
 
 LATE_POLL_S = 2e-4
 """A backend that waits, real time, commands late: the socket is looked at this often for the next sample."""
@@ -121,8 +122,8 @@ class Bridge:
         """The bridge has ended the session (:meth:`end`) and waits for the rig's account of it."""
         self.failure: str | None = None
         self.exit_status = 0
-        self.interlock = Interlock(params.max_pressure_b_pa, params.overpressure_margin_pa,
-                                   interlock_bit=STATUS_INTERLOCK, venting_bit=STATUS_VENTING)
+        self.guards = Guards(params, scenario, lambda level, text: self.out.log(level, text, in_loop=True))
+        """The position guard and both chambers' interlocks, judged by the newest sample."""
         self.pairs = CommandPairs()
         """Both valves' commands by sample; ``pairs.answered`` is the newest sample answered."""
         self.fresh = False
@@ -139,8 +140,6 @@ class Bridge:
         self.wake: Callable[[], None] = lambda: None
         """Set by the node: the next deadline moved earlier (the spin loop must not sleep past it)."""
         self._status = 0
-        self._measured_b_pa = 0.0
-        self._reported_episodes = 0
 
 
     # --- the lifecycle -----------------------------------------------------------------------
@@ -208,7 +207,7 @@ class Bridge:
         skipped = r.index - self.k - 1
         if self.k >= 0:
             self.counts.sample(skipped)
-        self._measured_b_pa = r.pressure_b_pa
+        self.guards.measure(r)
         if self.realtime and self.pairs.answered >= 0:  # the rig's clock runs
             if not self.fresh:  # no new command since the last sample: the rig holds the old
                 self.counts.missed(r.index, 1 + max(skipped, 0))
@@ -245,14 +244,14 @@ class Bridge:
             self.write(k, *pair)
 
     def write(self, k: int, u_a: float, u_b: float, *, safe: bool = False) -> None:
-        """Both voltages answering sample k, through the interlock; then publish what the rig has."""
+        """Both voltages answering sample k, through the guards; then publish what the rig has."""
         if self.backend is None:
             return
         if self.pairs.answered < 0 and self.realtime:
             self.times.session_started_at = time.monotonic()  # the rig's clock runs from the first answer
             self.wake()  # the first deadline is now set: the spin loop must not sleep past it
         self.pairs.answer(k)
-        self.backend.write(k, u_a, self._interlock(u_b), safe=safe)
+        self.backend.write(k, *self._guarded(u_a, u_b, safe=safe), safe=safe)
         self.timing.sent(k, time.monotonic())
         self.pump()
         if k >= self.steps - 1 and not safe:
@@ -271,12 +270,12 @@ class Bridge:
             self.times.last_step_answered_at = time.monotonic()
 
     def write_safe(self, k: int | None = None, backend: Backend | None = None) -> None:
-        """Both valves to the safe state (through the interlock), answering sample k (default: the last)."""
+        """Both valves to the safe state (through the interlocks), answering sample k (default: the last)."""
         backend = backend if backend is not None else self.backend
         if backend is not None and self.pairs.answered >= 0:
             self._status |= STATUS_SAFE_STATE
             safe = self.params.safe_voltage_v
-            backend.write(self.k if k is None else k, safe, self._interlock(safe), safe=True)
+            backend.write(self.k if k is None else k, *self._guarded(safe, safe, safe=True), safe=True)
 
     def answer_safe(self, k: int) -> None:
         """Lockstep: answer the waiting sample k with the safe state. The rig holds it over the period, the
@@ -286,15 +285,14 @@ class Bridge:
         self.counts.safe_periods += 1
         self.pump()
 
-    def _interlock(self, command_b_v: float) -> float:
-        """Valve B's command through the over-pressure interlock (:mod:`pneumatic_arc.rig.bridge.interlock`)."""
-        measured = self._measured_b_pa
-        command, bits, began = self.interlock.apply(measured, command_b_v)
+    def _guarded(self, u_a: float, u_b: float, *, safe: bool) -> tuple[float, float]:
+        """Both commands through the guards (:mod:`pneumatic_arc.rig.bridge.guards`); their bits go in the next
+        sample."""
+        u_a, u_b, bits, began = self.guards.apply(u_a, u_b, safe=safe)
         self._status |= bits
         if began:
-            self.out.log('error', f'chamber B at {measured:.0f} Pa, above max_pressure_b_pa: venting', in_loop=True)
             self.diagnose_now = True  # ERROR on /diagnostics at once, however short the episode
-        return command
+        return u_a, u_b
 
     # --- the end -----------------------------------------------------------------------------
     def request_stop(self) -> None:
@@ -407,16 +405,14 @@ class Bridge:
         """(level, message, values) for /diagnostics: 0 OK, 1 WARN, 2 ERROR."""
         values = {'step': str(max(self.k, 0)), 'steps': str(self.steps),
                   **{k: str(v) for k, v in self.counts.as_dict().items() if k != 'missing_by_second'},
-                  'overpressure_periods': str(self.interlock.periods), 'backend': self.params.backend,
+                  **{k: str(v) for k, v in self.guards.counts().items()}, 'backend': self.params.backend,
                   'rig': self.info.identity if self.info else 'not configured'}
         if self.backend is not None:
             values.update({k: str(v) for k, v in dataclasses.asdict(self.backend.link).items() if k != 'extra'})
         if self.failure is not None:
             return 2, self.failure, values
-        reported, self._reported_episodes = self._reported_episodes, self.interlock.episodes
-        if self.interlock.venting or self.interlock.episodes > reported:
-            # latched until reported: a venting episode shorter than the report period is still an ERROR
-            return 2, f'chamber B over-pressure: venting ({self.interlock.episodes} episodes so far)', values
+        if (guarded := self.guards.health()) is not None:
+            return *guarded, values
         if self.started and not self.finished and time.monotonic() - self.times.commanded_at > max(
                 self.params.command_timeout_s, 0.0 if self.realtime else self.params.resend_timeout_s):
             safe = ', valves in the safe state' if self.realtime else ''
@@ -433,7 +429,7 @@ class Bridge:
             'mode': self.params.mode, 'backend': self.params.backend, 'steps': self.steps, 'wall_time_s': wall,
             'real_time_factor': sim / wall if wall > 0 else None,
             **self.counts.as_dict(),
-            'overpressure_periods': self.interlock.periods, 'vent_episodes': self.interlock.episodes,
+            **self.guards.counts(),
             'latency_p50_ms': self.pairs.latencies.percentile_ms(50.0),
             'latency_p99_ms': self.pairs.latencies.percentile_ms(99.0),
             'rig': self.info.as_dict() if self.info else None, 'failure': self.failure, 'stopped': self.stopping,

@@ -26,7 +26,9 @@ def finished_line(stats: Mapping[str, Any]) -> str:
         parts.append(f"latency p50 {_ms(stats['latency_p50_ms'])}, p99 {_ms(stats.get('latency_p99_ms'))}")
     parts.append(f"{stats.get('missing_commands', 0)} periods without a fresh command, "
                  f"{stats.get('overruns', 0)} overruns, {stats.get('safe_state_periods', 0)} safe-state periods, "
-                 f"{stats.get('overpressure_periods', 0)} over-pressure periods, {stats.get('resends', 0)} re-sends")
+                 f"over-pressure periods A {stats.get('overpressure_periods_a', 0)} / B "
+                 f"{stats.get('overpressure_periods', 0)}, {stats.get('end_position_periods', 0)} periods past an end "
+                 f"position, {stats.get('resends', 0)} re-sends")
     if stats.get('failure'):
         parts.append(f"failure: {stats['failure']}")
     return '; '.join(parts)

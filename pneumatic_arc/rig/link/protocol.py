@@ -120,6 +120,10 @@ STATUS_VENTING = 4
 STATUS_SENSOR_FAULT = 8
 STATUS_OVERRUN = 16
 STATUS_WATCHDOG = 32
+# the bridge's own bits in rig/sample, never sent by a target (as STATUS_INTERLOCK)
+STATUS_INTERLOCK_A = 64
+STATUS_VENTING_A = 128
+STATUS_END_POSITION = 256
 COMMAND_SAFE_STATE = 1
 """COMMAND flag: put both valves in the safe state (the voltages are then the safe voltages)."""
 COMMAND_FLAGS = COMMAND_SAFE_STATE
