@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 import pytest
+from graph_support import needs_install
 from test_bridge_session import Out, answer, bridge_for, short_text
 
 from pneumatic_arc.experiment import scenario
@@ -17,6 +18,7 @@ from pneumatic_arc.rig.bridge.session import Bridge
 from pneumatic_arc.rig.link import protocol as p
 from pneumatic_arc.rig.link.limits import VALVE_CLOSED_CENTRE_V as CENTRE
 
+ROOT = Path(__file__).resolve().parents[1]
 UPPER_M = 0.08
 """The short scenario's upper software end position in these tests (it travels 0.1 m from 0)."""
 
@@ -134,7 +136,7 @@ def drive_simulated_rig(sc: scenario.Scenario, guard: str, out_until_s: float) -
 
 def test_on_the_simulated_rig_the_guard_stops_the_push_out_and_the_controller_brings_the_carriage_back(
         tmp_path: Path) -> None:
-    text = (Path(__file__).resolve().parents[1] / 'config' / 'scenarios' / 'motion_sine.yaml').read_text()
+    text = (ROOT / 'config' / 'scenarios' / 'motion_sine.yaml').read_text()
     path = tmp_path / 'guarded.yaml'
     path.write_text(text.replace('duration: 10.0', 'duration: 1.5').replace('max_position_m: 0.49',
                                                                           'max_position_m: 0.2'))
@@ -156,3 +158,66 @@ def test_on_the_simulated_rig_the_guard_stops_the_push_out_and_the_controller_br
     assert x_guarded[-1] < 0.2 - 0.02 and bridge.stats()['end_position_episodes'] >= 1
 
 
+
+
+GUARDED_MOVE = """motion:
+  type: points
+  start_s: 0.5
+  jerk_m_per_s3: 100.0
+  moves:
+    - {target_m: 0.25, speed_m_per_s: 0.5, acceleration_m_per_s2: 5.0, dwell_s: 1.0}
+  min_position_m: 0.01
+  max_position_m: 0.250001
+"""
+"""One move of motion_points, to an upper end position 1 um past its target: PID overshoots it by about a mm."""
+
+
+@needs_install
+@pytest.mark.slow
+def test_a_session_whose_carriage_overshoots_an_end_and_charges_chamber_a_past_its_limit_is_guarded(
+        tmp_path: Path) -> None:
+    """Lockstep, motion_pid from 0.05 to 0.25 m with chamber A's limit at 420 kPa (it charges to 497 kPa at the
+    move's start, unguarded): the session equals the unguarded in-process run up to the first guarded period, and
+    from there the guards' bits, counts and applied voltages say what they did."""
+    import numpy as np
+
+    from pneumatic_arc.bag import reader as bag_reader
+    from pneumatic_arc.experiment import runner, session
+
+    text = (ROOT / 'config' / 'scenarios' / 'motion_points.yaml').read_text()
+    path = tmp_path / 'guarded.yaml'
+    path.write_text(text[:text.index('motion:')].replace('duration: 8.0', 'duration: 2.5') + GUARDED_MOVE
+                    + text[text.index('metrics:'):])
+    sc = scenario.load(path)
+    limit = 4.2e5
+    result = session.run_session(sc, 'arc', tmp_path / 'bag', motion='motion_pid', compose=True, quiet=True,
+                                 plant_overrides={'max_pressure_a_pa': f'{limit}'})
+    assert result.exit_status == 0
+    data = bag_reader.read(result.bag).data
+    free = runner.run(sc, 'arc', motion='motion_pid').data  # the loop without the bridge's guards
+    status = data['rig_status'].astype(int)
+    guarded = p.STATUS_END_POSITION | p.STATUS_INTERLOCK_A | p.STATUS_VENTING_A | p.STATUS_INTERLOCK | p.STATUS_VENTING
+    first = int(np.argmax(status & guarded > 0))  # sample k carries what the guards did to the answer of k - 1
+    assert first > 0
+    for key in ('x_measured_m', 'p_a_measured_pa', 'p_b_measured_pa', 'u_a_v', 'u_b_v'):
+        np.testing.assert_array_equal(data[key][:first], free[key][:first], err_msg=key)
+    assert data['p_a_true_pa'][first] != free['p_a_true_pa'][first]
+    # chamber A: vented at 0 V whenever the bit says so, its peak below the unguarded one
+    venting = status & p.STATUS_VENTING_A > 0
+    held_a = status & p.STATUS_INTERLOCK_A > 0
+    assert venting.any() and np.all(data['u_a_applied_v'][venting] == 0.0)
+    assert np.all(data['u_a_applied_v'][held_a] == 5.0)
+    assert result.stats['overpressure_periods_a'] == int(np.sum(venting | held_a))
+    assert result.stats['overpressure_periods'] == 0  # chamber B's names stay chamber B's
+    peak, free_peak = float(np.nanmax(data['p_a_true_pa'])), float(np.max(free['p_a_true_pa']))
+    # the carriage: past the end, no valve pushes it further out (valve A at most, valve B at least the centre)
+    past = status & p.STATUS_END_POSITION > 0
+    assert past.any() and np.all(data['u_a_applied_v'][past] <= 5.0) and np.all(data['u_b_applied_v'][past] >= 5.0)
+    assert abs(result.stats['end_position_periods'] - int(np.sum(past))) <= 1  # the last answer shows in no sample
+    print(f'guarded session: chamber A {int(venting.sum())} periods venting, {int(held_a.sum())} held, true peak '
+          f'{peak / 1e3:.1f} kPa (limit {limit / 1e3:.0f}, unguarded {free_peak / 1e3:.1f}); {int(past.sum())} periods '
+          f'past the end, true x max {np.nanmax(data["x_true_m"]) * 1e3:.2f} mm (unguarded '
+          f'{np.max(free["x_true_m"]) * 1e3:.2f}), final error {abs(data["x_measured_m"][-1] - 0.25) * 1e6:.0f} um')
+    assert peak < free_peak
+    # and the controller brings the carriage back: it ends at its target
+    assert abs(float(data['x_measured_m'][-1]) - 0.25) < 1e-3
