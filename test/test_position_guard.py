@@ -81,5 +81,5 @@ def test_the_end_positions_are_the_scenarios_or_with_stroke_the_stroke_less_the_
                          initial_position_m=0.1) == (0.005, 0.3)
     assert end_positions('off', 0.005, both, stroke_m=0.5, initial_position_m=0.15) == (-math.inf, math.inf)
     assert not PositionGuard(-math.inf, math.inf, bit=BIT).armed
-    with pytest.raises(ParameterError, match=r'position_guard stroke .* starts at 0 m: lower stroke_margin_m'):
+    with pytest.raises(ParameterError, match=r'position_guard stroke .* starts at 0 m: start it inside them'):
         end_positions('stroke', 0.005, none, stroke_m=0.5, initial_position_m=0.0)

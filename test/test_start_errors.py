@@ -41,6 +41,10 @@ BAD = [
     ('plant_node', ['max_pressure_b_pa:=2000000.0'], 'max_pressure_b_pa = 2e+06 Pa is at or above what the pressure '
                                                      'sensor can read'),
     ('plant_node', ['overpressure_margin_pa:=900000.0'], 'overpressure_margin_pa = 900000 Pa must be below'),
+    ('plant_node', ['max_pressure_a_pa:=2000000.0'], 'max_pressure_a_pa = 2e+06 Pa is at or above what the pressure '
+                                                    'sensor can read'),
+    ('plant_node', ['position_guard:=soft'], "position_guard must be 'scenario', 'stroke' or 'off', not 'soft'"),
+    ('plant_node', ['position_guard:=stroke'], 'position_guard stroke keeps the carriage within 0.005 .. 0.495 m '),
     ('plant_node', ['mode:=fast'], "mode must be 'lockstep' or 'realtime', not 'fast'"),
     ('plant_node', ['backend:=can'], "backend must be 'sim' or 'udp', not 'can'"),
     ('plant_node', ['sensor_qos:=fast'], "sensor_qos must be 'reliable' or 'best_effort'"),

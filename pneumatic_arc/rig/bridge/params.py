@@ -87,7 +87,7 @@ class BridgeParams:
                        f'{name} = {getattr(self, name):g} Pa.')
                 raise ParameterError(msg)
         if self.position_guard not in POSITION_GUARDS:
-            msg = (f"plant_node: position_guard must be {', '.join(POSITION_GUARDS)}, not {self.position_guard!r}.")
+            msg = f"plant_node: position_guard must be 'scenario', 'stroke' or 'off', not {self.position_guard!r}."
             raise ParameterError(msg)
 
     def check_against(self, *, period_s: float, control_rate_hz: float, ambient_pa: float,

@@ -86,7 +86,7 @@ def end_positions(guard: str, stroke_margin_m: float, motion_spec: Mapping[str, 
     if not lower <= initial_position_m <= upper:
         msg = (f'plant_node: position_guard {guard} keeps the carriage within {lower:g} .. {upper:g} m '
                f'(stroke_margin_m = {stroke_margin_m:g} m inside the stroke where the scenario sets no end), but it '
-               f"starts at {initial_position_m:g} m: lower stroke_margin_m or set the motion section's "
-               'min_position_m / max_position_m.')
+               f"starts at {initial_position_m:g} m: start it inside them, or set the ends in the motion section "
+               '(min_position_m, max_position_m).')
         raise ParameterError(msg)
     return lower, upper

@@ -28,7 +28,7 @@ stale command is already far beyond what a pressure loop survives."""
 
 def pressure_limit(default: float, doc: str) -> Any:
     """A field for an over-pressure limit [Pa abs], finite and within :data:`PRESSURE_LIMIT_MIN_PA`..
-    :data:`PRESSURE_LIMIT_MAX_PA`: the bridge's ``max_pressure_b_pa`` and the reference target's
+    :data:`PRESSURE_LIMIT_MAX_PA`: the bridge's ``max_pressure_a_pa``, ``max_pressure_b_pa`` and the reference target's
     ``max_pressure_pa`` follow this one rule."""
     return param(default, unit='Pa abs', lo=PRESSURE_LIMIT_MIN_PA, hi=PRESSURE_LIMIT_MAX_PA, doc=doc)
 
