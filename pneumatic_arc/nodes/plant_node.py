@@ -3,7 +3,7 @@
 ``backend:=sim`` (default) is the simulator in this process; ``backend:=udp`` an I/O target at
 ``rig_address`` speaking docs/rig_protocol.md (``pneumatic-arc rig-target`` or a real rig); any other
 name a backend installed as a plug-in (docs/rig_backends.md). The session's decisions (command
-pairs, the interlock, the counts, the safe state, the end) are the Bridge's, ROS-free; this node
+pairs, the guards, the counts, the safe state, the end) are the Bridge's, ROS-free; this node
 turns them into messages: it takes the valve commands, publishes what the bridge hands it, keeps
 the lifecycle, /diagnostics and the statistics file.
 

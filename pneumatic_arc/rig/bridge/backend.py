@@ -1,7 +1,7 @@
 """What a rig backend does for the bridge node: I/O only.
 
 The bridge (``plant_node``) keeps what is the same for every rig: topics, timing statistics,
-the safe state on stale commands, the over-pressure interlock, /diagnostics. A backend only
+the safe state on stale commands, the guards (over-pressure, end positions), /diagnostics. A backend only
 
 - ``open``: reaches the rig and agrees the period and the watchdog (configure);
 - ``start``: lets the rig sample (activate);

@@ -62,19 +62,16 @@ class Guards:
                 self.log('warning', f'the carriage at {x:.6g} m is past the {"upper" if side > 0 else "lower"} end '
                                     f'position {end:g} m: commands driving it further out are held at the closed '
                                     'centre')
-        began_any = False
-        for lock, measured in ((self.a, p_a), (self.b, p_b)):
-            command, lock_bits, began = lock.apply(measured, u_a if lock is self.a else u_b)
-            bits |= lock_bits
-            if lock is self.a:
-                u_a = command
-            else:
-                u_b = command
-            if began:
-                began_any = True
-                self.log('error', f'chamber {lock.chamber} at {measured:.0f} Pa, above '
-                                  f'max_pressure_{lock.chamber.lower()}_pa: venting')
-        return u_a, u_b, bits, began_any
+        u_a, bits_a, began_a = self._interlock(self.a, p_a, u_a)
+        u_b, bits_b, began_b = self._interlock(self.b, p_b, u_b)
+        return u_a, u_b, bits | bits_a | bits_b, began_a or began_b
+
+    def _interlock(self, lock: Interlock, measured_pa: float, command_v: float) -> tuple[float, int, bool]:
+        command_v, bits, began = lock.apply(measured_pa, command_v)
+        if began:
+            self.log('error', f'chamber {lock.chamber} at {measured_pa:.0f} Pa, above '
+                              f'max_pressure_{lock.chamber.lower()}_pa: venting')
+        return command_v, bits, began
 
     def health(self) -> tuple[int, str] | None:
         """An ERROR while a chamber vents or when it vented since the last report; a WARN while the carriage is
