@@ -92,6 +92,24 @@ def test_past_the_upper_end_position_the_outward_halves_are_held_and_the_way_bac
     assert (stats['end_position_episodes'], stats['end_position_periods']) == (1, 3)
 
 
+def test_in_real_time_the_guards_act_on_the_pair_and_the_safe_state_passes_the_position_guard(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    sc = short_scenario(tmp_path, f'\n  min_position_m: 0.0\n  max_position_m: {UPPER_M}')
+    bridge, _, backend = bridge_for(sc, mode='realtime')
+    now = [100.0]
+    monkeypatch.setattr('time.monotonic', lambda: now[0])
+    limit = BridgeParams().max_pressure_a_pa
+    backend.give(0, position_m=UPPER_M + 1e-3, pressure_a_pa=limit + 1e4)
+    bridge.pump()
+    answer(bridge, 0, 8.0, 2.0)  # past the upper end and chamber A over its limit: A vents, B held at the centre
+    assert backend.written[-1] == (0, 0.0, CENTRE, False)
+    now[0] += BridgeParams().command_timeout_s + 0.001  # stale: the safe state, which drives nothing
+    backend.give(1, position_m=UPPER_M + 1e-3)
+    bridge.pump()
+    assert backend.written[-1] == (1, CENTRE, CENTRE, True)
+    assert bridge.stats()['end_position_periods'] == 1
+
+
 def test_a_scenario_that_sets_no_end_positions_leaves_an_open_loop_on_its_end_stop_alone(tmp_path: Path) -> None:
     """The reference scenarios' open loop rests on chamber A's end stop (measured a few um below 0), chamber B
     charging: with the default position_guard the bridge passes that as it is."""
