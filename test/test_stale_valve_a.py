@@ -15,6 +15,8 @@ from pneumatic_arc.rig.bridge.params import BridgeParams
 
 CHARGE_A_V, CHARGE_B_V = 7.0, 6.0
 """Both valves charging their chambers (5 V is the closed centre)."""
+STALL_AT = 150
+"""Valve A's controller answers the samples before this one, then stalls (chamber A still far below supply)."""
 
 
 @needs_install
@@ -34,7 +36,7 @@ def test_valve_a_stalled_while_valve_b_answers_puts_both_valves_safe_within_the_
     with node_and_client('plant_node', args, 'test_controllers') as (proc, node):
         pub_a = node.create_publisher(ValveCommand, 'valve_a/command', COMMAND_QOS)
         pub_b = node.create_publisher(ValveCommand, 'valve_b/command', COMMAND_QOS)
-        state = {'answered_a': 0, 'last_a': -1, 'stalled': False}
+        state = {'last_a': -1, 'stalled': False}
         samples: dict[int, tuple[int, float, float]] = {}
         truth: dict[int, tuple[float, float]] = {}
 
@@ -42,9 +44,9 @@ def test_valve_a_stalled_while_valve_b_answers_puts_both_valves_safe_within_the_
             k = msg.header.stamp.sec * 1000 + msg.header.stamp.nanosec // 1_000_000
             samples[k] = (msg.status, msg.valve_a_applied_v, msg.valve_b_applied_v)
             pub_b.publish(ValveCommand(header=msg.header, voltage_v=CHARGE_B_V))  # valve B's controller answers on
+            state['stalled'] = state['stalled'] or k >= STALL_AT
             if not state['stalled']:
                 pub_a.publish(ValveCommand(header=msg.header, voltage_v=CHARGE_A_V))
-                state['answered_a'] += 1
                 state['last_a'] = k
 
         def on_truth(msg: RigTruth) -> None:
@@ -55,9 +57,7 @@ def test_valve_a_stalled_while_valve_b_answers_puts_both_valves_safe_within_the_
         node.create_subscription(RigSample, 'rig/sample', on_sample, BEST_EFFORT_SENSOR_QOS)
         node.create_subscription(RigTruth, 'rig/truth', on_truth, BEST_EFFORT_SENSOR_QOS)
         end = time.monotonic() + 60.0
-        while state['answered_a'] < 100 and time.monotonic() < end:
-            rclpy.spin_once(node, timeout_sec=0.01)
-        state['stalled'] = True  # valve A's controller stalls; valve B's keeps answering every sample
+        # valve A's controller stalls at STALL_AT; valve B's keeps answering every sample
         while proc.poll() is None and time.monotonic() < end:
             rclpy.spin_once(node, timeout_sec=0.05)
         assert proc.poll() == 0

@@ -59,9 +59,9 @@ BAD = [
                    'plant_node')],
     ('composed_session', ['k_p_per_s:=-5.0'], 'error: arc_node: parameter k_p_per_s = -5.0'),
     # a name the node does not declare: refused with the nearest it does, not run on the default
-    ('plant_node', ['max_pressure_b:=300000.0'], 'max_pressure_b (nearest: max_pressure_b_pa) is not a parameter of '
-                                                 'plant_node; correct the name or leave it out (or start with -p '
-                                                 'ignore_undeclared_parameters:=true'),
+    ('plant_node', ['max_pressure_b:=300000.0'], 'max_pressure_b (nearest: max_pressure_b_pa, max_pressure_a_pa) is '
+                                                 'not a parameter of plant_node; correct the name or leave it out (or '
+                                                 'start with -p ignore_undeclared_parameters:=true'),
     ('plant_node', ['safe_voltage:=4.0'], 'safe_voltage (nearest: safe_voltage_v, safe_voltage_off_centre)'),
     ('arc_node', ['k_p_per_sec:=5.0'],
      'k_p_per_sec (nearest: k_p_per_s, k_s1_pa_per_s) is not a parameter of arc_node'),
