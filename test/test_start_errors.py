@@ -41,6 +41,10 @@ BAD = [
     ('plant_node', ['max_pressure_b_pa:=2000000.0'], 'max_pressure_b_pa = 2e+06 Pa is at or above what the pressure '
                                                      'sensor can read'),
     ('plant_node', ['overpressure_margin_pa:=900000.0'], 'overpressure_margin_pa = 900000 Pa must be below'),
+    ('plant_node', ['max_pressure_a_pa:=2000000.0'], 'max_pressure_a_pa = 2e+06 Pa is at or above what the pressure '
+                                                    'sensor can read'),
+    ('plant_node', ['position_guard:=soft'], "position_guard must be 'scenario', 'stroke' or 'off', not 'soft'"),
+    ('plant_node', ['position_guard:=stroke'], 'position_guard stroke keeps the carriage within 0.005 .. 0.495 m '),
     ('plant_node', ['mode:=fast'], "mode must be 'lockstep' or 'realtime', not 'fast'"),
     ('plant_node', ['backend:=can'], "backend must be 'sim' or 'udp', not 'can'"),
     ('plant_node', ['sensor_qos:=fast'], "sensor_qos must be 'reliable' or 'best_effort'"),
@@ -55,9 +59,9 @@ BAD = [
                    'plant_node')],
     ('composed_session', ['k_p_per_s:=-5.0'], 'error: arc_node: parameter k_p_per_s = -5.0'),
     # a name the node does not declare: refused with the nearest it does, not run on the default
-    ('plant_node', ['max_pressure_b:=300000.0'], 'max_pressure_b (nearest: max_pressure_b_pa) is not a parameter of '
-                                                 'plant_node; correct the name or leave it out (or start with -p '
-                                                 'ignore_undeclared_parameters:=true'),
+    ('plant_node', ['max_pressure_b:=300000.0'], 'max_pressure_b (nearest: max_pressure_b_pa, max_pressure_a_pa) is '
+                                                 'not a parameter of plant_node; correct the name or leave it out (or '
+                                                 'start with -p ignore_undeclared_parameters:=true'),
     ('plant_node', ['safe_voltage:=4.0'], 'safe_voltage (nearest: safe_voltage_v, safe_voltage_off_centre)'),
     ('arc_node', ['k_p_per_sec:=5.0'],
      'k_p_per_sec (nearest: k_p_per_s, k_s1_pa_per_s) is not a parameter of arc_node'),
