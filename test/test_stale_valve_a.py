@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 import strict
 from graph_support import needs_install, node_and_client, short_file
 
@@ -20,6 +21,7 @@ STALL_AT = 150
 
 
 @needs_install
+@pytest.mark.serial
 def test_valve_a_stalled_while_valve_b_answers_puts_both_valves_safe_within_the_watchdog(tmp_path: Path) -> None:
     import rclpy
     from pneumatic_arc_msgs.msg import RigSample, RigTruth, ValveCommand
