@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import subprocess
+import sys
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +21,7 @@ from pneumatic_arc.control import motion_arc, motion_pid, stiffness
 from pneumatic_arc.control import period_inputs as pi
 from pneumatic_arc.control.area_map import AreaMap
 from pneumatic_arc.control.chamber_model import ChamberModel
+from pneumatic_arc.estimation import products
 from pneumatic_arc.estimation.carriage_kalman import CarriageKalman, model_matrices
 from pneumatic_arc.experiment import config, runner, scenario
 
@@ -46,6 +51,48 @@ def test_the_carriage_filter_equals_filterpy() -> None:
     before = ours.state[:3].copy()
     ours.update(math.nan, 0.0)
     np.testing.assert_allclose(ours.state[:3], model_matrices(t, sj, sx, sv)[0] @ before, rtol=1e-12)
+
+
+ALLOCATIONS_PER_UPDATE = """
+from numba import njit
+from numba.core.runtime import rtsys
+from pneumatic_arc.estimation import carriage_kalman as ck
+
+@njit
+def run(s, c, n):
+    for k in range(n):
+        ck.update_carriage(s, c, 0.15 + 1e-6 * k, 0.01 if k % 7 else float('nan'))
+
+s, c = ck.initial_state(0.15, 0.0), ck.constants(1e-3, 5e-6, 1e-3, 200.0)
+run(s, c, 0)  # compiled, and numba's runtime started
+counts = [rtsys.get_allocation_stats().alloc]
+for n in (1, 1001):  # the call's own (its arguments') allocations are in both
+    run(s, c, n)
+    counts.append(rtsys.get_allocation_stats().alloc)
+print((counts[2] - counts[1]) - (counts[1] - counts[0]))
+"""
+
+
+def test_the_carriage_filter_allocates_nothing_per_update() -> None:
+    """Heap allocations counted by numba's runtime (NUMBA_NRT_STATS) over 1000 compiled updates, skipped
+    readings among them: none (the matrices are tuples)."""
+    env = {**os.environ, 'NUMBA_NRT_STATS': '1', 'PYTHONPATH': f'{ROOT}{os.pathsep}{os.environ.get("PYTHONPATH", "")}'}
+    done = subprocess.run([sys.executable, '-c', ALLOCATIONS_PER_UPDATE], capture_output=True, text=True, env=env,
+                          timeout=300, check=True)
+    assert int(done.stdout.split()[-1]) == 0
+
+
+def test_fma_rounds_once() -> None:
+    """products.fma(a, b, c) is a b + c exactly, rounded once (Fraction arithmetic), where the product
+    and the sum rounded apart differ from it."""
+    rng = np.random.default_rng(5)
+    differs = 0
+    for _ in range(2000):
+        a, b, c = (float(v) for v in rng.standard_normal(3) * 10.0 ** rng.integers(-8, 8, 3))
+        exact = float(Fraction(a) * Fraction(b) + Fraction(c))
+        assert products.fma(a, b, c) == exact
+        differs += a * b + c != exact
+    assert differs > 100
 
 
 def test_the_stiffness_of_the_pressure_worked_out_is_the_one_asked_for() -> None:

@@ -25,6 +25,8 @@ import math
 import numpy as np
 from numba import njit
 
+from pneumatic_arc.estimation import products
+
 # slots of the filter's state vector: the estimate, the covariance (row-major 3x3), the innovations
 S_X, S_V, S_A = 0, 1, 2
 S_P = 3
@@ -63,37 +65,48 @@ def model_matrices(period_s: float, jerk_noise_m_per_s3: float, position_noise_m
 
 @njit(cache=True, error_model='numpy')
 def update_carriage(s: np.ndarray, c: np.ndarray, position_m: float, velocity_m_per_s: float) -> None:
-    """One step of the filter (module docstring) on the state vector ``s`` in place."""
+    """One step of the filter (module docstring) on the state vector ``s`` in place. The matrices are
+    tuples and their products :mod:`~pneumatic_arc.estimation.products`' (nothing is allocated)."""
     t, q = c[C_T], c[C_Q]
-    a = np.array([[1.0, t, 0.5 * t * t], [0.0, 1.0, t], [0.0, 0.0, 1.0]])
-    b = np.array([t * t * t / 6.0, 0.5 * t * t, t])
-    p = s[S_P:S_P + 9].reshape(3, 3)
+    a = ((1.0, t, 0.5 * t * t), (0.0, 1.0, t), (0.0, 0.0, 1.0))
+    b = (t * t * t / 6.0, 0.5 * t * t, t)
+    p = ((s[S_P], s[S_P + 1], s[S_P + 2]), (s[S_P + 3], s[S_P + 4], s[S_P + 5]), (s[S_P + 6], s[S_P + 7], s[S_P + 8]))
     # x(k|k-1) = A x(k-1); P(k|k-1) = A P A^T + B Q B^T
-    xp = a @ s[S_X:S_A + 1]
-    pp = a @ p @ a.T + q * np.outer(b, b)
+    xp = products.mat_vec(a, (s[S_X], s[S_V], s[S_A]))
+    apa = products.mat_mat(products.mat_mat(a, p), products.transpose(a))
+    pp = ((apa[0][0] + q * (b[0] * b[0]), apa[0][1] + q * (b[0] * b[1]), apa[0][2] + q * (b[0] * b[2])),
+          (apa[1][0] + q * (b[1] * b[0]), apa[1][1] + q * (b[1] * b[1]), apa[1][2] + q * (b[1] * b[2])),
+          (apa[2][0] + q * (b[2] * b[0]), apa[2][1] + q * (b[2] * b[1]), apa[2][2] + q * (b[2] * b[2])))
     if not (math.isfinite(position_m) and math.isfinite(velocity_m_per_s)):
-        s[S_X:S_A + 1] = xp
-        s[S_P:S_P + 9] = pp.ravel()
+        s[S_X], s[S_V], s[S_A] = xp
+        _store_covariance(s, pp)
         s[S_INNOVATION_X] = s[S_INNOVATION_V] = 0.0
         s[S_REJECTED] = 1.0
         return
     # S = C P C^T + R, with C picking x and x'
-    s00, s01, s11 = pp[0, 0] + c[C_RX], pp[0, 1], pp[1, 1] + c[C_RV]
+    s00, s01, s11 = pp[0][0] + c[C_RX], pp[0][1], pp[1][1] + c[C_RV]
     det = s00 * s11 - s01 * s01
     i00, i01, i11 = s11 / det, -s01 / det, s00 / det
     # K = P C^T S^-1 (3 x 2)
-    k = np.empty((3, 2))
-    for r in range(3):
-        k[r, 0] = pp[r, 0] * i00 + pp[r, 1] * i01
-        k[r, 1] = pp[r, 0] * i01 + pp[r, 1] * i11
+    k0 = (pp[0][0] * i00 + pp[0][1] * i01, pp[1][0] * i00 + pp[1][1] * i01, pp[2][0] * i00 + pp[2][1] * i01)
+    k1 = (pp[0][0] * i01 + pp[0][1] * i11, pp[1][0] * i01 + pp[1][1] * i11, pp[2][0] * i01 + pp[2][1] * i11)
     nu_x, nu_v = position_m - xp[0], velocity_m_per_s - xp[1]
     # x(k) = x(k|k-1) + K (y - C x(k|k-1)); P(k) = (I - K C) P(k|k-1)
-    for r in range(3):
-        s[S_X + r] = xp[r] + k[r, 0] * nu_x + k[r, 1] * nu_v
-    kc = np.zeros((3, 3))
-    kc[:, 0], kc[:, 1] = k[:, 0], k[:, 1]
-    s[S_P:S_P + 9] = ((np.eye(3) - kc) @ pp).ravel()
+    s[S_X] = xp[0] + k0[0] * nu_x + k1[0] * nu_v
+    s[S_V] = xp[1] + k0[1] * nu_x + k1[1] * nu_v
+    s[S_A] = xp[2] + k0[2] * nu_x + k1[2] * nu_v
+    # I - K C entry by entry (0 - k, not -k: an exact zero keeps the sign the subtraction gives it)
+    i_kc = ((1.0 - k0[0], 0.0 - k1[0], 0.0), (0.0 - k0[1], 1.0 - k1[1], 0.0), (0.0 - k0[2], 0.0 - k1[2], 1.0))
+    _store_covariance(s, products.mat_mat(i_kc, pp))
     s[S_INNOVATION_X], s[S_INNOVATION_V], s[S_REJECTED] = nu_x, nu_v, 0.0
+
+
+@njit(cache=True, error_model='numpy', inline='always')
+def _store_covariance(s: np.ndarray, p: products.Matrix) -> None:
+    """P into its nine slots of the state vector, row by row."""
+    s[S_P], s[S_P + 1], s[S_P + 2] = p[0]
+    s[S_P + 3], s[S_P + 4], s[S_P + 5] = p[1]
+    s[S_P + 6], s[S_P + 7], s[S_P + 8] = p[2]
 
 
 class CarriageKalman:
