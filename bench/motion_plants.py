@@ -5,8 +5,10 @@ scaled together by 0.5-1.5, the supply 0.4-0.7 MPa absolute and the valve area s
 the controllers are not told. motion_sine runs on each with both of valve A's closed-loop
 controllers (chamber B on the shipped ARC), and the true position's max |e_x| is compared with the
 motion ARC's on the reference plant: the issue's aims are ARC never unstable, within 3x its
-nominal max, ahead of the comparator on at least 90 % of the plants. A run whose max |e_x|
-exceeds ``UNSTABLE_M`` or turns non-finite counts as unstable.
+nominal max, ahead of the comparator on at least 90 % of the plants. The runs are the sweep's
+(:func:`pneumatic_arc.experiment.sweep.sweep` on these plants, as ``pneumatic-arc sweep
+--controller arc --motion motion_arc motion_pid`` runs its own draw), and so is what counts as
+unstable (``sweep.UNSTABLE_M``, ``sweep.UNSTABLE_PA``, or not finite).
 """
 
 from __future__ import annotations
@@ -17,10 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from pneumatic_arc.experiment import config, engine, runner, scenario, sweep
+from pneumatic_arc.experiment import scenario, sweep
 
 ROOT = Path(__file__).resolve().parents[1]
-UNSTABLE_M = 0.05
 RANGES = {'moving_mass_kg': (0.5, 5.0), 'friction_scale': (0.5, 1.5), 'supply_pressure_pa': (4.0e5, 7.0e5),
           'valve_area_scale': (0.75, 1.25)}
 
@@ -39,18 +40,6 @@ def plants(count: int, seed: int) -> list[dict[str, float]]:
     return drawn
 
 
-def max_error(item: tuple[str, dict[str, float]]) -> float:
-    """The true max |x - x_d| [m] from metrics.start_s of motion_sine on a changed plant (inf: not finite)."""
-    motion, changes = item
-    sc = sweep.on_plant(scenario.load(ROOT / 'config' / 'scenarios' / 'motion_sine.yaml'), changes)
-    try:
-        d = runner.run(sc, 'arc', config=config.load_session('arc', motion), motion=motion).data
-    except (ValueError, FloatingPointError):
-        return math.inf
-    error = np.abs(d['x_true_m'] - d['x_desired_m'])[d['time_s'] >= sc.metrics_start_s]
-    return float(np.max(error)) if np.all(np.isfinite(error)) else math.inf
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--plants', type=int, default=100)
@@ -58,21 +47,26 @@ def main() -> None:
     ap.add_argument('--jobs', type=int, default=2)
     args = ap.parse_args()
     drawn = plants(args.plants, args.seed)
-    nominal = max_error(('motion_arc', {}))
-    with engine.executor(args.jobs) as run:
-        arc = np.array(list(run(max_error, [('motion_arc', d) for d in drawn])))
-        pid = np.array(list(run(max_error, [('motion_pid', d) for d in drawn])))
-    unstable = {k: int(np.sum(~(v <= UNSTABLE_M))) for k, v in (('arc', arc), ('pid', pid))}
-    stable = arc <= UNSTABLE_M
+    sc = scenario.load(ROOT / 'config' / 'scenarios' / 'motion_sine.yaml')
+    motions = sweep.COMPARED['a']
+    outcomes = sweep.sweep(sc, len(drawn), jobs=args.jobs, controllers=('arc',), motions=motions, plants=drawn)
+    (nominal,) = sweep.sweep(sc, 1, jobs=1, controllers=('arc',), motions=motions[:1], plants=[{}])
+    peaks = {m: np.array([o.true_max_x_m if o.stable else math.inf for o in outcomes if o.motion_controller == m])
+             for m in motions}
+    arc, pid = (peaks[m] for m in motions)
+    unstable = {m: int(np.sum(~np.isfinite(peaks[m]))) for m in motions}
+    assert nominal.true_max_x_m is not None
     print(f'motion_sine on {args.plants} plants (seed {args.seed}), true max |e_x|, shipped gains:')
-    print('| figure | motion_arc | motion_pid |')
+    print(f'| figure | {motions[0]} | {motions[1]} |')
     print('|---|---|---|')
-    print(f"| unstable (max \\|e_x\\| > {UNSTABLE_M * 1e3:.0f} mm) | {unstable['arc']} | {unstable['pid']} |")
+    print(f'| unstable (max \\|e_x\\| > {sweep.UNSTABLE_M * 1e3:.0f} mm or max \\|e_p\\| > '
+          f'{sweep.UNSTABLE_PA / 1e3:.0f} kPa) | {unstable[motions[0]]} | {unstable[motions[1]]} |')
     for q in (50, 90):
-        print(f'| max \\|e_x\\| p{q} [mm] | {np.percentile(arc[stable], q) * 1e3:.3f} | '
-              f'{np.percentile(pid[pid <= UNSTABLE_M], q) * 1e3:.3f} |')
+        print(f'| max \\|e_x\\| p{q} [mm] | {np.percentile(arc[np.isfinite(arc)], q) * 1e3:.3f} | '
+              f'{np.percentile(pid[np.isfinite(pid)], q) * 1e3:.3f} |')
     print(f'| max \\|e_x\\| worst [mm] | {np.max(arc) * 1e3:.3f} | {np.max(pid) * 1e3:.3f} |')
-    print(f'| within 3x the nominal {nominal * 1e3:.3f} mm | {int(np.sum(arc <= 3 * nominal))} | - |')
+    print(f'| within 3x the nominal {nominal.true_max_x_m * 1e3:.3f} mm | '
+          f'{int(np.sum(arc <= 3 * nominal.true_max_x_m))} | - |')
     print(f'| ahead (max \\|e_x\\| below the other\'s) | {int(np.sum(arc < pid))} | {int(np.sum(pid < arc))} |')
 
 

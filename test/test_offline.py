@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import subprocess
 import sys
@@ -175,6 +176,48 @@ def test_sweep_reports_every_run_and_flags_none_as_unstable_on_gentle_plants() -
         for key, (lo, hi) in sweep.RANGES.items():
             assert lo <= p[key] <= hi
         assert p['static_friction_n'] >= p['coulomb_friction_n']
+
+
+def test_a_sweep_of_the_motion_controllers_gives_what_simulate_gives_run_by_run(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``sweep --controller arc --motion motion_arc motion_pid`` on two plants of a short motion_sine:
+    each run's true pressure and position errors are those of ``simulate --json`` on a scenario file
+    of that plant, and the statistics and the position comparison are theirs."""
+    from ruamel.yaml import YAML
+
+    from pneumatic_arc.cli.main import main
+
+    yaml = YAML(typ='safe')
+    data = yaml.load((ROOT / 'config' / 'scenarios' / 'motion_sine.yaml').read_text())
+    data['duration'] = 1.6
+    base = tmp_path / 'motion_short.yaml'
+    yaml.dump(data, base)
+    assert main(['sweep', str(base), '--variants', '2', '--jobs', '1', '--seed', '4', '--controller', 'arc',
+                 '--motion', 'motion_arc', 'motion_pid', '--json']) == 0
+    swept = json.loads(capsys.readouterr().out)
+    assert sorted((r['variant'], r['motion_controller']) for r in swept['runs']) == [
+        (0, 'motion_arc'), (0, 'motion_pid'), (1, 'motion_arc'), (1, 'motion_pid')]
+    alone: dict[tuple[int, str], tuple[float, float, float, float]] = {}
+    for run in swept['runs']:
+        path = tmp_path / f"plant_{run['variant']}.yaml"
+        yaml.dump({**data, 'plant': {**data['plant'], **run['plant']}}, path)
+        assert main(['simulate', str(path), '--controller', 'arc', '--motion', run['motion_controller'], '--json']) == 0
+        one = json.loads(capsys.readouterr().out)
+        got = (one['true']['max_abs_error_pa'], one['true']['mean_abs_error_pa'],
+               one['position']['true']['max_abs_error_m'], one['position']['true']['mean_abs_error_m'])
+        assert (run['true_max_pa'], run['true_mean_pa'], run['true_max_x_m'], run['true_mean_x_m']) == got
+        alone[(run['variant'], run['motion_controller'])] = got
+    for motion in ('motion_arc', 'motion_pid'):
+        peaks = [alone[(v, motion)][2] for v in (0, 1)]
+        stats = swept['statistics'][f'arc+{motion}']
+        assert stats['runs'] == 2 and stats['true_max_x_m_worst'] == max(peaks)
+        assert stats['true_max_x_m_median'] == pytest.approx(float(np.median(peaks)), rel=1e-15)
+    (position,) = swept['comparisons']
+    assert (position['quantity'], position['arc'], position['comparator']) == ('position', 'arc+motion_arc',
+                                                                                'arc+motion_pid')
+    ahead = [alone[(v, 'motion_arc')][2] < alone[(v, 'motion_pid')][2] for v in (0, 1)]
+    assert position['arc_ahead_fraction'] == sum(ahead) / 2 and swept['ratio'] == {
+        k: v for k, v in position.items() if k not in ('quantity', 'arc', 'comparator')}
 
 
 def test_unstable_runs_are_counted_not_averaged() -> None:

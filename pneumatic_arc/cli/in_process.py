@@ -8,6 +8,7 @@ import shlex
 import sys
 import time
 from pathlib import Path
+from typing import Any, TextIO
 
 from plant_sim.param_spec import ParameterError
 from pneumatic_arc import __version__, strict_json
@@ -157,58 +158,118 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.plot:
         outputs.figure_file(args.plot, '--plot')
     scenarios = [scenario.load(path) for path in args.scenario]
+    controllers = tuple(dict.fromkeys(args.controller or registry.names('b')))
+    motions = tuple(dict.fromkeys(args.motion or (runner.DEFAULT_MOTION,)))
+    _check_motion_types(scenarios, motions)
     footprint.check_runs(scenarios, 'sweep', copies=_runs_at_once(args))
     names = [sc.name for sc in scenarios]
     if len(set(names)) < len(names):
         raise UserError('sweep: two of the scenarios have the same name; give each reference its own.')
     table = sys.stderr if args.json else sys.stdout  # with --json, stdout is the JSON alone
-    print(f"{', '.join(names)}: ARC and PID on {args.variants} plants drawn from "
-          + ', '.join(f'{k} {lo:g}..{hi:g}' for k, (lo, hi) in sweep.RANGES.items()), flush=True, file=table)
-    runs = 2 * args.variants * len(scenarios)
+    pairs = [(c, m) for m in motions for c in controllers]
+    print(f"{', '.join(names)}: {', '.join(sweep.label(c, m).upper() for c, m in pairs)} on {args.variants} plants "
+          'drawn from ' + ', '.join(f'{k} {lo:g}..{hi:g}' for k, (lo, hi) in sweep.RANGES.items()), flush=True,
+          file=table)
+    runs = len(pairs) * args.variants * len(scenarios)
     bar = Progress(runs, 'sweep', stream=sys.stderr, every=max(1, runs // 10))
     outcomes = sweep.sweep(scenarios, args.variants, seed=args.seed, jobs=args.jobs, cluster=args.cluster,
-                           progress=lambda n: bar.step(n, f'{n}/{runs} runs', {}))
+                           progress=lambda n: bar.step(n, f'{n}/{runs} runs', {}), controllers=controllers,
+                           motions=motions)
     bar.close()
+    position = any(registry.spec(m, 'a').closed_loop_motion for m in motions)
     statistics: dict[str, dict[str, dict[str, float | int]]] = {}
-    ratios: dict[str, dict[str, float]] = {}
+    compared: dict[str, list[dict[str, object]]] = {}
     for sc in scenarios:
         if len(scenarios) > 1:
             print(f'\n{sc.name}', file=table)
-        print(f"{'controller':<11}{'stable':>8}{'unstable':>10}{'max: median':>13}{'p90':>8}{'worst':>8}"
-              f"{'mean: median':>14}{'p90':>8}{'worst':>8}   [kPa, true pressure]", file=table)
-        statistics[sc.name] = {}
-        for kind in registry.names('b'):
-            st = sweep.statistics(outcomes, kind, sc.name)
-            statistics[sc.name][kind] = st
-            cells = [f"{st.get(f'true_{m}_pa_{q}', float('nan')) / 1e3:8.2f}" for m in ('max', 'mean')
-                     for q in ('median', 'p90', 'worst')]
-            print(f"{kind.upper():<11}{st['runs'] - st['unstable']:>8}{st['unstable']:>10}{cells[0]:>13}{cells[1]}"
-                  f"{cells[2]}{cells[3]:>14}{cells[4]}{cells[5]}", file=table)
-        r = sweep.ratio_summary(sweep.peak_ratios(outcomes, sc.name))
-        ratios[sc.name] = r
-        print(f"ARC ahead of PID on the true peak error in {round(r['arc_ahead_fraction'] * args.variants)} of "
-              f"{args.variants} plants; ARC/PID peak ratio median {r['arc_over_pid_peak_median']:.2f}, "
-              f"p90 {r['arc_over_pid_peak_p90']:.2f}", file=table)
+        statistics[sc.name] = {sweep.label(c, m): sweep.statistics(outcomes, c, sc.name, m) for c, m in pairs}
+        _print_sweep_table(statistics[sc.name], position, table)
+        compared[sc.name] = []
+        for quantity, ahead, behind, _ in sweep.comparisons(controllers, motions):
+            r = sweep.ratio_summary(sweep.pair_ratios(outcomes, sc.name, quantity, ahead, behind))
+            compared[sc.name].append({'quantity': quantity, 'arc': ahead, 'comparator': behind, **r})
+            print(f"{ahead.upper()} ahead of {behind.upper()} on the true peak {quantity} error in "
+                  f"{round(r['arc_ahead_fraction'] * args.variants)} of {args.variants} plants; peak ratio median "
+                  f"{r['arc_over_pid_peak_median']:.2f}, p90 {r['arc_over_pid_peak_p90']:.2f}", file=table)
     for o in outcomes:
         if not o.stable:
-            print(f'unstable: {o.scenario}, variant {o.variant}, {o.controller.upper()}, true max '
-                  f'{o.true_max_pa / 1e3:.1f} kPa, ' + ', '.join(f'{k}={v:.4g}' for k, v in o.plant.items()),
+            x = f', true max |e_x| {o.true_max_x_m * 1e3:.1f} mm' if o.true_max_x_m is not None else ''
+            print(f'unstable: {o.scenario}, variant {o.variant}, {o.label.upper()}, true max '
+                  f'{o.true_max_pa / 1e3:.1f} kPa{x}, ' + ', '.join(f'{k}={v:.4g}' for k, v in o.plant.items()),
                   file=table)
     if args.plot:
-        from pneumatic_arc.evaluation.figures import sweep_histogram, sweep_ratio_figure
-        if len(scenarios) == 1:
-            sweep_histogram(outcomes, Path(args.plot), names[0])
-        else:
-            sweep_ratio_figure({n: sweep.peak_ratios(outcomes, n) for n in names}, Path(args.plot), args.variants)
+        _sweep_plot(outcomes, Path(args.plot), names, controllers, motions, args.variants)
         print(f'figure written to {args.plot}', file=table)
     if args.json:
-        head: dict[str, object] = ({'scenario': names[0], 'variants': args.variants, 'seed': args.seed,
-                                    'statistics': statistics[names[0]], 'ratio': ratios[names[0]]}
-                                   if len(scenarios) == 1 else
-                                   {'scenarios': names, 'variants': args.variants, 'seed': args.seed,
-                                    'statistics': statistics, 'ratio': ratios})
-        print(strict_json.dumps({**head, 'runs': [dataclasses.asdict(o) for o in outcomes]}, indent=2))
+        print(strict_json.dumps(_sweep_json(args, names, (controllers, motions), statistics, compared, outcomes),
+                                indent=2))
     return 0
+
+
+def _check_motion_types(scenarios: list[scenario.Scenario], motions: tuple[str, ...]) -> None:
+    """A closed-loop motion controller tracks a position: a scenario whose motion is a table of valve A
+    voltages is refused before any run starts (as ``simulate`` refuses it)."""
+    closed = [m for m in motions if registry.spec(m, 'a').closed_loop_motion]
+    for sc in scenarios:
+        if closed and sc.motion_spec['type'] == 'csv':
+            raise UserError(f"{sc.path}: motion type csv is a table of valve A voltages, which only the open loop "
+                            f"plays; --motion {closed[0]} tracks a position (motion type points, sine, position_csv, "
+                            'back_and_forth or none).')
+
+
+def _print_sweep_table(stats: dict[str, dict[str, float | int]], position: bool, table: TextIO) -> None:
+    """One row a pair of controllers: stable and unstable runs, the true pressure's (and position's) errors."""
+    head = (f"{'controllers':<22}{'stable':>8}{'unstable':>10}{'max: median':>13}{'p90':>8}{'worst':>8}"
+            f"{'mean: median':>14}{'p90':>8}{'worst':>8}   [kPa, true pressure]")
+    if position:
+        head += f"{'x max: median':>17}{'p90':>8}{'worst':>8}{'x mean: median':>16}{'p90':>8}{'worst':>8}   [mm]"
+    print(head, file=table)
+    for name, st in stats.items():
+        cells = [f"{st.get(f'true_{m}_pa_{q}', float('nan')) / 1e3:8.2f}" for m in ('max', 'mean')
+                 for q in ('median', 'p90', 'worst')]
+        row = (f"{name.upper():<22}{st['runs'] - st['unstable']:>8}{st['unstable']:>10}{cells[0]:>13}{cells[1]}"
+               f"{cells[2]}{cells[3]:>14}{cells[4]}{cells[5]}")
+        if position:
+            x = [f"{st.get(f'true_{m}_x_m_{q}', float('nan')) * 1e3:8.3f}" for m in ('max', 'mean')
+                 for q in ('median', 'p90', 'worst')]
+            row += f'   {x[0]:>17}{x[1]}{x[2]}{x[3]:>16}{x[4]}{x[5]}'
+        print(row, file=table)
+
+
+def _sweep_plot(outcomes: list[Any], path: Path, names: list[str], controllers: tuple[str, ...],
+                motions: tuple[str, ...], variants: int) -> None:
+    """One reference: histograms of every pair's errors; a family: the first comparison's ratios per reference."""
+    from pneumatic_arc.evaluation.figures import sweep_histogram, sweep_ratio_figure
+    from pneumatic_arc.experiment import sweep
+
+    if len(names) == 1:
+        sweep_histogram(outcomes, path, names[0])
+        return
+    found = sweep.comparisons(controllers, motions)
+    if not found:
+        raise UserError('sweep --plot of a family compares ARC with its comparator: run both of one valve.')
+    quantity, ahead, behind, _ = found[0]
+    sweep_ratio_figure({n: sweep.pair_ratios(outcomes, n, quantity, ahead, behind) for n in names}, path, variants,
+                       f'{ahead.upper()} / {behind.upper()} true peak {quantity} error')
+
+
+def _sweep_json(args: argparse.Namespace, names: list[str], pairs: tuple[tuple[str, ...], tuple[str, ...]],
+                statistics: dict[str, Any],
+                compared: dict[str, list[dict[str, object]]], outcomes: list[Any]) -> dict[str, object]:
+    """``sweep --json``: the statistics a pair, the comparisons (``ratio``: the one comparison, where
+    there is exactly one), every run."""
+    def one(items: list[dict[str, object]]) -> dict[str, object] | None:
+        return {k: v for k, v in items[0].items() if k not in ('quantity', 'arc', 'comparator')} \
+            if len(items) == 1 else None
+    where = {'controllers': list(pairs[0]), 'motions': list(pairs[1])}
+    if len(names) == 1:
+        head: dict[str, object] = {'scenario': names[0], 'variants': args.variants, 'seed': args.seed, **where,
+                                   'statistics': statistics[names[0]], 'ratio': one(compared[names[0]]),
+                                   'comparisons': compared[names[0]]}
+    else:
+        head = {'scenarios': names, 'variants': args.variants, 'seed': args.seed, **where, 'statistics': statistics,
+                'ratio': {n: one(compared[n]) for n in names}, 'comparisons': compared}
+    return {**head, 'runs': [dataclasses.asdict(o) for o in outcomes]}
 
 
 def _check_where(args: argparse.Namespace) -> None:

@@ -13,6 +13,8 @@ from pneumatic_arc.cli.graph import cmd_bag_repair, cmd_evaluate, cmd_experiment
 from pneumatic_arc.cli.identify import cmd_identify, cmd_identify_thermal
 from pneumatic_arc.cli.in_process import cmd_demo, cmd_simulate, cmd_sweep, cmd_tune
 from pneumatic_arc.cli.rig import add_rig_commands
+from pneumatic_arc.control import registry
+from pneumatic_arc.experiment import runner
 
 CLUSTER_HELP = ('run on Dask instead of --jobs: local:N starts N worker processes here; tcp://HOST:PORT '
                 'uses a running `dask scheduler` whose workers were started from this project (same results)')
@@ -147,14 +149,21 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument('--out', help='directory for the replayed series (CSV)')
     rep.set_defaults(func=cmd_replay)
 
-    sw = sub.add_parser('sweep', help='ARC and PID over many plants drawn around the scenario\'s')
+    sw = sub.add_parser('sweep', help='controllers over many plants drawn around the scenario\'s (ARC and PID by '
+                                      'default)')
     sw.add_argument('scenario', nargs='+',
                     help='scenario YAML file(s): several are a family of references run on the same drawn plants')
+    sw.add_argument('--controller', nargs='+', choices=registry.names('b'),
+                    metavar='NAME', help="valve B's controller(s), each run with every --motion (default: all "
+                                         'of them)')
+    sw.add_argument('--motion', nargs='+', choices=registry.names('a'),
+                    metavar='NAME', help="valve A's controller(s), the carriage's motion: a closed-loop one adds "
+                                         f'the true position errors (default: {runner.DEFAULT_MOTION})')
     sw.add_argument('--variants', type=int, required=True, help='number of plants to draw')
     sw.add_argument('--jobs', type=int, default=2, help='parallel worker processes')
     sw.add_argument('--cluster', metavar='local:N|tcp://HOST:PORT', help=CLUSTER_HELP)
     sw.add_argument('--seed', type=int, default=0, help='seed of the draw')
-    sw.add_argument('--plot', help='histogram PNG of the true peak errors')
+    sw.add_argument('--plot', help='histogram PNG of the true peak and mean errors (and the position\'s)')
     sw.add_argument('--json', action='store_true',
                     help='print the statistics and every run as JSON (the table goes to stderr)')
     sw.set_defaults(func=cmd_sweep)

@@ -21,7 +21,7 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt
 import numpy as np
 
-COLOURS = {'arc': 'tab:blue', 'pid': 'tab:red'}
+COLOURS = {'arc': 'tab:blue', 'pid': 'tab:red', 'motion_arc': 'tab:blue', 'motion_pid': 'tab:red'}
 
 
 @dataclass(frozen=True)
@@ -233,18 +233,27 @@ def sweep_histogram(outcomes: Sequence[Any], path: Path, scenario: str) -> Path:
 
 
 def sweep_histogram_figure(outcomes: Sequence[Any], scenario: str) -> plt.Figure:
-    """Histograms of the true peak and mean error of both controllers over a sweep (stable runs):
-    whole plants on the count axis, the legend beside the bars."""
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4.0))
-    for ax, key, title in ((axes[0], 'true_max_pa', 'true peak error'), (axes[1], 'true_mean_pa', 'true mean error')):
-        for kind in ('pid', 'arc'):
-            values = [getattr(o, key) / 1e3 for o in outcomes if o.controller == kind and o.stable]
-            if values:
-                ax.hist(values, bins=15, alpha=0.6, color=COLOURS[kind], label=kind.upper())
-        ax.set_xlabel(f'{title} [kPa]')
+    """Histograms of the true peak and mean error of every pair of controllers over a sweep (stable
+    runs), the pressure's and, where the runs track a position, the position's: whole plants on the
+    count axis, the legend beside the bars."""
+    labels = list(dict.fromkeys(o.label for o in outcomes))[::-1]  # the comparator drawn first, under ARC
+    motions = {o.motion_controller for o in outcomes}
+    position = any(getattr(o, 'true_max_x_m', None) is not None for o in outcomes)
+    panels = [('true_max_pa', 'true peak error [kPa]', 1e-3), ('true_mean_pa', 'true mean error [kPa]', 1e-3)]
+    if position:
+        panels += [('true_max_x_m', 'true peak position error [mm]', 1e3),
+                   ('true_mean_x_m', 'true mean position error [mm]', 1e3)]
+    fig, axes = plt.subplots(len(panels) // 2, 2, figsize=(10, 4.0 * len(panels) // 2), squeeze=False)
+    for ax, (key, title, scale) in zip(axes.ravel(), panels, strict=True):
+        for name in labels:
+            runs = [o for o in outcomes if o.label == name and o.stable and getattr(o, key) is not None]
+            if runs:
+                colour = COLOURS.get(runs[0].motion_controller if len(motions) > 1 else runs[0].controller)
+                ax.hist([getattr(o, key) * scale for o in runs], bins=15, alpha=0.6, color=colour, label=name.upper())
+        ax.set_xlabel(title)
         _count_axis(ax)
-    if axes[1].get_legend_handles_labels()[0]:
-        axes[1].legend(loc='upper left', bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)  # beside the bars
+    if axes[0, 1].get_legend_handles_labels()[0]:
+        axes[0, 1].legend(loc='upper left', bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)  # beside the bars
     fig.suptitle(f'{scenario}: sweep over drawn plants')
     return fig
 
@@ -258,9 +267,10 @@ def _count_axis(ax: plt.Axes) -> None:
     ax.grid(True, alpha=0.3)
 
 
-def sweep_ratio_figure(ratios: dict[str, np.ndarray], path: Path, plants: int) -> Path:
-    """One panel per reference of a family: ARC's true peak error over PID's, plant by plant
-    (log axis; left of 1 ARC is ahead)."""
+def sweep_ratio_figure(ratios: dict[str, np.ndarray], path: Path, plants: int,
+                       what: str = 'ARC / PID true peak error') -> Path:
+    """One panel per reference of a family: ARC's true peak error over its comparator's (``what``),
+    plant by plant (log axis; left of 1 ARC is ahead)."""
     fig, axes = plt.subplots(1, len(ratios), figsize=(4.2 * len(ratios), 3.6), squeeze=False)
     for ax, (name, r) in zip(axes[0], ratios.items(), strict=True):
         finite = r[np.isfinite(r) & (r > 0)]
@@ -268,10 +278,10 @@ def sweep_ratio_figure(ratios: dict[str, np.ndarray], path: Path, plants: int) -
         ax.hist(finite, bins=bins, color=COLOURS['arc'], alpha=0.8)
         ax.axvline(1.0, color='k', lw=1)
         ax.set_xscale('log')
-        ax.set_xlabel('ARC / PID true peak error')
+        ax.set_xlabel(what)
         _count_axis(ax)
         ax.set_title(f'{name}: ahead on {np.mean(r < 1.0):.0%}, median {np.median(r):.2f}', fontsize=9)
-    fig.suptitle(f'ARC against PID on {plants} drawn plants, per reference')
+    fig.suptitle(f'{what} on {plants} drawn plants, per reference')
     path.parent.mkdir(parents=True, exist_ok=True)
     return _save(fig, path)
 
