@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -63,6 +65,67 @@ def test_lockstep_motion_session_equals_the_in_process_run(tmp_path: Path, motio
     again = replay.replay(recorded)
     for column in replay.COMPARED_A:
         np.testing.assert_array_equal(again.data[column], recorded.data[column], err_msg=column)
+
+
+@needs_install
+@pytest.mark.parametrize('compose', [False, True])
+def test_a_motion_parameter_set_during_a_session_is_in_the_bag_and_replay_applies_it_at_its_time(
+        tmp_path: Path, compose: bool) -> None:
+    """What ``ros2 param set`` does mid-session to valve A's controller (a gain of the motion ARC) and to
+    the carriage's filter (its jerk noise), through the nodes' parameter services from a node beside
+    the session: both are in the bag at the period their node first answered with them, and replay
+    applies them there, giving valve A's chain (both filters, the motion law) as recorded, to 0
+    difference; without them it does not."""
+    from graph_support import session_heard
+    from pneumatic_arc_msgs.msg import ValveCommand
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    from pneumatic_arc.experiment import replay
+    from pneumatic_arc.experiment.live_changes import live_changes
+    from pneumatic_arc.nodes.qos import COMMAND_QOS
+
+    sc = short_motion(tmp_path, 'motion_sine', 1.6)
+    cfg = config_file.load_session('arc', 'motion_arc')
+    gain = cfg.controller('motion_arc').sliding_gain_n_s_per_m
+    requests = [(500, '/motion_arc_node', 'sliding_gain_n_s_per_m', 3.0 * gain),
+                (1100, '/kalman_node', 'jerk_noise_m_per_s3', 400.0)]
+    futures: list[Any] = []
+
+    def listen(node: Any) -> None:
+        clients = {name: node.create_client(SetParameters, f'{name}/set_parameters') for _, name, _, _ in requests}
+
+        def on_command(msg: ValveCommand) -> None:
+            k = (msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec) // 10**6
+            if len(futures) < len(requests) and k >= requests[len(futures)][0]:
+                _, name, parameter, value = requests[len(futures)]
+                futures.append(clients[name].call_async(SetParameters.Request(parameters=[Parameter(
+                    name=parameter, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))])))
+
+        node.create_subscription(ValveCommand, 'valve_a/command', on_command, COMMAND_QOS)
+
+    result = session_heard(
+        lambda domain: session.run_session(sc, 'arc', tmp_path / 'bag', compose=compose, quiet=True, domain_id=domain,
+                                           motion='motion_arc', plant_overrides={'expected_subscribers': '3'}),
+        'test_live_motion_parameters', listen, more=lambda: not all(f.done() for f in futures), linger_s=5.0)
+    assert isinstance(result, session.SessionResult)
+    assert len(futures) == 2 and all(f.done() and f.result().results[0].successful for f in futures)
+    rec = bag_reader.read(result.bag)
+    changes = live_changes(rec.custom_data, rec.parameter_updates)
+    assert [(c.node, c.name, c.old, c.new) for c in changes] == [
+        ('/motion_arc_node', 'sliding_gain_n_s_per_m', gain, 3.0 * gain),
+        ('/kalman_node', 'jerk_noise_m_per_s3', cfg.kalman.jerk_noise_m_per_s3, 400.0)]
+    assert 0.5 <= changes[0].time_s < changes[1].time_s < sc.duration_s
+    replayed = replay.replay(rec)
+    assert replayed.applied == changes and replayed.not_applied == []
+    for column in replay.COMPARED_A:
+        assert replayed.max_abs_difference[column] == 0.0, (column, replayed.max_abs_difference)
+    unchanged = replay.replay(dataclasses.replace(rec, parameter_updates=[]))
+    assert unchanged.max_abs_difference['u_a_v'] > 1e-3
+    # from the period the gain arrived in, not one earlier
+    k = round(changes[0].time_s / sc.period_s)
+    recorded, shifted = rec.data['u_a_v'], unchanged.data['u_a_v']
+    assert recorded[k - 1] == shifted[k - 1] and recorded[k] != shifted[k]
 
 
 def test_a_stiffness_reference_is_refused_by_a_session_before_any_node_starts(tmp_path: Path) -> None:

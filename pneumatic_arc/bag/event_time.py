@@ -10,8 +10,8 @@ moves in steps of the /clock rate), so the order holds across hosts and whatever
 keeps. The event itself is written as it came.
 
 - A node that publishes one of :data:`~pneumatic_arc.bag.topics.TIMING_TOPICS` (bridge, Kalman,
-  controller): its first message there published after the event; an event that arrives before
-  that message (the usual case) waits for it.
+  each valve's controller): its first message there published after the event; an event that
+  arrives before that message (the usual case) waits for it.
 - A node that publishes none (``ros2 param`` itself, the trajectory node, the recorder): the
   newest period the recorder had when the event arrived.
 - At close, an event still waiting goes one period after its node's last message.

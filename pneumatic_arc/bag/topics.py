@@ -35,9 +35,10 @@ PARAMETER_EVENTS = '/parameter_events'
 EVENT_TOPICS: Final[dict[str, str]] = {PARAMETER_EVENTS: 'rcl_interfaces/msg/ParameterEvent'}
 """Recorded too, but stamped by a node's own clock: their bag time is the session time they arrived in."""
 
-TIMING_TOPICS: Final[tuple[str, ...]] = ('/rig/sample', '/estimator/pressures', '/valve_b/command')
-"""One message a period each, from one node each (bridge, Kalman, controller): what places that
-node's parameter events on the session's time axis (:mod:`pneumatic_arc.bag.event_time`)."""
+TIMING_TOPICS: Final[tuple[str, ...]] = ('/rig/sample', '/estimator/pressures', '/valve_b/command',
+                                         '/valve_a/command')
+"""One message a period each, from one node each (bridge, Kalman, each valve's controller): what places
+that node's parameter events on the session's time axis (:mod:`pneumatic_arc.bag.event_time`)."""
 
 CUSTOM_TYPES: Final[tuple[str, ...]] = ('RigSample', 'RigTruth', 'ChannelEstimate', 'PressureEstimates',
                                         'ReferencePreview', 'ValveCommand',

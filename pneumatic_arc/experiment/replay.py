@@ -11,9 +11,11 @@ bag's own parameters the replay reproduces the recorded estimates and commands e
 other parameters it shows what they would have estimated on the same data.
 
 Parameters set while the session ran (``ros2 param set``, in the bag's ``/parameter_events``) are
-applied at their times: a change the Kalman node or the controller took in period k is applied
-before the replay's step k, as the node did (:mod:`pneumatic_arc.experiment.live_changes`). What the
-replay does not rerun (the bridge, the trajectory node), a parameter the node does not hold in its
+applied at their times: a change the Kalman node, valve B's controller or valve A's closed-loop
+controller took in period k is applied before the replay's step k, as the node did
+(:mod:`pneumatic_arc.experiment.live_changes`); a change of the Kalman node reaches every filter
+it runs (chamber B's, the supply's, chamber A's, the carriage's). What the replay does not rerun
+(the bridge, the trajectory node, valve A's open loop), a parameter the node does not hold in its
 dataclass, and a parameter ``--set`` holds for the whole replay are not applied; the result says
 which changes were applied and why the others were not.
 """
@@ -68,25 +70,31 @@ class ReplayResult:
 
 @dataclass
 class _Schedule:
-    """The live changes to apply, by step, per replayed node ('kalman' or 'controller')."""
+    """The live changes to apply, by step, per replayed node ('kalman', 'controller' or 'motion')."""
 
     steps: dict[int, list[tuple[str, LiveChange]]] = field(default_factory=dict)
     applied: list[LiveChange] = field(default_factory=list)
     not_applied: list[tuple[LiveChange, str]] = field(default_factory=list)
 
     def due(self, k: int) -> dict[str, dict[str, Any]]:
-        """{'kalman' | 'controller': {name: value}} of the changes in effect from step ``k``."""
+        """{'kalman' | 'controller' | 'motion': {name: value}} of the changes in effect from step ``k``."""
         out: dict[str, dict[str, Any]] = {}
         for target, change in self.steps.pop(k, []):
             out.setdefault(target, {})[change.name] = change.new
         return out
 
 
-def _schedule(rec: Recording, controller: str, held: set[str], period_s: float) -> _Schedule:
-    """Sort the bag's live changes into the ones to apply (by step) and the others (with why)."""
+def _schedule(rec: Recording, controller: str, motion: str | None, held: set[str], period_s: float) -> _Schedule:
+    """Sort the bag's live changes into the ones to apply (by step) and the others (with why); ``motion``
+    is valve A's controller where the replay reruns it (closed loop), else None."""
     spec = registry.spec(controller)
     fields_of = {config_file.ESTIMATOR: {f.name for f in dataclasses.fields(KalmanParams)},
                  spec.node: {f.name for f in dataclasses.fields(spec.params)}}
+    targets = {config_file.ESTIMATOR: 'kalman', spec.node: 'controller'}
+    if motion is not None:
+        spec_a = registry.spec(motion)
+        fields_of[spec_a.node] = {f.name for f in dataclasses.fields(spec_a.params)}
+        targets[spec_a.node] = 'motion'
     schedule = _Schedule()
     for change in live_changes(rec.custom_data, rec.parameter_updates):
         node = change.node_name
@@ -98,8 +106,7 @@ def _schedule(rec: Recording, controller: str, held: set[str], period_s: float) 
             schedule.not_applied.append((change, f'--set holds {change.name} for the whole replay'))
         else:
             k = max(0, round(change.time_s / period_s))
-            target = 'kalman' if node == 'kalman_node' else 'controller'
-            schedule.steps.setdefault(k, []).append((target, change))
+            schedule.steps.setdefault(k, []).append((targets[node], change))
             schedule.applied.append(change)
     return schedule
 
@@ -197,11 +204,16 @@ def replay(rec: Recording, overrides: dict[str, Any] | None = None, area_map: Ar
         own = with_overrides(cfg.controller(controller), own_over, '--set')
     except ParameterError as exc:
         raise ReplayError(str(exc)) from None
-    schedule = _schedule(rec, controller, set(overrides or {}), sc.period_s)
-    # a change before the first sample: the filters and the controller start with it, as the nodes' do
+    motion = custom.get('motion_controller', 'open_loop')
+    closed = motion in registry.REGISTRY and registry.spec(motion).closed_loop_motion
+    schedule = _schedule(rec, controller, motion if closed else None, set(overrides or {}), sc.period_s)
+    # a change before the first sample: the filters and the controllers start with it, as the nodes' do
     first = schedule.due(0)
     kalman = _changed(kalman, first['kalman'], 'kalman_node', 0.0) if 'kalman' in first else kalman
     own = _changed(own, first['controller'], registry.spec(controller).node, 0.0) if 'controller' in first else own
+    own_a = cfg.controller(motion) if closed else None
+    if 'motion' in first:
+        own_a = _changed(own_a, first['motion'], registry.spec(motion).node, 0.0)
     chain = _Chain(rec, sc, kalman, own, area_map)
     d = rec.data
     n = len(d['time_s'])
@@ -211,12 +223,13 @@ def replay(rec: Recording, overrides: dict[str, Any] | None = None, area_map: Ar
     applied = np.asarray(d.get('u_b_applied_v', np.full(n, np.nan)), dtype=float).copy()
     unknown = ~np.isfinite(applied)
     applied[1:][unknown[1:]] = np.asarray(d['u_b_v'], dtype=float)[:-1][unknown[1:]]
-    motion = custom.get('motion_controller', 'open_loop')
-    valve_a = _ValveA(rec, sc, kalman, cfg.controller(motion), motion, chain.amap, chain.flow, out) \
-        if motion in registry.REGISTRY and registry.spec(motion).closed_loop_motion else None
+    valve_a = _ValveA(rec, sc, kalman, own_a, motion, chain.amap, chain.flow, out) if closed else None
     for k in range(n):
         if k in schedule.steps:
-            chain.apply(schedule.due(k), k * sc.period_s)
+            due = schedule.due(k)
+            chain.apply(due, k * sc.period_s)
+            if valve_a is not None:
+                valve_a.apply(due, chain.kalman, k * sc.period_s)
         if valve_a is not None:  # chamber A's filter predicts from the estimates at the period's start
             valve_a.predict_rate(k, d, chain.kal_s.pressure_pa)
         chain.step(k, d, float(applied[k]), sc.steps - 1, out)
@@ -237,8 +250,12 @@ class _ValveA:
                                        kalman.jerk_noise_m_per_s3, float(d['x_measured_m'][0]),
                                        float(d['v_measured_m_per_s'][0]))
         chamber = ChamberModel.from_plant(sc.plant)
-        self.rate = ChamberRate(chamber, amap, flow) if kalman.chamber_a_model_input else None
+        self.chamber_a_model_input = kalman.chamber_a_model_input
+        # kalman_node has the model where either filter starts driven by it, and drives chamber A's while
+        # chamber_a_model_input says so
+        self.rate = ChamberRate(chamber, amap, flow) if kalman.model_input or kalman.chamber_a_model_input else None
         reference = make_motion(sc)
+        self.node = registry.spec(motion).node
         self.law = registry.spec(motion).build(own, registry.ControlContext(chamber, amap, flow, sc.period_s,
                                                                            reference.limits_m))
         self.desired = reference.desired_motion(0, n, sc.period_s)
@@ -251,10 +268,20 @@ class _ValveA:
         for name in COMPARED_A:
             out[name] = np.full(n, np.nan)
 
+    def apply(self, due: dict[str, dict[str, Any]], kalman: KalmanParams, time_s: float) -> None:
+        """The live changes in effect from this step on: the Kalman node's ``kalman`` (after the change) to
+        chamber A's filter and the carriage's, as kalman_node sets them, and valve A's controller's own."""
+        if 'kalman' in due:
+            self.kal_a.set_params(kalman.chamber_a())
+            self.carriage.set_noise(kalman.position_noise_m, kalman.velocity_noise_m_per_s, kalman.jerk_noise_m_per_s3)
+            self.chamber_a_model_input = kalman.chamber_a_model_input
+        if 'motion' in due:
+            self.law.set_params(_changed(self.law.params, due['motion'], self.node, time_s))
+
     def predict_rate(self, k: int, d: dict[str, np.ndarray], supply_pa: float) -> None:
         """The model's rate of chamber A over the period that ended at sample ``k`` (with chamber_a_model_input)."""
         self.model_rate = 0.0
-        if self.rate is not None and k:
+        if self.rate is not None and self.chamber_a_model_input and k:
             previous = (float(d['x_measured_m'][k - 1]), float(d['v_measured_m_per_s'][k - 1]))
             self.model_rate = self.rate.chamber_a(float(self.applied[k]), self.kal_a.pressure_pa, supply_pa, *previous)
 

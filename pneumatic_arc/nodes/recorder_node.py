@@ -11,7 +11,9 @@ The recorder wakes once a period, not once a message: only valve A's command and
 topics have callbacks; the other per-period streams are taken subscriptions
 (:func:`~pneumatic_arc.nodes.inputs.taken_subscription`: no executor sees them), and the recorder
 takes what they hold at each valve A command, every 0.1 s and at close. Valve B's command is one
-of them so that it comes with the time its controller sent it; ``/parameter_events`` (what every
+of them so that it comes with the time its controller sent it, and so is valve A's where a
+closed-loop controller sends it (a second, called-back reader of the topic then wakes the
+recorder: one reception more a period, for the live changes of that controller); ``/parameter_events`` (what every
 node says of its parameters, recorded as ``ros2 bag record`` does) is another, placed at the session time
 of the first period its node answered after the change (:mod:`pneumatic_arc.bag.event_time`). A message
 then costs a take, not a wake-up of the process (docs/explanation/realtime.md), and a
@@ -137,6 +139,8 @@ class RecorderNode(Node):
         self.polled: list[tuple[str, Any]] = []
         # the session's topics: every one but the states of the controllers that are not running
         running = {registry.spec(name).state_topic for name in (controller, motion) if name in registry.REGISTRY}
+        # a closed-loop valve A controller takes live changes that replay applies: they need its send times
+        timed_valve_a = motion in registry.REGISTRY and registry.spec(motion).closed_loop_motion
         idle = set(registry.state_topics()) - running if controller in registry.REGISTRY else set()
         self.expected = [t for t in TOPICS if t not in idle]
         for topic in self.expected:
@@ -144,12 +148,15 @@ class RecorderNode(Node):
             name = topic.lstrip('/')
             qos = (sensors if name in SENSOR_TOPICS else commands if name in COMMAND_TOPICS
                    else PREVIEW_QOS if name == 'reference/preview' else STATE_QOS)
-            if topic in (PACER, '/reference/preview'):
+            if topic == '/reference/preview' or (topic == PACER and not timed_valve_a):
                 sub = self.create_subscription(message_class(msgtype), topic, self._callback(topic), qos, raw=True)
             else:
                 sub = taken_subscription(self, message_class(msgtype), topic, qos)
                 self.polled.append((topic, sub))
             self.subscriptions_by_topic[topic] = sub
+        if timed_valve_a:  # valve A's commands are taken with their send times; a second reader of them wakes it
+            self.create_subscription(message_class(TOPICS[PACER]), PACER, lambda _data: self._drain(), commands,
+                                     raw=True)
         # the bridge's rig: which backend, the target's identity and limits, and at the end its statistics
         self.create_subscription(String, 'rig/info', self._on_rig_info, READY_QOS)
         # what real-time set-up each process of the session got (one latched message per process)
