@@ -10,7 +10,7 @@ SOURCES := $(shell find msg_defs pneumatic_arc plant_sim config launch resource 
              -not -path '*/__pycache__/*' -not -name '*.pyc' 2>/dev/null) package.xml setup.py setup.cfg
 RUN := source ./env.sh >/dev/null &&
 
-.PHONY: setup demo test lint unit docs docs-figures firmware firmware-analyze firmware-aims bench robustness motion-plants kalman-input tuning-procedure spool-play noise-floor peaks seed-spread play-decision aim-bounds footprint soak clean
+.PHONY: setup demo test lint unit docs docs-figures firmware firmware-analyze firmware-aims bench loop-budget robustness motion-plants kalman-input tuning-procedure spool-play noise-floor peaks seed-spread play-decision aim-bounds footprint soak clean
 setup: $(BUILD_STAMP)
 	@echo "setup: up to date (.venv and install/ match requirements.txt and the sources)"
 
@@ -101,6 +101,9 @@ firmware-aims: setup firmware
 
 bench: setup
 	$(RUN) python bench/bench.py
+
+loop-budget: setup
+	$(RUN) python bench/loop_budget.py
 
 robustness: setup
 	$(RUN) python bench/robustness.py
