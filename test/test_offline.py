@@ -220,6 +220,24 @@ def test_a_sweep_of_the_motion_controllers_gives_what_simulate_gives_run_by_run(
         k: v for k, v in position.items() if k not in ('quantity', 'arc', 'comparator')}
 
 
+def test_a_sweep_of_a_voltage_table_under_a_closed_loop_motion_is_refused_before_any_run(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
+    """A scenario whose motion is a table of valve A voltages with ``--motion motion_arc``: exit 2, one
+    sentence naming the file, and no run started."""
+    from pneumatic_arc.cli.main import main
+
+    (tmp_path / 'valve_a.csv').write_text('time_s,voltage_v\n0,5\n0.5,7\n1.5,3\n')
+    text = (ROOT / 'config' / 'scenarios' / 'step_moving.yaml').read_text().split('motion:')[0]
+    path = tmp_path / 'voltages.yaml'
+    path.write_text(text + 'motion:\n  type: csv\n  path: valve_a.csv\nmetrics:\n  start_s: 0.5\n')
+    started: list[object] = []
+    monkeypatch.setattr(sweep, 'sweep', lambda *a, **k: started.append(a) or [])
+    assert main(['sweep', str(path), '--variants', '1', '--jobs', '1', '--motion', 'motion_arc']) == 2
+    err = capsys.readouterr().err
+    assert f'{path}: motion type csv is a table of valve A voltages' in err and 'Traceback' not in err
+    assert started == []
+
+
 def test_unstable_runs_are_counted_not_averaged() -> None:
     stable = sweep.Outcome(0, 'arc', {}, 1e3, 1e2, True)
     wild = sweep.Outcome(1, 'arc', {}, 9e9, 9e8, False)
