@@ -231,7 +231,12 @@ def test_a_sweep_of_a_voltage_table_under_a_closed_loop_motion_is_refused_before
     path = tmp_path / 'voltages.yaml'
     path.write_text(text + 'motion:\n  type: csv\n  path: valve_a.csv\nmetrics:\n  start_s: 0.5\n')
     started: list[object] = []
-    monkeypatch.setattr(sweep, 'sweep', lambda *a, **k: started.append(a) or [])
+
+    def sweep_started(*args: object, **kwargs: object) -> list[object]:
+        started.append(args)
+        return []
+
+    monkeypatch.setattr(sweep, 'sweep', sweep_started)
     assert main(['sweep', str(path), '--variants', '1', '--jobs', '1', '--motion', 'motion_arc']) == 2
     err = capsys.readouterr().err
     assert f'{path}: motion type csv is a table of valve A voltages' in err and 'Traceback' not in err
