@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from graph_support import SHORT
 
 from plant_sim.param_spec import ParameterError
 from pneumatic_arc.control.arc import ArcParams
@@ -387,3 +388,27 @@ def test_tune_searches_a_motion_controller_and_writes_only_its_file(tmp_path: Pa
     expected = tuning.cost_of(runner.run(sc, 'arc', seed=sc.seed + tuning.TUNING_SEED_OFFSET,
                                          config=tuning.apply(base, 'motion_pid', start), motion='motion_pid'))
     assert f'best cost {expected:.4f}' in done.stdout
+
+
+def test_a_search_from_a_files_gains_keeps_the_files_stages_in_its_header(tmp_path: Path) -> None:
+    """The header holds the whole procedure: a search from the file's gains (``--from-config``) adds its
+    command after the stages of the file it read; a search from the code defaults names only itself."""
+    sc_path = tmp_path / 'short.yaml'
+    sc_path.write_text(SHORT)
+    target = tmp_path / 'pid.yaml'
+    target.write_text((ROOT / 'config' / 'pid.yaml').read_text())
+    shipped = [line for line in target.read_text().splitlines() if line.startswith('# tuned pid')]
+
+    def tune(*extra: str) -> list[str]:
+        done = subprocess.run([sys.executable, '-m', 'pneumatic_arc.cli', 'tune', str(sc_path), '--controller', 'pid',
+                               '--budget', '1', '--jobs', '1', '--config', str(target), *extra],
+                              cwd=ROOT, capture_output=True, text=True, check=False)
+        assert done.returncode == 0, done.stderr
+        return [line for line in target.read_text().splitlines() if line.startswith('# tuned pid')]
+
+    after_compass = tune('--sampler', 'compass', '--from-config')
+    assert shipped and after_compass[:-1] == shipped
+    assert after_compass[-1].startswith('# tuned pid, then: pneumatic-arc tune ')
+    assert '--sampler compass' in after_compass[-1]
+    fresh = tune('--sampler', 'cmaes')
+    assert len(fresh) == 1 and fresh[0].startswith('# tuned pid: pneumatic-arc tune ')

@@ -89,7 +89,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     bar = Progress(args.budget, f'tune {args.controller} ({args.sampler})')
 
     def report(n: int, trial: tuning.Trial, best: tuning.Trial) -> None:
-        bar.step(n, f'[{n:>3}/{args.budget}] cost {trial.cost:8.4f}  best {best.cost:8.4f}  '
+        bar.step(n, f'[{n:>3}/{args.budget}] cost {trial.cost:8.4f}  best so far {best.cost:8.4f} at '
                  + ' '.join(f'{k}={v:.4g}' for k, v in best.values.items()), {'best': f'{best.cost:.4f}'})
 
     try:
@@ -123,11 +123,23 @@ def cmd_tune(args: argparse.Namespace) -> int:
     command = 'pneumatic-arc tune ' + ' '.join(shlex.quote(a) for a in sys.argv[2:])
     header_lines = [f'{args.controller.upper()} session parameters of pneumatic_arc {__version__} '
                     '(ROS 2 parameter file).',
-                    'Values not searched by the command below are kept from the file it read.']
-    kept = [f'tuned {args.controller}: {command}  (cost {best.cost:.4f})']
-    config_file.write(cfg_path, new, args.controller, '\n'.join(header_lines + kept))
+                    'Values not searched by the commands below are kept from the file it read.']
+    config_file.write(cfg_path, new, args.controller,
+                      '\n'.join(header_lines + _stages(args, command, best.cost, cfg_path)))
     print(f'wrote {cfg_path}')
     return 0
+
+
+def _stages(args: argparse.Namespace, command: str, cost: float, read: Path) -> list[str]:
+    """The header's tuning commands: this one, after the stages of the file it read when the search
+    started from that file's gains (``--from-config``), so the header holds the whole procedure."""
+    line = f'tuned {args.controller}: {command}  (cost {cost:.4f})'
+    if not args.from_config or not read.is_file():
+        return [line]
+    earlier = [text[2:] for text in read.read_text().splitlines() if text.startswith(f'# tuned {args.controller}')]
+    if not earlier:
+        return [line]
+    return [*earlier, line.replace(f'tuned {args.controller}: ', f'tuned {args.controller}, then: ', 1)]
 
 
 def _weighed(items: list[str], files: list[str]) -> dict[int, float]:
