@@ -25,8 +25,10 @@ $(DEPS_STAMP): requirements.txt tools/fix_wheel_cmake.py
 $(BUILD_STAMP): $(DEPS_STAMP) $(SOURCES)
 	$(ROS_ENV) colcon --log-base build/log build --base-paths . msg_defs \
 	    --cmake-args -DPython3_EXECUTABLE=$(PY) -DBUILD_TESTING=OFF
-	$(RUN) python tools/warm_compile_cache.py
-	$(RUN) PYTHONPATH=$(CURDIR):$$PYTHONPATH python tools/warm_compile_cache.py
+	@# the installed copy's kernels and the checkout's (numba caches by file path), side by side on two cores
+	$(RUN) { python tools/warm_compile_cache.py & installed=$$!; \
+	    PYTHONPATH=$(CURDIR):$$PYTHONPATH python tools/warm_compile_cache.py & checkout=$$!; \
+	    wait $$installed && wait $$checkout; }
 	@touch $@
 
 demo: setup
