@@ -210,7 +210,8 @@ def test_experiment_names_the_nearest_bridge_parameter_and_a_rig_address_that_ca
     bag = tmp_path / 'bag'
     cases = [
         (['--bridge-param', 'max_pressure_b=3e5'], "--bridge-param: 'max_pressure_b' is not a parameter of the bridge "
-                                                    'a session may set (nearest: max_pressure_b_pa)'),
+                                                    'a session may set (nearest: max_pressure_b_pa, '
+                                                    'max_pressure_a_pa)'),
         (['--rig', 'udp://256.1.1.1:5800'], "--rig: 'udp://256.1.1.1:5800': 256.1.1.1 is not an IPv4 address (four "
                                             'numbers 0..255, as in 192.168.1.50).'),
         (['--rig', 'udp://nonexistent.invalid:5800'], "--rig: 'udp://nonexistent.invalid:5800': the host name "
