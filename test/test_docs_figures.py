@@ -54,3 +54,26 @@ def test_a_stale_table_is_named_and_left_unchanged_by_the_check(tmp_path: Path) 
     assert done.returncode == 1, done.stdout + done.stderr
     assert 'docs/reference/cli.md' in done.stdout
     assert (docs / 'cli.md').read_text() == stale
+
+
+def test_each_option_of_the_cli_table_says_what_help_prints() -> None:
+    """Every option's cell in docs/reference/cli.md holds its help as argparse's own formatter
+    expands it (``%(default)s`` filled in: ``--motion``'s ``open_loop``), never a placeholder."""
+    import argparse
+    import re
+
+    from pneumatic_arc.cli.main import build_parser
+
+    sys.path.insert(0, str(ROOT / 'tools'))
+    try:
+        import docs_figures
+    finally:
+        sys.path.remove(str(ROOT / 'tools'))
+    table = docs_figures.cli_options()
+    assert '%(' not in table
+    for _command, sub, _summary in docs_figures._subcommands(build_parser()):
+        formatter = sub._get_formatter()
+        for action in sub._actions:
+            if action.help and action.help is not argparse.SUPPRESS and action.dest != 'help':
+                printed = re.sub(r'\s+', ' ', formatter._expand_help(action)).replace('|', '\\|')
+                assert printed in table, printed

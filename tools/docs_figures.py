@@ -101,8 +101,19 @@ def _usage(action: argparse.Action) -> str:
     return ', '.join(action.option_strings) + (f' {value}' if takes else '')
 
 
-def _cell(action: argparse.Action) -> str:
+def _expanded_help(action: argparse.Action) -> str:
+    """The help as ``--help`` prints it: ``%(default)s`` and the other ``%(name)s`` filled in, as argparse does."""
     text = action.help or ''
+    if '%' not in text:
+        return text
+    params = {name: value for name, value in vars(action).items() if value is not argparse.SUPPRESS}
+    if action.choices is not None:
+        params['choices'] = ', '.join(map(str, action.choices))
+    return text % params
+
+
+def _cell(action: argparse.Action) -> str:
+    text = _expanded_help(action)
     if action.required and action.option_strings:
         text = f'required; {text}' if text else 'required'
     if action.default not in (None, False, [], argparse.SUPPRESS) and action.option_strings and 'default' not in text:
