@@ -403,11 +403,57 @@ def test_evaluate_calls_periods_without_a_command_damage_in_lockstep_and_unanswe
 
     assert note('lockstep', 0) == note('realtime', 0) == ''
     assert note('lockstep', 7) == ' (the bag is damaged: 7 control periods without data; the metrics cover the rest)'
-    assert 'damaged' not in note('realtime', 7) and '7 control periods without a valve B command' in note('realtime', 7)
+    assert 'damaged' not in note('realtime', 7) and '7 samples without a valve B command' in note('realtime', 7)
     assert 'chain never answered' in note('realtime', 7)
     both = note('realtime', 7, 2)
     assert 'the bag is damaged: 2 unreadable message(s);' in both and 'control periods without data' not in both
-    assert '7 control periods without a valve B command' in both
+    assert '7 samples without a valve B command' in both
+
+
+def test_a_real_time_bag_says_its_lost_periods_by_the_names_experiment_gives_them(tmp_path: Path) -> None:
+    """Periods the rig never sampled are the bridge's overruns and samples no command answered are
+    said apart, and the bridge's periods without a fresh command (in the bag's statistics) beside
+    them: evaluate's banner and experiment's timing line name each count alike."""
+    from pneumatic_arc.bag import reader
+    from pneumatic_arc.bag.writer import BagWriter
+    from pneumatic_arc.cdr import Codec
+    from pneumatic_arc.cli.graph import gaps_note, timing_line
+
+    sample, valve = Codec('RigSample'), Codec('ValveCommand')
+    stats = {'missing_commands': 3, 'overruns': 2, 'latency_p50_ms': 0.2, 'latency_p99_ms': 0.9,
+             'real_time_factor': 1.0}
+    sc_text = (ROOT / 'config' / 'scenarios' / 'step_moving.yaml').read_text()
+    writer = BagWriter(tmp_path / 'bag', {'scenario': sc_text, 'controller': 'arc', 'steps': '10',
+                                          'mode': 'realtime', 'rig': json.dumps({'statistics': stats})})
+    for k in range(10):
+        if k in (3, 4):
+            continue  # the rig skipped these two indices: no sample, no command
+        writer.write('/rig/sample', k * 1_000_000,
+                     sample.pack(k * 1_000_000, 2e5, 3e5, 5.5e5, 0.0, 0.0, 0.0, 0, 5.0, 5.0))
+        if k != 6:  # a sample the chain never answered
+            writer.write('/valve_b/command', k * 1_000_000, valve.pack(k * 1_000_000, 5.5, False))
+    writer.close()
+    rec = reader.read(tmp_path / 'bag')
+    assert (rec.missing_periods, rec.unsampled_periods) == (3, 2)
+    banner = gaps_note(rec, 'realtime', stats)
+    line = timing_line(stats)
+    assert '2 overrun periods without a sample' in banner and '2 overrun periods without a sample' in line
+    assert '3 periods without a fresh command' in banner and '3 periods without a fresh command' in line
+    assert '1 samples without a valve B command' in banner
+
+
+def test_a_session_says_which_wall_time_each_speed_figure_counts() -> None:
+    """The summary's first line of a session counts the whole session, start-up included; the timing
+    line counts the loop alone: each says so in the line."""
+    from pneumatic_arc.cli.common import speed_line
+    from pneumatic_arc.cli.graph import timing_line
+
+    s = {'scenario': 'my_axis', 'controller': 'arc', 'seed': 7, 'sim_time_s': 7.0, 'wall_time_s': 6.02}
+    assert speed_line(s, session=True) == ('my_axis / ARC (seed 7): 7.0 s simulated; the whole session took 6.02 s '
+                                           'of wall time, start-up and shut-down included (1.2x real time)')
+    assert speed_line(s) == 'my_axis / ARC (seed 7): 7.0 s simulated in 6.02 s (1.2x real time)'
+    line = timing_line({'real_time_factor': 3.96, 'latency_p50_ms': 0.16, 'latency_p99_ms': 0.69})
+    assert line.startswith('timing: the loop ran at 3.96x real time (its periods alone, start-up left out)')
 
 
 def test_evaluate_says_partial_of_a_real_time_bag_cut_short_with_periods_missing(
@@ -422,7 +468,7 @@ def test_evaluate_says_partial_of_a_real_time_bag_cut_short_with_periods_missing
     assert main(['evaluate', str(bag)]) == 0
     banner = capsys.readouterr().out.splitlines()[0]
     assert banner.startswith(f'{bag}: short_step / ARC (partial bag: the session ended early)'), banner
-    assert '2 control periods without a valve B command' in banner
+    assert '2 samples without a valve B command' in banner
 
 
 @pytest.mark.parametrize(('missed', 'latency', 'warned'), [(31, 0.4, True), (30, 0.4, False), (900, None, False)])

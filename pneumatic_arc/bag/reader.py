@@ -80,6 +80,9 @@ class Recording:
     time (damage inside the file); left out of ``data``."""
     parameter_updates: list[ParameterUpdate] = field(default_factory=list)
     """What ``/parameter_events`` recorded, at bag time (none in bags from before it was recorded)."""
+    unsampled_periods: int = 0
+    """Those of ``missing_periods`` without a ``/rig/sample`` either: periods the rig never sampled (in
+    real time, the bridge's overruns); the rest are samples no valve B command answered."""
 
 
 def _value(msg: Any, field: str) -> float:
@@ -280,8 +283,11 @@ def read(path: Path, *, period_s: float | None = None, fast: bool = True) -> Rec
     expected = int(custom.get('steps', steps) or steps)
     # periods without a valve B command before the last one recorded (a cut-off tail is 'partial', not a gap)
     commanded = np.nonzero(np.isfinite(data['u_b_v']))[0] if steps else np.zeros(0, dtype=int)
-    gaps = int(np.sum(np.isnan(data['u_b_v'][:commanded[-1]]))) if len(commanded) else 0
+    window = slice(0, commanded[-1]) if len(commanded) else slice(0, 0)
+    gaps = int(np.sum(np.isnan(data['u_b_v'][window])))
+    unsampled = int(np.sum(np.isnan(data['u_b_v'][window]) & np.isnan(data['rig_status'][window])))
     # a session stopped by a signal is partial even where its last period made it in (the recorder says so)
     stopped = custom.get('session_end') == 'stopped'
     return Recording(path, data, custom, partial=steps < expected or stopped, missing_periods=gaps,
-                     unreadable_messages=unreadable + inconsistent, parameter_updates=updates)
+                     unreadable_messages=unreadable + inconsistent, parameter_updates=updates,
+                     unsampled_periods=unsampled)

@@ -97,12 +97,21 @@ def _summary(result: runner.RunResult) -> dict[str, Any]:
             'sim_time_s': result.sim_time_s, 'wall_time_s': result.wall_time_s}
 
 
-def _print_summary(s: dict[str, Any]) -> None:
+def speed_line(s: dict[str, Any], *, session: bool = False) -> str:
+    """The summary's first line: simulated time against wall time; a ``session``'s wall time is the
+    whole session's, start-up and shut-down of its nodes included (its loop alone: the timing line)."""
+    head = f"{s['scenario']} / {s['controller'].upper()} (seed {s['seed']}): {s['sim_time_s']:.1f} s simulated"
+    factor = s['sim_time_s'] / s['wall_time_s']
+    if session:
+        return (f"{head}; the whole session took {s['wall_time_s']:.2f} s of wall time, start-up and shut-down "
+                f"included ({factor:.1f}x real time)")
+    return f"{head} in {s['wall_time_s']:.2f} s ({factor:.1f}x real time)"
+
+
+def _print_summary(s: dict[str, Any], *, session: bool = False) -> None:
     def kpa(v: float | None) -> str:
         return '-' if v is None else f'{v / 1000:.2f}'
-    print(f"{s['scenario']} / {s['controller'].upper()} (seed {s['seed']}): "
-          f"{s['sim_time_s']:.1f} s simulated in {s['wall_time_s']:.2f} s "
-          f"({s['sim_time_s'] / s['wall_time_s']:.1f}x real time)")
+    print(speed_line(s, session=session))
     print(f"{'window':<10}{'max [kPa]':>11}{'mean [kPa]':>12}{'rms [kPa]':>11}{'steady [kPa]':>14}")
     for key in ('measured', 'true', 'moving'):
         w = s[key]
@@ -175,6 +184,7 @@ def _bag_summary(path: Path, rec: bag_reader.Recording | None = None
     motion = rec.custom_data.get('motion_controller', runner.DEFAULT_MOTION)
     summary = {'scenario': sc.name, 'controller': controller, 'motion_controller': motion, 'seed': sc.seed, **m,
                'sim_time_s': float(len(rec.data['time_s']) * sc.period_s), 'bag': str(path), 'partial': rec.partial,
-               'missing_periods': rec.missing_periods, 'made': provenance(rec.custom_data).as_dict(),
+               'missing_periods': rec.missing_periods, 'unsampled_periods': rec.unsampled_periods,
+               'made': provenance(rec.custom_data).as_dict(),
                'parameter_changes': [c.as_dict() for c in changes]}
     return sc, controller, summary, rec.partial

@@ -135,12 +135,10 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     if args.json:
         print(strict_json.dumps(summary, indent=2))
     else:
-        _print_summary(summary)
+        _print_summary(summary, session=True)
         t = result.stats
         if t.get('latency_p50_ms') is not None:
-            print(f"timing: {t.get('real_time_factor', 0):.2f}x real time in the loop, sensor-to-command latency "
-                  f"p50 {t['latency_p50_ms']:.2f} ms, p99 {t['latency_p99_ms']:.2f} ms, "
-                  f"{t.get('missing_commands', 0)} periods without a fresh command, {t.get('overruns', 0)} overruns")
+            print(timing_line(t))
         cpu = {n: v for n, v in t.get('cpu_ms_per_period', {}).items() if v is not None}
         if cpu:
             print('CPU per period in steady state [ms]: ' + ', '.join(f'{n} {v:.3f}' for n, v in cpu.items()))
@@ -158,6 +156,14 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     return result.exit_status
 
 
+def timing_line(t: dict[str, Any]) -> str:
+    """The session's ``timing:`` line from the bridge's statistics: the loop's speed, from its first
+    period to its last (start-up and shut-down left out), its latency, and its lost periods."""
+    return (f"timing: the loop ran at {t.get('real_time_factor', 0):.2f}x real time (its periods alone, start-up "
+            f"left out), sensor-to-command latency p50 {t['latency_p50_ms']:.2f} ms, p99 {t['latency_p99_ms']:.2f} ms, "
+            f"{without_fresh_command(t.get('missing_commands', 0))}, {overrun_periods(t.get('overruns', 0))}")
+
+
 MISSED_WARNING_FRACTION = 0.01
 """A real-time session whose rig went without a fresh command in more periods than this is said not to
 have held real time (the set-up's aim, docs/explanation/realtime.md)."""
@@ -169,8 +175,8 @@ def _warn_if_behind(timing: dict[str, Any], steps: int) -> None:
     if timing.get('latency_p50_ms') is None or steps <= 0 or missed <= MISSED_WARNING_FRACTION * steps:
         return
     print(f'warning: the session did not hold real time: {missed} of {steps} periods ({missed / steps:.1%}) went '
-          f"without a fresh command and {timing.get('overruns', 0)} overran; its results are not those of its "
-          'rate (a loaded machine? docs/explanation/realtime.md says what holds 1 kHz)', file=sys.stderr)
+          f"without a fresh command, and it had {overrun_periods(timing.get('overruns', 0))}; its results are not "
+          'those of its rate (a loaded machine? docs/explanation/realtime.md says what holds 1 kHz)', file=sys.stderr)
 
 
 def _stopped_line(result: Any) -> str:
@@ -187,21 +193,44 @@ def _stopped_line(result: Any) -> str:
     return f'pneumatic-arc: stopped by {signal_name(result.stopped_by)}: every node stopped{killed}; {bag}.'
 
 
-def gaps_note(rec: bag_reader.Recording, mode: str | None) -> str:
-    """What evaluate says of the periods a bag lacks ('' for none); ``mode`` as its provenance has it.
+def without_fresh_command(count: int) -> str:
+    """The bridge's ``missing_commands``, as experiment and evaluate both say it."""
+    return f'{count} periods without a fresh command'
+
+
+def overrun_periods(count: int) -> str:
+    """The bridge's ``overruns`` (sample indices the rig skipped), as experiment and evaluate both say it."""
+    return f'{count} overrun periods without a sample'
+
+
+def gaps_note(rec: bag_reader.Recording, mode: str | None, timing: dict[str, Any] | None = None) -> str:
+    """What evaluate says of the periods a bag lacks ('' for none); ``mode`` and the bridge's ``timing``
+    as its provenance has them.
 
     Unreadable messages are damage. A period without a valve B command is damage in a lockstep
-    bag, where every sample is answered; in a real-time bag it is mostly a sample the chain never
-    answered (a late chain answers the newest sample, not the backlog), so it is said as that.
+    bag, where every sample is answered. In a real-time bag it is one of two things, said apart: a
+    period the rig never sampled (the bridge's overruns, by the same name as ``experiment`` gives
+    them), or a sample the chain never answered (a late chain answers the newest sample, not the
+    backlog) or whose command the recorder missed. The bridge's periods without a fresh command are
+    not gaps in the bag (a late command is recorded at its period); they are said beside them.
     """
     realtime = mode == 'realtime'
     lost = [f'{rec.unreadable_messages} unreadable message(s)'] if rec.unreadable_messages else []
     if rec.missing_periods and not realtime:
         lost.append(f'{rec.missing_periods} control periods without data')
     note = f' (the bag is damaged: {", ".join(lost)}; the metrics cover the rest)' if lost else ''
-    if rec.missing_periods and realtime:
-        note += (f' ({rec.missing_periods} control periods without a valve B command: in real time, samples the'
-                 ' chain never answered or commands the recorder missed; the metrics cover the rest)')
+    if not realtime:
+        return note
+    unanswered = rec.missing_periods - rec.unsampled_periods
+    parts = [overrun_periods(rec.unsampled_periods)] if rec.unsampled_periods else []
+    if unanswered:
+        parts.append(f'{unanswered} samples without a valve B command (the chain never answered them, or the '
+                     'recorder missed the command)')
+    if parts:
+        note += f' ({"; ".join(parts)}; the metrics cover the rest)'
+    fresh = int((timing or {}).get('missing_commands') or 0)
+    if fresh:
+        note += f' (the bridge counted {without_fresh_command(fresh)}: the rig held the command before)'
     return note
 
 
@@ -237,7 +266,7 @@ def _banner(head: str, rec: bag_reader.Recording, made: Provenance) -> str:
         note += f' (rig: {rig})'
     if rec.custom_data.get('recovered') == 'true':
         note += f" (recovered by `bag repair` after a crash: {rec.custom_data.get('recovered_messages')} messages)"
-    return note + gaps_note(rec, made.mode)
+    return note + gaps_note(rec, made.mode, made.timing)
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
