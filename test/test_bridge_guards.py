@@ -32,7 +32,8 @@ def short_scenario(tmp_path: Path, motion_extra: str = '') -> scenario.Scenario:
 
 def test_above_its_limit_chamber_a_vents_and_says_so_by_name_while_chamber_b_keeps_its_keys(tmp_path: Path) -> None:
     limit = BridgeParams().max_pressure_a_pa
-    bridge, out, backend = bridge_for(short_scenario(tmp_path))
+    sc = short_scenario(tmp_path)
+    bridge, out, backend = bridge_for(sc)
     backend.give(0, pressure_a_pa=limit - 1.0)  # within the margin: valve A may not charge, may vent
     bridge.pump()
     answer(bridge, 0, 8.0, 6.0)
@@ -43,7 +44,9 @@ def test_above_its_limit_chamber_a_vents_and_says_so_by_name_while_chamber_b_kee
     answer(bridge, 1, 8.0, 6.0)
     assert backend.written[-1] == (1, 0.0, 6.0, False)  # chamber A to exhaust, chamber B as commanded
     assert bridge.diagnose_now
-    assert ('error', f'chamber A at {limit + 1e4:.0f} Pa, above max_pressure_a_pa: venting') in out.lines
+    # sample 1's session time (its bag time), not the wall clock the log stamps every line with
+    assert ('error', f'at {sc.period_s:.3f} s (session time) chamber A at {limit + 1e4:.0f} Pa, above '
+                     'max_pressure_a_pa: venting') in out.lines
     backend.give(2, pressure_a_pa=limit + 1e4)
     bridge.pump()
     assert out.samples[-1][1] & p.STATUS_VENTING_A and not out.samples[-1][1] & p.STATUS_VENTING
@@ -87,6 +90,8 @@ def test_past_the_upper_end_position_the_outward_halves_are_held_and_the_way_bac
     assert backend.written[-1] == (3, CENTRE, 8.0, False)
     warnings = [text for level, text in out.lines if level == 'warning']
     assert len(warnings) == 1 and f'past the upper end position {UPPER_M:g} m' in warnings[0]  # one episode, one line
+    # it names the session time of the sample it judged (sample 1), as the bag's time_s has it
+    assert warnings[0].startswith(f'at {sc.period_s:.3f} s (session time) the carriage at '), warnings[0]
     assert bridge.health()[0] == 1
     stats = bridge.stats()
     assert (stats['end_position_episodes'], stats['end_position_periods']) == (1, 3)

@@ -30,7 +30,11 @@ if TYPE_CHECKING:
 
 
 class Guards:
-    """The position guard and both chambers' interlocks; ``log(level, text)`` gets one line per episode."""
+    """The position guard and both chambers' interlocks; ``log(level, text)`` gets one line per episode.
+
+    Each line names the session time of the sample it judged (its bag time, k times the period): the
+    log's own stamps are the wall clock, as every ROS log line's are, in lockstep and real time alike.
+    """
 
     def __init__(self, params: BridgeParams, scenario: Scenario, log: Callable[[str, str], None]) -> None:
         margin = params.overpressure_margin_pa
@@ -45,11 +49,15 @@ class Guards:
         self.log = log
         self.measured = (0.0, 0.0, scenario.plant.initial_position_m)
         """(p_a [Pa], p_b [Pa], x [m]) of the newest sample."""
+        self.period_s = scenario.period_s
+        self.measured_at_s = 0.0
+        """The newest sample's session time [s]."""
         self._reported = (0, 0)
 
     def measure(self, r: Reading) -> None:
         """The newest sample's readings, which the next command pair is judged by."""
         self.measured = (r.pressure_a_pa, r.pressure_b_pa, r.position_m)
+        self.measured_at_s = r.index * self.period_s
 
     def apply(self, u_a: float, u_b: float, *, safe: bool = False) -> tuple[float, float, int, bool]:
         """(valve A's, valve B's command [V], the status bits set, True when a venting episode began now)."""
@@ -59,9 +67,9 @@ class Guards:
             u_a, u_b, bits, side = self.position.apply(x, u_a, u_b)
             if side:
                 end = self.position.ends[side > 0]
-                self.log('warning', f'the carriage at {x:.6g} m is past the {"upper" if side > 0 else "lower"} end '
-                                    f'position {end:g} m: commands driving it further out are held at the closed '
-                                    'centre')
+                self.log('warning', f'at {self.measured_at_s:.3f} s (session time) the carriage at {x:.6g} m is '
+                                    f'past the {"upper" if side > 0 else "lower"} end position {end:g} m: commands '
+                                    'driving it further out are held at the closed centre')
         u_a, bits_a, began_a = self._interlock(self.a, p_a, u_a)
         u_b, bits_b, began_b = self._interlock(self.b, p_b, u_b)
         return u_a, u_b, bits | bits_a | bits_b, began_a or began_b
@@ -69,8 +77,8 @@ class Guards:
     def _interlock(self, lock: Interlock, measured_pa: float, command_v: float) -> tuple[float, int, bool]:
         command_v, bits, began = lock.apply(measured_pa, command_v)
         if began:
-            self.log('error', f'chamber {lock.chamber} at {measured_pa:.0f} Pa, above '
-                              f'max_pressure_{lock.chamber.lower()}_pa: venting')
+            self.log('error', f'at {self.measured_at_s:.3f} s (session time) chamber {lock.chamber} at '
+                              f'{measured_pa:.0f} Pa, above max_pressure_{lock.chamber.lower()}_pa: venting')
         return command_v, bits, began
 
     def health(self) -> tuple[int, str] | None:
