@@ -19,7 +19,7 @@ from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.bag.provenance import Provenance, mixed_modes, provenance
 from pneumatic_arc.cli import outputs
 from pneumatic_arc.cli.common import UserError, _bag_summary, _parse_sets, _print_summary
-from pneumatic_arc.control import registry
+from pneumatic_arc.evaluation.motion_report import closed_loop, motion_tables, run_label
 from pneumatic_arc.evaluation.report import comparison_table, noise_floor_kpa
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import footprint, scenario
@@ -269,6 +269,17 @@ def _banner(head: str, rec: bag_reader.Recording, made: Provenance) -> str:
     return note + gaps_note(rec, made.mode, made.timing)
 
 
+def run_labels(kinds: list[str], summaries: list[dict[str, Any]], made: list[Provenance],
+               bags: list[str]) -> list[str]:
+    """Each bag's name in evaluate's tables and figures: valve B's controller, valve A's where it ran in
+    closed loop, the timing mode where the bags differ in it, and the bag where two names are still alike."""
+    labels = [run_label(kind, s) for kind, s in zip(kinds, summaries, strict=True)]
+    if mixed_modes(made):
+        labels = [f'{label} ({m.mode})' if m.mode else label for label, m in zip(labels, made, strict=True)]
+    return [f'{label} [{Path(bag).name}]' if labels.count(label) > 1 else label
+            for label, bag in zip(labels, bags, strict=True)]
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from pneumatic_arc.evaluation import figures
 
@@ -278,49 +289,58 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         outputs.output_file(args.report, '--report', example='report.md')
         if not args.plots:
             outputs.output_directory(str(Path(args.report).parent / 'figures'), '--report')
-    rows = []
-    series = []
-    notes = []
-    made_all: list[Provenance] = []
-    for name in args.bag:
-        rec = bag_reader.read(Path(name))
-        sc, controller, summary, _ = _bag_summary(Path(name), rec)
-        _check_window(Path(name), rec.data['time_s'], sc)
-        rows.append((sc, controller, summary))
-        # the simulated sensor's floor; a rig's recording (no true pressure) has a sensor of its own
-        has_truth = bool(np.any(np.isfinite(rec.data['p_b_true_pa'])))
-        floor = noise_floor_kpa(sc) if (args.plots or args.report) and has_truth else None
-        changes = live_changes(rec.custom_data, rec.parameter_updates)
-        motion = summary['motion_controller']
-        label = controller.upper() + (f' + {motion}' if registry.spec(motion).closed_loop_motion else '')
-        series.append(figures.Series(label, sc.name, controller, rec.data,
-                                     tuple((c.time_s, c.setting()) for c in changes),
-                                     metrics_start_s=sc.metrics_start_s, noise_floor_kpa=floor))
-        made = provenance(rec.custom_data)
-        made_all.append(made)
-        note = _banner(f'{name}: {sc.name} / {controller.upper()}', rec, made)
-        notes.append(note)
+    drawing = bool(args.plots or args.report)
+    read = [_read_for_evaluate(Path(name), drawing=drawing) for name in args.bag]
+    rows = [(sc, controller, summary) for sc, controller, summary, *_ in read]
+    made_all = [made for *_, made, _, _ in read]
+    labels = run_labels([r[1] for r in rows], [r[2] for r in rows], made_all, args.bag)
+    notes: list[str] = []
+    for name, (sc, controller, summary, rec, made, changes, _floor) in zip(args.bag, read, strict=True):
+        note = _banner(f'{name}: {sc.name} / {run_label(controller, summary)}', rec, made)
         changed = [f'{name}: parameter changed at {c.describe()}' for c in changes]
-        notes += changed
+        notes += [note, *changed]
         if args.json:
             print(strict_json.dumps(summary))  # JSON Lines: one object per bag, one line each
         else:
             print('\n'.join([note, *changed]))
-    table = comparison_table(rows)
+    table = '\n\n'.join(t for t in (comparison_table(rows, labels), motion_tables(rows, labels)) if t)
     if not args.json:
         print(table)
     if mixed_modes(made_all):
         print('warning: this comparison mixes real-time and lockstep bags: in real time a period can go '
               'without a fresh command, so their errors are not measured alike', file=sys.stderr)
     drawn: list[Path] = []
-    if args.plots or args.report:
+    if drawing:
         out = Path(args.plots) if args.plots else Path(args.report).parent / 'figures'
-        drawn = figures.draw(series, out)
+        drawn = figures.draw(_series(labels, read), out)
         print(f'{len(drawn)} figures written to {out}/', file=sys.stderr)
     if args.report:
         figures.markdown_report(table, drawn, Path(args.report), notes)
         print(f'report written to {args.report}', file=sys.stderr)
     return 0
+
+
+def _series(labels: list[str], read: list[tuple[Any, ...]]) -> list[Any]:
+    """What evaluate draws of each bag (:class:`pneumatic_arc.evaluation.figures.Series`)."""
+    from pneumatic_arc.evaluation import figures
+
+    return [figures.Series(label, sc.name, controller, rec.data, tuple((c.time_s, c.setting()) for c in changes),
+                           metrics_start_s=sc.metrics_start_s, noise_floor_kpa=floor,
+                           motion_controller=summary['motion_controller'] if closed_loop(summary) else 'open_loop')
+            for label, (sc, controller, summary, rec, _, changes, floor) in zip(labels, read, strict=True)]
+
+
+def _read_for_evaluate(path: Path, *, drawing: bool) -> tuple[Any, ...]:
+    """(scenario, valve B's controller, summary, recording, provenance, live changes, the sensor's noise
+    floor or None) of one bag, its metrics window checked."""
+    rec = bag_reader.read(path)
+    sc, controller, summary, _ = _bag_summary(path, rec)
+    _check_window(path, rec.data['time_s'], sc)
+    # the simulated sensor's floor; a rig's recording (no true pressure) has a sensor of its own
+    has_truth = bool(np.any(np.isfinite(rec.data['p_b_true_pa'])))
+    floor = noise_floor_kpa(sc) if drawing and has_truth else None
+    changes = live_changes(rec.custom_data, rec.parameter_updates)
+    return sc, controller, summary, rec, provenance(rec.custom_data), changes, floor
 
 
 def cmd_replay(args: argparse.Namespace) -> int:

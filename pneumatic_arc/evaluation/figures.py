@@ -1,11 +1,12 @@
 """The seed's figures (and a few it does not show) from recorded series, as PNG files.
 
-Fig. 4 open-loop motion, Fig. 5/7 pressure tracking, Fig. 6/8 tracking errors, Fig. 9 control
-inputs; beyond the seed: ARC's estimates (d_p0_hat, C_q coefficients), the Kalman innovation and,
-where valve A tracks a position reference, the closed-loop motion (position, error, both valves).
-Runs of one scenario share their axes, so ARC and PID are compared on one figure. Units: kPa, s,
-V, mm. A parameter changed during a run (``ros2 param set``) is a dotted vertical line at its
-time on every time axis, in the run's colour, named on the top one.
+Fig. 4 the carriage's motion (open loop in the seed), Fig. 5/7 pressure tracking, Fig. 6/8
+tracking errors, Fig. 9 control inputs; beyond the seed: ARC's estimates (d_p0_hat, C_q
+coefficients), the Kalman innovation and, where valve A tracks a position reference, the
+closed-loop motion (position, error, both valves). Runs of one scenario share their axes, so ARC
+and PID are compared on one figure, a colour a run (:func:`colours`). Units: kPa, s, V, mm. A
+parameter changed during a run (``ros2 param set``) is a dotted vertical line at its time on every
+time axis, in the run's colour, named on the top one.
 """
 
 from __future__ import annotations
@@ -41,14 +42,39 @@ class Series:
     """(session time [s], what was set) of each parameter changed during the run."""
     metrics_start_s: float = 0.0
     noise_floor_kpa: tuple[float, float] | None = None
+    motion_controller: str = 'open_loop'
+    """Valve A's controller where it tracked the position in closed loop; ``open_loop`` otherwise."""
+
+    @property
+    def closed_loop_motion(self) -> bool:
+        return self.motion_controller != 'open_loop'
+
+
+def colours(runs: Sequence[Series]) -> list[str]:
+    """A colour per run: the controller's own (ARC blue, PID red; valve A's where it ran in closed loop)
+    while no two runs share a controller, else one of matplotlib's cycle per run."""
+    own = [COLOURS.get(r.motion_controller if r.closed_loop_motion else r.controller) for r in runs]
+    if None not in own and len(set(own)) == len(own):
+        return [str(c) for c in own]
+    return [f'C{i % 10}' for i in range(len(runs))]
+
+
+def motion_title(name: str, runs: Sequence[Series]) -> str:
+    """The carriage's figure's title: the seed's Fig. 4 where valve A ran open loop, else what it ran."""
+    closed = list(dict.fromkeys(r.motion_controller for r in runs if r.closed_loop_motion))
+    if not closed:
+        return f'{name}: open-loop motion of the carriage (seed Fig. 4)'
+    loop = f'closed loop ({", ".join(closed)})'
+    return f'{name}: motion of the carriage, valve A in ' + (
+        loop if all(r.closed_loop_motion for r in runs) else f'open loop and {loop}')
 
 
 def _mark_changes(fig: plt.Figure, runs: Sequence[Series]) -> None:
     """Each run's parameter changes on every axis of ``fig`` (all time axes), named on the top one."""
-    for r in runs:
+    for r, colour in zip(runs, colours(runs), strict=True):
         for time_s, label in r.changes:
             for i, ax in enumerate(fig.axes):
-                ax.axvline(time_s, color=COLOURS.get(r.controller, 'k'), ls=':', lw=1.0)
+                ax.axvline(time_s, color=colour, ls=':', lw=1.0)
                 if i == 0:
                     ax.annotate(f'{r.label}: {label}', xy=(time_s, 1.0), xycoords=('data', 'axes fraction'),
                                 rotation=90, ha='right', va='top', fontsize=7)
@@ -92,35 +118,24 @@ def _scenario_figures(name: str, group: list[Series], out: Path) -> list[Path]:
     files = []
     first = group[0].data
     t0 = first['time_s']
-    # Fig. 4: open-loop motion
-    fig, (ax_x, ax_u) = _axes(f'{name}: open-loop motion of the carriage (seed Fig. 4)', 'position [mm]', rows=2)
-    if np.any(np.isfinite(first['x_desired_m'])):
-        ax_x.plot(t0, 1e3 * first['x_desired_m'], 'k--', lw=1, label='desired')
-    for r in group:
-        # a rig has no true position: its measured one
-        x = r.data['x_true_m'] if _has_truth(r) else r.data['x_measured_m']
-        ax_x.plot(r.data['time_s'], 1e3 * x, color=COLOURS.get(r.controller), label=r.label)
-        ax_u.plot(r.data['time_s'], r.data['u_a_v'], color=COLOURS.get(r.controller), lw=0.8, label=r.label)
-    ax_u.set_ylabel('valve A [V]')
-    ax_x.legend()
-    files.append(_save(fig, out / f'{name}_fig4_motion.png', group))
+    colour = colours(group)
+    files.append(_save(carriage_figure(name, group), out / f'{name}_fig4_motion.png', group))
     # Fig. 5/7: tracking
     fig, (ax,) = _axes(f'{name}: chamber B pressure (seed Fig. 5/7)', 'pressure [kPa abs]')
     ax.plot(t0, first['p_b_desired_pa'] / 1e3, 'k--', lw=1, label='desired p_bd')
-    for r in group:
-        ax.plot(r.data['time_s'], r.data['p_b_measured_pa'] / 1e3, color=COLOURS.get(r.controller), lw=0.6,
-                alpha=0.6, label=f'{r.label} measured')
+    for r, c in zip(group, colour, strict=True):
+        ax.plot(r.data['time_s'], r.data['p_b_measured_pa'] / 1e3, color=c, lw=0.6, alpha=0.6,
+                label=f'{r.label} measured')
         if _has_truth(r):
-            ax.plot(r.data['time_s'], r.data['p_b_true_pa'] / 1e3, color=COLOURS.get(r.controller), lw=1.2,
-                    label=f'{r.label} true')
+            ax.plot(r.data['time_s'], r.data['p_b_true_pa'] / 1e3, color=c, lw=1.2, label=f'{r.label} true')
     ax.legend()
     files.append(_save(fig, out / f'{name}_fig5_tracking.png', group))
     # Fig. 6/8: errors
     files.append(_save(error_figure(name, group), out / f'{name}_fig6_errors.png', group))
     # Fig. 9: control inputs
     fig, (ax,) = _axes(f'{name}: control input of valve B (seed Fig. 9)', 'valve B [V]')
-    for r in group:
-        ax.plot(r.data['time_s'], r.data['u_b_v'], color=COLOURS.get(r.controller), lw=0.7, label=r.label)
+    for r, c in zip(group, colour, strict=True):
+        ax.plot(r.data['time_s'], r.data['u_b_v'], color=c, lw=0.7, label=r.label)
     ax.legend()
     files.append(_save(fig, out / f'{name}_fig9_control.png', group))
     # beyond the seed: ARC's estimates and the Kalman innovation
@@ -139,12 +154,28 @@ def _scenario_figures(name: str, group: list[Series], out: Path) -> list[Path]:
     if motion_runs:
         files.append(_save(motion_figure(name, motion_runs), out / f'{name}_motion_tracking.png', motion_runs))
     fig, (ax,) = _axes(f'{name}: Kalman innovation of chamber B', 'innovation [kPa]')
-    for r in group:
-        ax.plot(r.data['time_s'], r.data['innovation_b_pa'] / 1e3, color=COLOURS.get(r.controller), lw=0.5,
-                label=r.label)
+    for r, c in zip(group, colour, strict=True):
+        ax.plot(r.data['time_s'], r.data['innovation_b_pa'] / 1e3, color=c, lw=0.5, label=r.label)
     ax.legend()
     files.append(_save(fig, out / f'{name}_kalman_innovation.png', group))
     return files
+
+
+def carriage_figure(name: str, group: Sequence[Series]) -> plt.Figure:
+    """The carriage's position and valve A's command of every run, a colour a run (:func:`colours`); the
+    seed's Fig. 4 where valve A ran open loop, titled by what it ran otherwise (:func:`motion_title`)."""
+    fig, (ax_x, ax_u) = _axes(motion_title(name, group), 'position [mm]', rows=2)
+    first = group[0].data
+    if np.any(np.isfinite(first['x_desired_m'])):
+        ax_x.plot(first['time_s'], 1e3 * first['x_desired_m'], 'k--', lw=1, label='desired')
+    for r, c in zip(group, colours(group), strict=True):
+        # a rig has no true position: its measured one
+        x = r.data['x_true_m'] if _has_truth(r) else r.data['x_measured_m']
+        ax_x.plot(r.data['time_s'], 1e3 * x, color=c, label=r.label)
+        ax_u.plot(r.data['time_s'], r.data['u_a_v'], color=c, lw=0.8, label=r.label)
+    ax_u.set_ylabel('valve A [V]')
+    ax_x.legend()
+    return fig
 
 
 def motion_figure(name: str, runs: Sequence[Series]) -> plt.Figure:
@@ -153,8 +184,8 @@ def motion_figure(name: str, runs: Sequence[Series]) -> plt.Figure:
     fig, (ax_x, ax_e, ax_u) = _axes(f'{name}: closed-loop motion of the carriage', 'position [mm]', rows=3)
     first = runs[0].data
     ax_x.plot(first['time_s'], 1e3 * first['x_desired_m'], 'k--', lw=1, label='desired x_d')
-    for i, r in enumerate(runs):
-        d, colour = r.data, f'C{i}'
+    for r, colour in zip(runs, colours(runs), strict=True):
+        d = r.data
         x = d['x_true_m'] if _has_truth(r) else d['x_measured_m']
         ax_x.plot(d['time_s'], 1e3 * x, color=colour, lw=1.0, label=r.label)
         ax_e.plot(d['time_s'], 1e3 * (x - d['x_desired_m']), color=colour, lw=0.8, label=f'{r.label} e_x')
@@ -187,13 +218,12 @@ def error_figure(name: str, group: Sequence[Series]) -> plt.Figure:
                            label=f'sensor noise alone: mean |e| {floor[1]:.2f} kPa' if sign > 0 else None)
             axs[0].axhline(sign * floor[0], color='k', lw=1.0, ls=':', zorder=4,
                            label=f'sensor noise alone: max |e| {floor[0]:.2f} kPa' if sign > 0 else None)
-    for r in group:
+    for r, colour in zip(group, colours(group), strict=True):
         d = r.data
         t = d['time_s']
         for ax, column, lw in ((axs[0], 'p_b_measured_pa', 0.6), (axs[1], 'p_b_true_pa', 0.8)):
             e = d[column] - d['p_b_desired_pa']
             m = error_metrics(t, e, start_s=r.metrics_start_s)
-            colour = COLOURS.get(r.controller)
             if not np.isfinite(m.max_abs_error_pa):
                 continue
             ax.plot(t, e / 1e3, color=colour, lw=lw, alpha=0.7,

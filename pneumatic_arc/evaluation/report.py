@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from plant_sim.sensors import read_pressure_pa
+from pneumatic_arc.evaluation.motion_report import run_label
 from pneumatic_arc.experiment.scenario import Scenario
 
 SEED_RESULTS_KPA = {
@@ -44,13 +47,18 @@ def _kpa(value: object) -> str:
     return '-' if value is None else f'{float(value) / 1000.0:6.2f}'  # type: ignore[arg-type]
 
 
-def comparison_table(rows: list[tuple[Scenario, str, dict[str, object]]]) -> str:
-    """Markdown table: per scenario and controller, measured and true errors, TV, and the seed's rows."""
+def comparison_table(rows: Sequence[tuple[Scenario, str, dict[str, object]]],
+                     labels: Sequence[str] | None = None) -> str:
+    """Markdown table: per scenario and controller, measured and true errors, TV, and the seed's rows.
+
+    ``labels`` names each row (default: valve B's controller, with valve A's where it ran in closed loop).
+    """
     head = ('| scenario | controller | max [kPa] | mean [kPa] | steady [kPa] | true max [kPa] | true mean [kPa] '
             '| moving max [kPa] | TV(u) [V/s] | seed max / mean / steady [kPa] |')
     lines = [head, '|' + '---|' * 10]
     floors: dict[str, tuple[float, float]] = {}
-    for scenario, kind, m in rows:
+    names = list(labels) if labels is not None else [run_label(kind, m) for _, kind, m in rows]
+    for (scenario, kind, m), label in zip(rows, names, strict=True):
         meas, true, moving = m['measured'], m['true'], m['moving']
         assert isinstance(meas, dict)
         true = true if isinstance(true, dict) else {}  # a real rig: no true pressure, n/a
@@ -58,7 +66,7 @@ def comparison_table(rows: list[tuple[Scenario, str, dict[str, object]]]) -> str
         seed_text = ' / '.join('-' if v is None else f'{v:g}' for v in seed) if seed else '-'
         moving_max = _kpa(moving['max_abs_error_pa']) if isinstance(moving, dict) else '-'
         tv = m['control_tv_v_per_s']
-        lines.append(f'| {scenario.name} | {kind.upper()} | {_kpa(meas["max_abs_error_pa"])} | '
+        lines.append(f'| {scenario.name} | {label} | {_kpa(meas["max_abs_error_pa"])} | '
                      f'{_kpa(meas["mean_abs_error_pa"])} | {_kpa(meas["steady_state_error_pa"])} | '
                      f'{_kpa(true.get("max_abs_error_pa", _NA))} | {_kpa(true.get("mean_abs_error_pa", _NA))} | '
                      f'{moving_max} | '
