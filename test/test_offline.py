@@ -471,12 +471,19 @@ def test_evaluate_says_partial_of_a_real_time_bag_cut_short_with_periods_missing
     assert '2 samples without a valve B command' in banner
 
 
-@pytest.mark.parametrize(('missed', 'latency', 'warned'), [(31, 0.4, True), (30, 0.4, False), (900, None, False)])
+@pytest.mark.parametrize(('missed', 'overruns', 'latency', 'warned'), [
+    (31, 7, 0.4, True), (30, 7, 0.4, False), (900, 7, None, False),
+    (3, 450, 0.4, True),  # few late commands, but 15 % of the samples skipped: the loop did not run at its rate
+])
 def test_a_real_time_session_that_missed_its_rate_says_so(capsys: pytest.CaptureFixture[str], missed: int,
-                                                          latency: float | None, warned: bool) -> None:
-    """Past 1 % of 3000 periods without a fresh command a real-time session warns; lockstep (no latency) never."""
+                                                          overruns: int, latency: float | None, warned: bool) -> None:
+    """Past 1 % of 3000 periods without a fresh command, or as many overrun periods, a real-time session
+    warns, naming both counts as its timing line does; lockstep (no latency) never."""
     from pneumatic_arc.cli import graph
 
-    graph._warn_if_behind({'missing_commands': missed, 'overruns': 7, 'latency_p50_ms': latency}, 3000)
+    graph._warn_if_behind({'missing_commands': missed, 'overruns': overruns, 'latency_p50_ms': latency}, 3000)
     err = capsys.readouterr().err
-    assert ('did not hold real time: 31 of 3000 periods (1.0%)' in err) == warned, err
+    assert ('did not hold real time' in err) == warned, err
+    if warned:
+        assert (f'of 3000 periods, {missed} periods without a fresh command ({missed / 3000:.1%}) and {overruns} '
+                f'overrun periods without a sample ({overruns / 3000:.1%})') in err, err

@@ -165,17 +165,19 @@ def timing_line(t: dict[str, Any]) -> str:
 
 
 MISSED_WARNING_FRACTION = 0.01
-"""A real-time session whose rig went without a fresh command in more periods than this is said not to
-have held real time (the set-up's aim, docs/explanation/realtime.md)."""
+"""A real-time session whose rig went without a fresh command, or skipped its sample (an overrun), in
+more periods than this is said not to have held real time (the set-up's aim,
+docs/explanation/realtime.md)."""
 
 
 def _warn_if_behind(timing: dict[str, Any], steps: int) -> None:
     """One line on stderr when a real-time session missed its rate: its data are valid, its timing not."""
     missed = int(timing.get('missing_commands') or 0)
-    if timing.get('latency_p50_ms') is None or steps <= 0 or missed <= MISSED_WARNING_FRACTION * steps:
+    overruns = int(timing.get('overruns') or 0)
+    if timing.get('latency_p50_ms') is None or steps <= 0 or max(missed, overruns) <= MISSED_WARNING_FRACTION * steps:
         return
-    print(f'warning: the session did not hold real time: {missed} of {steps} periods ({missed / steps:.1%}) went '
-          f"without a fresh command, and it had {overrun_periods(timing.get('overruns', 0))}; its results are not "
+    print(f'warning: the session did not hold real time: of {steps} periods, {without_fresh_command(missed)} '
+          f'({missed / steps:.1%}) and {overrun_periods(overruns)} ({overruns / steps:.1%}); its results are not '
           'those of its rate (a loaded machine? docs/explanation/realtime.md says what holds 1 kHz)', file=sys.stderr)
 
 
