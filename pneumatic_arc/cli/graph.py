@@ -19,7 +19,7 @@ from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.bag.provenance import Provenance, mixed_modes, provenance
 from pneumatic_arc.cli import outputs
 from pneumatic_arc.cli.common import UserError, _bag_summary, _parse_sets, _print_summary
-from pneumatic_arc.control import registry
+from pneumatic_arc.evaluation.motion_report import closed_loop, motion_tables, run_label
 from pneumatic_arc.evaluation.report import comparison_table, noise_floor_kpa
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import footprint, scenario
@@ -135,12 +135,10 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     if args.json:
         print(strict_json.dumps(summary, indent=2))
     else:
-        _print_summary(summary)
+        _print_summary(summary, session=True)
         t = result.stats
         if t.get('latency_p50_ms') is not None:
-            print(f"timing: {t.get('real_time_factor', 0):.2f}x real time in the loop, sensor-to-command latency "
-                  f"p50 {t['latency_p50_ms']:.2f} ms, p99 {t['latency_p99_ms']:.2f} ms, "
-                  f"{t.get('missing_commands', 0)} periods without a fresh command, {t.get('overruns', 0)} overruns")
+            print(timing_line(t))
         cpu = {n: v for n, v in t.get('cpu_ms_per_period', {}).items() if v is not None}
         if cpu:
             print('CPU per period in steady state [ms]: ' + ', '.join(f'{n} {v:.3f}' for n, v in cpu.items()))
@@ -158,19 +156,29 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     return result.exit_status
 
 
+def timing_line(t: dict[str, Any]) -> str:
+    """The session's ``timing:`` line from the bridge's statistics: the loop's speed, from its first
+    period to its last (start-up and shut-down left out), its latency, and its lost periods."""
+    return (f"timing: the loop ran at {t.get('real_time_factor', 0):.2f}x real time (its periods alone, start-up "
+            f"left out), sensor-to-command latency p50 {t['latency_p50_ms']:.2f} ms, p99 {t['latency_p99_ms']:.2f} ms, "
+            f"{without_fresh_command(t.get('missing_commands', 0))}, {overrun_periods(t.get('overruns', 0))}")
+
+
 MISSED_WARNING_FRACTION = 0.01
-"""A real-time session whose rig went without a fresh command in more periods than this is said not to
-have held real time (the set-up's aim, docs/explanation/realtime.md)."""
+"""A real-time session whose rig went without a fresh command, or skipped its sample (an overrun), in
+more periods than this is said not to have held real time (the set-up's aim,
+docs/explanation/realtime.md)."""
 
 
 def _warn_if_behind(timing: dict[str, Any], steps: int) -> None:
     """One line on stderr when a real-time session missed its rate: its data are valid, its timing not."""
     missed = int(timing.get('missing_commands') or 0)
-    if timing.get('latency_p50_ms') is None or steps <= 0 or missed <= MISSED_WARNING_FRACTION * steps:
+    overruns = int(timing.get('overruns') or 0)
+    if timing.get('latency_p50_ms') is None or steps <= 0 or max(missed, overruns) <= MISSED_WARNING_FRACTION * steps:
         return
-    print(f'warning: the session did not hold real time: {missed} of {steps} periods ({missed / steps:.1%}) went '
-          f"without a fresh command and {timing.get('overruns', 0)} overran; its results are not those of its "
-          'rate (a loaded machine? docs/explanation/realtime.md says what holds 1 kHz)', file=sys.stderr)
+    print(f'warning: the session did not hold real time: of {steps} periods, {without_fresh_command(missed)} '
+          f'({missed / steps:.1%}) and {overrun_periods(overruns)} ({overruns / steps:.1%}); its results are not '
+          'those of its rate (a loaded machine? docs/explanation/realtime.md says what holds 1 kHz)', file=sys.stderr)
 
 
 def _stopped_line(result: Any) -> str:
@@ -187,21 +195,44 @@ def _stopped_line(result: Any) -> str:
     return f'pneumatic-arc: stopped by {signal_name(result.stopped_by)}: every node stopped{killed}; {bag}.'
 
 
-def gaps_note(rec: bag_reader.Recording, mode: str | None) -> str:
-    """What evaluate says of the periods a bag lacks ('' for none); ``mode`` as its provenance has it.
+def without_fresh_command(count: int) -> str:
+    """The bridge's ``missing_commands``, as experiment and evaluate both say it."""
+    return f'{count} periods without a fresh command'
+
+
+def overrun_periods(count: int) -> str:
+    """The bridge's ``overruns`` (sample indices the rig skipped), as experiment and evaluate both say it."""
+    return f'{count} overrun periods without a sample'
+
+
+def gaps_note(rec: bag_reader.Recording, mode: str | None, timing: dict[str, Any] | None = None) -> str:
+    """What evaluate says of the periods a bag lacks ('' for none); ``mode`` and the bridge's ``timing``
+    as its provenance has them.
 
     Unreadable messages are damage. A period without a valve B command is damage in a lockstep
-    bag, where every sample is answered; in a real-time bag it is mostly a sample the chain never
-    answered (a late chain answers the newest sample, not the backlog), so it is said as that.
+    bag, where every sample is answered. In a real-time bag it is one of two things, said apart: a
+    period the rig never sampled (the bridge's overruns, by the same name as ``experiment`` gives
+    them), or a sample the chain never answered (a late chain answers the newest sample, not the
+    backlog) or whose command the recorder missed. The bridge's periods without a fresh command are
+    not gaps in the bag (a late command is recorded at its period); they are said beside them.
     """
     realtime = mode == 'realtime'
     lost = [f'{rec.unreadable_messages} unreadable message(s)'] if rec.unreadable_messages else []
     if rec.missing_periods and not realtime:
         lost.append(f'{rec.missing_periods} control periods without data')
     note = f' (the bag is damaged: {", ".join(lost)}; the metrics cover the rest)' if lost else ''
-    if rec.missing_periods and realtime:
-        note += (f' ({rec.missing_periods} control periods without a valve B command: in real time, samples the'
-                 ' chain never answered or commands the recorder missed; the metrics cover the rest)')
+    if not realtime:
+        return note
+    unanswered = rec.missing_periods - rec.unsampled_periods
+    parts = [overrun_periods(rec.unsampled_periods)] if rec.unsampled_periods else []
+    if unanswered:
+        parts.append(f'{unanswered} samples without a valve B command (the chain never answered them, or the '
+                     'recorder missed the command)')
+    if parts:
+        note += f' ({"; ".join(parts)}; the metrics cover the rest)'
+    fresh = int((timing or {}).get('missing_commands') or 0)
+    if fresh:
+        note += f' (the bridge counted {without_fresh_command(fresh)}: the rig held the command before)'
     return note
 
 
@@ -237,7 +268,18 @@ def _banner(head: str, rec: bag_reader.Recording, made: Provenance) -> str:
         note += f' (rig: {rig})'
     if rec.custom_data.get('recovered') == 'true':
         note += f" (recovered by `bag repair` after a crash: {rec.custom_data.get('recovered_messages')} messages)"
-    return note + gaps_note(rec, made.mode)
+    return note + gaps_note(rec, made.mode, made.timing)
+
+
+def run_labels(kinds: list[str], summaries: list[dict[str, Any]], made: list[Provenance],
+               bags: list[str]) -> list[str]:
+    """Each bag's name in evaluate's tables and figures: valve B's controller, valve A's where it ran in
+    closed loop, the timing mode where the bags differ in it, and the bag where two names are still alike."""
+    labels = [run_label(kind, s) for kind, s in zip(kinds, summaries, strict=True)]
+    if mixed_modes(made):
+        labels = [f'{label} ({m.mode})' if m.mode else label for label, m in zip(labels, made, strict=True)]
+    return [f'{label} [{Path(bag).name}]' if labels.count(label) > 1 else label
+            for label, bag in zip(labels, bags, strict=True)]
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
@@ -249,49 +291,58 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         outputs.output_file(args.report, '--report', example='report.md')
         if not args.plots:
             outputs.output_directory(str(Path(args.report).parent / 'figures'), '--report')
-    rows = []
-    series = []
-    notes = []
-    made_all: list[Provenance] = []
-    for name in args.bag:
-        rec = bag_reader.read(Path(name))
-        sc, controller, summary, _ = _bag_summary(Path(name), rec)
-        _check_window(Path(name), rec.data['time_s'], sc)
-        rows.append((sc, controller, summary))
-        # the simulated sensor's floor; a rig's recording (no true pressure) has a sensor of its own
-        has_truth = bool(np.any(np.isfinite(rec.data['p_b_true_pa'])))
-        floor = noise_floor_kpa(sc) if (args.plots or args.report) and has_truth else None
-        changes = live_changes(rec.custom_data, rec.parameter_updates)
-        motion = summary['motion_controller']
-        label = controller.upper() + (f' + {motion}' if registry.spec(motion).closed_loop_motion else '')
-        series.append(figures.Series(label, sc.name, controller, rec.data,
-                                     tuple((c.time_s, c.setting()) for c in changes),
-                                     metrics_start_s=sc.metrics_start_s, noise_floor_kpa=floor))
-        made = provenance(rec.custom_data)
-        made_all.append(made)
-        note = _banner(f'{name}: {sc.name} / {controller.upper()}', rec, made)
-        notes.append(note)
+    drawing = bool(args.plots or args.report)
+    read = [_read_for_evaluate(Path(name), drawing=drawing) for name in args.bag]
+    rows = [(sc, controller, summary) for sc, controller, summary, *_ in read]
+    made_all = [made for *_, made, _, _ in read]
+    labels = run_labels([r[1] for r in rows], [r[2] for r in rows], made_all, args.bag)
+    notes: list[str] = []
+    for name, (sc, controller, summary, rec, made, changes, _floor) in zip(args.bag, read, strict=True):
+        note = _banner(f'{name}: {sc.name} / {run_label(controller, summary)}', rec, made)
         changed = [f'{name}: parameter changed at {c.describe()}' for c in changes]
-        notes += changed
+        notes += [note, *changed]
         if args.json:
             print(strict_json.dumps(summary))  # JSON Lines: one object per bag, one line each
         else:
             print('\n'.join([note, *changed]))
-    table = comparison_table(rows)
+    table = '\n\n'.join(t for t in (comparison_table(rows, labels), motion_tables(rows, labels)) if t)
     if not args.json:
         print(table)
     if mixed_modes(made_all):
         print('warning: this comparison mixes real-time and lockstep bags: in real time a period can go '
               'without a fresh command, so their errors are not measured alike', file=sys.stderr)
     drawn: list[Path] = []
-    if args.plots or args.report:
+    if drawing:
         out = Path(args.plots) if args.plots else Path(args.report).parent / 'figures'
-        drawn = figures.draw(series, out)
+        drawn = figures.draw(_series(labels, read), out)
         print(f'{len(drawn)} figures written to {out}/', file=sys.stderr)
     if args.report:
         figures.markdown_report(table, drawn, Path(args.report), notes)
         print(f'report written to {args.report}', file=sys.stderr)
     return 0
+
+
+def _series(labels: list[str], read: list[tuple[Any, ...]]) -> list[Any]:
+    """What evaluate draws of each bag (:class:`pneumatic_arc.evaluation.figures.Series`)."""
+    from pneumatic_arc.evaluation import figures
+
+    return [figures.Series(label, sc.name, controller, rec.data, tuple((c.time_s, c.setting()) for c in changes),
+                           metrics_start_s=sc.metrics_start_s, noise_floor_kpa=floor,
+                           motion_controller=summary['motion_controller'] if closed_loop(summary) else 'open_loop')
+            for label, (sc, controller, summary, rec, _, changes, floor) in zip(labels, read, strict=True)]
+
+
+def _read_for_evaluate(path: Path, *, drawing: bool) -> tuple[Any, ...]:
+    """(scenario, valve B's controller, summary, recording, provenance, live changes, the sensor's noise
+    floor or None) of one bag, its metrics window checked."""
+    rec = bag_reader.read(path)
+    sc, controller, summary, _ = _bag_summary(path, rec)
+    _check_window(path, rec.data['time_s'], sc)
+    # the simulated sensor's floor; a rig's recording (no true pressure) has a sensor of its own
+    has_truth = bool(np.any(np.isfinite(rec.data['p_b_true_pa'])))
+    floor = noise_floor_kpa(sc) if drawing and has_truth else None
+    changes = live_changes(rec.custom_data, rec.parameter_updates)
+    return sc, controller, summary, rec, provenance(rec.custom_data), changes, floor
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
