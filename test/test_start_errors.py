@@ -49,6 +49,8 @@ BAD = [
     ('plant_node', ['backend:=can'], "backend must be 'sim' or 'udp', not 'can'"),
     ('plant_node', ['sensor_qos:=fast'], "sensor_qos must be 'reliable' or 'best_effort'"),
     ('open_loop_node', ['command_qos:=fast'], "command_qos must be 'reliable' or 'best_effort'"),
+    ('open_loop_node', [f"scenario_file:={ROOT / 'config' / 'scenarios' / 'motion_points.yaml'}"],
+     'motion type points is a position reference, which only a closed-loop controller of valve A follows'),
     ('plant_node', ['cpu_affinity:=x'], "cpu_affinity = 'x' is not a comma-separated list of CPU numbers"),
     ('plant_node', ['cpu_affinity:=1'], 'cpu_affinity = 1 must be a str like the default \'\' (a number or a boolean '
                                         'is read as one: quote it, cpu_affinity:="\'1\'")'),

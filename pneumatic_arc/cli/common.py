@@ -56,11 +56,21 @@ def add_controller_options(parser: argparse.ArgumentParser, *, motion: bool = Tr
 def session_config(args: argparse.Namespace) -> config_file.ControllerConfig:
     """The parameters a command's run takes: ``--config`` (or valve B's controller's shipped file), then
     ``--motion-config`` (or valve A's controller's shipped file, where there is one)."""
+    check_config_options(args)
     files = [Path(args.config) if args.config else config_file.session_file(args.controller)]
     motion = Path(args.motion_config) if args.motion_config else config_file.session_file(args.motion)
     if args.motion_config or motion.exists():
         files.append(motion)
     return config_file.load_files(files)
+
+
+def check_config_options(args: argparse.Namespace) -> None:
+    """``--config`` and ``--motion-config`` each hold a section for the controller they are given to
+    (:func:`config_file.check_gives`)."""
+    if args.config:
+        config_file.check_gives(Path(args.config), args.controller, '--config')
+    if args.motion_config:
+        config_file.check_gives(Path(args.motion_config), args.motion, '--motion-config')
 
 
 def output_file(given: str | None, shipped: Path, flag: str, *, hint: str = '') -> Path:

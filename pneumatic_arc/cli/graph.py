@@ -18,12 +18,13 @@ from pneumatic_arc.assignments import read_assignment
 from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.bag.provenance import Provenance, mixed_modes, provenance
 from pneumatic_arc.cli import outputs
-from pneumatic_arc.cli.common import UserError, _bag_summary, _parse_sets, _print_summary
+from pneumatic_arc.cli.common import UserError, _bag_summary, _parse_sets, _print_summary, check_config_options
 from pneumatic_arc.control import registry
 from pneumatic_arc.evaluation.report import comparison_table, noise_floor_kpa
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import footprint, scenario
 from pneumatic_arc.experiment.live_changes import live_changes
+from pneumatic_arc.experiment.motion import check_controller
 from pneumatic_arc.rig.bridge.params import FIELDS, BridgeParams
 from pneumatic_arc.tables import write_columns_csv
 
@@ -100,6 +101,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     if args.bag:
         outputs.new_bag_directory(args.bag, '--bag')
     sc = scenario.load(args.scenario)
+    check_controller(sc, args.motion)
     if sc.reference_spec['type'] == 'stiffness':
         msg = (f'{args.scenario}: a stiffness reference is worked out from the estimates each period, which the '
                'in-process runner does: run it with `pneumatic-arc simulate`; a session tracks a pressure reference.')
@@ -107,6 +109,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     stamp = time.strftime('%Y%m%d-%H%M%S')
     bag = Path(args.bag) if args.bag else Path('bags') / f'{sc.name}_{args.controller}_{stamp}'
     footprint.check(sc, *footprint.session_needs(bag))  # before any node starts
+    check_config_options(args)
     params = Path(args.config) if args.config else None
     config_file.check_session_file(params if params is not None else config_file.session_file(args.controller))
     motion_params = Path(args.motion_config) if args.motion_config else None

@@ -31,6 +31,7 @@ from pneumatic_arc.control import registry
 from pneumatic_arc.evaluation.report import comparison_table
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import engine, footprint, runner, scenario, tuning
+from pneumatic_arc.experiment.motion import check_controller
 from pneumatic_arc.progress import Progress
 
 
@@ -62,6 +63,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         variants = [tuning.parse_variant(text) for text in args.plant_variant or []]
         scenarios = tuning.with_variants([scenario.load(p) for p in args.scenario], variants)
         tuning.check_scorable(scenarios)
+        _check_motion_types(scenarios, (tuning.session_of(args.controller)[1],))
         weights = tuning.weights_of(scenarios, _weighed(args.weight or [], args.scenario))
     except ParameterError as exc:
         raise UserError(str(exc)) from None
@@ -207,14 +209,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _check_motion_types(scenarios: list[scenario.Scenario], motions: tuple[str, ...]) -> None:
-    """A closed-loop motion controller tracks a position: a scenario whose motion is a table of valve A
-    voltages is refused before any run starts (as ``simulate`` refuses it)."""
-    closed = [m for m in motions if registry.spec(m, 'a').closed_loop_motion]
+    """Every valve A controller follows every scenario's motion type
+    (:func:`~pneumatic_arc.experiment.motion.check_controller`), checked before any run starts."""
     for sc in scenarios:
-        if closed and sc.motion_spec['type'] == 'csv':
-            raise UserError(f"{sc.path}: motion type csv is a table of valve A voltages, which only the open loop "
-                            f"plays; --motion {closed[0]} tracks a position (motion type points, sine, position_csv, "
-                            'back_and_forth or none).')
+        for motion in motions:
+            check_controller(sc, motion)
 
 
 def _print_sweep_table(stats: dict[str, dict[str, float | int]], position: bool, table: TextIO) -> None:

@@ -35,6 +35,8 @@ from pneumatic_arc.control.flow_model import FlowModelParams
 
 Valve = Literal['a', 'b']
 CODE_ARC, CODE_PID, CODE_OPEN_LOOP, CODE_MOTION_ARC, CODE_MOTION_PID = 0, 1, 2, 3, 4
+OPEN_LOOP = 'open_loop'
+"""The name of valve A's open loop (the scenario's motion played forward, no position feedback)."""
 N_OUTPUT_MAX = 32
 """Slots of the output vector the loop hands every step (the longest controller's output fits)."""
 _EMPTY = np.zeros(1)
@@ -139,7 +141,7 @@ REGISTRY: dict[str, ControllerSpec] = {spec.name: spec for spec in (
     ControllerSpec('pid', 'b', pid_law.PidParams, 'pid_node', 'pid_node', '/pid/state', 'PidState', _PID_STATE,
                    ('u_b_v', 'saturated', '', *(column for _, column in _PID_STATE)), CODE_PID,
                    lambda p, ctx: pid_law.PidController(p, ctx.period_s)),
-    ControllerSpec('open_loop', 'a', open_loop.OpenLoopParams, 'open_loop_node', 'open_loop_node', '', '', (),
+    ControllerSpec(OPEN_LOOP, 'a', open_loop.OpenLoopParams, 'open_loop_node', 'open_loop_node', '', '', (),
                    ('u_a_v',), CODE_OPEN_LOOP,
                    lambda p, ctx: open_loop.OpenLoopController(p, ctx.chamber, ctx.area_map, ctx.model)),
     ControllerSpec('motion_arc', 'a', motion_arc.MotionArcParams, 'motion_arc_node', 'motion_arc_node',

@@ -180,6 +180,19 @@ def check_session_file(path: Path) -> ControllerConfig:
     return config
 
 
+def check_gives(path: Path, controller: str, flag: str) -> None:
+    """ConfigError unless the file ``flag`` names for ``controller`` has that controller's section: a
+    file that sets nothing for the node it is given to would run the node on the code's defaults."""
+    section = registry.spec(controller).section
+    sections = read_sections(path)
+    if section not in sections:
+        has = f"it has {', '.join(sections)}" if sections else 'it has none'
+        msg = (f'{path}: {flag} gives {controller} its parameters, but the file has no {section} section '
+               f'({has}); give {controller}\'s own file (config/{controller}.yaml) or add the '
+               f'section "{section}: ros__parameters:".')
+        raise ConfigError(msg)
+
+
 def _yaml_scalar(value: object) -> str:
     if isinstance(value, bool):
         return 'true' if value else 'false'

@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numba import njit
 
+from pneumatic_arc.control import registry
 from pneumatic_arc.experiment import motion_profiles
 from pneumatic_arc.experiment.trajectories import TrajectoryError, read_table
 from pneumatic_arc.interpolation import segment
@@ -246,6 +247,31 @@ def make_motion(scenario: Scenario) -> MotionReference:
         msg = f'{scenario.path}: motion.path: {exc}'
         raise ScenarioError(msg) from None
     return voltage_table(times, volts)
+
+
+OPEN_LOOP_TYPES = ('none', 'back_and_forth', 'csv')
+"""Motion types the open loop plays: rest, the out-and-back it feeds forward, a table of voltages."""
+POSITION_TYPES = ('none', 'back_and_forth', 'points', 'sine', 'position_csv')
+"""Motion types a closed-loop controller of valve A tracks: every position reference."""
+
+
+def check_controller(scenario: Scenario, motion: str) -> None:
+    """ScenarioError unless valve A's controller ``motion`` follows the scenario's motion type: the
+    open loop plays :data:`OPEN_LOOP_TYPES`, a closed-loop controller tracks :data:`POSITION_TYPES`."""
+    from pneumatic_arc.experiment.scenario import ScenarioError
+
+    kind = scenario.motion_spec['type']
+    closed = [name for name in registry.names('a') if registry.spec(name, 'a').closed_loop_motion]
+    if registry.spec(motion, 'a').closed_loop_motion:
+        if kind not in POSITION_TYPES:
+            msg = (f'{scenario.path}: motion type {kind} is a table of valve A voltages, which only the open loop '
+                   f"plays; {motion} tracks a position (motion type {', '.join(POSITION_TYPES)}).")
+            raise ScenarioError(msg)
+    elif kind not in OPEN_LOOP_TYPES:
+        msg = (f'{scenario.path}: motion type {kind} is a position reference, which only a closed-loop controller of '
+               f"valve A follows ({' or '.join(closed)}); {motion} plays motion type "
+               f"{', '.join(OPEN_LOOP_TYPES)}.")
+        raise ScenarioError(msg)
 
 
 def check_limits(reference: MotionReference, steps: int, period_s: float) -> tuple[int, float] | None:

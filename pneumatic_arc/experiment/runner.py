@@ -33,12 +33,12 @@ from pneumatic_arc.estimation.kalman import KalmanParams, PressureKalman
 from pneumatic_arc.experiment import closed_loop, footprint
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment.closed_loop import COLUMNS
-from pneumatic_arc.experiment.motion import MotionReference, make_motion
+from pneumatic_arc.experiment.motion import MotionReference, check_controller, make_motion
 from pneumatic_arc.experiment.scenario import Scenario, ScenarioError
 from pneumatic_arc.experiment.trajectories import Reference, StiffnessReference, kind_of, tables
 
-DEFAULT_MOTION = 'open_loop'
-"""Valve A's controller when none is named: today's open loop."""
+DEFAULT_MOTION = registry.OPEN_LOOP
+"""Valve A's controller when none is named: the open loop."""
 
 
 @dataclass
@@ -104,10 +104,7 @@ def run(scenario: Scenario, controller: str, *, seed: int | None = None,
     bit for bit. A run that would not fit in the memory free now is refused before it starts
     (:class:`footprint.FootprintError`)."""
     spec_b, spec_a = registry.spec(controller, 'b'), registry.spec(motion, 'a')
-    if spec_a.closed_loop_motion and scenario.motion_spec['type'] == 'csv':
-        msg = (f"{scenario.path}: motion type csv is a table of valve A voltages, which only the open loop plays; "
-               f"{motion} tracks a position (motion type points, sine, position_csv, back_and_forth or none).")
-        raise ScenarioError(msg)
+    check_controller(scenario, motion)
     footprint.check(scenario, footprint.runner_need('the in-process run'))
     cfg = config if config is not None else config_file.load_session(controller, motion)
     amap = area_map if area_map is not None else AreaMap.load(config_file.DEFAULT_AREA_MAP)

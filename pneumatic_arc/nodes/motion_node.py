@@ -25,7 +25,7 @@ from pneumatic_arc.control.area_map import AreaMap
 from pneumatic_arc.control.chamber_model import ChamberModel
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import scenario as scenario_file
-from pneumatic_arc.experiment.motion import make_motion
+from pneumatic_arc.experiment.motion import check_controller, make_motion
 from pneumatic_arc.nodes.batches import PointBatch
 from pneumatic_arc.nodes.diagnostics import watch_inputs
 from pneumatic_arc.nodes.inputs import PreviewInput, StampedAnswers, estimates_into
@@ -50,6 +50,7 @@ class MotionNode(Node):
         flow_model = declare(self, 'flow_model_file', str(config_file.DEFAULT_FLOW_MODEL),
                              'polytropic factors a_in, a_out of Eq. (1)')
         sc = scenario_file.load(path)
+        check_controller(sc, controller)
         self.period_ns = round(1e9 / sc.control_rate_hz)
         self.params = DataclassParameters(self, spec.params(), on_change=lambda p: self.law.set_params(p))
         context = registry.ControlContext(ChamberModel.from_plant(sc.plant), AreaMap.load(Path(area_map)),

@@ -16,12 +16,13 @@ from pneumatic_arc_msgs.msg import PressureEstimates, ValveCommand
 from rclpy.node import Node
 
 from pneumatic_arc.control import period_inputs as pi
+from pneumatic_arc.control import registry
 from pneumatic_arc.control.area_map import AreaMap
 from pneumatic_arc.control.chamber_model import ChamberModel
 from pneumatic_arc.control.open_loop import OpenLoopController, OpenLoopParams
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import scenario as scenario_file
-from pneumatic_arc.experiment.motion import make_motion
+from pneumatic_arc.experiment.motion import check_controller, make_motion
 from pneumatic_arc.nodes.diagnostics import watch_inputs
 from pneumatic_arc.nodes.inputs import StampedAnswers, estimates_into
 from pneumatic_arc.nodes.loop import run_node
@@ -43,6 +44,7 @@ class OpenLoopNode(Node):
         flow_model = declare(self, 'flow_model_file', str(config_file.DEFAULT_FLOW_MODEL),
                              'polytropic factors a_in, a_out of Eq. (1)')
         sc = scenario_file.load(path)
+        check_controller(sc, registry.OPEN_LOOP)
         self.period_s, self.period_ns = sc.period_s, round(1e9 / sc.control_rate_hz)
         self.motion = make_motion(sc)
         self.params = DataclassParameters(self, OpenLoopParams(), on_change=lambda p: self.law.set_params(p))

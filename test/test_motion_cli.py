@@ -1,0 +1,96 @@
+"""The command line with valve A in closed loop: which parameter files, references and names a run takes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from pneumatic_arc.cli.main import main
+from pneumatic_arc.experiment import session, sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+POINTS = ROOT / 'config' / 'scenarios' / 'motion_points.yaml'
+
+
+def points_scenario(tmp_path: Path) -> Path:
+    """A copy of motion_points (point-to-point moves) in ``tmp_path``."""
+    path = tmp_path / 'points.yaml'
+    path.write_text(POINTS.read_text())
+    return path
+
+
+def refuse_sessions(monkeypatch: pytest.MonkeyPatch) -> list[object]:
+    """Record any session a command starts (none should)."""
+    started: list[object] = []
+
+    def run_session(*args: object, **kwargs: object) -> Any:
+        started.append(args)
+        raise AssertionError('a session started')
+
+    monkeypatch.setattr(session, 'run_session', run_session)
+    return started
+
+
+# --- a parameter file without the section of the controller it is given to ---
+
+@pytest.mark.parametrize(('option', 'controller', 'given', 'lacks', 'has'), [
+    ('--motion-config', 'motion_arc', 'config/arc.yaml', 'motion_arc_node', 'arc_node, kalman_node'),
+    ('--motion-config', 'motion_pid', 'only_kalman', 'motion_pid_node', 'kalman_node'),
+    ('--config', 'arc', 'config/motion_arc.yaml', 'arc_node', 'motion_arc_node, kalman_node'),
+])
+@pytest.mark.parametrize('command', ['simulate', 'experiment'])
+def test_a_parameter_file_without_the_controllers_section_is_refused_before_any_run(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, command: str,
+        option: str, controller: str, given: str, lacks: str, has: str) -> None:
+    """Exit 2, one sentence naming the file, the section it lacks and the ones it has; nothing runs."""
+    if given == 'only_kalman':
+        path = tmp_path / 'only_kalman.yaml'
+        path.write_text('kalman_node:\n  ros__parameters:\n    position_noise_m: 5.0e-6\n')
+    else:
+        path = ROOT / given
+    started = refuse_sessions(monkeypatch)
+    out = tmp_path / 'out'
+    motion = controller if option == '--motion-config' else 'motion_arc'
+    extra = ['--out', str(out)] if command == 'simulate' else ['--bag', str(tmp_path / 'bag')]
+    argv = [command, str(points_scenario(tmp_path)), '--controller', 'arc' if option == '--motion-config' else controller,
+            '--motion', motion, option, str(path), *extra]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and 'Traceback' not in err
+    assert f'{path}: {option} gives {controller} its parameters, but the file has no {lacks} section (it has {has})' \
+        in err
+    assert not started and not out.exists() and not (tmp_path / 'bag').exists()
+
+
+# --- a position reference with the open loop ---
+
+@pytest.mark.parametrize('command', ['simulate', 'experiment', 'sweep', 'tune'])
+def test_a_position_reference_with_the_open_loop_is_refused_before_any_run(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, command: str) -> None:
+    """``points`` under ``--motion open_loop`` (or tune's valve B search, which runs the open loop):
+    exit 2, one sentence naming the file, before any run or node."""
+    from pneumatic_arc.experiment import optuna_search
+
+    path = points_scenario(tmp_path)
+    started = refuse_sessions(monkeypatch)
+
+    def record(*args: object, **kwargs: object) -> list[object]:
+        started.append(args)
+        return []
+
+    monkeypatch.setattr(sweep, 'sweep', record)
+    monkeypatch.setattr(optuna_search, 'tune', record)
+    out = tmp_path / 'out'
+    argv = {'simulate': ['simulate', str(path), '--controller', 'arc', '--motion', 'open_loop', '--out', str(out)],
+            'experiment': ['experiment', str(path), '--controller', 'arc', '--motion', 'open_loop',
+                           '--bag', str(tmp_path / 'bag')],
+            'sweep': ['sweep', str(path), '--variants', '1', '--jobs', '1', '--controller', 'arc',
+                      '--motion', 'open_loop'],
+            'tune': ['tune', str(path), '--controller', 'arc', '--budget', '1', '--jobs', '1', '--dry-run']}[command]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert f'{path}: motion type points is a position reference, which only a closed-loop controller of valve A ' \
+           'follows (motion_arc or motion_pid)' in err
+    assert 'Traceback' not in err and not started and not out.exists()
