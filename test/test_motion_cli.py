@@ -54,8 +54,9 @@ def test_a_parameter_file_without_the_controllers_section_is_refused_before_any_
     out = tmp_path / 'out'
     motion = controller if option == '--motion-config' else 'motion_arc'
     extra = ['--out', str(out)] if command == 'simulate' else ['--bag', str(tmp_path / 'bag')]
-    argv = [command, str(points_scenario(tmp_path)), '--controller', 'arc' if option == '--motion-config' else controller,
-            '--motion', motion, option, str(path), *extra]
+    valve_b = 'arc' if option == '--motion-config' else controller
+    argv = [command, str(points_scenario(tmp_path)), '--controller', valve_b, '--motion', motion, option, str(path),
+            *extra]
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.count('\n') == 1 and 'Traceback' not in err
@@ -94,3 +95,24 @@ def test_a_position_reference_with_the_open_loop_is_refused_before_any_run(
     assert f'{path}: motion type points is a position reference, which only a closed-loop controller of valve A ' \
            'follows (motion_arc or motion_pid)' in err
     assert 'Traceback' not in err and not started and not out.exists()
+
+
+# --- the names of a run's files ---
+
+def test_runs_of_two_motion_controllers_to_one_directory_keep_both(tmp_path: Path,
+                                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    """``simulate --out`` names its files after both controllers where valve A runs in closed loop:
+    the second motion controller's run leaves the first's table as it was; the open loop's names stay."""
+    out = tmp_path / 'out'
+    for motion in ('motion_arc', 'motion_pid'):
+        assert main(['simulate', str(POINTS), '--controller', 'arc', '--motion', motion, '--out', str(out)]) == 0
+        if motion == 'motion_arc':
+            first = (out / 'motion_points_arc_motion_arc.csv').read_bytes()
+    assert (out / 'motion_points_arc_motion_arc.csv').read_bytes() == first
+    assert sorted(p.name for p in out.iterdir()) == [
+        'motion_points_arc_motion_arc.csv', 'motion_points_arc_motion_arc.json',
+        'motion_points_arc_motion_pid.csv', 'motion_points_arc_motion_pid.json']
+    sine = ROOT / 'config' / 'scenarios' / 'sine_moving.yaml'
+    assert main(['simulate', str(sine), '--controller', 'arc', '--out', str(tmp_path / 'open')]) == 0
+    assert sorted(p.name for p in (tmp_path / 'open').iterdir()) == ['sine_moving_arc.csv', 'sine_moving_arc.json']
+    capsys.readouterr()

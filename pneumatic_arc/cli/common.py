@@ -159,9 +159,16 @@ def _print_motion(s: dict[str, Any]) -> None:
               f"{k['mean_abs_error_n_per_m']:.0f} N/m ({k['mean_relative_error']:.1%} of k_d)")
 
 
+def series_stem(scenario_name: str, controller: str, motion: str) -> str:
+    """The name of a run's files: ``<scenario>_<controller>``, and ``_<motion>`` after it where valve A
+    runs in closed loop, so runs of two motion controllers to one directory keep apart."""
+    closed = registry.spec(motion, 'a').closed_loop_motion
+    return f'{scenario_name}_{controller}' + (f'_{motion}' if closed else '')
+
+
 def _save_series(result: runner.RunResult, out: Path, summary: dict[str, Any]) -> None:
     out.mkdir(parents=True, exist_ok=True)
-    stem = f'{result.scenario.name}_{result.controller}'
+    stem = series_stem(result.scenario.name, result.controller, result.motion_controller)
     write_columns_csv(out / f'{stem}.csv', result.data)
     (out / f'{stem}.json').write_text(strict_json.dumps(summary, indent=2) + '\n')
 
