@@ -116,3 +116,39 @@ def test_runs_of_two_motion_controllers_to_one_directory_keep_both(tmp_path: Pat
     assert main(['simulate', str(sine), '--controller', 'arc', '--out', str(tmp_path / 'open')]) == 0
     assert sorted(p.name for p in (tmp_path / 'open').iterdir()) == ['sine_moving_arc.csv', 'sine_moving_arc.json']
     capsys.readouterr()
+
+
+# --- overrides of valve A's controller ---
+
+def test_set_motion_overrides_valve_a_and_set_points_a_name_of_valve_a_to_it(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``--set-motion NAME=VALUE`` runs valve A's controller with that value (the run equals one whose
+    --motion-config file sets it); ``--set`` of a name of valve A's controller is refused in one
+    sentence naming both nodes and the option that takes it, and the reverse the same."""
+    import json
+
+    from pneumatic_arc.experiment import config as config_file
+
+    gain = config_file.load(ROOT / 'config' / 'motion_arc.yaml').motion_arc.position_gain_per_s
+    changed = 0.5 * gain
+    text = (ROOT / 'config' / 'motion_arc.yaml').read_text()
+    own = tmp_path / 'motion_arc.yaml'
+    own.write_text(text.replace(f'position_gain_per_s: {gain!r}', f'position_gain_per_s: {changed!r}', 1))
+    assert own.read_text() != text
+    base = ['simulate', str(POINTS), '--controller', 'arc', '--motion', 'motion_arc', '--json']
+
+    def position_errors(*extra: str) -> tuple[float, float]:
+        assert main([*base, *extra]) == 0
+        true = json.loads(capsys.readouterr().out)['position']['true']
+        return true['max_abs_error_m'], true['mean_abs_error_m']
+
+    by_option = position_errors('--set-motion', f'position_gain_per_s={changed!r}')
+    assert by_option == position_errors('--motion-config', str(own))
+    assert by_option != position_errors()
+    assert main([*base, '--set', 'position_gain_per_s=20']) == 2
+    err = capsys.readouterr().err
+    assert ("--set position_gain_per_s: not a parameter of arc_node (valve B's arc); it is one of motion_arc_node "
+            "(valve A's motion_arc): give it with --set-motion position_gain_per_s=VALUE.") in err
+    assert main([*base, '--set-motion', 'k_p_per_s=20.0']) == 2
+    assert "--set-motion k_p_per_s: not a parameter of motion_arc_node (valve A's motion_arc); it is one of " \
+           "arc_node (valve B's arc): give it with --set k_p_per_s=VALUE." in capsys.readouterr().err

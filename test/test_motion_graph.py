@@ -126,6 +126,17 @@ def test_a_motion_parameter_set_during_a_session_is_in_the_bag_and_replay_applie
     k = round(changes[0].time_s / sc.period_s)
     recorded, shifted = rec.data['u_a_v'], unchanged.data['u_a_v']
     assert recorded[k - 1] == shifted[k - 1] and recorded[k] != shifted[k]
+    # --set-motion: valve A's controller replayed with the value for the whole replay, its live change held off
+    held = replay.replay(rec, motion_overrides={'sliding_gain_n_s_per_m': gain})
+    assert [(c, why) for c, why in held.not_applied] == [
+        (changes[0], '--set-motion holds sliding_gain_n_s_per_m for the whole replay')]
+    tripled = replay.replay(dataclasses.replace(rec, parameter_updates=[]),
+                            motion_overrides={'sliding_gain_n_s_per_m': 3.0 * gain})
+    assert not np.array_equal(tripled.data['u_a_v'][:k], held.data['u_a_v'][:k])
+    assert np.array_equal(held.data['u_a_v'][:k], shifted[:k])
+    with pytest.raises(replay.ReplayError, match=r"--set sliding_gain_n_s_per_m: not a parameter of kalman_node or "
+                                                 r"arc_node .* give it with --set-motion sliding_gain_n_s_per_m="):
+        replay.replay(rec, {'sliding_gain_n_s_per_m': gain})
 
 
 def test_a_stiffness_reference_is_refused_by_a_session_before_any_node_starts(tmp_path: Path) -> None:

@@ -49,8 +49,8 @@ def add_controller_options(parser: argparse.ArgumentParser, *, motion: bool = Tr
     parser.add_argument('--motion', choices=registry.names('a'), default=runner.DEFAULT_MOTION,
                         help="valve A's controller: the carriage's motion (default: %(default)s)")
     parser.add_argument('--motion-config', metavar='FILE',
-                        help="valve A's controller's parameter file (default: config/<motion>.yaml where it "
-                             'exists)')
+                        help="valve A's controller's parameter file (default: its shipped <motion>.yaml in the "
+                             "package's config directory, where there is one)")
 
 
 def session_config(args: argparse.Namespace) -> config_file.ControllerConfig:
@@ -94,9 +94,18 @@ def _progress(label: str) -> Callable[[float], None]:
     return report
 
 
-def _parse_sets(pairs: list[str]) -> dict[str, Any]:
+def _parse_sets(pairs: list[str], option: str = '--set') -> dict[str, Any]:
     """``--set NAME=VALUE`` items, each value read as YAML 1.2 (:mod:`pneumatic_arc.assignments`)."""
-    return dict(read_assignment(pair, '--set') for pair in pairs)
+    return dict(read_assignment(pair, option) for pair in pairs)
+
+
+def run_overrides(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``--set`` (valve B's controller) and ``--set-motion`` (valve A's) of a run, each name checked
+    against its controller before any run (:func:`runner.check_override_names`)."""
+    valve_b, valve_a = _parse_sets(args.set), _parse_sets(args.set_motion, '--set-motion')
+    runner.check_override_names(list(valve_b), 'b', args.controller, args.motion)
+    runner.check_override_names(list(valve_a), 'a', args.motion, args.controller)
+    return valve_b, valve_a
 
 
 def _summary(result: runner.RunResult) -> dict[str, Any]:

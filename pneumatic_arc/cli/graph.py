@@ -304,10 +304,12 @@ def cmd_replay(args: argparse.Namespace) -> int:
         outputs.output_directory(args.out, '--out')
     rec = bag_reader.read(Path(args.bag))
     try:
-        result = replay.replay(rec, _parse_sets(args.set))
+        result = replay.replay(rec, _parse_sets(args.set),
+                               motion_overrides=_parse_sets(args.set_motion, '--set-motion'))
     except replay.ReplayError as exc:
         raise UserError(str(exc)) from None
-    changed = ', '.join(args.set) if args.set else 'none (the bag\'s own parameters)'
+    given = [*args.set, *(f'{pair} (valve A)' for pair in args.set_motion)]
+    changed = ', '.join(given) if given else 'none (the bag\'s own parameters)'
     print(f'replayed {args.bag} ({result.controller.upper()}, {len(rec.data["time_s"])} periods), overrides: {changed}')
     for change in result.applied:
         print(f'applied the live change at {change.describe()}')

@@ -19,12 +19,12 @@ from pneumatic_arc.cli.common import (
     UserError,
     _bag_summary,
     _load_area_map,
-    _parse_sets,
     _print_summary,
     _progress,
     _save_series,
     _summary,
     output_file,
+    run_overrides,
     session_config,
 )
 from pneumatic_arc.control import registry
@@ -39,8 +39,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     sc = scenario.load(args.scenario)
     footprint.check(sc, footprint.runner_need('simulate', out=Path(args.out) if args.out else None))
     cfg = session_config(args)
+    valve_b, valve_a = run_overrides(args)
     result = runner.run(sc, args.controller, seed=args.seed, config=cfg, area_map=_load_area_map(args.area_map),
-                        overrides=_parse_sets(args.set), progress=None if args.json else _progress(sc.name),
+                        overrides=valve_b, motion_overrides=valve_a, progress=None if args.json else _progress(sc.name),
                         motion=args.motion)
     summary = _summary(result)
     if args.out:

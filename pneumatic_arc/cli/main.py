@@ -16,6 +16,9 @@ from pneumatic_arc.cli.rig import add_rig_commands
 from pneumatic_arc.control import registry
 from pneumatic_arc.experiment import runner
 
+SHIPPED_IN = "in the package's config directory: config/ of a checkout, share/pneumatic_arc/config/ of an install"
+SHIPPED = f'shipped <controller>.yaml {SHIPPED_IN}'
+"""Where a default parameter file is, as the help says it."""
 CLUSTER_HELP = ('run on Dask instead of --jobs: local:N starts N worker processes here; tcp://HOST:PORT '
                 'uses a running `dask scheduler` whose workers were started from this project (same results)')
 
@@ -34,10 +37,12 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument('--seed', type=int, help='noise seed (default: the scenario\'s)')
     sim.add_argument('--out', help='directory for the time series (CSV) and metrics (JSON)')
     sim.add_argument('--json', action='store_true', help='print the metrics as one JSON object')
-    sim.add_argument('--config', help='parameter file (default: config/<controller>.yaml)')
-    sim.add_argument('--area-map', help='valve area map (default: config/valve_area_map.yaml)')
+    sim.add_argument('--config', help=f"valve B's controller's parameter file (default: its {SHIPPED})")
+    sim.add_argument('--area-map', help=f'valve area map (default: valve_area_map.yaml {SHIPPED_IN})')
     sim.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
-                     help='override one controller parameter (repeatable)')
+                     help="override one parameter of valve B's controller (repeatable)")
+    sim.add_argument('--set-motion', action='append', default=[], metavar='NAME=VALUE',
+                     help="override one parameter of valve A's controller (repeatable)")
     sim.set_defaults(func=cmd_simulate)
 
     tune = sub.add_parser('tune', help='search controller gains (same procedure for ARC and PID)')
@@ -47,7 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
     tune.add_argument('--seed', type=int, default=0, help='seed of the search')
     tune.add_argument('--jobs', type=int, default=2, help='parallel worker processes')
     tune.add_argument('--cluster', metavar='local:N|tcp://HOST:PORT', help=CLUSTER_HELP)
-    tune.add_argument('--config', help='parameter file to update (default: config/<controller>.yaml)')
+    tune.add_argument('--config', help=f'parameter file to update (default: the controller\'s {SHIPPED})')
     tune.add_argument('--dry-run', action='store_true', help='print the best gains, write nothing')
     tune.add_argument('--sampler', choices=('cmaes', 'tpe', 'legacy', 'compass'), default='cmaes',
                       help='cmaes, tpe: Optuna; legacy: the earlier shrinking-Gaussian search, whose batch '
@@ -116,7 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help='with --compose: the per-period topics through the middleware, not handed over '
                           'in the process')
     exp.add_argument('--bag', help='bag directory to create (default: bags/<scenario>_<controller>_<time>)')
-    exp.add_argument('--config', help='parameter file (default: config/<controller>.yaml)')
+    exp.add_argument('--config', help=f"valve B's controller's parameter file (default: its {SHIPPED})")
     exp.add_argument('--json', action='store_true', help='print the metrics as one JSON object')
     exp.add_argument('--quiet', action='store_true', help='hide the nodes\' log output')
     exp.add_argument('--respawn-controller', action='store_true',
@@ -145,7 +150,9 @@ def build_parser() -> argparse.ArgumentParser:
     rep = sub.add_parser('replay', help='re-run the Kalman filter and the controller on a bag\'s recorded inputs')
     rep.add_argument('bag', help='bag directory')
     rep.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
-                     help='change one Kalman or controller parameter (repeatable)')
+                     help="change one parameter of the Kalman filter or valve B's controller (repeatable)")
+    rep.add_argument('--set-motion', action='append', default=[], metavar='NAME=VALUE',
+                     help="change one parameter of valve A's closed-loop controller (repeatable)")
     rep.add_argument('--out', help='directory for the replayed series (CSV)')
     rep.set_defaults(func=cmd_replay)
 

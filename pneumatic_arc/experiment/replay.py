@@ -44,6 +44,7 @@ from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import scenario as scenario_file
 from pneumatic_arc.experiment.live_changes import LiveChange, live_changes
 from pneumatic_arc.experiment.motion import make_motion
+from pneumatic_arc.experiment.runner import check_override_names
 
 COMPARED = ('p_b_estimate_pa', 'dp_b_estimate_pa_per_s', 'p_s_estimate_pa', 'u_b_v', 'd_p0_hat_pa_per_s',
             'cq_in_a0', 'cq_out_a0', 'pid_i_v')
@@ -84,9 +85,11 @@ class _Schedule:
         return out
 
 
-def _schedule(rec: Recording, controller: str, motion: str | None, held: set[str], period_s: float) -> _Schedule:
+def _schedule(rec: Recording, controller: str, motion: str | None, held: dict[str, set[str]],
+              period_s: float) -> _Schedule:
     """Sort the bag's live changes into the ones to apply (by step) and the others (with why); ``motion``
-    is valve A's controller where the replay reruns it (closed loop), else None."""
+    is valve A's controller where the replay reruns it (closed loop), else None; ``held``: the names
+    the overrides hold, by target ('kalman', 'controller', 'motion')."""
     spec = registry.spec(controller)
     fields_of = {config_file.ESTIMATOR: {f.name for f in dataclasses.fields(KalmanParams)},
                  spec.node: {f.name for f in dataclasses.fields(spec.params)}}
@@ -102,8 +105,9 @@ def _schedule(rec: Recording, controller: str, motion: str | None, held: set[str
             schedule.not_applied.append((change, f'the replay does not rerun {node}'))
         elif change.name not in fields_of[node] or change.new is None:
             schedule.not_applied.append((change, f'{change.name} is not a parameter {node} computes with'))
-        elif change.name in held:
-            schedule.not_applied.append((change, f'--set holds {change.name} for the whole replay'))
+        elif change.name in held.get(targets[node], set()):
+            option = '--set-motion' if targets[node] == 'motion' else '--set'
+            schedule.not_applied.append((change, f'{option} holds {change.name} for the whole replay'))
         else:
             k = max(0, round(change.time_s / period_s))
             schedule.steps.setdefault(k, []).append((targets[node], change))
@@ -111,17 +115,32 @@ def _schedule(rec: Recording, controller: str, motion: str | None, held: set[str
     return schedule
 
 
-def _split_overrides(overrides: dict[str, Any], controller: str) -> tuple[dict[str, Any], dict[str, Any]]:
+def _split_overrides(overrides: dict[str, Any], controller: str,
+                     motion: str) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``--set`` as (the Kalman filter's, valve B's controller's) values; a name of neither is refused
+    (:func:`runner.check_override_names`, which points a name of valve A's controller to --set-motion)."""
     kalman_names = {f.name for f in dataclasses.fields(KalmanParams)}
-    spec = registry.spec(controller)
-    own_names = {f.name for f in dataclasses.fields(spec.params)}
-    unknown = [k for k in overrides if k not in kalman_names | own_names]
-    if unknown:
-        msg = (f'--set {", ".join(unknown)}: not a parameter of {config_file.ESTIMATOR} or {spec.node} '
-               f'(known: {", ".join(sorted(kalman_names | own_names))}).')
-        raise ReplayError(msg)
+    own_names = {f.name for f in dataclasses.fields(registry.spec(controller).params)}
+    try:
+        check_override_names(list(overrides), 'b', controller, motion, tuple(kalman_names), config_file.ESTIMATOR)
+    except ParameterError as exc:
+        raise ReplayError(str(exc)) from None
     return ({k: v for k, v in overrides.items() if k in kalman_names},
             {k: v for k, v in overrides.items() if k in own_names})
+
+
+def _motion_overrides(overrides: dict[str, Any], rec: Recording, controller: str, motion: str,
+                      closed: bool) -> dict[str, Any]:
+    """``--set-motion``: values of valve A's controller, which the replay reruns where it ran in closed loop."""
+    if overrides and not closed:
+        msg = (f'--set-motion {", ".join(overrides)}: {rec.path} ran valve A with {motion}, which the replay does '
+               'not rerun (it reruns a closed-loop controller of valve A).')
+        raise ReplayError(msg)
+    try:
+        check_override_names(list(overrides), 'a', motion, controller)
+    except ParameterError as exc:
+        raise ReplayError(str(exc)) from None
+    return overrides
 
 
 def _changed(params: Any, values: dict[str, Any], node: str, time_s: float) -> Any:
@@ -189,8 +208,11 @@ class _Chain:
             out['u_b_v'][k], out['pid_i_v'][k] = po.voltage_v, po.i_term_v
 
 
-def replay(rec: Recording, overrides: dict[str, Any] | None = None, area_map: AreaMap | None = None) -> ReplayResult:
-    """Replay ``rec`` with its recorded parameters changed by ``overrides`` (see module docstring)."""
+def replay(rec: Recording, overrides: dict[str, Any] | None = None, area_map: AreaMap | None = None,
+           motion_overrides: dict[str, Any] | None = None) -> ReplayResult:
+    """Replay ``rec`` with its recorded parameters changed by ``overrides`` (the Kalman filter's and
+    valve B's controller's) and ``motion_overrides`` (valve A's closed-loop controller's; see module
+    docstring)."""
     custom = rec.custom_data
     controller = custom.get('controller', '')
     if controller not in registry.names('b') or 'scenario' not in custom or 'parameters_0' not in custom:
@@ -198,20 +220,22 @@ def replay(rec: Recording, overrides: dict[str, Any] | None = None, area_map: Ar
         raise ReplayError(msg)
     sc = scenario_file.parse_text(custom['scenario'], rec.path / 'scenario (custom data)')
     cfg = config_file.from_sections(_bag_sections(custom), 'bag parameters')
-    kalman_over, own_over = _split_overrides(overrides or {}, controller)
+    motion = custom.get('motion_controller', registry.OPEN_LOOP)
+    closed = motion in registry.REGISTRY and registry.spec(motion).closed_loop_motion
+    kalman_over, own_over = _split_overrides(overrides or {}, controller, motion)
+    motion_over = _motion_overrides(motion_overrides or {}, rec, controller, motion, closed)
     try:
         kalman = with_overrides(cfg.kalman, kalman_over, '--set')
         own = with_overrides(cfg.controller(controller), own_over, '--set')
+        own_a = with_overrides(cfg.controller(motion), motion_over, '--set-motion') if closed else None
     except ParameterError as exc:
         raise ReplayError(str(exc)) from None
-    motion = custom.get('motion_controller', 'open_loop')
-    closed = motion in registry.REGISTRY and registry.spec(motion).closed_loop_motion
-    schedule = _schedule(rec, controller, motion if closed else None, set(overrides or {}), sc.period_s)
+    held = {'kalman': set(kalman_over), 'controller': set(own_over), 'motion': set(motion_over)}
+    schedule = _schedule(rec, controller, motion if closed else None, held, sc.period_s)
     # a change before the first sample: the filters and the controllers start with it, as the nodes' do
     first = schedule.due(0)
     kalman = _changed(kalman, first['kalman'], 'kalman_node', 0.0) if 'kalman' in first else kalman
     own = _changed(own, first['controller'], registry.spec(controller).node, 0.0) if 'controller' in first else own
-    own_a = cfg.controller(motion) if closed else None
     if 'motion' in first:
         own_a = _changed(own_a, first['motion'], registry.spec(motion).node, 0.0)
     chain = _Chain(rec, sc, kalman, own, area_map)

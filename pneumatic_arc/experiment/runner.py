@@ -11,6 +11,7 @@ for valve A.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -62,6 +63,43 @@ class RunResult:
         return float(self.scenario.steps * self.scenario.period_s)
 
 
+OVERRIDE_OPTIONS: dict[registry.Valve, str] = {'b': '--set', 'a': '--set-motion'}
+"""The command-line option that overrides a parameter of each valve's controller for one run."""
+
+
+def check_override_names(names: list[str], valve: registry.Valve, controller: str, other: str,
+                         also: tuple[str, ...] = (), also_node: str = '') -> None:
+    """ParameterError for the first of ``names`` that is no parameter of ``controller`` (valve
+    ``valve``'s) or of ``also`` (``also_node``'s, which the same option reaches): the sentence names
+    the node, and the option that takes the name where it is a parameter of the other valve's
+    controller ``other``."""
+    spec, spec_other = registry.spec(controller, valve), registry.spec(other)
+    own = {f.name for f in dataclasses.fields(spec.params)} | set(also)
+    theirs = {f.name for f in dataclasses.fields(spec_other.params)} - own
+    option = OVERRIDE_OPTIONS[valve]
+    for name in names:
+        if name in own:
+            continue
+        nodes = f'{also_node} or {spec.node}' if also_node else spec.node
+        if name in theirs:
+            msg = (f"{option} {name}: not a parameter of {nodes} (valve {valve.upper()}'s {controller}); it is one "
+                   f"of {spec_other.node} (valve {spec_other.valve.upper()}'s {other}): give it with "
+                   f'{OVERRIDE_OPTIONS[spec_other.valve]} {name}=VALUE.')
+        else:
+            near = difflib.get_close_matches(name, sorted(own), n=3, cutoff=0.6)
+            hint = f"nearest: {', '.join(near)}" if near else f"known: {', '.join(sorted(own))}"
+            msg = f"{option} {name}: not a parameter of {nodes} (valve {valve.upper()}'s {controller}; {hint})."
+        raise ParameterError(msg)
+
+
+def motion_params(motion: str, config: config_file.ControllerConfig, extra: dict[str, object] | None = None) -> Any:
+    """Valve A's controller's parameters: file values, then ``extra`` (``--set-motion``)."""
+    try:
+        return with_overrides(config.controller(motion), extra or {}, OVERRIDE_OPTIONS['a'])
+    except ParameterError as exc:
+        raise ScenarioError(str(exc)) from None
+
+
 def controller_params(kind: str, scenario: Scenario, base: config_file.ControllerConfig,
                       extra: dict[str, object] | None = None) -> Any:
     """Valve B's controller's parameters: file values, then scenario overrides, then ``extra``."""
@@ -96,6 +134,7 @@ class _Chain:
 def run(scenario: Scenario, controller: str, *, seed: int | None = None,
         config: config_file.ControllerConfig | None = None, area_map: AreaMap | None = None,
         overrides: dict[str, object] | None = None, model: FlowModelParams | None = None,
+        motion_overrides: dict[str, object] | None = None,
         progress: Callable[[float], None] | None = None,
         plant_factory: Callable[..., Plant] = Plant, compiled: bool = True, motion: str = DEFAULT_MOTION) -> RunResult:
     """Run ``scenario`` with ``controller`` on valve B and ``motion`` on valve A in process;
@@ -111,6 +150,7 @@ def run(scenario: Scenario, controller: str, *, seed: int | None = None,
     flow = model if model is not None else config_file.flow_model()
     seed = scenario.seed if seed is None else seed
     params = controller_params(controller, scenario, cfg, overrides)
+    params_a = motion_params(motion, cfg, motion_overrides)
     period = scenario.period_s
     reference = scenario.reference()
     plant = plant_factory(scenario.plant, seed=seed, initial_pressure_b_pa=initial_pressure_b(scenario, reference))
@@ -125,7 +165,7 @@ def run(scenario: Scenario, controller: str, *, seed: int | None = None,
                                   first.position_m, first.velocity_m_per_s), k,
                    ChamberRate(context.chamber, amap, flow),
                    reference, motion_reference, np.full(1, np.nan),
-                   ((spec_a, spec_a.build(cfg.controller(motion), context)), (spec_b, spec_b.build(params, context))))
+                   ((spec_a, spec_a.build(params_a, context)), (spec_b, spec_b.build(params, context))))
     n = scenario.steps
     table = closed_loop.empty_table(n)
     compiled = compiled and plant_factory is Plant
