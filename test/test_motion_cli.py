@@ -152,3 +152,63 @@ def test_set_motion_overrides_valve_a_and_set_points_a_name_of_valve_a_to_it(
     assert main([*base, '--set-motion', 'k_p_per_s=20.0']) == 2
     assert "--set-motion k_p_per_s: not a parameter of motion_arc_node (valve A's motion_arc); it is one of " \
            "arc_node (valve B's arc): give it with --set k_p_per_s=VALUE." in capsys.readouterr().err
+
+
+# --- valve A's own area map and flow model ---
+
+def with_files(source: Path, dest: Path, section: str, **files: Path) -> Path:
+    """``source`` with ``key: path`` lines of ``files`` first in ``section``'s parameters."""
+    head = f'{section}:\n  ros__parameters:\n'
+    text = source.read_text()
+    assert head in text
+    dest.write_text(text.replace(head, head + ''.join(f'    {k}: {v}\n' for k, v in files.items()), 1))
+    return dest
+
+
+def test_a_motion_file_gives_valve_a_its_own_area_map(tmp_path: Path) -> None:
+    """``area_map_file`` in the motion file's ``motion_arc_node`` section is valve A's map alone: the
+    run equals one whose run-wide map (``--area-map``) is that map while valve B's controller and the
+    Kalman filter name the shipped map in their sections; a map that is not there is refused."""
+    import numpy as np
+
+    from pneumatic_arc.control.area_map import AreaMap, AreaMapError
+    from pneumatic_arc.experiment import config as config_file
+    from pneumatic_arc.experiment import runner, scenario
+
+    shipped = AreaMap.load(config_file.DEFAULT_AREA_MAP)
+    scaled = tmp_path / 'scaled_map.yaml'
+    AreaMap(shipped.voltage_v, 0.7 * shipped.charging_area_m2, 0.7 * shipped.discharging_area_m2).save(scaled, 'test')
+    motion = with_files(ROOT / 'config' / 'motion_arc.yaml', tmp_path / 'motion.yaml', 'motion_arc_node',
+                        area_map_file=scaled)
+    arc = with_files(ROOT / 'config' / 'arc.yaml', tmp_path / 'arc.yaml', 'arc_node',
+                     area_map_file=config_file.DEFAULT_AREA_MAP)
+    arc = with_files(arc, tmp_path / 'arc_kalman.yaml', 'kalman_node', area_map_file=config_file.DEFAULT_AREA_MAP)
+    sc = scenario.load(POINTS)
+    own = runner.run(sc, 'arc', motion='motion_arc',
+                     config=config_file.load_files([ROOT / 'config' / 'arc.yaml', motion]))
+    run_wide = runner.run(sc, 'arc', motion='motion_arc', area_map=AreaMap.load(scaled),
+                          config=config_file.load_files([arc, ROOT / 'config' / 'motion_arc.yaml']))
+    default = runner.run(sc, 'arc', motion='motion_arc', config=config_file.load_session('arc', 'motion_arc'))
+    assert np.array_equal(own.data['u_a_v'], run_wide.data['u_a_v'])
+    assert np.array_equal(own.data['u_b_v'], run_wide.data['u_b_v'])
+    assert not np.array_equal(own.data['u_a_v'], default.data['u_a_v'])
+    missing = with_files(ROOT / 'config' / 'motion_arc.yaml', tmp_path / 'missing.yaml', 'motion_arc_node',
+                         area_map_file=tmp_path / 'nowhere.yaml')
+    with pytest.raises(AreaMapError, match=f'area map {tmp_path / "nowhere.yaml"} does not exist'):
+        runner.run(sc, 'arc', motion='motion_arc', config=config_file.load_files([ROOT / 'config' / 'arc.yaml',
+                                                                                   missing]))
+
+
+def test_a_tuned_file_keeps_the_model_files_it_named(tmp_path: Path) -> None:
+    """What ``tune`` writes keeps the section's ``area_map_file`` and ``flow_model_file``."""
+    from pneumatic_arc.experiment import config as config_file
+
+    motion = with_files(ROOT / 'config' / 'motion_arc.yaml', tmp_path / 'motion.yaml', 'motion_arc_node',
+                        area_map_file=tmp_path / 'map.yaml', flow_model_file=tmp_path / 'flow.yaml')
+    cfg = config_file.load(motion)
+    out = tmp_path / 'written.yaml'
+    config_file.write(out, cfg, 'motion_arc', 'test')
+    again = config_file.load(out)
+    assert again.model_file('motion_arc_node', 'area_map_file') == tmp_path / 'map.yaml'
+    assert again.model_file('motion_arc_node', 'flow_model_file') == tmp_path / 'flow.yaml'
+    assert again.motion_arc == cfg.motion_arc

@@ -47,6 +47,13 @@ NODE_SECTIONS: dict[str, type] = {**{s.section: s.params for s in registry.REGIS
 """The sections a session's parameter file may hold: every controller's and the estimator's."""
 
 
+MODEL_FILE_KEYS = ('area_map_file', 'flow_model_file')
+"""The model files a node reads beside its parameters: the valve area map and the flow model."""
+MODEL_FILE_SECTIONS = ('arc_node', 'open_loop_node', 'motion_arc_node', 'motion_pid_node', ESTIMATOR)
+"""The sections whose nodes declare :data:`MODEL_FILE_KEYS` (every node that inverts or predicts a
+valve's flow); the in-process run takes each section's files for that node's part, as the node does."""
+
+
 class ConfigError(ValueError):
     """A parameter file a user supplied is unusable; the message names file and key."""
 
@@ -61,6 +68,14 @@ class ControllerConfig:
     open_loop: OpenLoopParams = field(default_factory=OpenLoopParams)
     motion_arc: MotionArcParams = field(default_factory=MotionArcParams)
     motion_pid: MotionPidParams = field(default_factory=MotionPidParams)
+    model_files: tuple[tuple[str, str, str], ...] = ()
+    """(section, key of :data:`MODEL_FILE_KEYS`, path) a file gave; a section without one takes the
+    run's default map and flow model."""
+
+    def model_file(self, section: str, key: str) -> Path | None:
+        """The ``key`` file the section ``section`` names, or None."""
+        found = [path for s, k, path in self.model_files if (s, k) == (section, key)]
+        return Path(found[-1]) if found else None
 
     def controller(self, name: str) -> Any:
         """The parameters of the controller ``name`` (:func:`registry.spec`)."""
@@ -154,14 +169,27 @@ def load_files(paths: list[Path]) -> ControllerConfig:
 def from_sections(sections: dict[str, dict[str, Any]], path: Path | str) -> ControllerConfig:
     """ControllerConfig from parsed sections (see :func:`load`)."""
     values: dict[str, Any] = {}
+    files: list[tuple[str, str, str]] = []
     for node, cls in NODE_SECTIONS.items():
         overrides = {k: v for k, v in sections.get(node, {}).items() if k != 'use_sim_time'}
+        if node in MODEL_FILE_SECTIONS:
+            for key in MODEL_FILE_KEYS:
+                if key in overrides:
+                    files.append((node, key, _model_path(overrides.pop(key), path, node, key)))
         try:
             values[node] = with_overrides(cls(), overrides, f'{path}: {node}')
         except ParameterError as exc:
             raise ConfigError(str(exc)) from None
     controllers = {s.name: values[s.section] for s in registry.REGISTRY.values()}
-    return ControllerConfig(kalman=values[ESTIMATOR], **controllers)
+    return ControllerConfig(kalman=values[ESTIMATOR], model_files=tuple(files), **controllers)
+
+
+def _model_path(value: Any, path: Path | str, node: str, key: str) -> str:
+    """A model file's path as the node reads it (a non-empty string)."""
+    if not isinstance(value, str) or not value:
+        msg = f'{path}: {node}: {key} must be the path of a file (a string), not {value!r}.'
+        raise ConfigError(msg)
+    return value
 
 
 def check_session_file(path: Path) -> ControllerConfig:
@@ -205,8 +233,8 @@ def _yaml_scalar(value: object) -> str:
 
 def write(path: Path, config: ControllerConfig, controller: str, header: str) -> None:
     """Write the controller's section, every field, and the estimator's, every field the controller's
-    valve uses (:attr:`KalmanParams.VALVE_A_FIELDS` for valve A, the others for valve B), under a
-    comment header."""
+    valve uses (:attr:`KalmanParams.VALVE_A_FIELDS` for valve A, the others for valve B), each with
+    the model files the configuration names for it, under a comment header."""
     lines = [f'# {line}' if line else '#' for line in header.splitlines()]
     spec = registry.spec(controller)
     own = (spec.section, config.controller(controller))
@@ -217,6 +245,8 @@ def write(path: Path, config: ControllerConfig, controller: str, header: str) ->
                 continue
             text = _yaml_scalar(getattr(obj, f.name))
             lines.append(f'    {f.name}: {text}  # [{f.metadata["unit"]}] {f.metadata["doc"]}')
+        lines += [f'    {key}: {_yaml_scalar(str(config.model_file(node, key)))}' for key in MODEL_FILE_KEYS
+                  if config.model_file(node, key) is not None]
     path.write_text('\n'.join(lines) + '\n')
 
 

@@ -56,6 +56,9 @@ class RunResult:
     params: dict[str, object] = field(default_factory=dict)
     motion_controller: str = DEFAULT_MOTION
     """Valve A's controller (a registry name)."""
+    startup_s: float = 0.0
+    """The set-up's wall time: reading files, building the plant and filters, and loading the compiled
+    loop from numba's cache, or compiling it where the cache holds none for these sources."""
 
     @property
     def sim_time_s(self) -> float:
@@ -111,6 +114,15 @@ def controller_params(kind: str, scenario: Scenario, base: config_file.Controlle
         raise ScenarioError(str(exc)) from None
 
 
+def _models_of(config: config_file.ControllerConfig, section: str, area_map: AreaMap,
+               model: FlowModelParams) -> tuple[AreaMap, FlowModelParams]:
+    """The area map and flow model of a section's node: the files its section names, else the run's."""
+    map_file = config.model_file(section, 'area_map_file')
+    flow_file = config.model_file(section, 'flow_model_file')
+    return (AreaMap.load(map_file) if map_file is not None else area_map,
+            config_file.flow_model(flow_file) if flow_file is not None else model)
+
+
 @dataclass
 class _Chain:
     """What a run steps: the filters, the references and a core controller per valve with its entry."""
@@ -142,12 +154,15 @@ def run(scenario: Scenario, controller: str, *, seed: int | None = None,
     unless ``compiled`` is false or the plant is not :class:`Plant`; both loops give the same table
     bit for bit. A run that would not fit in the memory free now is refused before it starts
     (:class:`footprint.FootprintError`)."""
+    entered = time.perf_counter()
     spec_b, spec_a = registry.spec(controller, 'b'), registry.spec(motion, 'a')
     check_controller(scenario, motion)
     footprint.check(scenario, footprint.runner_need('the in-process run'))
     cfg = config if config is not None else config_file.load_session(controller, motion)
     amap = area_map if area_map is not None else AreaMap.load(config_file.DEFAULT_AREA_MAP)
     flow = model if model is not None else config_file.flow_model()
+    models = {section: _models_of(cfg, section, amap, flow)
+              for section in (spec_a.section, spec_b.section, config_file.ESTIMATOR)}
     seed = scenario.seed if seed is None else seed
     params = controller_params(controller, scenario, cfg, overrides)
     params_a = motion_params(motion, cfg, motion_overrides)
@@ -157,15 +172,17 @@ def run(scenario: Scenario, controller: str, *, seed: int | None = None,
     motion_reference = make_motion(scenario)
     context = registry.ControlContext(ChamberModel.from_plant(scenario.plant), amap, flow, period,
                                       motion_reference.limits_m)
+    context_a, context_b = (dataclasses.replace(context, area_map=models[s.section][0], model=models[s.section][1])
+                            for s in (spec_a, spec_b))
     first = plant.measure()
     k = cfg.kalman
     chain = _Chain(PressureKalman(period, k, first.pressure_b_pa), PressureKalman(period, k, first.supply_pressure_pa),
                    PressureKalman(period, k.chamber_a(), first.pressure_a_pa),
                    CarriageKalman(period, k.position_noise_m, k.velocity_noise_m_per_s, k.jerk_noise_m_per_s3,
                                   first.position_m, first.velocity_m_per_s), k,
-                   ChamberRate(context.chamber, amap, flow),
+                   ChamberRate(context.chamber, *models[config_file.ESTIMATOR]),
                    reference, motion_reference, np.full(1, np.nan),
-                   ((spec_a, spec_a.build(params_a, context)), (spec_b, spec_b.build(params, context))))
+                   ((spec_a, spec_a.build(params_a, context_a)), (spec_b, spec_b.build(params, context_b))))
     n = scenario.steps
     table = closed_loop.empty_table(n)
     compiled = compiled and plant_factory is Plant
@@ -185,7 +202,7 @@ def run(scenario: Scenario, controller: str, *, seed: int | None = None,
     wall = time.perf_counter() - started
     out = {name: np.ascontiguousarray(table[:, i]) for i, name in enumerate(COLUMNS)}
     return RunResult(scenario, controller, seed, out, wall, params={'controller': params, 'kalman': cfg.kalman},
-                     motion_controller=motion)
+                     motion_controller=motion, startup_s=started - entered)
 
 
 def initial_pressure_b(scenario: Scenario, reference: Reference) -> float:
