@@ -36,6 +36,7 @@ from pneumatic_arc.progress import Progress
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    entered = time.perf_counter()
     sc = scenario.load(args.scenario)
     footprint.check(sc, footprint.runner_need('simulate', out=Path(args.out) if args.out else None))
     cfg = session_config(args)
@@ -44,15 +45,25 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                         overrides=valve_b, motion_overrides=valve_a, progress=None if args.json else _progress(sc.name),
                         motion=args.motion)
     summary = _summary(result)
+    summary['outside_loop_s'] = time.perf_counter() - entered - result.wall_time_s
     if args.out:
         _save_series(result, Path(args.out), summary)
     if args.json:
         print(strict_json.dumps(summary, indent=2))
     else:
         _print_summary(summary)
+        if summary['outside_loop_s'] > COMPILE_NOTE_S:
+            print(f"and {summary['outside_loop_s']:.1f} s outside the loop ({result.startup_s:.1f} s of it in the "
+                  "run's start-up): numba compiled what this pair of controllers runs into its cache, once for "
+                  'these sources (`make setup` compiles every pair ahead)')
         if args.out:
             print(f'time series written to {args.out}/')
     return 0
+
+
+COMPILE_NOTE_S = 5.0
+"""Time outside the loop longer than this [s] is said: with a warm cache reading the files, loading the
+compiled loop and the metrics take about a second, so a longer one compiled."""
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
