@@ -49,18 +49,28 @@ def add_controller_options(parser: argparse.ArgumentParser, *, motion: bool = Tr
     parser.add_argument('--motion', choices=registry.names('a'), default=runner.DEFAULT_MOTION,
                         help="valve A's controller: the carriage's motion (default: %(default)s)")
     parser.add_argument('--motion-config', metavar='FILE',
-                        help="valve A's controller's parameter file (default: config/<motion>.yaml where it "
-                             'exists)')
+                        help="valve A's controller's parameter file (default: its shipped <motion>.yaml in the "
+                             "package's config directory, where there is one)")
 
 
 def session_config(args: argparse.Namespace) -> config_file.ControllerConfig:
     """The parameters a command's run takes: ``--config`` (or valve B's controller's shipped file), then
     ``--motion-config`` (or valve A's controller's shipped file, where there is one)."""
+    check_config_options(args)
     files = [Path(args.config) if args.config else config_file.session_file(args.controller)]
     motion = Path(args.motion_config) if args.motion_config else config_file.session_file(args.motion)
     if args.motion_config or motion.exists():
         files.append(motion)
     return config_file.load_files(files)
+
+
+def check_config_options(args: argparse.Namespace) -> None:
+    """``--config`` and ``--motion-config`` each hold a section for the controller they are given to
+    (:func:`config_file.check_gives`)."""
+    if args.config:
+        config_file.check_gives(Path(args.config), args.controller, '--config')
+    if args.motion_config:
+        config_file.check_gives(Path(args.motion_config), args.motion, '--motion-config')
 
 
 def output_file(given: str | None, shipped: Path, flag: str, *, hint: str = '') -> Path:
@@ -84,9 +94,18 @@ def _progress(label: str) -> Callable[[float], None]:
     return report
 
 
-def _parse_sets(pairs: list[str]) -> dict[str, Any]:
+def _parse_sets(pairs: list[str], option: str = '--set') -> dict[str, Any]:
     """``--set NAME=VALUE`` items, each value read as YAML 1.2 (:mod:`pneumatic_arc.assignments`)."""
-    return dict(read_assignment(pair, '--set') for pair in pairs)
+    return dict(read_assignment(pair, option) for pair in pairs)
+
+
+def run_overrides(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``--set`` (valve B's controller) and ``--set-motion`` (valve A's) of a run, each name checked
+    against its controller before any run (:func:`runner.check_override_names`)."""
+    valve_b, valve_a = _parse_sets(args.set), _parse_sets(args.set_motion, '--set-motion')
+    runner.check_override_names(list(valve_b), 'b', args.controller, args.motion)
+    runner.check_override_names(list(valve_a), 'a', args.motion, args.controller)
+    return valve_b, valve_a
 
 
 def _summary(result: runner.RunResult) -> dict[str, Any]:
@@ -158,9 +177,16 @@ def _print_motion(s: dict[str, Any]) -> None:
               f"{k['mean_abs_error_n_per_m']:.0f} N/m ({k['mean_relative_error']:.1%} of k_d)")
 
 
+def series_stem(scenario_name: str, controller: str, motion: str) -> str:
+    """The name of a run's files: ``<scenario>_<controller>``, and ``_<motion>`` after it where valve A
+    runs in closed loop, so runs of two motion controllers to one directory keep apart."""
+    closed = registry.spec(motion, 'a').closed_loop_motion
+    return f'{scenario_name}_{controller}' + (f'_{motion}' if closed else '')
+
+
 def _save_series(result: runner.RunResult, out: Path, summary: dict[str, Any]) -> None:
     out.mkdir(parents=True, exist_ok=True)
-    stem = f'{result.scenario.name}_{result.controller}'
+    stem = series_stem(result.scenario.name, result.controller, result.motion_controller)
     write_columns_csv(out / f'{stem}.csv', result.data)
     (out / f'{stem}.json').write_text(strict_json.dumps(summary, indent=2) + '\n')
 

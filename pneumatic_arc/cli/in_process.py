@@ -19,38 +19,51 @@ from pneumatic_arc.cli.common import (
     UserError,
     _bag_summary,
     _load_area_map,
-    _parse_sets,
     _print_summary,
     _progress,
     _save_series,
     _summary,
     output_file,
+    run_overrides,
     session_config,
 )
 from pneumatic_arc.control import registry
 from pneumatic_arc.evaluation.report import comparison_table
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment import engine, footprint, runner, scenario, tuning
+from pneumatic_arc.experiment.motion import check_controller
 from pneumatic_arc.progress import Progress
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    entered = time.perf_counter()
     sc = scenario.load(args.scenario)
     footprint.check(sc, footprint.runner_need('simulate', out=Path(args.out) if args.out else None))
     cfg = session_config(args)
+    valve_b, valve_a = run_overrides(args)
     result = runner.run(sc, args.controller, seed=args.seed, config=cfg, area_map=_load_area_map(args.area_map),
-                        overrides=_parse_sets(args.set), progress=None if args.json else _progress(sc.name),
+                        overrides=valve_b, motion_overrides=valve_a, progress=None if args.json else _progress(sc.name),
                         motion=args.motion)
     summary = _summary(result)
+    summary['outside_loop_s'] = time.perf_counter() - entered - result.wall_time_s
     if args.out:
         _save_series(result, Path(args.out), summary)
     if args.json:
         print(strict_json.dumps(summary, indent=2))
     else:
         _print_summary(summary)
+        if summary['outside_loop_s'] > COMPILE_NOTE_S:
+            print(f"and {summary['outside_loop_s']:.1f} s outside the loop ({result.startup_s:.1f} s of it in the "
+                  "run's start-up): numba compiled what this pair of controllers runs into its cache, once for "
+                  'these sources (`make setup` compiles every pair ahead)')
         if args.out:
             print(f'time series written to {args.out}/')
     return 0
+
+
+COMPILE_NOTE_S = 5.0
+"""Time outside the loop longer than this [s] is said: with a warm cache reading the files, loading the
+compiled loop and the metrics take about a second, so a longer one compiled."""
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
@@ -62,6 +75,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         variants = [tuning.parse_variant(text) for text in args.plant_variant or []]
         scenarios = tuning.with_variants([scenario.load(p) for p in args.scenario], variants)
         tuning.check_scorable(scenarios)
+        _check_motion_types(scenarios, (tuning.session_of(args.controller)[1],))
         weights = tuning.weights_of(scenarios, _weighed(args.weight or [], args.scenario))
     except ParameterError as exc:
         raise UserError(str(exc)) from None
@@ -219,14 +233,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _check_motion_types(scenarios: list[scenario.Scenario], motions: tuple[str, ...]) -> None:
-    """A closed-loop motion controller tracks a position: a scenario whose motion is a table of valve A
-    voltages is refused before any run starts (as ``simulate`` refuses it)."""
-    closed = [m for m in motions if registry.spec(m, 'a').closed_loop_motion]
+    """Every valve A controller follows every scenario's motion type
+    (:func:`~pneumatic_arc.experiment.motion.check_controller`), checked before any run starts."""
     for sc in scenarios:
-        if closed and sc.motion_spec['type'] == 'csv':
-            raise UserError(f"{sc.path}: motion type csv is a table of valve A voltages, which only the open loop "
-                            f"plays; --motion {closed[0]} tracks a position (motion type points, sine, position_csv, "
-                            'back_and_forth or none).')
+        for motion in motions:
+            check_controller(sc, motion)
 
 
 def _print_sweep_table(stats: dict[str, dict[str, float | int]], position: bool, table: TextIO) -> None:

@@ -11,6 +11,7 @@ for valve A.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -33,12 +34,12 @@ from pneumatic_arc.estimation.kalman import KalmanParams, PressureKalman
 from pneumatic_arc.experiment import closed_loop, footprint
 from pneumatic_arc.experiment import config as config_file
 from pneumatic_arc.experiment.closed_loop import COLUMNS
-from pneumatic_arc.experiment.motion import MotionReference, make_motion
+from pneumatic_arc.experiment.motion import MotionReference, check_controller, make_motion
 from pneumatic_arc.experiment.scenario import Scenario, ScenarioError
 from pneumatic_arc.experiment.trajectories import Reference, StiffnessReference, kind_of, tables
 
-DEFAULT_MOTION = 'open_loop'
-"""Valve A's controller when none is named: today's open loop."""
+DEFAULT_MOTION = registry.OPEN_LOOP
+"""Valve A's controller when none is named: the open loop."""
 
 
 @dataclass
@@ -55,11 +56,51 @@ class RunResult:
     params: dict[str, object] = field(default_factory=dict)
     motion_controller: str = DEFAULT_MOTION
     """Valve A's controller (a registry name)."""
+    startup_s: float = 0.0
+    """The set-up's wall time: reading files, building the plant and filters, and loading the compiled
+    loop from numba's cache, or compiling it where the cache holds none for these sources."""
 
     @property
     def sim_time_s(self) -> float:
         """Simulated duration [s]."""
         return float(self.scenario.steps * self.scenario.period_s)
+
+
+OVERRIDE_OPTIONS: dict[registry.Valve, str] = {'b': '--set', 'a': '--set-motion'}
+"""The command-line option that overrides a parameter of each valve's controller for one run."""
+
+
+def check_override_names(names: list[str], valve: registry.Valve, controller: str, other: str,
+                         also: tuple[str, ...] = (), also_node: str = '') -> None:
+    """ParameterError for the first of ``names`` that is no parameter of ``controller`` (valve
+    ``valve``'s) or of ``also`` (``also_node``'s, which the same option reaches): the sentence names
+    the node, and the option that takes the name where it is a parameter of the other valve's
+    controller ``other``."""
+    spec, spec_other = registry.spec(controller, valve), registry.spec(other)
+    own = {f.name for f in dataclasses.fields(spec.params)} | set(also)
+    theirs = {f.name for f in dataclasses.fields(spec_other.params)} - own
+    option = OVERRIDE_OPTIONS[valve]
+    for name in names:
+        if name in own:
+            continue
+        nodes = f'{also_node} or {spec.node}' if also_node else spec.node
+        if name in theirs:
+            msg = (f"{option} {name}: not a parameter of {nodes} (valve {valve.upper()}'s {controller}); it is one "
+                   f"of {spec_other.node} (valve {spec_other.valve.upper()}'s {other}): give it with "
+                   f'{OVERRIDE_OPTIONS[spec_other.valve]} {name}=VALUE.')
+        else:
+            near = difflib.get_close_matches(name, sorted(own), n=3, cutoff=0.6)
+            hint = f"nearest: {', '.join(near)}" if near else f"known: {', '.join(sorted(own))}"
+            msg = f"{option} {name}: not a parameter of {nodes} (valve {valve.upper()}'s {controller}; {hint})."
+        raise ParameterError(msg)
+
+
+def motion_params(motion: str, config: config_file.ControllerConfig, extra: dict[str, object] | None = None) -> Any:
+    """Valve A's controller's parameters: file values, then ``extra`` (``--set-motion``)."""
+    try:
+        return with_overrides(config.controller(motion), extra or {}, OVERRIDE_OPTIONS['a'])
+    except ParameterError as exc:
+        raise ScenarioError(str(exc)) from None
 
 
 def controller_params(kind: str, scenario: Scenario, base: config_file.ControllerConfig,
@@ -71,6 +112,15 @@ def controller_params(kind: str, scenario: Scenario, base: config_file.Controlle
         return with_overrides(params, extra or {}, 'override')
     except ParameterError as exc:
         raise ScenarioError(str(exc)) from None
+
+
+def _models_of(config: config_file.ControllerConfig, section: str, area_map: AreaMap,
+               model: FlowModelParams) -> tuple[AreaMap, FlowModelParams]:
+    """The area map and flow model of a section's node: the files its section names, else the run's."""
+    map_file = config.model_file(section, 'area_map_file')
+    flow_file = config.model_file(section, 'flow_model_file')
+    return (AreaMap.load(map_file) if map_file is not None else area_map,
+            config_file.flow_model(flow_file) if flow_file is not None else model)
 
 
 @dataclass
@@ -96,6 +146,7 @@ class _Chain:
 def run(scenario: Scenario, controller: str, *, seed: int | None = None,
         config: config_file.ControllerConfig | None = None, area_map: AreaMap | None = None,
         overrides: dict[str, object] | None = None, model: FlowModelParams | None = None,
+        motion_overrides: dict[str, object] | None = None,
         progress: Callable[[float], None] | None = None,
         plant_factory: Callable[..., Plant] = Plant, compiled: bool = True, motion: str = DEFAULT_MOTION) -> RunResult:
     """Run ``scenario`` with ``controller`` on valve B and ``motion`` on valve A in process;
@@ -103,32 +154,35 @@ def run(scenario: Scenario, controller: str, *, seed: int | None = None,
     unless ``compiled`` is false or the plant is not :class:`Plant`; both loops give the same table
     bit for bit. A run that would not fit in the memory free now is refused before it starts
     (:class:`footprint.FootprintError`)."""
+    entered = time.perf_counter()
     spec_b, spec_a = registry.spec(controller, 'b'), registry.spec(motion, 'a')
-    if spec_a.closed_loop_motion and scenario.motion_spec['type'] == 'csv':
-        msg = (f"{scenario.path}: motion type csv is a table of valve A voltages, which only the open loop plays; "
-               f"{motion} tracks a position (motion type points, sine, position_csv, back_and_forth or none).")
-        raise ScenarioError(msg)
+    check_controller(scenario, motion)
     footprint.check(scenario, footprint.runner_need('the in-process run'))
     cfg = config if config is not None else config_file.load_session(controller, motion)
     amap = area_map if area_map is not None else AreaMap.load(config_file.DEFAULT_AREA_MAP)
     flow = model if model is not None else config_file.flow_model()
+    models = {section: _models_of(cfg, section, amap, flow)
+              for section in (spec_a.section, spec_b.section, config_file.ESTIMATOR)}
     seed = scenario.seed if seed is None else seed
     params = controller_params(controller, scenario, cfg, overrides)
+    params_a = motion_params(motion, cfg, motion_overrides)
     period = scenario.period_s
     reference = scenario.reference()
     plant = plant_factory(scenario.plant, seed=seed, initial_pressure_b_pa=initial_pressure_b(scenario, reference))
     motion_reference = make_motion(scenario)
     context = registry.ControlContext(ChamberModel.from_plant(scenario.plant), amap, flow, period,
                                       motion_reference.limits_m)
+    context_a, context_b = (dataclasses.replace(context, area_map=models[s.section][0], model=models[s.section][1])
+                            for s in (spec_a, spec_b))
     first = plant.measure()
     k = cfg.kalman
     chain = _Chain(PressureKalman(period, k, first.pressure_b_pa), PressureKalman(period, k, first.supply_pressure_pa),
                    PressureKalman(period, k.chamber_a(), first.pressure_a_pa),
                    CarriageKalman(period, k.position_noise_m, k.velocity_noise_m_per_s, k.jerk_noise_m_per_s3,
                                   first.position_m, first.velocity_m_per_s), k,
-                   ChamberRate(context.chamber, amap, flow),
+                   ChamberRate(context.chamber, *models[config_file.ESTIMATOR]),
                    reference, motion_reference, np.full(1, np.nan),
-                   ((spec_a, spec_a.build(cfg.controller(motion), context)), (spec_b, spec_b.build(params, context))))
+                   ((spec_a, spec_a.build(params_a, context_a)), (spec_b, spec_b.build(params, context_b))))
     n = scenario.steps
     table = closed_loop.empty_table(n)
     compiled = compiled and plant_factory is Plant
@@ -148,7 +202,7 @@ def run(scenario: Scenario, controller: str, *, seed: int | None = None,
     wall = time.perf_counter() - started
     out = {name: np.ascontiguousarray(table[:, i]) for i, name in enumerate(COLUMNS)}
     return RunResult(scenario, controller, seed, out, wall, params={'controller': params, 'kalman': cfg.kalman},
-                     motion_controller=motion)
+                     motion_controller=motion, startup_s=started - entered)
 
 
 def initial_pressure_b(scenario: Scenario, reference: Reference) -> float:
