@@ -44,9 +44,10 @@ unit: setup
 # the tests marked serial (real-time sessions, links, timeouts) alone, so that no other test loads the CPU
 TEST_WORKERS ?= 2
 test: setup firmware
-	$(RUN) ruff check . && mypy && $(SPHINX) \
-	    && python -m pytest -q -n $(TEST_WORKERS) -m "not serial" --durations=20 \
-	    && python -m pytest -q -m serial --durations=10
+	$(RUN) ruff check . && mypy && $(SPHINX) && { \
+	    python -m pytest -q -n $(TEST_WORKERS) -m "not serial" --durations=20; side_by_side=$$?; \
+	    python -m pytest -q -m serial --durations=10; alone=$$?; \
+	    test $$side_by_side -eq 0 -a $$alone -eq 0; }
 
 # the docs: Sphinx with MyST, warnings (a missing page, a broken link or anchor) as errors
 SPHINX := sphinx-build -W --keep-going -n -q -b html docs build/docs

@@ -19,7 +19,6 @@ from pneumatic_arc.bag import reader as bag_reader
 from pneumatic_arc.bag.provenance import Provenance, mixed_modes, provenance
 from pneumatic_arc.cli import outputs
 from pneumatic_arc.cli.common import UserError, _bag_summary, _parse_sets, _print_summary, check_config_options
-from pneumatic_arc.control import registry
 from pneumatic_arc.evaluation.motion_report import closed_loop, motion_tables, run_label
 from pneumatic_arc.evaluation.report import comparison_table, noise_floor_kpa
 from pneumatic_arc.experiment import config as config_file
