@@ -191,7 +191,6 @@ def test_a_server_that_is_not_a_dask_scheduler_is_one_sentence(tmp_path: Path) -
     assert took < 30.0  # Python's start and the imports; no waiting
 
 
-@pytest.mark.serial
 def test_a_silent_server_is_given_up_within_the_stated_timeout(tmp_path: Path) -> None:
     with tcp_server(None) as address:
         started = time.monotonic()

@@ -6,7 +6,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
 import strict
 from graph_support import SHORT, needs_install
 
@@ -74,7 +73,6 @@ def test_experiment_and_evaluate_json_are_strict_with_and_without_truth(tmp_path
 
 
 @needs_install
-@pytest.mark.serial
 def test_evaluate_names_the_mode_and_warns_when_real_time_and_lockstep_bags_are_compared(tmp_path: Path) -> None:
     path = tmp_path / 'short.yaml'
     path.write_text(SHORT)

@@ -238,3 +238,16 @@ def test_the_shipped_motion_arc_stops_each_move_without_overshoot_or_hunting() -
         late = (t >= stop + 0.3) & (t <= end)
         assert end - stop >= 0.9 * move['dwell_s'] and np.ptp(x[late]) <= 20e-6, target
         position, after = target, end
+
+
+def test_the_interpreted_fma_gives_the_compiled_ones_bits() -> None:
+    """With the JIT off (``NUMBA_DISABLE_JIT=1``, as ``make bench`` times the interpreted loop) fma runs in
+    Python: the same bits as the compiled intrinsic, special values included."""
+    rng = np.random.default_rng(11)
+    cases = [tuple(float(v) for v in rng.standard_normal(3) * 10.0 ** rng.integers(-8, 8, 3)) for _ in range(500)]
+    cases += [(math.inf, 2.0, 1.0), (math.nan, 1.0, 0.0), (0.0, -1.0, 0.0), (1e308, 10.0, -math.inf),
+              (1e308, 10.0, 0.0), (-1e308, 10.0, 1.0), (2.0, 3.0, math.nan)]
+    for a, b, c in cases:
+        compiled, interpreted = products.fma(a, b, c), products._fma_interpreted(a, b, c)
+        assert compiled == interpreted or (math.isnan(compiled) and math.isnan(interpreted)), (a, b, c)
+        assert math.copysign(1.0, compiled) == math.copysign(1.0, interpreted)

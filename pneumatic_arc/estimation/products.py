@@ -16,8 +16,11 @@ every machine.
 
 from __future__ import annotations
 
+import math
+from fractions import Fraction
 from typing import Any
 
+import numba
 from numba import njit, types
 from numba.extending import intrinsic
 
@@ -35,7 +38,21 @@ def _fma_typing(typingctx: Any, a: Any, b: Any, c: Any) -> Any:
     return signature, codegen
 
 
-_fma: Any = intrinsic(_fma_typing)
+def _fma_interpreted(a: float, b: float, c: float) -> float:
+    """``a b + c`` rounded once, in Python (``NUMBA_DISABLE_JIT=1``, where no intrinsic can run): the exact
+    sum as a fraction, rounded to the nearest float; infinities and NaN as IEEE arithmetic gives them."""
+    if not (math.isfinite(a) and math.isfinite(b)):
+        return a * b + c
+    if not math.isfinite(c):
+        return c  # a finite product, however large, leaves an infinite or NaN addend as it is
+    exact = Fraction(a) * Fraction(b) + Fraction(c)
+    try:
+        return float(exact)
+    except OverflowError:  # beyond the largest float: rounded to infinity, as IEEE does
+        return math.inf if exact > 0 else -math.inf
+
+
+_fma: Any = _fma_interpreted if getattr(numba.config, 'DISABLE_JIT', 0) else intrinsic(_fma_typing)
 
 
 @njit(cache=True, error_model='numpy', inline='always')
