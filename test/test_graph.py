@@ -83,7 +83,7 @@ def test_every_node_keeps_session_time_as_its_clock(tmp_path: Path, mode: str, c
     from pneumatic_arc_msgs.msg import RigSample
     from rosgraph_msgs.msg import Clock
 
-    from pneumatic_arc.nodes.qos import BEST_EFFORT_SENSOR_QOS
+    from pneumatic_arc.nodes.qos import BEST_EFFORT_SENSOR_QOS, SENSOR_QOS
 
     path = short_file(tmp_path, 3.0, motion_end_s=2.5)
     sc = scenario.load(path)
@@ -92,8 +92,11 @@ def test_every_node_keeps_session_time_as_its_clock(tmp_path: Path, mode: str, c
     statuses: dict[str, list[int]] = {}
 
     def listen(node: Any) -> None:
+        # lockstep: every tick is asserted, so the listener takes /clock reliably with a deep queue (a depth of
+        # one loses a tick whenever this process is slow to spin); real time: best effort, as rclpy's own clock
+        # subscription, which either publisher matches
         node.create_subscription(Clock, '/clock', lambda m: clock.append(m.clock.sec * 10**9 + m.clock.nanosec),
-                                 BEST_EFFORT_SENSOR_QOS)  # as rclpy's own clock subscription: either publisher
+                                 SENSOR_QOS if mode == 'lockstep' else BEST_EFFORT_SENSOR_QOS)
         node.create_subscription(RigSample, 'rig/sample', lambda m: samples.append(
             m.header.stamp.sec * 10**9 + m.header.stamp.nanosec), BEST_EFFORT_SENSOR_QOS)
         node.create_subscription(DiagnosticArray, '/diagnostics', on_status, 100)
