@@ -80,6 +80,33 @@ def session_heard(run: Callable[[int], object], name: str, listen: Callable[[Any
     return outcome.get('result')
 
 
+def live_setter(requests: list[tuple[int, str, str, float]], topic: str,
+                futures: list[Any]) -> Callable[[Any], None]:
+    """A ``listen`` for :func:`session_heard` that does what ``ros2 param set`` does mid-session: each
+    request (period, node, parameter, value), in order, goes to the node's parameter service once a
+    command on ``topic`` stamped at or past its period is heard; the service calls' futures go into
+    ``futures``."""
+    from pneumatic_arc_msgs.msg import ValveCommand
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    from pneumatic_arc.nodes.qos import COMMAND_QOS
+
+    def listen(node: Any) -> None:
+        clients = {name: node.create_client(SetParameters, f'{name}/set_parameters') for _, name, _, _ in requests}
+
+        def on_command(msg: ValveCommand) -> None:
+            k = (msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec) // 10**6
+            if len(futures) < len(requests) and k >= requests[len(futures)][0]:
+                _, name, parameter, value = requests[len(futures)]
+                futures.append(clients[name].call_async(SetParameters.Request(parameters=[Parameter(
+                    name=parameter, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))])))
+
+        node.create_subscription(ValveCommand, topic, on_command, COMMAND_QOS)
+
+    return listen
+
+
 @contextmanager
 def node_and_client(node: str, args: list[str], client_name: str) -> Iterator[tuple[subprocess.Popen[bytes], Any]]:
     """One installed node as its own process on a fresh domain, and an rclpy node of this test beside

@@ -17,6 +17,7 @@ from graph_support import (
     call_service,
     enter_domain,
     leave_domain,
+    live_setter,
     needs_install,
     node_and_client,
     session_heard,
@@ -298,29 +299,15 @@ def test_parameters_set_during_a_session_are_in_the_bag_and_replay_applies_them_
     period their node first answered with them; evaluate lists them with the values they replaced;
     replay applies them there and gives the recorded commands again, to the tolerance the graph has
     against the in-process run, where without them it does not."""
-    from pneumatic_arc_msgs.msg import ValveCommand
-    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-    from rcl_interfaces.srv import SetParameters
 
     from pneumatic_arc.cli.main import main
     from pneumatic_arc.experiment import replay
     from pneumatic_arc.experiment.live_changes import live_changes
-    from pneumatic_arc.nodes.qos import COMMAND_QOS
 
     requests = [(300, '/arc_node', 'k_p_per_s', 80.0), (650, '/kalman_node', 'process_noise_pa_per_s2', 3.0e7)]
     futures: list[Any] = []
 
-    def listen(node: Any) -> None:
-        clients = {name: node.create_client(SetParameters, f'{name}/set_parameters') for _, name, _, _ in requests}
-
-        def on_command(msg: ValveCommand) -> None:
-            k = (msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec) // 10**6
-            if len(futures) < len(requests) and k >= requests[len(futures)][0]:
-                _, name, parameter, value = requests[len(futures)]
-                futures.append(clients[name].call_async(SetParameters.Request(parameters=[Parameter(
-                    name=parameter, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))])))
-
-        node.create_subscription(ValveCommand, 'valve_b/command', on_command, COMMAND_QOS)
+    listen = live_setter(requests, 'valve_b/command', futures)
 
     result = session_heard(
         lambda domain: session.run_session(short_scenario, 'arc', tmp_path / 'bag', compose=compose, quiet=True,

@@ -76,14 +76,10 @@ def test_a_motion_parameter_set_during_a_session_is_in_the_bag_and_replay_applie
     the session: both are in the bag at the period their node first answered with them, and replay
     applies them there, giving valve A's chain (both filters, the motion law) as recorded, to 0
     difference; without them it does not."""
-    from graph_support import session_heard
-    from pneumatic_arc_msgs.msg import ValveCommand
-    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-    from rcl_interfaces.srv import SetParameters
+    from graph_support import live_setter, session_heard
 
     from pneumatic_arc.experiment import replay
     from pneumatic_arc.experiment.live_changes import live_changes
-    from pneumatic_arc.nodes.qos import COMMAND_QOS
 
     sc = short_motion(tmp_path, 'motion_sine', 1.6)
     cfg = config_file.load_session('arc', 'motion_arc')
@@ -92,17 +88,7 @@ def test_a_motion_parameter_set_during_a_session_is_in_the_bag_and_replay_applie
                 (1100, '/kalman_node', 'jerk_noise_m_per_s3', 400.0)]
     futures: list[Any] = []
 
-    def listen(node: Any) -> None:
-        clients = {name: node.create_client(SetParameters, f'{name}/set_parameters') for _, name, _, _ in requests}
-
-        def on_command(msg: ValveCommand) -> None:
-            k = (msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec) // 10**6
-            if len(futures) < len(requests) and k >= requests[len(futures)][0]:
-                _, name, parameter, value = requests[len(futures)]
-                futures.append(clients[name].call_async(SetParameters.Request(parameters=[Parameter(
-                    name=parameter, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))])))
-
-        node.create_subscription(ValveCommand, 'valve_a/command', on_command, COMMAND_QOS)
+    listen = live_setter(requests, 'valve_a/command', futures)
 
     result = session_heard(
         lambda domain: session.run_session(sc, 'arc', tmp_path / 'bag', compose=compose, quiet=True, domain_id=domain,
